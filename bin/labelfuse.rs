@@ -1,0 +1,233 @@
+//! `labelfuse`: the command-line front end. A thin shell: arguments are
+//! parsed and validated here, everything else is a library call.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use labelfuse::config::{ConfigError, Scenario};
+use labelfuse::eval::{self, Evaluation, Method};
+use labelfuse::{recording, report};
+
+#[derive(Parser)]
+#[command(
+    name = "labelfuse",
+    version,
+    about = "Distributed multi-object tracking: LMB filters per sensor, fused by GCI with label-space matching (GCI-LSM).",
+    long_about = None
+)]
+struct Cli {
+    /// Worker threads for Monte Carlo runs (default: one per core). Results
+    /// do not depend on it.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Monte Carlo evaluation of a scenario: OSPA, cardinality and OSPA(2)
+    /// per method, averaged over runs, with CSV tables and SVG figures.
+    Simulate {
+        /// Scenario file (e.g. config/scenarios/scenario2.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Monte Carlo runs (default: the scenario's `runs`).
+        #[arg(long)]
+        runs: Option<usize>,
+        /// Scenario seed (default: the scenario's `seed`).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Comma-separated methods: local (sensor 1's LMB), local-phd
+        /// (sensor 1's GM-PHD).
+        #[arg(long, default_value = "local,local-phd")]
+        methods: String,
+        /// Output directory.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Write the truth and every sensor's measurements of one simulated run
+    /// as CSV (scan,sensor,kind,id,x,y,vx,vy).
+    Export {
+        #[arg(long)]
+        config: PathBuf,
+        /// Run index (selects the random streams).
+        #[arg(long, default_value_t = 0)]
+        run: u64,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output CSV file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Run the methods on recorded measurements (CSV as written by
+    /// `export`); truth rows, when present, are used for scoring.
+    Track {
+        #[arg(long)]
+        config: PathBuf,
+        /// Measurements CSV.
+        #[arg(long)]
+        measurements: PathBuf,
+        #[arg(long, default_value = "local,local-phd")]
+        methods: String,
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Validate a scenario file and print every problem with its key path.
+    Check {
+        #[arg(long)]
+        config: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    if let Some(n) = cli.threads {
+        if n == 0 {
+            bail!("--threads must be at least 1");
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("starting the thread pool")?;
+    }
+    match cli.command {
+        Command::Simulate {
+            config,
+            runs,
+            seed,
+            methods,
+            out,
+        } => simulate(&config, runs, seed, &methods, &out),
+        Command::Export { config, run, seed, out } => export(&config, run, seed, &out),
+        Command::Track {
+            config,
+            measurements,
+            methods,
+            out,
+        } => track(&config, &measurements, &methods, &out),
+        Command::Check { config } => check(&config),
+    }
+}
+
+fn load(config: &Path, seed: Option<u64>) -> Result<Scenario> {
+    let mut scenario = Scenario::load(config)?;
+    if let Some(s) = seed {
+        scenario.config.seed = s;
+    }
+    Ok(scenario)
+}
+
+fn parse_methods(text: &str) -> Result<Vec<Method>> {
+    Method::parse_list(text).map_err(|e| anyhow::anyhow!("--methods: {e}"))
+}
+
+fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, methods: &str, out: &Path) -> Result<()> {
+    let scenario = load(config, seed)?;
+    let methods = parse_methods(methods)?;
+    let runs = runs.unwrap_or(scenario.config.runs);
+    if runs == 0 {
+        bail!("--runs must be at least 1");
+    }
+    let bar = ProgressBar::new(runs as u64).with_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(scenario.config.name.clone());
+    let start = Instant::now();
+    let evaluation = eval::evaluate(&scenario, runs, &methods, &|| bar.inc(1))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    finish(&scenario, &evaluation, wall_s, out)
+}
+
+fn finish(scenario: &Scenario, evaluation: &Evaluation, wall_s: f64, out: &Path) -> Result<()> {
+    let summary = report::Summary::new(&scenario.config.name, scenario.config.seed, wall_s, evaluation);
+    report::write_all(out, &summary, evaluation)?;
+    println!(
+        "{}: {} run(s) x {} scans in {:.2} s",
+        scenario.config.name, evaluation.runs, evaluation.scans, wall_s
+    );
+    println!("{:<12} {:>10} {:>10} {:>10}", "method", "OSPA (m)", "|card err|", "OSPA2 (m)");
+    let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
+    for (m, s) in &evaluation.methods {
+        println!(
+            "{:<12} {:>10} {:>10} {:>10}",
+            m.name(),
+            fmt(s.mean_ospa),
+            fmt(s.mean_abs_cardinality_error),
+            fmt(s.ospa2)
+        );
+    }
+    println!("outputs in {}", out.display());
+    Ok(())
+}
+
+fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> {
+    let scenario = load(config, seed)?;
+    let data = eval::simulate_run(&scenario, run);
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    }
+    let file = std::fs::File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    recording::write_run(&data, std::io::BufWriter::new(file), &out.display().to_string())?;
+    println!("run {run} of {} written to {}", scenario.config.name, out.display());
+    Ok(())
+}
+
+fn track(config: &Path, measurements: &Path, methods: &str, out: &Path) -> Result<()> {
+    let scenario = load(config, None)?;
+    let methods = parse_methods(methods)?;
+    let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
+    let data = recording::read_run(std::io::BufReader::new(file), measurements)?;
+    let start = Instant::now();
+    let evaluation = eval::evaluate_recorded(&scenario, data, &methods)
+        .with_context(|| format!("{} with {}", measurements.display(), config.display()))?;
+    finish(&scenario, &evaluation, start.elapsed().as_secs_f64(), out)
+}
+
+fn check(config: &Path) -> Result<()> {
+    match Scenario::load(config) {
+        Ok(s) => {
+            println!(
+                "{}: ok (scenario `{}`, {} sensors, {} targets, {} scans)",
+                config.display(),
+                s.config.name,
+                s.sensors.len(),
+                s.config.targets.len(),
+                s.config.scans
+            );
+            Ok(())
+        }
+        Err(e @ ConfigError::Io { .. }) => Err(e.into()),
+        Err(e) => {
+            for p in e.problems() {
+                println!("{}: {p}", config.display());
+            }
+            bail!("{}: invalid", config.display())
+        }
+    }
+}

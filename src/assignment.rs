@@ -1,0 +1,282 @@
+//! Linear assignment: the single best assignment and Murty's K best.
+//!
+//! Written by hand: the assignment crates on crates.io either need integer
+//! (`Ord`) costs, cannot express forbidden pairs as `+∞`, or do not offer a
+//! ranked (Murty) list on top of the same solver.
+//!
+//! Costs are a row-major `rows × cols` matrix of `f64` with `rows ≤ cols`;
+//! `+∞` marks a forbidden pair, NaN and `−∞` are rejected. Every row is
+//! assigned to a distinct column.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// Why a cost matrix was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AssignmentError {
+    #[error("cost matrix has {rows} rows but only {cols} columns (rows must not exceed columns)")]
+    MoreRowsThanColumns { rows: usize, cols: usize },
+    #[error("cost at row {row}, column {col} is {value} (NaN and -inf are not costs)")]
+    InvalidCost { row: usize, col: usize, value: f64 },
+    #[error("cost matrix has {len} entries, expected {rows} x {cols}")]
+    BadShape { rows: usize, cols: usize, len: usize },
+}
+
+/// A dense row-major cost matrix.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CostMatrix {
+    rows: usize,
+    cols: usize,
+    data: Vec<f64>,
+}
+
+impl CostMatrix {
+    /// Checks the shape and every entry.
+    pub fn new(rows: usize, cols: usize, data: Vec<f64>) -> Result<Self, AssignmentError> {
+        if data.len() != rows * cols {
+            return Err(AssignmentError::BadShape {
+                rows,
+                cols,
+                len: data.len(),
+            });
+        }
+        if rows > cols {
+            return Err(AssignmentError::MoreRowsThanColumns { rows, cols });
+        }
+        if let Some(k) = data.iter().position(|v| v.is_nan() || *v == f64::NEG_INFINITY) {
+            return Err(AssignmentError::InvalidCost {
+                row: k / cols,
+                col: k % cols,
+                value: data[k],
+            });
+        }
+        Ok(Self { rows, cols, data })
+    }
+
+    /// A matrix filled with `+∞`, to be written with [`CostMatrix::set`].
+    pub fn forbidden(rows: usize, cols: usize) -> Result<Self, AssignmentError> {
+        Self::new(rows, cols, vec![f64::INFINITY; rows * cols])
+    }
+
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    pub fn get(&self, row: usize, col: usize) -> f64 {
+        self.data[row * self.cols + col]
+    }
+
+    /// Sets one entry; NaN and `−∞` are refused.
+    pub fn set(&mut self, row: usize, col: usize, value: f64) -> Result<(), AssignmentError> {
+        if value.is_nan() || value == f64::NEG_INFINITY {
+            return Err(AssignmentError::InvalidCost { row, col, value });
+        }
+        self.data[row * self.cols + col] = value;
+        Ok(())
+    }
+
+    /// Total cost of assigning row `i` to `cols[i]`.
+    pub fn cost_of(&self, cols: &[usize]) -> f64 {
+        cols.iter().enumerate().map(|(i, &j)| self.get(i, j)).sum()
+    }
+}
+
+/// One assignment: row `i` goes to column `cols[i]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Assignment {
+    pub cols: Vec<usize>,
+    pub cost: f64,
+}
+
+const NONE: usize = usize::MAX;
+
+/// The minimum-cost assignment of every row to a distinct column, or `None`
+/// when every complete assignment uses a `+∞` entry.
+///
+/// Shortest augmenting paths with dual potentials (Jonker–Volgenant, in the
+/// rectangular form of Crouse 2016): one Dijkstra-like search per row,
+/// `O(rows² · cols)`.
+pub fn best_assignment(costs: &CostMatrix) -> Option<Assignment> {
+    let (n, m) = (costs.rows, costs.cols);
+    let mut u = vec![0.0; n];
+    let mut v = vec![0.0; m];
+    let mut col4row = vec![NONE; n];
+    let mut row4col = vec![NONE; m];
+    let mut shortest = vec![f64::INFINITY; m];
+    let mut path = vec![NONE; m];
+    let mut remaining: Vec<usize> = Vec::with_capacity(m);
+    let mut visited_row = vec![false; n];
+    let mut visited_col = vec![false; m];
+
+    for cur_row in 0..n {
+        shortest.fill(f64::INFINITY);
+        path.fill(NONE);
+        visited_row.fill(false);
+        visited_col.fill(false);
+        remaining.clear();
+        remaining.extend((0..m).rev());
+        let mut min_val = 0.0;
+        let mut i = cur_row;
+        let sink = loop {
+            visited_row[i] = true;
+            let mut lowest = f64::INFINITY;
+            let mut index = NONE;
+            for (it, &j) in remaining.iter().enumerate() {
+                let reduced = min_val + costs.get(i, j) - u[i] - v[j];
+                if reduced < shortest[j] {
+                    path[j] = i;
+                    shortest[j] = reduced;
+                }
+                // Prefer a free column on ties: it ends the search sooner.
+                if shortest[j] < lowest || (shortest[j] == lowest && row4col[j] == NONE) {
+                    lowest = shortest[j];
+                    index = it;
+                }
+            }
+            min_val = lowest;
+            if !min_val.is_finite() {
+                return None;
+            }
+            let j = remaining.swap_remove(index);
+            visited_col[j] = true;
+            if row4col[j] == NONE {
+                break j;
+            }
+            i = row4col[j];
+        };
+        // Update the dual potentials along the search tree.
+        u[cur_row] += min_val;
+        for r in 0..n {
+            if visited_row[r] && r != cur_row {
+                u[r] += min_val - shortest[col4row[r]];
+            }
+        }
+        for c in 0..m {
+            if visited_col[c] {
+                v[c] -= min_val - shortest[c];
+            }
+        }
+        // Augment along the alternating path ending at `sink`.
+        let mut j = sink;
+        loop {
+            let r = path[j];
+            row4col[j] = r;
+            std::mem::swap(&mut col4row[r], &mut j);
+            if r == cur_row {
+                break;
+            }
+        }
+    }
+    let cost = costs.cost_of(&col4row);
+    Some(Assignment {
+        cols: col4row,
+        cost,
+    })
+}
+
+/// A node of Murty's partition: a solution and the constraints it was found
+/// under. Rows `0..fixed` are forced to `solution.cols[0..fixed]`.
+struct Node {
+    solution: Assignment,
+    fixed: usize,
+    forbidden: Vec<(usize, usize)>,
+}
+
+impl PartialEq for Node {
+    fn eq(&self, other: &Self) -> bool {
+        self.solution.cost == other.solution.cost
+    }
+}
+impl Eq for Node {}
+impl PartialOrd for Node {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Node {
+    // Reversed: `BinaryHeap` is a max-heap and we want the cheapest first.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.solution.cost.total_cmp(&self.solution.cost)
+    }
+}
+
+/// Solves the subproblem with rows `0..fixed` forced to `forced_cols` and the
+/// `forbidden` pairs excluded, by solving the reduced matrix over the free rows
+/// and columns.
+fn solve_constrained(
+    costs: &CostMatrix,
+    forced_cols: &[usize],
+    forbidden: &[(usize, usize)],
+) -> Option<Assignment> {
+    let fixed = forced_cols.len();
+    let mut col_used = vec![false; costs.cols];
+    forced_cols.iter().for_each(|&c| col_used[c] = true);
+    let free_cols: Vec<usize> = (0..costs.cols).filter(|&c| !col_used[c]).collect();
+    let rows = costs.rows - fixed;
+    let mut data = Vec::with_capacity(rows * free_cols.len());
+    for r in fixed..costs.rows {
+        for &c in &free_cols {
+            data.push(if forbidden.contains(&(r, c)) {
+                f64::INFINITY
+            } else {
+                costs.get(r, c)
+            });
+        }
+    }
+    let reduced = CostMatrix {
+        rows,
+        cols: free_cols.len(),
+        data,
+    };
+    let sub = best_assignment(&reduced)?;
+    let mut cols = forced_cols.to_vec();
+    cols.extend(sub.cols.iter().map(|&c| free_cols[c]));
+    let cost = costs.cost_of(&cols);
+    cost.is_finite().then_some(Assignment { cols, cost })
+}
+
+/// The `k` cheapest assignments in order of increasing cost (Murty 1968):
+/// each solution found splits its subproblem into disjoint children, one per
+/// row, that exclude it; the cheapest open child is the next solution. Fewer
+/// than `k` are returned when fewer finite assignments exist.
+pub fn murty(costs: &CostMatrix, k: usize) -> Vec<Assignment> {
+    let mut out = Vec::with_capacity(k);
+    if k == 0 {
+        return out;
+    }
+    let Some(first) = best_assignment(costs) else {
+        return out;
+    };
+    let mut heap = BinaryHeap::new();
+    heap.push(Node {
+        solution: first,
+        fixed: 0,
+        forbidden: Vec::new(),
+    });
+    while let Some(node) = heap.pop() {
+        out.push(node.solution.clone());
+        if out.len() == k {
+            break;
+        }
+        // Child t: rows before t keep this solution's columns, row t may not
+        // use its column, rows after t are free. Forbidden pairs of rows that
+        // become forced are moot.
+        for t in node.fixed..costs.rows {
+            let mut forbidden: Vec<(usize, usize)> =
+                node.forbidden.iter().copied().filter(|&(r, _)| r >= t).collect();
+            forbidden.push((t, node.solution.cols[t]));
+            if let Some(solution) = solve_constrained(costs, &node.solution.cols[..t], &forbidden) {
+                heap.push(Node {
+                    solution,
+                    fixed: t,
+                    forbidden,
+                });
+            }
+        }
+    }
+    out
+}

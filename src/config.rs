@@ -1,0 +1,412 @@
+//! Scenario configuration: the only module that parses TOML.
+//!
+//! Every key has a default (math.md section 1), unknown keys are errors, and
+//! a bad file is reported with the file, the key path and what was expected.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::birth::{BirthKind, BirthModel};
+use crate::lmb::LmbParams;
+use crate::metrics::MetricParams;
+use crate::models::{MotionModel, Region, SensorModel};
+use crate::phd::PhdParams;
+use crate::sim::TargetSpec;
+
+/// The motion model's parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotionParams {
+    /// Δ, the sampling period (s).
+    pub period: f64,
+    /// σv, the standard deviation of the white-noise acceleration (m/s²).
+    pub acceleration_std: f64,
+    /// P_S, the probability that a target survives one scan.
+    pub survival_probability: f64,
+}
+
+impl Default for MotionParams {
+    fn default() -> Self {
+        Self {
+            period: 1.0,
+            acceleration_std: 5.0,
+            survival_probability: 0.99,
+        }
+    }
+}
+
+/// Sensor parameters shared by every sensor unless a sensor overrides them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorParams {
+    /// P_D, the probability of detecting a present target.
+    pub detection_probability: f64,
+    /// σε, the measurement noise standard deviation per axis (m).
+    pub noise_std: f64,
+    /// λc, the mean number of clutter reports per scan.
+    pub clutter_rate: f64,
+}
+
+impl Default for SensorParams {
+    fn default() -> Self {
+        Self {
+            detection_probability: 0.99,
+            noise_std: 1.4,
+            clutter_rate: 10.0,
+        }
+    }
+}
+
+/// One sensor: its id and optional overrides of `[sensor]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorEntry {
+    /// Sensor id (from 1); also part of the sensor's random stream.
+    pub id: u32,
+    /// Sensor position `[x, y]` (m), for plots only: the model is linear.
+    #[serde(default)]
+    pub position: Option<[f64; 2]>,
+    pub detection_probability: Option<f64>,
+    pub noise_std: Option<f64>,
+    pub clutter_rate: Option<f64>,
+}
+
+/// A scenario file, as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// Name used in outputs.
+    pub name: String,
+    /// Number of scans (one every `motion.period` seconds).
+    #[serde(default = "default_scans")]
+    pub scans: u32,
+    /// Scenario seed; every random stream derives from it.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Default number of Monte Carlo runs of `labelfuse simulate`.
+    #[serde(default = "default_runs")]
+    pub runs: usize,
+    #[serde(default)]
+    pub region: Region,
+    #[serde(default)]
+    pub motion: MotionParams,
+    #[serde(default)]
+    pub sensor: SensorParams,
+    pub sensors: Vec<SensorEntry>,
+    pub targets: Vec<TargetSpec>,
+    #[serde(default)]
+    pub birth: BirthModel,
+    /// LMB filter parameters.
+    #[serde(default)]
+    pub filter: LmbParams,
+    /// GM-PHD filter parameters.
+    #[serde(default)]
+    pub phd: PhdParams,
+    #[serde(default)]
+    pub metrics: MetricParams,
+}
+
+fn default_scans() -> u32 {
+    65
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_runs() -> usize {
+    200
+}
+
+/// One problem found in a configuration file.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Problem {
+    /// Dotted key path, e.g. `sensors[0].detection_probability`.
+    pub path: String,
+    pub message: String,
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.path, self.message)
+    }
+}
+
+/// Why a configuration file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}: {path}: {message}")]
+    Parse {
+        file: PathBuf,
+        path: String,
+        message: String,
+    },
+    #[error("{file}: {} problem(s):\n{}", problems.len(), problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
+    Invalid { file: PathBuf, problems: Vec<Problem> },
+}
+
+impl ConfigError {
+    /// Every problem as `(path, message)`.
+    pub fn problems(&self) -> Vec<Problem> {
+        match self {
+            ConfigError::Io { source, .. } => vec![Problem {
+                path: String::new(),
+                message: source.to_string(),
+            }],
+            ConfigError::Parse { path, message, .. } => vec![Problem {
+                path: path.clone(),
+                message: message.clone(),
+            }],
+            ConfigError::Invalid { problems, .. } => problems.clone(),
+        }
+    }
+}
+
+/// Deserialises TOML text into `T`, reporting the key path of the first error.
+pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, file: &Path) -> Result<T, ConfigError> {
+    let parse_err = |path: String, message: String| ConfigError::Parse {
+        file: file.to_path_buf(),
+        path,
+        message,
+    };
+    let de = toml::Deserializer::parse(text).map_err(|e| parse_err("(syntax)".into(), one_line(&e)))?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = match e.path().to_string() {
+            p if p == "." => "(top level)".to_string(),
+            p => p,
+        };
+        parse_err(path, one_line(e.inner()))
+    })
+}
+
+/// toml's messages carry a multi-line source excerpt; keep its first line and
+/// the explanation.
+fn one_line(e: &toml::de::Error) -> String {
+    let message = e.message().trim().to_string();
+    match e.span() {
+        Some(span) => format!("{message} (at byte {})", span.start),
+        None => message,
+    }
+}
+
+/// Collects problems with their key paths.
+#[derive(Default)]
+pub struct Checker {
+    pub problems: Vec<Problem>,
+}
+
+impl Checker {
+    pub fn fail(&mut self, path: impl Into<String>, message: impl Into<String>) {
+        self.problems.push(Problem {
+            path: path.into(),
+            message: message.into(),
+        });
+    }
+
+    /// A probability in [0, 1] (or (0, 1] with `open_zero`).
+    pub fn probability(&mut self, path: &str, v: f64, open_zero: bool) {
+        let ok = v.is_finite() && v <= 1.0 && if open_zero { v > 0.0 } else { v >= 0.0 };
+        if !ok {
+            let range = if open_zero { "(0, 1]" } else { "[0, 1]" };
+            self.fail(path, format!("expected a probability in {range}, found {v}"));
+        }
+    }
+
+    pub fn positive(&mut self, path: &str, v: f64) {
+        if !(v.is_finite() && v > 0.0) {
+            self.fail(path, format!("expected a positive number, found {v}"));
+        }
+    }
+
+    pub fn non_negative(&mut self, path: &str, v: f64) {
+        if !(v.is_finite() && v >= 0.0) {
+            self.fail(path, format!("expected a number >= 0, found {v}"));
+        }
+    }
+
+    pub fn finite(&mut self, path: &str, values: &[f64]) {
+        if values.iter().any(|v| !v.is_finite()) {
+            self.fail(path, format!("expected finite numbers, found {values:?}"));
+        }
+    }
+
+    pub fn at_least(&mut self, path: &str, v: usize, min: usize) {
+        if v < min {
+            self.fail(path, format!("expected at least {min}, found {v}"));
+        }
+    }
+}
+
+impl ScenarioConfig {
+    /// Every problem of the values (the types were checked by parsing).
+    pub fn check(&self) -> Vec<Problem> {
+        let mut c = Checker::default();
+        if self.name.trim().is_empty() {
+            c.fail("name", "expected a non-empty name");
+        }
+        c.at_least("scans", self.scans as usize, 1);
+        c.at_least("runs", self.runs, 1);
+        for (axis, r) in [("region.x", self.region.x), ("region.y", self.region.y)] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
+                c.fail(axis, format!("expected [min, max] with min < max, found {r:?}"));
+            }
+        }
+        c.positive("motion.period", self.motion.period);
+        c.non_negative("motion.acceleration_std", self.motion.acceleration_std);
+        c.probability("motion.survival_probability", self.motion.survival_probability, false);
+        c.probability("sensor.detection_probability", self.sensor.detection_probability, false);
+        c.positive("sensor.noise_std", self.sensor.noise_std);
+        c.non_negative("sensor.clutter_rate", self.sensor.clutter_rate);
+        if self.sensors.is_empty() {
+            c.fail("sensors", "expected at least one [[sensors]] entry");
+        }
+        for (i, s) in self.sensors.iter().enumerate() {
+            let p = format!("sensors[{i}]");
+            if s.id == 0 {
+                c.fail(format!("{p}.id"), "sensor ids start at 1");
+            }
+            if self.sensors[..i].iter().any(|o| o.id == s.id) {
+                c.fail(format!("{p}.id"), format!("duplicate sensor id {}", s.id));
+            }
+            if let Some(v) = s.detection_probability {
+                c.probability(&format!("{p}.detection_probability"), v, false);
+            }
+            if let Some(v) = s.noise_std {
+                c.positive(&format!("{p}.noise_std"), v);
+            }
+            if let Some(v) = s.clutter_rate {
+                c.non_negative(&format!("{p}.clutter_rate"), v);
+            }
+            if let Some(pos) = s.position {
+                c.finite(&format!("{p}.position"), &pos);
+            }
+        }
+        for (i, t) in self.targets.iter().enumerate() {
+            let p = format!("targets[{i}]");
+            if t.born >= t.dies {
+                c.fail(format!("{p}.dies"), format!("expected dies > born ({}), found {}", t.born, t.dies));
+            }
+            c.finite(&format!("{p}.state"), &t.state);
+        }
+        self.check_birth(&mut c);
+        let f = &self.filter;
+        check_mixture(&mut c, "filter.mixture", &f.mixture);
+        c.probability("filter.truncation_threshold", f.truncation_threshold, false);
+        c.probability("filter.estimate_threshold", f.estimate_threshold, true);
+        c.at_least("filter.max_hypotheses", f.max_hypotheses, 1);
+        c.probability("filter.gate_probability", f.gate_probability, true);
+        check_mixture(&mut c, "phd.mixture", &self.phd.mixture);
+        let b = &self.phd.birth;
+        c.probability("phd.birth.max_existence", b.max_existence, false);
+        c.non_negative("phd.birth.expected_births", b.expected_births);
+        c.positive("phd.birth.position_std", b.position_std);
+        c.positive("phd.birth.velocity_std", b.velocity_std);
+        let m = &self.metrics;
+        if !(m.ospa_order.is_finite() && m.ospa_order >= 1.0) {
+            c.fail("metrics.ospa_order", format!("expected an order >= 1, found {}", m.ospa_order));
+        }
+        c.positive("metrics.ospa_cutoff", m.ospa_cutoff);
+        c.at_least("metrics.ospa2_window", m.ospa2_window, 1);
+        c.problems
+    }
+
+    fn check_birth(&self, c: &mut Checker) {
+        let a = &self.birth.adaptive;
+        c.probability("birth.adaptive.max_existence", a.max_existence, false);
+        c.non_negative("birth.adaptive.expected_births", a.expected_births);
+        c.positive("birth.adaptive.position_std", a.position_std);
+        c.positive("birth.adaptive.velocity_std", a.velocity_std);
+        if self.birth.kind == BirthKind::Prior && self.birth.locations.is_empty() {
+            c.fail("birth.locations", "kind = \"prior\" needs at least one [[birth.locations]] entry");
+        }
+        for (i, l) in self.birth.locations.iter().enumerate() {
+            let p = format!("birth.locations[{i}]");
+            c.finite(&format!("{p}.position"), &l.position);
+            c.finite(&format!("{p}.velocity"), &l.velocity);
+            c.positive(&format!("{p}.position_std"), l.position_std);
+            c.positive(&format!("{p}.velocity_std"), l.velocity_std);
+            c.probability(&format!("{p}.existence"), l.existence, false);
+        }
+    }
+}
+
+fn check_mixture(c: &mut Checker, path: &str, m: &crate::gaussian::GmParams) {
+    c.probability(&format!("{path}.prune_threshold"), m.prune_threshold, false);
+    c.non_negative(&format!("{path}.merge_threshold"), m.merge_threshold);
+    c.at_least(&format!("{path}.max_components"), m.max_components, 1);
+}
+
+/// A sensor of a scenario, with its model resolved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sensor {
+    pub id: u32,
+    pub position: Option<[f64; 2]>,
+    pub model: SensorModel,
+}
+
+/// A validated scenario with its models built.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    pub config: ScenarioConfig,
+    pub motion: MotionModel,
+    pub sensors: Vec<Sensor>,
+}
+
+impl Scenario {
+    /// Validates a parsed configuration and builds the models.
+    pub fn from_config(config: ScenarioConfig, file: &Path) -> Result<Self, ConfigError> {
+        let problems = config.check();
+        if !problems.is_empty() {
+            return Err(ConfigError::Invalid {
+                file: file.to_path_buf(),
+                problems,
+            });
+        }
+        let m = &config.motion;
+        let motion = MotionModel::constant_velocity(m.period, m.acceleration_std, m.survival_probability);
+        let d = &config.sensor;
+        let sensors = config
+            .sensors
+            .iter()
+            .map(|s| Sensor {
+                id: s.id,
+                position: s.position,
+                model: SensorModel::position(
+                    s.noise_std.unwrap_or(d.noise_std),
+                    s.detection_probability.unwrap_or(d.detection_probability),
+                    s.clutter_rate.unwrap_or(d.clutter_rate),
+                    config.region,
+                ),
+            })
+            .collect();
+        Ok(Self {
+            config,
+            motion,
+            sensors,
+        })
+    }
+
+    /// Parses and validates scenario TOML text (`file` names it in errors).
+    pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        Self::from_config(parse_toml(text, file)?, file)
+    }
+
+    /// Reads, parses and validates a scenario file.
+    pub fn load(file: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Io {
+            file: file.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, file)
+    }
+
+    pub fn sensor(&self, id: u32) -> Option<&Sensor> {
+        self.sensors.iter().find(|s| s.id == id)
+    }
+}

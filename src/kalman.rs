@@ -1,0 +1,114 @@
+//! Kalman prediction and update for linear-Gaussian models.
+//!
+//! The update uses the Joseph form `P' = (I − KH) P (I − KH)ᵀ + K R Kᵀ`
+//! followed by explicit symmetrisation, so covariances stay symmetric positive
+//! definite over long runs. The gain, the updated covariance and the
+//! innovation factor do not depend on the measurement: [`UpdateTerms`] computes
+//! them once per component and is then applied to every measurement.
+
+use nalgebra::{Cholesky, Const, SMatrix, SVector};
+
+use crate::gaussian::{LN_2PI, NumericError, symmetrise};
+
+/// `m⁺ = F m`, `P⁺ = F P Fᵀ + Q`.
+pub fn predict<const D: usize>(
+    mean: &SVector<f64, D>,
+    cov: &SMatrix<f64, D, D>,
+    f: &SMatrix<f64, D, D>,
+    q: &SMatrix<f64, D, D>,
+) -> (SVector<f64, D>, SMatrix<f64, D, D>) {
+    (f * mean, symmetrise(&(f * cov * f.transpose() + q)))
+}
+
+/// Measurement-independent part of the Kalman update of one Gaussian
+/// `N(x; m, P)` with `z = H x + v`, `v ~ N(0, R)`.
+#[derive(Clone, Debug)]
+pub struct UpdateTerms<const D: usize, const M: usize> {
+    /// Predicted measurement `H m`.
+    pub predicted: SVector<f64, M>,
+    /// Cholesky factor of the innovation covariance `S = H P Hᵀ + R`.
+    s_chol: Cholesky<f64, Const<M>>,
+    /// `−½ (M ln 2π + ln det S)`.
+    log_norm: f64,
+    /// Gain `K = P Hᵀ S⁻¹`.
+    pub gain: SMatrix<f64, D, M>,
+    /// Updated covariance (Joseph form, symmetrised).
+    pub cov: SMatrix<f64, D, D>,
+    mean: SVector<f64, D>,
+}
+
+/// The result of updating one Gaussian with one measurement.
+#[derive(Clone, Debug)]
+pub struct Updated<const D: usize> {
+    pub mean: SVector<f64, D>,
+    pub cov: SMatrix<f64, D, D>,
+    /// `ln N(z; H m, S)`.
+    pub log_likelihood: f64,
+    /// Squared Mahalanobis distance of the innovation, `νᵀ S⁻¹ ν`.
+    pub mahalanobis2: f64,
+}
+
+impl<const D: usize, const M: usize> UpdateTerms<D, M> {
+    pub fn new(
+        mean: &SVector<f64, D>,
+        cov: &SMatrix<f64, D, D>,
+        h: &SMatrix<f64, M, D>,
+        r: &SMatrix<f64, M, M>,
+    ) -> Result<Self, NumericError> {
+        let s = symmetrise(&(h * cov * h.transpose() + r));
+        let s_chol = Cholesky::new(s).ok_or(NumericError::NotPositiveDefinite)?;
+        let l = s_chol.l_dirty();
+        let log_det: f64 = (0..M).map(|i| l[(i, i)].ln()).sum::<f64>() * 2.0;
+        // K = P Hᵀ S⁻¹, computed as (S⁻¹ H P)ᵀ since S and P are symmetric.
+        let gain = s_chol.solve(&(h * cov)).transpose();
+        let i_kh = SMatrix::<f64, D, D>::identity() - gain * h;
+        let updated = i_kh * cov * i_kh.transpose() + gain * r * gain.transpose();
+        Ok(Self {
+            predicted: h * mean,
+            s_chol,
+            log_norm: -0.5 * (M as f64 * LN_2PI + log_det),
+            gain,
+            cov: symmetrise(&updated),
+            mean: *mean,
+        })
+    }
+
+    /// `(ln N(z; H m, S), νᵀ S⁻¹ ν)` without forming the updated state.
+    pub fn log_likelihood(&self, z: &SVector<f64, M>) -> (f64, f64) {
+        let nu = z - self.predicted;
+        let y = self
+            .s_chol
+            .l_dirty()
+            .solve_lower_triangular(&nu)
+            .expect("the Cholesky factor has a positive diagonal");
+        let maha2 = y.norm_squared();
+        (self.log_norm - 0.5 * maha2, maha2)
+    }
+
+    /// The updated mean `m + K (z − H m)`.
+    pub fn updated_mean(&self, z: &SVector<f64, M>) -> SVector<f64, D> {
+        self.mean + self.gain * (z - self.predicted)
+    }
+
+    /// The full update with measurement `z`.
+    pub fn apply(&self, z: &SVector<f64, M>) -> Updated<D> {
+        let (log_likelihood, mahalanobis2) = self.log_likelihood(z);
+        Updated {
+            mean: self.updated_mean(z),
+            cov: self.cov,
+            log_likelihood,
+            mahalanobis2,
+        }
+    }
+}
+
+/// One Kalman update of `N(x; m, P)` with measurement `z`.
+pub fn update<const D: usize, const M: usize>(
+    mean: &SVector<f64, D>,
+    cov: &SMatrix<f64, D, D>,
+    z: &SVector<f64, M>,
+    h: &SMatrix<f64, M, D>,
+    r: &SMatrix<f64, M, M>,
+) -> Result<Updated<D>, NumericError> {
+    Ok(UpdateTerms::new(mean, cov, h, r)?.apply(z))
+}

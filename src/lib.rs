@@ -1,0 +1,21 @@
+//! labelfuse: distributed multi-object tracking with labeled multi-Bernoulli
+//! filters and GCI fusion via label-space matching (GCI-LSM).
+//!
+//! Dependencies point one way: numerics ([`gaussian`], [`kalman`],
+//! [`assignment`]) ← filters ([`lmb`], [`phd`], [`birth`]) ← simulation and
+//! metrics ([`sim`], [`metrics`], [`eval`]) ← file formats ([`config`],
+//! [`recording`], [`report`]). Algorithm modules do no I/O and read no clock.
+
+pub mod assignment;
+pub mod birth;
+pub mod config;
+pub mod eval;
+pub mod gaussian;
+pub mod kalman;
+pub mod lmb;
+pub mod metrics;
+pub mod models;
+pub mod phd;
+pub mod recording;
+pub mod report;
+pub mod sim;

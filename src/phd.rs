@@ -1,0 +1,149 @@
+//! The Gaussian-mixture PHD filter (Vo and Ma 2006) with measurement-driven
+//! adaptive birth: the local filter of the GCI-PHD baseline.
+//!
+//! The intensity `D(x) = Σ_c w_c N(x; m_c, P_c)` integrates to the expected
+//! number of targets. Birth follows the same rule as the LMB's adaptive birth:
+//! each measurement proposes a component for the next scan with mass
+//! `min(r_Bmax, λB (1 − r_U(z)) / Σ_ξ (1 − r_U(ξ)))`, where `r_U(z)` is the
+//! share of z explained by the predicted intensity.
+
+use serde::{Deserialize, Serialize};
+
+use crate::birth::AdaptiveBirth;
+use crate::gaussian::{Component, GmParams, Mixture, NumericError};
+use crate::kalman::{UpdateTerms, predict};
+use crate::lmb::{Estimate, predict_mixture};
+use crate::models::{Measurement, MotionModel, SensorModel};
+
+/// Parameters of the GM-PHD filter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PhdParams {
+    /// Mixture management of the intensity (more components than a track).
+    pub mixture: GmParams,
+    /// Adaptive birth.
+    pub birth: AdaptiveBirth,
+}
+
+impl Default for PhdParams {
+    fn default() -> Self {
+        Self {
+            mixture: GmParams {
+                max_components: 100,
+                ..GmParams::default()
+            },
+            birth: AdaptiveBirth::default(),
+        }
+    }
+}
+
+/// One sensor's GM-PHD filter.
+#[derive(Clone, Debug)]
+pub struct PhdFilter {
+    motion: MotionModel,
+    sensor: SensorModel,
+    params: PhdParams,
+    intensity: Mixture<4>,
+    proposed_births: Vec<Component<4>>,
+}
+
+impl PhdFilter {
+    pub fn new(motion: MotionModel, sensor: SensorModel, params: PhdParams) -> Self {
+        Self {
+            motion,
+            sensor,
+            params,
+            intensity: Mixture::default(),
+            proposed_births: Vec::new(),
+        }
+    }
+
+    pub fn intensity(&self) -> &Mixture<4> {
+        &self.intensity
+    }
+
+    /// Replaces the intensity (for a fused intensity fed back as prior).
+    pub fn set_intensity(&mut self, intensity: Mixture<4>) {
+        self.intensity = intensity;
+    }
+
+    /// One scan: predict (`w⁺ = P_S w` plus the proposed births), update
+    /// `D'(x) = (1 − P_D) D⁺(x) + Σ_z P_D g(z|x) D⁺(x) / (κ + P_D ∫ g(z|·) D⁺)`,
+    /// manage the mixture, and propose the births of the next scan.
+    pub fn step(&mut self, measurements: &[Measurement]) -> Result<&Mixture<4>, NumericError> {
+        let ps = self.motion.survival_probability;
+        let mut predicted = predict_mixture(&self.intensity, &self.motion);
+        predicted.components.iter_mut().for_each(|c| c.weight *= ps);
+        predicted.components.append(&mut self.proposed_births);
+
+        let pd = self.sensor.detection_probability;
+        let kappa = self.sensor.clutter_intensity();
+        let terms: Vec<UpdateTerms<4, 2>> = predicted
+            .components
+            .iter()
+            .map(|c| UpdateTerms::new(&c.mean, &c.cov, &self.sensor.h, &self.sensor.r))
+            .collect::<Result<_, _>>()?;
+
+        let mut updated: Vec<Component<4>> = predicted
+            .components
+            .iter()
+            .map(|c| Component::new((1.0 - pd) * c.weight, c.mean, c.cov))
+            .collect();
+        let mut assigned = Vec::with_capacity(measurements.len());
+        for z in measurements {
+            let detections: Vec<Component<4>> = predicted
+                .components
+                .iter()
+                .zip(&terms)
+                .map(|(c, t)| {
+                    let (ll, _) = t.log_likelihood(z);
+                    Component::new(pd * c.weight * ll.exp(), t.updated_mean(z), t.cov)
+                })
+                .collect();
+            let explained: f64 = detections.iter().map(|c| c.weight).sum();
+            let norm = kappa + explained;
+            assigned.push((explained / norm).min(1.0));
+            updated.extend(detections.into_iter().map(|mut c| {
+                c.weight /= norm;
+                c
+            }));
+        }
+        let mut intensity = Mixture::new(updated);
+        intensity.manage_intensity(&self.params.mixture);
+        self.intensity = intensity;
+
+        let birth = &self.params.birth;
+        self.proposed_births = measurements
+            .iter()
+            .zip(birth.existence(&assigned))
+            .filter(|(_, w)| *w > 0.0)
+            .map(|(z, w)| {
+                let (mean, cov) = birth.density(z);
+                let (mean, cov) = predict(&mean, &cov, &self.motion.f, &self.motion.q);
+                Component::new(w, mean, cov)
+            })
+            .collect();
+        Ok(&self.intensity)
+    }
+
+    /// The `round(∫D)` heaviest components, as unlabeled estimates.
+    pub fn estimates(&self) -> Vec<Estimate> {
+        intensity_estimates(&self.intensity)
+    }
+}
+
+/// Estimates of a PHD intensity: the `round(∫D)` heaviest components.
+pub fn intensity_estimates(intensity: &Mixture<4>) -> Vec<Estimate> {
+    let count = intensity.total_weight().round() as usize;
+    let mut order: Vec<&Component<4>> = intensity.components.iter().collect();
+    order.sort_by(|a, b| b.weight.total_cmp(&a.weight));
+    order
+        .into_iter()
+        .take(count)
+        .map(|c| Estimate {
+            label: None,
+            existence: c.weight.min(1.0),
+            state: c.mean,
+        })
+        .collect()
+}

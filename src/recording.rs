@@ -1,0 +1,182 @@
+//! The measurement recording format of `labelfuse export` and `track`:
+//! CSV with header `scan,sensor,kind,id,x,y,vx,vy`.
+//!
+//! Kinds: `truth` (sensor empty, id = target id, full state), `target` (a
+//! detection, id = target id), `clutter` (id empty) and `measurement` (a report
+//! of unknown origin, as in any real recording). Measurement rows leave
+//! `vx,vy` empty. Sensors are numbered from 1, scans from 0.
+
+use std::io::{Read, Write};
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::eval::RunData;
+use crate::models::{Measurement, State};
+use crate::sim::{Origin, ScanReports, Truth, TruthPoint};
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Row {
+    scan: u32,
+    sensor: Option<u32>,
+    kind: String,
+    id: Option<u32>,
+    x: f64,
+    y: f64,
+    vx: Option<f64>,
+    vy: Option<f64>,
+}
+
+/// Why a recording could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    #[error("{file}: line {line}: {message}")]
+    Row { file: String, line: u64, message: String },
+    #[error("{file}: {source}")]
+    Csv {
+        file: String,
+        #[source]
+        source: csv::Error,
+    },
+    #[error("{file}: no measurement rows")]
+    Empty { file: String },
+}
+
+/// Writes a run's truth and every sensor's reports.
+pub fn write_run(data: &RunData, out: impl Write, file: &str) -> Result<(), RecordingError> {
+    let csv_err = |source| RecordingError::Csv {
+        file: file.to_string(),
+        source,
+    };
+    let mut w = csv::Writer::from_writer(out);
+    for k in 0..data.scans {
+        if let Some(truth) = &data.truth {
+            for t in &truth.scans[k] {
+                w.serialize(Row {
+                    scan: k as u32,
+                    sensor: None,
+                    kind: "truth".into(),
+                    id: Some(t.id),
+                    x: t.state[0],
+                    y: t.state[1],
+                    vx: Some(t.state[2]),
+                    vy: Some(t.state[3]),
+                })
+                .map_err(csv_err)?;
+            }
+        }
+        for (sensor, scans) in &data.sensors {
+            let scan = &scans[k];
+            for (z, origin) in scan.measurements.iter().zip(&scan.origins) {
+                let (kind, id) = match origin {
+                    Origin::Target(id) => ("target", Some(*id)),
+                    Origin::Clutter => ("clutter", None),
+                    Origin::Unknown => ("measurement", None),
+                };
+                w.serialize(Row {
+                    scan: k as u32,
+                    sensor: Some(*sensor),
+                    kind: kind.into(),
+                    id,
+                    x: z.x,
+                    y: z.y,
+                    vx: None,
+                    vy: None,
+                })
+                .map_err(csv_err)?;
+            }
+        }
+    }
+    w.flush().map_err(|e| csv_err(e.into()))
+}
+
+/// Reads a recording. Sensors come out in increasing id order; a scan with
+/// no row for a sensor is an empty scan for it.
+pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError> {
+    let name = file.display().to_string();
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(input);
+    let mut truth_rows: Vec<(u32, TruthPoint)> = Vec::new();
+    let mut reports: Vec<(u32, u32, Measurement, Origin)> = Vec::new();
+    let csv_err = |source| RecordingError::Csv {
+        file: name.clone(),
+        source,
+    };
+    let headers = reader.headers().map_err(csv_err)?.clone();
+    let mut record = csv::StringRecord::new();
+    while reader.read_record(&mut record).map_err(csv_err)? {
+        let line = record.position().map_or(0, |p| p.line());
+        let row: Row = record.deserialize(Some(&headers)).map_err(|e| RecordingError::Row {
+            file: name.clone(),
+            line,
+            message: e.to_string(),
+        })?;
+        let bad = |message: String| RecordingError::Row {
+            file: name.clone(),
+            line,
+            message,
+        };
+        if !(row.x.is_finite() && row.y.is_finite()) {
+            return Err(bad(format!("x, y must be finite, found {}, {}", row.x, row.y)));
+        }
+        match row.kind.as_str() {
+            "truth" => {
+                let (Some(id), Some(vx), Some(vy)) = (row.id, row.vx, row.vy) else {
+                    return Err(bad("a truth row needs id, vx and vy".into()));
+                };
+                if !(vx.is_finite() && vy.is_finite()) {
+                    return Err(bad("vx, vy must be finite".into()));
+                }
+                truth_rows.push((row.scan, TruthPoint { id, state: State::new(row.x, row.y, vx, vy) }));
+            }
+            kind @ ("target" | "clutter" | "measurement") => {
+                let Some(sensor) = row.sensor else {
+                    return Err(bad(format!("a {kind} row needs a sensor")));
+                };
+                if sensor == 0 {
+                    return Err(bad("sensors are numbered from 1".into()));
+                }
+                let origin = match (kind, row.id) {
+                    ("target", Some(id)) => Origin::Target(id),
+                    ("target", None) => return Err(bad("a target row needs an id".into())),
+                    ("clutter", _) => Origin::Clutter,
+                    _ => Origin::Unknown,
+                };
+                reports.push((row.scan, sensor, Measurement::new(row.x, row.y), origin));
+            }
+            other => {
+                return Err(bad(format!(
+                    "unknown kind `{other}` (expected truth, target, clutter or measurement)"
+                )));
+            }
+        }
+    }
+    if reports.is_empty() {
+        return Err(RecordingError::Empty { file: name });
+    }
+    let scans = reports
+        .iter()
+        .map(|r| r.0)
+        .chain(truth_rows.iter().map(|t| t.0))
+        .max()
+        .map_or(0, |k| k as usize + 1);
+    let mut ids: Vec<u32> = reports.iter().map(|r| r.1).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut sensors: Vec<(u32, Vec<ScanReports>)> =
+        ids.iter().map(|&id| (id, vec![ScanReports::default(); scans])).collect();
+    for (scan, sensor, z, origin) in reports {
+        let s = &mut sensors.iter_mut().find(|(id, _)| *id == sensor).expect("collected above").1[scan as usize];
+        s.measurements.push(z);
+        s.origins.push(origin);
+    }
+    let truth = (!truth_rows.is_empty()).then(|| {
+        let mut t = Truth {
+            scans: vec![Vec::new(); scans],
+        };
+        for (scan, p) in truth_rows {
+            t.scans[scan as usize].push(p);
+        }
+        t
+    });
+    Ok(RunData { scans, truth, sensors })
+}

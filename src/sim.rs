@@ -1,0 +1,138 @@
+//! Simulation: ground truth from a scenario's target list and each sensor's
+//! measurements (detections with noise, Poisson clutter).
+//!
+//! Every random stream is a ChaCha8 generator seeded from
+//! `(scenario seed, run, sensor, purpose)`, so a sensor's data is the same
+//! whether it is simulated in one process, in a thread pool of any size, or in
+//! its own sensor-node process.
+
+use rand::seq::SliceRandom;
+use rand::{Rng, RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, Poisson};
+use serde::{Deserialize, Serialize};
+
+use crate::models::{Measurement, MotionModel, SensorModel, State};
+
+/// What a random stream is used for; part of its seed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u64)]
+pub enum StreamPurpose {
+    Measurements = 1,
+}
+
+/// The random stream for `(seed, run, sensor, purpose)`. The four words fill
+/// ChaCha's 256-bit key, so distinct tuples give unrelated streams.
+pub fn stream(seed: u64, run: u64, sensor: u64, purpose: StreamPurpose) -> ChaCha8Rng {
+    let mut key = [0u8; 32];
+    for (chunk, word) in key.chunks_exact_mut(8).zip([seed, run, sensor, purpose as u64]) {
+        chunk.copy_from_slice(&word.to_le_bytes());
+    }
+    ChaCha8Rng::from_seed(key)
+}
+
+/// One target of a scenario: it exists at scan k when `born ≤ k < dies`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TargetSpec {
+    /// First scan at which the target exists.
+    pub born: u32,
+    /// First scan at which it no longer exists.
+    pub dies: u32,
+    /// State `[px, py, vx, vy]` at the birth scan (m, m/s).
+    pub state: [f64; 4],
+}
+
+/// A true target at one scan.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TruthPoint {
+    /// Target id: its position in the scenario's target list, from 1.
+    pub id: u32,
+    pub state: State,
+}
+
+/// Ground truth: the targets present at every scan.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Truth {
+    pub scans: Vec<Vec<TruthPoint>>,
+}
+
+impl Truth {
+    /// Straight-line motion (`x_{k+1} = F x_k`, no process noise) from each
+    /// target's birth state.
+    pub fn generate(targets: &[TargetSpec], scans: u32, motion: &MotionModel) -> Self {
+        let mut out = vec![Vec::new(); scans as usize];
+        for (id, t) in targets.iter().enumerate() {
+            let mut x = State::from_column_slice(&t.state);
+            for k in t.born..t.dies.min(scans) {
+                out[k as usize].push(TruthPoint {
+                    id: id as u32 + 1,
+                    state: x,
+                });
+                x = motion.f * x;
+            }
+        }
+        Self { scans: out }
+    }
+
+    pub fn cardinality(&self) -> Vec<usize> {
+        self.scans.iter().map(Vec::len).collect()
+    }
+}
+
+/// Where a measurement came from (known in simulation, unknown in a recording).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Origin {
+    /// A detection of the target with this id.
+    Target(u32),
+    Clutter,
+    Unknown,
+}
+
+/// One sensor's reports of one scan.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ScanReports {
+    pub measurements: Vec<Measurement>,
+    pub origins: Vec<Origin>,
+}
+
+/// Reports of one sensor at every scan of `truth`: each present target is
+/// detected with probability P_D and measured with noise `N(0, R)`; a
+/// Poisson(λc) number of clutter reports is spread uniformly over the region;
+/// the reports of a scan are shuffled, as a real sensor does not sort them by
+/// origin. `R` must be diagonal (the paper's `σε² I₂`).
+pub fn simulate_sensor(truth: &Truth, sensor: &SensorModel, rng: &mut impl Rng) -> Vec<ScanReports> {
+    let noise = [sensor.r[(0, 0)].sqrt(), sensor.r[(1, 1)].sqrt()]
+        .map(|s| Normal::new(0.0, s).expect("a standard deviation is finite and non-negative"));
+    let clutter = (sensor.clutter_rate > 0.0)
+        .then(|| Poisson::new(sensor.clutter_rate).expect("a positive clutter rate"));
+    let region = sensor.region;
+    truth
+        .scans
+        .iter()
+        .map(|targets| {
+            let mut reports: Vec<(Measurement, Origin)> = Vec::new();
+            for t in targets {
+                if rng.random::<f64>() < sensor.detection_probability {
+                    let z = sensor.h * t.state
+                        + Measurement::new(noise[0].sample(rng), noise[1].sample(rng));
+                    reports.push((z, Origin::Target(t.id)));
+                }
+            }
+            let n_clutter = clutter.map_or(0, |c| c.sample(rng) as usize);
+            for _ in 0..n_clutter {
+                let z = Measurement::new(
+                    rng.random_range(region.x[0]..=region.x[1]),
+                    rng.random_range(region.y[0]..=region.y[1]),
+                );
+                reports.push((z, Origin::Clutter));
+            }
+            reports.shuffle(rng);
+            let (measurements, origins) = reports.into_iter().unzip();
+            ScanReports {
+                measurements,
+                origins,
+            }
+        })
+        .collect()
+}

@@ -10,16 +10,24 @@ use labelfuse::lmb::LmbFilter;
 fn lmb_scan(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     for name in ["scenario2", "scenario2-pbp"] {
-        let scenario = Scenario::load(&root.join(format!("config/scenarios/{name}.toml"))).expect("bundled config");
+        let scenario = Scenario::load(&root.join(format!("config/scenarios/{name}.toml")))
+            .expect("bundled config");
         let data = simulate_run(&scenario, 0);
         let sensor = &scenario.sensors[0];
         let cfg = &scenario.config;
-        let mut filter = LmbFilter::new(scenario.motion.clone(), sensor.model.clone(), cfg.filter.clone(), cfg.birth.clone());
+        let mut filter = LmbFilter::new(
+            scenario.motion.clone(),
+            sensor.model.clone(),
+            cfg.filter.clone(),
+            cfg.birth.clone(),
+        );
         let reports = &data.sensors[0].1;
         // Warm up to scan 45, when all five targets are present.
         let k0 = 45;
         for (k, scan) in reports.iter().enumerate().take(k0) {
-            filter.step(k as u32, &scan.measurements).expect("filter step");
+            filter
+                .step(k as u32, &scan.measurements)
+                .expect("filter step");
         }
         let z = reports[k0].measurements.clone();
         c.bench_function(&format!("lmb_scan/{name}"), |b| {

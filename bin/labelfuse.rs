@@ -121,7 +121,12 @@ fn run(cli: Cli) -> Result<()> {
             methods,
             out,
         } => simulate(&config, runs, seed, &methods, &out),
-        Command::Export { config, run, seed, out } => export(&config, run, seed, &out),
+        Command::Export {
+            config,
+            run,
+            seed,
+            out,
+        } => export(&config, run, seed, &out),
         Command::Track {
             config,
             measurements,
@@ -144,7 +149,13 @@ fn parse_methods(text: &str) -> Result<Vec<Method>> {
     Method::parse_list(text).map_err(|e| anyhow::anyhow!("--methods: {e}"))
 }
 
-fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, methods: &str, out: &Path) -> Result<()> {
+fn simulate(
+    config: &Path,
+    runs: Option<usize>,
+    seed: Option<u64>,
+    methods: &str,
+    out: &Path,
+) -> Result<()> {
     let scenario = load(config, seed)?;
     let methods = parse_methods(methods)?;
     let runs = runs.unwrap_or(scenario.config.runs);
@@ -165,13 +176,21 @@ fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, methods: &str
 }
 
 fn finish(scenario: &Scenario, evaluation: &Evaluation, wall_s: f64, out: &Path) -> Result<()> {
-    let summary = report::Summary::new(&scenario.config.name, scenario.config.seed, wall_s, evaluation);
+    let summary = report::Summary::new(
+        &scenario.config.name,
+        scenario.config.seed,
+        wall_s,
+        evaluation,
+    );
     report::write_all(out, &summary, evaluation)?;
     println!(
         "{}: {} run(s) x {} scans in {:.2} s",
         scenario.config.name, evaluation.runs, evaluation.scans, wall_s
     );
-    println!("{:<12} {:>10} {:>10} {:>10}", "method", "OSPA (m)", "|card err|", "OSPA2 (m)");
+    println!(
+        "{:<12} {:>10} {:>10} {:>10}",
+        "method", "OSPA (m)", "|card err|", "OSPA2 (m)"
+    );
     let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
     for (m, s) in &evaluation.methods {
         println!(
@@ -190,18 +209,29 @@ fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> 
     let scenario = load(config, seed)?;
     let data = eval::simulate_run(&scenario, run);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
     }
-    let file = std::fs::File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
-    recording::write_run(&data, std::io::BufWriter::new(file), &out.display().to_string())?;
-    println!("run {run} of {} written to {}", scenario.config.name, out.display());
+    let file =
+        std::fs::File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    recording::write_run(
+        &data,
+        std::io::BufWriter::new(file),
+        &out.display().to_string(),
+    )?;
+    println!(
+        "run {run} of {} written to {}",
+        scenario.config.name,
+        out.display()
+    );
     Ok(())
 }
 
 fn track(config: &Path, measurements: &Path, methods: &str, out: &Path) -> Result<()> {
     let scenario = load(config, None)?;
     let methods = parse_methods(methods)?;
-    let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
+    let file = std::fs::File::open(measurements)
+        .with_context(|| format!("{}: cannot open", measurements.display()))?;
     let data = recording::read_run(std::io::BufReader::new(file), measurements)?;
     let start = Instant::now();
     let evaluation = eval::evaluate_recorded(&scenario, data, &methods)

@@ -19,7 +19,11 @@ pub enum AssignmentError {
     #[error("cost at row {row}, column {col} is {value} (NaN and -inf are not costs)")]
     InvalidCost { row: usize, col: usize, value: f64 },
     #[error("cost matrix has {len} entries, expected {rows} x {cols}")]
-    BadShape { rows: usize, cols: usize, len: usize },
+    BadShape {
+        rows: usize,
+        cols: usize,
+        len: usize,
+    },
 }
 
 /// A dense row-major cost matrix.
@@ -43,7 +47,10 @@ impl CostMatrix {
         if rows > cols {
             return Err(AssignmentError::MoreRowsThanColumns { rows, cols });
         }
-        if let Some(k) = data.iter().position(|v| v.is_nan() || *v == f64::NEG_INFINITY) {
+        if let Some(k) = data
+            .iter()
+            .position(|v| v.is_nan() || *v == f64::NEG_INFINITY)
+        {
             return Err(AssignmentError::InvalidCost {
                 row: k / cols,
                 col: k % cols,
@@ -94,6 +101,25 @@ pub struct Assignment {
 
 const NONE: usize = usize::MAX;
 
+/// Buffers of the shortest-augmenting-path solver, reused across the many
+/// solves of one Murty enumeration.
+#[derive(Default)]
+struct Workspace {
+    u: Vec<f64>,
+    v: Vec<f64>,
+    col4row: Vec<usize>,
+    row4col: Vec<usize>,
+    shortest: Vec<f64>,
+    path: Vec<usize>,
+    remaining: Vec<usize>,
+    visited_row: Vec<bool>,
+    visited_col: Vec<bool>,
+    /// Buffers of Murty's reduced subproblems.
+    col_used: Vec<bool>,
+    free_cols: Vec<usize>,
+    reduced: Vec<f64>,
+}
+
 /// The minimum-cost assignment of every row to a distinct column, or `None`
 /// when every complete assignment uses a `+∞` entry.
 ///
@@ -101,19 +127,42 @@ const NONE: usize = usize::MAX;
 /// rectangular form of Crouse 2016): one Dijkstra-like search per row,
 /// `O(rows² · cols)`.
 pub fn best_assignment(costs: &CostMatrix) -> Option<Assignment> {
+    solve(costs, &mut Workspace::default())
+}
+
+fn solve(costs: &CostMatrix, ws: &mut Workspace) -> Option<Assignment> {
     let (n, m) = (costs.rows, costs.cols);
-    let mut u = vec![0.0; n];
-    let mut v = vec![0.0; m];
-    let mut col4row = vec![NONE; n];
-    let mut row4col = vec![NONE; m];
-    let mut shortest = vec![f64::INFINITY; m];
-    let mut path = vec![NONE; m];
-    let mut remaining: Vec<usize> = Vec::with_capacity(m);
-    let mut visited_row = vec![false; n];
-    let mut visited_col = vec![false; m];
+    let reset = |v: &mut Vec<f64>, len: usize, x: f64| {
+        v.clear();
+        v.resize(len, x);
+    };
+    reset(&mut ws.u, n, 0.0);
+    reset(&mut ws.v, m, 0.0);
+    ws.col4row.clear();
+    ws.col4row.resize(n, NONE);
+    ws.row4col.clear();
+    ws.row4col.resize(m, NONE);
+    ws.path.clear();
+    ws.path.resize(m, NONE);
+    ws.visited_row.clear();
+    ws.visited_row.resize(n, false);
+    ws.visited_col.clear();
+    ws.visited_col.resize(m, false);
+    let Workspace {
+        u,
+        v,
+        col4row,
+        row4col,
+        shortest,
+        path,
+        remaining,
+        visited_row,
+        visited_col,
+        ..
+    } = ws;
 
     for cur_row in 0..n {
-        shortest.fill(f64::INFINITY);
+        reset(shortest, m, f64::INFINITY);
         path.fill(NONE);
         visited_row.fill(false);
         visited_col.fill(false);
@@ -171,9 +220,9 @@ pub fn best_assignment(costs: &CostMatrix) -> Option<Assignment> {
             }
         }
     }
-    let cost = costs.cost_of(&col4row);
+    let cost = costs.cost_of(col4row);
     Some(Assignment {
-        cols: col4row,
+        cols: col4row.clone(),
         cost,
     })
 }
@@ -211,13 +260,18 @@ fn solve_constrained(
     costs: &CostMatrix,
     forced_cols: &[usize],
     forbidden: &[(usize, usize)],
+    ws: &mut Workspace,
 ) -> Option<Assignment> {
     let fixed = forced_cols.len();
-    let mut col_used = vec![false; costs.cols];
-    forced_cols.iter().for_each(|&c| col_used[c] = true);
-    let free_cols: Vec<usize> = (0..costs.cols).filter(|&c| !col_used[c]).collect();
+    ws.col_used.clear();
+    ws.col_used.resize(costs.cols, false);
+    forced_cols.iter().for_each(|&c| ws.col_used[c] = true);
+    let mut free_cols = std::mem::take(&mut ws.free_cols);
+    free_cols.clear();
+    free_cols.extend((0..costs.cols).filter(|&c| !ws.col_used[c]));
     let rows = costs.rows - fixed;
-    let mut data = Vec::with_capacity(rows * free_cols.len());
+    let mut data = std::mem::take(&mut ws.reduced);
+    data.clear();
     for r in fixed..costs.rows {
         for &c in &free_cols {
             data.push(if forbidden.contains(&(r, c)) {
@@ -232,9 +286,15 @@ fn solve_constrained(
         cols: free_cols.len(),
         data,
     };
-    let sub = best_assignment(&reduced)?;
-    let mut cols = forced_cols.to_vec();
-    cols.extend(sub.cols.iter().map(|&c| free_cols[c]));
+    let sub = solve(&reduced, ws);
+    ws.reduced = reduced.data;
+    let sub = sub.map(|sub| {
+        let mut cols = forced_cols.to_vec();
+        cols.extend(sub.cols.iter().map(|&c| free_cols[c]));
+        cols
+    });
+    ws.free_cols = free_cols;
+    let cols = sub?;
     let cost = costs.cost_of(&cols);
     cost.is_finite().then_some(Assignment { cols, cost })
 }
@@ -244,13 +304,90 @@ fn solve_constrained(
 /// row, that exclude it; the cheapest open child is the next solution. Fewer
 /// than `k` are returned when fewer finite assignments exist.
 pub fn murty(costs: &CostMatrix, k: usize) -> Vec<Assignment> {
+    murty_within(costs, k, f64::INFINITY)
+}
+
+/// Below this many candidate assignments, [`murty_within`] lists them all.
+const ENUMERATION_LIMIT: usize = 256;
+
+/// Every finite assignment, cheapest first, when the product over rows of
+/// their finite entries is at most `limit` (None otherwise). Small groups of
+/// the LMB update (one to three tracks) take this path.
+fn enumerate_small(costs: &CostMatrix, limit: usize) -> Option<Vec<Assignment>> {
+    let options: Vec<Vec<usize>> = (0..costs.rows)
+        .map(|r| {
+            (0..costs.cols)
+                .filter(|&c| costs.get(r, c).is_finite())
+                .collect()
+        })
+        .collect();
+    let mut bound = 1usize;
+    for o in &options {
+        bound = bound.saturating_mul(o.len());
+        if bound > limit {
+            return None;
+        }
+    }
+    fn rec(
+        costs: &CostMatrix,
+        options: &[Vec<usize>],
+        used: &mut [bool],
+        cols: &mut Vec<usize>,
+        cost: f64,
+        out: &mut Vec<Assignment>,
+    ) {
+        let row = cols.len();
+        if row == options.len() {
+            out.push(Assignment {
+                cols: cols.clone(),
+                cost,
+            });
+            return;
+        }
+        for &c in &options[row] {
+            if !used[c] {
+                used[c] = true;
+                cols.push(c);
+                rec(costs, options, used, cols, cost + costs.get(row, c), out);
+                cols.pop();
+                used[c] = false;
+            }
+        }
+    }
+    let mut out = Vec::with_capacity(bound);
+    rec(
+        costs,
+        &options,
+        &mut vec![false; costs.cols],
+        &mut Vec::new(),
+        0.0,
+        &mut out,
+    );
+    // Recompute in row order so costs equal `cost_of` bit for bit.
+    out.iter_mut().for_each(|a| a.cost = costs.cost_of(&a.cols));
+    out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    Some(out)
+}
+
+/// [`murty`], keeping only assignments that cost at most `max_excess` more
+/// than the best one. Subproblems beyond that bound are never expanded, which
+/// is what makes a relative-weight cut-off cheap.
+pub fn murty_within(costs: &CostMatrix, k: usize, max_excess: f64) -> Vec<Assignment> {
     let mut out = Vec::with_capacity(k);
     if k == 0 {
         return out;
     }
-    let Some(first) = best_assignment(costs) else {
+    if let Some(all) = enumerate_small(costs, ENUMERATION_LIMIT.max(k)) {
+        // Few assignments exist at all: listing them beats the search.
+        let limit = all.first().map_or(f64::INFINITY, |a| a.cost + max_excess);
+        out.extend(all.into_iter().take(k).take_while(|a| a.cost <= limit));
+        return out;
+    }
+    let mut ws = Workspace::default();
+    let Some(first) = solve(costs, &mut ws) else {
         return out;
     };
+    let limit = first.cost + max_excess;
     let mut heap = BinaryHeap::new();
     heap.push(Node {
         solution: first,
@@ -266,10 +403,17 @@ pub fn murty(costs: &CostMatrix, k: usize) -> Vec<Assignment> {
         // use its column, rows after t are free. Forbidden pairs of rows that
         // become forced are moot.
         for t in node.fixed..costs.rows {
-            let mut forbidden: Vec<(usize, usize)> =
-                node.forbidden.iter().copied().filter(|&(r, _)| r >= t).collect();
+            let mut forbidden: Vec<(usize, usize)> = node
+                .forbidden
+                .iter()
+                .copied()
+                .filter(|&(r, _)| r >= t)
+                .collect();
             forbidden.push((t, node.solution.cols[t]));
-            if let Some(solution) = solve_constrained(costs, &node.solution.cols[..t], &forbidden) {
+            if let Some(solution) =
+                solve_constrained(costs, &node.solution.cols[..t], &forbidden, &mut ws)
+                && solution.cost <= limit
+            {
                 heap.push(Node {
                     solution,
                     fixed: t,

@@ -148,7 +148,10 @@ pub enum ConfigError {
         message: String,
     },
     #[error("{file}: {} problem(s):\n{}", problems.len(), problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
-    Invalid { file: PathBuf, problems: Vec<Problem> },
+    Invalid {
+        file: PathBuf,
+        problems: Vec<Problem>,
+    },
 }
 
 impl ConfigError {
@@ -175,22 +178,28 @@ pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, file: &Path) -> Resu
         path,
         message,
     };
-    let de = toml::Deserializer::parse(text).map_err(|e| parse_err("(syntax)".into(), one_line(&e)))?;
+    let de = toml::Deserializer::parse(text)
+        .map_err(|e| parse_err("(syntax)".into(), one_line(&e, text)))?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = match e.path().to_string() {
             p if p == "." => "(top level)".to_string(),
             p => p,
         };
-        parse_err(path, one_line(e.inner()))
+        parse_err(path, one_line(e.inner(), text))
     })
 }
 
-/// toml's messages carry a multi-line source excerpt; keep its first line and
-/// the explanation.
-fn one_line(e: &toml::de::Error) -> String {
+/// toml's messages carry a multi-line source excerpt; keep the explanation
+/// and say where it is as `line L, column C`.
+fn one_line(e: &toml::de::Error, text: &str) -> String {
     let message = e.message().trim().to_string();
     match e.span() {
-        Some(span) => format!("{message} (at byte {})", span.start),
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!("{message} (line {line}, column {column})")
+        }
         None => message,
     }
 }
@@ -214,7 +223,10 @@ impl Checker {
         let ok = v.is_finite() && v <= 1.0 && if open_zero { v > 0.0 } else { v >= 0.0 };
         if !ok {
             let range = if open_zero { "(0, 1]" } else { "[0, 1]" };
-            self.fail(path, format!("expected a probability in {range}, found {v}"));
+            self.fail(
+                path,
+                format!("expected a probability in {range}, found {v}"),
+            );
         }
     }
 
@@ -254,13 +266,24 @@ impl ScenarioConfig {
         c.at_least("runs", self.runs, 1);
         for (axis, r) in [("region.x", self.region.x), ("region.y", self.region.y)] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
-                c.fail(axis, format!("expected [min, max] with min < max, found {r:?}"));
+                c.fail(
+                    axis,
+                    format!("expected [min, max] with min < max, found {r:?}"),
+                );
             }
         }
         c.positive("motion.period", self.motion.period);
         c.non_negative("motion.acceleration_std", self.motion.acceleration_std);
-        c.probability("motion.survival_probability", self.motion.survival_probability, false);
-        c.probability("sensor.detection_probability", self.sensor.detection_probability, false);
+        c.probability(
+            "motion.survival_probability",
+            self.motion.survival_probability,
+            false,
+        );
+        c.probability(
+            "sensor.detection_probability",
+            self.sensor.detection_probability,
+            false,
+        );
         c.positive("sensor.noise_std", self.sensor.noise_std);
         c.non_negative("sensor.clutter_rate", self.sensor.clutter_rate);
         if self.sensors.is_empty() {
@@ -290,7 +313,10 @@ impl ScenarioConfig {
         for (i, t) in self.targets.iter().enumerate() {
             let p = format!("targets[{i}]");
             if t.born >= t.dies {
-                c.fail(format!("{p}.dies"), format!("expected dies > born ({}), found {}", t.born, t.dies));
+                c.fail(
+                    format!("{p}.dies"),
+                    format!("expected dies > born ({}), found {}", t.born, t.dies),
+                );
             }
             c.finite(&format!("{p}.state"), &t.state);
         }
@@ -300,6 +326,15 @@ impl ScenarioConfig {
         c.probability("filter.truncation_threshold", f.truncation_threshold, false);
         c.probability("filter.estimate_threshold", f.estimate_threshold, true);
         c.at_least("filter.max_hypotheses", f.max_hypotheses, 1);
+        if !(0.0..1.0).contains(&f.min_hypothesis_weight) {
+            c.fail(
+                "filter.min_hypothesis_weight",
+                format!(
+                    "expected a fraction in [0, 1), found {}",
+                    f.min_hypothesis_weight
+                ),
+            );
+        }
         c.probability("filter.gate_probability", f.gate_probability, true);
         check_mixture(&mut c, "phd.mixture", &self.phd.mixture);
         let b = &self.phd.birth;
@@ -309,7 +344,10 @@ impl ScenarioConfig {
         c.positive("phd.birth.velocity_std", b.velocity_std);
         let m = &self.metrics;
         if !(m.ospa_order.is_finite() && m.ospa_order >= 1.0) {
-            c.fail("metrics.ospa_order", format!("expected an order >= 1, found {}", m.ospa_order));
+            c.fail(
+                "metrics.ospa_order",
+                format!("expected an order >= 1, found {}", m.ospa_order),
+            );
         }
         c.positive("metrics.ospa_cutoff", m.ospa_cutoff);
         c.at_least("metrics.ospa2_window", m.ospa2_window, 1);
@@ -323,7 +361,10 @@ impl ScenarioConfig {
         c.positive("birth.adaptive.position_std", a.position_std);
         c.positive("birth.adaptive.velocity_std", a.velocity_std);
         if self.birth.kind == BirthKind::Prior && self.birth.locations.is_empty() {
-            c.fail("birth.locations", "kind = \"prior\" needs at least one [[birth.locations]] entry");
+            c.fail(
+                "birth.locations",
+                "kind = \"prior\" needs at least one [[birth.locations]] entry",
+            );
         }
         for (i, l) in self.birth.locations.iter().enumerate() {
             let p = format!("birth.locations[{i}]");
@@ -369,7 +410,8 @@ impl Scenario {
             });
         }
         let m = &config.motion;
-        let motion = MotionModel::constant_velocity(m.period, m.acceleration_std, m.survival_probability);
+        let motion =
+            MotionModel::constant_velocity(m.period, m.acceleration_std, m.survival_probability);
         let d = &config.sensor;
         let sensors = config
             .sensors

@@ -47,10 +47,13 @@ impl Method {
     pub fn parse_list(text: &str) -> Result<Vec<Method>, String> {
         let mut out = Vec::new();
         for name in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let m = Method::ALL.into_iter().find(|m| m.name() == name).ok_or_else(|| {
-                let known: Vec<_> = Method::ALL.iter().map(|m| m.name()).collect();
-                format!("unknown method `{name}` (known: {})", known.join(", "))
-            })?;
+            let m = Method::ALL
+                .into_iter()
+                .find(|m| m.name() == name)
+                .ok_or_else(|| {
+                    let known: Vec<_> = Method::ALL.iter().map(|m| m.name()).collect();
+                    format!("unknown method `{name}` (known: {})", known.join(", "))
+                })?;
             if !out.contains(&m) {
                 out.push(m);
             }
@@ -94,8 +97,18 @@ pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
 }
 
 /// One sensor's reports in run `run`, from its own random stream.
-pub fn simulate_sensor_run(scenario: &Scenario, sensor: &Sensor, truth: &Truth, run: u64) -> Vec<ScanReports> {
-    let mut rng = stream(scenario.config.seed, run, sensor.id as u64, StreamPurpose::Measurements);
+pub fn simulate_sensor_run(
+    scenario: &Scenario,
+    sensor: &Sensor,
+    truth: &Truth,
+    run: u64,
+) -> Vec<ScanReports> {
+    let mut rng = stream(
+        scenario.config.seed,
+        run,
+        sensor.id as u64,
+        StreamPurpose::Measurements,
+    );
     simulate_sensor(truth, &sensor.model, &mut rng)
 }
 
@@ -149,27 +162,45 @@ pub fn run_methods(
             let s = sensor_of(id)?;
             Ok((
                 id,
-                LmbFilter::new(scenario.motion.clone(), s.model.clone(), cfg.filter.clone(), cfg.birth.clone()),
+                LmbFilter::new(
+                    scenario.motion.clone(),
+                    s.model.clone(),
+                    cfg.filter.clone(),
+                    cfg.birth.clone(),
+                ),
             ))
         })
         .collect::<Result<Vec<_>, EvalError>>()?;
     let mut phd = if methods.contains(&Method::LocalPhd) {
         let s = sensor_of(*first_id)?;
-        Some(PhdFilter::new(scenario.motion.clone(), s.model.clone(), cfg.phd.clone()))
+        Some(PhdFilter::new(
+            scenario.motion.clone(),
+            s.model.clone(),
+            cfg.phd.clone(),
+        ))
     } else {
         None
     };
 
     let mut out = RunOutput::default();
-    let reports_of = |id: u32| &data.sensors.iter().find(|(s, _)| *s == id).expect("ids come from data").1;
+    let reports_of = |id: u32| {
+        &data
+            .sensors
+            .iter()
+            .find(|(s, _)| *s == id)
+            .expect("ids come from data")
+            .1
+    };
     for k in 0..data.scans {
         for (id, filter) in lmbs.iter_mut() {
             let z = &reports_of(*id)[k].measurements;
-            filter.step(k as u32, z).map_err(|source| EvalError::Filter {
-                run,
-                sensor: *id,
-                source,
-            })?;
+            filter
+                .step(k as u32, z)
+                .map_err(|source| EvalError::Filter {
+                    run,
+                    sensor: *id,
+                    source,
+                })?;
             out.sensors.entry(*id).or_default().push(filter.estimates());
         }
         if let Some(phd) = phd.as_mut() {
@@ -212,18 +243,25 @@ fn position(x: &crate::models::State) -> Position {
 }
 
 /// Scores one method's estimates against the truth.
-pub fn score(truth: &Truth, estimates: &[Vec<Estimate>], labeled: bool, scenario: &Scenario) -> Scores {
+pub fn score(
+    truth: &Truth,
+    estimates: &[Vec<Estimate>],
+    labeled: bool,
+    scenario: &Scenario,
+) -> Scores {
     let mp = &scenario.config.metrics;
     let (p, c) = (mp.ospa_order, mp.ospa_cutoff);
     let mut s = Scores::default();
     for (k, est) in estimates.iter().enumerate() {
-        let truth_k: Vec<Position> = truth.scans.get(k).map_or_else(Vec::new, |t| {
-            t.iter().map(|t| position(&t.state)).collect()
-        });
+        let truth_k: Vec<Position> = truth
+            .scans
+            .get(k)
+            .map_or_else(Vec::new, |t| t.iter().map(|t| position(&t.state)).collect());
         let est_k: Vec<Position> = est.iter().map(|e| position(&e.state)).collect();
         s.ospa.push(ospa(&est_k, &truth_k, p, c));
         s.cardinality.push(est.len() as f64);
-        s.abs_cardinality_error.push((est.len() as f64 - truth_k.len() as f64).abs());
+        s.abs_cardinality_error
+            .push((est.len() as f64 - truth_k.len() as f64).abs());
     }
     if labeled {
         let mut tracks: BTreeMap<Label, TrackHistory> = BTreeMap::new();
@@ -237,7 +275,10 @@ pub fn score(truth: &Truth, estimates: &[Vec<Estimate>], labeled: bool, scenario
         let mut true_tracks: BTreeMap<u32, TrackHistory> = BTreeMap::new();
         for (k, scan) in truth.scans.iter().enumerate() {
             for t in scan {
-                true_tracks.entry(t.id).or_default().insert(k, position(&t.state));
+                true_tracks
+                    .entry(t.id)
+                    .or_default()
+                    .insert(k, position(&t.state));
             }
         }
         let est: Vec<TrackHistory> = tracks.into_values().collect();
@@ -279,7 +320,11 @@ pub struct Evaluation {
 }
 
 fn mean(v: &[f64]) -> f64 {
-    if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 }
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
 }
 
 /// Sums per-scan vectors over runs, in run order, and divides by the count.
@@ -294,7 +339,12 @@ fn per_scan_mean<'a>(rows: impl Iterator<Item = &'a Vec<f64>>, scans: usize) -> 
 }
 
 /// Summarises per-run scores (run order) into per-method figures.
-fn summarise(methods: &[Method], runs: &[BTreeMap<Method, Scores>], scans: usize, has_truth: bool) -> BTreeMap<Method, MethodSummary> {
+fn summarise(
+    methods: &[Method],
+    runs: &[BTreeMap<Method, Scores>],
+    scans: usize,
+    has_truth: bool,
+) -> BTreeMap<Method, MethodSummary> {
     methods
         .iter()
         .map(|&m| {
@@ -337,6 +387,12 @@ fn evaluate_run(
     Ok((scores, keep.then_some(output)))
 }
 
+/// One run's scores, and its data and output when they are kept (run 0).
+struct RunResult {
+    scores: BTreeMap<Method, Scores>,
+    kept: Option<(RunData, RunOutput)>,
+}
+
 /// The Monte Carlo evaluation of `methods` over `runs` simulated runs.
 /// `on_run_done` is called once per finished run (from worker threads).
 pub fn evaluate(
@@ -345,22 +401,25 @@ pub fn evaluate(
     methods: &[Method],
     on_run_done: &(dyn Fn() + Sync),
 ) -> Result<Evaluation, EvalError> {
-    let results: Vec<(BTreeMap<Method, Scores>, Option<RunOutput>, Option<RunData>)> = (0..runs)
+    let results: Vec<RunResult> = (0..runs)
         .into_par_iter()
         .map(|run| {
             let data = simulate_run(scenario, run as u64);
             let (scores, output) = evaluate_run(scenario, &data, methods, run as u64, run == 0)?;
             on_run_done();
-            Ok((scores, output, (run == 0).then_some(data)))
+            Ok(RunResult {
+                scores,
+                kept: output.map(|o| (data, o)),
+            })
         })
         .collect::<Result<_, EvalError>>()?;
     let scans = scenario.config.scans as usize;
     let mut scores = Vec::with_capacity(runs);
-    let (mut first_output, mut first_data) = (RunOutput::default(), RunData::default());
-    for (s, o, d) in results {
-        scores.push(s);
-        if let (Some(o), Some(d)) = (o, d) {
-            (first_output, first_data) = (o, d);
+    let (mut first_data, mut first_output) = (RunData::default(), RunOutput::default());
+    for r in results {
+        scores.push(r.scores);
+        if let Some((d, o)) = r.kept {
+            (first_data, first_output) = (d, o);
         }
     }
     Ok(Evaluation {
@@ -374,7 +433,11 @@ pub fn evaluate(
 }
 
 /// The same methods on one recorded run (truth used for scoring when present).
-pub fn evaluate_recorded(scenario: &Scenario, data: RunData, methods: &[Method]) -> Result<Evaluation, EvalError> {
+pub fn evaluate_recorded(
+    scenario: &Scenario,
+    data: RunData,
+    methods: &[Method],
+) -> Result<Evaluation, EvalError> {
     let (scores, output) = evaluate_run(scenario, &data, methods, 0, true)?;
     let has_truth = data.truth.is_some();
     Ok(Evaluation {

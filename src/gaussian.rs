@@ -61,7 +61,11 @@ pub fn log_sum_exp(values: impl IntoIterator<Item = f64> + Clone) -> f64 {
     if max == f64::NEG_INFINITY {
         return f64::NEG_INFINITY;
     }
-    max + values.into_iter().map(|v| (v - max).exp()).sum::<f64>().ln()
+    max + values
+        .into_iter()
+        .map(|v| (v - max).exp())
+        .sum::<f64>()
+        .ln()
 }
 
 /// One weighted Gaussian component `w · N(x; m, P)`.

@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::assignment::{CostMatrix, murty};
+use crate::assignment::{CostMatrix, murty_within};
 use crate::birth::{BirthKind, BirthModel};
 use crate::gaussian::{Component, GmParams, Mixture, NumericError, log_sum_exp};
 use crate::kalman::{UpdateTerms, predict};
@@ -82,6 +82,10 @@ pub struct LmbParams {
     pub estimate_threshold: f64,
     /// K: joint associations kept per independent group (Murty).
     pub max_hypotheses: usize,
+    /// Associations whose weight is below this fraction of the best one's are
+    /// not enumerated (they could change no existence probability by more
+    /// than K times this).
+    pub min_hypothesis_weight: f64,
     /// Probability mass of the ellipsoidal gate; a pair whose innovation lies
     /// outside it for every component is treated as impossible.
     pub gate_probability: f64,
@@ -94,6 +98,7 @@ impl Default for LmbParams {
             truncation_threshold: 1e-4,
             estimate_threshold: 0.5,
             max_hypotheses: 100,
+            min_hypothesis_weight: 1e-9,
             gate_probability: 0.9999,
         }
     }
@@ -197,31 +202,30 @@ pub fn update(
     // Gating and predicted likelihoods.
     let mut pairs: Vec<Pair> = Vec::new();
     let mut sets = DisjointSets::new(n + m);
+    let mut scratch: Vec<f64> = Vec::new();
     for (i, track) in predicted.iter().enumerate() {
         for (j, z) in measurements.iter().enumerate() {
             let mut inside = false;
-            let component_ll: Vec<f64> = terms[i]
-                .iter()
-                .map(|t| {
-                    let (ll, maha2) = t.log_likelihood(z);
-                    inside |= maha2 <= gate;
-                    ll
-                })
-                .collect();
+            scratch.clear();
+            scratch.extend(terms[i].iter().map(|t| {
+                let (ll, maha2) = t.log_likelihood(z);
+                inside |= maha2 <= gate;
+                ll
+            }));
             if inside {
                 let log_q = log_sum_exp(
                     track
                         .density
                         .components
                         .iter()
-                        .zip(&component_ll)
+                        .zip(&scratch)
                         .map(|(c, ll)| c.weight.ln() + ll),
                 );
                 pairs.push(Pair {
                     track: i,
                     meas: j,
                     log_q,
-                    component_ll,
+                    component_ll: scratch.clone(),
                 });
                 sets.union(i, n + j);
             }
@@ -260,7 +264,9 @@ pub fn update(
         let cols = meas.len() + rows;
         let mut costs = CostMatrix::forbidden(rows, cols).expect("rows never exceed columns");
         let mut col_of_meas = vec![usize::MAX; m];
-        meas.iter().enumerate().for_each(|(c, &j)| col_of_meas[j] = c);
+        meas.iter()
+            .enumerate()
+            .for_each(|(c, &j)| col_of_meas[j] = c);
         for (row, &i) in tracks.iter().enumerate() {
             let r = predicted[i].existence.min(MAX_EXISTENCE);
             let ln_detect = r.ln() + pd.ln() - ln_kappa;
@@ -270,7 +276,8 @@ pub fn update(
             }
             set_cost(&mut costs, row, meas.len() + row, -(1.0 - r * pd).ln());
         }
-        let hypotheses = murty(&costs, params.max_hypotheses);
+        let max_excess = -params.min_hypothesis_weight.ln();
+        let hypotheses = murty_within(&costs, params.max_hypotheses, max_excess);
         let Some(best) = hypotheses.first().map(|h| h.cost) else {
             // No feasible association (only possible with P_D = 1 and r = 1
             // rows that have no measurement): keep the tracks unchanged.
@@ -310,9 +317,13 @@ pub fn update(
             let mut existence = missed;
             let mut components: Vec<Component<4>> = Vec::new();
             if missed > 0.0 {
-                components.extend(track.density.components.iter().map(|c| {
-                    Component::new(missed * c.weight, c.mean, c.cov)
-                }));
+                components.extend(
+                    track
+                        .density
+                        .components
+                        .iter()
+                        .map(|c| Component::new(missed * c.weight, c.mean, c.cov)),
+                );
             }
             for &p in &pairs_of_track[i] {
                 let w = detection[p];
@@ -322,7 +333,13 @@ pub fn update(
                 existence += w;
                 let pair = &pairs[p];
                 let z = &measurements[pair.meas];
-                for ((c, t), ll) in track.density.components.iter().zip(&terms[i]).zip(&pair.component_ll) {
+                for ((c, t), ll) in track
+                    .density
+                    .components
+                    .iter()
+                    .zip(&terms[i])
+                    .zip(&pair.component_ll)
+                {
                     let wc = w * (c.weight.ln() + ll - pair.log_q).exp();
                     components.push(Component::new(wc, t.updated_mean(z), t.cov));
                 }
@@ -370,7 +387,12 @@ pub struct LmbFilter {
 }
 
 impl LmbFilter {
-    pub fn new(motion: MotionModel, sensor: SensorModel, params: LmbParams, birth: BirthModel) -> Self {
+    pub fn new(
+        motion: MotionModel,
+        sensor: SensorModel,
+        params: LmbParams,
+        birth: BirthModel,
+    ) -> Self {
         Self {
             motion,
             sensor,
@@ -431,7 +453,11 @@ impl LmbFilter {
 
     /// One scan: predict, update with `measurements`, manage and truncate,
     /// and (adaptive birth) propose the births of scan `scan + 1`.
-    pub fn step(&mut self, scan: u32, measurements: &[Measurement]) -> Result<&[Track], FilterError> {
+    pub fn step(
+        &mut self,
+        scan: u32,
+        measurements: &[Measurement],
+    ) -> Result<&[Track], FilterError> {
         let predicted = self.predict(scan);
         let out = update(&predicted, measurements, &self.sensor, &self.params)
             .map_err(|source| FilterError::Numeric { scan, source })?;
@@ -454,7 +480,12 @@ impl LmbFilter {
 
     /// Adaptive births for scan `next_scan` from this scan's measurements,
     /// predicted one scan; proposals with `r_B < γt` are not created.
-    fn propose_births(&self, next_scan: u32, measurements: &[Measurement], assigned: &[f64]) -> Vec<Track> {
+    fn propose_births(
+        &self,
+        next_scan: u32,
+        measurements: &[Measurement],
+        assigned: &[f64],
+    ) -> Vec<Track> {
         let abp = &self.birth.adaptive;
         let existence = abp.existence(assigned);
         measurements

@@ -45,7 +45,9 @@ fn ospa_from_distances(d: &[Vec<f64>], m: usize, n: usize, p: f64, c: f64) -> f6
     } else {
         let data = d.iter().flatten().map(|v| v.powf(p)).collect();
         let costs = CostMatrix::new(m, n, data).expect("finite distances, m ≤ n");
-        best_assignment(&costs).expect("finite costs are always assignable").cost
+        best_assignment(&costs)
+            .expect("finite costs are always assignable")
+            .cost
     };
     ((matched + c.powf(p) * (n - m) as f64) / n as f64).powf(1.0 / p)
 }

@@ -31,7 +31,11 @@ struct Row {
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     #[error("{file}: line {line}: {message}")]
-    Row { file: String, line: u64, message: String },
+    Row {
+        file: String,
+        line: u64,
+        message: String,
+    },
     #[error("{file}: {source}")]
     Csv {
         file: String,
@@ -94,7 +98,9 @@ pub fn write_run(data: &RunData, out: impl Write, file: &str) -> Result<(), Reco
 /// no row for a sensor is an empty scan for it.
 pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError> {
     let name = file.display().to_string();
-    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(input);
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(input);
     let mut truth_rows: Vec<(u32, TruthPoint)> = Vec::new();
     let mut reports: Vec<(u32, u32, Measurement, Origin)> = Vec::new();
     let csv_err = |source| RecordingError::Csv {
@@ -105,18 +111,23 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
     let mut record = csv::StringRecord::new();
     while reader.read_record(&mut record).map_err(csv_err)? {
         let line = record.position().map_or(0, |p| p.line());
-        let row: Row = record.deserialize(Some(&headers)).map_err(|e| RecordingError::Row {
-            file: name.clone(),
-            line,
-            message: e.to_string(),
-        })?;
+        let row: Row = record
+            .deserialize(Some(&headers))
+            .map_err(|e| RecordingError::Row {
+                file: name.clone(),
+                line,
+                message: e.to_string(),
+            })?;
         let bad = |message: String| RecordingError::Row {
             file: name.clone(),
             line,
             message,
         };
         if !(row.x.is_finite() && row.y.is_finite()) {
-            return Err(bad(format!("x, y must be finite, found {}, {}", row.x, row.y)));
+            return Err(bad(format!(
+                "x, y must be finite, found {}, {}",
+                row.x, row.y
+            )));
         }
         match row.kind.as_str() {
             "truth" => {
@@ -126,7 +137,13 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
                 if !(vx.is_finite() && vy.is_finite()) {
                     return Err(bad("vx, vy must be finite".into()));
                 }
-                truth_rows.push((row.scan, TruthPoint { id, state: State::new(row.x, row.y, vx, vy) }));
+                truth_rows.push((
+                    row.scan,
+                    TruthPoint {
+                        id,
+                        state: State::new(row.x, row.y, vx, vy),
+                    },
+                ));
             }
             kind @ ("target" | "clutter" | "measurement") => {
                 let Some(sensor) = row.sensor else {
@@ -162,10 +179,16 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
     let mut ids: Vec<u32> = reports.iter().map(|r| r.1).collect();
     ids.sort_unstable();
     ids.dedup();
-    let mut sensors: Vec<(u32, Vec<ScanReports>)> =
-        ids.iter().map(|&id| (id, vec![ScanReports::default(); scans])).collect();
+    let mut sensors: Vec<(u32, Vec<ScanReports>)> = ids
+        .iter()
+        .map(|&id| (id, vec![ScanReports::default(); scans]))
+        .collect();
     for (scan, sensor, z, origin) in reports {
-        let s = &mut sensors.iter_mut().find(|(id, _)| *id == sensor).expect("collected above").1[scan as usize];
+        let s = &mut sensors
+            .iter_mut()
+            .find(|(id, _)| *id == sensor)
+            .expect("collected above")
+            .1[scan as usize];
         s.measurements.push(z);
         s.origins.push(origin);
     }
@@ -178,5 +201,9 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
         }
         t
     });
-    Ok(RunData { scans, truth, sensors })
+    Ok(RunData {
+        scans,
+        truth,
+        sensors,
+    })
 }

@@ -1,0 +1,275 @@
+//! The `labelfuse` binary: bad configurations, determinism across thread
+//! counts, and the export → track round trip.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn labelfuse(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_labelfuse"))
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("the binary runs")
+}
+
+fn bundled(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("config/scenarios")
+        .join(name)
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Writes the bundled scenario 2 with `edit` applied to its text.
+fn edited_config(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
+    let base = std::fs::read_to_string(bundled("scenario2.toml")).unwrap();
+    let path = dir.join("edited.toml");
+    std::fs::write(&path, edit(base)).unwrap();
+    path
+}
+
+fn assert_refused(o: &Output, needles: &[&str]) {
+    let t = text(o);
+    assert!(!o.status.success(), "accepted: {t}");
+    assert!(!t.contains("panicked"), "panicked: {t}");
+    for n in needles {
+        assert!(t.contains(n), "missing `{n}` in: {t}");
+    }
+}
+
+#[test]
+fn bundled_configs_pass_check() {
+    for name in [
+        "scenario1-abp.toml",
+        "scenario1-pbp.toml",
+        "scenario2.toml",
+        "scenario2-pbp.toml",
+    ] {
+        let o = labelfuse(&["check", "--config", bundled(name).to_str().unwrap()]);
+        assert!(o.status.success(), "{name}: {}", text(&o));
+    }
+}
+
+#[test]
+fn unknown_key_is_refused_with_its_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = edited_config(dir.path(), |t| {
+        t.replace(
+            "max_hypotheses = 100",
+            "max_hypotheses = 100\nmax_hypothesis = 3",
+        )
+    });
+    for cmd in ["check", "simulate"] {
+        let o = labelfuse(
+            &[cmd, "--config", cfg.to_str().unwrap(), "--runs", "1"]
+                [..if cmd == "check" { 3 } else { 5 }],
+        );
+        assert_refused(
+            &o,
+            &["edited.toml", "filter.max_hypothesis", "unknown field"],
+        );
+    }
+}
+
+#[test]
+fn wrong_type_is_refused_with_its_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = edited_config(dir.path(), |t| {
+        t.replace("clutter_rate = 10.0", "clutter_rate = \"ten\"")
+    });
+    let o = labelfuse(&["check", "--config", cfg.to_str().unwrap()]);
+    assert_refused(&o, &["sensor.clutter_rate", "invalid type"]);
+}
+
+#[test]
+fn negative_probability_is_refused_with_its_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = edited_config(dir.path(), |t| {
+        t.replace("id = 2\n", "id = 2\ndetection_probability = -0.5\n")
+            .replace("survival_probability = 0.99", "survival_probability = 1.5")
+    });
+    let o = labelfuse(&["check", "--config", cfg.to_str().unwrap()]);
+    // Every problem is listed, not only the first.
+    assert_refused(
+        &o,
+        &[
+            "sensors[1].detection_probability",
+            "motion.survival_probability",
+            "probability in [0, 1]",
+        ],
+    );
+}
+
+#[test]
+fn missing_file_and_bad_arguments_are_refused() {
+    let o = labelfuse(&["check", "--config", "/nonexistent/scenario.toml"]);
+    assert_refused(&o, &["/nonexistent/scenario.toml", "cannot read"]);
+    let cfg = bundled("scenario2.toml");
+    let o = labelfuse(&[
+        "simulate",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--methods",
+        "local,bogus",
+    ]);
+    assert_refused(&o, &["--methods", "unknown method `bogus`"]);
+    let o = labelfuse(&["simulate", "--config", cfg.to_str().unwrap(), "--runs", "0"]);
+    assert_refused(&o, &["--runs"]);
+}
+
+fn summary_without_wall_time(dir: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert!(v["wall_s"].as_f64().unwrap() >= 0.0);
+    v.as_object_mut().unwrap().remove("wall_s");
+    v
+}
+
+#[test]
+fn simulate_is_deterministic_across_thread_counts_and_writes_every_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = bundled("scenario2.toml");
+    let mut summaries = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(threads);
+        let o = labelfuse(&[
+            "--threads",
+            threads,
+            "simulate",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--runs",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        for f in [
+            "summary.json",
+            "ospa.csv",
+            "cardinality.csv",
+            "ospa.svg",
+            "cardinality.svg",
+            "tracks.svg",
+            "estimates.jsonl",
+        ] {
+            assert!(out.join(f).is_file(), "{f} missing");
+        }
+        summaries.push(summary_without_wall_time(&out));
+    }
+    assert_eq!(summaries[0], summaries[1]);
+    let s = &summaries[0];
+    assert_eq!(s["runs"], 4);
+    assert_eq!(s["scans"], 65);
+    assert_eq!(s["truth_cardinality"].as_array().unwrap().len(), 65);
+    for m in ["local", "local-phd"] {
+        assert_eq!(s["methods"][m]["ospa"].as_array().unwrap().len(), 65);
+        assert!(s["methods"][m]["mean_ospa"].as_f64().unwrap() > 0.0);
+    }
+    assert!(
+        s["methods"]["local-phd"]["ospa2"].is_null(),
+        "the PHD has no labels"
+    );
+    assert!(s["methods"]["local"]["ospa2"].as_f64().is_some());
+}
+
+/// `export` then `track` on the CSV reproduces `simulate --runs 1` exactly.
+#[test]
+fn export_then_track_reproduces_simulate() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = bundled("scenario1-abp.toml");
+    let csv = dir.path().join("run0.csv");
+    let o = labelfuse(&[
+        "export",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--run",
+        "0",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let header = std::fs::read_to_string(&csv).unwrap();
+    assert!(
+        header.starts_with("scan,sensor,kind,id,x,y,vx,vy\n"),
+        "{}",
+        &header[..80]
+    );
+    let (a, b) = (dir.path().join("sim"), dir.path().join("track"));
+    let o = labelfuse(&[
+        "simulate",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--runs",
+        "1",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = labelfuse(&[
+        "track",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--measurements",
+        csv.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let read = |d: &Path| std::fs::read_to_string(d.join("estimates.jsonl")).unwrap();
+    assert_eq!(read(&a), read(&b));
+    let (sa, sb) = (summary_without_wall_time(&a), summary_without_wall_time(&b));
+    assert_eq!(sa["methods"], sb["methods"]);
+}
+
+#[test]
+fn track_refuses_a_bad_recording_with_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("bad.csv");
+    std::fs::write(
+        &csv,
+        "scan,sensor,kind,id,x,y,vx,vy\n0,1,measurement,,1.0,2.0,,\n1,1,radar,,1.0,2.0,,\n",
+    )
+    .unwrap();
+    let cfg = bundled("scenario1-abp.toml");
+    let o = labelfuse(&[
+        "track",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--measurements",
+        csv.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["bad.csv", "line 3", "unknown kind `radar`"]);
+    std::fs::write(
+        &csv,
+        "scan,sensor,kind,id,x,y,vx,vy\n0,7,measurement,,1.0,2.0,,\n",
+    )
+    .unwrap();
+    let o = labelfuse(&[
+        "track",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--measurements",
+        csv.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["sensor 7"]);
+    std::fs::write(
+        &csv,
+        "scan,sensor,kind,id,x,y,vx,vy\n0,1,measurement,,abc,2.0,,\n",
+    )
+    .unwrap();
+    let o = labelfuse(&[
+        "track",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--measurements",
+        csv.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["bad.csv", "line 2"]);
+}

@@ -1,0 +1,269 @@
+//! The LMB update against brute-force enumeration of every joint association
+//! with the three outcomes of math.md (absent, missed, measurement j).
+
+mod common;
+
+use approx::assert_relative_eq;
+use common::{normal_pdf, random_spd, rng};
+use labelfuse::gaussian::{Component, Mixture};
+use labelfuse::lmb::{Label, LmbParams, Track, update};
+use labelfuse::models::{Measurement, Region, SensorModel};
+use nalgebra::{Vector2, Vector4};
+use rand::RngExt;
+
+type Reference = (Vec<(f64, Vec<Component<4>>)>, Vec<f64>);
+
+/// Reference posterior of each track `(r, weighted components)` and `r_U(z_j)`.
+fn brute_force(tracks: &[Track], z: &[Measurement], sensor: &SensorModel, gate: f64) -> Reference {
+    let (h, rr, pd) = (sensor.h, sensor.r, sensor.detection_probability);
+    let kappa = sensor.clutter_intensity();
+    // Per (track, measurement): q_ij, gate decision, and updated components.
+    let per_pair = |t: &Track, zj: &Measurement| {
+        let mut q = 0.0;
+        let mut inside = false;
+        let mut comps = Vec::new();
+        for c in &t.density.components {
+            let s = h * c.cov * h.transpose() + rr;
+            let lik = normal_pdf(zj, &(h * c.mean), &s);
+            let nu = zj - h * c.mean;
+            inside |= (nu.transpose() * s.try_inverse().unwrap() * nu)[0] <= gate;
+            q += c.weight * lik;
+            // Information-form update, independent of the library's Joseph form.
+            let p_inv = c.cov.try_inverse().unwrap();
+            let r_inv = rr.try_inverse().unwrap();
+            let cov = (p_inv + h.transpose() * r_inv * h).try_inverse().unwrap();
+            let mean = cov * (p_inv * c.mean + h.transpose() * r_inv * zj);
+            comps.push(Component::new(c.weight * lik, mean, cov));
+        }
+        (q, inside, comps)
+    };
+    let pairs: Vec<Vec<(f64, bool, Vec<Component<4>>)>> = tracks
+        .iter()
+        .map(|t| z.iter().map(|zj| per_pair(t, zj)).collect())
+        .collect();
+
+    // Outcome codes: 0 absent, 1 missed, 2 + j measurement j.
+    let n = tracks.len();
+    let mut assoc: Vec<(f64, Vec<usize>)> = Vec::new();
+    fn rec(
+        i: usize,
+        n: usize,
+        m: usize,
+        used: &mut Vec<bool>,
+        cur: &mut Vec<usize>,
+        out: &mut Vec<Vec<usize>>,
+    ) {
+        if i == n {
+            out.push(cur.clone());
+            return;
+        }
+        for o in 0..m + 2 {
+            if o >= 2 && used[o - 2] {
+                continue;
+            }
+            if o >= 2 {
+                used[o - 2] = true;
+            }
+            cur.push(o);
+            rec(i + 1, n, m, used, cur, out);
+            cur.pop();
+            if o >= 2 {
+                used[o - 2] = false;
+            }
+        }
+    }
+    let mut all = Vec::new();
+    rec(
+        0,
+        n,
+        z.len(),
+        &mut vec![false; z.len()],
+        &mut Vec::new(),
+        &mut all,
+    );
+    for a in all {
+        let mut w = 1.0;
+        for (i, &o) in a.iter().enumerate() {
+            let r = tracks[i].existence;
+            w *= match o {
+                0 => 1.0 - r,
+                1 => r * (1.0 - pd),
+                j => {
+                    let (q, inside, _) = &pairs[i][j - 2];
+                    if *inside { r * pd * q / kappa } else { 0.0 }
+                }
+            };
+        }
+        assoc.push((w, a));
+    }
+    let total: f64 = assoc.iter().map(|a| a.0).sum();
+    let assigned = (0..z.len())
+        .map(|j| {
+            assoc
+                .iter()
+                .filter(|(_, a)| a.contains(&(j + 2)))
+                .map(|(w, _)| w / total)
+                .sum()
+        })
+        .collect();
+    let tracks = (0..n)
+        .map(|i| {
+            let mut r = 0.0;
+            let mut comps: Vec<Component<4>> = Vec::new();
+            for (w, a) in &assoc {
+                let w = w / total;
+                match a[i] {
+                    0 => {}
+                    1 => {
+                        r += w;
+                        comps.extend(
+                            tracks[i]
+                                .density
+                                .components
+                                .iter()
+                                .map(|c| Component::new(w * c.weight, c.mean, c.cov)),
+                        );
+                    }
+                    j => {
+                        r += w;
+                        let (q, _, up) = &pairs[i][j - 2];
+                        comps.extend(
+                            up.iter()
+                                .map(|c| Component::new(w * c.weight / q, c.mean, c.cov)),
+                        );
+                    }
+                }
+            }
+            comps.iter_mut().for_each(|c| c.weight /= r);
+            (r, comps)
+        })
+        .collect();
+    (tracks, assigned)
+}
+
+fn random_case(seed: u64) -> (Vec<Track>, Vec<Measurement>, SensorModel) {
+    let mut r = rng(seed);
+    let n = r.random_range(1..4);
+    let m = r.random_range(0..4);
+    let sensor = SensorModel::position(
+        r.random_range(0.5..3.0),
+        r.random_range(0.5..0.99),
+        r.random_range(0.5..20.0),
+        Region {
+            x: [-50.0, 50.0],
+            y: [-50.0, 50.0],
+        },
+    );
+    let tracks = (0..n)
+        .map(|i| {
+            let k = r.random_range(1..4);
+            let centre = Vector4::new(
+                r.random_range(-10.0..10.0),
+                r.random_range(-10.0..10.0),
+                0.0,
+                0.0,
+            );
+            let comps = (0..k)
+                .map(|_| {
+                    Component::new(
+                        r.random_range(0.1..1.0),
+                        centre + common::random_vector::<4>(&mut r, 3.0),
+                        random_spd::<4>(&mut r, 2.0),
+                    )
+                })
+                .collect();
+            let mut density = Mixture::new(comps);
+            density.rescale_to(1.0);
+            Track {
+                label: Label::new(0, i as u32),
+                existence: r.random_range(0.05..0.98),
+                density,
+            }
+        })
+        .collect();
+    let z = (0..m)
+        .map(|_| Vector2::new(r.random_range(-12.0..12.0), r.random_range(-12.0..12.0)))
+        .collect();
+    (tracks, z, sensor)
+}
+
+fn check(seed: u64, params: &LmbParams) {
+    let (tracks, z, sensor) = random_case(seed);
+    let out = update(&tracks, &z, &sensor, params).unwrap();
+    let (reference, assigned) = brute_force(&tracks, &z, &sensor, params.gate_threshold());
+    let mut probe = rng(seed ^ 0xabc);
+    for (got, (r, comps)) in out.tracks.iter().zip(&reference) {
+        assert_relative_eq!(got.existence, *r, max_relative = 1e-9);
+        let want = Mixture::new(comps.clone());
+        // Same density: moments and values at random points.
+        let (gm, gc) = got.density.moments();
+        let (wm, wc) = want.moments();
+        assert_relative_eq!(gm, wm, epsilon = 1e-8, max_relative = 1e-8);
+        assert_relative_eq!(gc, wc, epsilon = 1e-8, max_relative = 1e-7);
+        for _ in 0..5 {
+            let x = wm + common::random_vector::<4>(&mut probe, 2.0);
+            assert_relative_eq!(
+                got.density.pdf(&x),
+                want.pdf(&x),
+                epsilon = 1e-14,
+                max_relative = 1e-7
+            );
+        }
+        assert_relative_eq!(got.density.total_weight(), 1.0, max_relative = 1e-12);
+    }
+    // r_U(z_j): probability that some track took z_j.
+    assert_eq!(out.assigned.len(), z.len());
+    for (got, want) in out.assigned.iter().zip(&assigned) {
+        assert_relative_eq!(*got, *want, epsilon = 1e-12, max_relative = 1e-9);
+    }
+}
+
+#[test]
+fn update_matches_brute_force_without_gating() {
+    let params = LmbParams {
+        gate_probability: 1.0,
+        max_hypotheses: 10_000,
+        min_hypothesis_weight: 0.0,
+        ..LmbParams::default()
+    };
+    for seed in 0..300 {
+        check(seed, &params);
+    }
+}
+
+#[test]
+fn update_matches_brute_force_with_gating_and_groups() {
+    // A tight gate splits most cases into independent groups; the brute force
+    // applies the same gate to the joint problem.
+    let params = LmbParams {
+        gate_probability: 0.9,
+        max_hypotheses: 10_000,
+        min_hypothesis_weight: 0.0,
+        ..LmbParams::default()
+    };
+    for seed in 1000..1300 {
+        check(seed, &params);
+    }
+}
+
+/// With no measurement at all, every track takes the closed form
+/// `r' = r (1 − P_D) / (1 − r P_D)` with its density unchanged.
+#[test]
+fn missed_detection_closed_form() {
+    let (tracks, _, sensor) = random_case(7);
+    let out = update(&tracks, &[], &sensor, &LmbParams::default()).unwrap();
+    let pd = sensor.detection_probability;
+    for (t, u) in tracks.iter().zip(&out.tracks) {
+        let r = t.existence;
+        assert_relative_eq!(
+            u.existence,
+            r * (1.0 - pd) / (1.0 - r * pd),
+            max_relative = 1e-12
+        );
+        assert_relative_eq!(
+            u.density.moments().0,
+            t.density.moments().0,
+            max_relative = 1e-12
+        );
+    }
+}

@@ -13,6 +13,8 @@ use labelfuse::config::{ConfigError, Scenario};
 use labelfuse::eval::{self, Evaluation, Method};
 use labelfuse::{recording, report};
 
+const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
+
 #[derive(Parser)]
 #[command(
     name = "labelfuse",
@@ -44,8 +46,10 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
         /// Comma-separated methods: local (sensor 1's LMB), local-phd
-        /// (sensor 1's GM-PHD).
-        #[arg(long, default_value = "local,local-phd")]
+        /// (sensor 1's GM-PHD), gci-lsm (label-space matching, the paper's
+        /// method), gci-lmb (label-wise GCI), gci-gmb (K best fusion maps),
+        /// gci-phd (GCI of GM-PHDs).
+        #[arg(long, default_value = DEFAULT_METHODS)]
         methods: String,
         /// Output directory.
         #[arg(long, default_value = "out")]
@@ -73,7 +77,8 @@ enum Command {
         /// Measurements CSV.
         #[arg(long)]
         measurements: PathBuf,
-        #[arg(long, default_value = "local,local-phd")]
+        /// Comma-separated methods, as for `simulate`.
+        #[arg(long, default_value = DEFAULT_METHODS)]
         methods: String,
         #[arg(long, default_value = "out")]
         out: PathBuf,

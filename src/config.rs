@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::birth::{BirthKind, BirthModel};
+use crate::fusion::{FusionParams, WeightRule};
 use crate::lmb::LmbParams;
 use crate::metrics::MetricParams;
 use crate::models::{MotionModel, Region, SensorModel};
@@ -106,6 +107,9 @@ pub struct ScenarioConfig {
     pub phd: PhdParams,
     #[serde(default)]
     pub metrics: MetricParams,
+    /// Fusion methods' parameters.
+    #[serde(default)]
+    pub fusion: FusionParams,
 }
 
 fn default_scans() -> u32 {
@@ -342,6 +346,7 @@ impl ScenarioConfig {
         c.non_negative("phd.birth.expected_births", b.expected_births);
         c.positive("phd.birth.position_std", b.position_std);
         c.positive("phd.birth.velocity_std", b.velocity_std);
+        self.check_fusion(&mut c);
         let m = &self.metrics;
         if !(m.ospa_order.is_finite() && m.ospa_order >= 1.0) {
             c.fail(
@@ -352,6 +357,30 @@ impl ScenarioConfig {
         c.positive("metrics.ospa_cutoff", m.ospa_cutoff);
         c.at_least("metrics.ospa2_window", m.ospa2_window, 1);
         c.problems
+    }
+
+    fn check_fusion(&self, c: &mut Checker) {
+        let f = &self.fusion;
+        if !(f.alpha > 0.0 && f.alpha < 1.0) {
+            c.fail("fusion.alpha", format!("expected an order in (0, 1), found {}", f.alpha));
+        }
+        c.positive("fusion.match_threshold", f.match_threshold);
+        c.at_least("fusion.gmb_hypotheses", f.gmb_hypotheses, 1);
+        check_mixture(c, "fusion.mixture", &f.mixture);
+        check_mixture(c, "fusion.phd_mixture", &f.phd_mixture);
+        for (i, e) in f.edges.iter().enumerate() {
+            for id in e {
+                if !self.sensors.iter().any(|s| s.id == *id) {
+                    c.fail(format!("fusion.edges[{i}]"), format!("sensor {id} is not in [[sensors]]"));
+                }
+            }
+        }
+        if f.weights == WeightRule::Metropolis && !f.edges.is_empty() {
+            let first = self.sensors.first().map(|s| s.id);
+            if !f.edges.iter().any(|e| Some(e[0]) == first || Some(e[1]) == first) {
+                c.fail("fusion.edges", "the fusing sensor (the first in [[sensors]]) has no neighbour");
+            }
+        }
     }
 
     fn check_birth(&self, c: &mut Checker) {

@@ -13,9 +13,13 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::{Scenario, Sensor};
-use crate::lmb::{Estimate, FilterError, Label, LmbFilter};
+use crate::fusion::{
+    ConsensusLabels, FusedTrack, FusionError, SensorIntensity, SensorPosterior, WeightRule, gci_gmb, gci_lmb, gci_lsm,
+    gci_phd, metropolis_weights,
+};
+use crate::lmb::{Estimate, FilterError, Label, LmbFilter, extract_estimates};
 use crate::metrics::{Position, TrackHistory, ospa, ospa2};
-use crate::phd::PhdFilter;
+use crate::phd::{PhdFilter, intensity_estimates};
 use crate::sim::{ScanReports, StreamPurpose, Truth, simulate_sensor, stream};
 
 /// A tracking or fusion method, by its command-line name.
@@ -25,22 +29,49 @@ pub enum Method {
     Local,
     /// Sensor 1's own GM-PHD filter.
     LocalPhd,
+    /// GCI with label-space matching (the paper's method).
+    GciLsm,
+    /// Label-wise GCI of LMBs, no matching.
+    GciLmb,
+    /// GCI over the K best fusion maps, collapsed to an LMB.
+    GciGmb,
+    /// GCI of GM-PHD intensities.
+    GciPhd,
 }
 
 impl Method {
     /// Every method, in the order of the outputs.
-    pub const ALL: [Method; 2] = [Method::Local, Method::LocalPhd];
+    pub const ALL: [Method; 6] = [
+        Method::Local,
+        Method::LocalPhd,
+        Method::GciLsm,
+        Method::GciLmb,
+        Method::GciGmb,
+        Method::GciPhd,
+    ];
+
+    /// The default selection: the local LMB and the four fusion methods.
+    pub const DEFAULT: [Method; 5] = [Method::Local, Method::GciLsm, Method::GciLmb, Method::GciGmb, Method::GciPhd];
 
     pub fn name(self) -> &'static str {
         match self {
             Method::Local => "local",
             Method::LocalPhd => "local-phd",
+            Method::GciLsm => "gci-lsm",
+            Method::GciLmb => "gci-lmb",
+            Method::GciGmb => "gci-gmb",
+            Method::GciPhd => "gci-phd",
         }
     }
 
     /// Whether the method's estimates carry labels (OSPA(2) needs them).
     pub fn labeled(self) -> bool {
-        !matches!(self, Method::LocalPhd)
+        !matches!(self, Method::LocalPhd | Method::GciPhd)
+    }
+
+    /// Whether the method fuses the local LMB posteriors.
+    pub fn fuses_lmb(self) -> bool {
+        matches!(self, Method::GciLsm | Method::GciLmb | Method::GciGmb)
     }
 
     /// Parses a comma-separated list such as `local,local-phd`.
@@ -122,6 +153,13 @@ pub enum EvalError {
         #[source]
         source: FilterError,
     },
+    #[error("run {run}, scan {scan}: fusion: {source}")]
+    Fusion {
+        run: u64,
+        scan: u32,
+        #[source]
+        source: FusionError,
+    },
     #[error("sensor {0} of the data is not in the scenario")]
     UnknownSensor(u32),
     #[error("the data has no sensor")]
@@ -136,9 +174,105 @@ pub struct RunOutput {
     pub sensors: BTreeMap<u32, Vec<Vec<Estimate>>>,
 }
 
+/// One LMB filter per sensor.
+#[derive(Clone)]
+struct LmbBank(Vec<(u32, LmbFilter)>);
+
+/// One GM-PHD filter per sensor.
+#[derive(Clone)]
+struct PhdBank(Vec<(u32, PhdFilter)>);
+
+impl LmbBank {
+    fn new(scenario: &Scenario, ids: &[u32]) -> Result<Self, EvalError> {
+        let cfg = &scenario.config;
+        ids.iter()
+            .map(|&id| {
+                let s = scenario.sensor(id).ok_or(EvalError::UnknownSensor(id))?;
+                let f = LmbFilter::new(scenario.motion.clone(), s.model.clone(), cfg.filter.clone(), cfg.birth.clone());
+                Ok((id, f))
+            })
+            .collect::<Result<_, _>>()
+            .map(Self)
+    }
+
+    fn step(&mut self, data: &RunData, k: usize, run: u64) -> Result<(), EvalError> {
+        for (id, f) in &mut self.0 {
+            f.step(k as u32, &data.reports(*id)[k].measurements)
+                .map_err(|source| EvalError::Filter { run, sensor: *id, source })?;
+        }
+        Ok(())
+    }
+
+    fn posteriors<'a>(&'a self, weights: &[(u32, f64)]) -> Vec<SensorPosterior<'a>> {
+        weights
+            .iter()
+            .filter_map(|&(id, weight)| {
+                let (_, f) = self.0.iter().find(|(s, _)| *s == id)?;
+                Some(SensorPosterior { sensor: id, weight, tracks: f.posterior() })
+            })
+            .collect()
+    }
+
+    fn feed_back(&mut self, fused: &[FusedTrack]) {
+        let tracks: Vec<_> = fused.iter().map(|f| f.track.clone()).collect();
+        self.0.iter_mut().for_each(|(_, f)| f.set_posterior(tracks.clone()));
+    }
+}
+
+impl PhdBank {
+    fn new(scenario: &Scenario, ids: &[u32]) -> Result<Self, EvalError> {
+        ids.iter()
+            .map(|&id| {
+                let s = scenario.sensor(id).ok_or(EvalError::UnknownSensor(id))?;
+                Ok((id, PhdFilter::new(scenario.motion.clone(), s.model.clone(), scenario.config.phd.clone())))
+            })
+            .collect::<Result<_, _>>()
+            .map(Self)
+    }
+
+    fn step(&mut self, data: &RunData, k: usize, run: u64) -> Result<(), EvalError> {
+        for (id, f) in &mut self.0 {
+            f.step(&data.reports(*id)[k].measurements).map_err(|e| EvalError::Filter {
+                run,
+                sensor: *id,
+                source: FilterError::Numeric { scan: k as u32, source: e },
+            })?;
+        }
+        Ok(())
+    }
+}
+
+impl RunData {
+    /// The reports of sensor `id` (which must be in the data).
+    fn reports(&self, id: u32) -> &[ScanReports] {
+        &self.sensors.iter().find(|(s, _)| *s == id).expect("ids come from the data").1
+    }
+}
+
+/// Fusion weights of the data's sensors: equal, or the Metropolis row of the
+/// first sensor in the configured graph (sensors it does not hear get none).
+pub fn fusion_weights(scenario: &Scenario, ids: &[u32]) -> Vec<(u32, f64)> {
+    let f = &scenario.config.fusion;
+    match f.weights {
+        WeightRule::Equal => ids.iter().map(|&id| (id, 1.0 / ids.len() as f64)).collect(),
+        WeightRule::Metropolis => {
+            let index = |id: u32| ids.iter().position(|&s| s == id);
+            let edges: Vec<(usize, usize)> = if f.edges.is_empty() {
+                (0..ids.len()).flat_map(|a| (a + 1..ids.len()).map(move |b| (a, b))).collect()
+            } else {
+                f.edges.iter().filter_map(|e| Some((index(e[0])?, index(e[1])?))).collect()
+            };
+            let w = metropolis_weights(ids.len(), &edges);
+            ids.iter().zip(&w[0]).filter(|(_, w)| **w > 0.0).map(|(&id, &w)| (id, w)).collect()
+        }
+    }
+}
+
 /// Runs `methods` on one run's data. With `all_sensors`, every sensor's local
 /// LMB is run and its estimates kept (for plots); otherwise only what the
-/// methods need.
+/// methods need. The LMB-based fusion methods share one bank of local
+/// filters, unless `fusion.feedback` is set: then each has its own, whose
+/// priors it overwrites with its fused posterior every scan.
 pub fn run_methods(
     scenario: &Scenario,
     data: &RunData,
@@ -147,83 +281,96 @@ pub fn run_methods(
     all_sensors: bool,
 ) -> Result<RunOutput, EvalError> {
     let cfg = &scenario.config;
-    let (first_id, _) = data.sensors.first().ok_or(EvalError::NoSensor)?;
-    let sensor_of = |id: u32| scenario.sensor(id).ok_or(EvalError::UnknownSensor(id));
-    let lmb_ids: Vec<u32> = if all_sensors {
-        data.sensors.iter().map(|(id, _)| *id).collect()
+    let feedback = cfg.fusion.feedback;
+    let ids: Vec<u32> = data.sensors.iter().map(|(id, _)| *id).collect();
+    let first = *ids.first().ok_or(EvalError::NoSensor)?;
+    let weights = fusion_weights(scenario, &ids);
+    let fusing_lmb = methods.iter().any(|m| m.fuses_lmb());
+    let shared_ids: Vec<u32> = if all_sensors || (fusing_lmb && !feedback) {
+        ids.clone()
     } else if methods.contains(&Method::Local) {
-        vec![*first_id]
+        vec![first]
     } else {
         Vec::new()
     };
-    let mut lmbs = lmb_ids
-        .iter()
-        .map(|&id| {
-            let s = sensor_of(id)?;
-            Ok((
-                id,
-                LmbFilter::new(
-                    scenario.motion.clone(),
-                    s.model.clone(),
-                    cfg.filter.clone(),
-                    cfg.birth.clone(),
-                ),
-            ))
-        })
-        .collect::<Result<Vec<_>, EvalError>>()?;
-    let mut phd = if methods.contains(&Method::LocalPhd) {
-        let s = sensor_of(*first_id)?;
-        Some(PhdFilter::new(
-            scenario.motion.clone(),
-            s.model.clone(),
-            cfg.phd.clone(),
-        ))
+    let mut shared = LmbBank::new(scenario, &shared_ids)?;
+    let mut own_lmb: BTreeMap<Method, LmbBank> = BTreeMap::new();
+    if feedback {
+        for &m in methods.iter().filter(|m| m.fuses_lmb()) {
+            own_lmb.insert(m, LmbBank::new(scenario, &ids)?);
+        }
+    }
+    let phd_ids: Vec<u32> = if methods.contains(&Method::GciPhd) && !feedback {
+        ids.clone()
+    } else if methods.contains(&Method::LocalPhd) {
+        vec![first]
+    } else {
+        Vec::new()
+    };
+    let mut phds = PhdBank::new(scenario, &phd_ids)?;
+    let mut own_phd = if feedback && methods.contains(&Method::GciPhd) {
+        Some(PhdBank::new(scenario, &ids)?)
     } else {
         None
     };
+    let mut consensus: BTreeMap<Method, ConsensusLabels> = BTreeMap::new();
+    let threshold = cfg.filter.estimate_threshold;
 
     let mut out = RunOutput::default();
-    let reports_of = |id: u32| {
-        &data
-            .sensors
-            .iter()
-            .find(|(s, _)| *s == id)
-            .expect("ids come from data")
-            .1
-    };
     for k in 0..data.scans {
-        for (id, filter) in lmbs.iter_mut() {
-            let z = &reports_of(*id)[k].measurements;
-            filter
-                .step(k as u32, z)
-                .map_err(|source| EvalError::Filter {
-                    run,
-                    sensor: *id,
-                    source,
-                })?;
-            out.sensors.entry(*id).or_default().push(filter.estimates());
+        shared.step(data, k, run)?;
+        phds.step(data, k, run)?;
+        for bank in own_lmb.values_mut() {
+            bank.step(data, k, run)?;
         }
-        if let Some(phd) = phd.as_mut() {
-            let z = &reports_of(*first_id)[k].measurements;
-            phd.step(z).map_err(|e| EvalError::Filter {
-                run,
-                sensor: *first_id,
-                source: FilterError::Numeric {
-                    scan: k as u32,
-                    source: e,
-                },
-            })?;
+        if let Some(bank) = own_phd.as_mut() {
+            bank.step(data, k, run)?;
+        }
+        if all_sensors {
+            for (id, f) in &shared.0 {
+                out.sensors.entry(*id).or_default().push(f.estimates());
+            }
         }
         for &m in methods {
             let estimates = match m {
-                Method::Local => out.sensors[first_id].last().cloned().unwrap_or_default(),
-                Method::LocalPhd => phd.as_ref().map(PhdFilter::estimates).unwrap_or_default(),
+                Method::Local => shared.0.iter().find(|(id, _)| *id == first).map(|(_, f)| f.estimates()).unwrap_or_default(),
+                Method::LocalPhd => phds.0.iter().find(|(id, _)| *id == first).map(|(_, f)| f.estimates()).unwrap_or_default(),
+                Method::GciLsm | Method::GciLmb | Method::GciGmb => {
+                    let bank = own_lmb.get(&m).unwrap_or(&shared);
+                    let inputs = bank.posteriors(&weights);
+                    let fuse = match m {
+                        Method::GciLsm => gci_lsm,
+                        Method::GciLmb => gci_lmb,
+                        _ => gci_gmb,
+                    };
+                    let mut fused = fuse(&inputs, &cfg.fusion).map_err(|source| EvalError::Fusion { run, scan: k as u32, source })?;
+                    consensus.entry(m).or_default().assign(k as u32, &mut fused);
+                    if let Some(bank) = own_lmb.get_mut(&m) {
+                        bank.feed_back(&fused);
+                    }
+                    let tracks: Vec<_> = fused.into_iter().map(|f| f.track).collect();
+                    extract_estimates(&tracks, threshold)
+                }
+                Method::GciPhd => {
+                    let bank = own_phd.as_ref().unwrap_or(&phds);
+                    let inputs: Vec<SensorIntensity> = weights
+                        .iter()
+                        .filter_map(|&(id, weight)| {
+                            let (_, f) = bank.0.iter().find(|(s, _)| *s == id)?;
+                            Some(SensorIntensity { sensor: id, weight, intensity: f.intensity() })
+                        })
+                        .collect();
+                    let fused = gci_phd(&inputs, &cfg.fusion.phd_mixture)
+                        .map_err(|source| EvalError::Fusion { run, scan: k as u32, source })?;
+                    let estimates = intensity_estimates(&fused);
+                    if let Some(bank) = own_phd.as_mut() {
+                        bank.0.iter_mut().for_each(|(_, f)| f.set_intensity(fused.clone()));
+                    }
+                    estimates
+                }
             };
             out.methods.entry(m).or_default().push(estimates);
         }
-    }
-    if !all_sensors {
-        out.sensors.clear();
     }
     Ok(out)
 }

@@ -1,0 +1,438 @@
+//! Fusion of the sensors' LMB posteriors: GCI-LSM (the paper's Algorithm 1)
+//! and its baselines GCI-LMB, GCI-GMB and GCI-PHD (math.md sections 6–8),
+//! with Metropolis weights and consensus labels that persist over scans.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::assignment::{CostMatrix, best_assignment, murty};
+use crate::gaussian::{GmParams, Mixture, NumericError};
+use crate::gci::{self, fuse_tracks, renyi_cost};
+use crate::lmb::{Label, Track};
+
+/// How the sensors are weighted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WeightRule {
+    /// Every sensor weighs 1/N.
+    #[default]
+    Equal,
+    /// The Metropolis weights of the fusion node's row in the sensor graph.
+    Metropolis,
+}
+
+/// Parameters of the fusion methods.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FusionParams {
+    /// α of the Rényi divergence used as matching cost (β = 1 − α).
+    pub alpha: f64,
+    /// Γm, the LS-M threshold: a pair is matched only when its cost is below
+    /// it. For confident tracks of one target the α = 0.5 cost is about half
+    /// a χ²₄ variate (mean 2, 99.9 % quantile 9.2); for disjoint densities it
+    /// saturates at `−2 ln √((1 − r1)(1 − r2))` (13.8 at r = 0.999).
+    pub match_threshold: f64,
+    /// K, the fusion maps kept by GCI-GMB.
+    pub gmb_hypotheses: usize,
+    /// Mixture management of fused track densities.
+    pub mixture: GmParams,
+    /// Mixture management of the fused PHD intensity (GCI-PHD).
+    pub phd_mixture: GmParams,
+    /// Sensor weights.
+    pub weights: WeightRule,
+    /// Edges `[a, b]` of the sensor graph (sensor ids) for Metropolis weights;
+    /// empty means fully connected.
+    pub edges: Vec<[u32; 2]>,
+    /// Feed the fused posterior back as every local filter's next prior.
+    pub feedback: bool,
+}
+
+impl Default for FusionParams {
+    fn default() -> Self {
+        Self {
+            alpha: 0.5,
+            match_threshold: 10.0,
+            gmb_hypotheses: 10,
+            mixture: GmParams::default(),
+            phd_mixture: GmParams {
+                max_components: 100,
+                ..GmParams::default()
+            },
+            weights: WeightRule::Equal,
+            edges: Vec::new(),
+            feedback: false,
+        }
+    }
+}
+
+/// Metropolis weights of an undirected graph on `n` nodes: for neighbours
+/// `w_ij = 1 / (1 + max(deg i, deg j))`, and `w_ii = 1 − Σ_{j≠i} w_ij`.
+/// Rows sum to one; the matrix is symmetric.
+pub fn metropolis_weights(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<f64>> {
+    let mut adj = vec![vec![false; n]; n];
+    for &(a, b) in edges {
+        if a != b {
+            adj[a][b] = true;
+            adj[b][a] = true;
+        }
+    }
+    let deg: Vec<usize> = adj.iter().map(|r| r.iter().filter(|&&x| x).count()).collect();
+    let mut w = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for j in 0..n {
+            if adj[i][j] {
+                w[i][j] = 1.0 / (1 + deg[i].max(deg[j])) as f64;
+            }
+        }
+        w[i][i] = 1.0 - w[i].iter().sum::<f64>();
+    }
+    w
+}
+
+/// A fused track with the local tracks it came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FusedTrack {
+    pub track: Track,
+    /// `(sensor id, local label)` of every contributing track.
+    pub sources: Vec<(u32, Label)>,
+}
+
+/// One sensor's posterior as the fusion sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct SensorPosterior<'a> {
+    pub sensor: u32,
+    /// Fusion weight (the weights of all inputs sum to one).
+    pub weight: f64,
+    pub tracks: &'a [Track],
+}
+
+/// Failure of a fusion step.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FusionError {
+    #[error("sensor {sensor}: {source}")]
+    Numeric {
+        sensor: u32,
+        #[source]
+        source: NumericError,
+    },
+    #[error("fusion weights must be positive and finite, found {0}")]
+    BadWeight(f64),
+}
+
+/// The matching cost matrix `C_ij = R_α(π1^(i) ‖ π2^(j))` (Rényi divergence
+/// between Bernoulli tracks, math.md section 7).
+pub fn matching_costs(t1: &[Track], t2: &[Track], alpha: f64) -> Result<Vec<Vec<f64>>, NumericError> {
+    t1.iter()
+        .map(|a| t2.iter().map(|b| renyi_cost(a, b, alpha)).collect())
+        .collect()
+}
+
+/// Label-space matching: the assignment minimising `Σ C_ij S_ij` where a track
+/// may stay unmatched at cost Γm/2 on each side, so a pair is matched only
+/// when `C_ij < Γm`. The matrix is `n1 × (n2 + n1)`: `[C | diag(Γm)]`, the
+/// same objective up to a constant as the symmetric augmentation with Γm/2
+/// dummies on both sides. Returns the matched `(i, j)` pairs, the consensual
+/// label space of the paper.
+pub fn match_label_spaces(costs: &[Vec<f64>], n2: usize, threshold: f64) -> Vec<(usize, usize)> {
+    let n1 = costs.len();
+    if n1 == 0 || n2 == 0 {
+        return Vec::new();
+    }
+    let mut m = CostMatrix::forbidden(n1, n2 + n1).expect("rows never exceed columns");
+    for (i, row) in costs.iter().enumerate() {
+        for (j, &c) in row.iter().enumerate() {
+            // A cost at or above Γm can never beat leaving both unmatched.
+            if c < threshold {
+                m.set(i, j, c).expect("costs are finite");
+            }
+        }
+        m.set(i, n2 + i, threshold).expect("a finite threshold");
+    }
+    let best = best_assignment(&m).expect("every row has its unmatched column");
+    best.cols
+        .iter()
+        .enumerate()
+        .filter(|&(_, &j)| j < n2)
+        .map(|(i, &j)| (i, j))
+        .collect()
+}
+
+/// Fusion weights `(ω1, ω2)` when folding a sensor of weight `w` into the
+/// result of sensors whose weights sum to `acc`: `(acc, w) / (acc + w)`,
+/// which is `((s − 1)/s, 1/s)` for equal weights.
+fn fold_weights(acc: f64, w: f64) -> (f64, f64) {
+    (acc / (acc + w), w / (acc + w))
+}
+
+fn start(first: &SensorPosterior) -> Vec<FusedTrack> {
+    first
+        .tracks
+        .iter()
+        .map(|t| FusedTrack {
+            track: t.clone(),
+            sources: vec![(first.sensor, t.label)],
+        })
+        .collect()
+}
+
+fn check_weights(inputs: &[SensorPosterior]) -> Result<(), FusionError> {
+    match inputs.iter().find(|s| !(s.weight.is_finite() && s.weight > 0.0)) {
+        Some(s) => Err(FusionError::BadWeight(s.weight)),
+        None => Ok(()),
+    }
+}
+
+/// GCI fusion of the given pairs of `fused` and `next` tracks; unpaired
+/// tracks vanish (they fuse with an empty Bernoulli).
+fn fuse_pairs(
+    fused: &[FusedTrack],
+    next: &SensorPosterior,
+    pairs: &[(usize, usize)],
+    (w1, w2): (f64, f64),
+    mixture: &GmParams,
+) -> Result<Vec<FusedTrack>, FusionError> {
+    pairs
+        .iter()
+        .map(|&(i, j)| {
+            let (mut track, _) = fuse_tracks(&fused[i].track, &next.tracks[j], w1, w2).map_err(|source| {
+                FusionError::Numeric {
+                    sensor: next.sensor,
+                    source,
+                }
+            })?;
+            track.density.manage_density(mixture);
+            let mut sources = fused[i].sources.clone();
+            sources.push((next.sensor, next.tracks[j].label));
+            Ok(FusedTrack { track, sources })
+        })
+        .collect()
+}
+
+/// GCI-LSM, the paper's Algorithm 1.
+///
+/// Inputs: the posteriors π_s of sensors s = 1..N (LMB, so the set marginal
+/// of each label, Step 1 / Proposition 1, is the track itself).
+/// Initial: π_ω = π_1. For s = 2..N: (1) obtain the consensual label space of
+/// π_ω and π_s by the assignment on the Rényi cost; (2) GCI-fuse π_ω and π_s
+/// on it. Return π_ω.
+pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
+    check_weights(inputs)?;
+    let Some((first, rest)) = inputs.split_first() else {
+        return Ok(Vec::new());
+    };
+    let mut fused = start(first);
+    let mut acc = first.weight;
+    for next in rest {
+        let current: Vec<Track> = fused.iter().map(|f| f.track.clone()).collect();
+        let costs = matching_costs(&current, next.tracks, params.alpha).map_err(|source| FusionError::Numeric {
+            sensor: next.sensor,
+            source,
+        })?;
+        let consensual = match_label_spaces(&costs, next.tracks.len(), params.match_threshold);
+        fused = fuse_pairs(&fused, next, &consensual, fold_weights(acc, next.weight), &params.mixture)?;
+        acc += next.weight;
+    }
+    Ok(fused)
+}
+
+/// GCI-LMB (Fantacci et al.): the same fold, pairing tracks that carry the
+/// same label on both sides, with no matching. Labels on one side only
+/// vanish; under label-space mismatch this loses targets.
+pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
+    check_weights(inputs)?;
+    let Some((first, rest)) = inputs.split_first() else {
+        return Ok(Vec::new());
+    };
+    let mut fused = start(first);
+    let mut acc = first.weight;
+    for next in rest {
+        let pairs: Vec<(usize, usize)> = fused
+            .iter()
+            .enumerate()
+            .filter_map(|(i, f)| next.tracks.iter().position(|t| t.label == f.track.label).map(|j| (i, j)))
+            .collect();
+        fused = fuse_pairs(&fused, next, &pairs, fold_weights(acc, next.weight), &params.mixture)?;
+        acc += next.weight;
+    }
+    Ok(fused)
+}
+
+/// GCI-GMB: fusion over the K best fusion maps jointly, collapsed to an LMB.
+///
+/// A map τ has weight `W(τ) ∝ Π_{(i,j)∈τ} (a_ij + b_ij) · Π_{i unpaired} (1 − r1i)^ω1
+/// · Π_{j unpaired} (1 − r2j)^ω2`; relative to the all-unpaired map, pairing
+/// (i, j) multiplies W by `(a_ij + b_ij) / b_ij`, so the K best maps come from
+/// Murty on `−ln(1 + a_ij / b_ij)` with unpaired options of cost 0. Each
+/// sensor-1 track is then the W-weighted mixture of its fused Bernoulli over
+/// the maps (an unpaired track has r = 0).
+pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
+    check_weights(inputs)?;
+    let Some((first, rest)) = inputs.split_first() else {
+        return Ok(Vec::new());
+    };
+    let mut fused = start(first);
+    let mut acc = first.weight;
+    for next in rest {
+        fused = gmb_fold(&fused, next, fold_weights(acc, next.weight), params)?;
+        acc += next.weight;
+    }
+    Ok(fused)
+}
+
+fn gmb_fold(
+    fused: &[FusedTrack],
+    next: &SensorPosterior,
+    (w1, w2): (f64, f64),
+    params: &FusionParams,
+) -> Result<Vec<FusedTrack>, FusionError> {
+    let (n1, n2) = (fused.len(), next.tracks.len());
+    if n1 == 0 || n2 == 0 {
+        return Ok(Vec::new());
+    }
+    let numeric = |source| FusionError::Numeric {
+        sensor: next.sensor,
+        source,
+    };
+    // Fused Bernoulli and ln((a + b)/b) of every pair.
+    let mut pair_tracks: Vec<Vec<Track>> = Vec::with_capacity(n1);
+    let mut costs = CostMatrix::forbidden(n1, n2 + n1).expect("rows never exceed columns");
+    for (i, f) in fused.iter().enumerate() {
+        let mut row = Vec::with_capacity(n2);
+        for (j, t2) in next.tracks.iter().enumerate() {
+            let (track, log_ab) = fuse_tracks(&f.track, t2, w1, w2).map_err(numeric)?;
+            let (_, lb) = gci::bernoulli_terms(f.track.existence, t2.existence, 0.0, w1, w2);
+            // −ln(1 + a/b) = −(ln(a + b) − ln b), never positive.
+            costs.set(i, j, (lb - log_ab).min(0.0)).expect("finite");
+            row.push(track);
+        }
+        costs.set(i, n2 + i, 0.0).expect("finite");
+        pair_tracks.push(row);
+    }
+    let maps = murty(&costs, params.gmb_hypotheses);
+    let best = maps.first().map_or(0.0, |m| m.cost);
+    let weights: Vec<f64> = maps.iter().map(|m| (best - m.cost).exp()).collect();
+    let total: f64 = weights.iter().sum();
+    let mut out = Vec::new();
+    for i in 0..n1 {
+        // Marginalise over maps: r_i = Σ_τ W(τ) r_iτ(i), p_i ∝ Σ_τ W(τ) r_iτ(i) p_iτ(i).
+        let mut partners: BTreeMap<usize, f64> = BTreeMap::new();
+        for (m, w) in maps.iter().zip(&weights) {
+            if m.cols[i] < n2 {
+                *partners.entry(m.cols[i]).or_default() += w / total;
+            }
+        }
+        let existence: f64 = partners.iter().map(|(&j, w)| w * pair_tracks[i][j].existence).sum();
+        if !(existence > 0.0) {
+            continue;
+        }
+        let components = partners
+            .iter()
+            .flat_map(|(&j, w)| {
+                let t = &pair_tracks[i][j];
+                let share = w * t.existence / existence;
+                t.density.components.iter().map(move |c| {
+                    let mut c = c.clone();
+                    c.weight *= share;
+                    c
+                })
+            })
+            .collect();
+        let mut density = Mixture::new(components);
+        density.rescale_to(1.0);
+        density.manage_density(&params.mixture);
+        let mut sources = fused[i].sources.clone();
+        // The most probable partner stands for the maps in the sources.
+        if let Some((&j, _)) = partners.iter().max_by(|a, b| a.1.total_cmp(b.1)) {
+            sources.push((next.sensor, next.tracks[j].label));
+        }
+        out.push(FusedTrack {
+            track: Track {
+                label: fused[i].track.label,
+                existence: existence.min(1.0),
+                density,
+            },
+            sources,
+        });
+    }
+    Ok(out)
+}
+
+/// One sensor's PHD intensity as the fusion sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct SensorIntensity<'a> {
+    pub sensor: u32,
+    pub weight: f64,
+    pub intensity: &'a Mixture<4>,
+}
+
+/// GCI-PHD: the fused intensity `D1^ω1 · D2^ω2` (the GCI of Poisson
+/// densities is Poisson with that intensity, no normalisation), folded over
+/// the sensors like Algorithm 1 and managed as an intensity.
+pub fn gci_phd(inputs: &[SensorIntensity], mixture: &GmParams) -> Result<Mixture<4>, FusionError> {
+    let Some((first, rest)) = inputs.split_first() else {
+        return Ok(Mixture::default());
+    };
+    let mut fused = first.intensity.clone();
+    let mut acc = first.weight;
+    for next in rest {
+        if !(next.weight.is_finite() && next.weight > 0.0) {
+            return Err(FusionError::BadWeight(next.weight));
+        }
+        let (w1, w2) = fold_weights(acc, next.weight);
+        fused = gci::product(&fused, next.intensity, w1, w2).map_err(|source| FusionError::Numeric {
+            sensor: next.sensor,
+            source,
+        })?;
+        fused.manage_intensity(mixture);
+        acc += next.weight;
+    }
+    Ok(fused)
+}
+
+/// Keeps consensus labels stable from scan to scan: a fused track inherits
+/// the consensus label of the previous scan's fused track with which it
+/// shares the most sources `(sensor, local label)`; a track with no such
+/// predecessor gets a new label `(scan, index)`.
+#[derive(Clone, Debug, Default)]
+pub struct ConsensusLabels {
+    previous: Vec<(Label, Vec<(u32, Label)>)>,
+}
+
+impl ConsensusLabels {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Relabels `fused` (in place) for scan `scan`.
+    pub fn assign(&mut self, scan: u32, fused: &mut [FusedTrack]) {
+        // Candidate (shared sources, fused index, previous index), best first;
+        // ties go to the lower indices so the result is deterministic.
+        let mut candidates: Vec<(usize, usize, usize)> = Vec::new();
+        for (i, f) in fused.iter().enumerate() {
+            for (p, (_, sources)) in self.previous.iter().enumerate() {
+                let shared = f.sources.iter().filter(|s| sources.contains(s)).count();
+                if shared > 0 {
+                    candidates.push((shared, i, p));
+                }
+            }
+        }
+        candidates.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut label: Vec<Option<Label>> = vec![None; fused.len()];
+        let mut taken = vec![false; self.previous.len()];
+        for (_, i, p) in candidates {
+            if label[i].is_none() && !taken[p] {
+                label[i] = Some(self.previous[p].0);
+                taken[p] = true;
+            }
+        }
+        let mut next_index = 0;
+        for (f, l) in fused.iter_mut().zip(label) {
+            f.track.label = l.unwrap_or_else(|| {
+                next_index += 1;
+                Label::new(scan, next_index - 1)
+            });
+        }
+        self.previous = fused.iter().map(|f| (f.track.label, f.sources.clone())).collect();
+    }
+}

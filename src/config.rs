@@ -139,11 +139,10 @@ impl fmt::Display for Problem {
 /// Why a configuration file was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read: {cause}")]
     Io {
         file: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{file}: {path}: {message}")]
     Parse {
@@ -162,9 +161,9 @@ impl ConfigError {
     /// Every problem as `(path, message)`.
     pub fn problems(&self) -> Vec<Problem> {
         match self {
-            ConfigError::Io { source, .. } => vec![Problem {
+            ConfigError::Io { cause, .. } => vec![Problem {
                 path: String::new(),
-                message: source.to_string(),
+                message: cause.to_string(),
             }],
             ConfigError::Parse { path, message, .. } => vec![Problem {
                 path: path.clone(),
@@ -362,23 +361,37 @@ impl ScenarioConfig {
     fn check_fusion(&self, c: &mut Checker) {
         let f = &self.fusion;
         if !(f.alpha > 0.0 && f.alpha < 1.0) {
-            c.fail("fusion.alpha", format!("expected an order in (0, 1), found {}", f.alpha));
+            c.fail(
+                "fusion.alpha",
+                format!("expected an order in (0, 1), found {}", f.alpha),
+            );
         }
         c.positive("fusion.match_threshold", f.match_threshold);
+        c.positive("fusion.spatial_gate", f.spatial_gate);
         c.at_least("fusion.gmb_hypotheses", f.gmb_hypotheses, 1);
         check_mixture(c, "fusion.mixture", &f.mixture);
         check_mixture(c, "fusion.phd_mixture", &f.phd_mixture);
         for (i, e) in f.edges.iter().enumerate() {
             for id in e {
                 if !self.sensors.iter().any(|s| s.id == *id) {
-                    c.fail(format!("fusion.edges[{i}]"), format!("sensor {id} is not in [[sensors]]"));
+                    c.fail(
+                        format!("fusion.edges[{i}]"),
+                        format!("sensor {id} is not in [[sensors]]"),
+                    );
                 }
             }
         }
         if f.weights == WeightRule::Metropolis && !f.edges.is_empty() {
             let first = self.sensors.first().map(|s| s.id);
-            if !f.edges.iter().any(|e| Some(e[0]) == first || Some(e[1]) == first) {
-                c.fail("fusion.edges", "the fusing sensor (the first in [[sensors]]) has no neighbour");
+            if !f
+                .edges
+                .iter()
+                .any(|e| Some(e[0]) == first || Some(e[1]) == first)
+            {
+                c.fail(
+                    "fusion.edges",
+                    "the fusing sensor (the first in [[sensors]]) has no neighbour",
+                );
             }
         }
     }
@@ -470,9 +483,9 @@ impl Scenario {
 
     /// Reads, parses and validates a scenario file.
     pub fn load(file: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Io {
+        let text = std::fs::read_to_string(file).map_err(|cause| ConfigError::Io {
             file: file.to_path_buf(),
-            source,
+            cause,
         })?;
         Self::from_toml(&text, file)
     }

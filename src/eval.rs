@@ -14,8 +14,8 @@ use serde::Serialize;
 
 use crate::config::{Scenario, Sensor};
 use crate::fusion::{
-    ConsensusLabels, FusedTrack, FusionError, SensorIntensity, SensorPosterior, WeightRule, gci_gmb, gci_lmb, gci_lsm,
-    gci_phd, metropolis_weights,
+    ConsensusLabels, FusedTrack, FusionError, SensorIntensity, SensorPosterior, WeightRule,
+    gci_gmb, gci_lmb, gci_lsm, gci_phd, metropolis_weights,
 };
 use crate::lmb::{Estimate, FilterError, Label, LmbFilter, extract_estimates};
 use crate::metrics::{Position, TrackHistory, ospa, ospa2};
@@ -51,7 +51,13 @@ impl Method {
     ];
 
     /// The default selection: the local LMB and the four fusion methods.
-    pub const DEFAULT: [Method; 5] = [Method::Local, Method::GciLsm, Method::GciLmb, Method::GciGmb, Method::GciPhd];
+    pub const DEFAULT: [Method; 5] = [
+        Method::Local,
+        Method::GciLsm,
+        Method::GciLmb,
+        Method::GciGmb,
+        Method::GciPhd,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -146,19 +152,17 @@ pub fn simulate_sensor_run(
 /// Failure of one evaluation.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EvalError {
-    #[error("run {run}, sensor {sensor}: {source}")]
+    #[error("run {run}, sensor {sensor}: {cause}")]
     Filter {
         run: u64,
         sensor: u32,
-        #[source]
-        source: FilterError,
+        cause: FilterError,
     },
-    #[error("run {run}, scan {scan}: fusion: {source}")]
+    #[error("run {run}, scan {scan}: fusion: {cause}")]
     Fusion {
         run: u64,
         scan: u32,
-        #[source]
-        source: FusionError,
+        cause: FusionError,
     },
     #[error("sensor {0} of the data is not in the scenario")]
     UnknownSensor(u32),
@@ -188,7 +192,12 @@ impl LmbBank {
         ids.iter()
             .map(|&id| {
                 let s = scenario.sensor(id).ok_or(EvalError::UnknownSensor(id))?;
-                let f = LmbFilter::new(scenario.motion.clone(), s.model.clone(), cfg.filter.clone(), cfg.birth.clone());
+                let f = LmbFilter::new(
+                    scenario.motion.clone(),
+                    s.model.clone(),
+                    cfg.filter.clone(),
+                    cfg.birth.clone(),
+                );
                 Ok((id, f))
             })
             .collect::<Result<_, _>>()
@@ -198,7 +207,11 @@ impl LmbBank {
     fn step(&mut self, data: &RunData, k: usize, run: u64) -> Result<(), EvalError> {
         for (id, f) in &mut self.0 {
             f.step(k as u32, &data.reports(*id)[k].measurements)
-                .map_err(|source| EvalError::Filter { run, sensor: *id, source })?;
+                .map_err(|cause| EvalError::Filter {
+                    run,
+                    sensor: *id,
+                    cause,
+                })?;
         }
         Ok(())
     }
@@ -208,14 +221,20 @@ impl LmbBank {
             .iter()
             .filter_map(|&(id, weight)| {
                 let (_, f) = self.0.iter().find(|(s, _)| *s == id)?;
-                Some(SensorPosterior { sensor: id, weight, tracks: f.posterior() })
+                Some(SensorPosterior {
+                    sensor: id,
+                    weight,
+                    tracks: f.posterior(),
+                })
             })
             .collect()
     }
 
     fn feed_back(&mut self, fused: &[FusedTrack]) {
         let tracks: Vec<_> = fused.iter().map(|f| f.track.clone()).collect();
-        self.0.iter_mut().for_each(|(_, f)| f.set_posterior(tracks.clone()));
+        self.0
+            .iter_mut()
+            .for_each(|(_, f)| f.set_posterior(tracks.clone()));
     }
 }
 
@@ -224,7 +243,14 @@ impl PhdBank {
         ids.iter()
             .map(|&id| {
                 let s = scenario.sensor(id).ok_or(EvalError::UnknownSensor(id))?;
-                Ok((id, PhdFilter::new(scenario.motion.clone(), s.model.clone(), scenario.config.phd.clone())))
+                Ok((
+                    id,
+                    PhdFilter::new(
+                        scenario.motion.clone(),
+                        s.model.clone(),
+                        scenario.config.phd.clone(),
+                    ),
+                ))
             })
             .collect::<Result<_, _>>()
             .map(Self)
@@ -232,11 +258,15 @@ impl PhdBank {
 
     fn step(&mut self, data: &RunData, k: usize, run: u64) -> Result<(), EvalError> {
         for (id, f) in &mut self.0 {
-            f.step(&data.reports(*id)[k].measurements).map_err(|e| EvalError::Filter {
-                run,
-                sensor: *id,
-                source: FilterError::Numeric { scan: k as u32, source: e },
-            })?;
+            f.step(&data.reports(*id)[k].measurements)
+                .map_err(|e| EvalError::Filter {
+                    run,
+                    sensor: *id,
+                    cause: FilterError::Numeric {
+                        scan: k as u32,
+                        cause: e,
+                    },
+                })?;
         }
         Ok(())
     }
@@ -245,7 +275,12 @@ impl PhdBank {
 impl RunData {
     /// The reports of sensor `id` (which must be in the data).
     fn reports(&self, id: u32) -> &[ScanReports] {
-        &self.sensors.iter().find(|(s, _)| *s == id).expect("ids come from the data").1
+        &self
+            .sensors
+            .iter()
+            .find(|(s, _)| *s == id)
+            .expect("ids come from the data")
+            .1
     }
 }
 
@@ -258,12 +293,21 @@ pub fn fusion_weights(scenario: &Scenario, ids: &[u32]) -> Vec<(u32, f64)> {
         WeightRule::Metropolis => {
             let index = |id: u32| ids.iter().position(|&s| s == id);
             let edges: Vec<(usize, usize)> = if f.edges.is_empty() {
-                (0..ids.len()).flat_map(|a| (a + 1..ids.len()).map(move |b| (a, b))).collect()
+                (0..ids.len())
+                    .flat_map(|a| (a + 1..ids.len()).map(move |b| (a, b)))
+                    .collect()
             } else {
-                f.edges.iter().filter_map(|e| Some((index(e[0])?, index(e[1])?))).collect()
+                f.edges
+                    .iter()
+                    .filter_map(|e| Some((index(e[0])?, index(e[1])?)))
+                    .collect()
             };
             let w = metropolis_weights(ids.len(), &edges);
-            ids.iter().zip(&w[0]).filter(|(_, w)| **w > 0.0).map(|(&id, &w)| (id, w)).collect()
+            ids.iter()
+                .zip(&w[0])
+                .filter(|(_, w)| **w > 0.0)
+                .map(|(&id, &w)| (id, w))
+                .collect()
         }
     }
 }
@@ -333,8 +377,18 @@ pub fn run_methods(
         }
         for &m in methods {
             let estimates = match m {
-                Method::Local => shared.0.iter().find(|(id, _)| *id == first).map(|(_, f)| f.estimates()).unwrap_or_default(),
-                Method::LocalPhd => phds.0.iter().find(|(id, _)| *id == first).map(|(_, f)| f.estimates()).unwrap_or_default(),
+                Method::Local => shared
+                    .0
+                    .iter()
+                    .find(|(id, _)| *id == first)
+                    .map(|(_, f)| f.estimates())
+                    .unwrap_or_default(),
+                Method::LocalPhd => phds
+                    .0
+                    .iter()
+                    .find(|(id, _)| *id == first)
+                    .map(|(_, f)| f.estimates())
+                    .unwrap_or_default(),
                 Method::GciLsm | Method::GciLmb | Method::GciGmb => {
                     let bank = own_lmb.get(&m).unwrap_or(&shared);
                     let inputs = bank.posteriors(&weights);
@@ -343,7 +397,12 @@ pub fn run_methods(
                         Method::GciLmb => gci_lmb,
                         _ => gci_gmb,
                     };
-                    let mut fused = fuse(&inputs, &cfg.fusion).map_err(|source| EvalError::Fusion { run, scan: k as u32, source })?;
+                    let mut fused =
+                        fuse(&inputs, &cfg.fusion).map_err(|cause| EvalError::Fusion {
+                            run,
+                            scan: k as u32,
+                            cause,
+                        })?;
                     consensus.entry(m).or_default().assign(k as u32, &mut fused);
                     if let Some(bank) = own_lmb.get_mut(&m) {
                         bank.feed_back(&fused);
@@ -357,14 +416,25 @@ pub fn run_methods(
                         .iter()
                         .filter_map(|&(id, weight)| {
                             let (_, f) = bank.0.iter().find(|(s, _)| *s == id)?;
-                            Some(SensorIntensity { sensor: id, weight, intensity: f.intensity() })
+                            Some(SensorIntensity {
+                                sensor: id,
+                                weight,
+                                intensity: f.intensity(),
+                            })
                         })
                         .collect();
-                    let fused = gci_phd(&inputs, &cfg.fusion.phd_mixture)
-                        .map_err(|source| EvalError::Fusion { run, scan: k as u32, source })?;
+                    let fused = gci_phd(&inputs, &cfg.fusion.phd_mixture).map_err(|cause| {
+                        EvalError::Fusion {
+                            run,
+                            scan: k as u32,
+                            cause,
+                        }
+                    })?;
                     let estimates = intensity_estimates(&fused);
                     if let Some(bank) = own_phd.as_mut() {
-                        bank.0.iter_mut().for_each(|(_, f)| f.set_intensity(fused.clone()));
+                        bank.0
+                            .iter_mut()
+                            .for_each(|(_, f)| f.set_intensity(fused.clone()));
                     }
                     estimates
                 }

@@ -8,7 +8,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::assignment::{CostMatrix, best_assignment, murty};
 use crate::gaussian::{GmParams, Mixture, NumericError};
-use crate::gci::{self, fuse_tracks, renyi_cost};
+use crate::gci::{
+    self, Prepared, fuse_tracks, log_normaliser_prepared, log_normaliser_upper_bound,
+    renyi_from_log_k,
+};
 use crate::lmb::{Label, Track};
 
 /// How the sensors are weighted.
@@ -33,6 +36,13 @@ pub struct FusionParams {
     /// a χ²₄ variate (mean 2, 99.9 % quantile 9.2); for disjoint densities it
     /// saturates at `−2 ln √((1 − r1)(1 − r2))` (13.8 at r = 0.999).
     pub match_threshold: f64,
+    /// Spatial gate (nats): a pair can be matched only when its densities
+    /// overlap, `−ln K(α, β) ≤ gate`. Without it a track with r near 0.5 (one
+    /// missed detection) is as "close" in Rényi divergence to any unlikely
+    /// track anywhere as to its true partner, since the divergence of two
+    /// Bernoullis is bounded by their existence terms. For one target seen by
+    /// two sensors `−ln K` is about a quarter of a χ²₄ variate (mean 1).
+    pub spatial_gate: f64,
     /// K, the fusion maps kept by GCI-GMB.
     pub gmb_hypotheses: usize,
     /// Mixture management of fused track densities.
@@ -53,6 +63,7 @@ impl Default for FusionParams {
         Self {
             alpha: 0.5,
             match_threshold: 10.0,
+            spatial_gate: 10.0,
             gmb_hypotheses: 10,
             mixture: GmParams::default(),
             phd_mixture: GmParams {
@@ -77,7 +88,10 @@ pub fn metropolis_weights(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<f64>> {
             adj[b][a] = true;
         }
     }
-    let deg: Vec<usize> = adj.iter().map(|r| r.iter().filter(|&&x| x).count()).collect();
+    let deg: Vec<usize> = adj
+        .iter()
+        .map(|r| r.iter().filter(|&&x| x).count())
+        .collect();
     let mut w = vec![vec![0.0; n]; n];
     for i in 0..n {
         for j in 0..n {
@@ -110,21 +124,43 @@ pub struct SensorPosterior<'a> {
 /// Failure of a fusion step.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FusionError {
-    #[error("sensor {sensor}: {source}")]
-    Numeric {
-        sensor: u32,
-        #[source]
-        source: NumericError,
-    },
+    #[error("sensor {sensor}: {cause}")]
+    Numeric { sensor: u32, cause: NumericError },
     #[error("fusion weights must be positive and finite, found {0}")]
     BadWeight(f64),
 }
 
 /// The matching cost matrix `C_ij = R_α(π1^(i) ‖ π2^(j))` (Rényi divergence
-/// between Bernoulli tracks, math.md section 7).
-pub fn matching_costs(t1: &[Track], t2: &[Track], alpha: f64) -> Result<Vec<Vec<f64>>, NumericError> {
-    t1.iter()
-        .map(|a| t2.iter().map(|b| renyi_cost(a, b, alpha)).collect())
+/// between Bernoulli tracks, math.md section 7); `+∞` for pairs outside the
+/// spatial gate.
+pub fn matching_costs<'a>(
+    t1: impl IntoIterator<Item = &'a Track>,
+    t2: &[Track],
+    alpha: f64,
+    spatial_gate: f64,
+) -> Result<Vec<Vec<f64>>, NumericError> {
+    let p2: Vec<Prepared<4>> = t2
+        .iter()
+        .map(|t| Prepared::new(&t.density))
+        .collect::<Result<_, _>>()?;
+    t1.into_iter()
+        .map(|a| {
+            let pa = Prepared::new(&a.density)?;
+            t2.iter()
+                .zip(&p2)
+                .map(|(b, pb)| {
+                    if -log_normaliser_upper_bound(&pa, pb, alpha, 1.0 - alpha) > spatial_gate {
+                        return Ok(f64::INFINITY);
+                    }
+                    let log_k = log_normaliser_prepared(&pa, pb, alpha, 1.0 - alpha)?;
+                    Ok(if -log_k > spatial_gate {
+                        f64::INFINITY
+                    } else {
+                        renyi_from_log_k(a.existence, b.existence, log_k, alpha)
+                    })
+                })
+                .collect()
+        })
         .collect()
 }
 
@@ -177,7 +213,10 @@ fn start(first: &SensorPosterior) -> Vec<FusedTrack> {
 }
 
 fn check_weights(inputs: &[SensorPosterior]) -> Result<(), FusionError> {
-    match inputs.iter().find(|s| !(s.weight.is_finite() && s.weight > 0.0)) {
+    match inputs
+        .iter()
+        .find(|s| !(s.weight.is_finite() && s.weight > 0.0))
+    {
         Some(s) => Err(FusionError::BadWeight(s.weight)),
         None => Ok(()),
     }
@@ -195,12 +234,13 @@ fn fuse_pairs(
     pairs
         .iter()
         .map(|&(i, j)| {
-            let (mut track, _) = fuse_tracks(&fused[i].track, &next.tracks[j], w1, w2).map_err(|source| {
-                FusionError::Numeric {
-                    sensor: next.sensor,
-                    source,
-                }
-            })?;
+            let (mut track, _) =
+                fuse_tracks(&fused[i].track, &next.tracks[j], w1, w2).map_err(|cause| {
+                    FusionError::Numeric {
+                        sensor: next.sensor,
+                        cause,
+                    }
+                })?;
             track.density.manage_density(mixture);
             let mut sources = fused[i].sources.clone();
             sources.push((next.sensor, next.tracks[j].label));
@@ -216,7 +256,10 @@ fn fuse_pairs(
 /// Initial: π_ω = π_1. For s = 2..N: (1) obtain the consensual label space of
 /// π_ω and π_s by the assignment on the Rényi cost; (2) GCI-fuse π_ω and π_s
 /// on it. Return π_ω.
-pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
+pub fn gci_lsm(
+    inputs: &[SensorPosterior],
+    params: &FusionParams,
+) -> Result<Vec<FusedTrack>, FusionError> {
     check_weights(inputs)?;
     let Some((first, rest)) = inputs.split_first() else {
         return Ok(Vec::new());
@@ -224,13 +267,24 @@ pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
     let mut fused = start(first);
     let mut acc = first.weight;
     for next in rest {
-        let current: Vec<Track> = fused.iter().map(|f| f.track.clone()).collect();
-        let costs = matching_costs(&current, next.tracks, params.alpha).map_err(|source| FusionError::Numeric {
+        let costs = matching_costs(
+            fused.iter().map(|f| &f.track),
+            next.tracks,
+            params.alpha,
+            params.spatial_gate,
+        )
+        .map_err(|cause| FusionError::Numeric {
             sensor: next.sensor,
-            source,
+            cause,
         })?;
         let consensual = match_label_spaces(&costs, next.tracks.len(), params.match_threshold);
-        fused = fuse_pairs(&fused, next, &consensual, fold_weights(acc, next.weight), &params.mixture)?;
+        fused = fuse_pairs(
+            &fused,
+            next,
+            &consensual,
+            fold_weights(acc, next.weight),
+            &params.mixture,
+        )?;
         acc += next.weight;
     }
     Ok(fused)
@@ -239,7 +293,10 @@ pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
 /// GCI-LMB (Fantacci et al.): the same fold, pairing tracks that carry the
 /// same label on both sides, with no matching. Labels on one side only
 /// vanish; under label-space mismatch this loses targets.
-pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
+pub fn gci_lmb(
+    inputs: &[SensorPosterior],
+    params: &FusionParams,
+) -> Result<Vec<FusedTrack>, FusionError> {
     check_weights(inputs)?;
     let Some((first, rest)) = inputs.split_first() else {
         return Ok(Vec::new());
@@ -250,9 +307,20 @@ pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
         let pairs: Vec<(usize, usize)> = fused
             .iter()
             .enumerate()
-            .filter_map(|(i, f)| next.tracks.iter().position(|t| t.label == f.track.label).map(|j| (i, j)))
+            .filter_map(|(i, f)| {
+                next.tracks
+                    .iter()
+                    .position(|t| t.label == f.track.label)
+                    .map(|j| (i, j))
+            })
             .collect();
-        fused = fuse_pairs(&fused, next, &pairs, fold_weights(acc, next.weight), &params.mixture)?;
+        fused = fuse_pairs(
+            &fused,
+            next,
+            &pairs,
+            fold_weights(acc, next.weight),
+            &params.mixture,
+        )?;
         acc += next.weight;
     }
     Ok(fused)
@@ -266,7 +334,10 @@ pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
 /// Murty on `−ln(1 + a_ij / b_ij)` with unpaired options of cost 0. Each
 /// sensor-1 track is then the W-weighted mixture of its fused Bernoulli over
 /// the maps (an unpaired track has r = 0).
-pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
+pub fn gci_gmb(
+    inputs: &[SensorPosterior],
+    params: &FusionParams,
+) -> Result<Vec<FusedTrack>, FusionError> {
     check_weights(inputs)?;
     let Some((first, rest)) = inputs.split_first() else {
         return Ok(Vec::new());
@@ -290,31 +361,45 @@ fn gmb_fold(
     if n1 == 0 || n2 == 0 {
         return Ok(Vec::new());
     }
-    let numeric = |source| FusionError::Numeric {
+    let numeric = |cause| FusionError::Numeric {
         sensor: next.sensor,
-        source,
+        cause,
     };
-    // Fused Bernoulli and ln((a + b)/b) of every pair.
-    let mut pair_tracks: Vec<Vec<Track>> = Vec::with_capacity(n1);
+    // ln((a + b)/b) of every pair within the spatial gate. Pairs whose gain
+    // is below 1e-9 are left out: pairing them would change a map's weight by
+    // less than that, yet each would add a near-tied map to the K best.
+    let p2: Vec<Prepared<4>> = next
+        .tracks
+        .iter()
+        .map(|t| Prepared::new(&t.density))
+        .collect::<Result<_, _>>()
+        .map_err(numeric)?;
     let mut costs = CostMatrix::forbidden(n1, n2 + n1).expect("rows never exceed columns");
     for (i, f) in fused.iter().enumerate() {
-        let mut row = Vec::with_capacity(n2);
-        for (j, t2) in next.tracks.iter().enumerate() {
-            let (track, log_ab) = fuse_tracks(&f.track, t2, w1, w2).map_err(numeric)?;
-            let (_, lb) = gci::bernoulli_terms(f.track.existence, t2.existence, 0.0, w1, w2);
-            // −ln(1 + a/b) = −(ln(a + b) − ln b), never positive.
-            costs.set(i, j, (lb - log_ab).min(0.0)).expect("finite");
-            row.push(track);
+        let pa = Prepared::new(&f.track.density).map_err(numeric)?;
+        for (j, (t2, pb)) in next.tracks.iter().zip(&p2).enumerate() {
+            if -gci::log_normaliser_upper_bound(&pa, pb, w1, w2) > params.spatial_gate {
+                continue;
+            }
+            let log_k = log_normaliser_prepared(&pa, pb, w1, w2).map_err(numeric)?;
+            if -log_k > params.spatial_gate {
+                continue;
+            }
+            let (la, lb) = gci::bernoulli_terms(f.track.existence, t2.existence, log_k, w1, w2);
+            // −ln(1 + a/b), never positive.
+            let cost = -(la - lb).exp().ln_1p();
+            if cost < -1e-9 {
+                costs.set(i, j, cost).expect("finite");
+            }
         }
         costs.set(i, n2 + i, 0.0).expect("finite");
-        pair_tracks.push(row);
     }
     let maps = murty(&costs, params.gmb_hypotheses);
     let best = maps.first().map_or(0.0, |m| m.cost);
     let weights: Vec<f64> = maps.iter().map(|m| (best - m.cost).exp()).collect();
     let total: f64 = weights.iter().sum();
     let mut out = Vec::new();
-    for i in 0..n1 {
+    for (i, current) in fused.iter().enumerate() {
         // Marginalise over maps: r_i = Σ_τ W(τ) r_iτ(i), p_i ∝ Σ_τ W(τ) r_iτ(i) p_iτ(i).
         let mut partners: BTreeMap<usize, f64> = BTreeMap::new();
         for (m, w) in maps.iter().zip(&weights) {
@@ -322,14 +407,25 @@ fn gmb_fold(
                 *partners.entry(m.cols[i]).or_default() += w / total;
             }
         }
-        let existence: f64 = partners.iter().map(|(&j, w)| w * pair_tracks[i][j].existence).sum();
-        if !(existence > 0.0) {
+        // The fused Bernoulli of each partner, computed only for pairs in some map.
+        let pair_tracks: Vec<(Track, f64)> = partners
+            .iter()
+            .map(|(&j, &w)| {
+                Ok((
+                    fuse_tracks(&current.track, &next.tracks[j], w1, w2)
+                        .map_err(numeric)?
+                        .0,
+                    w,
+                ))
+            })
+            .collect::<Result<_, FusionError>>()?;
+        let existence: f64 = pair_tracks.iter().map(|(t, w)| w * t.existence).sum();
+        if existence.is_nan() || existence <= 0.0 {
             continue;
         }
-        let components = partners
+        let components = pair_tracks
             .iter()
-            .flat_map(|(&j, w)| {
-                let t = &pair_tracks[i][j];
+            .flat_map(|(t, w)| {
                 let share = w * t.existence / existence;
                 t.density.components.iter().map(move |c| {
                     let mut c = c.clone();
@@ -341,14 +437,14 @@ fn gmb_fold(
         let mut density = Mixture::new(components);
         density.rescale_to(1.0);
         density.manage_density(&params.mixture);
-        let mut sources = fused[i].sources.clone();
+        let mut sources = current.sources.clone();
         // The most probable partner stands for the maps in the sources.
         if let Some((&j, _)) = partners.iter().max_by(|a, b| a.1.total_cmp(b.1)) {
             sources.push((next.sensor, next.tracks[j].label));
         }
         out.push(FusedTrack {
             track: Track {
-                label: fused[i].track.label,
+                label: current.track.label,
                 existence: existence.min(1.0),
                 density,
             },
@@ -380,10 +476,11 @@ pub fn gci_phd(inputs: &[SensorIntensity], mixture: &GmParams) -> Result<Mixture
             return Err(FusionError::BadWeight(next.weight));
         }
         let (w1, w2) = fold_weights(acc, next.weight);
-        fused = gci::product(&fused, next.intensity, w1, w2).map_err(|source| FusionError::Numeric {
-            sensor: next.sensor,
-            source,
-        })?;
+        fused =
+            gci::product(&fused, next.intensity, w1, w2).map_err(|cause| FusionError::Numeric {
+                sensor: next.sensor,
+                cause,
+            })?;
         fused.manage_intensity(mixture);
         acc += next.weight;
     }
@@ -433,6 +530,9 @@ impl ConsensusLabels {
                 Label::new(scan, next_index - 1)
             });
         }
-        self.previous = fused.iter().map(|f| (f.track.label, f.sources.clone())).collect();
+        self.previous = fused
+            .iter()
+            .map(|f| (f.track.label, f.sources.clone()))
+            .collect();
     }
 }

@@ -11,7 +11,10 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::gaussian::{Component, LN_2PI, Mixture, NumericError, inverse_spd, log_det_spd, log_normal_pdf, log_sum_exp, symmetrise};
+use crate::gaussian::{
+    Component, LN_2PI, Mixture, NumericError, inverse_spd, log_det_spd, log_normal_pdf,
+    log_sum_exp, symmetrise,
+};
 use crate::lmb::Track;
 
 /// `ln ρ(P, ω) = ½ [(1 − ω)(D ln 2π + ln det P) − D ln ω]`.
@@ -28,52 +31,137 @@ pub fn power<const D: usize>(p: &Mixture<D>, omega: f64) -> Result<Mixture<D>, N
         .iter()
         .map(|c| {
             let lr = log_rho(log_det_spd(&c.cov)?, D, omega);
-            Ok(Component::new((omega * c.weight.ln() + lr).exp(), c.mean, c.cov / omega))
+            Ok(Component::new(
+                (omega * c.weight.ln() + lr).exp(),
+                c.mean,
+                c.cov / omega,
+            ))
         })
         .collect::<Result<_, NumericError>>()?;
     Ok(Mixture::new(comps))
 }
 
-/// Per-component quantities reused by every pair.
-struct Prepared<const D: usize> {
+/// A mixture with the per-component quantities every pairing needs (log
+/// weight, inverse covariance, log determinant), computed once so that a
+/// track can be paired with many others cheaply.
+#[derive(Clone, Debug)]
+pub struct Prepared<const D: usize> {
+    components: Vec<PreparedComponent<D>>,
+    /// `ln Σ_c w_c`.
+    log_mass: f64,
+    /// `ln n`, n the number of components.
+    log_count: f64,
+}
+
+#[derive(Clone, Debug)]
+struct PreparedComponent<const D: usize> {
     log_weight: f64,
     mean: SVector<f64, D>,
     cov: SMatrix<f64, D, D>,
     inv: SMatrix<f64, D, D>,
-    log_rho: f64,
+    log_det: f64,
 }
 
-fn prepare<const D: usize>(p: &Mixture<D>, omega: f64) -> Result<Vec<Prepared<D>>, NumericError> {
-    p.components
-        .iter()
-        .map(|c| {
-            Ok(Prepared {
-                log_weight: c.weight.ln(),
-                mean: c.mean,
-                cov: c.cov,
-                inv: inverse_spd(&c.cov)?,
-                log_rho: log_rho(log_det_spd(&c.cov)?, D, omega),
+impl<const D: usize> Prepared<D> {
+    pub fn new(p: &Mixture<D>) -> Result<Self, NumericError> {
+        let components: Vec<PreparedComponent<D>> = p
+            .components
+            .iter()
+            .map(|c| {
+                Ok(PreparedComponent {
+                    log_weight: c.weight.ln(),
+                    mean: c.mean,
+                    cov: c.cov,
+                    inv: inverse_spd(&c.cov)?,
+                    log_det: log_det_spd(&c.cov)?,
+                })
             })
+            .collect::<Result<_, NumericError>>()?;
+        Ok(Self {
+            log_count: (components.len() as f64).ln(),
+            components,
+            log_mass: p.total_weight().ln(),
         })
-        .collect()
+    }
 }
 
 /// `ln w̃_ab = ω1 ln w1a + ω2 ln w2b + ln ρ(P1a, ω1) + ln ρ(P2b, ω2) + ln N(m1a − m2b; 0, P1a/ω1 + P2b/ω2)`.
-fn pair_log_weight<const D: usize>(a: &Prepared<D>, b: &Prepared<D>, w1: f64, w2: f64) -> Result<f64, NumericError> {
+fn pair_log_weight<const D: usize>(
+    a: &PreparedComponent<D>,
+    b: &PreparedComponent<D>,
+    w1: f64,
+    w2: f64,
+) -> Result<f64, NumericError> {
     let (ln_n, _) = log_normal_pdf(&(a.mean - b.mean), &(a.cov / w1 + b.cov / w2))?;
-    Ok(w1 * a.log_weight + w2 * b.log_weight + a.log_rho + b.log_rho + ln_n)
+    Ok(w1 * a.log_weight
+        + w2 * b.log_weight
+        + log_rho(a.log_det, D, w1)
+        + log_rho(b.log_det, D, w2)
+        + ln_n)
+}
+
+/// A cheap upper bound on `ln K(ω1, ω2)` from positions alone (the first two
+/// state coordinates), to skip exact evaluation of pairs that are far apart:
+/// `ln K ≤ ln Σ_a w1a^ω1 + ln Σ_b w2b^ω2 − ½ min_ab Δ_abᵀ S_ab⁻¹ Δ_ab`, with
+/// `S_ab` the position block of `P1a/ω1 + P2b/ω2`. It holds because each
+/// pair term is `w1a^ω1 w2b^ω2 ∫ N1^ω1 N2^ω2`, the integral is at most
+/// `exp(−½ Δᵀ S⁻¹ Δ)` (Hölder bounds its value at Δ = 0 by one), and a
+/// marginal Mahalanobis distance never exceeds the joint one. The power sums
+/// are bounded in turn by `ln Σ w^ω ≤ (1 − ω) ln n + ω ln Σ w`.
+pub fn log_normaliser_upper_bound(a: &Prepared<4>, b: &Prepared<4>, w1: f64, w2: f64) -> f64 {
+    let mass = |p: &Prepared<4>, w: f64| (1.0 - w) * p.log_count + w * p.log_mass;
+    let mut min_d2 = f64::INFINITY;
+    for ca in &a.components {
+        for cb in &b.components {
+            let s = ca.cov.fixed_view::<2, 2>(0, 0) / w1 + cb.cov.fixed_view::<2, 2>(0, 0) / w2;
+            let (dx, dy) = (ca.mean[0] - cb.mean[0], ca.mean[1] - cb.mean[1]);
+            // |Δ|² / tr S ≤ Δᵀ S⁻¹ Δ: skip the exact form when it cannot win.
+            if (dx * dx + dy * dy) / (s[(0, 0)] + s[(1, 1)]) >= min_d2 {
+                continue;
+            }
+            let det = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
+            let d2 = (s[(1, 1)] * dx * dx - 2.0 * s[(0, 1)] * dx * dy + s[(0, 0)] * dy * dy) / det;
+            min_d2 = min_d2.min(d2);
+        }
+    }
+    mass(a, w1) + mass(b, w2) - 0.5 * min_d2
+}
+
+/// `ln K(ω1, ω2) = ln Σ_ab w̃_ab ≈ ln ∫ p1^ω1 p2^ω2 dx`, on prepared mixtures.
+pub fn log_normaliser_prepared<const D: usize>(
+    a: &Prepared<D>,
+    b: &Prepared<D>,
+    w1: f64,
+    w2: f64,
+) -> Result<f64, NumericError> {
+    // Streaming log-sum-exp: no allocation on this hot path.
+    let (mut max, mut sum) = (f64::NEG_INFINITY, 0.0);
+    for ca in &a.components {
+        for cb in &b.components {
+            let t = pair_log_weight(ca, cb, w1, w2)?;
+            if t > max {
+                sum = sum * (max - t).exp() + 1.0;
+                max = t;
+            } else {
+                sum += (t - max).exp();
+            }
+        }
+    }
+    Ok(if max == f64::NEG_INFINITY {
+        max
+    } else {
+        max + sum.ln()
+    })
 }
 
 /// `ln K(ω1, ω2) = ln Σ_ab w̃_ab ≈ ln ∫ p1^ω1 p2^ω2 dx`.
-pub fn log_normaliser<const D: usize>(p1: &Mixture<D>, p2: &Mixture<D>, w1: f64, w2: f64) -> Result<f64, NumericError> {
-    let (a, b) = (prepare(p1, w1)?, prepare(p2, w2)?);
-    let mut terms = Vec::with_capacity(a.len() * b.len());
-    for ca in &a {
-        for cb in &b {
-            terms.push(pair_log_weight(ca, cb, w1, w2)?);
-        }
-    }
-    Ok(log_sum_exp(terms.iter().copied()))
+pub fn log_normaliser<const D: usize>(
+    p1: &Mixture<D>,
+    p2: &Mixture<D>,
+    w1: f64,
+    w2: f64,
+) -> Result<f64, NumericError> {
+    log_normaliser_prepared(&Prepared::new(p1)?, &Prepared::new(p2)?, w1, w2)
 }
 
 /// The components of `p1^ω1 · p2^ω2` with their log weights `ln w̃_ab` (the
@@ -85,11 +173,12 @@ fn product_log<const D: usize>(
     w1: f64,
     w2: f64,
 ) -> Result<(Vec<f64>, Vec<Component<D>>), NumericError> {
-    let (a, b) = (prepare(p1, w1)?, prepare(p2, w2)?);
-    let mut logs = Vec::with_capacity(a.len() * b.len());
-    let mut comps = Vec::with_capacity(a.len() * b.len());
-    for ca in &a {
-        for cb in &b {
+    let (a, b) = (Prepared::new(p1)?, Prepared::new(p2)?);
+    let n = a.components.len() * b.components.len();
+    let mut logs = Vec::with_capacity(n);
+    let mut comps = Vec::with_capacity(n);
+    for ca in &a.components {
+        for cb in &b.components {
             logs.push(pair_log_weight(ca, cb, w1, w2)?);
             let info = ca.inv * w1 + cb.inv * w2;
             let cov = inverse_spd(&info)?;
@@ -104,9 +193,17 @@ fn product_log<const D: usize>(
 /// pair with weight `w̃_ab`, covariance `P̄ = (ω1 P1a⁻¹ + ω2 P2b⁻¹)⁻¹` and
 /// mean `m̄ = P̄ (ω1 P1a⁻¹ m1a + ω2 P2b⁻¹ m2b)`. Its total weight is `K`.
 /// Works for densities and for PHD intensities alike.
-pub fn product<const D: usize>(p1: &Mixture<D>, p2: &Mixture<D>, w1: f64, w2: f64) -> Result<Mixture<D>, NumericError> {
+pub fn product<const D: usize>(
+    p1: &Mixture<D>,
+    p2: &Mixture<D>,
+    w1: f64,
+    w2: f64,
+) -> Result<Mixture<D>, NumericError> {
     let (logs, mut comps) = product_log(p1, p2, w1, w2)?;
-    comps.iter_mut().zip(logs).for_each(|(c, l)| c.weight = l.exp());
+    comps
+        .iter_mut()
+        .zip(logs)
+        .for_each(|(c, l)| c.weight = l.exp());
     Ok(Mixture::new(comps))
 }
 
@@ -121,7 +218,10 @@ pub fn fuse_densities<const D: usize>(
 ) -> Result<(f64, Mixture<D>), NumericError> {
     let (logs, mut comps) = product_log(p1, p2, w1, w2)?;
     let log_k = log_sum_exp(logs.iter().copied());
-    comps.iter_mut().zip(&logs).for_each(|(c, l)| c.weight = (l - log_k).exp());
+    comps
+        .iter_mut()
+        .zip(&logs)
+        .for_each(|(c, l)| c.weight = (l - log_k).exp());
     Ok((log_k, Mixture::new(comps)))
 }
 
@@ -154,7 +254,11 @@ pub fn fuse_tracks(t1: &Track, t2: &Track, w1: f64, w2: f64) -> Result<(Track, f
     Ok((
         Track {
             label: t1.label,
-            existence: if existence.is_finite() { existence } else { 0.0 },
+            existence: if existence.is_finite() {
+                existence
+            } else {
+                0.0
+            },
             density,
         },
         log_ab,
@@ -165,9 +269,14 @@ pub fn fuse_tracks(t1: &Track, t2: &Track, w1: f64, w2: f64) -> Result<(Track, f
 /// `C = −(1/β) ln((1 − r1)^α (1 − r2)^β + r1^α r2^β K(α, β))`. Zero for
 /// identical tracks; for α = 0.5 it is `−2 ln(√((1−r1)(1−r2)) + √(r1 r2) BC)`.
 pub fn renyi_cost(t1: &Track, t2: &Track, alpha: f64) -> Result<f64, NumericError> {
+    let log_k = log_normaliser(&t1.density, &t2.density, alpha, 1.0 - alpha)?;
+    Ok(renyi_from_log_k(t1.existence, t2.existence, log_k, alpha))
+}
+
+/// The Rényi cost of two tracks from their existences and `ln K(α, β)`.
+pub fn renyi_from_log_k(r1: f64, r2: f64, log_k: f64, alpha: f64) -> f64 {
     let beta = 1.0 - alpha;
-    let log_k = log_normaliser(&t1.density, &t2.density, alpha, beta)?;
-    let (la, lb) = bernoulli_terms(t1.existence, t2.existence, log_k, alpha, beta);
+    let (la, lb) = bernoulli_terms(r1, r2, log_k, alpha, beta);
     // Rounding can leave a hair below zero for identical tracks.
-    Ok((-log_sum_exp([la, lb]) / beta).max(0.0))
+    (-log_sum_exp([la, lb]) / beta).max(0.0)
 }

@@ -365,12 +365,8 @@ fn set_cost(costs: &mut CostMatrix, row: usize, col: usize, value: f64) {
 /// Failure of one filter step.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FilterError {
-    #[error("scan {scan}: {source}")]
-    Numeric {
-        scan: u32,
-        #[source]
-        source: NumericError,
-    },
+    #[error("scan {scan}: {cause}")]
+    Numeric { scan: u32, cause: NumericError },
 }
 
 /// One sensor's LMB filter.
@@ -460,7 +456,7 @@ impl LmbFilter {
     ) -> Result<&[Track], FilterError> {
         let predicted = self.predict(scan);
         let out = update(&predicted, measurements, &self.sensor, &self.params)
-            .map_err(|source| FilterError::Numeric { scan, source })?;
+            .map_err(|cause| FilterError::Numeric { scan, cause })?;
         let gamma_t = self.params.truncation_threshold;
         self.posterior = out
             .tracks

@@ -36,21 +36,17 @@ pub enum RecordingError {
         line: u64,
         message: String,
     },
-    #[error("{file}: {source}")]
-    Csv {
-        file: String,
-        #[source]
-        source: csv::Error,
-    },
+    #[error("{file}: {cause}")]
+    Csv { file: String, cause: csv::Error },
     #[error("{file}: no measurement rows")]
     Empty { file: String },
 }
 
 /// Writes a run's truth and every sensor's reports.
 pub fn write_run(data: &RunData, out: impl Write, file: &str) -> Result<(), RecordingError> {
-    let csv_err = |source| RecordingError::Csv {
+    let csv_err = |cause| RecordingError::Csv {
         file: file.to_string(),
-        source,
+        cause,
     };
     let mut w = csv::Writer::from_writer(out);
     for k in 0..data.scans {
@@ -103,9 +99,9 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
         .from_reader(input);
     let mut truth_rows: Vec<(u32, TruthPoint)> = Vec::new();
     let mut reports: Vec<(u32, u32, Measurement, Origin)> = Vec::new();
-    let csv_err = |source| RecordingError::Csv {
+    let csv_err = |cause| RecordingError::Csv {
         file: name.clone(),
-        source,
+        cause,
     };
     let headers = reader.headers().map_err(csv_err)?.clone();
     let mut record = csv::StringRecord::new();

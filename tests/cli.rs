@@ -168,15 +168,19 @@ fn simulate_is_deterministic_across_thread_counts_and_writes_every_output() {
     assert_eq!(s["runs"], 4);
     assert_eq!(s["scans"], 65);
     assert_eq!(s["truth_cardinality"].as_array().unwrap().len(), 65);
-    for m in ["local", "local-phd"] {
+    // All five default methods.
+    assert_eq!(s["methods"].as_object().unwrap().len(), 5);
+    for m in ["local", "gci-lsm", "gci-lmb", "gci-gmb", "gci-phd"] {
         assert_eq!(s["methods"][m]["ospa"].as_array().unwrap().len(), 65);
         assert!(s["methods"][m]["mean_ospa"].as_f64().unwrap() > 0.0);
     }
     assert!(
-        s["methods"]["local-phd"]["ospa2"].is_null(),
+        s["methods"]["gci-phd"]["ospa2"].is_null(),
         "the PHD has no labels"
     );
-    assert!(s["methods"]["local"]["ospa2"].as_f64().is_some());
+    assert!(s["methods"]["gci-lsm"]["ospa2"].as_f64().is_some());
+    let jsonl = std::fs::read_to_string(dir.path().join("1/estimates.jsonl")).unwrap();
+    assert_eq!(jsonl.lines().count(), 5 * 65);
 }
 
 /// `export` then `track` on the CSV reproduces `simulate --runs 1` exactly.

@@ -92,3 +92,73 @@ fn prior_birth_local_lmb_is_accurate() {
     // Scan 0: both targets present and reported in most runs.
     assert!(m.cardinality[0] > 1.5, "{:?}", m.cardinality);
 }
+
+/// The paper's Experiment 1 in miniature: with adaptive birth the sensors'
+/// labels disagree, label-wise GCI-LMB collapses and GCI-LSM does not.
+#[test]
+fn label_space_matching_survives_adaptive_birth() {
+    let s = scenario("scenario1-abp.toml");
+    let e = evaluate(&s, 6, &Method::DEFAULT, &|| {}).unwrap();
+    let ospa = |m: Method| e.methods[&m].mean_ospa.unwrap();
+    assert!(
+        ospa(Method::GciLsm) < 0.5 * ospa(Method::GciLmb),
+        "{:?}",
+        e.methods
+    );
+    assert!(
+        ospa(Method::GciLsm) < ospa(Method::Local),
+        "{:?}",
+        e.methods
+    );
+    assert!(
+        ospa(Method::GciGmb) < 0.5 * ospa(Method::GciLmb),
+        "{:?}",
+        e.methods
+    );
+}
+
+/// Consensus labels persist: in a run of scenario 1 with known birth points,
+/// GCI-LSM reports its two targets under (nearly) two labels in all.
+#[test]
+fn consensus_labels_follow_targets() {
+    let s = scenario("scenario1-pbp.toml");
+    let data = simulate_run(&s, 0);
+    let out = run_methods(&s, &data, &[Method::GciLsm], 0, false).unwrap();
+    let labels: std::collections::BTreeSet<Label> = out.methods[&Method::GciLsm]
+        .iter()
+        .flatten()
+        .filter_map(|e| e.label)
+        .collect();
+    assert!((2..=3).contains(&labels.len()), "{labels:?}");
+}
+
+/// `fusion.feedback`: off, each local filter stays independent; on, every
+/// local filter starts each scan from the fused posterior. The local method
+/// is the same either way, the fused result is not, and both track well.
+#[test]
+fn feedback_mode_changes_fusion_but_not_the_local_filter() {
+    let off = scenario("scenario1-pbp.toml");
+    let mut on = off.clone();
+    on.config.fusion.feedback = true;
+    let methods = [
+        Method::Local,
+        Method::GciLsm,
+        Method::GciGmb,
+        Method::GciPhd,
+    ];
+    let (a, b) = (
+        evaluate(&off, 4, &methods, &|| {}).unwrap(),
+        evaluate(&on, 4, &methods, &|| {}).unwrap(),
+    );
+    assert_eq!(a.methods[&Method::Local], b.methods[&Method::Local]);
+    for m in [Method::GciLsm, Method::GciGmb, Method::GciPhd] {
+        assert_ne!(a.methods[&m].ospa, b.methods[&m].ospa, "{m}");
+    }
+    for m in [Method::GciLsm, Method::GciGmb] {
+        assert!(
+            b.methods[&m].mean_ospa.unwrap() < 10.0,
+            "{m}: {:?}",
+            b.methods[&m]
+        );
+    }
+}

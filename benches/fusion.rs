@@ -1,0 +1,66 @@
+//! One matching + fusion step of three scenario-2 posteriors (scan 45, all
+//! five targets present), per fusion method.
+
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use labelfuse::config::Scenario;
+use labelfuse::eval::simulate_run;
+use labelfuse::fusion::{SensorPosterior, gci_gmb, gci_lmb, gci_lsm};
+use labelfuse::lmb::{LmbFilter, Track};
+
+fn posteriors(name: &str) -> (Scenario, Vec<Vec<Track>>) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scenario = Scenario::load(&root.join(format!("config/scenarios/{name}.toml")))
+        .expect("bundled config");
+    let data = simulate_run(&scenario, 0);
+    let cfg = &scenario.config;
+    let tracks = scenario
+        .sensors
+        .iter()
+        .zip(&data.sensors)
+        .map(|(s, (_, reports))| {
+            let mut f = LmbFilter::new(
+                scenario.motion.clone(),
+                s.model.clone(),
+                cfg.filter.clone(),
+                cfg.birth.clone(),
+            );
+            for (k, scan) in reports.iter().enumerate().take(46) {
+                f.step(k as u32, &scan.measurements).expect("filter step");
+            }
+            f.posterior().to_vec()
+        })
+        .collect();
+    (scenario, tracks)
+}
+
+fn fusion_step(c: &mut Criterion) {
+    for name in ["scenario2", "scenario2-pbp"] {
+        let (scenario, tracks) = posteriors(name);
+        let inputs: Vec<SensorPosterior> = tracks
+            .iter()
+            .enumerate()
+            .map(|(i, t)| SensorPosterior {
+                sensor: i as u32 + 1,
+                weight: 1.0 / 3.0,
+                tracks: t,
+            })
+            .collect();
+        let params = &scenario.config.fusion;
+        let sizes: Vec<usize> = tracks.iter().map(Vec::len).collect();
+        eprintln!("{name}: tracks per sensor {sizes:?}");
+        c.bench_function(&format!("gci-lsm/{name}"), |b| {
+            b.iter(|| gci_lsm(&inputs, params).expect("fusion"))
+        });
+        c.bench_function(&format!("gci-gmb/{name}"), |b| {
+            b.iter(|| gci_gmb(&inputs, params).expect("fusion"))
+        });
+        c.bench_function(&format!("gci-lmb/{name}"), |b| {
+            b.iter(|| gci_lmb(&inputs, params).expect("fusion"))
+        });
+    }
+}
+
+criterion_group!(benches, fusion_step);
+criterion_main!(benches);

@@ -1,0 +1,714 @@
+//! GCI of Gaussian mixtures and Bernoulli tracks, the Rényi matching cost,
+//! label-space matching and the fusion methods, each against an independent
+//! computation (grid integration, closed forms, brute force).
+
+mod common;
+
+use approx::assert_relative_eq;
+use common::{normal_pdf, random_spd, random_vector, rng};
+use labelfuse::fusion::{
+    ConsensusLabels, FusedTrack, FusionParams, SensorPosterior, gci_gmb, gci_lmb, gci_lsm,
+    match_label_spaces, matching_costs, metropolis_weights,
+};
+use labelfuse::gaussian::{Component, Mixture};
+use labelfuse::gci::{fuse_densities, fuse_tracks, log_normaliser, power, renyi_cost};
+use labelfuse::lmb::{Label, Track};
+use nalgebra::{Matrix4, SMatrix, SVector, Vector4};
+use rand::RngExt;
+use rand::seq::SliceRandom;
+
+/// Riemann sum of `f` over the box `[lo, hi]^D` with `n` points per axis.
+fn grid_integral<const D: usize>(
+    lo: &SVector<f64, D>,
+    hi: &SVector<f64, D>,
+    n: usize,
+    f: impl Fn(&SVector<f64, D>) -> f64,
+) -> f64 {
+    let step = (hi - lo) / n as f64;
+    let cell: f64 = step.iter().product();
+    let mut idx = [0usize; D];
+    let mut sum = 0.0;
+    loop {
+        let x = SVector::<f64, D>::from_fn(|d, _| lo[d] + (idx[d] as f64 + 0.5) * step[d]);
+        sum += f(&x);
+        let mut d = 0;
+        loop {
+            idx[d] += 1;
+            if idx[d] < n {
+                break;
+            }
+            idx[d] = 0;
+            d += 1;
+            if d == D {
+                return sum * cell;
+            }
+        }
+    }
+}
+
+fn mixture_pdf<const D: usize>(p: &Mixture<D>, x: &SVector<f64, D>) -> f64
+where
+    nalgebra::Const<D>: nalgebra::DimMin<nalgebra::Const<D>, Output = nalgebra::Const<D>>,
+{
+    p.components
+        .iter()
+        .map(|c| c.weight * normal_pdf(x, &c.mean, &c.cov))
+        .sum()
+}
+
+/// The power of a single Gaussian is exact: `(w N(x; m, P))^ω` pointwise.
+#[test]
+fn power_of_one_gaussian_is_exact() {
+    let mut r = rng(40);
+    for _ in 0..50 {
+        let omega = r.random_range(0.1..0.9);
+        let p = Mixture::new(vec![Component::new(
+            r.random_range(0.2..3.0),
+            random_vector::<4>(&mut r, 5.0),
+            random_spd::<4>(&mut r, 2.0),
+        )]);
+        let pw = power(&p, omega).unwrap();
+        for _ in 0..5 {
+            let x = p.components[0].mean + random_vector::<4>(&mut r, 2.0);
+            assert_relative_eq!(
+                mixture_pdf(&pw, &x),
+                mixture_pdf(&p, &x).powf(omega),
+                max_relative = 1e-9
+            );
+        }
+    }
+}
+
+/// K(ω1, ω2) against a grid integral of `p1^ω1 p2^ω2`: exact for single
+/// Gaussians (2-D and 4-D); for well-separated 2-D mixtures the power
+/// approximation holds to 1e-6 relative.
+#[test]
+fn normaliser_matches_grid_integration() {
+    let mut r = rng(41);
+    for case in 0..10 {
+        let (w1, w2) = {
+            let a = r.random_range(0.2..0.8);
+            (a, 1.0 - a)
+        };
+        // 2-D single Gaussians.
+        let p1 = Mixture::single(
+            random_vector::<2>(&mut r, 3.0),
+            random_spd::<2>(&mut r, 2.0),
+        );
+        let p2 = Mixture::single(
+            random_vector::<2>(&mut r, 3.0),
+            random_spd::<2>(&mut r, 2.0),
+        );
+        let k = log_normaliser(&p1, &p2, w1, w2).unwrap().exp();
+        let lo = SVector::<f64, 2>::repeat(-30.0);
+        let grid = grid_integral(&lo, &-lo, 600, |x| {
+            mixture_pdf(&p1, x).powf(w1) * mixture_pdf(&p2, x).powf(w2)
+        });
+        assert_relative_eq!(k, grid, max_relative = 1e-6);
+
+        // 2-D mixtures whose components are far apart (the regime where the
+        // power approximation is accurate).
+        let sep = |r: &mut rand_chacha::ChaCha8Rng, centre: f64| {
+            let mut m = Mixture::new(vec![
+                Component::new(
+                    0.3,
+                    SVector::<f64, 2>::new(centre, 0.0),
+                    random_spd::<2>(r, 1.0),
+                ),
+                Component::new(
+                    0.7,
+                    SVector::<f64, 2>::new(centre + 40.0, 5.0),
+                    random_spd::<2>(r, 1.0),
+                ),
+            ]);
+            m.rescale_to(1.0);
+            m
+        };
+        let (q1, q2) = (sep(&mut r, -20.0), sep(&mut r, -19.0));
+        let k = log_normaliser(&q1, &q2, w1, w2).unwrap().exp();
+        let lo = SVector::<f64, 2>::new(-45.0, -25.0);
+        let hi = SVector::<f64, 2>::new(45.0, 30.0);
+        let grid = grid_integral(&lo, &hi, 900, |x| {
+            mixture_pdf(&q1, x).powf(w1) * mixture_pdf(&q2, x).powf(w2)
+        });
+        assert_relative_eq!(k, grid, max_relative = 1e-6);
+
+        if case < 2 {
+            // 4-D single Gaussians on a 40⁴ grid.
+            let p1 = Mixture::single(
+                random_vector::<4>(&mut r, 1.0),
+                random_spd::<4>(&mut r, 1.0),
+            );
+            let p2 = Mixture::single(
+                random_vector::<4>(&mut r, 1.0),
+                random_spd::<4>(&mut r, 1.0),
+            );
+            let k = log_normaliser(&p1, &p2, w1, w2).unwrap().exp();
+            let lo = SVector::<f64, 4>::repeat(-9.0);
+            let grid = grid_integral(&lo, &-lo, 40, |x| {
+                mixture_pdf(&p1, x).powf(w1) * mixture_pdf(&p2, x).powf(w2)
+            });
+            assert_relative_eq!(k, grid, max_relative = 1e-3);
+        }
+    }
+}
+
+/// Single-Gaussian GCI is covariance intersection:
+/// `P⁻¹ = ω1 P1⁻¹ + ω2 P2⁻¹`, `P⁻¹ m = ω1 P1⁻¹ m1 + ω2 P2⁻¹ m2`.
+#[test]
+fn single_gaussian_gci_is_covariance_intersection() {
+    let mut r = rng(42);
+    for _ in 0..100 {
+        let w1 = r.random_range(0.05..0.95);
+        let (m1, p1) = (
+            random_vector::<4>(&mut r, 10.0),
+            random_spd::<4>(&mut r, 3.0),
+        );
+        let (m2, p2) = (
+            random_vector::<4>(&mut r, 10.0),
+            random_spd::<4>(&mut r, 3.0),
+        );
+        let (_, fused) = fuse_densities(
+            &Mixture::single(m1, p1),
+            &Mixture::single(m2, p2),
+            w1,
+            1.0 - w1,
+        )
+        .unwrap();
+        assert_eq!(fused.len(), 1);
+        let i1 = p1.try_inverse().unwrap();
+        let i2 = p2.try_inverse().unwrap();
+        let info = i1 * w1 + i2 * (1.0 - w1);
+        let cov = info.try_inverse().unwrap();
+        let mean = cov * (i1 * m1 * w1 + i2 * m2 * (1.0 - w1));
+        let c = &fused.components[0];
+        assert_relative_eq!(c.weight, 1.0, max_relative = 1e-12);
+        assert_relative_eq!(c.cov, cov, epsilon = 1e-9, max_relative = 1e-8);
+        assert_relative_eq!(c.mean, mean, epsilon = 1e-8, max_relative = 1e-8);
+    }
+}
+
+fn track(label: (u32, u32), r: f64, density: Mixture<4>) -> Track {
+    Track {
+        label: Label::new(label.0, label.1),
+        existence: r,
+        density,
+    }
+}
+
+fn random_track(
+    r: &mut rand_chacha::ChaCha8Rng,
+    label: (u32, u32),
+    centre: Vector4<f64>,
+    components: usize,
+) -> Track {
+    let mut d = Mixture::new(
+        (0..components)
+            .map(|_| {
+                Component::new(
+                    r.random_range(0.2..1.0),
+                    centre + random_vector::<4>(r, 1.0),
+                    random_spd::<4>(r, 1.5),
+                )
+            })
+            .collect(),
+    );
+    d.rescale_to(1.0);
+    track(label, r.random_range(0.3..0.99), d)
+}
+
+/// Fusing a track with itself returns it: r and p unchanged. Exact for one
+/// component; for a mixture whose components are well apart (as mixture
+/// management leaves them) up to the GM power approximation.
+#[test]
+fn fusing_a_track_with_itself_returns_it() {
+    let mut r = rng(43);
+    for n in [1, 3] {
+        for _ in 0..20 {
+            let centre = random_vector::<4>(&mut r, 50.0);
+            let mut t = random_track(&mut r, (0, 0), centre, n);
+            for (i, c) in t.density.components.iter_mut().enumerate() {
+                c.mean[0] += 30.0 * i as f64;
+            }
+            let (mut f, _) = fuse_tracks(&t, &t, 0.5, 0.5).unwrap();
+            f.density.manage_density(&Default::default());
+            let tol: f64 = if n == 1 { 1e-9 } else { 1e-6 };
+            assert_relative_eq!(f.existence, t.existence, max_relative = tol);
+            let (fm, fc) = f.density.moments();
+            let (tm, tc) = t.density.moments();
+            assert_relative_eq!(fm, tm, epsilon = 1e-6, max_relative = tol);
+            assert_relative_eq!(fc, tc, epsilon = 1e-6, max_relative = tol);
+            for x in [tm, tm + random_vector::<4>(&mut r, 2.0)] {
+                assert_relative_eq!(
+                    f.density.pdf(&x),
+                    t.density.pdf(&x),
+                    epsilon = 1e-15,
+                    max_relative = tol * 10.0
+                );
+            }
+        }
+    }
+}
+
+/// Bhattacharyya coefficient of two Gaussians, closed form.
+fn bhattacharyya(
+    m1: &Vector4<f64>,
+    p1: &Matrix4<f64>,
+    m2: &Vector4<f64>,
+    p2: &Matrix4<f64>,
+) -> f64 {
+    let p = (p1 + p2) / 2.0;
+    let d = m1 - m2;
+    let db = (d.transpose() * p.try_inverse().unwrap() * d)[0] / 8.0
+        + 0.5 * (p.determinant() / (p1.determinant() * p2.determinant()).sqrt()).ln();
+    (-db).exp()
+}
+
+#[test]
+fn renyi_cost_matches_closed_forms() {
+    let mut r = rng(44);
+    for _ in 0..100 {
+        let (m1, p1) = (
+            random_vector::<4>(&mut r, 3.0),
+            random_spd::<4>(&mut r, 2.0),
+        );
+        let (m2, p2) = (
+            random_vector::<4>(&mut r, 3.0),
+            random_spd::<4>(&mut r, 2.0),
+        );
+        let (r1, r2) = (r.random_range(0.01..0.99), r.random_range(0.01..0.99));
+        let t1 = track((0, 0), r1, Mixture::single(m1, p1));
+        let t2 = track((0, 1), r2, Mixture::single(m2, p2));
+        // Zero for identical tracks.
+        assert!(renyi_cost(&t1, &t1, 0.5).unwrap().abs() < 1e-12);
+        // α = 0.5: −2 ln(√((1−r1)(1−r2)) + √(r1 r2) BC).
+        let bc = bhattacharyya(&m1, &p1, &m2, &p2);
+        let want = -2.0 * (((1.0 - r1) * (1.0 - r2)).sqrt() + (r1 * r2).sqrt() * bc).ln();
+        assert_relative_eq!(
+            renyi_cost(&t1, &t2, 0.5).unwrap(),
+            want,
+            max_relative = 1e-9
+        );
+    }
+}
+
+/// α ≠ 0.5: the definition `R_α(f‖g) = 1/(α−1) ln ∫ f^α g^(1−α)` for two
+/// Bernoulli densities, `∫ f^α g^β = (1−r1)^α (1−r2)^β + r1^α r2^β ∫ p1^α p2^β`,
+/// with the spatial integral on a 4-D grid. Not symmetric.
+#[test]
+fn renyi_cost_matches_the_definition_off_half() {
+    let mut r = rng(45);
+    for alpha in [0.3, 0.7] {
+        let (m1, p1) = (
+            random_vector::<4>(&mut r, 1.0),
+            random_spd::<4>(&mut r, 1.0),
+        );
+        let (m2, p2) = (
+            random_vector::<4>(&mut r, 1.0),
+            random_spd::<4>(&mut r, 1.0),
+        );
+        let (r1, r2) = (0.8, 0.6);
+        let t1 = track((0, 0), r1, Mixture::single(m1, p1));
+        let t2 = track((0, 1), r2, Mixture::single(m2, p2));
+        let beta = 1.0 - alpha;
+        let lo = SVector::<f64, 4>::repeat(-9.0);
+        let spatial = grid_integral(&lo, &-lo, 40, |x| {
+            normal_pdf(x, &m1, &p1).powf(alpha) * normal_pdf(x, &m2, &p2).powf(beta)
+        });
+        let integral = (1.0 - r1).powf(alpha) * (1.0 - r2).powf(beta)
+            + r1.powf(alpha) * r2.powf(beta) * spatial;
+        let want = integral.ln() / (alpha - 1.0);
+        assert_relative_eq!(
+            renyi_cost(&t1, &t2, alpha).unwrap(),
+            want,
+            max_relative = 1e-3
+        );
+        let swapped = renyi_cost(&t2, &t1, alpha).unwrap();
+        assert!((swapped - want).abs() > 1e-4, "asymmetric for α = {alpha}");
+    }
+}
+
+#[test]
+fn renyi_cost_grows_with_separation() {
+    let p = Matrix4::from_diagonal(&Vector4::new(2.0, 2.0, 10.0, 10.0));
+    let base = track((0, 0), 0.95, Mixture::single(Vector4::zeros(), p));
+    let mut last = 0.0;
+    for d in [0.5, 1.0, 2.0, 4.0, 8.0, 16.0] {
+        let other = track(
+            (0, 1),
+            0.95,
+            Mixture::single(Vector4::new(d, 0.0, 0.0, 0.0), p),
+        );
+        let c = renyi_cost(&base, &other, 0.5).unwrap();
+        assert!(c > last, "cost {c} at {d} m not above {last}");
+        last = c;
+    }
+}
+
+/// Two sensors see the same targets under unrelated labels: sensor 2 is a
+/// noisy copy of sensor 1, relabelled by a hidden permutation, with some
+/// tracks dropped and spurious ones added. GCI-LSM pairs every true pair and
+/// leaves the spurious ones out; GCI-LMB, pairing equal labels, loses them.
+#[test]
+fn matching_recovers_a_hidden_permutation_where_label_fusion_fails() {
+    let mut r = rng(46);
+    let params = FusionParams::default();
+    for case in 0..50 {
+        let n = r.random_range(3..9);
+        let s1: Vec<Track> = (0..n)
+            .map(|i| {
+                let centre = Vector4::new(
+                    i as f64 * 200.0 - 800.0,
+                    r.random_range(-800.0..800.0),
+                    10.0,
+                    -5.0,
+                );
+                let k = r.random_range(1..3);
+                let mut t = random_track(&mut r, (0, i as u32), centre, k);
+                t.existence = r.random_range(0.6..0.999);
+                t
+            })
+            .collect();
+        let mut perm: Vec<u32> = (0..n as u32).collect();
+        perm.shuffle(&mut r);
+        let keep: Vec<bool> = (0..n).map(|_| r.random::<f64>() > 0.25).collect();
+        let mut s2: Vec<Track> = Vec::new();
+        let mut truth: Vec<(usize, Label)> = Vec::new();
+        for (i, t) in s1.iter().enumerate() {
+            if keep[i] {
+                let mut u = t.clone();
+                u.label = Label::new(3, perm[i]);
+                u.density
+                    .components
+                    .iter_mut()
+                    .for_each(|c| c.mean += random_vector::<4>(&mut r, 0.5));
+                u.existence = (t.existence + r.random_range(-0.05..0.05)).clamp(0.5, 0.999);
+                truth.push((i, u.label));
+                s2.push(u);
+            }
+        }
+        for k in 0..r.random_range(0..4) {
+            let far = Vector4::new(
+                r.random_range(-900.0..900.0),
+                2000.0 + 300.0 * k as f64,
+                0.0,
+                0.0,
+            );
+            let mut t = random_track(&mut r, (3, 100 + k), far, 1);
+            t.existence = r.random_range(0.5..0.99);
+            s2.push(t);
+        }
+        s2.shuffle(&mut r);
+        let costs = matching_costs(&s1, &s2, params.alpha, params.spatial_gate).unwrap();
+        let mut pairs: Vec<(usize, Label)> =
+            match_label_spaces(&costs, s2.len(), params.match_threshold)
+                .into_iter()
+                .map(|(i, j)| (i, s2[j].label))
+                .collect();
+        pairs.sort();
+        assert_eq!(pairs, truth, "case {case}");
+
+        let inputs = [
+            SensorPosterior {
+                sensor: 1,
+                weight: 0.5,
+                tracks: &s1,
+            },
+            SensorPosterior {
+                sensor: 2,
+                weight: 0.5,
+                tracks: &s2,
+            },
+        ];
+        let lsm = gci_lsm(&inputs, &params).unwrap();
+        assert_eq!(lsm.len(), truth.len(), "case {case}");
+        for f in &lsm {
+            assert!(f.track.existence > 0.5, "case {case}: {f:?}");
+            let (i, l2) = (f.sources[0].1.index as usize, f.sources[1].1);
+            assert!(truth.contains(&(i, l2)), "case {case}: wrong pair");
+        }
+        // Label-wise fusion pairs (0, i) with (3, j): no label is shared.
+        assert!(gci_lmb(&inputs, &params).unwrap().is_empty());
+    }
+}
+
+/// GCI-GMB with K = 1 is the fusion on the single best fusion map, found
+/// here by brute force over every map with its weight from the definition.
+#[test]
+fn gmb_with_one_map_is_the_best_map_fusion() {
+    let mut r = rng(47);
+    let params = FusionParams {
+        gmb_hypotheses: 1,
+        spatial_gate: f64::INFINITY,
+        ..FusionParams::default()
+    };
+    for case in 0..30 {
+        let make = |r: &mut rand_chacha::ChaCha8Rng, sensor: u32, n: usize| -> Vec<Track> {
+            (0..n)
+                .map(|i| {
+                    random_track(
+                        r,
+                        (sensor, i as u32),
+                        Vector4::new(i as f64 * 3.0, 0.0, 0.0, 0.0),
+                        1,
+                    )
+                })
+                .collect()
+        };
+        let (n1, n2) = (r.random_range(1..4), r.random_range(1..4));
+        let (s1, s2) = (make(&mut r, 1, n1), make(&mut r, 2, n2));
+        let (w1, w2) = (0.5, 0.5);
+        // Every fusion map: each sensor-1 track paired with a distinct sensor-2
+        // track or unpaired. W(τ) = Π pairs (a + b) · Π unpaired (1 − r)^ω.
+        let mut best: Option<(f64, Vec<Option<usize>>)> = None;
+        fn maps(
+            n1: usize,
+            n2: usize,
+            i: usize,
+            used: &mut Vec<bool>,
+            cur: &mut Vec<Option<usize>>,
+            out: &mut Vec<Vec<Option<usize>>>,
+        ) {
+            if i == n1 {
+                out.push(cur.clone());
+                return;
+            }
+            cur.push(None);
+            maps(n1, n2, i + 1, used, cur, out);
+            cur.pop();
+            for j in 0..n2 {
+                if !used[j] {
+                    used[j] = true;
+                    cur.push(Some(j));
+                    maps(n1, n2, i + 1, used, cur, out);
+                    cur.pop();
+                    used[j] = false;
+                }
+            }
+        }
+        let mut all = Vec::new();
+        maps(
+            s1.len(),
+            s2.len(),
+            0,
+            &mut vec![false; s2.len()],
+            &mut Vec::new(),
+            &mut all,
+        );
+        for tau in all {
+            let mut w = 1.0;
+            let mut paired2 = vec![false; s2.len()];
+            for (i, t) in tau.iter().enumerate() {
+                match t {
+                    Some(j) => {
+                        paired2[*j] = true;
+                        let k = log_normaliser(&s1[i].density, &s2[*j].density, w1, w2)
+                            .unwrap()
+                            .exp();
+                        let (r1, r2) = (s1[i].existence, s2[*j].existence);
+                        w *= r1.powf(w1) * r2.powf(w2) * k
+                            + (1.0 - r1).powf(w1) * (1.0 - r2).powf(w2);
+                    }
+                    None => w *= (1.0 - s1[i].existence).powf(w1),
+                }
+            }
+            for (j, p) in paired2.iter().enumerate() {
+                if !p {
+                    w *= (1.0 - s2[j].existence).powf(w2);
+                }
+            }
+            if best.as_ref().is_none_or(|b| w > b.0) {
+                best = Some((w, tau));
+            }
+        }
+        let (_, tau) = best.unwrap();
+        let inputs = [
+            SensorPosterior {
+                sensor: 1,
+                weight: 0.5,
+                tracks: &s1,
+            },
+            SensorPosterior {
+                sensor: 2,
+                weight: 0.5,
+                tracks: &s2,
+            },
+        ];
+        let gmb = gci_gmb(&inputs, &params).unwrap();
+        let expected: Vec<(usize, usize)> = tau
+            .iter()
+            .enumerate()
+            .filter_map(|(i, t)| t.map(|j| (i, j)))
+            .collect();
+        assert_eq!(gmb.len(), expected.len(), "case {case}");
+        for (f, &(i, j)) in gmb.iter().zip(&expected) {
+            let (mut want, _) = fuse_tracks(&s1[i], &s2[j], w1, w2).unwrap();
+            want.density.manage_density(&params.mixture);
+            assert_eq!(f.track.label, s1[i].label);
+            assert_relative_eq!(f.track.existence, want.existence, max_relative = 1e-9);
+            assert_relative_eq!(
+                f.track.density.moments().0,
+                want.density.moments().0,
+                max_relative = 1e-9
+            );
+        }
+    }
+}
+
+/// Algorithm 1 with three sensors and equal weights does not depend on the
+/// order in which sensors are folded in, for single-Gaussian tracks (the GM
+/// power is then exact and GCI is associative). With mixtures the power
+/// approximation and mixture management make the order matter slightly.
+#[test]
+fn three_sensor_fusion_is_independent_of_order() {
+    let mut r = rng(48);
+    let params = FusionParams::default();
+    for _ in 0..20 {
+        let centres: Vec<Vector4<f64>> = (0..4)
+            .map(|i| Vector4::new(i as f64 * 300.0, 0.0, 5.0, 5.0))
+            .collect();
+        let mut sensors: Vec<Vec<Track>> = Vec::new();
+        for s in 0..3 {
+            let mut tracks = Vec::new();
+            for (i, c) in centres.iter().enumerate() {
+                let c = c + random_vector::<4>(&mut r, 1.0);
+                tracks.push(random_track(&mut r, (s, i as u32), c, 1));
+            }
+            sensors.push(tracks);
+        }
+        let fuse = |order: [usize; 3]| -> Vec<FusedTrack> {
+            let inputs: Vec<SensorPosterior> = order
+                .iter()
+                .map(|&s| SensorPosterior {
+                    sensor: s as u32,
+                    weight: 1.0 / 3.0,
+                    tracks: &sensors[s],
+                })
+                .collect();
+            let mut f = gci_lsm(&inputs, &params).unwrap();
+            f.sort_by(|a, b| {
+                a.track.density.components[0].mean[0]
+                    .total_cmp(&b.track.density.components[0].mean[0])
+            });
+            f
+        };
+        let a = fuse([0, 1, 2]);
+        for order in [[2, 1, 0], [1, 2, 0], [0, 2, 1]] {
+            let b = fuse(order);
+            assert_eq!(a.len(), b.len());
+            for (x, y) in a.iter().zip(&b) {
+                assert_relative_eq!(x.track.existence, y.track.existence, max_relative = 1e-9);
+                let (cx, cy) = (
+                    &x.track.density.components[0],
+                    &y.track.density.components[0],
+                );
+                assert_relative_eq!(cx.mean, cy.mean, max_relative = 1e-9);
+                assert_relative_eq!(cx.cov, cy.cov, max_relative = 1e-9);
+            }
+        }
+    }
+}
+
+#[test]
+fn metropolis_weights_of_a_path_graph() {
+    // 0 - 1 - 2: degrees 1, 2, 1.
+    let w = metropolis_weights(3, &[(0, 1), (1, 2)]);
+    let third = 1.0 / 3.0;
+    let want = [
+        [1.0 - third, third, 0.0],
+        [third, third, third],
+        [0.0, third, 1.0 - third],
+    ];
+    for i in 0..3 {
+        for j in 0..3 {
+            assert_relative_eq!(w[i][j], want[i][j], max_relative = 1e-12);
+            assert_relative_eq!(w[i][j], w[j][i]);
+        }
+        assert_relative_eq!(w[i].iter().sum::<f64>(), 1.0, max_relative = 1e-12);
+    }
+    // Fully connected: equal weights.
+    let w = metropolis_weights(4, &[(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]);
+    assert!(w.iter().flatten().all(|&x| (x - 0.25).abs() < 1e-12));
+}
+
+/// Consensus labels follow shared sources from scan to scan, even when one
+/// sensor relabels its track, and new tracks get new labels.
+#[test]
+fn consensus_labels_persist() {
+    let t = |l: (u32, u32)| {
+        track(
+            l,
+            0.9,
+            Mixture::single(Vector4::zeros(), Matrix4::identity()),
+        )
+    };
+    let fused = |sources: Vec<(u32, (u32, u32))>| FusedTrack {
+        track: t((99, 99)),
+        sources: sources
+            .into_iter()
+            .map(|(s, l)| (s, Label::new(l.0, l.1)))
+            .collect(),
+    };
+    let mut c = ConsensusLabels::new();
+    let mut k0 = vec![
+        fused(vec![(1, (0, 0)), (2, (0, 5))]),
+        fused(vec![(1, (0, 1)), (2, (0, 6))]),
+    ];
+    c.assign(0, &mut k0);
+    let (a, b) = (k0[0].track.label, k0[1].track.label);
+    assert_ne!(a, b);
+    // Scan 1: sensor 1 relabelled the first target; order swapped; a new track.
+    let mut k1 = vec![
+        fused(vec![(1, (0, 1)), (2, (0, 6))]),
+        fused(vec![(1, (1, 3)), (2, (0, 5))]),
+        fused(vec![(1, (1, 4)), (2, (1, 0))]),
+    ];
+    c.assign(1, &mut k1);
+    assert_eq!(k1[0].track.label, b);
+    assert_eq!(k1[1].track.label, a);
+    assert_eq!(k1[2].track.label, Label::new(1, 0));
+    // Scan 2: the first target now only through sensor 1's new label.
+    let mut k2 = vec![fused(vec![(1, (1, 3)), (2, (2, 0))])];
+    c.assign(2, &mut k2);
+    assert_eq!(k2[0].track.label, a);
+}
+
+/// A covariance matrix helper check: fused covariances stay SPD over a long
+/// chain of folds (GCI never loses positive definiteness).
+#[test]
+fn repeated_fusion_keeps_covariances_spd() {
+    let mut r = rng(49);
+    let mut t = random_track(&mut r, (0, 0), Vector4::zeros(), 3);
+    for _ in 0..200 {
+        let centre = random_vector::<4>(&mut r, 1.0);
+        let other = random_track(&mut r, (1, 0), centre, 2);
+        let (mut f, _) = fuse_tracks(&t, &other, 0.7, 0.3).unwrap();
+        f.density.manage_density(&Default::default());
+        for c in &f.density.components {
+            let c: &SMatrix<f64, 4, 4> = &c.cov;
+            assert_eq!(*c, c.transpose());
+            assert!(c.symmetric_eigenvalues().min() > 0.0);
+        }
+        assert!(f.existence.is_finite());
+        t = f;
+    }
+}
+
+/// The position-only bound used to skip far pairs never undercuts ln K.
+#[test]
+fn normaliser_upper_bound_holds() {
+    use labelfuse::gci::{Prepared, log_normaliser_prepared, log_normaliser_upper_bound};
+    let mut r = rng(50);
+    for _ in 0..500 {
+        let w1 = r.random_range(0.1..0.9);
+        let (n1, n2) = (r.random_range(1..4), r.random_range(1..4));
+        let c1 = random_vector::<4>(&mut r, 20.0);
+        let c2 = random_vector::<4>(&mut r, 20.0);
+        let a = random_track(&mut r, (0, 0), c1, n1).density;
+        let b = random_track(&mut r, (0, 1), c2, n2).density;
+        let (pa, pb) = (Prepared::new(&a).unwrap(), Prepared::new(&b).unwrap());
+        let exact = log_normaliser_prepared(&pa, &pb, w1, 1.0 - w1).unwrap();
+        let bound = log_normaliser_upper_bound(&pa, &pb, w1, 1.0 - w1);
+        assert!(bound >= exact - 1e-9, "bound {bound} < ln K {exact}");
+    }
+}

@@ -9,8 +9,13 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use std::io::Write;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
 use labelfuse::config::{ConfigError, Scenario};
 use labelfuse::eval::{self, Evaluation, Method};
+use labelfuse::network::Network;
 use labelfuse::{recording, report};
 
 const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
@@ -83,10 +88,43 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
-    /// Validate a scenario file and print every problem with its key path.
+    /// Validate a scenario or network file and print every problem with its
+    /// key path.
     Check {
         #[arg(long)]
         config: PathBuf,
+    },
+    /// Start every node of a network (config/networks/*.toml) as its own
+    /// process, supervise them, and print the consensus tracks and, where the
+    /// truth is known, the OSPA per scan.
+    Launch {
+        /// Network file.
+        #[arg(long)]
+        config: PathBuf,
+        /// Scans to run (default: the network's).
+        #[arg(long)]
+        scans: Option<u32>,
+        /// Write every fusion node's consensus to DIR/<fusion id>.jsonl.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Subscribe to a fusion node's consensus and print it as JSON lines.
+    Listen {
+        /// Network file (gives the iceoryx2 domain and the service names).
+        #[arg(long)]
+        config: PathBuf,
+        /// Fusion node to listen to (default: the first in the file).
+        #[arg(long)]
+        id: Option<String>,
+        /// Full service name instead of a fusion node id.
+        #[arg(long)]
+        service: Option<String>,
+        /// Also write the lines to this file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Stop after this many messages (default: until Ctrl-C).
+        #[arg(long)]
+        count: Option<u32>,
     },
 }
 
@@ -139,6 +177,14 @@ fn run(cli: Cli) -> Result<()> {
             out,
         } => track(&config, &measurements, &methods, &out),
         Command::Check { config } => check(&config),
+        Command::Launch { config, scans, out } => launch(&config, scans, out),
+        Command::Listen {
+            config,
+            id,
+            service,
+            out,
+            count,
+        } => listen(&config, id, service, out, count),
     }
 }
 
@@ -245,16 +291,33 @@ fn track(config: &Path, measurements: &Path, methods: &str, out: &Path) -> Resul
 }
 
 fn check(config: &Path) -> Result<()> {
-    match Scenario::load(config) {
-        Ok(s) => {
-            println!(
-                "{}: ok (scenario `{}`, {} sensors, {} targets, {} scans)",
-                config.display(),
+    let text = std::fs::read_to_string(config)
+        .with_context(|| format!("{}: cannot read", config.display()))?;
+    let result = if labelfuse::config::looks_like_network(&text) {
+        Network::from_toml(&text, config).map(|n| {
+            format!(
+                "network `{}`: {} sensor nodes, {} fusion nodes, {} scans every {} ms",
+                n.config.name,
+                n.config.sensors.len(),
+                n.config.fusion.len(),
+                n.scans(),
+                n.config.scan_period_ms
+            )
+        })
+    } else {
+        Scenario::from_toml(&text, config).map(|s| {
+            format!(
+                "scenario `{}`, {} sensors, {} targets, {} scans",
                 s.config.name,
                 s.sensors.len(),
                 s.config.targets.len(),
                 s.config.scans
-            );
+            )
+        })
+    };
+    match result {
+        Ok(summary) => {
+            println!("{}: ok ({summary})", config.display());
             Ok(())
         }
         Err(e @ ConfigError::Io { .. }) => Err(e.into()),
@@ -265,4 +328,111 @@ fn check(config: &Path) -> Result<()> {
             bail!("{}: invalid", config.display())
         }
     }
+}
+
+fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()> {
+    let net = Network::load(config)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("installing the signal handler")?;
+    }
+    let (dir, temporary) = match out {
+        Some(d) => (d, false),
+        None => (
+            std::env::temp_dir().join(format!("labelfuse-launch-{}", std::process::id())),
+            true,
+        ),
+    };
+    let bin_dir = std::env::current_exe()
+        .context("locating this executable")?
+        .parent()
+        .map(Path::to_path_buf)
+        .context("locating the node executables")?;
+    let opts = labelfuse::launch::LaunchOptions {
+        scans,
+        out: dir.clone(),
+        bin_dir,
+        extra_args: Default::default(),
+    };
+    let start = Instant::now();
+    let report = labelfuse::launch::launch(&net, &opts, &stop)?;
+    let wall = start.elapsed().as_secs_f64();
+    println!("network `{}`: {:.2} s", net.config.name, wall);
+    for n in &report.nodes {
+        println!(
+            "  {:<16} {} (restarts: {})",
+            n.name,
+            if n.exits.is_empty() {
+                "never started".to_string()
+            } else {
+                n.exits.join(", then ")
+            },
+            n.restarts
+        );
+    }
+    for f in &net.config.fusion {
+        let path = dir.join(format!("{}.jsonl", f.id));
+        match labelfuse::launch::consensus_table(&net, &path) {
+            Ok(table) => print!("{table}"),
+            Err(e) => println!("  {}: {e}", path.display()),
+        }
+    }
+    if temporary {
+        let _ = std::fs::remove_dir_all(&dir);
+    } else {
+        println!("consensus written to {}", dir.display());
+    }
+    let failed = report.failed_fusion_nodes();
+    if report.interrupted {
+        bail!("interrupted");
+    }
+    if !failed.is_empty() {
+        bail!("fusion nodes that did not complete: {}", failed.join(", "));
+    }
+    Ok(())
+}
+
+fn listen(
+    config: &Path,
+    id: Option<String>,
+    service: Option<String>,
+    out: Option<PathBuf>,
+    count: Option<u32>,
+) -> Result<()> {
+    let net = Network::load(config)?;
+    let id = id.unwrap_or_else(|| net.config.fusion[0].id.clone());
+    let service = service.unwrap_or_else(|| labelfuse::ipc::fusion_service(&net.config.name, &id));
+    let mut file = match &out {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("{}: cannot create", p.display()))?,
+        )),
+        None => None,
+    };
+    let threshold = net.scenario.config.filter.estimate_threshold;
+    let mut seen = 0u32;
+    labelfuse::launch::listen(
+        &net.config.domain,
+        &service,
+        net.config.max_message_bytes,
+        |scan, tracks, contributors| {
+            let estimates = labelfuse::lmb::extract_estimates(tracks, threshold);
+            let mut line = Vec::new();
+            labelfuse::report::write_estimate_line(
+                &mut line,
+                "gci-lsm",
+                scan as usize,
+                &estimates,
+                Some(contributors),
+            )?;
+            std::io::stdout().write_all(&line)?;
+            if let Some(f) = file.as_mut() {
+                f.write_all(&line)?;
+                f.flush()?;
+            }
+            seen += 1;
+            Ok(count.is_none_or(|c| seen < c))
+        },
+    )?;
+    Ok(())
 }

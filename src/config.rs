@@ -207,6 +207,13 @@ fn one_line(e: &toml::de::Error, text: &str) -> String {
     }
 }
 
+/// Whether a TOML text is a network file (it names a scenario) rather than a
+/// scenario file.
+pub fn looks_like_network(text: &str) -> bool {
+    text.parse::<toml::Table>()
+        .is_ok_and(|t| t.contains_key("scenario") && t.contains_key("fusion"))
+}
+
 /// Collects problems with their key paths.
 #[derive(Default)]
 pub struct Checker {

@@ -59,6 +59,8 @@ struct EstimateLine<'a> {
     method: &'a str,
     scan: usize,
     tracks: Vec<TrackLine>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    contributors: Option<&'a [String]>,
 }
 
 #[derive(Serialize)]
@@ -68,6 +70,32 @@ struct TrackLine {
     x: [f64; 4],
 }
 
+/// Writes one `estimates.jsonl` line: `{"method","scan","tracks":[..]}`,
+/// plus `"contributors"` when given (consensus of a fusion node).
+pub fn write_estimate_line(
+    out: &mut impl Write,
+    method: &str,
+    scan: usize,
+    estimates: &[Estimate],
+    contributors: Option<&[String]>,
+) -> std::io::Result<()> {
+    let line = EstimateLine {
+        method,
+        scan,
+        tracks: estimates
+            .iter()
+            .map(|e| TrackLine {
+                label: e.label.map(|l| [l.birth_scan, l.index]),
+                r: e.existence,
+                x: [e.state[0], e.state[1], e.state[2], e.state[3]],
+            })
+            .collect(),
+        contributors,
+    };
+    serde_json::to_writer(&mut *out, &line)?;
+    out.write_all(b"\n")
+}
+
 /// Writes one `estimates.jsonl` line per scan of one method.
 pub fn write_estimate_lines(
     out: &mut impl Write,
@@ -75,20 +103,7 @@ pub fn write_estimate_lines(
     scans: &[Vec<Estimate>],
 ) -> std::io::Result<()> {
     for (scan, est) in scans.iter().enumerate() {
-        let line = EstimateLine {
-            method,
-            scan,
-            tracks: est
-                .iter()
-                .map(|e| TrackLine {
-                    label: e.label.map(|l| [l.birth_scan, l.index]),
-                    r: e.existence,
-                    x: [e.state[0], e.state[1], e.state[2], e.state[3]],
-                })
-                .collect(),
-        };
-        serde_json::to_writer(&mut *out, &line)?;
-        out.write_all(b"\n")?;
+        write_estimate_line(out, method, scan, est, None)?;
     }
     Ok(())
 }

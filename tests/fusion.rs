@@ -722,19 +722,44 @@ fn phd_fusion_mass_matches_the_bhattacharyya_coefficient() {
     let mut r = rng(51);
     let params = FusionParams::default();
     for _ in 0..50 {
-        let (m1, p1) = (random_vector::<4>(&mut r, 2.0), random_spd::<4>(&mut r, 2.0));
-        let (m2, p2) = (random_vector::<4>(&mut r, 2.0), random_spd::<4>(&mut r, 2.0));
+        let (m1, p1) = (
+            random_vector::<4>(&mut r, 2.0),
+            random_spd::<4>(&mut r, 2.0),
+        );
+        let (m2, p2) = (
+            random_vector::<4>(&mut r, 2.0),
+            random_spd::<4>(&mut r, 2.0),
+        );
         let (w1, w2) = (r.random_range(0.5..2.0), r.random_range(0.5..2.0));
         let d1 = Mixture::new(vec![Component::new(w1, m1, p1)]);
         let d2 = Mixture::new(vec![Component::new(w2, m2, p2)]);
         let inputs = [
-            SensorIntensity { sensor: 1, weight: 0.5, intensity: &d1 },
-            SensorIntensity { sensor: 2, weight: 0.5, intensity: &d2 },
+            SensorIntensity {
+                sensor: 1,
+                weight: 0.5,
+                intensity: &d1,
+            },
+            SensorIntensity {
+                sensor: 2,
+                weight: 0.5,
+                intensity: &d2,
+            },
         ];
         let fused = gci_phd(&inputs, &params.phd_mixture).unwrap();
         let want = (w1 * w2).sqrt() * bhattacharyya(&m1, &p1, &m2, &p2);
         assert_relative_eq!(fused.total_weight(), want, max_relative = 1e-9);
-        let same = [inputs[0], SensorIntensity { sensor: 2, weight: 0.5, intensity: &d1 }];
-        assert_relative_eq!(gci_phd(&same, &params.phd_mixture).unwrap().total_weight(), w1, max_relative = 1e-9);
+        let same = [
+            inputs[0],
+            SensorIntensity {
+                sensor: 2,
+                weight: 0.5,
+                intensity: &d1,
+            },
+        ];
+        assert_relative_eq!(
+            gci_phd(&same, &params.phd_mixture).unwrap().total_weight(),
+            w1,
+            max_relative = 1e-9
+        );
     }
 }

@@ -1,0 +1,13 @@
+//! Shared by the binaries: logging from `RUST_LOG` (default `warn`), and
+//! iceoryx2's own log level from `IOX2_LOG_LEVEL` (default: errors only).
+
+pub fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+}

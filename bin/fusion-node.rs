@@ -1,0 +1,62 @@
+//! `fusion-node`: subscribes to its inputs, fuses every scan with GCI-LSM and
+//! publishes consensus tracks over iceoryx2.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use labelfuse::network::Network;
+use labelfuse::nodes::{Ending, FusionOptions, run_fusion};
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "Run one fusion node of a network: wait for each scan from its inputs up to the deadline, fuse with GCI-LSM, publish the consensus."
+)]
+struct Args {
+    /// Network file (e.g. config/networks/scenario2.toml).
+    #[arg(long)]
+    config: PathBuf,
+    /// Fusion node id, as in the network's [[fusion]].
+    #[arg(long)]
+    id: String,
+    /// Scans to fuse (default: the network's).
+    #[arg(long)]
+    scans: Option<u32>,
+    /// Also write every consensus as a JSON line to this file.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    common::init_logging();
+    let args = Args::parse();
+    let result = Network::load(&args.config)
+        .map_err(anyhow::Error::from)
+        .and_then(|net| {
+            let opts = FusionOptions {
+                scans: args.scans,
+                out: args.out.clone(),
+            };
+            Ok(run_fusion(&net, &args.id, &opts)?)
+        });
+    match result {
+        Ok(r) => {
+            eprintln!(
+                "fusion-node {}: published {} scans, rejected {} messages, {} late",
+                args.id, r.published, r.rejected, r.late
+            );
+            if r.ending == Some(Ending::Interrupted) {
+                ExitCode::from(130)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("fusion-node {}: error: {e:#}", args.id);
+            ExitCode::FAILURE
+        }
+    }
+}
+
+mod common;

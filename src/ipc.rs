@@ -1,0 +1,321 @@
+//! The iceoryx2 transport: the only module that touches iceoryx2.
+//!
+//! Every posterior or consensus goes over a publish-subscribe service of byte
+//! slices with a fixed `#[repr(C)]` user header ([`MessageHeader`]); the
+//! payload is encoded by [`crate::wire`] straight into the loaned shared-memory
+//! sample. Beside each pub-sub service an event service of the same name lets
+//! subscribers block on a WaitSet instead of polling; it also reports
+//! notifiers created, dropped and dead, so a fusion node hears peers come and go.
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::waitset::WaitSetRunResult;
+
+use crate::wire::{self, DecodeError, Header, NAME_LEN, Payload, SenderKind};
+
+/// The service type: inter-process shared memory.
+pub type Ipc = ipc::Service;
+
+/// Samples a subscriber can hold: enough for a whole run sent at full speed.
+pub const SUBSCRIBER_BUFFER: usize = 256;
+
+/// Event ids of the event services.
+pub const EVENT_SAMPLE: usize = 0;
+pub const EVENT_NOTIFIER_CREATED: usize = 1;
+pub const EVENT_NOTIFIER_DROPPED: usize = 2;
+pub const EVENT_NOTIFIER_DEAD: usize = 3;
+
+/// The fixed header of every message, in shared memory.
+#[derive(Debug, Default, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("labelfuse::MessageHeader")]
+pub struct MessageHeader {
+    pub version: u32,
+    pub kind: u32,
+    pub network: [u8; NAME_LEN],
+    pub sender: [u8; NAME_LEN],
+    pub scan: u32,
+    pub checksum: u32,
+    pub scan_time: f64,
+    pub payload_len: u64,
+}
+
+fn pack(name: &str) -> [u8; NAME_LEN] {
+    let mut out = [0u8; NAME_LEN];
+    let bytes = name.as_bytes();
+    out[..bytes.len().min(NAME_LEN)].copy_from_slice(&bytes[..bytes.len().min(NAME_LEN)]);
+    out
+}
+
+fn unpack(bytes: &[u8; NAME_LEN]) -> String {
+    let end = bytes.iter().position(|&b| b == 0).unwrap_or(NAME_LEN);
+    String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+impl MessageHeader {
+    /// The header as the codec sees it.
+    pub fn to_header(&self) -> Header {
+        Header {
+            version: self.version,
+            network: unpack(&self.network),
+            kind: if self.kind == SenderKind::Fusion as u32 {
+                SenderKind::Fusion
+            } else {
+                SenderKind::Sensor
+            },
+            sender: unpack(&self.sender),
+            scan: self.scan,
+            scan_time: self.scan_time,
+            payload_len: self.payload_len,
+            checksum: self.checksum,
+        }
+    }
+}
+
+/// A transport failure (creating nodes, services or ports, sending).
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2: {0}")]
+pub struct IpcError(pub String);
+
+fn err(context: &str, e: impl std::fmt::Debug) -> IpcError {
+    IpcError(format!("{context}: {e:?}"))
+}
+
+/// Service name of a sensor's posterior.
+pub fn sensor_service(network: &str, sensor: u32) -> String {
+    format!("labelfuse/{network}/sensor/{sensor}/posterior")
+}
+
+/// Service name of a fusion node's consensus.
+pub fn fusion_service(network: &str, node: &str) -> String {
+    format!("labelfuse/{network}/fusion/{node}/consensus")
+}
+
+/// A node in the iceoryx2 domain `domain` (the file prefix of every shared
+/// resource, so tests and networks can be isolated). The configuration is
+/// built in code: no config file is looked up.
+pub fn create_node(domain: &str, name: &str) -> Result<Node<Ipc>, IpcError> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(domain.as_bytes()).map_err(|e| err("domain", e))?;
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(|e| err("node name", e))?)
+        .config(&config)
+        .create::<Ipc>()
+        .map_err(|e| err("node", e))
+}
+
+/// Removes what dead nodes of this domain left behind; returns how many
+/// were cleaned.
+pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> usize {
+    node.try_cleanup_dead_nodes().cleanups as usize
+}
+
+fn pubsub(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<PubSubFactory<Ipc, [u8], MessageHeader>, IpcError> {
+    node.service_builder(&ServiceName::new(name).map_err(|e| err("service name", e))?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<MessageHeader>()
+        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+        .max_subscribers(16)
+        .max_publishers(4)
+        .max_nodes(32)
+        .history_size(0)
+        .open_or_create()
+        .map_err(|e| err(name, e))
+}
+
+fn event(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+    node.service_builder(&ServiceName::new(name).map_err(|e| err("service name", e))?)
+        .event()
+        .max_notifiers(16)
+        .max_listeners(16)
+        .max_nodes(32)
+        .notifier_created_event(EventId::new(EVENT_NOTIFIER_CREATED))
+        .notifier_dropped_event(EventId::new(EVENT_NOTIFIER_DROPPED))
+        .notifier_dead_event(EventId::new(EVENT_NOTIFIER_DEAD))
+        .open_or_create()
+        .map_err(|e| err(name, e))
+}
+
+/// The sending side of a service: publisher plus notifier.
+pub struct Outlet {
+    service: PubSubFactory<Ipc, [u8], MessageHeader>,
+    publisher: Publisher<Ipc, [u8], MessageHeader>,
+    notifier: Notifier<Ipc>,
+    network: [u8; NAME_LEN],
+    sender: [u8; NAME_LEN],
+    kind: SenderKind,
+}
+
+impl Outlet {
+    /// Opens (or creates) `service` and a publisher whose samples start at
+    /// `max_len` bytes (sized for the largest expected message, since growing
+    /// the segment can lose a message sent just before exiting).
+    pub fn new(
+        node: &Node<Ipc>,
+        service: &str,
+        network: &str,
+        kind: SenderKind,
+        sender: &str,
+        max_len: usize,
+    ) -> Result<Self, IpcError> {
+        let factory = pubsub(node, service)?;
+        let publisher = factory
+            .publisher_builder()
+            .initial_max_slice_len(max_len)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| err("publisher", e))?;
+        let notifier = event(node, service)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| err("notifier", e))?;
+        Ok(Self {
+            service: factory,
+            publisher,
+            notifier,
+            network: pack(network),
+            sender: pack(sender),
+            kind,
+        })
+    }
+
+    /// Subscribers currently connected to the service.
+    pub fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Encodes `payload` into a loaned sample, sends it and notifies.
+    pub fn publish(&self, scan: u32, scan_time: f64, payload: &Payload) -> Result<(), IpcError> {
+        let len = wire::encoded_len(payload);
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(|e| err("loan", e))?;
+        let checksum = wire::encode_into(payload, sample.payload_mut())
+            .map_err(|e| IpcError(format!("encode: {e}")))?;
+        *sample.user_header_mut() = MessageHeader {
+            version: wire::FORMAT_VERSION,
+            kind: self.kind as u32,
+            network: self.network,
+            sender: self.sender,
+            scan,
+            checksum,
+            scan_time,
+            payload_len: len as u64,
+        };
+        // SAFETY: `encode_into` succeeded, so it initialised every byte.
+        let sample = unsafe { sample.assume_init() };
+        sample.send().map_err(|e| err("send", e))?;
+        self.notifier
+            .notify_with_custom_event_id(EventId::new(EVENT_SAMPLE))
+            .map_err(|e| err("notify", e))?;
+        Ok(())
+    }
+
+    /// Sends raw bytes under a caller-made header (fault injection in tests:
+    /// a well-behaved node always uses [`Outlet::publish`]).
+    pub fn publish_raw(&self, header: MessageHeader, bytes: &[u8]) -> Result<(), IpcError> {
+        let sample = self
+            .publisher
+            .loan_slice_uninit(bytes.len())
+            .map_err(|e| err("loan", e))?;
+        let mut sample = sample.write_from_slice(bytes);
+        *sample.user_header_mut() = header;
+        sample.send().map_err(|e| err("send", e))?;
+        self.notifier
+            .notify_with_custom_event_id(EventId::new(EVENT_SAMPLE))
+            .map_err(|e| err("notify", e))?;
+        Ok(())
+    }
+
+    pub fn header_template(&self) -> MessageHeader {
+        MessageHeader {
+            version: wire::FORMAT_VERSION,
+            kind: self.kind as u32,
+            network: self.network,
+            sender: self.sender,
+            ..MessageHeader::default()
+        }
+    }
+}
+
+/// A received message: its header and decoded payload, or why it was rejected.
+pub type Received = (Header, Result<Payload, DecodeError>);
+
+/// The receiving side of a service: subscriber plus listener.
+pub struct Inlet {
+    subscriber: Subscriber<Ipc, [u8], MessageHeader>,
+    pub listener: Listener<Ipc>,
+}
+
+impl Inlet {
+    pub fn new(node: &Node<Ipc>, service: &str) -> Result<Self, IpcError> {
+        let subscriber = pubsub(node, service)?
+            .subscriber_builder()
+            .buffer_size(SUBSCRIBER_BUFFER)
+            .create()
+            .map_err(|e| err("subscriber", e))?;
+        let listener = event(node, service)?
+            .listener_builder()
+            .create()
+            .map_err(|e| err("listener", e))?;
+        Ok(Self {
+            subscriber,
+            listener,
+        })
+    }
+
+    /// Every message waiting, decoded in place from shared memory (payloads
+    /// over `max_len` are refused before decoding). Also drains the
+    /// listener's events and reports whether a notifier died.
+    pub fn drain(&self, max_len: u64) -> Result<(Vec<Received>, bool), IpcError> {
+        let mut peer_died = false;
+        self.listener
+            .try_wait(|e| peer_died |= e.id == EventId::new(EVENT_NOTIFIER_DEAD))
+            .map_err(|e| err("listener", e))?;
+        let mut out = Vec::new();
+        while let Some(sample) = self.subscriber.receive().map_err(|e| err("receive", e))? {
+            let header = sample.user_header().to_header();
+            let decoded = wire::decode(&header, sample.payload(), max_len);
+            out.push((header, decoded));
+        }
+        Ok((out, peer_died))
+    }
+}
+
+/// Blocks until one of `inlets` is notified or `timeout` passes. Returns
+/// false on SIGINT/SIGTERM.
+pub fn wait_any(inlets: &[&Inlet], timeout: Duration) -> Result<bool, IpcError> {
+    let waitset = WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| err("waitset", e))?;
+    let _guards = inlets
+        .iter()
+        .map(|i| waitset.attach_notification(&i.listener))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| err("attach", e))?;
+    let result = waitset
+        .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
+        .map_err(|e| err("wait", e))?;
+    Ok(!matches!(
+        result,
+        WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+    ))
+}
+
+/// Sleeps up to `d`, returning false on SIGINT/SIGTERM.
+pub fn sleep(node: &Node<Ipc>, d: Duration) -> bool {
+    node.wait(d).is_ok()
+}

@@ -1,0 +1,375 @@
+//! Network files: which sensor and fusion processes run, who listens to
+//! whom, the pacing, deadlines and message bounds (design.md, Services).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Checker, ConfigError, Problem, Scenario, parse_toml};
+use crate::fusion::WeightRule;
+
+/// What `launch` does when a node exits with an error.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    #[default]
+    Never,
+    OnFailure,
+}
+
+/// A sensor process.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorNodeConfig {
+    /// Sensor id, as in the scenario's [[sensors]].
+    pub id: u32,
+    /// Replay this recording (CSV of `labelfuse export`, relative to the
+    /// network file) instead of simulating.
+    #[serde(default)]
+    pub measurements: Option<PathBuf>,
+}
+
+/// A fusion process.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FusionNodeConfig {
+    /// Node name (letters, digits, `-`, `_`).
+    pub id: String,
+    /// Sensors whose posteriors it fuses, in fusion order.
+    #[serde(default)]
+    pub sensors: Vec<u32>,
+    /// Other fusion nodes whose consensus it also fuses (a chain or mesh).
+    #[serde(default)]
+    pub fusion_inputs: Vec<String>,
+    /// `equal` or `metropolis` (from the network graph).
+    #[serde(default)]
+    pub weights: WeightRule,
+}
+
+/// A network file, as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkConfig {
+    /// Network name, part of every service name.
+    pub name: String,
+    /// Scenario file, relative to the network file.
+    pub scenario: PathBuf,
+    /// Monte Carlo run whose data the sensors generate.
+    #[serde(default)]
+    pub run: u64,
+    /// Scans to run (default: the scenario's).
+    #[serde(default)]
+    pub scans: Option<u32>,
+    /// Real-time scan period (ms); 0 = as fast as the slowest node.
+    #[serde(default)]
+    pub scan_period_ms: u64,
+    /// How long a fusion node waits for the rest of scan k after its first
+    /// message of scan k (ms).
+    #[serde(default = "default_deadline")]
+    pub deadline_ms: u64,
+    /// Largest accepted payload (bytes).
+    #[serde(default = "default_max_message")]
+    pub max_message_bytes: u64,
+    /// iceoryx2 domain: the prefix of every shared-memory resource.
+    #[serde(default = "default_domain")]
+    pub domain: String,
+    #[serde(default)]
+    pub restart: RestartPolicy,
+    /// Wait before restarting a failed node (ms).
+    #[serde(default = "default_backoff")]
+    pub restart_backoff_ms: u64,
+    /// Restarts per node before `launch` gives up on it.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    pub sensors: Vec<SensorNodeConfig>,
+    pub fusion: Vec<FusionNodeConfig>,
+}
+
+fn default_deadline() -> u64 {
+    500
+}
+fn default_max_message() -> u64 {
+    1 << 20
+}
+fn default_domain() -> String {
+    "labelfuse_".into()
+}
+fn default_backoff() -> u64 {
+    200
+}
+fn default_max_restarts() -> u32 {
+    3
+}
+
+/// Source number of a fusion node when its consensus feeds another node
+/// (sensors use their own ids).
+pub const FUSION_SOURCE_BASE: u32 = 10_000;
+
+/// A validated network with its scenario loaded.
+#[derive(Clone, Debug)]
+pub struct Network {
+    pub config: NetworkConfig,
+    pub file: PathBuf,
+    pub scenario: Scenario,
+}
+
+fn valid_name(s: &str) -> bool {
+    !s.is_empty()
+        && s.len() <= crate::wire::NAME_LEN
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
+impl NetworkConfig {
+    /// Every problem of the values, given the scenario's sensor ids.
+    pub fn check(&self, scenario_sensors: &[u32]) -> Vec<Problem> {
+        let mut c = Checker::default();
+        if !valid_name(&self.name) {
+            c.fail(
+                "name",
+                format!(
+                    "expected 1-32 letters, digits, '-' or '_', found {:?}",
+                    self.name
+                ),
+            );
+        }
+        if !(self.domain.len() <= 32
+            && self
+                .domain
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
+            && !self.domain.is_empty())
+        {
+            c.fail(
+                "domain",
+                format!(
+                    "expected 1-32 letters, digits, '-' or '_', found {:?}",
+                    self.domain
+                ),
+            );
+        }
+        if let Some(s) = self.scans {
+            c.at_least("scans", s as usize, 1);
+        }
+        c.at_least("deadline_ms", self.deadline_ms as usize, 1);
+        c.at_least("max_message_bytes", self.max_message_bytes as usize, 1024);
+        if self.sensors.is_empty() {
+            c.fail("sensors", "expected at least one [[sensors]] entry");
+        }
+        for (i, s) in self.sensors.iter().enumerate() {
+            if !scenario_sensors.contains(&s.id) {
+                c.fail(
+                    format!("sensors[{i}].id"),
+                    format!(
+                        "sensor {} is not in the scenario's [[sensors]] (has {scenario_sensors:?})",
+                        s.id
+                    ),
+                );
+            }
+            if self.sensors[..i].iter().any(|o| o.id == s.id) {
+                c.fail(
+                    format!("sensors[{i}].id"),
+                    format!("duplicate sensor {}", s.id),
+                );
+            }
+        }
+        if self.fusion.is_empty() {
+            c.fail("fusion", "expected at least one [[fusion]] node");
+        }
+        for (i, f) in self.fusion.iter().enumerate() {
+            let p = format!("fusion[{i}]");
+            if !valid_name(&f.id) {
+                c.fail(
+                    format!("{p}.id"),
+                    format!(
+                        "expected 1-32 letters, digits, '-' or '_', found {:?}",
+                        f.id
+                    ),
+                );
+            }
+            if self.fusion[..i].iter().any(|o| o.id == f.id) {
+                c.fail(
+                    format!("{p}.id"),
+                    format!("duplicate fusion node {:?}", f.id),
+                );
+            }
+            if f.sensors.is_empty() && f.fusion_inputs.is_empty() {
+                c.fail(format!("{p}"), format!("fusion node {:?} is not connected: it lists no sensors and no fusion_inputs", f.id));
+            }
+            for (j, s) in f.sensors.iter().enumerate() {
+                if !self.sensors.iter().any(|n| n.id == *s) {
+                    c.fail(
+                        format!("{p}.sensors[{j}]"),
+                        format!("unknown sensor {s} (not in [[sensors]])"),
+                    );
+                }
+            }
+            for (j, g) in f.fusion_inputs.iter().enumerate() {
+                if g == &f.id {
+                    c.fail(
+                        format!("{p}.fusion_inputs[{j}]"),
+                        "a fusion node cannot take its own consensus",
+                    );
+                } else if !self.fusion.iter().any(|n| &n.id == g) {
+                    c.fail(
+                        format!("{p}.fusion_inputs[{j}]"),
+                        format!("unknown fusion node {g:?}"),
+                    );
+                }
+            }
+        }
+        if self.fusion_cycle() {
+            c.fail(
+                "fusion",
+                "fusion_inputs form a cycle: each node would wait for the other",
+            );
+        }
+        c.problems
+    }
+
+    fn fusion_cycle(&self) -> bool {
+        // Depth-first search over fusion_inputs edges.
+        fn visit(cfg: &NetworkConfig, i: usize, state: &mut [u8]) -> bool {
+            state[i] = 1;
+            for g in &cfg.fusion[i].fusion_inputs {
+                if let Some(j) = cfg.fusion.iter().position(|n| &n.id == g) {
+                    if state[j] == 1 || (state[j] == 0 && visit(cfg, j, state)) {
+                        return true;
+                    }
+                }
+            }
+            state[i] = 2;
+            false
+        }
+        let mut state = vec![0u8; self.fusion.len()];
+        (0..self.fusion.len()).any(|i| state[i] == 0 && visit(self, i, &mut state))
+    }
+}
+
+impl Network {
+    /// Reads and validates a network file and the scenario it names.
+    pub fn load(file: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(file).map_err(|cause| ConfigError::Io {
+            file: file.to_path_buf(),
+            cause,
+        })?;
+        Self::from_toml(&text, file)
+    }
+
+    pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        let config: NetworkConfig = parse_toml(text, file)?;
+        let scenario_path = file
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(&config.scenario);
+        let scenario = Scenario::load(&scenario_path)?;
+        let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
+        let problems = config.check(&ids);
+        if !problems.is_empty() {
+            return Err(ConfigError::Invalid {
+                file: file.to_path_buf(),
+                problems,
+            });
+        }
+        Ok(Self {
+            config,
+            file: file.to_path_buf(),
+            scenario,
+        })
+    }
+
+    pub fn scans(&self) -> u32 {
+        self.config.scans.unwrap_or(self.scenario.config.scans)
+    }
+
+    pub fn fusion_node(&self, id: &str) -> Option<&FusionNodeConfig> {
+        self.config.fusion.iter().find(|f| f.id == id)
+    }
+
+    /// Source number of fusion node `id` as seen by other fusion nodes.
+    pub fn fusion_source(&self, id: &str) -> Option<u32> {
+        self.config
+            .fusion
+            .iter()
+            .position(|f| f.id == id)
+            .map(|i| FUSION_SOURCE_BASE + i as u32)
+    }
+
+    /// Fusion nodes that subscribe to sensor `id`.
+    pub fn listeners_of_sensor(&self, id: u32) -> usize {
+        self.config
+            .fusion
+            .iter()
+            .filter(|f| f.sensors.contains(&id))
+            .count()
+    }
+
+    /// Fusion nodes that subscribe to fusion node `id`.
+    pub fn listeners_of_fusion(&self, id: &str) -> usize {
+        self.config
+            .fusion
+            .iter()
+            .filter(|f| f.fusion_inputs.iter().any(|g| g == id))
+            .count()
+    }
+
+    /// Recording path of a sensor, resolved against the network file.
+    pub fn recording(&self, sensor: u32) -> Option<PathBuf> {
+        let s = self.config.sensors.iter().find(|s| s.id == sensor)?;
+        s.measurements
+            .as_ref()
+            .map(|m| self.file.parent().unwrap_or(Path::new(".")).join(m))
+    }
+
+    /// Fusion weights of node `id`'s inputs (in input order): equal, or the
+    /// node's Metropolis row over the network graph (edges from every fusion
+    /// node to its inputs), renormalised over its inputs since a fusion node
+    /// has no posterior of its own.
+    pub fn input_weights(&self, id: &str) -> Vec<f64> {
+        let Some(f) = self.fusion_node(id) else {
+            return Vec::new();
+        };
+        let n_inputs = f.sensors.len() + f.fusion_inputs.len();
+        match f.weights {
+            WeightRule::Equal => vec![1.0 / n_inputs as f64; n_inputs],
+            WeightRule::Metropolis => {
+                // Graph nodes: sensors, then fusion nodes.
+                let ns = self.config.sensors.len();
+                let sensor_index = |s: u32| self.config.sensors.iter().position(|x| x.id == s);
+                let fusion_index = |g: &str| {
+                    self.config
+                        .fusion
+                        .iter()
+                        .position(|x| x.id == g)
+                        .map(|i| ns + i)
+                };
+                let mut edges = Vec::new();
+                for (i, node) in self.config.fusion.iter().enumerate() {
+                    edges.extend(
+                        node.sensors
+                            .iter()
+                            .filter_map(|&s| sensor_index(s))
+                            .map(|s| (ns + i, s)),
+                    );
+                    edges.extend(
+                        node.fusion_inputs
+                            .iter()
+                            .filter_map(|g| fusion_index(g))
+                            .map(|g| (ns + i, g)),
+                    );
+                }
+                let w = crate::fusion::metropolis_weights(ns + self.config.fusion.len(), &edges);
+                let me = fusion_index(id).expect("node exists");
+                let row: Vec<f64> = f
+                    .sensors
+                    .iter()
+                    .filter_map(|&s| sensor_index(s))
+                    .chain(f.fusion_inputs.iter().filter_map(|g| fusion_index(g)))
+                    .map(|j| w[me][j])
+                    .collect();
+                let total: f64 = row.iter().sum();
+                row.iter().map(|x| x / total).collect()
+            }
+        }
+    }
+}

@@ -1,0 +1,307 @@
+//! The wire format of posteriors and consensus tracks: a fixed header (see
+//! [`Header`]) and a bincode-2 payload. This module owns the codec: encoding
+//! writes straight into a caller-provided (possibly uninitialised) buffer,
+//! decoding validates everything and returns a typed error, never panics.
+
+use std::mem::MaybeUninit;
+
+use serde::{Deserialize, Serialize};
+
+use crate::fusion::FusedTrack;
+use crate::gaussian::{Component, Mixture};
+use crate::lmb::{Label, Track};
+use crate::models::{State, StateCov};
+
+/// Version of the header and payload layout; bumped on any change.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Who sent a message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum SenderKind {
+    Sensor = 1,
+    Fusion = 2,
+}
+
+/// The fields every message carries besides its payload.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Header {
+    pub version: u32,
+    /// Network name (at most [`NAME_LEN`] bytes).
+    pub network: String,
+    pub kind: SenderKind,
+    /// Sender id: a sensor's number or a fusion node's name.
+    pub sender: String,
+    pub scan: u32,
+    /// Scan time (s since the start of the scenario).
+    pub scan_time: f64,
+    pub payload_len: u64,
+    /// CRC-32 of the payload bytes.
+    pub checksum: u32,
+}
+
+/// Longest network or sender name on the wire.
+pub const NAME_LEN: usize = 32;
+
+/// A track as sent: label, existence, mixture, and (for consensus tracks) the
+/// local tracks it was fused from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WireTrack {
+    pub label: [u32; 2],
+    pub existence: f64,
+    pub components: Vec<WireComponent>,
+    /// `(sensor, [birth scan, index])` of contributing local tracks.
+    pub sources: Vec<(u32, [u32; 2])>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WireComponent {
+    pub weight: f64,
+    pub mean: [f64; 4],
+    /// Row-major 4 × 4 covariance.
+    pub cov: [f64; 16],
+}
+
+/// The payload: the tracks and, for consensus messages, which sources
+/// contributed to this scan.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Payload {
+    pub tracks: Vec<WireTrack>,
+    pub contributors: Vec<String>,
+}
+
+impl WireTrack {
+    pub fn from_track(t: &Track, sources: &[(u32, Label)]) -> Self {
+        Self {
+            label: [t.label.birth_scan, t.label.index],
+            existence: t.existence,
+            components: t
+                .density
+                .components
+                .iter()
+                .map(|c| WireComponent {
+                    weight: c.weight,
+                    mean: [c.mean[0], c.mean[1], c.mean[2], c.mean[3]],
+                    cov: std::array::from_fn(|k| c.cov[(k / 4, k % 4)]),
+                })
+                .collect(),
+            sources: sources
+                .iter()
+                .map(|(s, l)| (*s, [l.birth_scan, l.index]))
+                .collect(),
+        }
+    }
+
+    pub fn to_track(&self) -> Track {
+        Track {
+            label: Label::new(self.label[0], self.label[1]),
+            existence: self.existence,
+            density: Mixture::new(
+                self.components
+                    .iter()
+                    .map(|c| {
+                        Component::new(
+                            c.weight,
+                            State::from_column_slice(&c.mean),
+                            StateCov::from_row_slice(&c.cov),
+                        )
+                    })
+                    .collect(),
+            ),
+        }
+    }
+
+    pub fn to_fused(&self) -> FusedTrack {
+        FusedTrack {
+            track: self.to_track(),
+            sources: self
+                .sources
+                .iter()
+                .map(|(s, l)| (*s, Label::new(l[0], l[1])))
+                .collect(),
+        }
+    }
+}
+
+impl Payload {
+    /// A sensor's posterior.
+    pub fn from_tracks(tracks: &[Track]) -> Self {
+        Self {
+            tracks: tracks
+                .iter()
+                .map(|t| WireTrack::from_track(t, &[]))
+                .collect(),
+            contributors: Vec::new(),
+        }
+    }
+
+    /// A fusion node's consensus.
+    pub fn from_fused(tracks: &[FusedTrack], contributors: Vec<String>) -> Self {
+        Self {
+            tracks: tracks
+                .iter()
+                .map(|f| WireTrack::from_track(&f.track, &f.sources))
+                .collect(),
+            contributors,
+        }
+    }
+}
+
+/// Why a message was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DecodeError {
+    #[error("format version {found}, expected {FORMAT_VERSION}")]
+    Version { found: u32 },
+    #[error("payload of {len} bytes exceeds the maximum of {max}")]
+    TooLong { len: u64, max: u64 },
+    #[error("header says {header} payload bytes, message has {actual}")]
+    LengthMismatch { header: u64, actual: u64 },
+    #[error("checksum mismatch")]
+    Checksum,
+    #[error("payload does not decode: {0}")]
+    Malformed(String),
+    #[error("{0} trailing bytes after the payload")]
+    Trailing(usize),
+    #[error("track {label:?}: {what}")]
+    BadTrack { label: [u32; 2], what: String },
+    #[error("label {0:?} appears twice")]
+    DuplicateLabel([u32; 2]),
+    #[error("scan time {0} is not finite")]
+    BadScanTime(f64),
+}
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
+}
+
+/// Encoded length of a payload (the size pass before loaning a buffer).
+pub fn encoded_len(payload: &Payload) -> usize {
+    let mut size = bincode::enc::write::SizeWriter::default();
+    bincode::serde::encode_into_writer(payload, &mut size, config()).expect("sizing never fails");
+    size.bytes_written
+}
+
+/// Writes into uninitialised memory without ever forming `&mut [u8]` over it.
+struct UninitWriter<'a> {
+    buf: &'a mut [MaybeUninit<u8>],
+    pos: usize,
+}
+
+impl bincode::enc::write::Writer for UninitWriter<'_> {
+    fn write(&mut self, bytes: &[u8]) -> Result<(), bincode::error::EncodeError> {
+        let end = self.pos + bytes.len();
+        if end > self.buf.len() {
+            return Err(bincode::error::EncodeError::UnexpectedEnd);
+        }
+        for (dst, &src) in self.buf[self.pos..end].iter_mut().zip(bytes) {
+            dst.write(src);
+        }
+        self.pos = end;
+        Ok(())
+    }
+}
+
+/// Encodes `payload` into `buf` (exactly [`encoded_len`] bytes) and returns
+/// the CRC-32 of what was written. Every byte of `buf` is initialised on
+/// success.
+pub fn encode_into(payload: &Payload, buf: &mut [MaybeUninit<u8>]) -> Result<u32, String> {
+    let mut w = UninitWriter { buf, pos: 0 };
+    bincode::serde::encode_into_writer(payload, &mut w, config()).map_err(|e| e.to_string())?;
+    if w.pos != w.buf.len() {
+        return Err(format!("wrote {} of {} bytes", w.pos, w.buf.len()));
+    }
+    let mut crc = crc32fast::Hasher::new();
+    for b in w.buf.iter() {
+        // SAFETY: the loop above initialised every byte up to `pos == len`.
+        crc.update(&[unsafe { b.assume_init() }]);
+    }
+    Ok(crc.finalize())
+}
+
+/// Encodes into a fresh vector (tests, benchmarks and non-IPC transports).
+pub fn encode_to_vec(payload: &Payload) -> (Vec<u8>, u32) {
+    let bytes =
+        bincode::serde::encode_to_vec(payload, config()).expect("encoding to a Vec never fails");
+    let crc = crc32fast::hash(&bytes);
+    (bytes, crc)
+}
+
+/// Checks the header against the received bytes, decodes and validates the
+/// payload: finite values, existence in [0, 1], positive weights, symmetric
+/// positive definite covariances, distinct labels.
+pub fn decode(header: &Header, bytes: &[u8], max_len: u64) -> Result<Payload, DecodeError> {
+    if header.version != FORMAT_VERSION {
+        return Err(DecodeError::Version {
+            found: header.version,
+        });
+    }
+    if header.payload_len > max_len {
+        return Err(DecodeError::TooLong {
+            len: header.payload_len,
+            max: max_len,
+        });
+    }
+    if header.payload_len != bytes.len() as u64 {
+        return Err(DecodeError::LengthMismatch {
+            header: header.payload_len,
+            actual: bytes.len() as u64,
+        });
+    }
+    if !header.scan_time.is_finite() {
+        return Err(DecodeError::BadScanTime(header.scan_time));
+    }
+    if crc32fast::hash(bytes) != header.checksum {
+        return Err(DecodeError::Checksum);
+    }
+    let limit = bincode::config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
+        .with_limit::<{ 64 << 20 }>();
+    let (payload, used): (Payload, usize) = bincode::serde::decode_from_slice(bytes, limit)
+        .map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    if used != bytes.len() {
+        return Err(DecodeError::Trailing(bytes.len() - used));
+    }
+    validate(&payload)?;
+    Ok(payload)
+}
+
+/// The payload checks of [`decode`], also run by senders so that no invalid
+/// value is ever published.
+pub fn validate(p: &Payload) -> Result<(), DecodeError> {
+    let mut labels: Vec<[u32; 2]> = p.tracks.iter().map(|t| t.label).collect();
+    labels.sort_unstable();
+    if let Some(w) = labels.windows(2).find(|w| w[0] == w[1]) {
+        return Err(DecodeError::DuplicateLabel(w[0]));
+    }
+    for t in &p.tracks {
+        let bad = |what: String| DecodeError::BadTrack {
+            label: t.label,
+            what,
+        };
+        if !(0.0..=1.0).contains(&t.existence) {
+            return Err(bad(format!("existence {} outside [0, 1]", t.existence)));
+        }
+        if t.components.is_empty() {
+            return Err(bad("no components".into()));
+        }
+        for (k, c) in t.components.iter().enumerate() {
+            if !(c.weight.is_finite() && c.weight > 0.0) {
+                return Err(bad(format!("component {k}: weight {}", c.weight)));
+            }
+            if c.mean.iter().chain(&c.cov).any(|v| !v.is_finite()) {
+                return Err(bad(format!("component {k}: value not finite")));
+            }
+            let cov = StateCov::from_row_slice(&c.cov);
+            let asym = (cov - cov.transpose()).abs().max();
+            if asym > 1e-9 * cov.abs().max() || nalgebra::Cholesky::new(cov).is_none() {
+                return Err(bad(format!(
+                    "component {k}: covariance not symmetric positive definite"
+                )));
+            }
+        }
+    }
+    Ok(())
+}

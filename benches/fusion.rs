@@ -11,8 +11,7 @@ use labelfuse::lmb::{LmbFilter, Track};
 
 fn posteriors(name: &str) -> (Scenario, Vec<Vec<Track>>) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let scenario = Scenario::load(&root.join(format!("config/scenarios/{name}.toml")))
-        .expect("bundled config");
+    let scenario = Scenario::load(&root.join(format!("config/scenarios/{name}.toml"))).expect("bundled config");
     let data = simulate_run(&scenario, 0);
     let cfg = &scenario.config;
     let tracks = scenario

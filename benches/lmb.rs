@@ -10,8 +10,7 @@ use labelfuse::lmb::LmbFilter;
 fn lmb_scan(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     for name in ["scenario2", "scenario2-pbp"] {
-        let scenario = Scenario::load(&root.join(format!("config/scenarios/{name}.toml")))
-            .expect("bundled config");
+        let scenario = Scenario::load(&root.join(format!("config/scenarios/{name}.toml"))).expect("bundled config");
         let data = simulate_run(&scenario, 0);
         let sensor = &scenario.sensors[0];
         let cfg = &scenario.config;
@@ -25,9 +24,7 @@ fn lmb_scan(c: &mut Criterion) {
         // Warm up to scan 45, when all five targets are present.
         let k0 = 45;
         for (k, scan) in reports.iter().enumerate().take(k0) {
-            filter
-                .step(k as u32, &scan.measurements)
-                .expect("filter step");
+            filter.step(k as u32, &scan.measurements).expect("filter step");
         }
         let z = reports[k0].measurements.clone();
         c.bench_function(&format!("lmb_scan/{name}"), |b| {

@@ -164,12 +164,7 @@ fn run(cli: Cli) -> Result<()> {
             methods,
             out,
         } => simulate(&config, runs, seed, &methods, &out),
-        Command::Export {
-            config,
-            run,
-            seed,
-            out,
-        } => export(&config, run, seed, &out),
+        Command::Export { config, run, seed, out } => export(&config, run, seed, &out),
         Command::Track {
             config,
             measurements,
@@ -200,13 +195,7 @@ fn parse_methods(text: &str) -> Result<Vec<Method>> {
     Method::parse_list(text).map_err(|e| anyhow::anyhow!("--methods: {e}"))
 }
 
-fn simulate(
-    config: &Path,
-    runs: Option<usize>,
-    seed: Option<u64>,
-    methods: &str,
-    out: &Path,
-) -> Result<()> {
+fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, methods: &str, out: &Path) -> Result<()> {
     let scenario = load(config, seed)?;
     let methods = parse_methods(methods)?;
     let runs = runs.unwrap_or(scenario.config.runs);
@@ -227,12 +216,7 @@ fn simulate(
 }
 
 fn finish(scenario: &Scenario, evaluation: &Evaluation, wall_s: f64, out: &Path) -> Result<()> {
-    let summary = report::Summary::new(
-        &scenario.config.name,
-        scenario.config.seed,
-        wall_s,
-        evaluation,
-    );
+    let summary = report::Summary::new(&scenario.config.name, scenario.config.seed, wall_s, evaluation);
     report::write_all(out, &summary, evaluation)?;
     println!(
         "{}: {} run(s) x {} scans in {:.2} s",
@@ -260,29 +244,18 @@ fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> 
     let scenario = load(config, seed)?;
     let data = eval::simulate_run(&scenario, run);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("{}: cannot create", dir.display()))?;
+        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     }
-    let file =
-        std::fs::File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
-    recording::write_run(
-        &data,
-        std::io::BufWriter::new(file),
-        &out.display().to_string(),
-    )?;
-    println!(
-        "run {run} of {} written to {}",
-        scenario.config.name,
-        out.display()
-    );
+    let file = std::fs::File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    recording::write_run(&data, std::io::BufWriter::new(file), &out.display().to_string())?;
+    println!("run {run} of {} written to {}", scenario.config.name, out.display());
     Ok(())
 }
 
 fn track(config: &Path, measurements: &Path, methods: &str, out: &Path) -> Result<()> {
     let scenario = load(config, None)?;
     let methods = parse_methods(methods)?;
-    let file = std::fs::File::open(measurements)
-        .with_context(|| format!("{}: cannot open", measurements.display()))?;
+    let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
     let data = recording::read_run(std::io::BufReader::new(file), measurements)?;
     let start = Instant::now();
     let evaluation = eval::evaluate_recorded(&scenario, data, &methods)
@@ -291,8 +264,7 @@ fn track(config: &Path, measurements: &Path, methods: &str, out: &Path) -> Resul
 }
 
 fn check(config: &Path) -> Result<()> {
-    let text = std::fs::read_to_string(config)
-        .with_context(|| format!("{}: cannot read", config.display()))?;
+    let text = std::fs::read_to_string(config).with_context(|| format!("{}: cannot read", config.display()))?;
     let result = if labelfuse::config::looks_like_network(&text) {
         Network::from_toml(&text, config).map(|n| {
             format!(
@@ -334,8 +306,7 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
     let net = Network::load(config)?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop))
-            .context("installing the signal handler")?;
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handler")?;
     }
     let (dir, temporary) = match out {
         Some(d) => (d, false),

@@ -19,11 +19,7 @@ pub enum AssignmentError {
     #[error("cost at row {row}, column {col} is {value} (NaN and -inf are not costs)")]
     InvalidCost { row: usize, col: usize, value: f64 },
     #[error("cost matrix has {len} entries, expected {rows} x {cols}")]
-    BadShape {
-        rows: usize,
-        cols: usize,
-        len: usize,
-    },
+    BadShape { rows: usize, cols: usize, len: usize },
 }
 
 /// A dense row-major cost matrix.
@@ -47,10 +43,7 @@ impl CostMatrix {
         if rows > cols {
             return Err(AssignmentError::MoreRowsThanColumns { rows, cols });
         }
-        if let Some(k) = data
-            .iter()
-            .position(|v| v.is_nan() || *v == f64::NEG_INFINITY)
-        {
+        if let Some(k) = data.iter().position(|v| v.is_nan() || *v == f64::NEG_INFINITY) {
             return Err(AssignmentError::InvalidCost {
                 row: k / cols,
                 col: k % cols,
@@ -315,11 +308,7 @@ const ENUMERATION_LIMIT: usize = 256;
 /// the LMB update (one to three tracks) take this path.
 fn enumerate_small(costs: &CostMatrix, limit: usize) -> Option<Vec<Assignment>> {
     let options: Vec<Vec<usize>> = (0..costs.rows)
-        .map(|r| {
-            (0..costs.cols)
-                .filter(|&c| costs.get(r, c).is_finite())
-                .collect()
-        })
+        .map(|r| (0..costs.cols).filter(|&c| costs.get(r, c).is_finite()).collect())
         .collect();
     let mut bound = 1usize;
     for o in &options {
@@ -403,15 +392,9 @@ pub fn murty_within(costs: &CostMatrix, k: usize, max_excess: f64) -> Vec<Assign
         // use its column, rows after t are free. Forbidden pairs of rows that
         // become forced are moot.
         for t in node.fixed..costs.rows {
-            let mut forbidden: Vec<(usize, usize)> = node
-                .forbidden
-                .iter()
-                .copied()
-                .filter(|&(r, _)| r >= t)
-                .collect();
+            let mut forbidden: Vec<(usize, usize)> = node.forbidden.iter().copied().filter(|&(r, _)| r >= t).collect();
             forbidden.push((t, node.solution.cols[t]));
-            if let Some(solution) =
-                solve_constrained(costs, &node.solution.cols[..t], &forbidden, &mut ws)
+            if let Some(solution) = solve_constrained(costs, &node.solution.cols[..t], &forbidden, &mut ws)
                 && solution.cost <= limit
             {
                 heap.push(Node {

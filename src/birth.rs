@@ -63,8 +63,7 @@ impl AdaptiveBirth {
                 if unexplained <= 0.0 {
                     0.0
                 } else {
-                    (self.expected_births * (1.0 - r).max(0.0) / unexplained)
-                        .min(self.max_existence)
+                    (self.expected_births * (1.0 - r).max(0.0) / unexplained).min(self.max_existence)
                 }
             })
             .collect()
@@ -114,12 +113,7 @@ impl BirthLocation {
     pub fn density(&self) -> (State, StateCov) {
         let (sp, sv) = (self.position_std.powi(2), self.velocity_std.powi(2));
         (
-            Vector4::new(
-                self.position[0],
-                self.position[1],
-                self.velocity[0],
-                self.velocity[1],
-            ),
+            Vector4::new(self.position[0], self.position[1], self.velocity[0], self.velocity[1]),
             StateCov::from_diagonal(&Vector4::new(sp, sp, sv, sv)),
         )
     }

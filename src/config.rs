@@ -140,10 +140,7 @@ impl fmt::Display for Problem {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("{file}: cannot read: {cause}")]
-    Io {
-        file: PathBuf,
-        cause: std::io::Error,
-    },
+    Io { file: PathBuf, cause: std::io::Error },
     #[error("{file}: {path}: {message}")]
     Parse {
         file: PathBuf,
@@ -151,10 +148,7 @@ pub enum ConfigError {
         message: String,
     },
     #[error("{file}: {} problem(s):\n{}", problems.len(), problems.iter().map(|p| format!("  {p}")).collect::<Vec<_>>().join("\n"))]
-    Invalid {
-        file: PathBuf,
-        problems: Vec<Problem>,
-    },
+    Invalid { file: PathBuf, problems: Vec<Problem> },
 }
 
 impl ConfigError {
@@ -181,8 +175,7 @@ pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, file: &Path) -> Resu
         path,
         message,
     };
-    let de = toml::Deserializer::parse(text)
-        .map_err(|e| parse_err("(syntax)".into(), one_line(&e, text)))?;
+    let de = toml::Deserializer::parse(text).map_err(|e| parse_err("(syntax)".into(), one_line(&e, text)))?;
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = match e.path().to_string() {
             p if p == "." => "(top level)".to_string(),
@@ -233,10 +226,7 @@ impl Checker {
         let ok = v.is_finite() && v <= 1.0 && if open_zero { v > 0.0 } else { v >= 0.0 };
         if !ok {
             let range = if open_zero { "(0, 1]" } else { "[0, 1]" };
-            self.fail(
-                path,
-                format!("expected a probability in {range}, found {v}"),
-            );
+            self.fail(path, format!("expected a probability in {range}, found {v}"));
         }
     }
 
@@ -276,24 +266,13 @@ impl ScenarioConfig {
         c.at_least("runs", self.runs, 1);
         for (axis, r) in [("region.x", self.region.x), ("region.y", self.region.y)] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
-                c.fail(
-                    axis,
-                    format!("expected [min, max] with min < max, found {r:?}"),
-                );
+                c.fail(axis, format!("expected [min, max] with min < max, found {r:?}"));
             }
         }
         c.positive("motion.period", self.motion.period);
         c.non_negative("motion.acceleration_std", self.motion.acceleration_std);
-        c.probability(
-            "motion.survival_probability",
-            self.motion.survival_probability,
-            false,
-        );
-        c.probability(
-            "sensor.detection_probability",
-            self.sensor.detection_probability,
-            false,
-        );
+        c.probability("motion.survival_probability", self.motion.survival_probability, false);
+        c.probability("sensor.detection_probability", self.sensor.detection_probability, false);
         c.positive("sensor.noise_std", self.sensor.noise_std);
         c.non_negative("sensor.clutter_rate", self.sensor.clutter_rate);
         if self.sensors.is_empty() {
@@ -339,10 +318,7 @@ impl ScenarioConfig {
         if !(0.0..1.0).contains(&f.min_hypothesis_weight) {
             c.fail(
                 "filter.min_hypothesis_weight",
-                format!(
-                    "expected a fraction in [0, 1), found {}",
-                    f.min_hypothesis_weight
-                ),
+                format!("expected a fraction in [0, 1), found {}", f.min_hypothesis_weight),
             );
         }
         c.probability("filter.gate_probability", f.gate_probability, true);
@@ -390,11 +366,7 @@ impl ScenarioConfig {
         }
         if f.weights == WeightRule::Metropolis && !f.edges.is_empty() {
             let first = self.sensors.first().map(|s| s.id);
-            if !f
-                .edges
-                .iter()
-                .any(|e| Some(e[0]) == first || Some(e[1]) == first)
-            {
+            if !f.edges.iter().any(|e| Some(e[0]) == first || Some(e[1]) == first) {
                 c.fail(
                     "fusion.edges",
                     "the fusing sensor (the first in [[sensors]]) has no neighbour",
@@ -459,8 +431,7 @@ impl Scenario {
             });
         }
         let m = &config.motion;
-        let motion =
-            MotionModel::constant_velocity(m.period, m.acceleration_std, m.survival_probability);
+        let motion = MotionModel::constant_velocity(m.period, m.acceleration_std, m.survival_probability);
         let d = &config.sensor;
         let sensors = config
             .sensors

@@ -14,8 +14,8 @@ use serde::Serialize;
 
 use crate::config::{Scenario, Sensor};
 use crate::fusion::{
-    ConsensusLabels, FusedTrack, FusionError, SensorIntensity, SensorPosterior, WeightRule,
-    gci_gmb, gci_lmb, gci_lsm, gci_phd, metropolis_weights,
+    ConsensusLabels, FusedTrack, FusionError, SensorIntensity, SensorPosterior, WeightRule, gci_gmb, gci_lmb, gci_lsm,
+    gci_phd, metropolis_weights,
 };
 use crate::lmb::{Estimate, FilterError, Label, LmbFilter, extract_estimates};
 use crate::metrics::{Position, TrackHistory, ospa, ospa2};
@@ -84,13 +84,10 @@ impl Method {
     pub fn parse_list(text: &str) -> Result<Vec<Method>, String> {
         let mut out = Vec::new();
         for name in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let m = Method::ALL
-                .into_iter()
-                .find(|m| m.name() == name)
-                .ok_or_else(|| {
-                    let known: Vec<_> = Method::ALL.iter().map(|m| m.name()).collect();
-                    format!("unknown method `{name}` (known: {})", known.join(", "))
-                })?;
+            let m = Method::ALL.into_iter().find(|m| m.name() == name).ok_or_else(|| {
+                let known: Vec<_> = Method::ALL.iter().map(|m| m.name()).collect();
+                format!("unknown method `{name}` (known: {})", known.join(", "))
+            })?;
             if !out.contains(&m) {
                 out.push(m);
             }
@@ -134,18 +131,8 @@ pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
 }
 
 /// One sensor's reports in run `run`, from its own random stream.
-pub fn simulate_sensor_run(
-    scenario: &Scenario,
-    sensor: &Sensor,
-    truth: &Truth,
-    run: u64,
-) -> Vec<ScanReports> {
-    let mut rng = stream(
-        scenario.config.seed,
-        run,
-        sensor.id as u64,
-        StreamPurpose::Measurements,
-    );
+pub fn simulate_sensor_run(scenario: &Scenario, sensor: &Sensor, truth: &Truth, run: u64) -> Vec<ScanReports> {
+    let mut rng = stream(scenario.config.seed, run, sensor.id as u64, StreamPurpose::Measurements);
     simulate_sensor(truth, &sensor.model, &mut rng)
 }
 
@@ -153,17 +140,9 @@ pub fn simulate_sensor_run(
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EvalError {
     #[error("run {run}, sensor {sensor}: {cause}")]
-    Filter {
-        run: u64,
-        sensor: u32,
-        cause: FilterError,
-    },
+    Filter { run: u64, sensor: u32, cause: FilterError },
     #[error("run {run}, scan {scan}: fusion: {cause}")]
-    Fusion {
-        run: u64,
-        scan: u32,
-        cause: FusionError,
-    },
+    Fusion { run: u64, scan: u32, cause: FusionError },
     #[error("sensor {0} of the data is not in the scenario")]
     UnknownSensor(u32),
     #[error("the data has no sensor")]
@@ -232,9 +211,7 @@ impl LmbBank {
 
     fn feed_back(&mut self, fused: &[FusedTrack]) {
         let tracks: Vec<_> = fused.iter().map(|f| f.track.clone()).collect();
-        self.0
-            .iter_mut()
-            .for_each(|(_, f)| f.set_posterior(tracks.clone()));
+        self.0.iter_mut().for_each(|(_, f)| f.set_posterior(tracks.clone()));
     }
 }
 
@@ -245,11 +222,7 @@ impl PhdBank {
                 let s = scenario.sensor(id).ok_or(EvalError::UnknownSensor(id))?;
                 Ok((
                     id,
-                    PhdFilter::new(
-                        scenario.motion.clone(),
-                        s.model.clone(),
-                        scenario.config.phd.clone(),
-                    ),
+                    PhdFilter::new(scenario.motion.clone(), s.model.clone(), scenario.config.phd.clone()),
                 ))
             })
             .collect::<Result<_, _>>()
@@ -397,12 +370,11 @@ pub fn run_methods(
                         Method::GciLmb => gci_lmb,
                         _ => gci_gmb,
                     };
-                    let mut fused =
-                        fuse(&inputs, &cfg.fusion).map_err(|cause| EvalError::Fusion {
-                            run,
-                            scan: k as u32,
-                            cause,
-                        })?;
+                    let mut fused = fuse(&inputs, &cfg.fusion).map_err(|cause| EvalError::Fusion {
+                        run,
+                        scan: k as u32,
+                        cause,
+                    })?;
                     consensus.entry(m).or_default().assign(k as u32, &mut fused);
                     if let Some(bank) = own_lmb.get_mut(&m) {
                         bank.feed_back(&fused);
@@ -423,18 +395,14 @@ pub fn run_methods(
                             })
                         })
                         .collect();
-                    let fused = gci_phd(&inputs, &cfg.fusion.phd_mixture).map_err(|cause| {
-                        EvalError::Fusion {
-                            run,
-                            scan: k as u32,
-                            cause,
-                        }
+                    let fused = gci_phd(&inputs, &cfg.fusion.phd_mixture).map_err(|cause| EvalError::Fusion {
+                        run,
+                        scan: k as u32,
+                        cause,
                     })?;
                     let estimates = intensity_estimates(&fused);
                     if let Some(bank) = own_phd.as_mut() {
-                        bank.0
-                            .iter_mut()
-                            .for_each(|(_, f)| f.set_intensity(fused.clone()));
+                        bank.0.iter_mut().for_each(|(_, f)| f.set_intensity(fused.clone()));
                     }
                     estimates
                 }
@@ -460,12 +428,7 @@ fn position(x: &crate::models::State) -> Position {
 }
 
 /// Scores one method's estimates against the truth.
-pub fn score(
-    truth: &Truth,
-    estimates: &[Vec<Estimate>],
-    labeled: bool,
-    scenario: &Scenario,
-) -> Scores {
+pub fn score(truth: &Truth, estimates: &[Vec<Estimate>], labeled: bool, scenario: &Scenario) -> Scores {
     let mp = &scenario.config.metrics;
     let (p, c) = (mp.ospa_order, mp.ospa_cutoff);
     let mut s = Scores::default();
@@ -492,10 +455,7 @@ pub fn score(
         let mut true_tracks: BTreeMap<u32, TrackHistory> = BTreeMap::new();
         for (k, scan) in truth.scans.iter().enumerate() {
             for t in scan {
-                true_tracks
-                    .entry(t.id)
-                    .or_default()
-                    .insert(k, position(&t.state));
+                true_tracks.entry(t.id).or_default().insert(k, position(&t.state));
             }
         }
         let est: Vec<TrackHistory> = tracks.into_values().collect();
@@ -650,11 +610,7 @@ pub fn evaluate(
 }
 
 /// The same methods on one recorded run (truth used for scoring when present).
-pub fn evaluate_recorded(
-    scenario: &Scenario,
-    data: RunData,
-    methods: &[Method],
-) -> Result<Evaluation, EvalError> {
+pub fn evaluate_recorded(scenario: &Scenario, data: RunData, methods: &[Method]) -> Result<Evaluation, EvalError> {
     let (scores, output) = evaluate_run(scenario, &data, methods, 0, true)?;
     let has_truth = data.truth.is_some();
     Ok(Evaluation {

@@ -8,10 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::assignment::{CostMatrix, best_assignment, murty};
 use crate::gaussian::{GmParams, Mixture, NumericError};
-use crate::gci::{
-    self, Prepared, fuse_tracks, log_normaliser_prepared, log_normaliser_upper_bound,
-    renyi_from_log_k,
-};
+use crate::gci::{self, Prepared, fuse_tracks, log_normaliser_prepared, log_normaliser_upper_bound, renyi_from_log_k};
 use crate::lmb::{Label, Track};
 
 /// How the sensors are weighted.
@@ -88,10 +85,7 @@ pub fn metropolis_weights(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<f64>> {
             adj[b][a] = true;
         }
     }
-    let deg: Vec<usize> = adj
-        .iter()
-        .map(|r| r.iter().filter(|&&x| x).count())
-        .collect();
+    let deg: Vec<usize> = adj.iter().map(|r| r.iter().filter(|&&x| x).count()).collect();
     let mut w = vec![vec![0.0; n]; n];
     for i in 0..n {
         for j in 0..n {
@@ -139,10 +133,7 @@ pub fn matching_costs<'a>(
     alpha: f64,
     spatial_gate: f64,
 ) -> Result<Vec<Vec<f64>>, NumericError> {
-    let p2: Vec<Prepared<4>> = t2
-        .iter()
-        .map(|t| Prepared::new(&t.density))
-        .collect::<Result<_, _>>()?;
+    let p2: Vec<Prepared<4>> = t2.iter().map(|t| Prepared::new(&t.density)).collect::<Result<_, _>>()?;
     t1.into_iter()
         .map(|a| {
             let pa = Prepared::new(&a.density)?;
@@ -213,10 +204,7 @@ fn start(first: &SensorPosterior) -> Vec<FusedTrack> {
 }
 
 fn check_weights(inputs: &[SensorPosterior]) -> Result<(), FusionError> {
-    match inputs
-        .iter()
-        .find(|s| !(s.weight.is_finite() && s.weight > 0.0))
-    {
+    match inputs.iter().find(|s| !(s.weight.is_finite() && s.weight > 0.0)) {
         Some(s) => Err(FusionError::BadWeight(s.weight)),
         None => Ok(()),
     }
@@ -235,11 +223,9 @@ fn fuse_pairs(
         .iter()
         .map(|&(i, j)| {
             let (mut track, _) =
-                fuse_tracks(&fused[i].track, &next.tracks[j], w1, w2).map_err(|cause| {
-                    FusionError::Numeric {
-                        sensor: next.sensor,
-                        cause,
-                    }
+                fuse_tracks(&fused[i].track, &next.tracks[j], w1, w2).map_err(|cause| FusionError::Numeric {
+                    sensor: next.sensor,
+                    cause,
                 })?;
             track.density.manage_density(mixture);
             let mut sources = fused[i].sources.clone();
@@ -256,10 +242,7 @@ fn fuse_pairs(
 /// Initial: π_ω = π_1. For s = 2..N: (1) obtain the consensual label space of
 /// π_ω and π_s by the assignment on the Rényi cost; (2) GCI-fuse π_ω and π_s
 /// on it. Return π_ω.
-pub fn gci_lsm(
-    inputs: &[SensorPosterior],
-    params: &FusionParams,
-) -> Result<Vec<FusedTrack>, FusionError> {
+pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
     check_weights(inputs)?;
     let Some((first, rest)) = inputs.split_first() else {
         return Ok(Vec::new());
@@ -293,10 +276,7 @@ pub fn gci_lsm(
 /// GCI-LMB (Fantacci et al.): the same fold, pairing tracks that carry the
 /// same label on both sides, with no matching. Labels on one side only
 /// vanish; under label-space mismatch this loses targets.
-pub fn gci_lmb(
-    inputs: &[SensorPosterior],
-    params: &FusionParams,
-) -> Result<Vec<FusedTrack>, FusionError> {
+pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
     check_weights(inputs)?;
     let Some((first, rest)) = inputs.split_first() else {
         return Ok(Vec::new());
@@ -314,13 +294,7 @@ pub fn gci_lmb(
                     .map(|j| (i, j))
             })
             .collect();
-        fused = fuse_pairs(
-            &fused,
-            next,
-            &pairs,
-            fold_weights(acc, next.weight),
-            &params.mixture,
-        )?;
+        fused = fuse_pairs(&fused, next, &pairs, fold_weights(acc, next.weight), &params.mixture)?;
         acc += next.weight;
     }
     Ok(fused)
@@ -334,10 +308,7 @@ pub fn gci_lmb(
 /// Murty on `−ln(1 + a_ij / b_ij)` with unpaired options of cost 0. Each
 /// sensor-1 track is then the W-weighted mixture of its fused Bernoulli over
 /// the maps (an unpaired track has r = 0).
-pub fn gci_gmb(
-    inputs: &[SensorPosterior],
-    params: &FusionParams,
-) -> Result<Vec<FusedTrack>, FusionError> {
+pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
     check_weights(inputs)?;
     let Some((first, rest)) = inputs.split_first() else {
         return Ok(Vec::new());
@@ -412,9 +383,7 @@ fn gmb_fold(
             .iter()
             .map(|(&j, &w)| {
                 Ok((
-                    fuse_tracks(&current.track, &next.tracks[j], w1, w2)
-                        .map_err(numeric)?
-                        .0,
+                    fuse_tracks(&current.track, &next.tracks[j], w1, w2).map_err(numeric)?.0,
                     w,
                 ))
             })
@@ -476,11 +445,10 @@ pub fn gci_phd(inputs: &[SensorIntensity], mixture: &GmParams) -> Result<Mixture
             return Err(FusionError::BadWeight(next.weight));
         }
         let (w1, w2) = fold_weights(acc, next.weight);
-        fused =
-            gci::product(&fused, next.intensity, w1, w2).map_err(|cause| FusionError::Numeric {
-                sensor: next.sensor,
-                cause,
-            })?;
+        fused = gci::product(&fused, next.intensity, w1, w2).map_err(|cause| FusionError::Numeric {
+            sensor: next.sensor,
+            cause,
+        })?;
         fused.manage_intensity(mixture);
         acc += next.weight;
     }
@@ -530,9 +498,6 @@ impl ConsensusLabels {
                 Label::new(scan, next_index - 1)
             });
         }
-        self.previous = fused
-            .iter()
-            .map(|f| (f.track.label, f.sources.clone()))
-            .collect();
+        self.previous = fused.iter().map(|f| (f.track.label, f.sources.clone())).collect();
     }
 }

@@ -48,9 +48,7 @@ pub fn log_det_spd<const D: usize>(cov: &SMatrix<f64, D, D>) -> Result<f64, Nume
 }
 
 /// `P⁻¹` of a symmetric positive definite matrix, symmetrised.
-pub fn inverse_spd<const D: usize>(
-    cov: &SMatrix<f64, D, D>,
-) -> Result<SMatrix<f64, D, D>, NumericError> {
+pub fn inverse_spd<const D: usize>(cov: &SMatrix<f64, D, D>) -> Result<SMatrix<f64, D, D>, NumericError> {
     let chol = nalgebra::Cholesky::new(*cov).ok_or(NumericError::NotPositiveDefinite)?;
     Ok(symmetrise(&chol.inverse()))
 }
@@ -61,11 +59,7 @@ pub fn log_sum_exp(values: impl IntoIterator<Item = f64> + Clone) -> f64 {
     if max == f64::NEG_INFINITY {
         return f64::NEG_INFINITY;
     }
-    max + values
-        .into_iter()
-        .map(|v| (v - max).exp())
-        .sum::<f64>()
-        .ln()
+    max + values.into_iter().map(|v| (v - max).exp()).sum::<f64>().ln()
 }
 
 /// One weighted Gaussian component `w · N(x; m, P)`.
@@ -145,9 +139,7 @@ impl<const D: usize> Mixture<D> {
 
     /// The heaviest component, the state estimate of a track.
     pub fn heaviest(&self) -> Option<&Component<D>> {
-        self.components
-            .iter()
-            .max_by(|a, b| a.weight.total_cmp(&b.weight))
+        self.components.iter().max_by(|a, b| a.weight.total_cmp(&b.weight))
     }
 
     /// Density value at `x` (components with a non-PD covariance count as zero).
@@ -185,8 +177,7 @@ impl<const D: usize> Mixture<D> {
         let mut order: Vec<usize> = (0..n).collect();
         order.sort_by(|&a, &b| comps[b].weight.total_cmp(&comps[a].weight));
         // Inverse covariances once per component, not once per pair.
-        let inverses: Vec<Option<SMatrix<f64, D, D>>> =
-            comps.iter().map(|c| inverse_spd(&c.cov).ok()).collect();
+        let inverses: Vec<Option<SMatrix<f64, D, D>>> = comps.iter().map(|c| inverse_spd(&c.cov).ok()).collect();
         let mut used = vec![false; n];
         for &j in &order {
             if used[j] {
@@ -216,8 +207,7 @@ impl<const D: usize> Mixture<D> {
     /// Keeps the `max` heaviest components.
     pub fn cap(&mut self, max: usize) {
         if self.components.len() > max {
-            self.components
-                .sort_by(|a, b| b.weight.total_cmp(&a.weight));
+            self.components.sort_by(|a, b| b.weight.total_cmp(&a.weight));
             self.components.truncate(max);
         }
     }
@@ -245,9 +235,7 @@ impl<const D: usize> Mixture<D> {
 }
 
 /// Weight, mean and covariance of a group of components merged into one.
-pub fn merge_moments<'a, const D: usize>(
-    group: impl Iterator<Item = &'a Component<D>> + Clone,
-) -> Component<D> {
+pub fn merge_moments<'a, const D: usize>(group: impl Iterator<Item = &'a Component<D>> + Clone) -> Component<D> {
     let weight: f64 = group.clone().map(|c| c.weight).sum();
     let (mean, cov) = moments(group);
     Component::new(weight, mean, cov)

@@ -12,8 +12,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use crate::gaussian::{
-    Component, LN_2PI, Mixture, NumericError, inverse_spd, log_det_spd, log_normal_pdf,
-    log_sum_exp, symmetrise,
+    Component, LN_2PI, Mixture, NumericError, inverse_spd, log_det_spd, log_normal_pdf, log_sum_exp, symmetrise,
 };
 use crate::lmb::Track;
 
@@ -93,11 +92,7 @@ fn pair_log_weight<const D: usize>(
     w2: f64,
 ) -> Result<f64, NumericError> {
     let (ln_n, _) = log_normal_pdf(&(a.mean - b.mean), &(a.cov / w1 + b.cov / w2))?;
-    Ok(w1 * a.log_weight
-        + w2 * b.log_weight
-        + log_rho(a.log_det, D, w1)
-        + log_rho(b.log_det, D, w2)
-        + ln_n)
+    Ok(w1 * a.log_weight + w2 * b.log_weight + log_rho(a.log_det, D, w1) + log_rho(b.log_det, D, w2) + ln_n)
 }
 
 /// A cheap upper bound on `ln K(ω1, ω2)` from positions alone (the first two
@@ -147,20 +142,11 @@ pub fn log_normaliser_prepared<const D: usize>(
             }
         }
     }
-    Ok(if max == f64::NEG_INFINITY {
-        max
-    } else {
-        max + sum.ln()
-    })
+    Ok(if max == f64::NEG_INFINITY { max } else { max + sum.ln() })
 }
 
 /// `ln K(ω1, ω2) = ln Σ_ab w̃_ab ≈ ln ∫ p1^ω1 p2^ω2 dx`.
-pub fn log_normaliser<const D: usize>(
-    p1: &Mixture<D>,
-    p2: &Mixture<D>,
-    w1: f64,
-    w2: f64,
-) -> Result<f64, NumericError> {
+pub fn log_normaliser<const D: usize>(p1: &Mixture<D>, p2: &Mixture<D>, w1: f64, w2: f64) -> Result<f64, NumericError> {
     log_normaliser_prepared(&Prepared::new(p1)?, &Prepared::new(p2)?, w1, w2)
 }
 
@@ -193,17 +179,9 @@ fn product_log<const D: usize>(
 /// pair with weight `w̃_ab`, covariance `P̄ = (ω1 P1a⁻¹ + ω2 P2b⁻¹)⁻¹` and
 /// mean `m̄ = P̄ (ω1 P1a⁻¹ m1a + ω2 P2b⁻¹ m2b)`. Its total weight is `K`.
 /// Works for densities and for PHD intensities alike.
-pub fn product<const D: usize>(
-    p1: &Mixture<D>,
-    p2: &Mixture<D>,
-    w1: f64,
-    w2: f64,
-) -> Result<Mixture<D>, NumericError> {
+pub fn product<const D: usize>(p1: &Mixture<D>, p2: &Mixture<D>, w1: f64, w2: f64) -> Result<Mixture<D>, NumericError> {
     let (logs, mut comps) = product_log(p1, p2, w1, w2)?;
-    comps
-        .iter_mut()
-        .zip(logs)
-        .for_each(|(c, l)| c.weight = l.exp());
+    comps.iter_mut().zip(logs).for_each(|(c, l)| c.weight = l.exp());
     Ok(Mixture::new(comps))
 }
 
@@ -254,11 +232,7 @@ pub fn fuse_tracks(t1: &Track, t2: &Track, w1: f64, w2: f64) -> Result<(Track, f
     Ok((
         Track {
             label: t1.label,
-            existence: if existence.is_finite() {
-                existence
-            } else {
-                0.0
-            },
+            existence: if existence.is_finite() { existence } else { 0.0 },
             density,
         },
         log_ab,

@@ -116,10 +116,7 @@ pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> usize {
     node.try_cleanup_dead_nodes().cleanups as usize
 }
 
-fn pubsub(
-    node: &Node<Ipc>,
-    name: &str,
-) -> Result<PubSubFactory<Ipc, [u8], MessageHeader>, IpcError> {
+fn pubsub(node: &Node<Ipc>, name: &str) -> Result<PubSubFactory<Ipc, [u8], MessageHeader>, IpcError> {
     node.service_builder(&ServiceName::new(name).map_err(|e| err("service name", e))?)
         .publish_subscribe::<[u8]>()
         .user_header::<MessageHeader>()
@@ -132,10 +129,7 @@ fn pubsub(
         .map_err(|e| err(name, e))
 }
 
-fn event(
-    node: &Node<Ipc>,
-    name: &str,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+fn event(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
     node.service_builder(&ServiceName::new(name).map_err(|e| err("service name", e))?)
         .event()
         .max_notifiers(16)
@@ -199,12 +193,9 @@ impl Outlet {
     /// Encodes `payload` into a loaned sample, sends it and notifies.
     pub fn publish(&self, scan: u32, scan_time: f64, payload: &Payload) -> Result<(), IpcError> {
         let len = wire::encoded_len(payload);
-        let mut sample = self
-            .publisher
-            .loan_slice_uninit(len)
-            .map_err(|e| err("loan", e))?;
-        let checksum = wire::encode_into(payload, sample.payload_mut())
-            .map_err(|e| IpcError(format!("encode: {e}")))?;
+        let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| err("loan", e))?;
+        let checksum =
+            wire::encode_into(payload, sample.payload_mut()).map_err(|e| IpcError(format!("encode: {e}")))?;
         *sample.user_header_mut() = MessageHeader {
             version: wire::FORMAT_VERSION,
             kind: self.kind as u32,
@@ -271,10 +262,7 @@ impl Inlet {
             .listener_builder()
             .create()
             .map_err(|e| err("listener", e))?;
-        Ok(Self {
-            subscriber,
-            listener,
-        })
+        Ok(Self { subscriber, listener })
     }
 
     /// Every message waiting, decoded in place from shared memory (payloads
@@ -298,9 +286,7 @@ impl Inlet {
 /// Blocks until one of `inlets` is notified or `timeout` passes. Returns
 /// false on SIGINT/SIGTERM.
 pub fn wait_any(inlets: &[&Inlet], timeout: Duration) -> Result<bool, IpcError> {
-    let waitset = WaitSetBuilder::new()
-        .create::<Ipc>()
-        .map_err(|e| err("waitset", e))?;
+    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| err("waitset", e))?;
     let _guards = inlets
         .iter()
         .map(|i| waitset.attach_notification(&i.listener))

@@ -100,11 +100,7 @@ fn terminate(child: &mut Child) {
 /// Starts every node of `net` (fusion nodes first, so they subscribe before
 /// sensors publish), supervises them until every fusion node has exited (or
 /// `stop` is raised), then stops the sensors.
-pub fn launch(
-    net: &Network,
-    opts: &LaunchOptions,
-    stop: &AtomicBool,
-) -> std::io::Result<LaunchReport> {
+pub fn launch(net: &Network, opts: &LaunchOptions, stop: &AtomicBool) -> std::io::Result<LaunchReport> {
     std::fs::create_dir_all(&opts.out)?;
     let epoch_ms = SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -122,10 +118,7 @@ pub fn launch(
             "--id".into(),
             f.id.clone(),
             "--out".into(),
-            opts.out
-                .join(format!("{}.jsonl", f.id))
-                .display()
-                .to_string(),
+            opts.out.join(format!("{}.jsonl", f.id)).display().to_string(),
         ]);
         let name = format!("fusion/{}", f.id);
         args.extend(opts.extra_args.get(&name).cloned().unwrap_or_default());
@@ -209,8 +202,7 @@ pub fn launch(
                     && n.record.restarts < cfg.max_restarts
                 {
                     n.record.restarts += 1;
-                    n.restart_at =
-                        Some(Instant::now() + Duration::from_millis(cfg.restart_backoff_ms));
+                    n.restart_at = Some(Instant::now() + Duration::from_millis(cfg.restart_backoff_ms));
                     eprintln!(
                         "launch: restarting {} in {} ms ({} of {})",
                         n.record.name, cfg.restart_backoff_ms, n.record.restarts, cfg.max_restarts
@@ -261,9 +253,8 @@ pub fn consensus_table(net: &Network, path: &Path) -> Result<String, String> {
     let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
     let sc = &net.scenario.config;
     let simulated = net.config.sensors.iter().all(|s| s.measurements.is_none());
-    let truth = simulated.then(|| {
-        crate::sim::Truth::generate(&sc.targets, net.scans().max(sc.scans), &net.scenario.motion)
-    });
+    let truth =
+        simulated.then(|| crate::sim::Truth::generate(&sc.targets, net.scans().max(sc.scans), &net.scenario.motion));
     let mut out = String::new();
     let name = path
         .file_stem()
@@ -277,41 +268,25 @@ pub fn consensus_table(net: &Network, path: &Path) -> Result<String, String> {
     let mut total = 0.0;
     let mut n = 0usize;
     for line in text.lines() {
-        let v: serde_json::Value =
-            serde_json::from_str(line).map_err(|e| format!("{}: {e}", path.display()))?;
+        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| format!("{}: {e}", path.display()))?;
         let scan = v["scan"].as_u64().unwrap_or(0) as usize;
         let tracks = v["tracks"].as_array().cloned().unwrap_or_default();
         let positions: Vec<crate::metrics::Position> = tracks
             .iter()
-            .filter_map(|t| {
-                Some(crate::metrics::Position::new(
-                    t["x"][0].as_f64()?,
-                    t["x"][1].as_f64()?,
-                ))
-            })
+            .filter_map(|t| Some(crate::metrics::Position::new(t["x"][0].as_f64()?, t["x"][1].as_f64()?)))
             .collect();
         let contributors: Vec<String> = v["contributors"]
             .as_array()
-            .map(|a| {
-                a.iter()
-                    .filter_map(|c| c.as_str().map(String::from))
-                    .collect()
-            })
+            .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).collect())
             .unwrap_or_default();
         let (truth_n, ospa) = match &truth {
             Some(t) => {
-                let tk: Vec<crate::metrics::Position> =
-                    t.scans.get(scan).map_or_else(Vec::new, |s| {
-                        s.iter()
-                            .map(|p| crate::metrics::Position::new(p.state[0], p.state[1]))
-                            .collect()
-                    });
-                let d = crate::metrics::ospa(
-                    &positions,
-                    &tk,
-                    sc.metrics.ospa_order,
-                    sc.metrics.ospa_cutoff,
-                );
+                let tk: Vec<crate::metrics::Position> = t.scans.get(scan).map_or_else(Vec::new, |s| {
+                    s.iter()
+                        .map(|p| crate::metrics::Position::new(p.state[0], p.state[1]))
+                        .collect()
+                });
+                let d = crate::metrics::ospa(&positions, &tk, sc.metrics.ospa_order, sc.metrics.ospa_cutoff);
                 total += d;
                 n += 1;
                 (tk.len().to_string(), format!("{d:.2}"))
@@ -362,15 +337,13 @@ pub fn listen(
         for (header, decoded) in messages {
             match decoded {
                 Ok(p) => {
-                    let tracks: Vec<crate::lmb::Track> =
-                        p.tracks.iter().map(|t| t.to_track()).collect();
-                    let go_on =
-                        on_message(header.scan, &tracks, &p.contributors).map_err(|cause| {
-                            crate::nodes::NodeError::Output {
-                                file: "stdout".into(),
-                                cause,
-                            }
-                        })?;
+                    let tracks: Vec<crate::lmb::Track> = p.tracks.iter().map(|t| t.to_track()).collect();
+                    let go_on = on_message(header.scan, &tracks, &p.contributors).map_err(|cause| {
+                        crate::nodes::NodeError::Output {
+                            file: "stdout".into(),
+                            cause,
+                        }
+                    })?;
                     if !go_on {
                         return Ok(());
                     }

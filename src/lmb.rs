@@ -264,9 +264,7 @@ pub fn update(
         let cols = meas.len() + rows;
         let mut costs = CostMatrix::forbidden(rows, cols).expect("rows never exceed columns");
         let mut col_of_meas = vec![usize::MAX; m];
-        meas.iter()
-            .enumerate()
-            .for_each(|(c, &j)| col_of_meas[j] = c);
+        meas.iter().enumerate().for_each(|(c, &j)| col_of_meas[j] = c);
         for (row, &i) in tracks.iter().enumerate() {
             let r = predicted[i].existence.min(MAX_EXISTENCE);
             let ln_detect = r.ln() + pd.ln() - ln_kappa;
@@ -333,13 +331,7 @@ pub fn update(
                 existence += w;
                 let pair = &pairs[p];
                 let z = &measurements[pair.meas];
-                for ((c, t), ll) in track
-                    .density
-                    .components
-                    .iter()
-                    .zip(&terms[i])
-                    .zip(&pair.component_ll)
-                {
+                for ((c, t), ll) in track.density.components.iter().zip(&terms[i]).zip(&pair.component_ll) {
                     let wc = w * (c.weight.ln() + ll - pair.log_q).exp();
                     components.push(Component::new(wc, t.updated_mean(z), t.cov));
                 }
@@ -383,12 +375,7 @@ pub struct LmbFilter {
 }
 
 impl LmbFilter {
-    pub fn new(
-        motion: MotionModel,
-        sensor: SensorModel,
-        params: LmbParams,
-        birth: BirthModel,
-    ) -> Self {
+    pub fn new(motion: MotionModel, sensor: SensorModel, params: LmbParams, birth: BirthModel) -> Self {
         Self {
             motion,
             sensor,
@@ -433,27 +420,21 @@ impl LmbFilter {
             .collect();
         match self.birth.kind {
             BirthKind::Adaptive => tracks.extend(self.proposed_births.iter().cloned()),
-            BirthKind::Prior => {
-                tracks.extend(self.birth.locations.iter().enumerate().map(|(i, loc)| {
-                    let (mean, cov) = loc.density();
-                    Track {
-                        label: Label::new(scan, i as u32),
-                        existence: loc.existence,
-                        density: Mixture::single(mean, cov),
-                    }
-                }))
-            }
+            BirthKind::Prior => tracks.extend(self.birth.locations.iter().enumerate().map(|(i, loc)| {
+                let (mean, cov) = loc.density();
+                Track {
+                    label: Label::new(scan, i as u32),
+                    existence: loc.existence,
+                    density: Mixture::single(mean, cov),
+                }
+            })),
         }
         tracks
     }
 
     /// One scan: predict, update with `measurements`, manage and truncate,
     /// and (adaptive birth) propose the births of scan `scan + 1`.
-    pub fn step(
-        &mut self,
-        scan: u32,
-        measurements: &[Measurement],
-    ) -> Result<&[Track], FilterError> {
+    pub fn step(&mut self, scan: u32, measurements: &[Measurement]) -> Result<&[Track], FilterError> {
         let predicted = self.predict(scan);
         let out = update(&predicted, measurements, &self.sensor, &self.params)
             .map_err(|cause| FilterError::Numeric { scan, cause })?;
@@ -476,12 +457,7 @@ impl LmbFilter {
 
     /// Adaptive births for scan `next_scan` from this scan's measurements,
     /// predicted one scan; proposals with `r_B < γt` are not created.
-    fn propose_births(
-        &self,
-        next_scan: u32,
-        measurements: &[Measurement],
-        assigned: &[f64],
-    ) -> Vec<Track> {
+    fn propose_births(&self, next_scan: u32, measurements: &[Measurement], assigned: &[f64]) -> Vec<Track> {
         let abp = &self.birth.adaptive;
         let existence = abp.existence(assigned);
         measurements

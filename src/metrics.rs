@@ -70,14 +70,7 @@ pub type TrackHistory = BTreeMap<usize, Position>;
 /// window, with the base distance between two tracks the mean over the scans
 /// where at least one of them exists of `min(c, ‖x_t − y_t‖)^p` (`c^p` where
 /// only one exists), raised to `1/p`.
-pub fn ospa2(
-    estimated: &[TrackHistory],
-    truth: &[TrackHistory],
-    end: usize,
-    window: usize,
-    p: f64,
-    c: f64,
-) -> f64 {
+pub fn ospa2(estimated: &[TrackHistory], truth: &[TrackHistory], end: usize, window: usize, p: f64, c: f64) -> f64 {
     let start = (end + 1).saturating_sub(window);
     let active = |tracks: &[TrackHistory]| -> Vec<usize> {
         (0..tracks.len())

@@ -92,12 +92,7 @@ pub struct SensorModel {
 
 impl SensorModel {
     /// The paper's sensor with noise standard deviation `sigma` (m).
-    pub fn position(
-        sigma: f64,
-        detection_probability: f64,
-        clutter_rate: f64,
-        region: Region,
-    ) -> Self {
+    pub fn position(sigma: f64, detection_probability: f64, clutter_rate: f64, region: Region) -> Self {
         #[rustfmt::skip]
         let h = Matrix2x4::new(
             1.0, 0.0, 0.0, 0.0,

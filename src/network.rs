@@ -116,8 +116,7 @@ pub struct Network {
 fn valid_name(s: &str) -> bool {
     !s.is_empty()
         && s.len() <= crate::wire::NAME_LEN
-        && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
 }
 
 impl NetworkConfig {
@@ -127,10 +126,7 @@ impl NetworkConfig {
         if !valid_name(&self.name) {
             c.fail(
                 "name",
-                format!(
-                    "expected 1-32 letters, digits, '-' or '_', found {:?}",
-                    self.name
-                ),
+                format!("expected 1-32 letters, digits, '-' or '_', found {:?}", self.name),
             );
         }
         if !(self.domain.len() <= 32
@@ -142,10 +138,7 @@ impl NetworkConfig {
         {
             c.fail(
                 "domain",
-                format!(
-                    "expected 1-32 letters, digits, '-' or '_', found {:?}",
-                    self.domain
-                ),
+                format!("expected 1-32 letters, digits, '-' or '_', found {:?}", self.domain),
             );
         }
         if let Some(s) = self.scans {
@@ -167,10 +160,7 @@ impl NetworkConfig {
                 );
             }
             if self.sensors[..i].iter().any(|o| o.id == s.id) {
-                c.fail(
-                    format!("sensors[{i}].id"),
-                    format!("duplicate sensor {}", s.id),
-                );
+                c.fail(format!("sensors[{i}].id"), format!("duplicate sensor {}", s.id));
             }
         }
         if self.fusion.is_empty() {
@@ -181,20 +171,20 @@ impl NetworkConfig {
             if !valid_name(&f.id) {
                 c.fail(
                     format!("{p}.id"),
-                    format!(
-                        "expected 1-32 letters, digits, '-' or '_', found {:?}",
-                        f.id
-                    ),
+                    format!("expected 1-32 letters, digits, '-' or '_', found {:?}", f.id),
                 );
             }
             if self.fusion[..i].iter().any(|o| o.id == f.id) {
-                c.fail(
-                    format!("{p}.id"),
-                    format!("duplicate fusion node {:?}", f.id),
-                );
+                c.fail(format!("{p}.id"), format!("duplicate fusion node {:?}", f.id));
             }
             if f.sensors.is_empty() && f.fusion_inputs.is_empty() {
-                c.fail(format!("{p}"), format!("fusion node {:?} is not connected: it lists no sensors and no fusion_inputs", f.id));
+                c.fail(
+                    p.clone(),
+                    format!(
+                        "fusion node {:?} is not connected: it lists no sensors and no fusion_inputs",
+                        f.id
+                    ),
+                );
             }
             for (j, s) in f.sensors.iter().enumerate() {
                 if !self.sensors.iter().any(|n| n.id == *s) {
@@ -211,10 +201,7 @@ impl NetworkConfig {
                         "a fusion node cannot take its own consensus",
                     );
                 } else if !self.fusion.iter().any(|n| &n.id == g) {
-                    c.fail(
-                        format!("{p}.fusion_inputs[{j}]"),
-                        format!("unknown fusion node {g:?}"),
-                    );
+                    c.fail(format!("{p}.fusion_inputs[{j}]"), format!("unknown fusion node {g:?}"));
                 }
             }
         }
@@ -232,10 +219,10 @@ impl NetworkConfig {
         fn visit(cfg: &NetworkConfig, i: usize, state: &mut [u8]) -> bool {
             state[i] = 1;
             for g in &cfg.fusion[i].fusion_inputs {
-                if let Some(j) = cfg.fusion.iter().position(|n| &n.id == g) {
-                    if state[j] == 1 || (state[j] == 0 && visit(cfg, j, state)) {
-                        return true;
-                    }
+                if let Some(j) = cfg.fusion.iter().position(|n| &n.id == g)
+                    && (state[j] == 1 || (state[j] == 0 && visit(cfg, j, state)))
+                {
+                    return true;
                 }
             }
             state[i] = 2;
@@ -258,10 +245,7 @@ impl Network {
 
     pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
         let config: NetworkConfig = parse_toml(text, file)?;
-        let scenario_path = file
-            .parent()
-            .unwrap_or(Path::new("."))
-            .join(&config.scenario);
+        let scenario_path = file.parent().unwrap_or(Path::new(".")).join(&config.scenario);
         let scenario = Scenario::load(&scenario_path)?;
         let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
         let problems = config.check(&ids);
@@ -297,11 +281,7 @@ impl Network {
 
     /// Fusion nodes that subscribe to sensor `id`.
     pub fn listeners_of_sensor(&self, id: u32) -> usize {
-        self.config
-            .fusion
-            .iter()
-            .filter(|f| f.sensors.contains(&id))
-            .count()
+        self.config.fusion.iter().filter(|f| f.sensors.contains(&id)).count()
     }
 
     /// Fusion nodes that subscribe to fusion node `id`.
@@ -336,13 +316,7 @@ impl Network {
                 // Graph nodes: sensors, then fusion nodes.
                 let ns = self.config.sensors.len();
                 let sensor_index = |s: u32| self.config.sensors.iter().position(|x| x.id == s);
-                let fusion_index = |g: &str| {
-                    self.config
-                        .fusion
-                        .iter()
-                        .position(|x| x.id == g)
-                        .map(|i| ns + i)
-                };
+                let fusion_index = |g: &str| self.config.fusion.iter().position(|x| x.id == g).map(|i| ns + i);
                 let mut edges = Vec::new();
                 for (i, node) in self.config.fusion.iter().enumerate() {
                     edges.extend(

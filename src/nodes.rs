@@ -86,27 +86,19 @@ fn sensor_reports(net: &Network, id: u32) -> Result<Vec<ScanReports>, NodeError>
     })?;
     match net.recording(id) {
         Some(path) => {
-            let file = std::fs::File::open(&path)
-                .map_err(|e| NodeError::Data(format!("{}: {e}", path.display())))?;
+            let file = std::fs::File::open(&path).map_err(|e| NodeError::Data(format!("{}: {e}", path.display())))?;
             let data = crate::recording::read_run(std::io::BufReader::new(file), &path)
                 .map_err(|e| NodeError::Data(e.to_string()))?;
             data.sensors
                 .into_iter()
                 .find(|(s, _)| *s == id)
                 .map(|(_, r)| r)
-                .ok_or_else(|| {
-                    NodeError::Data(format!("{}: no rows for sensor {id}", path.display()))
-                })
+                .ok_or_else(|| NodeError::Data(format!("{}: no rows for sensor {id}", path.display())))
         }
         None => {
             let cfg = &scenario.config;
             let truth = Truth::generate(&cfg.targets, cfg.scans.max(net.scans()), &scenario.motion);
-            Ok(simulate_sensor_run(
-                scenario,
-                sensor,
-                &truth,
-                net.config.run,
-            ))
+            Ok(simulate_sensor_run(scenario, sensor, &truth, net.config.run))
         }
     }
 }
@@ -131,14 +123,7 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     ipc::cleanup_dead_nodes(&node);
     let service = ipc::sensor_service(&cfg.name, id);
     let initial = (64 * 1024).min(cfg.max_message_bytes as usize);
-    let outlet = Outlet::new(
-        &node,
-        &service,
-        &cfg.name,
-        SenderKind::Sensor,
-        &id.to_string(),
-        initial,
-    )?;
+    let outlet = Outlet::new(&node, &service, &cfg.name, SenderKind::Sensor, &id.to_string(), initial)?;
     let mut report = SensorReport::default();
 
     // Samples sent before a subscriber connects are lost (no history):
@@ -250,11 +235,7 @@ struct Input {
 /// until the deadline (counted from the first message of scan k), fuses what
 /// arrived with GCI-LSM (Algorithm 1) and publishes the consensus with
 /// persistent labels and the list of contributors.
-pub fn run_fusion(
-    net: &Network,
-    id: &str,
-    opts: &FusionOptions,
-) -> Result<FusionReport, NodeError> {
+pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<FusionReport, NodeError> {
     let cfg = &net.config;
     let me = net.fusion_node(id).ok_or_else(|| NodeError::Unknown {
         kind: "fusion node",
@@ -343,9 +324,8 @@ pub fn run_fusion(
             let (messages, died) = input.inlet.drain(cfg.max_message_bytes)?;
             peer_died |= died;
             for (header, decoded) in messages {
-                let wrong_sender = header.network != cfg.name
-                    || header.sender != input.sender
-                    || header.kind != input.kind;
+                let wrong_sender =
+                    header.network != cfg.name || header.sender != input.sender || header.kind != input.kind;
                 match decoded {
                     Err(e) => {
                         report.rejected += 1;
@@ -362,9 +342,7 @@ pub fn run_fusion(
                     Ok(payload) => {
                         let tracks = payload.tracks.iter().map(|t| t.to_track()).collect();
                         pending.entry(header.scan).or_default().insert(idx, tracks);
-                        first_arrival
-                            .entry(header.scan)
-                            .or_insert_with(Instant::now);
+                        first_arrival.entry(header.scan).or_insert_with(Instant::now);
                     }
                 }
             }
@@ -403,8 +381,7 @@ pub fn run_fusion(
                 message: e.to_string(),
             })?;
             labels.assign(next, &mut fused);
-            let contributors: Vec<String> =
-                arrived.keys().map(|&i| inputs[i].name.clone()).collect();
+            let contributors: Vec<String> = arrived.keys().map(|&i| inputs[i].name.clone()).collect();
             if !complete {
                 info!(node = id, scan = next, contributors = ?contributors, "deadline passed, fused what arrived");
             }
@@ -416,18 +393,12 @@ pub fn run_fusion(
             if let Some((path, w)) = out.as_mut() {
                 let tracks: Vec<Track> = fused.iter().map(|f| f.track.clone()).collect();
                 let estimates = extract_estimates(&tracks, sc.filter.estimate_threshold);
-                crate::report::write_estimate_line(
-                    w,
-                    "gci-lsm",
-                    next as usize,
-                    &estimates,
-                    Some(&contributors),
-                )
-                .and_then(|_| w.flush())
-                .map_err(|cause| NodeError::Output {
-                    file: path.display().to_string(),
-                    cause,
-                })?;
+                crate::report::write_estimate_line(w, "gci-lsm", next as usize, &estimates, Some(&contributors))
+                    .and_then(|_| w.flush())
+                    .map_err(|cause| NodeError::Output {
+                        file: path.display().to_string(),
+                        cause,
+                    })?;
             }
             report.published += 1;
             report.contributors.push(contributors);

@@ -31,11 +31,7 @@ struct Row {
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     #[error("{file}: line {line}: {message}")]
-    Row {
-        file: String,
-        line: u64,
-        message: String,
-    },
+    Row { file: String, line: u64, message: String },
     #[error("{file}: {cause}")]
     Csv { file: String, cause: csv::Error },
     #[error("{file}: no measurement rows")]
@@ -94,9 +90,7 @@ pub fn write_run(data: &RunData, out: impl Write, file: &str) -> Result<(), Reco
 /// no row for a sensor is an empty scan for it.
 pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError> {
     let name = file.display().to_string();
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_reader(input);
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(input);
     let mut truth_rows: Vec<(u32, TruthPoint)> = Vec::new();
     let mut reports: Vec<(u32, u32, Measurement, Origin)> = Vec::new();
     let csv_err = |cause| RecordingError::Csv {
@@ -107,23 +101,18 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
     let mut record = csv::StringRecord::new();
     while reader.read_record(&mut record).map_err(csv_err)? {
         let line = record.position().map_or(0, |p| p.line());
-        let row: Row = record
-            .deserialize(Some(&headers))
-            .map_err(|e| RecordingError::Row {
-                file: name.clone(),
-                line,
-                message: e.to_string(),
-            })?;
+        let row: Row = record.deserialize(Some(&headers)).map_err(|e| RecordingError::Row {
+            file: name.clone(),
+            line,
+            message: e.to_string(),
+        })?;
         let bad = |message: String| RecordingError::Row {
             file: name.clone(),
             line,
             message,
         };
         if !(row.x.is_finite() && row.y.is_finite()) {
-            return Err(bad(format!(
-                "x, y must be finite, found {}, {}",
-                row.x, row.y
-            )));
+            return Err(bad(format!("x, y must be finite, found {}, {}", row.x, row.y)));
         }
         match row.kind.as_str() {
             "truth" => {
@@ -197,9 +186,5 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
         }
         t
     });
-    Ok(RunData {
-        scans,
-        truth,
-        sensors,
-    })
+    Ok(RunData { scans, truth, sensors })
 }

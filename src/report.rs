@@ -97,11 +97,7 @@ pub fn write_estimate_line(
 }
 
 /// Writes one `estimates.jsonl` line per scan of one method.
-pub fn write_estimate_lines(
-    out: &mut impl Write,
-    method: &str,
-    scans: &[Vec<Estimate>],
-) -> std::io::Result<()> {
+pub fn write_estimate_lines(out: &mut impl Write, method: &str, scans: &[Vec<Estimate>]) -> std::io::Result<()> {
     for (scan, est) in scans.iter().enumerate() {
         write_estimate_line(out, method, scan, est, None)?;
     }
@@ -117,11 +113,7 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation) -> Result<(),
 
     let names: Vec<&str> = eval.methods.keys().map(|m| m.name()).collect();
     let ospa: Vec<&[f64]> = eval.methods.values().map(|s| s.ospa.as_slice()).collect();
-    let card: Vec<&[f64]> = eval
-        .methods
-        .values()
-        .map(|s| s.cardinality.as_slice())
-        .collect();
+    let card: Vec<&[f64]> = eval.methods.values().map(|s| s.cardinality.as_slice()).collect();
     if eval.truth_cardinality.is_some() {
         write_table(&dir.join("ospa.csv"), &names, &ospa, None)?;
         line_plot(
@@ -137,12 +129,7 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation) -> Result<(),
         .truth_cardinality
         .as_ref()
         .map(|t| t.iter().map(|&n| n as f64).collect());
-    write_table(
-        &dir.join("cardinality.csv"),
-        &names,
-        &card,
-        truth.as_deref(),
-    )?;
+    write_table(&dir.join("cardinality.csv"), &names, &card, truth.as_deref())?;
     line_plot(
         &dir.join("cardinality.svg"),
         "Cardinality",
@@ -162,12 +149,7 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation) -> Result<(),
 }
 
 /// One row per scan, one column per method (and `truth` when given).
-fn write_table(
-    path: &Path,
-    names: &[&str],
-    columns: &[&[f64]],
-    truth: Option<&[f64]>,
-) -> Result<(), ReportError> {
+fn write_table(path: &Path, names: &[&str], columns: &[&[f64]], truth: Option<&[f64]>) -> Result<(), ReportError> {
     let mut w = csv::Writer::from_path(path).map_err(|e| write_err(path, e))?;
     let mut header = vec!["scan".to_string()];
     if truth.is_some() {
@@ -230,11 +212,7 @@ fn line_plot(
             .x_label_area_size(40)
             .y_label_area_size(56)
             .build_cartesian_2d(0f64..(scans - 1).max(1) as f64, 0f64..y_max)?;
-        chart
-            .configure_mesh()
-            .x_desc("scan")
-            .y_desc(y_label)
-            .draw()?;
+        chart.configure_mesh().x_desc("scan").y_desc(y_label).draw()?;
         if let Some(t) = truth {
             chart
                 .draw_series(LineSeries::new(
@@ -252,9 +230,7 @@ fn line_plot(
                     color.stroke_width(2),
                 ))?
                 .label(*name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         }
         chart
             .configure_series_labels()
@@ -278,10 +254,7 @@ fn track_plot(path: &Path, eval: &Evaluation) -> Result<(), ReportError> {
         ys.push(y);
     };
     if let Some(t) = &data.truth {
-        t.scans
-            .iter()
-            .flatten()
-            .for_each(|p| extend(p.state[0], p.state[1]));
+        t.scans.iter().flatten().for_each(|p| extend(p.state[0], p.state[1]));
     }
     let all_est = eval
         .first_output
@@ -296,9 +269,7 @@ fn track_plot(path: &Path, eval: &Evaluation) -> Result<(), ReportError> {
     let range = |v: &[f64]| {
         let (lo, hi) = v
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                (a.min(x), b.max(x))
-            });
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
         if lo.is_finite() {
             (lo - 50.0, hi + 50.0)
         } else {
@@ -315,25 +286,17 @@ fn track_plot(path: &Path, eval: &Evaluation) -> Result<(), ReportError> {
             .x_label_area_size(40)
             .y_label_area_size(56)
             .build_cartesian_2d(x0..x1, y0..y1)?;
-        chart
-            .configure_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .draw()?;
+        chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw()?;
         if let Some(t) = &data.truth {
             let mut by_id: BTreeMap<u32, Vec<(f64, f64)>> = BTreeMap::new();
             for p in t.scans.iter().flatten() {
-                by_id
-                    .entry(p.id)
-                    .or_default()
-                    .push((p.state[0], p.state[1]));
+                by_id.entry(p.id).or_default().push((p.state[0], p.state[1]));
             }
             for (n, (_, line)) in by_id.into_iter().enumerate() {
                 let s = chart.draw_series(LineSeries::new(line, BLACK.stroke_width(2)))?;
                 if n == 0 {
-                    s.label("truth").legend(|(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2))
-                    });
+                    s.label("truth")
+                        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
                 }
             }
         }

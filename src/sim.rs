@@ -25,10 +25,7 @@ pub enum StreamPurpose {
 /// ChaCha's 256-bit key, so distinct tuples give unrelated streams.
 pub fn stream(seed: u64, run: u64, sensor: u64, purpose: StreamPurpose) -> ChaCha8Rng {
     let mut key = [0u8; 32];
-    for (chunk, word) in key
-        .chunks_exact_mut(8)
-        .zip([seed, run, sensor, purpose as u64])
-    {
+    for (chunk, word) in key.chunks_exact_mut(8).zip([seed, run, sensor, purpose as u64]) {
         chunk.copy_from_slice(&word.to_le_bytes());
     }
     ChaCha8Rng::from_seed(key)
@@ -104,15 +101,11 @@ pub struct ScanReports {
 /// Poisson(λc) number of clutter reports is spread uniformly over the region;
 /// the reports of a scan are shuffled, as a real sensor does not sort them by
 /// origin. `R` must be diagonal (the paper's `σε² I₂`).
-pub fn simulate_sensor(
-    truth: &Truth,
-    sensor: &SensorModel,
-    rng: &mut impl Rng,
-) -> Vec<ScanReports> {
+pub fn simulate_sensor(truth: &Truth, sensor: &SensorModel, rng: &mut impl Rng) -> Vec<ScanReports> {
     let noise = [sensor.r[(0, 0)].sqrt(), sensor.r[(1, 1)].sqrt()]
         .map(|s| Normal::new(0.0, s).expect("a standard deviation is finite and non-negative"));
-    let clutter = (sensor.clutter_rate > 0.0)
-        .then(|| Poisson::new(sensor.clutter_rate).expect("a positive clutter rate"));
+    let clutter =
+        (sensor.clutter_rate > 0.0).then(|| Poisson::new(sensor.clutter_rate).expect("a positive clutter rate"));
     let region = sensor.region;
     truth
         .scans
@@ -121,8 +114,7 @@ pub fn simulate_sensor(
             let mut reports: Vec<(Measurement, Origin)> = Vec::new();
             for t in targets {
                 if rng.random::<f64>() < sensor.detection_probability {
-                    let z = sensor.h * t.state
-                        + Measurement::new(noise[0].sample(rng), noise[1].sample(rng));
+                    let z = sensor.h * t.state + Measurement::new(noise[0].sample(rng), noise[1].sample(rng));
                     reports.push((z, Origin::Target(t.id)));
                 }
             }
@@ -136,10 +128,7 @@ pub fn simulate_sensor(
             }
             reports.shuffle(rng);
             let (measurements, origins) = reports.into_iter().unzip();
-            ScanReports {
-                measurements,
-                origins,
-            }
+            ScanReports { measurements, origins }
         })
         .collect()
 }

@@ -85,10 +85,7 @@ impl WireTrack {
                     cov: std::array::from_fn(|k| c.cov[(k / 4, k % 4)]),
                 })
                 .collect(),
-            sources: sources
-                .iter()
-                .map(|(s, l)| (*s, [l.birth_scan, l.index]))
-                .collect(),
+            sources: sources.iter().map(|(s, l)| (*s, [l.birth_scan, l.index])).collect(),
         }
     }
 
@@ -114,11 +111,7 @@ impl WireTrack {
     pub fn to_fused(&self) -> FusedTrack {
         FusedTrack {
             track: self.to_track(),
-            sources: self
-                .sources
-                .iter()
-                .map(|(s, l)| (*s, Label::new(l[0], l[1])))
-                .collect(),
+            sources: self.sources.iter().map(|(s, l)| (*s, Label::new(l[0], l[1]))).collect(),
         }
     }
 }
@@ -127,10 +120,7 @@ impl Payload {
     /// A sensor's posterior.
     pub fn from_tracks(tracks: &[Track]) -> Self {
         Self {
-            tracks: tracks
-                .iter()
-                .map(|t| WireTrack::from_track(t, &[]))
-                .collect(),
+            tracks: tracks.iter().map(|t| WireTrack::from_track(t, &[])).collect(),
             contributors: Vec::new(),
         }
     }
@@ -222,8 +212,7 @@ pub fn encode_into(payload: &Payload, buf: &mut [MaybeUninit<u8>]) -> Result<u32
 
 /// Encodes into a fresh vector (tests, benchmarks and non-IPC transports).
 pub fn encode_to_vec(payload: &Payload) -> (Vec<u8>, u32) {
-    let bytes =
-        bincode::serde::encode_to_vec(payload, config()).expect("encoding to a Vec never fails");
+    let bytes = bincode::serde::encode_to_vec(payload, config()).expect("encoding to a Vec never fails");
     let crc = crc32fast::hash(&bytes);
     (bytes, crc)
 }
@@ -233,9 +222,7 @@ pub fn encode_to_vec(payload: &Payload) -> (Vec<u8>, u32) {
 /// positive definite covariances, distinct labels.
 pub fn decode(header: &Header, bytes: &[u8], max_len: u64) -> Result<Payload, DecodeError> {
     if header.version != FORMAT_VERSION {
-        return Err(DecodeError::Version {
-            found: header.version,
-        });
+        return Err(DecodeError::Version { found: header.version });
     }
     if header.payload_len > max_len {
         return Err(DecodeError::TooLong {
@@ -259,8 +246,8 @@ pub fn decode(header: &Header, bytes: &[u8], max_len: u64) -> Result<Payload, De
         .with_little_endian()
         .with_fixed_int_encoding()
         .with_limit::<{ 64 << 20 }>();
-    let (payload, used): (Payload, usize) = bincode::serde::decode_from_slice(bytes, limit)
-        .map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    let (payload, used): (Payload, usize) =
+        bincode::serde::decode_from_slice(bytes, limit).map_err(|e| DecodeError::Malformed(e.to_string()))?;
     if used != bytes.len() {
         return Err(DecodeError::Trailing(bytes.len() - used));
     }
@@ -277,10 +264,7 @@ pub fn validate(p: &Payload) -> Result<(), DecodeError> {
         return Err(DecodeError::DuplicateLabel(w[0]));
     }
     for t in &p.tracks {
-        let bad = |what: String| DecodeError::BadTrack {
-            label: t.label,
-            what,
-        };
+        let bad = |what: String| DecodeError::BadTrack { label: t.label, what };
         if !(0.0..=1.0).contains(&t.existence) {
             return Err(bad(format!("existence {} outside [0, 1]", t.existence)));
         }

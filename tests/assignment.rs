@@ -11,13 +11,7 @@ use rand::RngExt;
 
 /// Every injective row → column map with a finite total cost, cheapest first.
 fn all_assignments(c: &CostMatrix) -> Vec<(f64, Vec<usize>)> {
-    fn rec(
-        c: &CostMatrix,
-        row: usize,
-        used: &mut Vec<bool>,
-        cur: &mut Vec<usize>,
-        out: &mut Vec<(f64, Vec<usize>)>,
-    ) {
+    fn rec(c: &CostMatrix, row: usize, used: &mut Vec<bool>, cur: &mut Vec<usize>, out: &mut Vec<(f64, Vec<usize>)>) {
         if row == c.rows() {
             let cost: f64 = cur.iter().enumerate().map(|(i, &j)| c.get(i, j)).sum();
             if cost.is_finite() {
@@ -41,12 +35,7 @@ fn all_assignments(c: &CostMatrix) -> Vec<(f64, Vec<usize>)> {
     out
 }
 
-fn random_matrix(
-    r: &mut rand_chacha::ChaCha8Rng,
-    rows: usize,
-    cols: usize,
-    p_inf: f64,
-) -> CostMatrix {
+fn random_matrix(r: &mut rand_chacha::ChaCha8Rng, rows: usize, cols: usize, p_inf: f64) -> CostMatrix {
     let data = (0..rows * cols)
         .map(|_| {
             if r.random::<f64>() < p_inf {
@@ -86,13 +75,7 @@ fn best_assignment_matches_brute_force() {
     }
 }
 
-fn check_murty_against_brute_force(
-    r: &mut rand_chacha::ChaCha8Rng,
-    rows: usize,
-    cols: usize,
-    p_inf: f64,
-    case: usize,
-) {
+fn check_murty_against_brute_force(r: &mut rand_chacha::ChaCha8Rng, rows: usize, cols: usize, p_inf: f64, case: usize) {
     let c = random_matrix(r, rows, cols, p_inf);
     let all = all_assignments(&c);
     let k = r.random_range(1..(all.len() + 3).min(400));
@@ -137,11 +120,7 @@ fn murty_within_cuts_at_the_excess() {
         let c = random_matrix(&mut r, rows, rows + 2, 0.05);
         let all = all_assignments(&c);
         let ranked = murty_within(&c, 1000, 3.0);
-        let want: Vec<_> = all
-            .iter()
-            .filter(|a| a.0 <= all[0].0 + 3.0)
-            .take(1000)
-            .collect();
+        let want: Vec<_> = all.iter().filter(|a| a.0 <= all[0].0 + 3.0).take(1000).collect();
         assert_eq!(ranked.len(), want.len());
         for (a, b) in ranked.iter().zip(want) {
             assert_eq!(a.cols, b.1);
@@ -189,8 +168,5 @@ fn bad_matrices_are_refused() {
     ));
     let mut c = CostMatrix::forbidden(1, 1).unwrap();
     assert!(c.set(0, 0, f64::NAN).is_err());
-    assert!(
-        best_assignment(&c).is_none(),
-        "all-forbidden has no assignment"
-    );
+    assert!(best_assignment(&c).is_none(), "all-forbidden has no assignment");
 }

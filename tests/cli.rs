@@ -60,20 +60,12 @@ fn bundled_configs_pass_check() {
 fn unknown_key_is_refused_with_its_path() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = edited_config(dir.path(), |t| {
-        t.replace(
-            "max_hypotheses = 100",
-            "max_hypotheses = 100\nmax_hypothesis = 3",
-        )
+        t.replace("max_hypotheses = 100", "max_hypotheses = 100\nmax_hypothesis = 3")
     });
     for cmd in ["check", "simulate"] {
-        let o = labelfuse(
-            &[cmd, "--config", cfg.to_str().unwrap(), "--runs", "1"]
-                [..if cmd == "check" { 3 } else { 5 }],
-        );
-        assert_refused(
-            &o,
-            &["edited.toml", "filter.max_hypothesis", "unknown field"],
-        );
+        let o =
+            labelfuse(&[cmd, "--config", cfg.to_str().unwrap(), "--runs", "1"][..if cmd == "check" { 3 } else { 5 }]);
+        assert_refused(&o, &["edited.toml", "filter.max_hypothesis", "unknown field"]);
     }
 }
 
@@ -174,10 +166,7 @@ fn simulate_is_deterministic_across_thread_counts_and_writes_every_output() {
         assert_eq!(s["methods"][m]["ospa"].as_array().unwrap().len(), 65);
         assert!(s["methods"][m]["mean_ospa"].as_f64().unwrap() > 0.0);
     }
-    assert!(
-        s["methods"]["gci-phd"]["ospa2"].is_null(),
-        "the PHD has no labels"
-    );
+    assert!(s["methods"]["gci-phd"]["ospa2"].is_null(), "the PHD has no labels");
     assert!(s["methods"]["gci-lsm"]["ospa2"].as_f64().is_some());
     let jsonl = std::fs::read_to_string(dir.path().join("1/estimates.jsonl")).unwrap();
     assert_eq!(jsonl.lines().count(), 5 * 65);
@@ -250,11 +239,7 @@ fn track_refuses_a_bad_recording_with_file_and_line() {
         csv.to_str().unwrap(),
     ]);
     assert_refused(&o, &["bad.csv", "line 3", "unknown kind `radar`"]);
-    std::fs::write(
-        &csv,
-        "scan,sensor,kind,id,x,y,vx,vy\n0,7,measurement,,1.0,2.0,,\n",
-    )
-    .unwrap();
+    std::fs::write(&csv, "scan,sensor,kind,id,x,y,vx,vy\n0,7,measurement,,1.0,2.0,,\n").unwrap();
     let o = labelfuse(&[
         "track",
         "--config",
@@ -263,11 +248,7 @@ fn track_refuses_a_bad_recording_with_file_and_line() {
         csv.to_str().unwrap(),
     ]);
     assert_refused(&o, &["sensor 7"]);
-    std::fs::write(
-        &csv,
-        "scan,sensor,kind,id,x,y,vx,vy\n0,1,measurement,,abc,2.0,,\n",
-    )
-    .unwrap();
+    std::fs::write(&csv, "scan,sensor,kind,id,x,y,vx,vy\n0,1,measurement,,abc,2.0,,\n").unwrap();
     let o = labelfuse(&[
         "track",
         "--config",

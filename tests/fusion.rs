@@ -7,8 +7,8 @@ mod common;
 use approx::assert_relative_eq;
 use common::{normal_pdf, random_spd, random_vector, rng};
 use labelfuse::fusion::{
-    ConsensusLabels, FusedTrack, FusionParams, SensorPosterior, gci_gmb, gci_lmb, gci_lsm,
-    match_label_spaces, matching_costs, metropolis_weights,
+    ConsensusLabels, FusedTrack, FusionParams, SensorPosterior, gci_gmb, gci_lmb, gci_lsm, match_label_spaces,
+    matching_costs, metropolis_weights,
 };
 use labelfuse::gaussian::{Component, Mixture};
 use labelfuse::gci::{fuse_densities, fuse_tracks, log_normaliser, power, renyi_cost};
@@ -91,14 +91,8 @@ fn normaliser_matches_grid_integration() {
             (a, 1.0 - a)
         };
         // 2-D single Gaussians.
-        let p1 = Mixture::single(
-            random_vector::<2>(&mut r, 3.0),
-            random_spd::<2>(&mut r, 2.0),
-        );
-        let p2 = Mixture::single(
-            random_vector::<2>(&mut r, 3.0),
-            random_spd::<2>(&mut r, 2.0),
-        );
+        let p1 = Mixture::single(random_vector::<2>(&mut r, 3.0), random_spd::<2>(&mut r, 2.0));
+        let p2 = Mixture::single(random_vector::<2>(&mut r, 3.0), random_spd::<2>(&mut r, 2.0));
         let k = log_normaliser(&p1, &p2, w1, w2).unwrap().exp();
         let lo = SVector::<f64, 2>::repeat(-30.0);
         let grid = grid_integral(&lo, &-lo, 600, |x| {
@@ -110,16 +104,8 @@ fn normaliser_matches_grid_integration() {
         // power approximation is accurate).
         let sep = |r: &mut rand_chacha::ChaCha8Rng, centre: f64| {
             let mut m = Mixture::new(vec![
-                Component::new(
-                    0.3,
-                    SVector::<f64, 2>::new(centre, 0.0),
-                    random_spd::<2>(r, 1.0),
-                ),
-                Component::new(
-                    0.7,
-                    SVector::<f64, 2>::new(centre + 40.0, 5.0),
-                    random_spd::<2>(r, 1.0),
-                ),
+                Component::new(0.3, SVector::<f64, 2>::new(centre, 0.0), random_spd::<2>(r, 1.0)),
+                Component::new(0.7, SVector::<f64, 2>::new(centre + 40.0, 5.0), random_spd::<2>(r, 1.0)),
             ]);
             m.rescale_to(1.0);
             m
@@ -135,14 +121,8 @@ fn normaliser_matches_grid_integration() {
 
         if case < 2 {
             // 4-D single Gaussians on a 40⁴ grid.
-            let p1 = Mixture::single(
-                random_vector::<4>(&mut r, 1.0),
-                random_spd::<4>(&mut r, 1.0),
-            );
-            let p2 = Mixture::single(
-                random_vector::<4>(&mut r, 1.0),
-                random_spd::<4>(&mut r, 1.0),
-            );
+            let p1 = Mixture::single(random_vector::<4>(&mut r, 1.0), random_spd::<4>(&mut r, 1.0));
+            let p2 = Mixture::single(random_vector::<4>(&mut r, 1.0), random_spd::<4>(&mut r, 1.0));
             let k = log_normaliser(&p1, &p2, w1, w2).unwrap().exp();
             let lo = SVector::<f64, 4>::repeat(-9.0);
             let grid = grid_integral(&lo, &-lo, 40, |x| {
@@ -160,21 +140,9 @@ fn single_gaussian_gci_is_covariance_intersection() {
     let mut r = rng(42);
     for _ in 0..100 {
         let w1 = r.random_range(0.05..0.95);
-        let (m1, p1) = (
-            random_vector::<4>(&mut r, 10.0),
-            random_spd::<4>(&mut r, 3.0),
-        );
-        let (m2, p2) = (
-            random_vector::<4>(&mut r, 10.0),
-            random_spd::<4>(&mut r, 3.0),
-        );
-        let (_, fused) = fuse_densities(
-            &Mixture::single(m1, p1),
-            &Mixture::single(m2, p2),
-            w1,
-            1.0 - w1,
-        )
-        .unwrap();
+        let (m1, p1) = (random_vector::<4>(&mut r, 10.0), random_spd::<4>(&mut r, 3.0));
+        let (m2, p2) = (random_vector::<4>(&mut r, 10.0), random_spd::<4>(&mut r, 3.0));
+        let (_, fused) = fuse_densities(&Mixture::single(m1, p1), &Mixture::single(m2, p2), w1, 1.0 - w1).unwrap();
         assert_eq!(fused.len(), 1);
         let i1 = p1.try_inverse().unwrap();
         let i2 = p2.try_inverse().unwrap();
@@ -196,12 +164,7 @@ fn track(label: (u32, u32), r: f64, density: Mixture<4>) -> Track {
     }
 }
 
-fn random_track(
-    r: &mut rand_chacha::ChaCha8Rng,
-    label: (u32, u32),
-    centre: Vector4<f64>,
-    components: usize,
-) -> Track {
+fn random_track(r: &mut rand_chacha::ChaCha8Rng, label: (u32, u32), centre: Vector4<f64>, components: usize) -> Track {
     let mut d = Mixture::new(
         (0..components)
             .map(|_| {
@@ -251,12 +214,7 @@ fn fusing_a_track_with_itself_returns_it() {
 }
 
 /// Bhattacharyya coefficient of two Gaussians, closed form.
-fn bhattacharyya(
-    m1: &Vector4<f64>,
-    p1: &Matrix4<f64>,
-    m2: &Vector4<f64>,
-    p2: &Matrix4<f64>,
-) -> f64 {
+fn bhattacharyya(m1: &Vector4<f64>, p1: &Matrix4<f64>, m2: &Vector4<f64>, p2: &Matrix4<f64>) -> f64 {
     let p = (p1 + p2) / 2.0;
     let d = m1 - m2;
     let db = (d.transpose() * p.try_inverse().unwrap() * d)[0] / 8.0
@@ -268,14 +226,8 @@ fn bhattacharyya(
 fn renyi_cost_matches_closed_forms() {
     let mut r = rng(44);
     for _ in 0..100 {
-        let (m1, p1) = (
-            random_vector::<4>(&mut r, 3.0),
-            random_spd::<4>(&mut r, 2.0),
-        );
-        let (m2, p2) = (
-            random_vector::<4>(&mut r, 3.0),
-            random_spd::<4>(&mut r, 2.0),
-        );
+        let (m1, p1) = (random_vector::<4>(&mut r, 3.0), random_spd::<4>(&mut r, 2.0));
+        let (m2, p2) = (random_vector::<4>(&mut r, 3.0), random_spd::<4>(&mut r, 2.0));
         let (r1, r2) = (r.random_range(0.01..0.99), r.random_range(0.01..0.99));
         let t1 = track((0, 0), r1, Mixture::single(m1, p1));
         let t2 = track((0, 1), r2, Mixture::single(m2, p2));
@@ -284,11 +236,7 @@ fn renyi_cost_matches_closed_forms() {
         // α = 0.5: −2 ln(√((1−r1)(1−r2)) + √(r1 r2) BC).
         let bc = bhattacharyya(&m1, &p1, &m2, &p2);
         let want = -2.0 * (((1.0 - r1) * (1.0 - r2)).sqrt() + (r1 * r2).sqrt() * bc).ln();
-        assert_relative_eq!(
-            renyi_cost(&t1, &t2, 0.5).unwrap(),
-            want,
-            max_relative = 1e-9
-        );
+        assert_relative_eq!(renyi_cost(&t1, &t2, 0.5).unwrap(), want, max_relative = 1e-9);
     }
 }
 
@@ -299,14 +247,8 @@ fn renyi_cost_matches_closed_forms() {
 fn renyi_cost_matches_the_definition_off_half() {
     let mut r = rng(45);
     for alpha in [0.3, 0.7] {
-        let (m1, p1) = (
-            random_vector::<4>(&mut r, 1.0),
-            random_spd::<4>(&mut r, 1.0),
-        );
-        let (m2, p2) = (
-            random_vector::<4>(&mut r, 1.0),
-            random_spd::<4>(&mut r, 1.0),
-        );
+        let (m1, p1) = (random_vector::<4>(&mut r, 1.0), random_spd::<4>(&mut r, 1.0));
+        let (m2, p2) = (random_vector::<4>(&mut r, 1.0), random_spd::<4>(&mut r, 1.0));
         let (r1, r2) = (0.8, 0.6);
         let t1 = track((0, 0), r1, Mixture::single(m1, p1));
         let t2 = track((0, 1), r2, Mixture::single(m2, p2));
@@ -315,14 +257,9 @@ fn renyi_cost_matches_the_definition_off_half() {
         let spatial = grid_integral(&lo, &-lo, 40, |x| {
             normal_pdf(x, &m1, &p1).powf(alpha) * normal_pdf(x, &m2, &p2).powf(beta)
         });
-        let integral = (1.0 - r1).powf(alpha) * (1.0 - r2).powf(beta)
-            + r1.powf(alpha) * r2.powf(beta) * spatial;
+        let integral = (1.0 - r1).powf(alpha) * (1.0 - r2).powf(beta) + r1.powf(alpha) * r2.powf(beta) * spatial;
         let want = integral.ln() / (alpha - 1.0);
-        assert_relative_eq!(
-            renyi_cost(&t1, &t2, alpha).unwrap(),
-            want,
-            max_relative = 1e-3
-        );
+        assert_relative_eq!(renyi_cost(&t1, &t2, alpha).unwrap(), want, max_relative = 1e-3);
         let swapped = renyi_cost(&t2, &t1, alpha).unwrap();
         assert!((swapped - want).abs() > 1e-4, "asymmetric for α = {alpha}");
     }
@@ -334,11 +271,7 @@ fn renyi_cost_grows_with_separation() {
     let base = track((0, 0), 0.95, Mixture::single(Vector4::zeros(), p));
     let mut last = 0.0;
     for d in [0.5, 1.0, 2.0, 4.0, 8.0, 16.0] {
-        let other = track(
-            (0, 1),
-            0.95,
-            Mixture::single(Vector4::new(d, 0.0, 0.0, 0.0), p),
-        );
+        let other = track((0, 1), 0.95, Mixture::single(Vector4::new(d, 0.0, 0.0, 0.0), p));
         let c = renyi_cost(&base, &other, 0.5).unwrap();
         assert!(c > last, "cost {c} at {d} m not above {last}");
         last = c;
@@ -357,12 +290,7 @@ fn matching_recovers_a_hidden_permutation_where_label_fusion_fails() {
         let n = r.random_range(3..9);
         let s1: Vec<Track> = (0..n)
             .map(|i| {
-                let centre = Vector4::new(
-                    i as f64 * 200.0 - 800.0,
-                    r.random_range(-800.0..800.0),
-                    10.0,
-                    -5.0,
-                );
+                let centre = Vector4::new(i as f64 * 200.0 - 800.0, r.random_range(-800.0..800.0), 10.0, -5.0);
                 let k = r.random_range(1..3);
                 let mut t = random_track(&mut r, (0, i as u32), centre, k);
                 t.existence = r.random_range(0.6..0.999);
@@ -388,23 +316,17 @@ fn matching_recovers_a_hidden_permutation_where_label_fusion_fails() {
             }
         }
         for k in 0..r.random_range(0..4) {
-            let far = Vector4::new(
-                r.random_range(-900.0..900.0),
-                2000.0 + 300.0 * k as f64,
-                0.0,
-                0.0,
-            );
+            let far = Vector4::new(r.random_range(-900.0..900.0), 2000.0 + 300.0 * k as f64, 0.0, 0.0);
             let mut t = random_track(&mut r, (3, 100 + k), far, 1);
             t.existence = r.random_range(0.5..0.99);
             s2.push(t);
         }
         s2.shuffle(&mut r);
         let costs = matching_costs(&s1, &s2, params.alpha, params.spatial_gate).unwrap();
-        let mut pairs: Vec<(usize, Label)> =
-            match_label_spaces(&costs, s2.len(), params.match_threshold)
-                .into_iter()
-                .map(|(i, j)| (i, s2[j].label))
-                .collect();
+        let mut pairs: Vec<(usize, Label)> = match_label_spaces(&costs, s2.len(), params.match_threshold)
+            .into_iter()
+            .map(|(i, j)| (i, s2[j].label))
+            .collect();
         pairs.sort();
         assert_eq!(pairs, truth, "case {case}");
 
@@ -445,14 +367,7 @@ fn gmb_with_one_map_is_the_best_map_fusion() {
     for case in 0..30 {
         let make = |r: &mut rand_chacha::ChaCha8Rng, sensor: u32, n: usize| -> Vec<Track> {
             (0..n)
-                .map(|i| {
-                    random_track(
-                        r,
-                        (sensor, i as u32),
-                        Vector4::new(i as f64 * 3.0, 0.0, 0.0, 0.0),
-                        1,
-                    )
-                })
+                .map(|i| random_track(r, (sensor, i as u32), Vector4::new(i as f64 * 3.0, 0.0, 0.0, 0.0), 1))
                 .collect()
         };
         let (n1, n2) = (r.random_range(1..4), r.random_range(1..4));
@@ -502,12 +417,9 @@ fn gmb_with_one_map_is_the_best_map_fusion() {
                 match t {
                     Some(j) => {
                         paired2[*j] = true;
-                        let k = log_normaliser(&s1[i].density, &s2[*j].density, w1, w2)
-                            .unwrap()
-                            .exp();
+                        let k = log_normaliser(&s1[i].density, &s2[*j].density, w1, w2).unwrap().exp();
                         let (r1, r2) = (s1[i].existence, s2[*j].existence);
-                        w *= r1.powf(w1) * r2.powf(w2) * k
-                            + (1.0 - r1).powf(w1) * (1.0 - r2).powf(w2);
+                        w *= r1.powf(w1) * r2.powf(w2) * k + (1.0 - r1).powf(w1) * (1.0 - r2).powf(w2);
                     }
                     None => w *= (1.0 - s1[i].existence).powf(w1),
                 }
@@ -535,11 +447,7 @@ fn gmb_with_one_map_is_the_best_map_fusion() {
             },
         ];
         let gmb = gci_gmb(&inputs, &params).unwrap();
-        let expected: Vec<(usize, usize)> = tau
-            .iter()
-            .enumerate()
-            .filter_map(|(i, t)| t.map(|j| (i, j)))
-            .collect();
+        let expected: Vec<(usize, usize)> = tau.iter().enumerate().filter_map(|(i, t)| t.map(|j| (i, j))).collect();
         assert_eq!(gmb.len(), expected.len(), "case {case}");
         for (f, &(i, j)) in gmb.iter().zip(&expected) {
             let (mut want, _) = fuse_tracks(&s1[i], &s2[j], w1, w2).unwrap();
@@ -564,9 +472,7 @@ fn three_sensor_fusion_is_independent_of_order() {
     let mut r = rng(48);
     let params = FusionParams::default();
     for _ in 0..20 {
-        let centres: Vec<Vector4<f64>> = (0..4)
-            .map(|i| Vector4::new(i as f64 * 300.0, 0.0, 5.0, 5.0))
-            .collect();
+        let centres: Vec<Vector4<f64>> = (0..4).map(|i| Vector4::new(i as f64 * 300.0, 0.0, 5.0, 5.0)).collect();
         let mut sensors: Vec<Vec<Track>> = Vec::new();
         for s in 0..3 {
             let mut tracks = Vec::new();
@@ -586,10 +492,7 @@ fn three_sensor_fusion_is_independent_of_order() {
                 })
                 .collect();
             let mut f = gci_lsm(&inputs, &params).unwrap();
-            f.sort_by(|a, b| {
-                a.track.density.components[0].mean[0]
-                    .total_cmp(&b.track.density.components[0].mean[0])
-            });
+            f.sort_by(|a, b| a.track.density.components[0].mean[0].total_cmp(&b.track.density.components[0].mean[0]));
             f
         };
         let a = fuse([0, 1, 2]);
@@ -598,10 +501,7 @@ fn three_sensor_fusion_is_independent_of_order() {
             assert_eq!(a.len(), b.len());
             for (x, y) in a.iter().zip(&b) {
                 assert_relative_eq!(x.track.existence, y.track.existence, max_relative = 1e-9);
-                let (cx, cy) = (
-                    &x.track.density.components[0],
-                    &y.track.density.components[0],
-                );
+                let (cx, cy) = (&x.track.density.components[0], &y.track.density.components[0]);
                 assert_relative_eq!(cx.mean, cy.mean, max_relative = 1e-9);
                 assert_relative_eq!(cx.cov, cy.cov, max_relative = 1e-9);
             }
@@ -635,19 +535,10 @@ fn metropolis_weights_of_a_path_graph() {
 /// sensor relabels its track, and new tracks get new labels.
 #[test]
 fn consensus_labels_persist() {
-    let t = |l: (u32, u32)| {
-        track(
-            l,
-            0.9,
-            Mixture::single(Vector4::zeros(), Matrix4::identity()),
-        )
-    };
+    let t = |l: (u32, u32)| track(l, 0.9, Mixture::single(Vector4::zeros(), Matrix4::identity()));
     let fused = |sources: Vec<(u32, (u32, u32))>| FusedTrack {
         track: t((99, 99)),
-        sources: sources
-            .into_iter()
-            .map(|(s, l)| (s, Label::new(l.0, l.1)))
-            .collect(),
+        sources: sources.into_iter().map(|(s, l)| (s, Label::new(l.0, l.1))).collect(),
     };
     let mut c = ConsensusLabels::new();
     let mut k0 = vec![
@@ -722,14 +613,8 @@ fn phd_fusion_mass_matches_the_bhattacharyya_coefficient() {
     let mut r = rng(51);
     let params = FusionParams::default();
     for _ in 0..50 {
-        let (m1, p1) = (
-            random_vector::<4>(&mut r, 2.0),
-            random_spd::<4>(&mut r, 2.0),
-        );
-        let (m2, p2) = (
-            random_vector::<4>(&mut r, 2.0),
-            random_spd::<4>(&mut r, 2.0),
-        );
+        let (m1, p1) = (random_vector::<4>(&mut r, 2.0), random_spd::<4>(&mut r, 2.0));
+        let (m2, p2) = (random_vector::<4>(&mut r, 2.0), random_spd::<4>(&mut r, 2.0));
         let (w1, w2) = (r.random_range(0.5..2.0), r.random_range(0.5..2.0));
         let d1 = Mixture::new(vec![Component::new(w1, m1, p1)]);
         let d2 = Mixture::new(vec![Component::new(w2, m2, p2)]);

@@ -96,16 +96,8 @@ fn prune_and_cap_renormalise_a_density() {
     let mut r = rng(12);
     let comps: Vec<Component<4>> = (0..30)
         .map(|i| {
-            let w = if i % 5 == 0 {
-                1e-7
-            } else {
-                r.random_range(0.1..1.0)
-            };
-            Component::new(
-                w,
-                random_vector::<4>(&mut r, 1e4),
-                random_spd::<4>(&mut r, 1.0),
-            )
+            let w = if i % 5 == 0 { 1e-7 } else { r.random_range(0.1..1.0) };
+            Component::new(w, random_vector::<4>(&mut r, 1e4), random_spd::<4>(&mut r, 1.0))
         })
         .collect();
     let total: f64 = comps.iter().map(|c| c.weight).sum();

@@ -33,12 +33,7 @@ fn update_matches_information_form_on_random_inputs() {
 
         let s = h * p * h.transpose() + rr;
         let lik = normal_pdf(&z, &(h * m), &s);
-        assert_relative_eq!(
-            u.log_likelihood,
-            lik.ln(),
-            epsilon = 1e-9,
-            max_relative = 1e-9
-        );
+        assert_relative_eq!(u.log_likelihood, lik.ln(), epsilon = 1e-9, max_relative = 1e-9);
         let nu = z - h * m;
         assert_relative_eq!(
             u.mahalanobis2,

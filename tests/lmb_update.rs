@@ -45,14 +45,7 @@ fn brute_force(tracks: &[Track], z: &[Measurement], sensor: &SensorModel, gate: 
     // Outcome codes: 0 absent, 1 missed, 2 + j measurement j.
     let n = tracks.len();
     let mut assoc: Vec<(f64, Vec<usize>)> = Vec::new();
-    fn rec(
-        i: usize,
-        n: usize,
-        m: usize,
-        used: &mut Vec<bool>,
-        cur: &mut Vec<usize>,
-        out: &mut Vec<Vec<usize>>,
-    ) {
+    fn rec(i: usize, n: usize, m: usize, used: &mut Vec<bool>, cur: &mut Vec<usize>, out: &mut Vec<Vec<usize>>) {
         if i == n {
             out.push(cur.clone());
             return;
@@ -73,14 +66,7 @@ fn brute_force(tracks: &[Track], z: &[Measurement], sensor: &SensorModel, gate: 
         }
     }
     let mut all = Vec::new();
-    rec(
-        0,
-        n,
-        z.len(),
-        &mut vec![false; z.len()],
-        &mut Vec::new(),
-        &mut all,
-    );
+    rec(0, n, z.len(), &mut vec![false; z.len()], &mut Vec::new(), &mut all);
     for a in all {
         let mut w = 1.0;
         for (i, &o) in a.iter().enumerate() {
@@ -127,10 +113,7 @@ fn brute_force(tracks: &[Track], z: &[Measurement], sensor: &SensorModel, gate: 
                     j => {
                         r += w;
                         let (q, _, up) = &pairs[i][j - 2];
-                        comps.extend(
-                            up.iter()
-                                .map(|c| Component::new(w * c.weight / q, c.mean, c.cov)),
-                        );
+                        comps.extend(up.iter().map(|c| Component::new(w * c.weight / q, c.mean, c.cov)));
                     }
                 }
             }
@@ -157,12 +140,7 @@ fn random_case(seed: u64) -> (Vec<Track>, Vec<Measurement>, SensorModel) {
     let tracks = (0..n)
         .map(|i| {
             let k = r.random_range(1..4);
-            let centre = Vector4::new(
-                r.random_range(-10.0..10.0),
-                r.random_range(-10.0..10.0),
-                0.0,
-                0.0,
-            );
+            let centre = Vector4::new(r.random_range(-10.0..10.0), r.random_range(-10.0..10.0), 0.0, 0.0);
             let comps = (0..k)
                 .map(|_| {
                     Component::new(
@@ -202,12 +180,7 @@ fn check(seed: u64, params: &LmbParams) {
         assert_relative_eq!(gc, wc, epsilon = 1e-8, max_relative = 1e-7);
         for _ in 0..5 {
             let x = wm + common::random_vector::<4>(&mut probe, 2.0);
-            assert_relative_eq!(
-                got.density.pdf(&x),
-                want.pdf(&x),
-                epsilon = 1e-14,
-                max_relative = 1e-7
-            );
+            assert_relative_eq!(got.density.pdf(&x), want.pdf(&x), epsilon = 1e-14, max_relative = 1e-7);
         }
         assert_relative_eq!(got.density.total_weight(), 1.0, max_relative = 1e-12);
     }
@@ -255,15 +228,7 @@ fn missed_detection_closed_form() {
     let pd = sensor.detection_probability;
     for (t, u) in tracks.iter().zip(&out.tracks) {
         let r = t.existence;
-        assert_relative_eq!(
-            u.existence,
-            r * (1.0 - pd) / (1.0 - r * pd),
-            max_relative = 1e-12
-        );
-        assert_relative_eq!(
-            u.density.moments().0,
-            t.density.moments().0,
-            max_relative = 1e-12
-        );
+        assert_relative_eq!(u.existence, r * (1.0 - pd) / (1.0 - r * pd), max_relative = 1e-12);
+        assert_relative_eq!(u.density.moments().0, t.density.moments().0, max_relative = 1e-12);
     }
 }

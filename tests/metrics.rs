@@ -34,11 +34,7 @@ fn ospa_brute(x: &[Position], y: &[Position], p: f64, c: f64) -> f64 {
     }
     let best = permutations(n)
         .into_iter()
-        .map(|perm| {
-            (0..m)
-                .map(|i| (s[i] - l[perm[i]]).norm().min(c).powf(p))
-                .sum::<f64>()
-        })
+        .map(|perm| (0..m).map(|i| (s[i] - l[perm[i]]).norm().min(c).powf(p)).sum::<f64>())
         .fold(f64::INFINITY, f64::min);
     ((best + c.powf(p) * (n - m) as f64) / n as f64).powf(1.0 / p)
 }
@@ -80,11 +76,7 @@ fn ospa_axioms() {
             random_set(&mut r, n)
         };
         assert_eq!(ospa(&x, &x, 1.0, 100.0), 0.0);
-        assert_relative_eq!(
-            ospa(&x, &y, 1.0, 100.0),
-            ospa(&y, &x, 1.0, 100.0),
-            epsilon = 1e-12
-        );
+        assert_relative_eq!(ospa(&x, &y, 1.0, 100.0), ospa(&y, &x, 1.0, 100.0), epsilon = 1e-12);
         assert_eq!(ospa(&x, &[], 1.0, 100.0), 100.0);
         assert_eq!(ospa(&[], &x, 2.0, 40.0), 40.0);
         let d = ospa(&x, &y, 1.0, 100.0);
@@ -105,10 +97,7 @@ fn history(points: &[(usize, f64)]) -> TrackHistory {
 fn ospa2_sees_label_switches() {
     let truth = vec![history(&[(0, 0.0), (1, 0.0), (2, 0.0), (3, 0.0)])];
     let one_track = vec![history(&[(0, 0.0), (1, 0.0), (2, 0.0), (3, 0.0)])];
-    let switched = vec![
-        history(&[(0, 0.0), (1, 0.0)]),
-        history(&[(2, 0.0), (3, 0.0)]),
-    ];
+    let switched = vec![history(&[(0, 0.0), (1, 0.0)]), history(&[(2, 0.0), (3, 0.0)])];
     assert_eq!(ospa2(&one_track, &truth, 3, 4, 1.0, 100.0), 0.0);
     // Window of 4 scans: the best track matches 2 of 4 scans (mean distance
     // 50), the other is unassigned (c): (50 + 100) / 2.

@@ -100,21 +100,9 @@ fn label_space_matching_survives_adaptive_birth() {
     let s = scenario("scenario1-abp.toml");
     let e = evaluate(&s, 6, &Method::DEFAULT, &|| {}).unwrap();
     let ospa = |m: Method| e.methods[&m].mean_ospa.unwrap();
-    assert!(
-        ospa(Method::GciLsm) < 0.5 * ospa(Method::GciLmb),
-        "{:?}",
-        e.methods
-    );
-    assert!(
-        ospa(Method::GciLsm) < ospa(Method::Local),
-        "{:?}",
-        e.methods
-    );
-    assert!(
-        ospa(Method::GciGmb) < 0.5 * ospa(Method::GciLmb),
-        "{:?}",
-        e.methods
-    );
+    assert!(ospa(Method::GciLsm) < 0.5 * ospa(Method::GciLmb), "{:?}", e.methods);
+    assert!(ospa(Method::GciLsm) < ospa(Method::Local), "{:?}", e.methods);
+    assert!(ospa(Method::GciGmb) < 0.5 * ospa(Method::GciLmb), "{:?}", e.methods);
 }
 
 /// Consensus labels persist: in a run of scenario 1 with known birth points,
@@ -140,12 +128,7 @@ fn feedback_mode_changes_fusion_but_not_the_local_filter() {
     let off = scenario("scenario1-pbp.toml");
     let mut on = off.clone();
     on.config.fusion.feedback = true;
-    let methods = [
-        Method::Local,
-        Method::GciLsm,
-        Method::GciGmb,
-        Method::GciPhd,
-    ];
+    let methods = [Method::Local, Method::GciLsm, Method::GciGmb, Method::GciPhd];
     let (a, b) = (
         evaluate(&off, 4, &methods, &|| {}).unwrap(),
         evaluate(&on, 4, &methods, &|| {}).unwrap(),
@@ -155,10 +138,6 @@ fn feedback_mode_changes_fusion_but_not_the_local_filter() {
         assert_ne!(a.methods[&m].ospa, b.methods[&m].ospa, "{m}");
     }
     for m in [Method::GciLsm, Method::GciGmb] {
-        assert!(
-            b.methods[&m].mean_ospa.unwrap() < 10.0,
-            "{m}: {:?}",
-            b.methods[&m]
-        );
+        assert!(b.methods[&m].mean_ospa.unwrap() < 10.0, "{m}: {:?}", b.methods[&m]);
     }
 }

@@ -22,11 +22,7 @@ pub fn random_vector<const D: usize>(rng: &mut ChaCha8Rng, scale: f64) -> SVecto
 
 /// `N(x; m, P)` from the textbook formula with an explicit inverse and
 /// determinant (independent of the Cholesky path the library uses).
-pub fn normal_pdf<const D: usize>(
-    x: &SVector<f64, D>,
-    m: &SVector<f64, D>,
-    p: &SMatrix<f64, D, D>,
-) -> f64
+pub fn normal_pdf<const D: usize>(x: &SVector<f64, D>, m: &SVector<f64, D>, p: &SMatrix<f64, D, D>) -> f64
 where
     nalgebra::Const<D>: nalgebra::DimMin<nalgebra::Const<D>, Output = nalgebra::Const<D>>,
 {

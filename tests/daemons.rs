@@ -1,0 +1,407 @@
+//! Process tests of the daemons: the real `sensor-node`, `fusion-node` and
+//! `labelfuse` binaries, each test in its own iceoryx2 domain, with its
+//! shared memory removed afterwards.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use labelfuse::eval::{Method, run_methods, simulate_run};
+use labelfuse::ipc::{self, Outlet};
+use labelfuse::network::Network;
+use labelfuse::wire::{self, Payload, SenderKind, WireComponent, WireTrack};
+
+const SENSOR: &str = env!("CARGO_BIN_EXE_sensor-node");
+const FUSION: &str = env!("CARGO_BIN_EXE_fusion-node");
+const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
+
+/// A network file in a temporary directory with a domain of its own; kills
+/// leftover children and removes the domain's shared memory on drop.
+struct TestNet {
+    dir: tempfile::TempDir,
+    domain: String,
+    file: PathBuf,
+    children: Vec<Child>,
+}
+
+impl TestNet {
+    fn new(test: &str, period_ms: u64, deadline_ms: u64) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let domain = format!("lft{}_{test}", std::process::id());
+        let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
+        let text = format!(
+            r#"name = "s2"
+scenario = "{}"
+scan_period_ms = {period_ms}
+deadline_ms = {deadline_ms}
+domain = "{domain}"
+restart = "never"
+
+[[sensors]]
+id = 1
+[[sensors]]
+id = 2
+[[sensors]]
+id = 3
+
+[[fusion]]
+id = "center"
+sensors = [1, 2, 3]
+"#,
+            scenario.display()
+        );
+        let file = dir.path().join("net.toml");
+        std::fs::write(&file, text).unwrap();
+        Self {
+            dir,
+            domain,
+            file,
+            children: Vec::new(),
+        }
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+
+    fn spawn(&mut self, program: &str, args: &[&str]) -> usize {
+        let child = Command::new(program)
+            .arg("--config")
+            .arg(&self.file)
+            .args(args)
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn");
+        self.children.push(child);
+        self.children.len() - 1
+    }
+
+    fn wait(&mut self, i: usize, timeout: Duration) -> (bool, String) {
+        let deadline = Instant::now() + timeout;
+        let child = &mut self.children[i];
+        loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                let mut err = String::new();
+                use std::io::Read;
+                child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+                return (status.success(), err);
+            }
+            assert!(Instant::now() < deadline, "child {i} did not finish in time");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    fn shm_files(&self) -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&self.domain))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for TestNet {
+    fn drop(&mut self) {
+        for c in &mut self.children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        for f in self.shm_files() {
+            let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
+        }
+        for sub in ["nodes", "services"] {
+            if let Ok(d) = std::fs::read_dir(Path::new("/tmp/iceoryx2").join(sub)) {
+                for e in d.flatten() {
+                    if e.file_name().to_string_lossy().starts_with(&self.domain) {
+                        let _ = std::fs::remove_dir_all(e.path()).or_else(|_| std::fs::remove_file(e.path()));
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn read_lines(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn contributors(line: &serde_json::Value) -> Vec<String> {
+    line["contributors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap().to_string())
+        .collect()
+}
+
+/// The in-process GCI-LSM estimates of run 0 of the network's scenario.
+fn in_process(net: &TestNet) -> Vec<Vec<labelfuse::lmb::Estimate>> {
+    let network = Network::load(&net.file).unwrap();
+    let data = simulate_run(&network.scenario, 0);
+    let out = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
+    out.methods[&Method::GciLsm].clone()
+}
+
+fn assert_same_as_in_process(lines: &[serde_json::Value], expected: &[Vec<labelfuse::lmb::Estimate>]) {
+    assert_eq!(lines.len(), expected.len());
+    for (line, want) in lines.iter().zip(expected) {
+        let scan = line["scan"].as_u64().unwrap();
+        let got = line["tracks"].as_array().unwrap();
+        assert_eq!(got.len(), want.len(), "scan {scan}");
+        for (g, w) in got.iter().zip(want) {
+            let l = w.label.unwrap();
+            assert_eq!(g["label"], serde_json::json!([l.birth_scan, l.index]), "scan {scan}");
+            for d in 0..4 {
+                let x = g["x"][d].as_f64().unwrap();
+                assert!((x - w.state[d]).abs() <= 1e-9, "scan {scan}: {x} vs {}", w.state[d]);
+            }
+        }
+    }
+}
+
+/// `launch` on the scenario-2 network, all 65 scans, gives exactly the
+/// consensus of the in-process evaluation for the same seed.
+#[test]
+fn launch_matches_the_in_process_evaluation() {
+    let net = TestNet::new("equiv", 0, 2000);
+    let out = net.path("out");
+    let o: Output = Command::new(LABELFUSE)
+        .args([
+            "launch",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("mean OSPA over 65 scans"), "{text}");
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert!(lines.iter().all(|l| contributors(l).len() == 3));
+    assert_same_as_in_process(&lines, &in_process(&net));
+}
+
+/// A rogue publisher on sensor 2's service sends garbage, a wrong version, an
+/// over-long length and a NaN covariance: the fusion node rejects all four,
+/// and its consensus equals the clean in-process result.
+#[test]
+fn fusion_node_rejects_bad_messages() {
+    let mut net = TestNet::new("rogue", 0, 2000);
+    let jsonl = net.path("center.jsonl");
+    let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
+    let node = ipc::create_node(&net.domain, "rogue").unwrap();
+    let rogue = Outlet::new(
+        &node,
+        &ipc::sensor_service("s2", 2),
+        "s2",
+        SenderKind::Sensor,
+        "2",
+        4096,
+    )
+    .unwrap();
+    let t0 = Instant::now();
+    while rogue.subscribers() < 1 {
+        assert!(t0.elapsed() < Duration::from_secs(10), "fusion node never subscribed");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let good = Payload::from_tracks(&[]);
+    let (bytes, crc) = wire::encode_to_vec(&good);
+    let header = |scan: u32, len: usize, crc: u32| {
+        let mut h = rogue.header_template();
+        h.scan = scan;
+        h.payload_len = len as u64;
+        h.checksum = crc;
+        h
+    };
+    // 1. Garbage with a matching length and checksum.
+    let garbage = vec![0xffu8; 64];
+    rogue
+        .publish_raw(header(0, 64, crc32fast::hash(&garbage)), &garbage)
+        .unwrap();
+    // 2. A wrong format version.
+    let mut h = header(0, bytes.len(), crc);
+    h.version = 99;
+    rogue.publish_raw(h, &bytes).unwrap();
+    // 3. A length over the network's maximum.
+    rogue.publish_raw(header(0, 10 << 20, crc), &bytes).unwrap();
+    // 4. A NaN covariance.
+    let nan = Payload {
+        tracks: vec![WireTrack {
+            label: [0, 0],
+            existence: 0.9,
+            components: vec![WireComponent {
+                weight: 1.0,
+                mean: [0.0; 4],
+                cov: std::array::from_fn(|k| {
+                    if k == 5 {
+                        f64::NAN
+                    } else if k % 5 == 0 {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                }),
+            }],
+            sources: vec![],
+        }],
+        contributors: vec![],
+    };
+    let (nb, ncrc) = wire::encode_to_vec(&nan);
+    rogue.publish_raw(header(0, nb.len(), ncrc), &nb).unwrap();
+
+    let sensors: Vec<usize> = ["1", "2", "3"]
+        .iter()
+        .map(|s| net.spawn(SENSOR, &["--id", s]))
+        .collect();
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    assert!(ok, "{err}");
+    assert!(err.contains("rejected 4 messages"), "{err}");
+    for s in sensors {
+        net.wait(s, Duration::from_secs(30));
+    }
+    assert_same_as_in_process(&read_lines(&jsonl), &in_process(&net));
+}
+
+/// A sensor delayed past the deadline: those scans are fused without it, the
+/// scans before and after with it.
+#[test]
+fn slow_sensor_is_fused_without_on_late_scans() {
+    let mut net = TestNet::new("slow", 40, 15);
+    let jsonl = net.path("center.jsonl");
+    let fusion = net.spawn(
+        FUSION,
+        &["--id", "center", "--scans", "30", "--out", jsonl.to_str().unwrap()],
+    );
+    let epoch = (std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_millis()
+        + 500)
+        .to_string();
+    for s in ["1", "2"] {
+        net.spawn(SENSOR, &["--id", s, "--scans", "30", "--epoch-ms", &epoch]);
+    }
+    net.spawn(
+        SENSOR,
+        &["--id", "3", "--scans", "30", "--epoch-ms", &epoch, "--delay", "10=120"],
+    );
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    assert!(ok, "{err}");
+    let lines = read_lines(&jsonl);
+    assert_eq!(lines.len(), 30);
+    let has3 = |k: usize| contributors(&lines[k]).contains(&"sensor/3".to_string());
+    assert!((0..10).all(has3), "{lines:?}");
+    assert!(!has3(10), "scan 10 waited for the slow sensor");
+    assert!((15..30).all(has3), "sensor 3 did not come back");
+    assert!((0..30).all(|k| contributors(&lines[k]).len() >= 2));
+}
+
+/// kill -9 one sensor at scan 20: the fusion node keeps publishing every
+/// scan with the others; the restarted sensor rejoins within a few scans;
+/// the dead sensor's shared memory is cleaned up.
+#[test]
+fn fusion_survives_a_killed_sensor_and_picks_up_its_restart() {
+    let mut net = TestNet::new("crash", 50, 20);
+    let jsonl = net.path("center.jsonl");
+    let scans = "45";
+    let fusion = net.spawn(
+        FUSION,
+        &["--id", "center", "--scans", scans, "--out", jsonl.to_str().unwrap()],
+    );
+    let epoch = (std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_millis()
+        + 500)
+        .to_string();
+    let mut sensor2 = 0;
+    for s in ["1", "2", "3"] {
+        let i = net.spawn(SENSOR, &["--id", s, "--scans", scans, "--epoch-ms", &epoch]);
+        if s == "2" {
+            sensor2 = i;
+        }
+    }
+    let wait_for_scan = |k: usize| {
+        let t0 = Instant::now();
+        while read_lines(&jsonl).len() <= k {
+            assert!(t0.elapsed() < Duration::from_secs(30), "no consensus for scan {k}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    wait_for_scan(20);
+    net.children[sensor2].kill().unwrap(); // SIGKILL
+    net.children[sensor2].wait().unwrap();
+    wait_for_scan(26);
+    net.spawn(SENSOR, &["--id", "2", "--scans", scans, "--epoch-ms", &epoch]);
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    assert!(ok, "{err}");
+    let lines = read_lines(&jsonl);
+    assert_eq!(lines.len(), 45, "a scan was not published");
+    let has2 = |k: usize| contributors(&lines[k]).contains(&"sensor/2".to_string());
+    assert!((23..26).all(|k| !has2(k)), "dead sensor still contributing");
+    assert!((23..26).all(|k| contributors(&lines[k]).len() == 2));
+    assert!((32..45).all(has2), "restarted sensor did not rejoin");
+    // The killed sensor's node was cleaned up by the fusion node.
+    let files = net.shm_files();
+    assert!(
+        !files.iter().any(|f| f.contains("sensor-2") && f.contains("dead")),
+        "{files:?}"
+    );
+}
+
+#[test]
+fn bad_networks_are_refused_with_a_clear_message() {
+    let net = TestNet::new("cli", 0, 100);
+    let base = std::fs::read_to_string(&net.file).unwrap();
+    let bad = net.path("bad.toml");
+    let run = |text: String| {
+        std::fs::write(&bad, text).unwrap();
+        let o = Command::new(LABELFUSE)
+            .args(["check", "--config", bad.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let t = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(!o.status.success(), "{t}");
+        assert!(!t.contains("panicked"), "{t}");
+        let l = Command::new(LABELFUSE)
+            .args(["launch", "--config", bad.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(!l.status.success());
+        t
+    };
+    let t = run(base.replace("sensors = [1, 2, 3]", "sensors = [1, 2, 7]"));
+    assert!(
+        t.contains("fusion[0].sensors[2]") && t.contains("unknown sensor 7"),
+        "{t}"
+    );
+    let t = run(base.replace("[[sensors]]\nid = 3", "[[sensors]]\nid = 9"));
+    assert!(
+        t.contains("sensors[2].id") && t.contains("sensor 9 is not in the scenario"),
+        "{t}"
+    );
+    let t = run(base.replace("sensors = [1, 2, 3]", "sensors = []"));
+    assert!(t.contains("fusion[0]") && t.contains("not connected"), "{t}");
+    let t = run(base.replace("restart = \"never\"", "restart = \"sometimes\""));
+    assert!(t.contains("restart"), "{t}");
+}

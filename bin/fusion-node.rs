@@ -42,9 +42,22 @@ fn main() -> ExitCode {
         });
     match result {
         Ok(r) => {
+            let mut lat = r.latencies_ns.clone();
+            lat.sort_unstable();
+            let pct = |q: f64| {
+                lat.get(((lat.len() as f64 - 1.0) * q).round() as usize)
+                    .map_or(0.0, |&n| n as f64 / 1e3)
+            };
             eprintln!(
-                "fusion-node {}: published {} scans, rejected {} messages, {} late",
-                args.id, r.published, r.rejected, r.late
+                "fusion-node {}: published {} scans, rejected {} messages, {} late, {} deadline misses; \
+                 last input to consensus p50 {:.0} us, p99 {:.0} us",
+                args.id,
+                r.published,
+                r.rejected,
+                r.late,
+                r.deadline_misses,
+                pct(0.5),
+                pct(0.99)
             );
             if r.ending == Some(Ending::Interrupted) {
                 ExitCode::from(130)

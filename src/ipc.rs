@@ -44,6 +44,14 @@ pub struct MessageHeader {
     pub checksum: u32,
     pub scan_time: f64,
     pub payload_len: u64,
+    pub sent_ns: u64,
+}
+
+/// Wall-clock time in ns since the Unix epoch (shared by all processes).
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 fn pack(name: &str) -> [u8; NAME_LEN] {
@@ -74,6 +82,7 @@ impl MessageHeader {
             scan_time: self.scan_time,
             payload_len: self.payload_len,
             checksum: self.checksum,
+            sent_ns: self.sent_ns,
         }
     }
 }
@@ -205,6 +214,7 @@ impl Outlet {
             checksum,
             scan_time,
             payload_len: len as u64,
+            sent_ns: unix_ns(),
         };
         // SAFETY: `encode_into` succeeded, so it initialised every byte.
         let sample = unsafe { sample.assume_init() };
@@ -269,36 +279,61 @@ impl Inlet {
     /// over `max_len` are refused before decoding). Also drains the
     /// listener's events and reports whether a notifier died.
     pub fn drain(&self, max_len: u64) -> Result<(Vec<Received>, bool), IpcError> {
+        let mut out = Vec::new();
+        let died = self.drain_with(|header, bytes| {
+            let decoded = wire::decode(&header, bytes, max_len);
+            out.push((header, decoded));
+        })?;
+        Ok((out, died))
+    }
+
+    /// Calls `f(header, payload)` for every message waiting, with the payload
+    /// read in place from shared memory; returns whether a notifier died.
+    pub fn drain_with(&self, mut f: impl FnMut(Header, &[u8])) -> Result<bool, IpcError> {
         let mut peer_died = false;
         self.listener
             .try_wait(|e| peer_died |= e.id == EventId::new(EVENT_NOTIFIER_DEAD))
             .map_err(|e| err("listener", e))?;
-        let mut out = Vec::new();
         while let Some(sample) = self.subscriber.receive().map_err(|e| err("receive", e))? {
-            let header = sample.user_header().to_header();
-            let decoded = wire::decode(&header, sample.payload(), max_len);
-            out.push((header, decoded));
+            f(sample.user_header().to_header(), sample.payload());
         }
-        Ok((out, peer_died))
+        Ok(peer_died)
     }
 }
 
-/// Blocks until one of `inlets` is notified or `timeout` passes. Returns
-/// false on SIGINT/SIGTERM.
-pub fn wait_any(inlets: &[&Inlet], timeout: Duration) -> Result<bool, IpcError> {
-    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| err("waitset", e))?;
-    let _guards = inlets
-        .iter()
-        .map(|i| waitset.attach_notification(&i.listener))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| err("attach", e))?;
-    let result = waitset
-        .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
-        .map_err(|e| err("wait", e))?;
-    Ok(!matches!(
-        result,
-        WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
-    ))
+/// A WaitSet over inlets' listeners, built once and reused: blocks until
+/// one is notified or a timeout passes.
+pub struct Waiter {
+    waitset: WaitSet<Ipc>,
+}
+
+impl Waiter {
+    pub fn new() -> Result<Self, IpcError> {
+        Ok(Self {
+            waitset: WaitSetBuilder::new().create::<Ipc>().map_err(|e| err("waitset", e))?,
+        })
+    }
+
+    /// Attaches the inlets; the guards must live as long as the waiting.
+    pub fn attach<'w, 'i>(&'w self, inlets: &[&'i Inlet]) -> Result<Vec<WaitSetGuard<'w, 'i, Ipc>>, IpcError> {
+        inlets
+            .iter()
+            .map(|i| self.waitset.attach_notification(&i.listener))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| err("attach", e))
+    }
+
+    /// Waits for a notification or `timeout`; false on SIGINT/SIGTERM.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        let result = self
+            .waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
+            .map_err(|e| err("wait", e))?;
+        Ok(!matches!(
+            result,
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+        ))
+    }
 }
 
 /// Sleeps up to `d`, returning false on SIGINT/SIGTERM.

@@ -329,8 +329,10 @@ pub fn listen(
 ) -> Result<(), crate::nodes::NodeError> {
     let node = crate::ipc::create_node(domain, &format!("listen-{}", std::process::id()))?;
     let inlet = crate::ipc::Inlet::new(&node, service)?;
+    let waiter = crate::ipc::Waiter::new()?;
+    let _guard = waiter.attach(&[&inlet])?;
     loop {
-        if !crate::ipc::wait_any(&[&inlet], Duration::from_millis(500))? {
+        if !waiter.wait(Duration::from_millis(500))? {
             return Ok(());
         }
         let (messages, _) = inlet.drain(max_len)?;

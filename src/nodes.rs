@@ -219,6 +219,11 @@ pub struct FusionReport {
     pub late: u32,
     /// Contributing inputs of every published scan.
     pub contributors: Vec<Vec<String>>,
+    /// Scans fused without every input (a deadline passed).
+    pub deadline_misses: u32,
+    /// Per scan fused with every input: ns from the last input's publish to
+    /// the consensus publish (the end-to-end latency).
+    pub latencies_ns: Vec<u64>,
     pub ending: Option<Ending>,
 }
 
@@ -300,11 +305,15 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
     let deadline = Duration::from_millis(cfg.deadline_ms);
     let idle = Duration::from_millis(200);
     let mut pending: BTreeMap<u32, BTreeMap<usize, Vec<Track>>> = BTreeMap::new();
+    // Latest input send time per scan, for the end-to-end latency.
+    let mut last_sent: BTreeMap<u32, u64> = BTreeMap::new();
     let mut first_arrival: BTreeMap<u32, Instant> = BTreeMap::new();
     let mut labels = ConsensusLabels::new();
     let mut report = FusionReport::default();
     let mut next = 0u32;
     let inlets: Vec<&Inlet> = inputs.iter().map(|i| &i.inlet).collect();
+    let waiter = ipc::Waiter::new()?;
+    let _guards = waiter.attach(&inlets)?;
     let mut last_cleanup = Instant::now();
 
     while next < scans {
@@ -315,7 +324,7 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
             Some(t0) => deadline.saturating_sub(t0.elapsed()),
             None => idle,
         };
-        if !timeout.is_zero() && !ipc::wait_any(&inlets, timeout)? {
+        if !timeout.is_zero() && !waiter.wait(timeout)? {
             report.ending = Some(Ending::Interrupted);
             return finish(report, out);
         }
@@ -342,6 +351,8 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
                     Ok(payload) => {
                         let tracks = payload.tracks.iter().map(|t| t.to_track()).collect();
                         pending.entry(header.scan).or_default().insert(idx, tracks);
+                        let sent = last_sent.entry(header.scan).or_default();
+                        *sent = (*sent).max(header.sent_ns);
                         first_arrival.entry(header.scan).or_insert_with(Instant::now);
                     }
                 }
@@ -383,12 +394,18 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
             labels.assign(next, &mut fused);
             let contributors: Vec<String> = arrived.keys().map(|&i| inputs[i].name.clone()).collect();
             if !complete {
+                report.deadline_misses += 1;
                 info!(node = id, scan = next, contributors = ?contributors, "deadline passed, fused what arrived");
             }
             let payload = Payload::from_fused(&fused, contributors.clone());
             match crate::wire::validate(&payload) {
                 Ok(()) => outlet.publish(next, next as f64 * sc.motion.period, &payload)?,
                 Err(e) => warn!(node = id, scan = next, error = %e, "consensus not published"),
+            }
+            if let Some(sent) = last_sent.remove(&next)
+                && complete
+            {
+                report.latencies_ns.push(ipc::unix_ns().saturating_sub(sent));
             }
             if let Some((path, w)) = out.as_mut() {
                 let tracks: Vec<Track> = fused.iter().map(|f| f.track.clone()).collect();

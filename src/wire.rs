@@ -38,6 +38,8 @@ pub struct Header {
     pub payload_len: u64,
     /// CRC-32 of the payload bytes.
     pub checksum: u32,
+    /// Wall-clock send time (ns since the Unix epoch), for latency figures.
+    pub sent_ns: u64,
 }
 
 /// Longest network or sender name on the wire.
@@ -185,9 +187,7 @@ impl bincode::enc::write::Writer for UninitWriter<'_> {
         if end > self.buf.len() {
             return Err(bincode::error::EncodeError::UnexpectedEnd);
         }
-        for (dst, &src) in self.buf[self.pos..end].iter_mut().zip(bytes) {
-            dst.write(src);
-        }
+        self.buf[self.pos..end].write_copy_of_slice(bytes);
         self.pos = end;
         Ok(())
     }
@@ -202,12 +202,10 @@ pub fn encode_into(payload: &Payload, buf: &mut [MaybeUninit<u8>]) -> Result<u32
     if w.pos != w.buf.len() {
         return Err(format!("wrote {} of {} bytes", w.pos, w.buf.len()));
     }
-    let mut crc = crc32fast::Hasher::new();
-    for b in w.buf.iter() {
-        // SAFETY: the loop above initialised every byte up to `pos == len`.
-        crc.update(&[unsafe { b.assume_init() }]);
-    }
-    Ok(crc.finalize())
+    // SAFETY: the writer initialised every byte up to `pos`, which is the
+    // whole buffer; MaybeUninit<u8> has the layout of u8.
+    let bytes = unsafe { std::slice::from_raw_parts(w.buf.as_ptr().cast::<u8>(), w.buf.len()) };
+    Ok(crc32fast::hash(bytes))
 }
 
 /// Encodes into a fresh vector (tests, benchmarks and non-IPC transports).

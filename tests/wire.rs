@@ -35,6 +35,7 @@ fn header(bytes: &[u8], crc: u32) -> Header {
         scan_time: 7.0,
         payload_len: bytes.len() as u64,
         checksum: crc,
+        sent_ns: 0,
     }
 }
 

@@ -405,3 +405,121 @@ fn bad_networks_are_refused_with_a_clear_message() {
     let t = run(base.replace("restart = \"never\"", "restart = \"sometimes\""));
     assert!(t.contains("restart"), "{t}");
 }
+
+/// Pids of running node processes whose command line mentions every needle.
+fn pids_with(needles: &[&str]) -> Vec<i32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        let state = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+        let zombie = state.split(") ").nth(1).is_some_and(|s| s.starts_with('Z'));
+        if needles.iter().all(|n| cmd.contains(n))
+            && !zombie
+            && (cmd.contains("sensor-node") || cmd.contains("fusion-node"))
+        {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+fn wait_until(what: &str, timeout: Duration, mut cond: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !cond() {
+        assert!(t0.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Under `launch` with `restart = "on-failure"`, a sensor killed with
+/// SIGKILL is restarted and the run still completes; `listen` meanwhile
+/// prints the consensus as JSON lines.
+#[test]
+fn launch_restarts_a_killed_sensor_and_listen_prints_the_consensus() {
+    let net = TestNet::new("restart", 50, 25);
+    let text = std::fs::read_to_string(&net.file)
+        .unwrap()
+        .replace("restart = \"never\"", "restart = \"on-failure\"");
+    std::fs::write(&net.file, text).unwrap();
+    let out = net.path("out");
+    let launch = Command::new(LABELFUSE)
+        .args([
+            "launch",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--scans",
+            "40",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let listen = Command::new(LABELFUSE)
+        .args(["listen", "--config", net.file.to_str().unwrap(), "--count", "5"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let file = net.file.to_str().unwrap().to_string();
+    wait_until("the sensor processes", Duration::from_secs(10), || {
+        pids_with(&[&file]).len() == 4
+    });
+    std::thread::sleep(Duration::from_millis(800));
+    let sensor2: Vec<i32> = pids_with(&[&file, "--id 2 --epoch-ms"]);
+    assert_eq!(sensor2.len(), 1, "{sensor2:?}");
+    unsafe { libc::kill(sensor2[0], libc::SIGKILL) };
+    let o = launch.wait_with_output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("restarting sensor/2"), "{text}");
+    assert!(
+        text.lines()
+            .any(|l| l.contains("sensor/2") && l.contains("restarts: 1")),
+        "{text}"
+    );
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(lines.len(), 40);
+    assert!(
+        contributors(&lines[39]).contains(&"sensor/2".to_string()),
+        "sensor 2 did not rejoin"
+    );
+    let heard = listen.wait_with_output().unwrap();
+    let heard = String::from_utf8_lossy(&heard.stdout);
+    assert_eq!(heard.lines().count(), 5, "{heard}");
+    for l in heard.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        assert_eq!(v["method"], "gci-lsm");
+        assert!(v["contributors"].as_array().is_some());
+    }
+}
+
+/// Killing `launch` itself with SIGKILL takes every node down with it.
+#[test]
+fn no_node_outlives_a_killed_launch() {
+    let net = TestNet::new("orphans", 100, 50);
+    let mut launch = Command::new(LABELFUSE)
+        .args(["launch", "--config", net.file.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let file = net.file.to_str().unwrap().to_string();
+    wait_until("the nodes", Duration::from_secs(10), || pids_with(&[&file]).len() == 4);
+    launch.kill().unwrap();
+    launch.wait().unwrap();
+    wait_until("every node to exit", Duration::from_secs(10), || {
+        pids_with(&[&file]).is_empty()
+    });
+}

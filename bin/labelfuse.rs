@@ -320,6 +320,14 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
         .parent()
         .map(Path::to_path_buf)
         .context("locating the node executables")?;
+    for exe in ["sensor-node", "fusion-node"] {
+        if !bin_dir.join(exe).is_file() {
+            bail!(
+                "{exe} not found in {} (launch starts it as a process): build every binary with `cargo build --release`",
+                bin_dir.display()
+            );
+        }
+    }
     let opts = labelfuse::launch::LaunchOptions {
         scans,
         out: dir.clone(),

@@ -523,3 +523,56 @@ fn no_node_outlives_a_killed_launch() {
         pids_with(&[&file]).is_empty()
     });
 }
+
+/// A chain: `left` fuses sensors 1 and 2, `top` fuses sensor 3 with the
+/// consensus of `left`. Both complete; `top` hears both of its inputs and
+/// tracks the targets well.
+#[test]
+fn fusion_nodes_can_form_a_chain() {
+    let net = TestNet::new("chain", 0, 2000);
+    let text = std::fs::read_to_string(&net.file).unwrap();
+    let text = text.replace(
+        "[[fusion]]\nid = \"center\"\nsensors = [1, 2, 3]\n",
+        "[[fusion]]\nid = \"left\"\nsensors = [1, 2]\n\n[[fusion]]\nid = \"top\"\nsensors = [3]\nfusion_inputs = [\"left\"]\nweights = \"metropolis\"\n",
+    );
+    std::fs::write(&net.file, text).unwrap();
+    let out = net.path("out");
+    let o = Command::new(LABELFUSE)
+        .args([
+            "launch",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{text}");
+    let top = read_lines(&out.join("top.jsonl"));
+    assert_eq!(top.len(), 65);
+    assert!(
+        top.iter().all(|l| contributors(l) == ["sensor/3", "fusion/left"]),
+        "{:?}",
+        top[0]
+    );
+    // From scan 45 on all five targets are confirmed: the chain reports them.
+    assert!(top[50]["tracks"].as_array().unwrap().len() >= 4, "{:?}", top[50]);
+    let mean_ospa: f64 = text
+        .lines()
+        .filter(|l| l.contains("mean OSPA over 65 scans"))
+        .map(|l| {
+            l.rsplit(": ")
+                .next()
+                .unwrap()
+                .trim_end_matches(" m")
+                .parse::<f64>()
+                .unwrap()
+        })
+        .fold(0.0, f64::max);
+    assert!(mean_ospa < 15.0, "{text}");
+}

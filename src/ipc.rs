@@ -110,13 +110,34 @@ pub fn fusion_service(network: &str, node: &str) -> String {
 /// resource, so tests and networks can be isolated). The configuration is
 /// built in code: no config file is looked up.
 pub fn create_node(domain: &str, name: &str) -> Result<Node<Ipc>, IpcError> {
-    let mut config = Config::default();
-    config.global.prefix = FileName::new(domain.as_bytes()).map_err(|e| err("domain", e))?;
+    let config = domain_config(domain)?;
     NodeBuilder::new()
         .name(&NodeName::new(name).map_err(|e| err("node name", e))?)
         .config(&config)
         .create::<Ipc>()
         .map_err(|e| err("node", e))
+}
+
+fn domain_config(domain: &str) -> Result<Config, IpcError> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(domain.as_bytes()).map_err(|e| err("domain", e))?;
+    Ok(config)
+}
+
+/// `(alive, dead)` node counts of a domain: a dead node is one whose process
+/// died without removing its resources.
+pub fn node_counts(domain: &str) -> Result<(usize, usize), IpcError> {
+    let (mut alive, mut dead) = (0, 0);
+    Node::<Ipc>::list(&domain_config(domain)?, |state| {
+        match state {
+            NodeState::Alive(_) => alive += 1,
+            NodeState::Dead(_) => dead += 1,
+            _ => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| err("node list", e))?;
+    Ok((alive, dead))
 }
 
 /// Removes what dead nodes of this domain left behind; returns how many

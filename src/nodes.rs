@@ -394,6 +394,12 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
             labels.assign(next, &mut fused);
             let contributors: Vec<String> = arrived.keys().map(|&i| inputs[i].name.clone()).collect();
             if !complete {
+                // A missing input may be a dead process: clean up after it
+                // now rather than at the next periodic sweep.
+                let cleaned = ipc::cleanup_dead_nodes(&node);
+                if cleaned > 0 {
+                    info!(node = id, cleaned, "removed resources of dead nodes");
+                }
                 report.deadline_misses += 1;
                 info!(node = id, scan = next, contributors = ?contributors, "deadline passed, fused what arrived");
             }

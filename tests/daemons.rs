@@ -345,9 +345,12 @@ fn fusion_survives_a_killed_sensor_and_picks_up_its_restart() {
         }
     };
     wait_for_scan(20);
+    assert_eq!(ipc::node_counts(&net.domain).unwrap(), (4, 0));
     net.children[sensor2].kill().unwrap(); // SIGKILL
     net.children[sensor2].wait().unwrap();
     wait_for_scan(26);
+    // The fusion node noticed the dead peer and removed its resources.
+    assert_eq!(ipc::node_counts(&net.domain).unwrap(), (3, 0), "stale node left behind");
     net.spawn(SENSOR, &["--id", "2", "--scans", scans, "--epoch-ms", &epoch]);
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));
     assert!(ok, "{err}");

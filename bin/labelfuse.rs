@@ -128,14 +128,10 @@ enum Command {
     },
 }
 
+mod common;
+
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    common::init_logging();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -264,7 +260,7 @@ fn track(config: &Path, measurements: &Path, methods: &str, out: &Path) -> Resul
 }
 
 fn check(config: &Path) -> Result<()> {
-    let text = std::fs::read_to_string(config).with_context(|| format!("{}: cannot read", config.display()))?;
+    let text = labelfuse::config::read_file(config)?;
     let result = if labelfuse::config::looks_like_network(&text) {
         Network::from_toml(&text, config).map(|n| {
             format!(

@@ -168,6 +168,14 @@ impl ConfigError {
     }
 }
 
+/// Reads a configuration file, naming it in the error.
+pub fn read_file(file: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(file).map_err(|cause| ConfigError::Io {
+        file: file.to_path_buf(),
+        cause,
+    })
+}
+
 /// Deserialises TOML text into `T`, reporting the key path of the first error.
 pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, file: &Path) -> Result<T, ConfigError> {
     let parse_err = |path: String, message: String| ConfigError::Parse {
@@ -461,11 +469,7 @@ impl Scenario {
 
     /// Reads, parses and validates a scenario file.
     pub fn load(file: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(file).map_err(|cause| ConfigError::Io {
-            file: file.to_path_buf(),
-            cause,
-        })?;
-        Self::from_toml(&text, file)
+        Self::from_toml(&read_file(file)?, file)
     }
 
     pub fn sensor(&self, id: u32) -> Option<&Sensor> {

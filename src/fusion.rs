@@ -235,6 +235,27 @@ fn fuse_pairs(
         .collect()
 }
 
+/// The skeleton shared by the LMB fusion methods (Algorithm 1's loop):
+/// start from sensor 1 and fold the others in one at a time with
+/// `step(result so far, next sensor, (ω1, ω2))`, the weights keeping every
+/// sensor's overall share equal to its input weight.
+fn fold_sensors(
+    inputs: &[SensorPosterior],
+    mut step: impl FnMut(&[FusedTrack], &SensorPosterior, (f64, f64)) -> Result<Vec<FusedTrack>, FusionError>,
+) -> Result<Vec<FusedTrack>, FusionError> {
+    check_weights(inputs)?;
+    let Some((first, rest)) = inputs.split_first() else {
+        return Ok(Vec::new());
+    };
+    let mut fused = start(first);
+    let mut acc = first.weight;
+    for next in rest {
+        fused = step(&fused, next, fold_weights(acc, next.weight))?;
+        acc += next.weight;
+    }
+    Ok(fused)
+}
+
 /// GCI-LSM, the paper's Algorithm 1.
 ///
 /// Inputs: the posteriors π_s of sensors s = 1..N (LMB, so the set marginal
@@ -243,13 +264,8 @@ fn fuse_pairs(
 /// π_ω and π_s by the assignment on the Rényi cost; (2) GCI-fuse π_ω and π_s
 /// on it. Return π_ω.
 pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
-    check_weights(inputs)?;
-    let Some((first, rest)) = inputs.split_first() else {
-        return Ok(Vec::new());
-    };
-    let mut fused = start(first);
-    let mut acc = first.weight;
-    for next in rest {
+    fold_sensors(inputs, |fused, next, weights| {
+        // 1) The consensual label space.
         let costs = matching_costs(
             fused.iter().map(|f| &f.track),
             next.tracks,
@@ -261,29 +277,16 @@ pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
             cause,
         })?;
         let consensual = match_label_spaces(&costs, next.tracks.len(), params.match_threshold);
-        fused = fuse_pairs(
-            &fused,
-            next,
-            &consensual,
-            fold_weights(acc, next.weight),
-            &params.mixture,
-        )?;
-        acc += next.weight;
-    }
-    Ok(fused)
+        // 2) GCI fusion on it.
+        fuse_pairs(fused, next, &consensual, weights, &params.mixture)
+    })
 }
 
 /// GCI-LMB (Fantacci et al.): the same fold, pairing tracks that carry the
 /// same label on both sides, with no matching. Labels on one side only
 /// vanish; under label-space mismatch this loses targets.
 pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
-    check_weights(inputs)?;
-    let Some((first, rest)) = inputs.split_first() else {
-        return Ok(Vec::new());
-    };
-    let mut fused = start(first);
-    let mut acc = first.weight;
-    for next in rest {
+    fold_sensors(inputs, |fused, next, weights| {
         let pairs: Vec<(usize, usize)> = fused
             .iter()
             .enumerate()
@@ -294,10 +297,8 @@ pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
                     .map(|j| (i, j))
             })
             .collect();
-        fused = fuse_pairs(&fused, next, &pairs, fold_weights(acc, next.weight), &params.mixture)?;
-        acc += next.weight;
-    }
-    Ok(fused)
+        fuse_pairs(fused, next, &pairs, weights, &params.mixture)
+    })
 }
 
 /// GCI-GMB: fusion over the K best fusion maps jointly, collapsed to an LMB.
@@ -309,17 +310,7 @@ pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
 /// sensor-1 track is then the W-weighted mixture of its fused Bernoulli over
 /// the maps (an unpaired track has r = 0).
 pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
-    check_weights(inputs)?;
-    let Some((first, rest)) = inputs.split_first() else {
-        return Ok(Vec::new());
-    };
-    let mut fused = start(first);
-    let mut acc = first.weight;
-    for next in rest {
-        fused = gmb_fold(&fused, next, fold_weights(acc, next.weight), params)?;
-        acc += next.weight;
-    }
-    Ok(fused)
+    fold_sensors(inputs, |fused, next, weights| gmb_fold(fused, next, weights, params))
 }
 
 fn gmb_fold(

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Checker, ConfigError, Problem, Scenario, parse_toml};
+use crate::config::{Checker, ConfigError, Problem, Scenario, parse_toml, read_file};
 use crate::fusion::WeightRule;
 
 /// What `launch` does when a node exits with an error.
@@ -236,11 +236,7 @@ impl NetworkConfig {
 impl Network {
     /// Reads and validates a network file and the scenario it names.
     pub fn load(file: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(file).map_err(|cause| ConfigError::Io {
-            file: file.to_path_buf(),
-            cause,
-        })?;
-        Self::from_toml(&text, file)
+        Self::from_toml(&read_file(file)?, file)
     }
 
     pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {

@@ -173,6 +173,20 @@ fn write_table(path: &Path, names: &[&str], columns: &[&[f64]], truth: Option<&[
     w.flush().map_err(|e| write_err(path, e))
 }
 
+/// Draws the legend and writes the SVG.
+fn finish_chart<'a, X: Ranged, Y: Ranged>(
+    root: &DrawingArea<SVGBackend<'a>, plotters::coord::Shift>,
+    chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>,
+) -> Result<(), Box<dyn std::error::Error + 'a>> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
 fn series_color(i: usize) -> RGBColor {
     const COLORS: [RGBColor; 8] = [
         RGBColor(31, 119, 180),
@@ -232,13 +246,7 @@ fn line_plot(
                 .label(*name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
-        root.present()?;
-        Ok(())
+        finish_chart(&root, &mut chart)
     };
     draw().map_err(|e| write_err(path, e))
 }
@@ -322,13 +330,7 @@ fn track_plot(path: &Path, eval: &Evaluation) -> Result<(), ReportError> {
                 .label(name)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
-        root.present()?;
-        Ok(())
+        finish_chart(&root, &mut chart)
     };
     draw().map_err(|e| write_err(path, e))
 }

@@ -251,29 +251,37 @@ fn line_plot(
     draw().map_err(|e| write_err(path, e))
 }
 
-/// Run 0 in the plane: truth, each sensor's local estimates and each
-/// method's estimates (the paper's Fig. 4 a–c in one picture).
+/// Run 0 in the plane, one panel per sensor's local estimates and per
+/// method's estimates, each over the truth (the paper's Fig. 4 a–c).
 fn track_plot(path: &Path, eval: &Evaluation) -> Result<(), ReportError> {
     let data = &eval.first_data;
-    let mut xs: Vec<f64> = Vec::new();
-    let mut ys: Vec<f64> = Vec::new();
-    let mut extend = |x: f64, y: f64| {
-        xs.push(x);
-        ys.push(y);
-    };
-    if let Some(t) = &data.truth {
-        t.scans.iter().flatten().for_each(|p| extend(p.state[0], p.state[1]));
-    }
-    let all_est = eval
+    let layers: Vec<(String, &Vec<Vec<Estimate>>)> = eval
         .first_output
         .sensors
-        .values()
-        .chain(eval.first_output.methods.values());
-    all_est
-        .clone()
-        .flatten()
-        .flatten()
-        .for_each(|e| extend(e.state[0], e.state[1]));
+        .iter()
+        .map(|(id, est)| (format!("sensor {id} (local LMB)"), est))
+        .chain(
+            eval.first_output
+                .methods
+                .iter()
+                .map(|(m, est)| (m.name().to_string(), est)),
+        )
+        .collect();
+    let mut xs: Vec<f64> = Vec::new();
+    let mut ys: Vec<f64> = Vec::new();
+    let points = data
+        .truth
+        .iter()
+        .flat_map(|t| t.scans.iter().flatten().map(|p| (p.state[0], p.state[1])))
+        .chain(
+            layers
+                .iter()
+                .flat_map(|(_, e)| e.iter().flatten().map(|e| (e.state[0], e.state[1]))),
+        );
+    for (x, y) in points {
+        xs.push(x);
+        ys.push(y);
+    }
     let range = |v: &[f64]| {
         let (lo, hi) = v
             .iter()
@@ -285,52 +293,43 @@ fn track_plot(path: &Path, eval: &Evaluation) -> Result<(), ReportError> {
         }
     };
     let ((x0, x1), (y0, y1)) = (range(&xs), range(&ys));
-    let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
+    let mut truth_lines: BTreeMap<u32, Vec<(f64, f64)>> = BTreeMap::new();
+    if let Some(t) = &data.truth {
+        for p in t.scans.iter().flatten() {
+            truth_lines.entry(p.id).or_default().push((p.state[0], p.state[1]));
+        }
+    }
+    let cols = layers.len().clamp(1, 3);
+    let rows = layers.len().div_ceil(cols).max(1);
+    let root = SVGBackend::new(path, (420 * cols as u32, 420 * rows as u32 + 30)).into_drawing_area();
     let draw = || -> Result<(), Box<dyn std::error::Error + '_>> {
         root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption("Run 0: truth and estimates", ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(56)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
-        chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw()?;
-        if let Some(t) = &data.truth {
-            let mut by_id: BTreeMap<u32, Vec<(f64, f64)>> = BTreeMap::new();
-            for p in t.scans.iter().flatten() {
-                by_id.entry(p.id).or_default().push((p.state[0], p.state[1]));
-            }
-            for (n, (_, line)) in by_id.into_iter().enumerate() {
-                let s = chart.draw_series(LineSeries::new(line, BLACK.stroke_width(2)))?;
-                if n == 0 {
-                    s.label("truth")
-                        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
-                }
-            }
-        }
-        let layers = eval
-            .first_output
-            .sensors
-            .iter()
-            .map(|(id, est)| (format!("sensor {id}"), est))
-            .chain(
-                eval.first_output
-                    .methods
-                    .iter()
-                    .map(|(m, est)| (m.name().to_string(), est)),
-            );
-        for (i, (name, est)) in layers.enumerate() {
-            let color = series_color(i);
+        let root = root.titled("Run 0: estimates (dots) against the truth (lines)", ("sans-serif", 20))?;
+        for (i, (panel, (name, est))) in root.split_evenly((rows, cols)).iter().zip(&layers).enumerate() {
+            let mut chart = ChartBuilder::on(panel)
+                .caption(name.as_str(), ("sans-serif", 16))
+                .margin(8)
+                .x_label_area_size(30)
+                .y_label_area_size(44)
+                .build_cartesian_2d(x0..x1, y0..y1)?;
             chart
-                .draw_series(
-                    est.iter()
-                        .flatten()
-                        .map(|e| Circle::new((e.state[0], e.state[1]), 2, color.filled())),
-                )?
-                .label(name)
-                .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+                .configure_mesh()
+                .x_desc("x (m)")
+                .y_desc("y (m)")
+                .light_line_style(WHITE)
+                .draw()?;
+            for line in truth_lines.values() {
+                chart.draw_series(LineSeries::new(line.iter().copied(), BLACK.stroke_width(1)))?;
+            }
+            let color = series_color(i);
+            chart.draw_series(
+                est.iter()
+                    .flatten()
+                    .map(|e| Circle::new((e.state[0], e.state[1]), 2, color.filled())),
+            )?;
         }
-        finish_chart(&root, &mut chart)
+        root.present()?;
+        Ok(())
     };
     draw().map_err(|e| write_err(path, e))
 }

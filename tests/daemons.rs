@@ -579,3 +579,45 @@ fn fusion_nodes_can_form_a_chain() {
         .fold(0.0, f64::max);
     assert!(mean_ospa < 15.0, "{text}");
 }
+
+/// Sensors replaying a `labelfuse export` recording give the same consensus
+/// as sensors simulating the same run.
+#[test]
+fn replayed_recording_matches_the_simulation() {
+    let net = TestNet::new("replay", 0, 2000);
+    let csv = net.path("run0.csv");
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
+    let o = Command::new(LABELFUSE)
+        .args([
+            "export",
+            "--config",
+            scenario.to_str().unwrap(),
+            "--out",
+            csv.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let text = std::fs::read_to_string(&net.file).unwrap();
+    let text = (1..=3).fold(text, |t, s| {
+        t.replace(
+            &format!("[[sensors]]\nid = {s}\n"),
+            &format!("[[sensors]]\nid = {s}\nmeasurements = \"run0.csv\"\n"),
+        )
+    });
+    assert_eq!(text.matches("run0.csv").count(), 3);
+    std::fs::write(&net.file, text).unwrap();
+    let out = net.path("out");
+    let o = Command::new(LABELFUSE)
+        .args([
+            "launch",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_as_in_process(&read_lines(&out.join("center.jsonl")), &in_process(&net));
+}

@@ -61,6 +61,25 @@ struct Managed {
     is_fusion: bool,
 }
 
+impl Managed {
+    /// A node to start now: `program` from the launch's binary directory with
+    /// `args` and any extra arguments the options give for `name`.
+    fn new(name: String, opts: &LaunchOptions, program: &str, mut args: Vec<String>) -> Self {
+        args.extend(opts.extra_args.get(&name).cloned().unwrap_or_default());
+        Self {
+            is_fusion: program == "fusion-node",
+            record: NodeRecord {
+                name,
+                ..Default::default()
+            },
+            program: opts.bin_dir.join(program),
+            args,
+            child: None,
+            restart_at: Some(Instant::now()),
+        }
+    }
+}
+
 fn spawn(program: &Path, args: &[String]) -> std::io::Result<Child> {
     let mut cmd = Command::new(program);
     cmd.args(args);
@@ -120,19 +139,7 @@ pub fn launch(net: &Network, opts: &LaunchOptions, stop: &AtomicBool) -> std::io
             "--out".into(),
             opts.out.join(format!("{}.jsonl", f.id)).display().to_string(),
         ]);
-        let name = format!("fusion/{}", f.id);
-        args.extend(opts.extra_args.get(&name).cloned().unwrap_or_default());
-        nodes.push(Managed {
-            record: NodeRecord {
-                name,
-                ..Default::default()
-            },
-            program: opts.bin_dir.join("fusion-node"),
-            args,
-            child: None,
-            restart_at: Some(Instant::now()),
-            is_fusion: true,
-        });
+        nodes.push(Managed::new(format!("fusion/{}", f.id), opts, "fusion-node", args));
     }
     for s in &net.config.sensors {
         let mut args = common.clone();
@@ -142,19 +149,7 @@ pub fn launch(net: &Network, opts: &LaunchOptions, stop: &AtomicBool) -> std::io
             "--epoch-ms".into(),
             epoch_ms.to_string(),
         ]);
-        let name = format!("sensor/{}", s.id);
-        args.extend(opts.extra_args.get(&name).cloned().unwrap_or_default());
-        nodes.push(Managed {
-            record: NodeRecord {
-                name,
-                ..Default::default()
-            },
-            program: opts.bin_dir.join("sensor-node"),
-            args,
-            child: None,
-            restart_at: Some(Instant::now()),
-            is_fusion: false,
-        });
+        nodes.push(Managed::new(format!("sensor/{}", s.id), opts, "sensor-node", args));
     }
     let cfg = &net.config;
     let mut report = LaunchReport::default();

@@ -3,7 +3,7 @@
 //! shared memory removed afterwards.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use labelfuse::eval::{Method, run_methods, simulate_run};
@@ -126,6 +126,28 @@ impl Drop for TestNet {
     }
 }
 
+/// Runs `labelfuse launch` on the test network with its consensus in `out`;
+/// returns success and everything it printed.
+fn run_launch(net: &TestNet, out: &Path) -> (bool, String) {
+    let o = Command::new(LABELFUSE)
+        .args([
+            "launch",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (o.status.success(), text)
+}
+
 fn read_lines(path: &Path) -> Vec<serde_json::Value> {
     std::fs::read_to_string(path)
         .unwrap_or_default()
@@ -174,23 +196,8 @@ fn assert_same_as_in_process(lines: &[serde_json::Value], expected: &[Vec<labelf
 fn launch_matches_the_in_process_evaluation() {
     let net = TestNet::new("equiv", 0, 2000);
     let out = net.path("out");
-    let o: Output = Command::new(LABELFUSE)
-        .args([
-            "launch",
-            "--config",
-            net.file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "{text}");
+    let (ok, text) = run_launch(&net, &out);
+    assert!(ok, "{text}");
     assert!(text.contains("mean OSPA over 65 scans"), "{text}");
     let lines = read_lines(&out.join("center.jsonl"));
     assert!(lines.iter().all(|l| contributors(l).len() == 3));
@@ -540,22 +547,8 @@ fn fusion_nodes_can_form_a_chain() {
     );
     std::fs::write(&net.file, text).unwrap();
     let out = net.path("out");
-    let o = Command::new(LABELFUSE)
-        .args([
-            "launch",
-            "--config",
-            net.file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(o.status.success(), "{text}");
+    let (ok, text) = run_launch(&net, &out);
+    assert!(ok, "{text}");
     let top = read_lines(&out.join("top.jsonl"));
     assert_eq!(top.len(), 65);
     assert!(
@@ -608,16 +601,7 @@ fn replayed_recording_matches_the_simulation() {
     assert_eq!(text.matches("run0.csv").count(), 3);
     std::fs::write(&net.file, text).unwrap();
     let out = net.path("out");
-    let o = Command::new(LABELFUSE)
-        .args([
-            "launch",
-            "--config",
-            net.file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (ok, text) = run_launch(&net, &out);
+    assert!(ok, "{text}");
     assert_same_as_in_process(&read_lines(&out.join("center.jsonl")), &in_process(&net));
 }

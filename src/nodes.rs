@@ -51,6 +51,17 @@ fn unix_ms_now() -> u64 {
         .map_or(0, |d| d.as_millis() as u64)
 }
 
+/// The checks a receiver applies to the payload, run before sending: valid
+/// values and a size within the network's bound.
+fn publishable(payload: &Payload, max_len: u64) -> Result<(), crate::wire::DecodeError> {
+    crate::wire::validate(payload)?;
+    let len = crate::wire::encoded_len(payload) as u64;
+    if len > max_len {
+        return Err(crate::wire::DecodeError::TooLong { len, max: max_len });
+    }
+    Ok(())
+}
+
 /// Options of a sensor node.
 #[derive(Clone, Debug, Default)]
 pub struct SensorOptions {
@@ -174,8 +185,8 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
             }
         }
         let payload = Payload::from_tracks(filter.posterior());
-        if let Err(e) = crate::wire::validate(&payload) {
-            // Never publish an invalid value; the next scan may be fine again.
+        if let Err(e) = publishable(&payload, cfg.max_message_bytes) {
+            // Never publish what receivers must refuse; the next scan may be fine.
             warn!(sensor = id, scan = k, error = %e, "posterior not published");
             continue;
         }
@@ -404,7 +415,7 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
                 info!(node = id, scan = next, contributors = ?contributors, "deadline passed, fused what arrived");
             }
             let payload = Payload::from_fused(&fused, contributors.clone());
-            match crate::wire::validate(&payload) {
+            match publishable(&payload, cfg.max_message_bytes) {
                 Ok(()) => outlet.publish(next, next as f64 * sc.motion.period, &payload)?,
                 Err(e) => warn!(node = id, scan = next, error = %e, "consensus not published"),
             }

@@ -11,6 +11,14 @@ use labelfuse::ipc::{self, Outlet};
 use labelfuse::network::Network;
 use labelfuse::wire::{self, Payload, SenderKind, WireComponent, WireTrack};
 
+/// The tests that depend on real-time deadlines run one at a time, so that
+/// the others' CPU bursts on a 2-core machine cannot make a deadline pass.
+static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn real_time() -> std::sync::MutexGuard<'static, ()> {
+    REAL_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 const SENSOR: &str = env!("CARGO_BIN_EXE_sensor-node");
 const FUSION: &str = env!("CARGO_BIN_EXE_fusion-node");
 const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
@@ -289,6 +297,7 @@ fn fusion_node_rejects_bad_messages() {
 /// scans before and after with it.
 #[test]
 fn slow_sensor_is_fused_without_on_late_scans() {
+    let _serial = real_time();
     let mut net = TestNet::new("slow", 40, 15);
     let jsonl = net.path("center.jsonl");
     let fusion = net.spawn(
@@ -324,6 +333,7 @@ fn slow_sensor_is_fused_without_on_late_scans() {
 /// the dead sensor's shared memory is cleaned up.
 #[test]
 fn fusion_survives_a_killed_sensor_and_picks_up_its_restart() {
+    let _serial = real_time();
     let mut net = TestNet::new("crash", 50, 20);
     let jsonl = net.path("center.jsonl");
     let scans = "45";
@@ -452,6 +462,7 @@ fn wait_until(what: &str, timeout: Duration, mut cond: impl FnMut() -> bool) {
 /// prints the consensus as JSON lines.
 #[test]
 fn launch_restarts_a_killed_sensor_and_listen_prints_the_consensus() {
+    let _serial = real_time();
     let net = TestNet::new("restart", 50, 25);
     let text = std::fs::read_to_string(&net.file)
         .unwrap()

@@ -17,7 +17,7 @@ struct Args {
     /// Network file (e.g. config/networks/scenario2.toml).
     #[arg(long)]
     config: PathBuf,
-    /// Fusion node id, as in the network's [[fusion]].
+    /// Fusion node id, as in the network's `[[fusion]]`.
     #[arg(long)]
     id: String,
     /// Scans to fuse (default: the network's).

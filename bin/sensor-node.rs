@@ -18,7 +18,7 @@ struct Args {
     /// Network file (e.g. config/networks/scenario2.toml).
     #[arg(long)]
     config: PathBuf,
-    /// Sensor id, as in the network's [[sensors]].
+    /// Sensor id, as in the network's `[[sensors]]`.
     #[arg(long)]
     id: u32,
     /// Scans to run (default: the network's).

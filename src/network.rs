@@ -21,7 +21,7 @@ pub enum RestartPolicy {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorNodeConfig {
-    /// Sensor id, as in the scenario's [[sensors]].
+    /// Sensor id, as in the scenario's `[[sensors]]`.
     pub id: u32,
     /// Replay this recording (CSV of `labelfuse export`, relative to the
     /// network file) instead of simulating.

@@ -1,0 +1,67 @@
+//! Network files: fusion weights from the graph, and the checks.
+
+use std::path::Path;
+
+use approx::assert_relative_eq;
+use labelfuse::network::Network;
+
+fn bundled(name: &str) -> Network {
+    Network::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks").join(name)).unwrap()
+}
+
+/// The chain `top ← {sensor 3, left}`, `left ← {sensor 1, sensor 2}`:
+/// degrees s3 = 1, left = 3, top = 2, so Metropolis gives top the row
+/// w(top, s3) = 1/(1 + 2) and w(top, left) = 1/(1 + 3); renormalised over
+/// its inputs (a fusion node has no posterior of its own): 4/7 and 3/7.
+#[test]
+fn metropolis_weights_of_the_chain() {
+    let net = bundled("scenario2-chain.toml");
+    let w = net.input_weights("top");
+    assert_eq!(w.len(), 2);
+    assert_relative_eq!(w[0], 4.0 / 7.0, max_relative = 1e-12);
+    assert_relative_eq!(w[1], 3.0 / 7.0, max_relative = 1e-12);
+    assert_eq!(net.input_weights("left"), vec![0.5, 0.5]);
+    assert_eq!(net.fusion_source("left"), Some(labelfuse::network::FUSION_SOURCE_BASE));
+    assert_eq!(net.listeners_of_fusion("left"), 1);
+    assert_eq!(net.listeners_of_sensor(3), 1);
+}
+
+#[test]
+fn every_bundled_network_loads() {
+    for name in [
+        "scenario1-abp.toml",
+        "scenario1-pbp.toml",
+        "scenario2.toml",
+        "scenario2-pbp.toml",
+        "scenario2-chain.toml",
+    ] {
+        let net = bundled(name);
+        assert!(net.scans() > 0, "{name}");
+        for f in &net.config.fusion {
+            let w = net.input_weights(&f.id);
+            assert_relative_eq!(w.iter().sum::<f64>(), 1.0, max_relative = 1e-12);
+        }
+    }
+}
+
+/// A cycle of fusion inputs would make each node wait for the other.
+#[test]
+fn cycles_are_refused() {
+    let base =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks/scenario2-chain.toml"))
+            .unwrap();
+    let text = base.replace(
+        "id = \"left\"\nsensors = [1, 2]",
+        "id = \"left\"\nsensors = [1, 2]\nfusion_inputs = [\"top\"]",
+    );
+    assert_ne!(text, base);
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks/cycle-test.toml");
+    let err = Network::from_toml(&text, &file).unwrap_err();
+    let problems = err.problems();
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.path == "fusion" && p.message.contains("cycle")),
+        "{problems:?}"
+    );
+}

@@ -1,5 +1,6 @@
 //! Shared by the binaries: logging from `RUST_LOG` (default `warn`), and
-//! iceoryx2's own log level from `IOX2_LOG_LEVEL` (default: errors only).
+//! iceoryx2's own log level from `IOX2_LOG_LEVEL` (default: errors only);
+//! loading the network file of a node.
 
 pub fn init_logging() {
     tracing_subscriber::fmt()
@@ -10,4 +11,14 @@ pub fn init_logging() {
         .with_writer(std::io::stderr)
         .init();
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+}
+
+/// Loads the network file and runs `node` on it; errors keep their context.
+#[allow(dead_code)] // `labelfuse` itself runs no node.
+pub fn with_network<R, E: Into<anyhow::Error>>(
+    config: &std::path::Path,
+    node: impl FnOnce(&labelfuse::network::Network) -> Result<R, E>,
+) -> anyhow::Result<R> {
+    let net = labelfuse::network::Network::load(config)?;
+    node(&net).map_err(Into::into)
 }

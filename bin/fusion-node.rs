@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use labelfuse::network::Network;
 use labelfuse::nodes::{Ending, FusionOptions, run_fusion};
 
 #[derive(Parser)]
@@ -31,15 +30,11 @@ struct Args {
 fn main() -> ExitCode {
     common::init_logging();
     let args = Args::parse();
-    let result = Network::load(&args.config)
-        .map_err(anyhow::Error::from)
-        .and_then(|net| {
-            let opts = FusionOptions {
-                scans: args.scans,
-                out: args.out.clone(),
-            };
-            Ok(run_fusion(&net, &args.id, &opts)?)
-        });
+    let opts = FusionOptions {
+        scans: args.scans,
+        out: args.out.clone(),
+    };
+    let result = common::with_network(&args.config, |net| run_fusion(net, &args.id, &opts));
     match result {
         Ok(r) => {
             let mut lat = r.latencies_ns.clone();

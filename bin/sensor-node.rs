@@ -6,7 +6,6 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use labelfuse::network::Network;
 use labelfuse::nodes::{Ending, SensorOptions, run_sensor};
 
 #[derive(Parser)]
@@ -48,17 +47,13 @@ fn parse_delay(s: &str) -> Result<(u32, u64), String> {
 fn main() -> ExitCode {
     common::init_logging();
     let args = Args::parse();
-    let result = Network::load(&args.config)
-        .map_err(anyhow::Error::from)
-        .and_then(|net| {
-            let opts = SensorOptions {
-                scans: args.scans,
-                epoch_ms: args.epoch_ms,
-                delays: args.delay.clone(),
-                connect_timeout: Some(Duration::from_secs(args.connect_timeout_s)),
-            };
-            Ok(run_sensor(&net, args.id, &opts)?)
-        });
+    let opts = SensorOptions {
+        scans: args.scans,
+        epoch_ms: args.epoch_ms,
+        delays: args.delay.clone(),
+        connect_timeout: Some(Duration::from_secs(args.connect_timeout_s)),
+    };
+    let result = common::with_network(&args.config, |net| run_sensor(net, args.id, &opts));
     match result {
         Ok(r) if r.ending == Some(Ending::Interrupted) => ExitCode::from(130),
         Ok(_) => ExitCode::SUCCESS,

@@ -156,6 +156,22 @@ fn single_gaussian_gci_is_covariance_intersection() {
     }
 }
 
+/// Two sensors' posteriors with equal weights.
+fn equal_pair<'a>(s1: &'a [Track], s2: &'a [Track]) -> [SensorPosterior<'a>; 2] {
+    [
+        SensorPosterior {
+            sensor: 1,
+            weight: 0.5,
+            tracks: s1,
+        },
+        SensorPosterior {
+            sensor: 2,
+            weight: 0.5,
+            tracks: s2,
+        },
+    ]
+}
+
 fn track(label: (u32, u32), r: f64, density: Mixture<4>) -> Track {
     Track {
         label: Label::new(label.0, label.1),
@@ -330,18 +346,7 @@ fn matching_recovers_a_hidden_permutation_where_label_fusion_fails() {
         pairs.sort();
         assert_eq!(pairs, truth, "case {case}");
 
-        let inputs = [
-            SensorPosterior {
-                sensor: 1,
-                weight: 0.5,
-                tracks: &s1,
-            },
-            SensorPosterior {
-                sensor: 2,
-                weight: 0.5,
-                tracks: &s2,
-            },
-        ];
+        let inputs = equal_pair(&s1, &s2);
         let lsm = gci_lsm(&inputs, &params).unwrap();
         assert_eq!(lsm.len(), truth.len(), "case {case}");
         for f in &lsm {
@@ -434,18 +439,7 @@ fn gmb_with_one_map_is_the_best_map_fusion() {
             }
         }
         let (_, tau) = best.unwrap();
-        let inputs = [
-            SensorPosterior {
-                sensor: 1,
-                weight: 0.5,
-                tracks: &s1,
-            },
-            SensorPosterior {
-                sensor: 2,
-                weight: 0.5,
-                tracks: &s2,
-            },
-        ];
+        let inputs = equal_pair(&s1, &s2);
         let gmb = gci_gmb(&inputs, &params).unwrap();
         let expected: Vec<(usize, usize)> = tau.iter().enumerate().filter_map(|(i, t)| t.map(|j| (i, j))).collect();
         assert_eq!(gmb.len(), expected.len(), "case {case}");

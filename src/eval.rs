@@ -157,15 +157,20 @@ pub struct RunOutput {
     pub sensors: BTreeMap<u32, Vec<Vec<Estimate>>>,
 }
 
-/// One LMB filter per sensor.
+/// One filter per sensor, by sensor id.
 #[derive(Clone)]
-struct LmbBank(Vec<(u32, LmbFilter)>);
+struct Bank<F>(Vec<(u32, F)>);
 
-/// One GM-PHD filter per sensor.
-#[derive(Clone)]
-struct PhdBank(Vec<(u32, PhdFilter)>);
+impl<F> Bank<F> {
+    fn get(&self, id: u32) -> Option<&F> {
+        self.0.iter().find(|(s, _)| *s == id).map(|(_, f)| f)
+    }
+}
 
-impl LmbBank {
+type LmbBank = Bank<LmbFilter>;
+type PhdBank = Bank<PhdFilter>;
+
+impl Bank<LmbFilter> {
     fn new(scenario: &Scenario, ids: &[u32]) -> Result<Self, EvalError> {
         let cfg = &scenario.config;
         ids.iter()
@@ -199,11 +204,10 @@ impl LmbBank {
         weights
             .iter()
             .filter_map(|&(id, weight)| {
-                let (_, f) = self.0.iter().find(|(s, _)| *s == id)?;
                 Some(SensorPosterior {
                     sensor: id,
                     weight,
-                    tracks: f.posterior(),
+                    tracks: self.get(id)?.posterior(),
                 })
             })
             .collect()
@@ -215,7 +219,20 @@ impl LmbBank {
     }
 }
 
-impl PhdBank {
+impl Bank<PhdFilter> {
+    fn intensities<'a>(&'a self, weights: &[(u32, f64)]) -> Vec<SensorIntensity<'a>> {
+        weights
+            .iter()
+            .filter_map(|&(id, weight)| {
+                Some(SensorIntensity {
+                    sensor: id,
+                    weight,
+                    intensity: self.get(id)?.intensity(),
+                })
+            })
+            .collect()
+    }
+
     fn new(scenario: &Scenario, ids: &[u32]) -> Result<Self, EvalError> {
         ids.iter()
             .map(|&id| {
@@ -350,18 +367,8 @@ pub fn run_methods(
         }
         for &m in methods {
             let estimates = match m {
-                Method::Local => shared
-                    .0
-                    .iter()
-                    .find(|(id, _)| *id == first)
-                    .map(|(_, f)| f.estimates())
-                    .unwrap_or_default(),
-                Method::LocalPhd => phds
-                    .0
-                    .iter()
-                    .find(|(id, _)| *id == first)
-                    .map(|(_, f)| f.estimates())
-                    .unwrap_or_default(),
+                Method::Local => shared.get(first).map(LmbFilter::estimates).unwrap_or_default(),
+                Method::LocalPhd => phds.get(first).map(PhdFilter::estimates).unwrap_or_default(),
                 Method::GciLsm | Method::GciLmb | Method::GciGmb => {
                     let bank = own_lmb.get(&m).unwrap_or(&shared);
                     let inputs = bank.posteriors(&weights);
@@ -384,17 +391,7 @@ pub fn run_methods(
                 }
                 Method::GciPhd => {
                     let bank = own_phd.as_ref().unwrap_or(&phds);
-                    let inputs: Vec<SensorIntensity> = weights
-                        .iter()
-                        .filter_map(|&(id, weight)| {
-                            let (_, f) = bank.0.iter().find(|(s, _)| *s == id)?;
-                            Some(SensorIntensity {
-                                sensor: id,
-                                weight,
-                                intensity: f.intensity(),
-                            })
-                        })
-                        .collect();
+                    let inputs = bank.intensities(&weights);
                     let fused = gci_phd(&inputs, &cfg.fusion.phd_mixture).map_err(|cause| EvalError::Fusion {
                         run,
                         scan: k as u32,

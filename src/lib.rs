@@ -4,7 +4,10 @@
 //! Dependencies point one way: numerics ([`gaussian`], [`kalman`],
 //! [`assignment`]) ← filters ([`lmb`], [`phd`], [`birth`]) ← simulation and
 //! metrics ([`sim`], [`metrics`], [`eval`]) ← file formats ([`config`],
-//! [`recording`], [`report`]). Algorithm modules do no I/O and read no clock.
+//! [`recording`], [`report`], [`wire`]) ← the daemons ([`ipc`], the only
+//! module that touches iceoryx2; [`network`], [`nodes`], [`launch`]), with
+//! fusion ([`gci`], [`fusion`]) between the filters and the evaluation.
+//! Algorithm modules do no I/O and read no clock.
 
 pub mod assignment;
 pub mod birth;

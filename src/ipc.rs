@@ -22,6 +22,9 @@ use crate::wire::{self, DecodeError, Header, NAME_LEN, Payload, SenderKind};
 /// The service type: inter-process shared memory.
 pub type Ipc = ipc::Service;
 
+/// A node of this transport.
+pub type IpcNode = Node<Ipc>;
+
 /// Samples a subscriber can hold: enough for a whole run sent at full speed.
 pub const SUBSCRIBER_BUFFER: usize = 256;
 

@@ -64,7 +64,7 @@ pub struct NetworkConfig {
     #[serde(default)]
     pub scan_period_ms: u64,
     /// How long a fusion node waits for the rest of scan k after its first
-    /// message of scan k (ms).
+    /// message of scan k, or after fusing scan k − 1 if that is later (ms).
     #[serde(default = "default_deadline")]
     pub deadline_ms: u64,
     /// Largest accepted payload (bytes).

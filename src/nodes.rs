@@ -62,6 +62,18 @@ fn publishable(payload: &Payload, max_len: u64) -> Result<(), crate::wire::Decod
     Ok(())
 }
 
+/// Stays until every subscriber has gone (at most `bound`, or until a
+/// signal): a sample lives in its publisher's shared memory, so a publisher
+/// that exited at once could take its last messages with it.
+fn linger(node: &ipc::IpcNode, outlet: &Outlet, bound: Duration) {
+    let deadline = Instant::now() + bound;
+    while outlet.subscribers() > 0 && Instant::now() < deadline {
+        if !ipc::sleep(node, Duration::from_millis(5)) {
+            break;
+        }
+    }
+}
+
 /// Options of a sensor node.
 #[derive(Clone, Debug, Default)]
 pub struct SensorOptions {
@@ -199,14 +211,7 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         skipped = report.skipped,
         "all scans done"
     );
-    // Stay until the fusion nodes have read everything and gone (or a signal
-    // arrives): samples live in this process's shared memory.
-    let linger_deadline = Instant::now() + Duration::from_secs(60);
-    while outlet.subscribers() > 0 && Instant::now() < linger_deadline {
-        if !ipc::sleep(&node, Duration::from_millis(5)) {
-            break;
-        }
-    }
+    linger(&node, &outlet, Duration::from_secs(60));
     report.ending = Some(Ending::Completed);
     Ok(report)
 }
@@ -248,8 +253,9 @@ struct Input {
 }
 
 /// Runs fusion node `id`: for every scan k, waits for scan k from each input
-/// until the deadline (counted from the first message of scan k), fuses what
-/// arrived with GCI-LSM (Algorithm 1) and publishes the consensus with
+/// until the deadline (counted from the first message of scan k, or from when
+/// scan k − 1 was fused if that is later), fuses what arrived with GCI-LSM
+/// (Algorithm 1) and publishes the consensus with
 /// persistent labels and the list of contributors.
 pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<FusionReport, NodeError> {
     let cfg = &net.config;
@@ -327,11 +333,22 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
     let _guards = waiter.attach(&inlets)?;
     let mut last_cleanup = Instant::now();
 
+    // When the node turned to scan `next` (the previous one was fused).
+    let mut turned_at = Instant::now();
+    // The wait for scan `next` starts at the first message of any scan at or
+    // after it (so a scan nobody sent cannot stall the node), but never
+    // before the node turned to it: a burst of early scans from one input
+    // must not use up the deadlines of the scans behind it.
+    let deadline_start = |first_arrival: &BTreeMap<u32, Instant>, next: u32, turned_at: Instant| {
+        first_arrival
+            .range(next..)
+            .map(|(_, t)| *t)
+            .min()
+            .map(|t| t.max(turned_at))
+    };
+
     while next < scans {
-        // The deadline of scan `next` runs from the first message of any scan
-        // at or after it, so a scan nobody sent cannot stall the node.
-        let started = first_arrival.range(next..).map(|(_, t)| *t).min();
-        let timeout = match started {
+        let timeout = match deadline_start(&first_arrival, next, turned_at) {
             Some(t0) => deadline.saturating_sub(t0.elapsed()),
             None => idle,
         };
@@ -379,11 +396,7 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
         // Fuse every scan that is complete or past its deadline.
         while next < scans {
             let complete = pending.get(&next).is_some_and(|m| m.len() == inputs.len());
-            let expired = first_arrival
-                .range(next..)
-                .map(|(_, t)| *t)
-                .min()
-                .is_some_and(|t0| t0.elapsed() >= deadline);
+            let expired = deadline_start(&first_arrival, next, turned_at).is_some_and(|t0| t0.elapsed() >= deadline);
             if !(complete || expired) {
                 break;
             }
@@ -437,6 +450,7 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
             report.published += 1;
             report.contributors.push(contributors);
             next += 1;
+            turned_at = Instant::now();
         }
     }
     info!(
@@ -446,6 +460,9 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
         late = report.late,
         "all scans fused"
     );
+    // Downstream fusion nodes read the last consensus; a `listen` left open
+    // must not hold the node (and `launch`) for long.
+    linger(&node, &outlet, Duration::from_secs(10));
     report.ending = Some(Ending::Completed);
     finish(report, out)
 }

@@ -4,27 +4,23 @@
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use labelfuse::config::Scenario;
+use labelfuse::eval::Scenario;
 use labelfuse::eval::simulate_run;
+use labelfuse::filter::Filter;
 use labelfuse::fusion::{SensorPosterior, gci_gmb, gci_lmb, gci_lsm};
-use labelfuse::lmb::{LmbFilter, Track};
+use labelfuse::io::config::load_scenario;
+use labelfuse::types::{Source, Track};
 
 fn posteriors(name: &str) -> (Scenario, Vec<Vec<Track>>) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let scenario = Scenario::load(&root.join(format!("config/scenarios/{name}.toml"))).expect("bundled config");
+    let scenario = load_scenario(&root.join(format!("config/scenarios/{name}.toml"))).expect("bundled config");
     let data = simulate_run(&scenario, 0);
-    let cfg = &scenario.config;
     let tracks = scenario
         .sensors
         .iter()
         .zip(&data.sensors)
         .map(|(s, (_, reports))| {
-            let mut f = LmbFilter::new(
-                scenario.motion.clone(),
-                s.model.clone(),
-                cfg.filter.clone(),
-                cfg.birth.clone(),
-            );
+            let mut f = scenario.lmb_filter(s.id).expect("a sensor of the scenario");
             for (k, scan) in reports.iter().enumerate().take(46) {
                 f.step(k as u32, &scan.measurements).expect("filter step");
             }
@@ -41,12 +37,12 @@ fn fusion_step(c: &mut Criterion) {
             .iter()
             .enumerate()
             .map(|(i, t)| SensorPosterior {
-                sensor: i as u32 + 1,
+                source: Source::Sensor(i as u32 + 1),
                 weight: 1.0 / 3.0,
                 tracks: t,
             })
             .collect();
-        let params = &scenario.config.fusion;
+        let params = &scenario.fusion;
         let sizes: Vec<usize> = tracks.iter().map(Vec::len).collect();
         eprintln!("{name}: tracks per sensor {sizes:?}");
         c.bench_function(&format!("gci-lsm/{name}"), |b| {

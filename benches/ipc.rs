@@ -11,25 +11,20 @@ use std::os::unix::net::UnixStream;
 use std::path::Path;
 use std::time::Duration;
 
-use labelfuse::config::Scenario;
+use labelfuse::daemon::transport::{self as ipc, Inlet, Outlet, unix_ns};
+use labelfuse::daemon::wire::{self, FORMAT_VERSION, Header, Payload, SenderKind};
 use labelfuse::eval::simulate_run;
-use labelfuse::gaussian::{Component, Mixture};
-use labelfuse::ipc::{self, Inlet, Outlet, unix_ns};
-use labelfuse::lmb::{Label, LmbFilter, Track};
-use labelfuse::wire::{self, FORMAT_VERSION, Header, Payload, SenderKind};
+use labelfuse::filter::Filter;
+use labelfuse::io::config::load_scenario;
+use labelfuse::numerics::gaussian::{Component, Mixture};
+use labelfuse::types::{Label, Track};
 use nalgebra::{Matrix4, Vector4};
 
 fn scenario2_posterior() -> Payload {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let s = Scenario::load(&root.join("config/scenarios/scenario2.toml")).unwrap();
+    let s = load_scenario(&root.join("config/scenarios/scenario2.toml")).unwrap();
     let data = simulate_run(&s, 0);
-    let c = &s.config;
-    let mut f = LmbFilter::new(
-        s.motion.clone(),
-        s.sensors[0].model.clone(),
-        c.filter.clone(),
-        c.birth.clone(),
-    );
+    let mut f = s.lmb_filter(s.sensors[0].id).expect("a sensor of the scenario");
     for (k, scan) in data.sensors[0].1.iter().enumerate().take(46) {
         f.step(k as u32, &scan.measurements).unwrap();
     }
@@ -145,7 +140,7 @@ fn uds(payload: &Payload, n: usize, codec: bool) -> (f64, f64) {
                 let h = Header {
                     version: FORMAT_VERSION,
                     network: "bench".into(),
-                    kind: SenderKind::Sensor,
+                    kind: Some(SenderKind::Sensor),
                     sender: "1".into(),
                     scan: 0,
                     scan_time: 0.0,

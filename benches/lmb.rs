@@ -3,23 +3,17 @@
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use labelfuse::config::Scenario;
 use labelfuse::eval::simulate_run;
-use labelfuse::lmb::LmbFilter;
+use labelfuse::filter::Filter;
+use labelfuse::io::config::load_scenario;
 
 fn lmb_scan(c: &mut Criterion) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     for name in ["scenario2", "scenario2-pbp"] {
-        let scenario = Scenario::load(&root.join(format!("config/scenarios/{name}.toml"))).expect("bundled config");
+        let scenario = load_scenario(&root.join(format!("config/scenarios/{name}.toml"))).expect("bundled config");
         let data = simulate_run(&scenario, 0);
         let sensor = &scenario.sensors[0];
-        let cfg = &scenario.config;
-        let mut filter = LmbFilter::new(
-            scenario.motion.clone(),
-            sensor.model.clone(),
-            cfg.filter.clone(),
-            cfg.birth.clone(),
-        );
+        let mut filter = scenario.lmb_filter(sensor.id).expect("a sensor of the scenario");
         let reports = &data.sensors[0].1;
         // Warm up to scan 45, when all five targets are present.
         let k0 = 45;

@@ -17,8 +17,8 @@ pub fn init_logging() {
 #[allow(dead_code)] // `labelfuse` itself runs no node.
 pub fn with_network<R, E: Into<anyhow::Error>>(
     config: &std::path::Path,
-    node: impl FnOnce(&labelfuse::network::Network) -> Result<R, E>,
+    node: impl FnOnce(&labelfuse::daemon::network::Network) -> Result<R, E>,
 ) -> anyhow::Result<R> {
-    let net = labelfuse::network::Network::load(config)?;
+    let net = labelfuse::daemon::network::Network::load(config)?;
     node(&net).map_err(Into::into)
 }

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use labelfuse::nodes::{Ending, FusionOptions, run_fusion};
+use labelfuse::daemon::Ending;
+use labelfuse::daemon::fusion_node::{FusionOptions, run_fusion};
 
 #[derive(Parser)]
 #[command(

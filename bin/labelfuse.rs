@@ -13,10 +13,12 @@ use std::io::Write;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use labelfuse::config::{ConfigError, Scenario};
-use labelfuse::eval::{self, Evaluation, Method};
-use labelfuse::network::Network;
-use labelfuse::{recording, report};
+use labelfuse::daemon::network::Network;
+use labelfuse::daemon::supervisor::SupervisorEvent;
+use labelfuse::daemon::{listen as consensus, supervisor, transport};
+use labelfuse::eval::{self, Evaluation, Method, Scenario};
+use labelfuse::io::config::{self as scenario_file, ConfigError};
+use labelfuse::io::{recording, report};
 
 const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
 
@@ -180,9 +182,9 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn load(config: &Path, seed: Option<u64>) -> Result<Scenario> {
-    let mut scenario = Scenario::load(config)?;
+    let mut scenario = scenario_file::load_scenario(config)?;
     if let Some(s) = seed {
-        scenario.config.seed = s;
+        scenario.seed = s;
     }
     Ok(scenario)
 }
@@ -194,7 +196,7 @@ fn parse_methods(text: &str) -> Result<Vec<Method>> {
 fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, methods: &str, out: &Path) -> Result<()> {
     let scenario = load(config, seed)?;
     let methods = parse_methods(methods)?;
-    let runs = runs.unwrap_or(scenario.config.runs);
+    let runs = runs.unwrap_or(scenario.runs);
     if runs == 0 {
         bail!("--runs must be at least 1");
     }
@@ -203,7 +205,7 @@ fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, methods: &str
             .expect("a valid template")
             .progress_chars("=> "),
     );
-    bar.set_message(scenario.config.name.clone());
+    bar.set_message(scenario.name.clone());
     let start = Instant::now();
     let evaluation = eval::evaluate(&scenario, runs, &methods, &|| bar.inc(1))?;
     let wall_s = start.elapsed().as_secs_f64();
@@ -212,11 +214,11 @@ fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, methods: &str
 }
 
 fn finish(scenario: &Scenario, evaluation: &Evaluation, wall_s: f64, out: &Path) -> Result<()> {
-    let summary = report::Summary::new(&scenario.config.name, scenario.config.seed, wall_s, evaluation);
+    let summary = report::Summary::new(&scenario.name, scenario.seed, wall_s, evaluation);
     report::write_all(out, &summary, evaluation)?;
     println!(
         "{}: {} run(s) x {} scans in {:.2} s",
-        scenario.config.name, evaluation.runs, evaluation.scans, wall_s
+        scenario.name, evaluation.runs, evaluation.scans, wall_s
     );
     println!(
         "{:<12} {:>10} {:>10} {:>10}",
@@ -244,7 +246,7 @@ fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> 
     }
     let file = std::fs::File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
     recording::write_run(&data, std::io::BufWriter::new(file), &out.display().to_string())?;
-    println!("run {run} of {} written to {}", scenario.config.name, out.display());
+    println!("run {run} of {} written to {}", scenario.name, out.display());
     Ok(())
 }
 
@@ -260,8 +262,8 @@ fn track(config: &Path, measurements: &Path, methods: &str, out: &Path) -> Resul
 }
 
 fn check(config: &Path) -> Result<()> {
-    let text = labelfuse::config::read_file(config)?;
-    let result = if labelfuse::config::looks_like_network(&text) {
+    let text = scenario_file::read_file(config)?;
+    let result = if scenario_file::looks_like_network(&text) {
         Network::from_toml(&text, config).map(|n| {
             format!(
                 "network `{}`: {} sensor nodes, {} fusion nodes, {} scans every {} ms",
@@ -273,13 +275,13 @@ fn check(config: &Path) -> Result<()> {
             )
         })
     } else {
-        Scenario::from_toml(&text, config).map(|s| {
+        scenario_file::parse_scenario(&text, config).map(|s: Scenario| {
             format!(
                 "scenario `{}`, {} sensors, {} targets, {} scans",
-                s.config.name,
+                s.name,
                 s.sensors.len(),
-                s.config.targets.len(),
-                s.config.scans
+                s.targets.len(),
+                s.scans
             )
         })
     };
@@ -324,14 +326,14 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
             );
         }
     }
-    let opts = labelfuse::launch::LaunchOptions {
+    let opts = supervisor::LaunchOptions {
         scans,
         out: dir.clone(),
         bin_dir,
         extra_args: Default::default(),
     };
     let start = Instant::now();
-    let report = labelfuse::launch::launch(&net, &opts, &stop)?;
+    let report = supervisor::launch(&net, &opts, &stop, &mut print_event)?;
     let wall = start.elapsed().as_secs_f64();
     println!("network `{}`: {:.2} s", net.config.name, wall);
     for n in &report.nodes {
@@ -348,9 +350,9 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
     }
     for f in &net.config.fusion {
         let path = dir.join(format!("{}.jsonl", f.id));
-        match labelfuse::launch::consensus_table(&net, &path) {
+        match consensus::consensus_table(&net, &path) {
             Ok(table) => print!("{table}"),
-            Err(e) => println!("  {}: {e}", path.display()),
+            Err(e) => println!("  {:#}", anyhow::Error::from(e)),
         }
     }
     if temporary {
@@ -368,6 +370,21 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
     Ok(())
 }
 
+/// How `launch` shows its supervisor's events on stderr.
+fn print_event(event: &SupervisorEvent) {
+    match event {
+        SupervisorEvent::Exited { node, status } => eprintln!("launch: {node} exited ({status})"),
+        SupervisorEvent::Restarting {
+            node,
+            backoff_ms,
+            restart,
+            max,
+        } => eprintln!("launch: restarting {node} in {backoff_ms} ms ({restart} of {max})"),
+        SupervisorEvent::CannotStart { node, error } => eprintln!("launch: cannot start {node}: {error}"),
+        SupervisorEvent::Started { .. } | SupervisorEvent::Stopping => {}
+    }
+}
+
 fn listen(
     config: &Path,
     id: Option<String>,
@@ -377,29 +394,23 @@ fn listen(
 ) -> Result<()> {
     let net = Network::load(config)?;
     let id = id.unwrap_or_else(|| net.config.fusion[0].id.clone());
-    let service = service.unwrap_or_else(|| labelfuse::ipc::fusion_service(&net.config.name, &id));
+    let service = service.unwrap_or_else(|| transport::fusion_service(&net.config.name, &id));
     let mut file = match &out {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p).with_context(|| format!("{}: cannot create", p.display()))?,
         )),
         None => None,
     };
-    let threshold = net.scenario.config.filter.estimate_threshold;
+    let threshold = net.scenario.filter.estimate_threshold;
     let mut seen = 0u32;
-    labelfuse::launch::listen(
+    consensus::listen(
         &net.config.domain,
         &service,
         net.config.max_message_bytes,
         |scan, tracks, contributors| {
-            let estimates = labelfuse::lmb::extract_estimates(tracks, threshold);
+            let estimates = labelfuse::types::extract_estimates(tracks, threshold);
             let mut line = Vec::new();
-            labelfuse::report::write_estimate_line(
-                &mut line,
-                "gci-lsm",
-                scan as usize,
-                &estimates,
-                Some(contributors),
-            )?;
+            report::write_estimate_line(&mut line, "gci-lsm", scan as usize, &estimates, Some(contributors))?;
             std::io::stdout().write_all(&line)?;
             if let Some(f) = file.as_mut() {
                 f.write_all(&line)?;

@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use labelfuse::nodes::{Ending, SensorOptions, run_sensor};
+use labelfuse::daemon::Ending;
+use labelfuse::daemon::sensor_node::{SensorOptions, run_sensor};
 
 #[derive(Parser)]
 #[command(

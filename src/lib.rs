@@ -1,31 +1,37 @@
 //! labelfuse: distributed multi-object tracking with labeled multi-Bernoulli
-//! filters and GCI fusion via label-space matching (GCI-LSM).
+//! (LMB) filters and GCI fusion via label-space matching (GCI-LSM), after
+//! B. Wang, W. Yi, S. Li, L. Kong and X. Yang, *Distributed Fusion of Labeled
+//! Multi-Object Densities Via Label Spaces Matching*. The maths, with the
+//! paper's equation numbers and where the code departs from it, is in
+//! `docs/math.md` in the repository.
 //!
-//! Dependencies point one way: numerics ([`gaussian`], [`kalman`],
-//! [`assignment`]) ← filters ([`lmb`], [`phd`], [`birth`]) ← simulation and
-//! metrics ([`sim`], [`metrics`], [`eval`]) ← file formats ([`config`],
-//! [`recording`], [`report`], [`wire`]) ← the daemons ([`ipc`], the only
-//! module that touches iceoryx2; [`network`], [`nodes`], [`launch`]), with
-//! fusion ([`gci`], [`fusion`]) between the filters and the evaluation.
-//! Algorithm modules do no I/O and read no clock.
+//! Folders by role; each uses only the folders listed before it:
+//!
+//! | folder | owns |
+//! |---|---|
+//! | [`numerics`] | Gaussians and mixtures, Kalman, assignment and Murty |
+//! | [`types`] | plain data: states, labels, tracks, estimates, sources, run data |
+//! | [`models`] | motion, sensor and birth models |
+//! | [`filter`] | the [`Filter`](filter::Filter) trait, the LMB and GM-PHD filters |
+//! | [`fusion`] | GCI, label-space matching, the fusion methods, weights, consensus labels |
+//! | [`eval`] | scenarios, simulation, metrics, methods as runners, Monte Carlo |
+//! | [`io`] | scenario files, recordings, reports and figures |
+//! | [`daemon`] | wire codec, iceoryx2 transport, the nodes, the fusion scheduler, launch (feature `daemon`) |
+//!
+//! Algorithm folders (all but `io` and `daemon`) do no I/O and read no
+//! clock. With `--no-default-features` the crate is these layers and `io`
+//! alone, without iceoryx2, plotters or clap.
+//!
+//! Two sensors' LMB filters and one GCI-LSM fusion (`examples/two_sensors.rs`):
+//!
+#![doc = concat!("```rust\n", include_str!("../examples/two_sensors.rs"), "```")]
 
-pub mod assignment;
-pub mod birth;
-pub mod config;
+#[cfg(feature = "daemon")]
+pub mod daemon;
 pub mod eval;
+pub mod filter;
 pub mod fusion;
-pub mod gaussian;
-pub mod gci;
-pub mod ipc;
-pub mod kalman;
-pub mod launch;
-pub mod lmb;
-pub mod metrics;
+pub mod io;
 pub mod models;
-pub mod network;
-pub mod nodes;
-pub mod phd;
-pub mod recording;
-pub mod report;
-pub mod sim;
-pub mod wire;
+pub mod numerics;
+pub mod types;

@@ -5,7 +5,7 @@ mod common;
 
 use approx::assert_relative_eq;
 use common::rng;
-use labelfuse::assignment::{AssignmentError, CostMatrix, best_assignment, murty, murty_within};
+use labelfuse::numerics::assignment::{AssignmentError, CostMatrix, best_assignment, murty, murty_within};
 use proptest::prelude::*;
 use rand::RngExt;
 

@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use labelfuse::daemon::network::Network;
+use labelfuse::daemon::transport::{self as ipc, Outlet};
+use labelfuse::daemon::wire::{self, Payload, SenderKind, WireComponent, WireTrack};
 use labelfuse::eval::{Method, run_methods, simulate_run};
-use labelfuse::ipc::{self, Outlet};
-use labelfuse::network::Network;
-use labelfuse::wire::{self, Payload, SenderKind, WireComponent, WireTrack};
 
 /// The tests that depend on real-time deadlines run one at a time, so that
 /// the others' CPU bursts on a 2-core machine cannot make a deadline pass.
@@ -174,14 +174,14 @@ fn contributors(line: &serde_json::Value) -> Vec<String> {
 }
 
 /// The in-process GCI-LSM estimates of run 0 of the network's scenario.
-fn in_process(net: &TestNet) -> Vec<Vec<labelfuse::lmb::Estimate>> {
+fn in_process(net: &TestNet) -> Vec<Vec<labelfuse::types::Estimate>> {
     let network = Network::load(&net.file).unwrap();
     let data = simulate_run(&network.scenario, 0);
     let out = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
     out.methods[&Method::GciLsm].clone()
 }
 
-fn assert_same_as_in_process(lines: &[serde_json::Value], expected: &[Vec<labelfuse::lmb::Estimate>]) {
+fn assert_same_as_in_process(lines: &[serde_json::Value], expected: &[Vec<labelfuse::types::Estimate>]) {
     assert_eq!(lines.len(), expected.len());
     for (line, want) in lines.iter().zip(expected) {
         let scan = line["scan"].as_u64().unwrap();

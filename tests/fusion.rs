@@ -6,13 +6,13 @@ mod common;
 
 use approx::assert_relative_eq;
 use common::{normal_pdf, random_spd, random_vector, rng};
+use labelfuse::fusion::gci::{fuse_densities, fuse_tracks, log_normaliser, power, renyi_cost};
 use labelfuse::fusion::{
-    ConsensusLabels, FusedTrack, FusionParams, SensorPosterior, gci_gmb, gci_lmb, gci_lsm, match_label_spaces,
-    matching_costs, metropolis_weights,
+    ConsensusLabels, FusionParams, SensorPosterior, gci_gmb, gci_lmb, gci_lsm, match_label_spaces, matching_costs,
+    metropolis_weights,
 };
-use labelfuse::gaussian::{Component, Mixture};
-use labelfuse::gci::{fuse_densities, fuse_tracks, log_normaliser, power, renyi_cost};
-use labelfuse::lmb::{Label, Track};
+use labelfuse::numerics::gaussian::{Component, Mixture};
+use labelfuse::types::{FusedTrack, Label, Source, Track};
 use nalgebra::{Matrix4, SMatrix, SVector, Vector4};
 use rand::RngExt;
 use rand::seq::SliceRandom;
@@ -160,12 +160,12 @@ fn single_gaussian_gci_is_covariance_intersection() {
 fn equal_pair<'a>(s1: &'a [Track], s2: &'a [Track]) -> [SensorPosterior<'a>; 2] {
     [
         SensorPosterior {
-            sensor: 1,
+            source: Source::Sensor(1),
             weight: 0.5,
             tracks: s1,
         },
         SensorPosterior {
-            sensor: 2,
+            source: Source::Sensor(2),
             weight: 0.5,
             tracks: s2,
         },
@@ -480,7 +480,7 @@ fn three_sensor_fusion_is_independent_of_order() {
             let inputs: Vec<SensorPosterior> = order
                 .iter()
                 .map(|&s| SensorPosterior {
-                    sensor: s as u32,
+                    source: Source::Sensor(s as u32),
                     weight: 1.0 / 3.0,
                     tracks: &sensors[s],
                 })
@@ -532,7 +532,10 @@ fn consensus_labels_persist() {
     let t = |l: (u32, u32)| track(l, 0.9, Mixture::single(Vector4::zeros(), Matrix4::identity()));
     let fused = |sources: Vec<(u32, (u32, u32))>| FusedTrack {
         track: t((99, 99)),
-        sources: sources.into_iter().map(|(s, l)| (s, Label::new(l.0, l.1))).collect(),
+        sources: sources
+            .into_iter()
+            .map(|(s, l)| (Source::Sensor(s), Label::new(l.0, l.1)))
+            .collect(),
     };
     let mut c = ConsensusLabels::new();
     let mut k0 = vec![
@@ -582,7 +585,7 @@ fn repeated_fusion_keeps_covariances_spd() {
 /// The position-only bound used to skip far pairs never undercuts ln K.
 #[test]
 fn normaliser_upper_bound_holds() {
-    use labelfuse::gci::{Prepared, log_normaliser_prepared, log_normaliser_upper_bound};
+    use labelfuse::fusion::gci::{Prepared, log_normaliser_prepared, log_normaliser_upper_bound};
     let mut r = rng(50);
     for _ in 0..500 {
         let w1 = r.random_range(0.1..0.9);
@@ -614,12 +617,12 @@ fn phd_fusion_mass_matches_the_bhattacharyya_coefficient() {
         let d2 = Mixture::new(vec![Component::new(w2, m2, p2)]);
         let inputs = [
             SensorIntensity {
-                sensor: 1,
+                source: Source::Sensor(1),
                 weight: 0.5,
                 intensity: &d1,
             },
             SensorIntensity {
-                sensor: 2,
+                source: Source::Sensor(2),
                 weight: 0.5,
                 intensity: &d2,
             },
@@ -630,7 +633,7 @@ fn phd_fusion_mass_matches_the_bhattacharyya_coefficient() {
         let same = [
             inputs[0],
             SensorIntensity {
-                sensor: 2,
+                source: Source::Sensor(2),
                 weight: 0.5,
                 intensity: &d1,
             },

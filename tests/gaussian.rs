@@ -4,7 +4,7 @@ mod common;
 
 use approx::assert_relative_eq;
 use common::{normal_pdf, random_spd, random_vector, rng};
-use labelfuse::gaussian::{Component, GmParams, Mixture, log_normal_pdf, log_sum_exp};
+use labelfuse::numerics::gaussian::{Component, GmParams, Mixture, log_normal_pdf, log_sum_exp};
 use rand::RngExt;
 
 #[test]

@@ -4,8 +4,8 @@ mod common;
 
 use approx::assert_relative_eq;
 use common::{normal_pdf, random_spd, random_vector, rng};
-use labelfuse::kalman::{predict, update};
 use labelfuse::models::MotionModel;
+use labelfuse::numerics::kalman::{predict, update};
 use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2};
 use rand::RngExt;
 

@@ -5,9 +5,11 @@ mod common;
 
 use approx::assert_relative_eq;
 use common::{normal_pdf, random_spd, rng};
-use labelfuse::gaussian::{Component, Mixture};
-use labelfuse::lmb::{Label, LmbParams, Track, update};
-use labelfuse::models::{Measurement, Region, SensorModel};
+use labelfuse::filter::lmb::{LmbParams, update};
+use labelfuse::models::{Region, SensorModel};
+use labelfuse::numerics::gaussian::{Component, Mixture};
+use labelfuse::types::Measurement;
+use labelfuse::types::{Label, Track};
 use nalgebra::{Vector2, Vector4};
 use rand::RngExt;
 

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use approx::assert_relative_eq;
 use common::rng;
-use labelfuse::metrics::{Position, TrackHistory, ospa, ospa2};
+use labelfuse::eval::metrics::{Position, TrackHistory, ospa, ospa2};
 use rand::RngExt;
 
 fn permutations(n: usize) -> Vec<Vec<usize>> {

@@ -3,7 +3,8 @@
 use std::path::Path;
 
 use approx::assert_relative_eq;
-use labelfuse::network::Network;
+use labelfuse::daemon::network::Network;
+use labelfuse::types::Source;
 
 fn bundled(name: &str) -> Network {
     Network::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks").join(name)).unwrap()
@@ -21,7 +22,7 @@ fn metropolis_weights_of_the_chain() {
     assert_relative_eq!(w[0], 4.0 / 7.0, max_relative = 1e-12);
     assert_relative_eq!(w[1], 3.0 / 7.0, max_relative = 1e-12);
     assert_eq!(net.input_weights("left"), vec![0.5, 0.5]);
-    assert_eq!(net.fusion_source("left"), Some(labelfuse::network::FUSION_SOURCE_BASE));
+    assert_eq!(net.fusion_source("left"), Some(Source::Fusion(0)));
     assert_eq!(net.listeners_of_fusion("left"), 1);
     assert_eq!(net.listeners_of_sensor(3), 1);
 }

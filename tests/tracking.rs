@@ -2,12 +2,13 @@
 
 use std::path::Path;
 
-use labelfuse::config::Scenario;
+use labelfuse::eval::Scenario;
 use labelfuse::eval::{Method, evaluate, run_methods, simulate_run};
-use labelfuse::lmb::Label;
+use labelfuse::io::config::load_scenario;
+use labelfuse::types::Label;
 
 fn scenario(name: &str) -> Scenario {
-    Scenario::load(
+    load_scenario(
         &Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("config/scenarios")
             .join(name),
@@ -37,7 +38,7 @@ fn ideal_sensor_tracks_every_target_with_one_stable_label() {
     for (k, (est_k, truth_k)) in est.iter().zip(&truth.scans).enumerate() {
         let expected: Vec<_> = truth_k
             .iter()
-            .filter(|t| s.config.targets[t.id as usize - 1].born < k as u32)
+            .filter(|t| s.targets[t.id as usize - 1].born < k as u32)
             .collect();
         assert_eq!(est_k.len(), expected.len(), "scan {k}: {est_k:?}");
         for t in expected {
@@ -74,7 +75,7 @@ fn evaluation_is_independent_of_thread_count() {
     assert_eq!(a.first_output, b.first_output);
     // And a different seed gives different data.
     let mut other = s.clone();
-    other.config.seed += 1;
+    other.seed += 1;
     assert_ne!(simulate_run(&other, 0), simulate_run(&s, 0));
 }
 
@@ -127,7 +128,7 @@ fn consensus_labels_follow_targets() {
 fn feedback_mode_changes_fusion_but_not_the_local_filter() {
     let off = scenario("scenario1-pbp.toml");
     let mut on = off.clone();
-    on.config.fusion.feedback = true;
+    on.fusion.feedback = true;
     let methods = [Method::Local, Method::GciLsm, Method::GciGmb, Method::GciPhd];
     let (a, b) = (
         evaluate(&off, 4, &methods, &|| {}).unwrap(),

@@ -2,10 +2,10 @@
 
 use std::mem::MaybeUninit;
 
-use labelfuse::fusion::FusedTrack;
-use labelfuse::gaussian::{Component, Mixture};
-use labelfuse::lmb::{Label, Track};
-use labelfuse::wire::{self, DecodeError, FORMAT_VERSION, Header, Payload, SenderKind};
+use labelfuse::daemon::wire::{self, DecodeError, FORMAT_VERSION, Header, Payload, SenderKind};
+use labelfuse::numerics::gaussian::{Component, Mixture};
+use labelfuse::types::{FusedTrack, Source};
+use labelfuse::types::{Label, Track};
 use nalgebra::{Matrix4, Vector4};
 
 fn tracks() -> Vec<Track> {
@@ -29,7 +29,7 @@ fn header(bytes: &[u8], crc: u32) -> Header {
     Header {
         version: FORMAT_VERSION,
         network: "n".into(),
-        kind: SenderKind::Fusion,
+        kind: Some(SenderKind::Fusion),
         sender: "center".into(),
         scan: 7,
         scan_time: 7.0,
@@ -44,7 +44,7 @@ fn round_trip_is_bit_exact_through_uninitialised_memory() {
     let fused: Vec<FusedTrack> = tracks()
         .into_iter()
         .map(|t| FusedTrack {
-            sources: vec![(1, t.label), (3, Label::new(9, 9))],
+            sources: vec![(Source::Sensor(1), t.label), (Source::Fusion(3), Label::new(9, 9))],
             track: t,
         })
         .collect();
@@ -72,13 +72,24 @@ fn every_bad_message_is_a_typed_error() {
     assert!(matches!(
         check(
             &Header {
-                version: 2,
+                version: FORMAT_VERSION + 1,
                 ..h.clone()
             },
             &bytes,
             1 << 20
         ),
-        Err(DecodeError::Version { found: 2 })
+        Err(DecodeError::Version { found }) if found == FORMAT_VERSION + 1
+    ));
+    assert!(matches!(
+        check(
+            &Header {
+                kind: None,
+                ..h.clone()
+            },
+            &bytes,
+            1 << 20
+        ),
+        Err(DecodeError::SenderKind)
     ));
     assert!(matches!(check(&h, &bytes, 16), Err(DecodeError::TooLong { .. })));
     assert!(matches!(

@@ -2,7 +2,7 @@
 //!
 //! Every posterior or consensus goes over a publish-subscribe service of byte
 //! slices with a fixed `#[repr(C)]` user header ([`MessageHeader`]); the
-//! payload is encoded by [`crate::wire`] straight into the loaned shared-memory
+//! payload is encoded by [`super::wire`] straight into the loaned shared-memory
 //! sample. Beside each pub-sub service an event service of the same name lets
 //! subscribers block on a WaitSet instead of polling; it also reports
 //! notifiers created, dropped and dead, so a fusion node hears peers come and go.
@@ -17,7 +17,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use crate::wire::{self, DecodeError, Header, NAME_LEN, Payload, SenderKind};
+use super::wire::{self, DecodeError, Header, NAME_LEN, Payload, SenderKind};
 
 /// The service type: inter-process shared memory.
 pub type Ipc = ipc::Service;
@@ -28,11 +28,23 @@ pub type IpcNode = Node<Ipc>;
 /// Samples a subscriber can hold: enough for a whole run sent at full speed.
 pub const SUBSCRIBER_BUFFER: usize = 256;
 
-/// Event ids of the event services.
-pub const EVENT_SAMPLE: usize = 0;
-pub const EVENT_NOTIFIER_CREATED: usize = 1;
-pub const EVENT_NOTIFIER_DROPPED: usize = 2;
-pub const EVENT_NOTIFIER_DEAD: usize = 3;
+/// The events of the event services.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(usize)]
+pub enum Event {
+    /// A sample was sent.
+    Sample = 0,
+    NotifierCreated = 1,
+    NotifierDropped = 2,
+    /// A notifier's process died without removing it.
+    NotifierDead = 3,
+}
+
+impl Event {
+    fn id(self) -> EventId {
+        EventId::new(self as usize)
+    }
+}
 
 /// The fixed header of every message, in shared memory.
 #[derive(Debug, Default, Clone, Copy, ZeroCopySend)]
@@ -75,11 +87,7 @@ impl MessageHeader {
         Header {
             version: self.version,
             network: unpack(&self.network),
-            kind: if self.kind == SenderKind::Fusion as u32 {
-                SenderKind::Fusion
-            } else {
-                SenderKind::Sensor
-            },
+            kind: SenderKind::from_wire(self.kind),
             sender: unpack(&self.sender),
             scan: self.scan,
             scan_time: self.scan_time,
@@ -90,13 +98,21 @@ impl MessageHeader {
     }
 }
 
-/// A transport failure (creating nodes, services or ports, sending).
+/// A transport failure (creating nodes, services or ports, sending), with
+/// what was being done and iceoryx2's (or the codec's) error as its cause.
 #[derive(Debug, thiserror::Error)]
-#[error("iceoryx2: {0}")]
-pub struct IpcError(pub String);
+#[error("iceoryx2: {context}")]
+pub struct IpcError {
+    pub context: String,
+    #[source]
+    pub cause: Box<dyn std::error::Error + Send + Sync>,
+}
 
-fn err(context: &str, e: impl std::fmt::Debug) -> IpcError {
-    IpcError(format!("{context}: {e:?}"))
+fn err(context: &str, e: impl std::error::Error + Send + Sync + 'static) -> IpcError {
+    IpcError {
+        context: context.to_string(),
+        cause: Box::new(e),
+    }
 }
 
 /// Service name of a sensor's posterior.
@@ -168,9 +184,9 @@ fn event(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory
         .max_notifiers(16)
         .max_listeners(16)
         .max_nodes(32)
-        .notifier_created_event(EventId::new(EVENT_NOTIFIER_CREATED))
-        .notifier_dropped_event(EventId::new(EVENT_NOTIFIER_DROPPED))
-        .notifier_dead_event(EventId::new(EVENT_NOTIFIER_DEAD))
+        .notifier_created_event(Event::NotifierCreated.id())
+        .notifier_dropped_event(Event::NotifierDropped.id())
+        .notifier_dead_event(Event::NotifierDead.id())
         .open_or_create()
         .map_err(|e| err(name, e))
 }
@@ -227,8 +243,7 @@ impl Outlet {
     pub fn publish(&self, scan: u32, scan_time: f64, payload: &Payload) -> Result<(), IpcError> {
         let len = wire::encoded_len(payload);
         let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| err("loan", e))?;
-        let checksum =
-            wire::encode_into(payload, sample.payload_mut()).map_err(|e| IpcError(format!("encode: {e}")))?;
+        let checksum = wire::encode_into(payload, sample.payload_mut()).map_err(|e| err("encode", e))?;
         *sample.user_header_mut() = MessageHeader {
             version: wire::FORMAT_VERSION,
             kind: self.kind as u32,
@@ -244,7 +259,7 @@ impl Outlet {
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(|e| err("send", e))?;
         self.notifier
-            .notify_with_custom_event_id(EventId::new(EVENT_SAMPLE))
+            .notify_with_custom_event_id(Event::Sample.id())
             .map_err(|e| err("notify", e))?;
         Ok(())
     }
@@ -260,7 +275,7 @@ impl Outlet {
         *sample.user_header_mut() = header;
         sample.send().map_err(|e| err("send", e))?;
         self.notifier
-            .notify_with_custom_event_id(EventId::new(EVENT_SAMPLE))
+            .notify_with_custom_event_id(Event::Sample.id())
             .map_err(|e| err("notify", e))?;
         Ok(())
     }
@@ -316,7 +331,7 @@ impl Inlet {
     pub fn drain_with(&self, mut f: impl FnMut(Header, &[u8])) -> Result<bool, IpcError> {
         let mut peer_died = false;
         self.listener
-            .try_wait(|e| peer_died |= e.id == EventId::new(EVENT_NOTIFIER_DEAD))
+            .try_wait(|e| peer_died |= e.id == Event::NotifierDead.id())
             .map_err(|e| err("listener", e))?;
         while let Some(sample) = self.subscriber.receive().map_err(|e| err("receive", e))? {
             f(sample.user_header().to_header(), sample.payload());

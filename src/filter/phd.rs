@@ -9,11 +9,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::birth::AdaptiveBirth;
-use crate::gaussian::{Component, GmParams, Mixture, NumericError};
-use crate::kalman::{UpdateTerms, predict};
-use crate::lmb::{Estimate, predict_mixture};
-use crate::models::{Measurement, MotionModel, SensorModel};
+use crate::models::{AdaptiveBirth, MotionModel, SensorModel};
+use crate::numerics::gaussian::{Component, GmParams, Mixture, NumericError};
+use crate::numerics::kalman::{UpdateTerms, predict};
+use crate::types::{Estimate, Measurement};
+
+use super::{Filter, FilterError};
 
 /// Parameters of the GM-PHD filter.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -58,21 +59,12 @@ impl PhdFilter {
         }
     }
 
-    pub fn intensity(&self) -> &Mixture<4> {
-        &self.intensity
-    }
-
-    /// Replaces the intensity (for a fused intensity fed back as prior).
-    pub fn set_intensity(&mut self, intensity: Mixture<4>) {
-        self.intensity = intensity;
-    }
-
     /// One scan: predict (`w⁺ = P_S w` plus the proposed births), update
     /// `D'(x) = (1 − P_D) D⁺(x) + Σ_z P_D g(z|x) D⁺(x) / (κ + P_D ∫ g(z|·) D⁺)`,
     /// manage the mixture, and propose the births of the next scan.
-    pub fn step(&mut self, measurements: &[Measurement]) -> Result<&Mixture<4>, NumericError> {
+    fn advance(&mut self, measurements: &[Measurement]) -> Result<(), NumericError> {
         let ps = self.motion.survival_probability;
-        let mut predicted = predict_mixture(&self.intensity, &self.motion);
+        let mut predicted = self.motion.predict_mixture(&self.intensity);
         predicted.components.iter_mut().for_each(|c| c.weight *= ps);
         predicted.components.append(&mut self.proposed_births);
 
@@ -123,11 +115,30 @@ impl PhdFilter {
                 Component::new(w, mean, cov)
             })
             .collect();
+        Ok(())
+    }
+}
+
+impl Filter for PhdFilter {
+    type Posterior = Mixture<4>;
+
+    fn step(&mut self, scan: u32, measurements: &[Measurement]) -> Result<&Mixture<4>, FilterError> {
+        self.advance(measurements)
+            .map_err(|cause| FilterError::Numeric { scan, cause })?;
         Ok(&self.intensity)
     }
 
+    /// The intensity `D`.
+    fn posterior(&self) -> &Mixture<4> {
+        &self.intensity
+    }
+
+    fn set_posterior(&mut self, intensity: Mixture<4>) {
+        self.intensity = intensity;
+    }
+
     /// The `round(∫D)` heaviest components, as unlabeled estimates.
-    pub fn estimates(&self) -> Vec<Estimate> {
+    fn estimates(&self) -> Vec<Estimate> {
         intensity_estimates(&self.intensity)
     }
 }

@@ -1,49 +1,9 @@
-//! Motion and sensor models of the paper (math.md section 1).
+//! The position sensor and the surveillance region (docs/math.md section 1).
 
-use nalgebra::{Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
+use nalgebra::{Matrix2, Matrix2x4};
 use serde::{Deserialize, Serialize};
 
-/// Target state `[px, py, vx, vy]` (m, m, m/s, m/s).
-pub type State = Vector4<f64>;
-/// Covariance of a [`State`].
-pub type StateCov = Matrix4<f64>;
-/// A position measurement `[x, y]` (m).
-pub type Measurement = Vector2<f64>;
-
-/// Nearly-constant-velocity motion with survival probability.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MotionModel {
-    /// Transition matrix `F = [[I₂, Δ I₂], [0, I₂]]`.
-    pub f: Matrix4<f64>,
-    /// Process noise `Q = σv² [[Δ⁴/4 I₂, Δ³/2 I₂], [Δ³/2 I₂, Δ² I₂]]`.
-    pub q: Matrix4<f64>,
-    /// P_S, the probability that a target survives one scan.
-    pub survival_probability: f64,
-}
-
-impl MotionModel {
-    /// The discretised white-noise-acceleration model with period `dt` (s)
-    /// and acceleration standard deviation `sigma_v` (m/s²).
-    pub fn constant_velocity(dt: f64, sigma_v: f64, survival_probability: f64) -> Self {
-        let mut f = Matrix4::identity();
-        f[(0, 2)] = dt;
-        f[(1, 3)] = dt;
-        let (a, b, c) = (dt.powi(4) / 4.0, dt.powi(3) / 2.0, dt * dt);
-        let s2 = sigma_v * sigma_v;
-        #[rustfmt::skip]
-        let q = Matrix4::new(
-            a, 0.0, b, 0.0,
-            0.0, a, 0.0, b,
-            b, 0.0, c, 0.0,
-            0.0, b, 0.0, c,
-        ) * s2;
-        Self {
-            f,
-            q,
-            survival_probability,
-        }
-    }
-}
+use crate::types::Measurement;
 
 /// An axis-aligned rectangle, the surveillance region (m).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::assignment::{CostMatrix, best_assignment};
+use crate::numerics::assignment::{CostMatrix, best_assignment};
 
 /// A position `[x, y]` (m).
 pub type Position = Vector2<f64>;

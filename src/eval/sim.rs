@@ -12,7 +12,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Poisson};
 use serde::{Deserialize, Serialize};
 
-use crate::models::{Measurement, MotionModel, SensorModel, State};
+use crate::models::{MotionModel, SensorModel};
+use crate::types::{Measurement, Origin, RunData, ScanReports, State, Truth, TruthPoint};
+
+use super::scenario::{Scenario, Sensor};
 
 /// What a random stream is used for; part of its seed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -43,57 +46,21 @@ pub struct TargetSpec {
     pub state: [f64; 4],
 }
 
-/// A true target at one scan.
-#[derive(Clone, Debug, PartialEq)]
-pub struct TruthPoint {
-    /// Target id: its position in the scenario's target list, from 1.
-    pub id: u32,
-    pub state: State,
-}
-
-/// Ground truth: the targets present at every scan.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Truth {
-    pub scans: Vec<Vec<TruthPoint>>,
-}
-
-impl Truth {
-    /// Straight-line motion (`x_{k+1} = F x_k`, no process noise) from each
-    /// target's birth state.
-    pub fn generate(targets: &[TargetSpec], scans: u32, motion: &MotionModel) -> Self {
-        let mut out = vec![Vec::new(); scans as usize];
-        for (id, t) in targets.iter().enumerate() {
-            let mut x = State::from_column_slice(&t.state);
-            for k in t.born..t.dies.min(scans) {
-                out[k as usize].push(TruthPoint {
-                    id: id as u32 + 1,
-                    state: x,
-                });
-                x = motion.f * x;
-            }
+/// Ground truth of `scans` scans: straight-line motion (`x_{k+1} = F x_k`,
+/// no process noise) of each target from its birth state.
+pub fn generate_truth(targets: &[TargetSpec], scans: u32, motion: &MotionModel) -> Truth {
+    let mut out = vec![Vec::new(); scans as usize];
+    for (id, t) in targets.iter().enumerate() {
+        let mut x = State::from_column_slice(&t.state);
+        for k in t.born..t.dies.min(scans) {
+            out[k as usize].push(TruthPoint {
+                id: id as u32 + 1,
+                state: x,
+            });
+            x = motion.f * x;
         }
-        Self { scans: out }
     }
-
-    pub fn cardinality(&self) -> Vec<usize> {
-        self.scans.iter().map(Vec::len).collect()
-    }
-}
-
-/// Where a measurement came from (known in simulation, unknown in a recording).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Origin {
-    /// A detection of the target with this id.
-    Target(u32),
-    Clutter,
-    Unknown,
-}
-
-/// One sensor's reports of one scan.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ScanReports {
-    pub measurements: Vec<Measurement>,
-    pub origins: Vec<Origin>,
+    Truth { scans: out }
 }
 
 /// Reports of one sensor at every scan of `truth`: each present target is
@@ -131,4 +98,25 @@ pub fn simulate_sensor(truth: &Truth, sensor: &SensorModel, rng: &mut impl Rng) 
             ScanReports { measurements, origins }
         })
         .collect()
+}
+
+/// Simulates run `run` of a scenario: the truth and every sensor's reports.
+pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
+    let truth = generate_truth(&scenario.targets, scenario.scans, &scenario.motion);
+    let sensors = scenario
+        .sensors
+        .iter()
+        .map(|s| (s.id, simulate_sensor_run(scenario, s, &truth, run)))
+        .collect();
+    RunData {
+        scans: scenario.scans as usize,
+        truth: Some(truth),
+        sensors,
+    }
+}
+
+/// One sensor's reports in run `run`, from its own random stream.
+pub fn simulate_sensor_run(scenario: &Scenario, sensor: &Sensor, truth: &Truth, run: u64) -> Vec<ScanReports> {
+    let mut rng = stream(scenario.seed, run, sensor.id as u64, StreamPurpose::Measurements);
+    simulate_sensor(truth, &sensor.model, &mut rng)
 }

@@ -1,20 +1,22 @@
-//! Scenario configuration: the only module that parses TOML.
+//! Scenario files: the only module that parses TOML (network files use its
+//! [`parse_toml`] and [`Checker`]).
 //!
-//! Every key has a default (math.md section 1), unknown keys are errors, and
-//! a bad file is reported with the file, the key path and what was expected.
+//! Every key has a default (docs/math.md, table of defaults), unknown keys
+//! are errors, and a bad file is reported with the file, the key path and
+//! what was expected. A valid file becomes an [`eval::Scenario`](Scenario).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::birth::{BirthKind, BirthModel};
+use crate::eval::metrics::MetricParams;
+use crate::eval::sim::TargetSpec;
+use crate::eval::{Scenario, Sensor};
+use crate::filter::{LmbParams, PhdParams};
 use crate::fusion::{FusionParams, WeightRule};
-use crate::lmb::LmbParams;
-use crate::metrics::MetricParams;
-use crate::models::{MotionModel, Region, SensorModel};
-use crate::phd::PhdParams;
-use crate::sim::TargetSpec;
+use crate::models::{BirthKind, BirthModel, MotionModel, Region, SensorModel};
+use crate::numerics::gaussian::GmParams;
 
 /// The motion model's parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -139,8 +141,12 @@ impl fmt::Display for Problem {
 /// Why a configuration file was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{file}: cannot read: {cause}")]
-    Io { file: PathBuf, cause: std::io::Error },
+    #[error("{file}: cannot read")]
+    Io {
+        file: PathBuf,
+        #[source]
+        cause: std::io::Error,
+    },
     #[error("{file}: {path}: {message}")]
     Parse {
         file: PathBuf,
@@ -406,42 +412,26 @@ impl ScenarioConfig {
     }
 }
 
-fn check_mixture(c: &mut Checker, path: &str, m: &crate::gaussian::GmParams) {
+fn check_mixture(c: &mut Checker, path: &str, m: &GmParams) {
     c.probability(&format!("{path}.prune_threshold"), m.prune_threshold, false);
     c.non_negative(&format!("{path}.merge_threshold"), m.merge_threshold);
     c.at_least(&format!("{path}.max_components"), m.max_components, 1);
 }
 
-/// A sensor of a scenario, with its model resolved.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Sensor {
-    pub id: u32,
-    pub position: Option<[f64; 2]>,
-    pub model: SensorModel,
-}
-
-/// A validated scenario with its models built.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Scenario {
-    pub config: ScenarioConfig,
-    pub motion: MotionModel,
-    pub sensors: Vec<Sensor>,
-}
-
-impl Scenario {
-    /// Validates a parsed configuration and builds the models.
-    pub fn from_config(config: ScenarioConfig, file: &Path) -> Result<Self, ConfigError> {
-        let problems = config.check();
+impl ScenarioConfig {
+    /// Validates the values and builds the models (`file` names it in errors).
+    pub fn build(self, file: &Path) -> Result<Scenario, ConfigError> {
+        let problems = self.check();
         if !problems.is_empty() {
             return Err(ConfigError::Invalid {
                 file: file.to_path_buf(),
                 problems,
             });
         }
-        let m = &config.motion;
+        let m = &self.motion;
         let motion = MotionModel::constant_velocity(m.period, m.acceleration_std, m.survival_probability);
-        let d = &config.sensor;
-        let sensors = config
+        let d = &self.sensor;
+        let sensors = self
             .sensors
             .iter()
             .map(|s| Sensor {
@@ -451,28 +441,34 @@ impl Scenario {
                     s.noise_std.unwrap_or(d.noise_std),
                     s.detection_probability.unwrap_or(d.detection_probability),
                     s.clutter_rate.unwrap_or(d.clutter_rate),
-                    config.region,
+                    self.region,
                 ),
             })
             .collect();
-        Ok(Self {
-            config,
+        Ok(Scenario {
+            name: self.name,
+            scans: self.scans,
+            seed: self.seed,
+            runs: self.runs,
+            region: self.region,
             motion,
             sensors,
+            targets: self.targets,
+            birth: self.birth,
+            filter: self.filter,
+            phd: self.phd,
+            metrics: self.metrics,
+            fusion: self.fusion,
         })
     }
+}
 
-    /// Parses and validates scenario TOML text (`file` names it in errors).
-    pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
-        Self::from_config(parse_toml(text, file)?, file)
-    }
+/// Parses and validates scenario TOML text (`file` names it in errors).
+pub fn parse_scenario(text: &str, file: &Path) -> Result<Scenario, ConfigError> {
+    parse_toml::<ScenarioConfig>(text, file)?.build(file)
+}
 
-    /// Reads, parses and validates a scenario file.
-    pub fn load(file: &Path) -> Result<Self, ConfigError> {
-        Self::from_toml(&read_file(file)?, file)
-    }
-
-    pub fn sensor(&self, id: u32) -> Option<&Sensor> {
-        self.sensors.iter().find(|s| s.id == id)
-    }
+/// Reads, parses and validates a scenario file.
+pub fn load_scenario(file: &Path) -> Result<Scenario, ConfigError> {
+    parse_scenario(&read_file(file)?, file)
 }

@@ -1,12 +1,14 @@
 //! Network files: which sensor and fusion processes run, who listens to
-//! whom, the pacing, deadlines and message bounds (design.md, Services).
+//! whom, the pacing, deadlines and message bounds.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Checker, ConfigError, Problem, Scenario, parse_toml, read_file};
+use crate::eval::Scenario;
 use crate::fusion::WeightRule;
+use crate::io::config::{Checker, ConfigError, Problem, load_scenario, parse_toml, read_file};
+use crate::types::Source;
 
 /// What `launch` does when a node exits with an error.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -101,10 +103,6 @@ fn default_max_restarts() -> u32 {
     3
 }
 
-/// Source number of a fusion node when its consensus feeds another node
-/// (sensors use their own ids).
-pub const FUSION_SOURCE_BASE: u32 = 10_000;
-
 /// A validated network with its scenario loaded.
 #[derive(Clone, Debug)]
 pub struct Network {
@@ -115,7 +113,7 @@ pub struct Network {
 
 fn valid_name(s: &str) -> bool {
     !s.is_empty()
-        && s.len() <= crate::wire::NAME_LEN
+        && s.len() <= super::wire::NAME_LEN
         && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
 }
 
@@ -242,7 +240,7 @@ impl Network {
     pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
         let config: NetworkConfig = parse_toml(text, file)?;
         let scenario_path = file.parent().unwrap_or(Path::new(".")).join(&config.scenario);
-        let scenario = Scenario::load(&scenario_path)?;
+        let scenario = load_scenario(&scenario_path)?;
         let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
         let problems = config.check(&ids);
         if !problems.is_empty() {
@@ -259,20 +257,21 @@ impl Network {
     }
 
     pub fn scans(&self) -> u32 {
-        self.config.scans.unwrap_or(self.scenario.config.scans)
+        self.config.scans.unwrap_or(self.scenario.scans)
     }
 
     pub fn fusion_node(&self, id: &str) -> Option<&FusionNodeConfig> {
         self.config.fusion.iter().find(|f| f.id == id)
     }
 
-    /// Source number of fusion node `id` as seen by other fusion nodes.
-    pub fn fusion_source(&self, id: &str) -> Option<u32> {
+    /// Fusion node `id` as a source of other fusion nodes: its index in
+    /// `[[fusion]]`.
+    pub fn fusion_source(&self, id: &str) -> Option<Source> {
         self.config
             .fusion
             .iter()
             .position(|f| f.id == id)
-            .map(|i| FUSION_SOURCE_BASE + i as u32)
+            .map(|i| Source::Fusion(i as u32))
     }
 
     /// Fusion nodes that subscribe to sensor `id`.

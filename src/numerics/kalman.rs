@@ -8,7 +8,7 @@
 
 use nalgebra::{Cholesky, Const, SMatrix, SVector};
 
-use crate::gaussian::{LN_2PI, NumericError, symmetrise};
+use super::gaussian::{LN_2PI, NumericError, symmetrise};
 
 /// `m⁺ = F m`, `P⁺ = F P Fᵀ + Q`.
 pub fn predict<const D: usize>(

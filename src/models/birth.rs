@@ -5,7 +5,7 @@
 use nalgebra::Vector4;
 use serde::{Deserialize, Serialize};
 
-use crate::models::{Measurement, State, StateCov};
+use crate::types::{Measurement, State, StateCov};
 
 /// Which birth procedure a filter uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -110,6 +110,19 @@ fn default_location_existence() -> f64 {
 }
 
 impl BirthLocation {
+    /// A location at `position` with zero mean velocity and the default
+    /// spreads and r_B (10 m, 10 m/s, 0.03).
+    pub fn at(position: [f64; 2]) -> Self {
+        Self {
+            position,
+            velocity: [0.0, 0.0],
+            position_std: default_location_position_std(),
+            velocity_std: default_location_velocity_std(),
+            existence: default_location_existence(),
+        }
+    }
+
+    /// The birth density `N([p, v], diag(σp², σp², σv², σv²))`.
     pub fn density(&self) -> (State, StateCov) {
         let (sp, sv) = (self.position_std.powi(2), self.velocity_std.powi(2));
         (
@@ -129,4 +142,15 @@ pub struct BirthModel {
     pub adaptive: AdaptiveBirth,
     /// Birth locations used when `kind = "prior"`.
     pub locations: Vec<BirthLocation>,
+}
+
+impl BirthModel {
+    /// Prior-knowledge birth (PBP) at the given locations.
+    pub fn prior(locations: Vec<BirthLocation>) -> Self {
+        Self {
+            kind: BirthKind::Prior,
+            adaptive: AdaptiveBirth::default(),
+            locations,
+        }
+    }
 }

@@ -7,13 +7,12 @@ use std::mem::MaybeUninit;
 
 use serde::{Deserialize, Serialize};
 
-use crate::fusion::FusedTrack;
-use crate::gaussian::{Component, Mixture};
-use crate::lmb::{Label, Track};
-use crate::models::{State, StateCov};
+use crate::numerics::gaussian::{Component, Mixture};
+use crate::types::{FusedTrack, Label, Source, State, StateCov, Track};
 
-/// Version of the header and payload layout; bumped on any change.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the header and payload layout; bumped on any change
+/// (2: sources name sensors and fusion nodes apart).
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -23,13 +22,26 @@ pub enum SenderKind {
     Fusion = 2,
 }
 
+impl SenderKind {
+    /// The kind a header's number stands for; None for any other number
+    /// (the message is then rejected, never taken for a sensor's).
+    pub fn from_wire(kind: u32) -> Option<Self> {
+        match kind {
+            1 => Some(SenderKind::Sensor),
+            2 => Some(SenderKind::Fusion),
+            _ => None,
+        }
+    }
+}
+
 /// The fields every message carries besides its payload.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Header {
     pub version: u32,
     /// Network name (at most [`NAME_LEN`] bytes).
     pub network: String,
-    pub kind: SenderKind,
+    /// None when the header names no known kind (rejected by [`decode`]).
+    pub kind: Option<SenderKind>,
     /// Sender id: a sensor's number or a fusion node's name.
     pub sender: String,
     pub scan: u32,
@@ -52,8 +64,8 @@ pub struct WireTrack {
     pub label: [u32; 2],
     pub existence: f64,
     pub components: Vec<WireComponent>,
-    /// `(sensor, [birth scan, index])` of contributing local tracks.
-    pub sources: Vec<(u32, [u32; 2])>,
+    /// `(source, [birth scan, index])` of contributing tracks.
+    pub sources: Vec<(Source, [u32; 2])>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -73,7 +85,7 @@ pub struct Payload {
 }
 
 impl WireTrack {
-    pub fn from_track(t: &Track, sources: &[(u32, Label)]) -> Self {
+    pub fn from_track(t: &Track, sources: &[(Source, Label)]) -> Self {
         Self {
             label: [t.label.birth_scan, t.label.index],
             existence: t.existence,
@@ -139,8 +151,17 @@ impl Payload {
     }
 }
 
+/// Why a payload could not be encoded into its buffer.
+#[derive(Debug, thiserror::Error)]
+pub enum EncodeError {
+    #[error("encoding")]
+    Bincode(#[from] bincode::error::EncodeError),
+    #[error("wrote {wrote} of {len} bytes")]
+    Short { wrote: usize, len: usize },
+}
+
 /// Why a message was rejected.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum DecodeError {
     #[error("format version {found}, expected {FORMAT_VERSION}")]
     Version { found: u32 },
@@ -150,14 +171,16 @@ pub enum DecodeError {
     LengthMismatch { header: u64, actual: u64 },
     #[error("checksum mismatch")]
     Checksum,
-    #[error("payload does not decode: {0}")]
-    Malformed(String),
+    #[error("payload does not decode")]
+    Malformed(#[source] bincode::error::DecodeError),
     #[error("{0} trailing bytes after the payload")]
     Trailing(usize),
     #[error("track {label:?}: {what}")]
     BadTrack { label: [u32; 2], what: String },
     #[error("label {0:?} appears twice")]
     DuplicateLabel([u32; 2]),
+    #[error("the sender kind is neither a sensor (1) nor a fusion node (2)")]
+    SenderKind,
     #[error("scan time {0} is not finite")]
     BadScanTime(f64),
 }
@@ -196,11 +219,14 @@ impl bincode::enc::write::Writer for UninitWriter<'_> {
 /// Encodes `payload` into `buf` (exactly [`encoded_len`] bytes) and returns
 /// the CRC-32 of what was written. Every byte of `buf` is initialised on
 /// success.
-pub fn encode_into(payload: &Payload, buf: &mut [MaybeUninit<u8>]) -> Result<u32, String> {
+pub fn encode_into(payload: &Payload, buf: &mut [MaybeUninit<u8>]) -> Result<u32, EncodeError> {
     let mut w = UninitWriter { buf, pos: 0 };
-    bincode::serde::encode_into_writer(payload, &mut w, config()).map_err(|e| e.to_string())?;
+    bincode::serde::encode_into_writer(payload, &mut w, config())?;
     if w.pos != w.buf.len() {
-        return Err(format!("wrote {} of {} bytes", w.pos, w.buf.len()));
+        return Err(EncodeError::Short {
+            wrote: w.pos,
+            len: w.buf.len(),
+        });
     }
     // SAFETY: the writer initialised every byte up to `pos`, which is the
     // whole buffer; MaybeUninit<u8> has the layout of u8.
@@ -221,6 +247,9 @@ pub fn encode_to_vec(payload: &Payload) -> (Vec<u8>, u32) {
 pub fn decode(header: &Header, bytes: &[u8], max_len: u64) -> Result<Payload, DecodeError> {
     if header.version != FORMAT_VERSION {
         return Err(DecodeError::Version { found: header.version });
+    }
+    if header.kind.is_none() {
+        return Err(DecodeError::SenderKind);
     }
     if header.payload_len > max_len {
         return Err(DecodeError::TooLong {
@@ -245,7 +274,7 @@ pub fn decode(header: &Header, bytes: &[u8], max_len: u64) -> Result<Payload, De
         .with_fixed_int_encoding()
         .with_limit::<{ 64 << 20 }>();
     let (payload, used): (Payload, usize) =
-        bincode::serde::decode_from_slice(bytes, limit).map_err(|e| DecodeError::Malformed(e.to_string()))?;
+        bincode::serde::decode_from_slice(bytes, limit).map_err(DecodeError::Malformed)?;
     if used != bytes.len() {
         return Err(DecodeError::Trailing(bytes.len() - used));
     }

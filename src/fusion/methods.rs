@@ -1,26 +1,17 @@
-//! Fusion of the sensors' LMB posteriors: GCI-LSM (the paper's Algorithm 1)
-//! and its baselines GCI-LMB, GCI-GMB and GCI-PHD (math.md sections 6–8),
-//! with Metropolis weights and consensus labels that persist over scans.
+//! The fusion methods: GCI-LSM (the paper's Algorithm 1) and its baselines
+//! GCI-LMB, GCI-GMB and GCI-PHD (docs/math.md sections 6–8).
 
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::assignment::{CostMatrix, best_assignment, murty};
-use crate::gaussian::{GmParams, Mixture, NumericError};
-use crate::gci::{self, Prepared, fuse_tracks, log_normaliser_prepared, log_normaliser_upper_bound, renyi_from_log_k};
-use crate::lmb::{Label, Track};
+use crate::numerics::assignment::{CostMatrix, murty};
+use crate::numerics::gaussian::{GmParams, Mixture, NumericError};
+use crate::types::{FusedTrack, Source, Track};
 
-/// How the sensors are weighted.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum WeightRule {
-    /// Every sensor weighs 1/N.
-    #[default]
-    Equal,
-    /// The Metropolis weights of the fusion node's row in the sensor graph.
-    Metropolis,
-}
+use super::gci::{self, Prepared, fuse_tracks, log_normaliser_prepared};
+use super::matching::{match_label_spaces, matching_costs};
+use super::weights::{WeightRule, fold_weights};
 
 /// Parameters of the fusion methods.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -74,42 +65,10 @@ impl Default for FusionParams {
     }
 }
 
-/// Metropolis weights of an undirected graph on `n` nodes: for neighbours
-/// `w_ij = 1 / (1 + max(deg i, deg j))`, and `w_ii = 1 − Σ_{j≠i} w_ij`.
-/// Rows sum to one; the matrix is symmetric.
-pub fn metropolis_weights(n: usize, edges: &[(usize, usize)]) -> Vec<Vec<f64>> {
-    let mut adj = vec![vec![false; n]; n];
-    for &(a, b) in edges {
-        if a != b {
-            adj[a][b] = true;
-            adj[b][a] = true;
-        }
-    }
-    let deg: Vec<usize> = adj.iter().map(|r| r.iter().filter(|&&x| x).count()).collect();
-    let mut w = vec![vec![0.0; n]; n];
-    for i in 0..n {
-        for j in 0..n {
-            if adj[i][j] {
-                w[i][j] = 1.0 / (1 + deg[i].max(deg[j])) as f64;
-            }
-        }
-        w[i][i] = 1.0 - w[i].iter().sum::<f64>();
-    }
-    w
-}
-
-/// A fused track with the local tracks it came from.
-#[derive(Clone, Debug, PartialEq)]
-pub struct FusedTrack {
-    pub track: Track,
-    /// `(sensor id, local label)` of every contributing track.
-    pub sources: Vec<(u32, Label)>,
-}
-
 /// One sensor's posterior as the fusion sees it.
 #[derive(Clone, Copy, Debug)]
 pub struct SensorPosterior<'a> {
-    pub sensor: u32,
+    pub source: Source,
     /// Fusion weight (the weights of all inputs sum to one).
     pub weight: f64,
     pub tracks: &'a [Track],
@@ -118,78 +77,14 @@ pub struct SensorPosterior<'a> {
 /// Failure of a fusion step.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FusionError {
-    #[error("sensor {sensor}: {cause}")]
-    Numeric { sensor: u32, cause: NumericError },
+    #[error("fusing {input}")]
+    Numeric {
+        input: Source,
+        #[source]
+        cause: NumericError,
+    },
     #[error("fusion weights must be positive and finite, found {0}")]
     BadWeight(f64),
-}
-
-/// The matching cost matrix `C_ij = R_α(π1^(i) ‖ π2^(j))` (Rényi divergence
-/// between Bernoulli tracks, math.md section 7); `+∞` for pairs outside the
-/// spatial gate.
-pub fn matching_costs<'a>(
-    t1: impl IntoIterator<Item = &'a Track>,
-    t2: &[Track],
-    alpha: f64,
-    spatial_gate: f64,
-) -> Result<Vec<Vec<f64>>, NumericError> {
-    let p2: Vec<Prepared<4>> = t2.iter().map(|t| Prepared::new(&t.density)).collect::<Result<_, _>>()?;
-    t1.into_iter()
-        .map(|a| {
-            let pa = Prepared::new(&a.density)?;
-            t2.iter()
-                .zip(&p2)
-                .map(|(b, pb)| {
-                    if -log_normaliser_upper_bound(&pa, pb, alpha, 1.0 - alpha) > spatial_gate {
-                        return Ok(f64::INFINITY);
-                    }
-                    let log_k = log_normaliser_prepared(&pa, pb, alpha, 1.0 - alpha)?;
-                    Ok(if -log_k > spatial_gate {
-                        f64::INFINITY
-                    } else {
-                        renyi_from_log_k(a.existence, b.existence, log_k, alpha)
-                    })
-                })
-                .collect()
-        })
-        .collect()
-}
-
-/// Label-space matching: the assignment minimising `Σ C_ij S_ij` where a track
-/// may stay unmatched at cost Γm/2 on each side, so a pair is matched only
-/// when `C_ij < Γm`. The matrix is `n1 × (n2 + n1)`: `[C | diag(Γm)]`, the
-/// same objective up to a constant as the symmetric augmentation with Γm/2
-/// dummies on both sides. Returns the matched `(i, j)` pairs, the consensual
-/// label space of the paper.
-pub fn match_label_spaces(costs: &[Vec<f64>], n2: usize, threshold: f64) -> Vec<(usize, usize)> {
-    let n1 = costs.len();
-    if n1 == 0 || n2 == 0 {
-        return Vec::new();
-    }
-    let mut m = CostMatrix::forbidden(n1, n2 + n1).expect("rows never exceed columns");
-    for (i, row) in costs.iter().enumerate() {
-        for (j, &c) in row.iter().enumerate() {
-            // A cost at or above Γm can never beat leaving both unmatched.
-            if c < threshold {
-                m.set(i, j, c).expect("costs are finite");
-            }
-        }
-        m.set(i, n2 + i, threshold).expect("a finite threshold");
-    }
-    let best = best_assignment(&m).expect("every row has its unmatched column");
-    best.cols
-        .iter()
-        .enumerate()
-        .filter(|&(_, &j)| j < n2)
-        .map(|(i, &j)| (i, j))
-        .collect()
-}
-
-/// Fusion weights `(ω1, ω2)` when folding a sensor of weight `w` into the
-/// result of sensors whose weights sum to `acc`: `(acc, w) / (acc + w)`,
-/// which is `((s − 1)/s, 1/s)` for equal weights.
-fn fold_weights(acc: f64, w: f64) -> (f64, f64) {
-    (acc / (acc + w), w / (acc + w))
 }
 
 fn start(first: &SensorPosterior) -> Vec<FusedTrack> {
@@ -198,7 +93,7 @@ fn start(first: &SensorPosterior) -> Vec<FusedTrack> {
         .iter()
         .map(|t| FusedTrack {
             track: t.clone(),
-            sources: vec![(first.sensor, t.label)],
+            sources: vec![(first.source, t.label)],
         })
         .collect()
 }
@@ -224,12 +119,12 @@ fn fuse_pairs(
         .map(|&(i, j)| {
             let (mut track, _) =
                 fuse_tracks(&fused[i].track, &next.tracks[j], w1, w2).map_err(|cause| FusionError::Numeric {
-                    sensor: next.sensor,
+                    input: next.source,
                     cause,
                 })?;
             track.density.manage_density(mixture);
             let mut sources = fused[i].sources.clone();
-            sources.push((next.sensor, next.tracks[j].label));
+            sources.push((next.source, next.tracks[j].label));
             Ok(FusedTrack { track, sources })
         })
         .collect()
@@ -273,7 +168,7 @@ pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
             params.spatial_gate,
         )
         .map_err(|cause| FusionError::Numeric {
-            sensor: next.sensor,
+            input: next.source,
             cause,
         })?;
         let consensual = match_label_spaces(&costs, next.tracks.len(), params.match_threshold);
@@ -324,7 +219,7 @@ fn gmb_fold(
         return Ok(Vec::new());
     }
     let numeric = |cause| FusionError::Numeric {
-        sensor: next.sensor,
+        input: next.source,
         cause,
     };
     // ln((a + b)/b) of every pair within the spatial gate. Pairs whose gain
@@ -400,7 +295,7 @@ fn gmb_fold(
         let mut sources = current.sources.clone();
         // The most probable partner stands for the maps in the sources.
         if let Some((&j, _)) = partners.iter().max_by(|a, b| a.1.total_cmp(b.1)) {
-            sources.push((next.sensor, next.tracks[j].label));
+            sources.push((next.source, next.tracks[j].label));
         }
         out.push(FusedTrack {
             track: Track {
@@ -417,7 +312,7 @@ fn gmb_fold(
 /// One sensor's PHD intensity as the fusion sees it.
 #[derive(Clone, Copy, Debug)]
 pub struct SensorIntensity<'a> {
-    pub sensor: u32,
+    pub source: Source,
     pub weight: f64,
     pub intensity: &'a Mixture<4>,
 }
@@ -437,58 +332,11 @@ pub fn gci_phd(inputs: &[SensorIntensity], mixture: &GmParams) -> Result<Mixture
         }
         let (w1, w2) = fold_weights(acc, next.weight);
         fused = gci::product(&fused, next.intensity, w1, w2).map_err(|cause| FusionError::Numeric {
-            sensor: next.sensor,
+            input: next.source,
             cause,
         })?;
         fused.manage_intensity(mixture);
         acc += next.weight;
     }
     Ok(fused)
-}
-
-/// Keeps consensus labels stable from scan to scan: a fused track inherits
-/// the consensus label of the previous scan's fused track with which it
-/// shares the most sources `(sensor, local label)`; a track with no such
-/// predecessor gets a new label `(scan, index)`.
-#[derive(Clone, Debug, Default)]
-pub struct ConsensusLabels {
-    previous: Vec<(Label, Vec<(u32, Label)>)>,
-}
-
-impl ConsensusLabels {
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// Relabels `fused` (in place) for scan `scan`.
-    pub fn assign(&mut self, scan: u32, fused: &mut [FusedTrack]) {
-        // Candidate (shared sources, fused index, previous index), best first;
-        // ties go to the lower indices so the result is deterministic.
-        let mut candidates: Vec<(usize, usize, usize)> = Vec::new();
-        for (i, f) in fused.iter().enumerate() {
-            for (p, (_, sources)) in self.previous.iter().enumerate() {
-                let shared = f.sources.iter().filter(|s| sources.contains(s)).count();
-                if shared > 0 {
-                    candidates.push((shared, i, p));
-                }
-            }
-        }
-        candidates.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
-        let mut label: Vec<Option<Label>> = vec![None; fused.len()];
-        let mut taken = vec![false; self.previous.len()];
-        for (_, i, p) in candidates {
-            if label[i].is_none() && !taken[p] {
-                label[i] = Some(self.previous[p].0);
-                taken[p] = true;
-            }
-        }
-        let mut next_index = 0;
-        for (f, l) in fused.iter_mut().zip(label) {
-            f.track.label = l.unwrap_or_else(|| {
-                next_index += 1;
-                Label::new(scan, next_index - 1)
-            });
-        }
-        self.previous = fused.iter().map(|f| (f.track.label, f.sources.clone())).collect();
-    }
 }

@@ -11,10 +11,10 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::gaussian::{
+use crate::numerics::gaussian::{
     Component, LN_2PI, Mixture, NumericError, inverse_spd, log_det_spd, log_normal_pdf, log_sum_exp, symmetrise,
 };
-use crate::lmb::Track;
+use crate::types::Track;
 
 /// `ln ρ(P, ω) = ½ [(1 − ω)(D ln 2π + ln det P) − D ln ω]`.
 pub fn log_rho(log_det_p: f64, dim: usize, omega: f64) -> f64 {

@@ -11,9 +11,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::eval::RunData;
-use crate::models::{Measurement, State};
-use crate::sim::{Origin, ScanReports, Truth, TruthPoint};
+use crate::types::{Measurement, Origin, RunData, ScanReports, State, Truth, TruthPoint};
 
 #[derive(Debug, Serialize, Deserialize)]
 struct Row {
@@ -32,8 +30,12 @@ struct Row {
 pub enum RecordingError {
     #[error("{file}: line {line}: {message}")]
     Row { file: String, line: u64, message: String },
-    #[error("{file}: {cause}")]
-    Csv { file: String, cause: csv::Error },
+    #[error("{file}")]
+    Csv {
+        file: String,
+        #[source]
+        cause: csv::Error,
+    },
     #[error("{file}: no measurement rows")]
     Empty { file: String },
 }

@@ -1,0 +1,19 @@
+//! The daemons (feature `daemon`): the wire codec ([`wire`]), the iceoryx2
+//! transport ([`transport`], the only module that touches iceoryx2),
+//! network files ([`network`]), the sensor node ([`sensor_node`]), the
+//! fusion node as a pure [`scheduler`] inside a thin shell
+//! ([`fusion_node`]), the supervisor of `labelfuse launch` ([`supervisor`])
+//! and `labelfuse listen` ([`listen`]). The top layer: uses all the others.
+//! These modules read the clock: pacing and deadlines are wall-clock matters.
+
+pub mod fusion_node;
+pub mod listen;
+pub mod network;
+pub mod node;
+pub mod scheduler;
+pub mod sensor_node;
+pub mod supervisor;
+pub mod transport;
+pub mod wire;
+
+pub use node::{Ending, NodeError};

@@ -1,0 +1,130 @@
+//! When a fusion node fuses scan k: the pure scheduling policy of
+//! `fusion-node`, with time passed in (no clock, no I/O), so that every case
+//! can be driven by a test in microseconds.
+//!
+//! Scans are fused in order. Scan k is *due* when every input has sent it,
+//! or when the deadline has passed since the wait for it started. The wait
+//! starts at the first message of any scan at or after k (so that a scan
+//! nobody sent cannot stall the node), but never before scan k − 1 was fused
+//! (so that a burst of early scans from one input cannot use up the
+//! deadlines of the scans behind it). Messages for scans already fused are
+//! late and dropped; a newer message of a pending scan from the same input
+//! replaces the older one.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+/// What [`Scheduler::accept`] did with a message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Accepted {
+    /// Kept for its scan.
+    Stored,
+    /// Its scan was already fused: dropped.
+    Late,
+}
+
+/// A scan ready to fuse: the messages that arrived, by input index.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReadyScan<M> {
+    pub scan: u32,
+    /// `(input index, message)`, in input order.
+    pub arrived: Vec<(usize, M)>,
+    /// Whether every input sent it (false: its deadline passed).
+    pub complete: bool,
+}
+
+/// The scheduling state of one fusion node. Times are durations since an
+/// origin the caller picks once (a monotonic clock's start, or zero in tests).
+#[derive(Clone, Debug)]
+pub struct Scheduler<M> {
+    inputs: usize,
+    scans: u32,
+    deadline: Duration,
+    /// The next scan to fuse.
+    next: u32,
+    /// When the node turned to `next` (scan `next − 1` was fused).
+    turned_at: Duration,
+    pending: BTreeMap<u32, BTreeMap<usize, M>>,
+    first_arrival: BTreeMap<u32, Duration>,
+}
+
+impl<M> Scheduler<M> {
+    /// A node with `inputs` inputs that fuses scans `0..scans`, waiting at
+    /// most `deadline` per scan; `now` is the time it starts.
+    pub fn new(inputs: usize, scans: u32, deadline: Duration, now: Duration) -> Self {
+        Self {
+            inputs,
+            scans,
+            deadline,
+            next: 0,
+            turned_at: now,
+            pending: BTreeMap::new(),
+            first_arrival: BTreeMap::new(),
+        }
+    }
+
+    /// The next scan to fuse.
+    pub fn next_scan(&self) -> u32 {
+        self.next
+    }
+
+    /// Whether every scan was fused.
+    pub fn finished(&self) -> bool {
+        self.next >= self.scans
+    }
+
+    /// Takes `message` of `scan` from input `input` (an index below the
+    /// number of inputs), received at `now`.
+    pub fn accept(&mut self, input: usize, scan: u32, message: M, now: Duration) -> Accepted {
+        debug_assert!(input < self.inputs, "input {input} of {}", self.inputs);
+        if scan < self.next {
+            return Accepted::Late;
+        }
+        self.pending.entry(scan).or_default().insert(input, message);
+        self.first_arrival.entry(scan).or_insert(now);
+        Accepted::Stored
+    }
+
+    /// When the wait for the next scan started, if anything is pending.
+    fn wait_start(&self) -> Option<Duration> {
+        self.first_arrival
+            .range(self.next..)
+            .map(|(_, t)| *t)
+            .min()
+            .map(|t| t.max(self.turned_at))
+    }
+
+    /// How long the caller may block before [`due`](Self::due) can change
+    /// without a new message: the rest of the next scan's deadline, or None
+    /// when no message is pending (wait for one).
+    pub fn wait_time(&self, now: Duration) -> Option<Duration> {
+        self.wait_start()
+            .map(|t0| self.deadline.saturating_sub(now.saturating_sub(t0)))
+    }
+
+    /// The next scan, removed from the store, if it is complete or its
+    /// deadline has passed at `now`. Call until it returns None: several
+    /// scans may be due at once.
+    pub fn due(&mut self, now: Duration) -> Option<ReadyScan<M>> {
+        if self.finished() {
+            return None;
+        }
+        let complete = self.pending.get(&self.next).is_some_and(|m| m.len() == self.inputs);
+        let expired = self
+            .wait_start()
+            .is_some_and(|t0| now.saturating_sub(t0) >= self.deadline);
+        if !(complete || expired) {
+            return None;
+        }
+        let scan = self.next;
+        let arrived = self.pending.remove(&scan).unwrap_or_default().into_iter().collect();
+        self.first_arrival.remove(&scan);
+        self.next += 1;
+        self.turned_at = now;
+        Some(ReadyScan {
+            scan,
+            arrived,
+            complete,
+        })
+    }
+}

@@ -1,0 +1,145 @@
+//! `sensor-node`: one sensor's LMB filter, publishing its posterior every
+//! scan, paced by the network's scan period.
+
+use std::time::Duration;
+
+use tracing::{debug, info, warn};
+
+use crate::eval::{generate_truth, simulate_sensor_run};
+use crate::filter::{Filter, FilterError};
+use crate::types::ScanReports;
+
+use super::network::Network;
+use super::node::{Ending, NodeError, linger, publishable, unix_ms_now, wait_for_subscribers};
+use super::transport::{self as ipc, Outlet};
+use super::wire::{Payload, SenderKind};
+
+/// Options of a sensor node.
+#[derive(Clone, Debug, Default)]
+pub struct SensorOptions {
+    /// Scans to run (default: the network's).
+    pub scans: Option<u32>,
+    /// Wall-clock time of scan 0 (ms since the Unix epoch), shared by all
+    /// nodes of a launch so a restarted sensor knows which scan is due.
+    pub epoch_ms: Option<u64>,
+    /// Fault injection for tests: extra delay (ms) before publishing a scan.
+    pub delays: Vec<(u32, u64)>,
+    /// How long to wait for the fusion nodes to subscribe.
+    pub connect_timeout: Option<Duration>,
+}
+
+/// What a sensor node did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SensorReport {
+    pub published: u32,
+    /// Scans computed but not sent because they were already overdue
+    /// (catching up after a restart).
+    pub skipped: u32,
+    pub ending: Option<Ending>,
+}
+
+/// The sensor's reports per scan: simulated from its own seeded stream, or
+/// read from the recording the network names.
+pub fn sensor_reports(net: &Network, id: u32) -> Result<Vec<ScanReports>, NodeError> {
+    let scenario = &net.scenario;
+    let sensor = scenario.sensor(id).ok_or_else(|| NodeError::Unknown {
+        kind: "sensor",
+        id: id.to_string(),
+        file: net.file.clone(),
+    })?;
+    match net.recording(id) {
+        Some(path) => {
+            let file = std::fs::File::open(&path).map_err(|cause| NodeError::Open {
+                file: path.clone(),
+                cause,
+            })?;
+            let data = crate::io::recording::read_run(std::io::BufReader::new(file), &path)?;
+            data.sensors
+                .into_iter()
+                .find(|(s, _)| *s == id)
+                .map(|(_, r)| r)
+                .ok_or(NodeError::NoRows { file: path, sensor: id })
+        }
+        None => {
+            let truth = generate_truth(&scenario.targets, scenario.scans.max(net.scans()), &scenario.motion);
+            Ok(simulate_sensor_run(scenario, sensor, &truth, net.config.run))
+        }
+    }
+}
+
+/// Runs sensor `id`: its LMB filter over its measurements, publishing the
+/// posterior after every scan, paced by the network's scan period.
+pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<SensorReport, NodeError> {
+    let cfg = &net.config;
+    let reports = sensor_reports(net, id)?;
+    let mut filter = net.scenario.lmb_filter(id).expect("checked by sensor_reports");
+    let scans = opts.scans.unwrap_or(net.scans()).min(reports.len() as u32);
+
+    let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
+    ipc::cleanup_dead_nodes(&node);
+    let service = ipc::sensor_service(&cfg.name, id);
+    let initial = (64 * 1024).min(cfg.max_message_bytes as usize);
+    let outlet = Outlet::new(&node, &service, &cfg.name, SenderKind::Sensor, &id.to_string(), initial)?;
+    let mut report = SensorReport::default();
+    let interrupted = |mut report: SensorReport| {
+        report.ending = Some(Ending::Interrupted);
+        Ok(report)
+    };
+
+    // Wait for every fusion node that listens to this sensor.
+    let expected = net.listeners_of_sensor(id);
+    let bound = opts.connect_timeout.unwrap_or(Duration::from_secs(10));
+    if !wait_for_subscribers(&node, &outlet, expected, bound) {
+        return interrupted(report);
+    }
+    if outlet.subscribers() < expected {
+        warn!(
+            sensor = id,
+            connected = outlet.subscribers(),
+            expected,
+            "starting before every fusion node subscribed"
+        );
+    }
+
+    let period = Duration::from_millis(cfg.scan_period_ms);
+    let epoch_ms = opts.epoch_ms.unwrap_or_else(unix_ms_now);
+    for k in 0..scans {
+        let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
+        let now_ms = unix_ms_now();
+        if now_ms < due_ms && !ipc::sleep(&node, Duration::from_millis(due_ms - now_ms)) {
+            return interrupted(report);
+        }
+        filter
+            .step(k, &reports[k as usize].measurements)
+            .map_err(|cause: FilterError| NodeError::Filter { sensor: id, cause })?;
+        // More than a period late: a restarted sensor catching up. The scan
+        // is processed (the filter needs it) but not sent.
+        if !period.is_zero() && unix_ms_now() > due_ms + 2 * cfg.scan_period_ms {
+            report.skipped += 1;
+            continue;
+        }
+        if let Some(&(_, ms)) = opts.delays.iter().find(|(s, _)| *s == k) {
+            debug!(sensor = id, scan = k, ms, "injected delay");
+            if !ipc::sleep(&node, Duration::from_millis(ms)) {
+                return interrupted(report);
+            }
+        }
+        let payload = Payload::from_tracks(filter.posterior());
+        if let Err(e) = publishable(&payload, cfg.max_message_bytes) {
+            // Never publish what receivers must refuse; the next scan may be fine.
+            warn!(sensor = id, scan = k, error = %e, "posterior not published");
+            continue;
+        }
+        outlet.publish(k, k as f64 * net.scenario.motion.period, &payload)?;
+        report.published += 1;
+    }
+    info!(
+        sensor = id,
+        published = report.published,
+        skipped = report.skipped,
+        "all scans done"
+    );
+    linger(&node, &outlet, Duration::from_secs(60));
+    report.ending = Some(Ending::Completed);
+    Ok(report)
+}

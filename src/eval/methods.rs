@@ -1,0 +1,429 @@
+//! The methods as runners built from parts: each [`Method`] becomes a
+//! [`Runner`] that turns one scan of local filters into estimates. Local
+//! filters that several methods read are stepped once per scan and shared;
+//! with `fusion.feedback` a fusion method owns its local filters instead and
+//! overwrites their priors with its fused posterior.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use serde::Serialize;
+
+use crate::filter::phd::intensity_estimates;
+use crate::filter::{Filter, FilterError, LmbFilter, PhdFilter};
+use crate::fusion::{
+    ConsensusLabels, FusionError, FusionParams, SensorIntensity, SensorPosterior, WeightRule, gci_gmb, gci_lmb,
+    gci_lsm, gci_phd, metropolis_weights,
+};
+use crate::types::{Estimate, FusedTrack, RunData, Source, Track, extract_estimates};
+
+use super::scenario::Scenario;
+
+/// A tracking or fusion method, by its command-line name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+pub enum Method {
+    /// Sensor 1's own LMB filter.
+    Local,
+    /// Sensor 1's own GM-PHD filter.
+    LocalPhd,
+    /// GCI with label-space matching (the paper's method).
+    GciLsm,
+    /// Label-wise GCI of LMBs, no matching.
+    GciLmb,
+    /// GCI over the K best fusion maps, collapsed to an LMB.
+    GciGmb,
+    /// GCI of GM-PHD intensities.
+    GciPhd,
+}
+
+impl Method {
+    /// Every method, in the order of the outputs.
+    pub const ALL: [Method; 6] = [
+        Method::Local,
+        Method::LocalPhd,
+        Method::GciLsm,
+        Method::GciLmb,
+        Method::GciGmb,
+        Method::GciPhd,
+    ];
+
+    /// The default selection: the local LMB and the four fusion methods.
+    pub const DEFAULT: [Method; 5] = [
+        Method::Local,
+        Method::GciLsm,
+        Method::GciLmb,
+        Method::GciGmb,
+        Method::GciPhd,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Local => "local",
+            Method::LocalPhd => "local-phd",
+            Method::GciLsm => "gci-lsm",
+            Method::GciLmb => "gci-lmb",
+            Method::GciGmb => "gci-gmb",
+            Method::GciPhd => "gci-phd",
+        }
+    }
+
+    /// Whether the method's estimates carry labels (OSPA(2) needs them).
+    pub fn labeled(self) -> bool {
+        !matches!(self, Method::LocalPhd | Method::GciPhd)
+    }
+
+    /// Whether the method fuses the local LMB posteriors.
+    pub fn fuses_lmb(self) -> bool {
+        matches!(self, Method::GciLsm | Method::GciLmb | Method::GciGmb)
+    }
+
+    /// Parses a comma-separated list such as `local,local-phd`.
+    pub fn parse_list(text: &str) -> Result<Vec<Method>, MethodListError> {
+        let mut out = Vec::new();
+        for name in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let m = Method::ALL
+                .into_iter()
+                .find(|m| m.name() == name)
+                .ok_or_else(|| MethodListError::Unknown(name.to_string()))?;
+            if !out.contains(&m) {
+                out.push(m);
+            }
+        }
+        if out.is_empty() {
+            return Err(MethodListError::Empty);
+        }
+        Ok(out)
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Why a method list was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MethodListError {
+    #[error("unknown method `{0}` (known: local, local-phd, gci-lsm, gci-lmb, gci-gmb, gci-phd)")]
+    Unknown(String),
+    #[error("no method given")]
+    Empty,
+}
+
+/// Failure of one evaluation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EvalError {
+    #[error("run {run}, sensor {sensor}")]
+    Filter {
+        run: u64,
+        sensor: u32,
+        #[source]
+        cause: FilterError,
+    },
+    #[error("run {run}, scan {scan}: fusion")]
+    Fusion {
+        run: u64,
+        scan: u32,
+        #[source]
+        cause: FusionError,
+    },
+    #[error("sensor {0} of the data is not in the scenario")]
+    UnknownSensor(u32),
+    #[error("the data has no sensor")]
+    NoSensor,
+}
+
+/// What one run produced: per method and per scan, the estimates; and each
+/// sensor's local LMB estimates where they were computed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunOutput {
+    pub methods: BTreeMap<Method, Vec<Vec<Estimate>>>,
+    pub sensors: BTreeMap<u32, Vec<Vec<Estimate>>>,
+}
+
+/// One filter per sensor, by sensor id.
+#[derive(Clone)]
+struct Bank<F>(Vec<(u32, F)>);
+
+impl<F: Filter> Bank<F> {
+    fn new(ids: &[u32], make: impl Fn(u32) -> Option<F>) -> Result<Self, EvalError> {
+        ids.iter()
+            .map(|&id| Ok((id, make(id).ok_or(EvalError::UnknownSensor(id))?)))
+            .collect::<Result<_, _>>()
+            .map(Self)
+    }
+
+    fn get(&self, id: u32) -> Option<&F> {
+        self.0.iter().find(|(s, _)| *s == id).map(|(_, f)| f)
+    }
+
+    /// Every filter's step on scan `k` of the data.
+    fn step(&mut self, data: &RunData, k: usize, run: u64) -> Result<(), EvalError> {
+        for (id, f) in &mut self.0 {
+            let reports = data.reports(*id).ok_or(EvalError::UnknownSensor(*id))?;
+            f.step(k as u32, &reports[k].measurements)
+                .map_err(|cause| EvalError::Filter {
+                    run,
+                    sensor: *id,
+                    cause,
+                })?;
+        }
+        Ok(())
+    }
+
+    /// `(source, weight, posterior)` of the weighted sensors the bank has.
+    fn inputs(&self, weights: &[(u32, f64)]) -> Vec<(Source, f64, &F::Posterior)> {
+        weights
+            .iter()
+            .filter_map(|&(id, w)| Some((Source::Sensor(id), w, self.get(id)?.posterior())))
+            .collect()
+    }
+
+    /// The fused posterior becomes every filter's prior for the next scan.
+    fn feed_back(&mut self, fused: &<F::Posterior as ToOwned>::Owned)
+    where
+        <F::Posterior as ToOwned>::Owned: Clone,
+    {
+        self.0.iter_mut().for_each(|(_, f)| f.set_posterior(fused.clone()));
+    }
+}
+
+/// The local filters shared by the methods of one run.
+struct Shared {
+    lmb: Bank<LmbFilter>,
+    phd: Bank<PhdFilter>,
+}
+
+impl Shared {
+    /// What the methods read: every sensor's LMB when they fuse LMBs without
+    /// feedback or when `all_sensors` asks for them (plots), otherwise sensor
+    /// 1's alone for `local`; likewise for the PHD.
+    fn new(scenario: &Scenario, ids: &[u32], methods: &[Method], all_sensors: bool) -> Result<Self, EvalError> {
+        let feedback = scenario.fusion.feedback;
+        let pick = |all: bool, first_only: bool| -> Vec<u32> {
+            if all {
+                ids.to_vec()
+            } else if first_only {
+                ids[..1].to_vec()
+            } else {
+                Vec::new()
+            }
+        };
+        let lmb_ids = pick(
+            all_sensors || (methods.iter().any(|m| m.fuses_lmb()) && !feedback),
+            methods.contains(&Method::Local),
+        );
+        let phd_ids = pick(
+            methods.contains(&Method::GciPhd) && !feedback,
+            methods.contains(&Method::LocalPhd),
+        );
+        Ok(Self {
+            lmb: Bank::new(&lmb_ids, |id| scenario.lmb_filter(id))?,
+            phd: Bank::new(&phd_ids, |id| scenario.phd_filter(id))?,
+        })
+    }
+
+    fn step(&mut self, data: &RunData, k: usize, run: u64) -> Result<(), EvalError> {
+        self.lmb.step(data, k, run)?;
+        self.phd.step(data, k, run)
+    }
+}
+
+/// One method in one run: the estimates of every scan, given the shared
+/// local filters already stepped to that scan.
+trait Runner {
+    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Vec<Estimate>, EvalError>;
+}
+
+/// A local filter's own estimates (`local`, `local-phd`).
+struct Local<F> {
+    sensor: u32,
+    bank: fn(&Shared) -> &Bank<F>,
+}
+
+impl<F: Filter> Runner for Local<F> {
+    fn step(&mut self, shared: &Shared, _: &RunData, _: usize, _: u64) -> Result<Vec<Estimate>, EvalError> {
+        Ok((self.bank)(shared)
+            .get(self.sensor)
+            .map(F::estimates)
+            .unwrap_or_default())
+    }
+}
+
+type LmbFusionFn = fn(&[SensorPosterior], &FusionParams) -> Result<Vec<FusedTrack>, FusionError>;
+
+/// A fusion of the local LMB posteriors with persistent consensus labels.
+struct LmbFusion<'s> {
+    fuse: LmbFusionFn,
+    scenario: &'s Scenario,
+    weights: Vec<(u32, f64)>,
+    /// The method's own local filters (feedback mode).
+    own: Option<Bank<LmbFilter>>,
+    labels: ConsensusLabels,
+}
+
+impl Runner for LmbFusion<'_> {
+    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Vec<Estimate>, EvalError> {
+        if let Some(own) = self.own.as_mut() {
+            own.step(data, k, run)?;
+        }
+        let bank = self.own.as_ref().unwrap_or(&shared.lmb);
+        let inputs: Vec<SensorPosterior> = bank
+            .inputs(&self.weights)
+            .into_iter()
+            .map(|(source, weight, tracks)| SensorPosterior { source, weight, tracks })
+            .collect();
+        let mut fused = (self.fuse)(&inputs, &self.scenario.fusion).map_err(|cause| EvalError::Fusion {
+            run,
+            scan: k as u32,
+            cause,
+        })?;
+        self.labels.assign(k as u32, &mut fused);
+        let tracks: Vec<Track> = fused.into_iter().map(|f| f.track).collect();
+        if let Some(own) = self.own.as_mut() {
+            own.feed_back(&tracks);
+        }
+        Ok(extract_estimates(&tracks, self.scenario.filter.estimate_threshold))
+    }
+}
+
+/// GCI-PHD: the GCI of the local PHD intensities.
+struct PhdFusion<'s> {
+    scenario: &'s Scenario,
+    weights: Vec<(u32, f64)>,
+    own: Option<Bank<PhdFilter>>,
+}
+
+impl Runner for PhdFusion<'_> {
+    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Vec<Estimate>, EvalError> {
+        if let Some(own) = self.own.as_mut() {
+            own.step(data, k, run)?;
+        }
+        let bank = self.own.as_ref().unwrap_or(&shared.phd);
+        let inputs: Vec<SensorIntensity> = bank
+            .inputs(&self.weights)
+            .into_iter()
+            .map(|(source, weight, intensity)| SensorIntensity {
+                source,
+                weight,
+                intensity,
+            })
+            .collect();
+        let fused = gci_phd(&inputs, &self.scenario.fusion.phd_mixture).map_err(|cause| EvalError::Fusion {
+            run,
+            scan: k as u32,
+            cause,
+        })?;
+        let estimates = intensity_estimates(&fused);
+        if let Some(own) = self.own.as_mut() {
+            own.feed_back(&fused);
+        }
+        Ok(estimates)
+    }
+}
+
+/// The runner of method `m` on a run with sensors `ids` (the first is the
+/// local one).
+fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn Runner + 's>, EvalError> {
+    let feedback = scenario.fusion.feedback;
+    let weights = fusion_weights(scenario, ids);
+    let lmb_fusion = |fuse: LmbFusionFn| -> Result<Box<dyn Runner + 's>, EvalError> {
+        let own = if feedback {
+            Some(Bank::new(ids, |id| scenario.lmb_filter(id))?)
+        } else {
+            None
+        };
+        Ok(Box::new(LmbFusion {
+            fuse,
+            scenario,
+            weights: weights.clone(),
+            own,
+            labels: ConsensusLabels::new(),
+        }))
+    };
+    Ok(match m {
+        Method::Local => Box::new(Local::<LmbFilter> {
+            sensor: ids[0],
+            bank: |s| &s.lmb,
+        }),
+        Method::LocalPhd => Box::new(Local::<PhdFilter> {
+            sensor: ids[0],
+            bank: |s| &s.phd,
+        }),
+        Method::GciLsm => lmb_fusion(gci_lsm)?,
+        Method::GciLmb => lmb_fusion(gci_lmb)?,
+        Method::GciGmb => lmb_fusion(gci_gmb)?,
+        Method::GciPhd => {
+            let own = if feedback {
+                Some(Bank::new(ids, |id| scenario.phd_filter(id))?)
+            } else {
+                None
+            };
+            Box::new(PhdFusion { scenario, weights, own })
+        }
+    })
+}
+
+/// Fusion weights of the data's sensors: equal, or the Metropolis row of the
+/// first sensor in the configured graph (sensors it does not hear get none).
+pub fn fusion_weights(scenario: &Scenario, ids: &[u32]) -> Vec<(u32, f64)> {
+    let f = &scenario.fusion;
+    match f.weights {
+        WeightRule::Equal => ids.iter().map(|&id| (id, 1.0 / ids.len() as f64)).collect(),
+        WeightRule::Metropolis => {
+            let index = |id: u32| ids.iter().position(|&s| s == id);
+            let edges: Vec<(usize, usize)> = if f.edges.is_empty() {
+                (0..ids.len())
+                    .flat_map(|a| (a + 1..ids.len()).map(move |b| (a, b)))
+                    .collect()
+            } else {
+                f.edges
+                    .iter()
+                    .filter_map(|e| Some((index(e[0])?, index(e[1])?)))
+                    .collect()
+            };
+            let w = metropolis_weights(ids.len(), &edges);
+            ids.iter()
+                .zip(&w[0])
+                .filter(|(_, w)| **w > 0.0)
+                .map(|(&id, &w)| (id, w))
+                .collect()
+        }
+    }
+}
+
+/// Runs `methods` on one run's data, scan by scan. With `all_sensors`, every
+/// sensor's local LMB is run and its estimates kept (for plots); otherwise
+/// only what the methods need.
+pub fn run_methods(
+    scenario: &Scenario,
+    data: &RunData,
+    methods: &[Method],
+    run: u64,
+    all_sensors: bool,
+) -> Result<RunOutput, EvalError> {
+    let ids: Vec<u32> = data.sensors.iter().map(|(id, _)| *id).collect();
+    if ids.is_empty() {
+        return Err(EvalError::NoSensor);
+    }
+    let mut shared = Shared::new(scenario, &ids, methods, all_sensors)?;
+    let mut runners = methods
+        .iter()
+        .map(|&m| Ok((m, runner(m, scenario, &ids)?)))
+        .collect::<Result<Vec<_>, EvalError>>()?;
+    let mut out = RunOutput::default();
+    for k in 0..data.scans {
+        shared.step(data, k, run)?;
+        if all_sensors {
+            for (id, f) in &shared.lmb.0 {
+                out.sensors.entry(*id).or_default().push(f.estimates());
+            }
+        }
+        for (m, r) in &mut runners {
+            let estimates = r.step(&shared, data, k, run)?;
+            out.methods.entry(*m).or_default().push(estimates);
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,15 @@
+//! The evaluation: scenarios as built objects ([`scenario`]), simulation of
+//! truth and measurements ([`sim`]), the metrics ([`metrics`]), the methods
+//! as runners ([`methods`]) and the Monte Carlo driver ([`montecarlo`]).
+//! Uses every algorithm layer; does no I/O and reads no clock.
+
+pub mod methods;
+pub mod metrics;
+pub mod montecarlo;
+pub mod scenario;
+pub mod sim;
+
+pub use methods::{EvalError, Method, MethodListError, RunOutput, fusion_weights, run_methods};
+pub use montecarlo::{Evaluation, MethodSummary, Scores, evaluate, evaluate_recorded, score};
+pub use scenario::{Scenario, Sensor};
+pub use sim::{generate_truth, simulate_run, simulate_sensor_run};

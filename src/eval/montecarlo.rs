@@ -1,0 +1,228 @@
+//! The Monte Carlo evaluation: run the methods on simulated (or recorded)
+//! data, score them against the truth, and average over runs.
+//!
+//! Runs are independent and seeded from `(seed, run, sensor)`, so they are
+//! computed in parallel with rayon and summed in run order: the result does
+//! not depend on the number of threads.
+
+use std::collections::BTreeMap;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::types::{Estimate, Label, RunData, State, Truth};
+
+use super::methods::{EvalError, Method, RunOutput, run_methods};
+use super::metrics::{Position, TrackHistory, ospa, ospa2};
+use super::scenario::Scenario;
+use super::sim::simulate_run;
+
+/// Scores of one method in one run, per scan.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Scores {
+    pub ospa: Vec<f64>,
+    pub cardinality: Vec<f64>,
+    pub abs_cardinality_error: Vec<f64>,
+    /// OSPA(2) per scan, for labeled methods.
+    pub ospa2: Option<Vec<f64>>,
+}
+
+fn position(x: &State) -> Position {
+    Position::new(x[0], x[1])
+}
+
+/// Scores one method's estimates against the truth.
+pub fn score(truth: &Truth, estimates: &[Vec<Estimate>], labeled: bool, scenario: &Scenario) -> Scores {
+    let mp = &scenario.metrics;
+    let (p, c) = (mp.ospa_order, mp.ospa_cutoff);
+    let mut s = Scores::default();
+    for (k, est) in estimates.iter().enumerate() {
+        let truth_k: Vec<Position> = truth
+            .scans
+            .get(k)
+            .map_or_else(Vec::new, |t| t.iter().map(|t| position(&t.state)).collect());
+        let est_k: Vec<Position> = est.iter().map(|e| position(&e.state)).collect();
+        s.ospa.push(ospa(&est_k, &truth_k, p, c));
+        s.cardinality.push(est.len() as f64);
+        s.abs_cardinality_error
+            .push((est.len() as f64 - truth_k.len() as f64).abs());
+    }
+    if labeled {
+        let mut tracks: BTreeMap<Label, TrackHistory> = BTreeMap::new();
+        for (k, est) in estimates.iter().enumerate() {
+            for e in est {
+                if let Some(l) = e.label {
+                    tracks.entry(l).or_default().insert(k, position(&e.state));
+                }
+            }
+        }
+        let mut true_tracks: BTreeMap<u32, TrackHistory> = BTreeMap::new();
+        for (k, scan) in truth.scans.iter().enumerate() {
+            for t in scan {
+                true_tracks.entry(t.id).or_default().insert(k, position(&t.state));
+            }
+        }
+        let est: Vec<TrackHistory> = tracks.into_values().collect();
+        let tru: Vec<TrackHistory> = true_tracks.into_values().collect();
+        s.ospa2 = Some(
+            (0..estimates.len())
+                .map(|k| ospa2(&est, &tru, k, mp.ospa2_window, p, c))
+                .collect(),
+        );
+    }
+    s
+}
+
+/// One method's figures averaged over the runs (per-scan means and overall).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MethodSummary {
+    /// Mean OSPA over scans and runs (m); None without truth.
+    pub mean_ospa: Option<f64>,
+    /// Per-scan mean OSPA over the runs (m).
+    pub ospa: Vec<f64>,
+    /// Per-scan mean estimated cardinality.
+    pub cardinality: Vec<f64>,
+    /// Mean |estimated − true| cardinality over scans and runs.
+    pub mean_abs_cardinality_error: Option<f64>,
+    /// Mean OSPA(2) over scans and runs (m), for labeled methods.
+    pub ospa2: Option<f64>,
+}
+
+/// The result of an evaluation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Evaluation {
+    pub runs: usize,
+    pub scans: usize,
+    pub truth_cardinality: Option<Vec<usize>>,
+    pub methods: BTreeMap<Method, MethodSummary>,
+    /// Run 0's data and output, for the track plot and `estimates.jsonl`.
+    pub first_data: RunData,
+    pub first_output: RunOutput,
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// Sums per-scan vectors over runs, in run order, and divides by the count.
+fn per_scan_mean<'a>(rows: impl Iterator<Item = &'a Vec<f64>>, scans: usize) -> Vec<f64> {
+    let mut sum = vec![0.0; scans];
+    let mut n = 0usize;
+    for row in rows {
+        sum.iter_mut().zip(row).for_each(|(s, v)| *s += v);
+        n += 1;
+    }
+    sum.iter().map(|s| s / n.max(1) as f64).collect()
+}
+
+/// Summarises per-run scores (run order) into per-method figures.
+fn summarise(
+    methods: &[Method],
+    runs: &[BTreeMap<Method, Scores>],
+    scans: usize,
+    has_truth: bool,
+) -> BTreeMap<Method, MethodSummary> {
+    methods
+        .iter()
+        .map(|&m| {
+            let scores: Vec<&Scores> = runs.iter().map(|r| &r[&m]).collect();
+            let ospa = per_scan_mean(scores.iter().map(|s| &s.ospa), scans);
+            let ace = per_scan_mean(scores.iter().map(|s| &s.abs_cardinality_error), scans);
+            let ospa2 = scores
+                .iter()
+                .map(|s| s.ospa2.as_ref())
+                .collect::<Option<Vec<_>>>()
+                .map(|rows| mean(&per_scan_mean(rows.into_iter(), scans)));
+            let summary = MethodSummary {
+                mean_ospa: has_truth.then(|| mean(&ospa)),
+                ospa: if has_truth { ospa } else { Vec::new() },
+                cardinality: per_scan_mean(scores.iter().map(|s| &s.cardinality), scans),
+                mean_abs_cardinality_error: has_truth.then(|| mean(&ace)),
+                ospa2: if has_truth { ospa2 } else { None },
+            };
+            (m, summary)
+        })
+        .collect()
+}
+
+/// Runs and scores one run's data; keeps the output when `keep` is set.
+fn evaluate_run(
+    scenario: &Scenario,
+    data: &RunData,
+    methods: &[Method],
+    run: u64,
+    keep: bool,
+) -> Result<(BTreeMap<Method, Scores>, Option<RunOutput>), EvalError> {
+    let output = run_methods(scenario, data, methods, run, keep)?;
+    let empty = Truth::default();
+    let truth = data.truth.as_ref().unwrap_or(&empty);
+    let scores = output
+        .methods
+        .iter()
+        .map(|(&m, est)| (m, score(truth, est, m.labeled(), scenario)))
+        .collect();
+    Ok((scores, keep.then_some(output)))
+}
+
+/// One run's scores, and its data and output when they are kept (run 0).
+struct RunResult {
+    scores: BTreeMap<Method, Scores>,
+    kept: Option<(RunData, RunOutput)>,
+}
+
+/// The Monte Carlo evaluation of `methods` over `runs` simulated runs.
+/// `on_run_done` is called once per finished run (from worker threads).
+pub fn evaluate(
+    scenario: &Scenario,
+    runs: usize,
+    methods: &[Method],
+    on_run_done: &(dyn Fn() + Sync),
+) -> Result<Evaluation, EvalError> {
+    let results: Vec<RunResult> = (0..runs)
+        .into_par_iter()
+        .map(|run| {
+            let data = simulate_run(scenario, run as u64);
+            let (scores, output) = evaluate_run(scenario, &data, methods, run as u64, run == 0)?;
+            on_run_done();
+            Ok(RunResult {
+                scores,
+                kept: output.map(|o| (data, o)),
+            })
+        })
+        .collect::<Result<_, EvalError>>()?;
+    let scans = scenario.scans as usize;
+    let mut scores = Vec::with_capacity(runs);
+    let (mut first_data, mut first_output) = (RunData::default(), RunOutput::default());
+    for r in results {
+        scores.push(r.scores);
+        if let Some((d, o)) = r.kept {
+            (first_data, first_output) = (d, o);
+        }
+    }
+    Ok(Evaluation {
+        runs,
+        scans,
+        truth_cardinality: first_data.truth.as_ref().map(Truth::cardinality),
+        methods: summarise(methods, &scores, scans, true),
+        first_data,
+        first_output,
+    })
+}
+
+/// The same methods on one recorded run (truth used for scoring when present).
+pub fn evaluate_recorded(scenario: &Scenario, data: RunData, methods: &[Method]) -> Result<Evaluation, EvalError> {
+    let (scores, output) = evaluate_run(scenario, &data, methods, 0, true)?;
+    let has_truth = data.truth.is_some();
+    Ok(Evaluation {
+        runs: 1,
+        scans: data.scans,
+        truth_cardinality: data.truth.as_ref().map(Truth::cardinality),
+        methods: summarise(methods, &[scores], data.scans, has_truth),
+        first_data: data,
+        first_output: output.unwrap_or_default(),
+    })
+}

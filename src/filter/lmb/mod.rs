@@ -1,0 +1,188 @@
+//! The labeled multi-Bernoulli (LMB) filter of one sensor (docs/math.md section 2).
+//!
+//! A posterior is a list of [`Track`]s, each a labeled Bernoulli component
+//! `(ℓ, r, p)` with a Gaussian-mixture spatial density. One scan is
+//! [`LmbFilter::step`]: predict the survivors, add the births, update through
+//! the K best joint associations of every independent group, manage the
+//! mixtures, truncate, and propose the adaptive births of the next scan.
+
+use serde::{Deserialize, Serialize};
+
+mod update;
+
+pub use update::{Gated, Group, Marginals, Pair, UpdateOutput, gate, groups, marginals, posterior, update};
+
+use crate::models::{BirthKind, BirthModel, MotionModel, SensorModel};
+use crate::numerics::gaussian::{GmParams, Mixture};
+use crate::numerics::kalman::predict;
+use crate::types::{Estimate, Label, Measurement, Track, extract_estimates};
+
+use super::{Filter, FilterError};
+
+/// Parameters of the LMB filter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LmbParams {
+    /// Gaussian-mixture management of each track's density.
+    pub mixture: GmParams,
+    /// γt: tracks with an existence probability below this are dropped.
+    pub truncation_threshold: f64,
+    /// Tracks with an existence probability at or above this are reported.
+    pub estimate_threshold: f64,
+    /// K: joint associations kept per independent group (Murty).
+    pub max_hypotheses: usize,
+    /// Associations whose weight is below this fraction of the best one's are
+    /// not enumerated (they could change no existence probability by more
+    /// than K times this).
+    pub min_hypothesis_weight: f64,
+    /// Probability mass of the ellipsoidal gate; a pair whose innovation lies
+    /// outside it for every component is treated as impossible.
+    pub gate_probability: f64,
+}
+
+impl Default for LmbParams {
+    fn default() -> Self {
+        Self {
+            mixture: GmParams::default(),
+            truncation_threshold: 1e-4,
+            estimate_threshold: 0.5,
+            max_hypotheses: 100,
+            min_hypothesis_weight: 1e-9,
+            gate_probability: 0.9999,
+        }
+    }
+}
+
+impl LmbParams {
+    /// Gate on the squared Mahalanobis distance: the χ² quantile with two
+    /// degrees of freedom, `−2 ln(1 − P_G)` (closed form for 2-D measurements).
+    pub fn gate_threshold(&self) -> f64 {
+        if self.gate_probability >= 1.0 {
+            f64::INFINITY
+        } else {
+            -2.0 * (1.0 - self.gate_probability).ln()
+        }
+    }
+}
+
+/// One sensor's LMB filter.
+#[derive(Clone, Debug)]
+pub struct LmbFilter {
+    motion: MotionModel,
+    sensor: SensorModel,
+    params: LmbParams,
+    birth: BirthModel,
+    posterior: Vec<Track>,
+    /// Adaptive births proposed by the last scan's measurements, already
+    /// predicted to the next scan.
+    proposed_births: Vec<Track>,
+}
+
+impl LmbFilter {
+    pub fn new(motion: MotionModel, sensor: SensorModel, params: LmbParams, birth: BirthModel) -> Self {
+        Self {
+            motion,
+            sensor,
+            params,
+            birth,
+            posterior: Vec::new(),
+            proposed_births: Vec::new(),
+        }
+    }
+
+    pub fn params(&self) -> &LmbParams {
+        &self.params
+    }
+
+    /// Prediction to scan `scan`: surviving tracks (`r⁺ = P_S r`, Kalman
+    /// prediction of every component) followed by the births of that scan.
+    pub fn predict(&self, scan: u32) -> Vec<Track> {
+        let ps = self.motion.survival_probability;
+        let mut tracks: Vec<Track> = self
+            .posterior
+            .iter()
+            .map(|t| Track {
+                label: t.label,
+                existence: ps * t.existence,
+                density: self.motion.predict_mixture(&t.density),
+            })
+            .collect();
+        match self.birth.kind {
+            BirthKind::Adaptive => tracks.extend(self.proposed_births.iter().cloned()),
+            BirthKind::Prior => tracks.extend(self.birth.locations.iter().enumerate().map(|(i, loc)| {
+                let (mean, cov) = loc.density();
+                Track {
+                    label: Label::new(scan, i as u32),
+                    existence: loc.existence,
+                    density: Mixture::single(mean, cov),
+                }
+            })),
+        }
+        tracks
+    }
+
+    /// Adaptive births for scan `next_scan` from this scan's measurements,
+    /// predicted one scan; proposals with `r_B < γt` are not created.
+    fn propose_births(&self, next_scan: u32, measurements: &[Measurement], assigned: &[f64]) -> Vec<Track> {
+        let abp = &self.birth.adaptive;
+        let existence = abp.existence(assigned);
+        measurements
+            .iter()
+            .zip(existence)
+            .filter(|(_, r)| *r >= self.params.truncation_threshold)
+            .enumerate()
+            .map(|(index, (z, r))| {
+                let (mean, cov) = abp.density(z);
+                let (mean, cov) = predict(&mean, &cov, &self.motion.f, &self.motion.q);
+                Track {
+                    label: Label::new(next_scan, index as u32),
+                    existence: r,
+                    density: Mixture::single(mean, cov),
+                }
+            })
+            .collect()
+    }
+}
+
+impl Filter for LmbFilter {
+    type Posterior = [Track];
+
+    /// One scan (the tracker step of Stone Soup's shape): predict, update
+    /// with `measurements`, manage the mixtures and truncate, and (adaptive
+    /// birth) propose the births of scan `scan + 1`.
+    fn step(&mut self, scan: u32, measurements: &[Measurement]) -> Result<&[Track], FilterError> {
+        let predicted = self.predict(scan);
+        let out = update(&predicted, measurements, &self.sensor, &self.params)
+            .map_err(|cause| FilterError::Numeric { scan, cause })?;
+        let gamma_t = self.params.truncation_threshold;
+        self.posterior = out
+            .tracks
+            .into_iter()
+            .filter(|t| t.existence >= gamma_t && !t.density.is_empty())
+            .map(|mut t| {
+                t.density.manage_density(&self.params.mixture);
+                t
+            })
+            .collect();
+        self.proposed_births = match self.birth.kind {
+            BirthKind::Adaptive => self.propose_births(scan + 1, measurements, &out.assigned),
+            BirthKind::Prior => Vec::new(),
+        };
+        Ok(&self.posterior)
+    }
+
+    fn posterior(&self) -> &[Track] {
+        &self.posterior
+    }
+
+    /// Replaces the posterior (e.g. with a fused one fed back as the prior of
+    /// the next scan).
+    fn set_posterior(&mut self, tracks: Vec<Track>) {
+        self.posterior = tracks;
+    }
+
+    /// Tracks with `r ≥` the estimate threshold.
+    fn estimates(&self) -> Vec<Estimate> {
+        extract_estimates(&self.posterior, self.params.estimate_threshold)
+    }
+}

@@ -1,0 +1,344 @@
+//! The LMB measurement update (docs/math.md section 2), in four phases that
+//! can each be checked on their own: [`gate`] the track–measurement pairs,
+//! split them into independent [`groups`], compute the association
+//! [`marginals`] of every group from its K best joint associations, and form
+//! the [`posterior`] tracks. [`update`] runs the four in order.
+//!
+//! With `η_i(j) = r_i P_D q_ij / κ` for a detection and `η_i(∅) = 1 − r_i P_D`
+//! for "no measurement", every joint association θ has weight `Π_i η_i(θ(i))`.
+//! "No measurement" is the union of the two outcomes *absent* (weight
+//! `1 − r_i`) and *missed* (`r_i (1 − P_D)`): no other track can tell them
+//! apart, so merging them into one column is exact and halves the matrix, and
+//! within it the track exists with probability `ρ_i = r_i (1 − P_D) / (1 − r_i P_D)`.
+
+use crate::models::SensorModel;
+use crate::numerics::assignment::{CostMatrix, murty_within};
+use crate::numerics::gaussian::{Component, Mixture, NumericError, log_sum_exp};
+use crate::numerics::kalman::UpdateTerms;
+use crate::types::{Measurement, Track};
+
+use super::LmbParams;
+
+/// Existence probabilities are kept just below one so that `ln(1 − r P_D)`
+/// stays finite when P_D = 1.
+const MAX_EXISTENCE: f64 = 1.0 - 1e-12;
+
+/// The output of one LMB measurement update.
+#[derive(Clone, Debug)]
+pub struct UpdateOutput {
+    /// Updated tracks, in the order of the predicted tracks, before mixture
+    /// management and truncation.
+    pub tracks: Vec<Track>,
+    /// `r_U(z_j)`: the probability that measurement j was assigned to a track.
+    pub assigned: Vec<f64>,
+}
+
+/// A gated (track, measurement) pair.
+#[derive(Clone, Debug)]
+pub struct Pair {
+    pub track: usize,
+    pub meas: usize,
+    /// `ln q_ij = ln Σ_c w_c N(z_j; H m_c, S_c)`.
+    pub log_q: f64,
+    /// `ln N(z_j; H m_c, S_c)` per component.
+    pub component_ll: Vec<f64>,
+}
+
+/// The pairs inside the gate, with the measurement-independent Kalman terms
+/// of every component (computed once per component, used again by
+/// [`posterior`]).
+#[derive(Clone, Debug)]
+pub struct Gated {
+    /// Kalman terms per track, per component.
+    pub terms: Vec<Vec<UpdateTerms<4, 2>>>,
+    pub pairs: Vec<Pair>,
+    /// Indices into `pairs` of every track's pairs.
+    pub pairs_of_track: Vec<Vec<usize>>,
+}
+
+/// Phase 1: the pairs whose innovation lies inside the ellipsoidal gate for
+/// at least one component, with their predicted likelihoods
+/// `q_ij = Σ_c w_c N(z_j; H m_c, H P_c Hᵀ + R)`.
+pub fn gate(
+    predicted: &[Track],
+    measurements: &[Measurement],
+    sensor: &SensorModel,
+    params: &LmbParams,
+) -> Result<Gated, NumericError> {
+    let threshold = params.gate_threshold();
+    let terms: Vec<Vec<UpdateTerms<4, 2>>> = predicted
+        .iter()
+        .map(|t| {
+            t.density
+                .components
+                .iter()
+                .map(|c| UpdateTerms::new(&c.mean, &c.cov, &sensor.h, &sensor.r))
+                .collect::<Result<Vec<_>, _>>()
+        })
+        .collect::<Result<_, _>>()?;
+    let mut pairs = Vec::new();
+    let mut pairs_of_track = vec![Vec::new(); predicted.len()];
+    let mut scratch: Vec<f64> = Vec::new();
+    for (i, track) in predicted.iter().enumerate() {
+        for (j, z) in measurements.iter().enumerate() {
+            let mut inside = false;
+            scratch.clear();
+            scratch.extend(terms[i].iter().map(|t| {
+                let (ll, maha2) = t.log_likelihood(z);
+                inside |= maha2 <= threshold;
+                ll
+            }));
+            if inside {
+                let log_q = log_sum_exp(
+                    track
+                        .density
+                        .components
+                        .iter()
+                        .zip(&scratch)
+                        .map(|(c, ll)| c.weight.ln() + ll),
+                );
+                pairs_of_track[i].push(pairs.len());
+                pairs.push(Pair {
+                    track: i,
+                    meas: j,
+                    log_q,
+                    component_ll: scratch.clone(),
+                });
+            }
+        }
+    }
+    Ok(Gated {
+        terms,
+        pairs,
+        pairs_of_track,
+    })
+}
+
+/// Disjoint-set forest used to split the association problem into
+/// independent groups.
+struct DisjointSets(Vec<usize>);
+
+impl DisjointSets {
+    fn new(n: usize) -> Self {
+        Self((0..n).collect())
+    }
+    fn find(&mut self, mut x: usize) -> usize {
+        while self.0[x] != x {
+            self.0[x] = self.0[self.0[x]];
+            x = self.0[x];
+        }
+        x
+    }
+    fn union(&mut self, a: usize, b: usize) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            self.0[ra.max(rb)] = ra.min(rb);
+        }
+    }
+}
+
+/// Tracks and measurements linked by gated pairs: no association in one
+/// group changes the weight of any in another, so each is solved alone.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Group {
+    /// Track indices, ascending.
+    pub tracks: Vec<usize>,
+    /// Measurement indices, ascending.
+    pub measurements: Vec<usize>,
+}
+
+/// Phase 2: the connected components of the bipartite graph of gated pairs
+/// over `n` tracks and `m` measurements. Every track is in exactly one group;
+/// measurements that no track gates are in none. Groups are ordered by their
+/// smallest track.
+pub fn groups(n: usize, m: usize, pairs: &[Pair]) -> Vec<Group> {
+    let mut sets = DisjointSets::new(n + m);
+    for p in pairs {
+        sets.union(p.track, n + p.meas);
+    }
+    // Union keeps the smaller index as root, so a group's root is its first track.
+    let mut by_root: Vec<Group> = vec![Group::default(); n + m];
+    for i in 0..n {
+        by_root[sets.find(i)].tracks.push(i);
+    }
+    for j in 0..m {
+        by_root[sets.find(n + j)].measurements.push(j);
+    }
+    by_root.into_iter().filter(|g| !g.tracks.is_empty()).collect()
+}
+
+/// Marginal association weights of every track and measurement.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Marginals {
+    /// Per gated pair: the probability that its track took its measurement.
+    pub detection: Vec<f64>,
+    /// Per track: the probability that it took no measurement.
+    pub none: Vec<f64>,
+    /// Per measurement: `r_U(z_j)`, the probability that some track took it.
+    pub assigned: Vec<f64>,
+}
+
+/// Phase 3: the association marginals from the K best joint associations
+/// of each group (Murty on the cost `−ln η`, one row per track, columns the
+/// group's measurements and then one private "no measurement" column per
+/// track), with their weights normalised over the associations kept.
+pub fn marginals(
+    predicted: &[Track],
+    m: usize,
+    gated: &Gated,
+    groups: &[Group],
+    sensor: &SensorModel,
+    params: &LmbParams,
+) -> Marginals {
+    let mut out = Marginals {
+        detection: vec![0.0; gated.pairs.len()],
+        none: vec![0.0; predicted.len()],
+        assigned: vec![0.0; m],
+    };
+    for group in groups {
+        group_marginals(predicted, gated, group, sensor, params, &mut out);
+    }
+    out
+}
+
+fn group_marginals(
+    predicted: &[Track],
+    gated: &Gated,
+    group: &Group,
+    sensor: &SensorModel,
+    params: &LmbParams,
+    out: &mut Marginals,
+) {
+    let (tracks, meas) = (&group.tracks, &group.measurements);
+    if meas.is_empty() {
+        // A lone track with no gated measurement: "no measurement" for sure.
+        tracks.iter().for_each(|&i| out.none[i] = 1.0);
+        return;
+    }
+    let pd = sensor.detection_probability;
+    let ln_kappa = sensor.clutter_intensity().ln();
+    let rows = tracks.len();
+    let mut costs = CostMatrix::forbidden(rows, meas.len() + rows).expect("rows never exceed columns");
+    let col_of_meas = |j: usize| meas.binary_search(&j).expect("a gated measurement is in its group");
+    for (row, &i) in tracks.iter().enumerate() {
+        let r = predicted[i].existence.min(MAX_EXISTENCE);
+        let ln_detect = r.ln() + pd.ln() - ln_kappa;
+        for &p in &gated.pairs_of_track[i] {
+            let pair = &gated.pairs[p];
+            set_cost(&mut costs, row, col_of_meas(pair.meas), -(ln_detect + pair.log_q));
+        }
+        set_cost(&mut costs, row, meas.len() + row, -(1.0 - r * pd).ln());
+    }
+    let max_excess = -params.min_hypothesis_weight.ln();
+    let hypotheses = murty_within(&costs, params.max_hypotheses, max_excess);
+    let Some(best) = hypotheses.first().map(|h| h.cost) else {
+        // No feasible association (only possible with P_D = 1 and r = 1
+        // rows that have no measurement): keep the tracks unchanged.
+        tracks.iter().for_each(|&i| out.none[i] = 1.0);
+        return;
+    };
+    let weights: Vec<f64> = hypotheses.iter().map(|h| (best - h.cost).exp()).collect();
+    let total: f64 = weights.iter().sum();
+    for (h, w) in hypotheses.iter().zip(&weights) {
+        let w = w / total;
+        for (row, &col) in h.cols.iter().enumerate() {
+            let i = tracks[row];
+            if col >= meas.len() {
+                out.none[i] += w;
+            } else {
+                let j = meas[col];
+                out.assigned[j] += w;
+                let p = gated.pairs_of_track[i]
+                    .iter()
+                    .copied()
+                    .find(|&p| gated.pairs[p].meas == j)
+                    .expect("finite cost implies a gated pair");
+                out.detection[p] += w;
+            }
+        }
+    }
+}
+
+fn set_cost(costs: &mut CostMatrix, row: usize, col: usize, value: f64) {
+    // Costs built from finite logs of positive numbers; +∞ is a forbidden pair.
+    let value = if value.is_nan() { f64::INFINITY } else { value };
+    costs.set(row, col, value).expect("NaN mapped to +inf");
+}
+
+/// Phase 4: the posterior tracks, `r'_i = Σ_θ w_θ ([θ(i) = j] + [θ(i) = ∅] ρ_i)`
+/// and `p'_i` the matching mixture of the Kalman-updated densities
+/// `p_i^(j)` (component weights ∝ `w_c N(z_j; H m_c, S_c)`) and the
+/// predicted density, renormalised to one.
+pub fn posterior(
+    predicted: &[Track],
+    measurements: &[Measurement],
+    gated: &Gated,
+    marginals: &Marginals,
+    sensor: &SensorModel,
+) -> Vec<Track> {
+    let pd = sensor.detection_probability;
+    predicted
+        .iter()
+        .enumerate()
+        .map(|(i, track)| {
+            let r = track.existence.min(MAX_EXISTENCE);
+            let rho = r * (1.0 - pd) / (1.0 - r * pd);
+            let missed = marginals.none[i] * rho;
+            let mut existence = missed;
+            let mut components: Vec<Component<4>> = Vec::new();
+            if missed > 0.0 {
+                components.extend(
+                    track
+                        .density
+                        .components
+                        .iter()
+                        .map(|c| Component::new(missed * c.weight, c.mean, c.cov)),
+                );
+            }
+            for &p in &gated.pairs_of_track[i] {
+                let w = marginals.detection[p];
+                if w <= 0.0 {
+                    continue;
+                }
+                existence += w;
+                let pair = &gated.pairs[p];
+                let z = &measurements[pair.meas];
+                for ((c, t), ll) in track
+                    .density
+                    .components
+                    .iter()
+                    .zip(&gated.terms[i])
+                    .zip(&pair.component_ll)
+                {
+                    let wc = w * (c.weight.ln() + ll - pair.log_q).exp();
+                    components.push(Component::new(wc, t.updated_mean(z), t.cov));
+                }
+            }
+            let mut density = Mixture::new(components);
+            density.rescale_to(1.0);
+            Track {
+                label: track.label,
+                existence: existence.min(1.0),
+                density,
+            }
+        })
+        .collect()
+}
+
+/// The LMB measurement update: [`gate`], [`groups`], [`marginals`],
+/// [`posterior`].
+pub fn update(
+    predicted: &[Track],
+    measurements: &[Measurement],
+    sensor: &SensorModel,
+    params: &LmbParams,
+) -> Result<UpdateOutput, NumericError> {
+    let gated = gate(predicted, measurements, sensor, params)?;
+    let groups = groups(predicted.len(), measurements.len(), &gated.pairs);
+    let marginals = marginals(predicted, measurements.len(), &gated, &groups, sensor, params);
+    let tracks = posterior(predicted, measurements, &gated, &marginals, sensor);
+    Ok(UpdateOutput {
+        tracks,
+        assigned: marginals.assigned,
+    })
+}

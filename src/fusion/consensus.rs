@@ -1,0 +1,50 @@
+//! Consensus labels: fused tracks keep one label from scan to scan.
+
+use crate::types::{FusedTrack, Label, Source};
+
+/// Keeps consensus labels stable from scan to scan: a fused track inherits
+/// the consensus label of the previous scan's fused track with which it
+/// shares the most sources `(sensor, local label)`; a track with no such
+/// predecessor gets a new label `(scan, index)`.
+#[derive(Clone, Debug, Default)]
+pub struct ConsensusLabels {
+    previous: Vec<(Label, Vec<(Source, Label)>)>,
+}
+
+impl ConsensusLabels {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Relabels `fused` (in place) for scan `scan`.
+    pub fn assign(&mut self, scan: u32, fused: &mut [FusedTrack]) {
+        // Candidate (shared sources, fused index, previous index), best first;
+        // ties go to the lower indices so the result is deterministic.
+        let mut candidates: Vec<(usize, usize, usize)> = Vec::new();
+        for (i, f) in fused.iter().enumerate() {
+            for (p, (_, sources)) in self.previous.iter().enumerate() {
+                let shared = f.sources.iter().filter(|s| sources.contains(s)).count();
+                if shared > 0 {
+                    candidates.push((shared, i, p));
+                }
+            }
+        }
+        candidates.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut label: Vec<Option<Label>> = vec![None; fused.len()];
+        let mut taken = vec![false; self.previous.len()];
+        for (_, i, p) in candidates {
+            if label[i].is_none() && !taken[p] {
+                label[i] = Some(self.previous[p].0);
+                taken[p] = true;
+            }
+        }
+        let mut next_index = 0;
+        for (f, l) in fused.iter_mut().zip(label) {
+            f.track.label = l.unwrap_or_else(|| {
+                next_index += 1;
+                Label::new(scan, next_index - 1)
+            });
+        }
+        self.previous = fused.iter().map(|f| (f.track.label, f.sources.clone())).collect();
+    }
+}

@@ -1,0 +1,10 @@
+//! Files in and out: scenario files ([`config`]), measurement recordings
+//! ([`recording`]), and an evaluation's reports ([`report`]) and figures
+//! ([`plots`], feature `plots`). Above [`crate::eval`]: it builds its
+//! scenarios and writes its results.
+
+pub mod config;
+#[cfg(feature = "plots")]
+pub mod plots;
+pub mod recording;
+pub mod report;

@@ -359,6 +359,38 @@ fn matching_recovers_a_hidden_permutation_where_label_fusion_fails() {
     }
 }
 
+/// Every fusion map of `n1` onto `n2` tracks: each sensor-1 track paired
+/// with a distinct sensor-2 track or unpaired (None).
+fn fusion_maps(n1: usize, n2: usize) -> Vec<Vec<Option<usize>>> {
+    fn rec(
+        n1: usize,
+        n2: usize,
+        used: &mut Vec<bool>,
+        cur: &mut Vec<Option<usize>>,
+        out: &mut Vec<Vec<Option<usize>>>,
+    ) {
+        if cur.len() == n1 {
+            out.push(cur.clone());
+            return;
+        }
+        cur.push(None);
+        rec(n1, n2, used, cur, out);
+        cur.pop();
+        for j in 0..n2 {
+            if !used[j] {
+                used[j] = true;
+                cur.push(Some(j));
+                rec(n1, n2, used, cur, out);
+                cur.pop();
+                used[j] = false;
+            }
+        }
+    }
+    let mut all = Vec::new();
+    rec(n1, n2, &mut vec![false; n2], &mut Vec::new(), &mut all);
+    all
+}
+
 /// GCI-GMB with K = 1 is the fusion on the single best fusion map, found
 /// here by brute force over every map with its weight from the definition.
 #[test]
@@ -381,41 +413,7 @@ fn gmb_with_one_map_is_the_best_map_fusion() {
         // Every fusion map: each sensor-1 track paired with a distinct sensor-2
         // track or unpaired. W(τ) = Π pairs (a + b) · Π unpaired (1 − r)^ω.
         let mut best: Option<(f64, Vec<Option<usize>>)> = None;
-        fn maps(
-            n1: usize,
-            n2: usize,
-            i: usize,
-            used: &mut Vec<bool>,
-            cur: &mut Vec<Option<usize>>,
-            out: &mut Vec<Vec<Option<usize>>>,
-        ) {
-            if i == n1 {
-                out.push(cur.clone());
-                return;
-            }
-            cur.push(None);
-            maps(n1, n2, i + 1, used, cur, out);
-            cur.pop();
-            for j in 0..n2 {
-                if !used[j] {
-                    used[j] = true;
-                    cur.push(Some(j));
-                    maps(n1, n2, i + 1, used, cur, out);
-                    cur.pop();
-                    used[j] = false;
-                }
-            }
-        }
-        let mut all = Vec::new();
-        maps(
-            s1.len(),
-            s2.len(),
-            0,
-            &mut vec![false; s2.len()],
-            &mut Vec::new(),
-            &mut all,
-        );
-        for tau in all {
+        for tau in fusion_maps(s1.len(), s2.len()) {
             let mut w = 1.0;
             let mut paired2 = vec![false; s2.len()];
             for (i, t) in tau.iter().enumerate() {

@@ -5,7 +5,7 @@ mod common;
 
 use approx::assert_relative_eq;
 use common::{normal_pdf, random_spd, rng};
-use labelfuse::filter::lmb::{LmbParams, update};
+use labelfuse::filter::lmb::{LmbParams, gate, groups, marginals, update};
 use labelfuse::models::{Region, SensorModel};
 use labelfuse::numerics::gaussian::{Component, Mixture};
 use labelfuse::types::Measurement;
@@ -15,38 +15,32 @@ use rand::RngExt;
 
 type Reference = (Vec<(f64, Vec<Component<4>>)>, Vec<f64>);
 
-/// Reference posterior of each track `(r, weighted components)` and `r_U(z_j)`.
-fn brute_force(tracks: &[Track], z: &[Measurement], sensor: &SensorModel, gate: f64) -> Reference {
-    let (h, rr, pd) = (sensor.h, sensor.r, sensor.detection_probability);
-    let kappa = sensor.clutter_intensity();
-    // Per (track, measurement): q_ij, gate decision, and updated components.
-    let per_pair = |t: &Track, zj: &Measurement| {
-        let mut q = 0.0;
-        let mut inside = false;
-        let mut comps = Vec::new();
-        for c in &t.density.components {
-            let s = h * c.cov * h.transpose() + rr;
-            let lik = normal_pdf(zj, &(h * c.mean), &s);
-            let nu = zj - h * c.mean;
-            inside |= (nu.transpose() * s.try_inverse().unwrap() * nu)[0] <= gate;
-            q += c.weight * lik;
-            // Information-form update, independent of the library's Joseph form.
-            let p_inv = c.cov.try_inverse().unwrap();
-            let r_inv = rr.try_inverse().unwrap();
-            let cov = (p_inv + h.transpose() * r_inv * h).try_inverse().unwrap();
-            let mean = cov * (p_inv * c.mean + h.transpose() * r_inv * zj);
-            comps.push(Component::new(c.weight * lik, mean, cov));
-        }
-        (q, inside, comps)
-    };
-    let pairs: Vec<Vec<(f64, bool, Vec<Component<4>>)>> = tracks
-        .iter()
-        .map(|t| z.iter().map(|zj| per_pair(t, zj)).collect())
-        .collect();
+/// For one (track, measurement): `q_ij`, whether a component gates it, and
+/// the updated components weighted by `w_c N(z; H m_c, S_c)`.
+fn pair_reference(t: &Track, zj: &Measurement, sensor: &SensorModel, gate: f64) -> (f64, bool, Vec<Component<4>>) {
+    let (h, rr) = (sensor.h, sensor.r);
+    let mut q = 0.0;
+    let mut inside = false;
+    let mut comps = Vec::new();
+    for c in &t.density.components {
+        let s = h * c.cov * h.transpose() + rr;
+        let lik = normal_pdf(zj, &(h * c.mean), &s);
+        let nu = zj - h * c.mean;
+        inside |= (nu.transpose() * s.try_inverse().unwrap() * nu)[0] <= gate;
+        q += c.weight * lik;
+        // Information-form update, independent of the library's Joseph form.
+        let p_inv = c.cov.try_inverse().unwrap();
+        let r_inv = rr.try_inverse().unwrap();
+        let cov = (p_inv + h.transpose() * r_inv * h).try_inverse().unwrap();
+        let mean = cov * (p_inv * c.mean + h.transpose() * r_inv * zj);
+        comps.push(Component::new(c.weight * lik, mean, cov));
+    }
+    (q, inside, comps)
+}
 
-    // Outcome codes: 0 absent, 1 missed, 2 + j measurement j.
-    let n = tracks.len();
-    let mut assoc: Vec<(f64, Vec<usize>)> = Vec::new();
+/// Every joint association of `n` tracks and `m` measurements, as outcome
+/// codes per track: 0 absent, 1 missed, 2 + j measurement j (each at most once).
+fn all_associations(n: usize, m: usize) -> Vec<Vec<usize>> {
     fn rec(i: usize, n: usize, m: usize, used: &mut Vec<bool>, cur: &mut Vec<usize>, out: &mut Vec<Vec<usize>>) {
         if i == n {
             out.push(cur.clone());
@@ -68,8 +62,23 @@ fn brute_force(tracks: &[Track], z: &[Measurement], sensor: &SensorModel, gate: 
         }
     }
     let mut all = Vec::new();
-    rec(0, n, z.len(), &mut vec![false; z.len()], &mut Vec::new(), &mut all);
-    for a in all {
+    rec(0, n, m, &mut vec![false; m], &mut Vec::new(), &mut all);
+    all
+}
+
+/// Reference posterior of each track `(r, weighted components)` and `r_U(z_j)`.
+fn brute_force(tracks: &[Track], z: &[Measurement], sensor: &SensorModel, gate: f64) -> Reference {
+    let pd = sensor.detection_probability;
+    let kappa = sensor.clutter_intensity();
+    let pairs: Vec<Vec<(f64, bool, Vec<Component<4>>)>> = tracks
+        .iter()
+        .map(|t| z.iter().map(|zj| pair_reference(t, zj, sensor, gate)).collect())
+        .collect();
+
+    // Outcome codes: 0 absent, 1 missed, 2 + j measurement j.
+    let n = tracks.len();
+    let mut assoc: Vec<(f64, Vec<usize>)> = Vec::new();
+    for a in all_associations(n, z.len()) {
         let mut w = 1.0;
         for (i, &o) in a.iter().enumerate() {
             let r = tracks[i].existence;
@@ -232,5 +241,121 @@ fn missed_detection_closed_form() {
         let r = t.existence;
         assert_relative_eq!(u.existence, r * (1.0 - pd) / (1.0 - r * pd), max_relative = 1e-12);
         assert_relative_eq!(u.density.moments().0, t.density.moments().0, max_relative = 1e-12);
+    }
+}
+
+/// Phase 1 and 2 on their own: the gated pairs are exactly the pairs with a
+/// component inside the gate (explicit Mahalanobis distances), and the
+/// groups are the connected components of the track–measurement graph
+/// (found here by flooding from each track).
+#[test]
+fn gate_and_groups_match_brute_force() {
+    let params = LmbParams {
+        gate_probability: 0.9,
+        ..LmbParams::default()
+    };
+    let threshold = params.gate_threshold();
+    for seed in 2000..2200 {
+        let (tracks, z, sensor) = random_case(seed);
+        let gated = gate(&tracks, &z, &sensor, &params).unwrap();
+        let want: Vec<(usize, usize)> = (0..tracks.len())
+            .flat_map(|i| (0..z.len()).map(move |j| (i, j)))
+            .filter(|&(i, j)| pair_reference(&tracks[i], &z[j], &sensor, threshold).1)
+            .collect();
+        let got: Vec<(usize, usize)> = gated.pairs.iter().map(|p| (p.track, p.meas)).collect();
+        assert_eq!(got, want, "seed {seed}: gated pairs");
+        for p in &gated.pairs {
+            let q = pair_reference(&tracks[p.track], &z[p.meas], &sensor, threshold).0;
+            assert_relative_eq!(p.log_q, q.ln(), max_relative = 1e-9);
+        }
+
+        let found = groups(tracks.len(), z.len(), &gated.pairs);
+        let mut seen = vec![false; tracks.len()];
+        let mut flooded: Vec<(Vec<usize>, Vec<usize>)> = Vec::new();
+        for start in 0..tracks.len() {
+            if seen[start] {
+                continue;
+            }
+            let (mut ts, mut ms, mut stack) = (vec![start], Vec::new(), vec![start]);
+            seen[start] = true;
+            while let Some(i) = stack.pop() {
+                for &(_, j) in want.iter().filter(|(ti, _)| *ti == i) {
+                    if !ms.contains(&j) {
+                        ms.push(j);
+                        for &(k, _) in want.iter().filter(|(_, mj)| *mj == j) {
+                            if !seen[k] {
+                                seen[k] = true;
+                                ts.push(k);
+                                stack.push(k);
+                            }
+                        }
+                    }
+                }
+            }
+            ts.sort_unstable();
+            ms.sort_unstable();
+            flooded.push((ts, ms));
+        }
+        let found: Vec<(Vec<usize>, Vec<usize>)> = found.into_iter().map(|g| (g.tracks, g.measurements)).collect();
+        assert_eq!(found, flooded, "seed {seed}: groups");
+    }
+}
+
+/// Phase 3 on its own: the association marginals of every pair, of "no
+/// measurement" per track, and r_U per measurement, against the enumeration
+/// of every joint association with the three outcomes absent, missed, j.
+#[test]
+fn marginals_match_brute_force() {
+    let params = LmbParams {
+        gate_probability: 0.95,
+        max_hypotheses: 10_000,
+        min_hypothesis_weight: 0.0,
+        ..LmbParams::default()
+    };
+    let threshold = params.gate_threshold();
+    for seed in 3000..3200 {
+        let (tracks, z, sensor) = random_case(seed);
+        let gated = gate(&tracks, &z, &sensor, &params).unwrap();
+        let groups = groups(tracks.len(), z.len(), &gated.pairs);
+        let got = marginals(&tracks, z.len(), &gated, &groups, &sensor, &params);
+
+        let (pd, kappa) = (sensor.detection_probability, sensor.clutter_intensity());
+        let refs: Vec<Vec<_>> = tracks
+            .iter()
+            .map(|t| z.iter().map(|zj| pair_reference(t, zj, &sensor, threshold)).collect())
+            .collect();
+        let assoc: Vec<(f64, Vec<usize>)> = all_associations(tracks.len(), z.len())
+            .into_iter()
+            .map(|a| {
+                let w = a.iter().enumerate().fold(1.0, |w, (i, &o)| {
+                    let r = tracks[i].existence;
+                    w * match o {
+                        0 => 1.0 - r,
+                        1 => r * (1.0 - pd),
+                        j if refs[i][j - 2].1 => r * pd * refs[i][j - 2].0 / kappa,
+                        _ => 0.0,
+                    }
+                });
+                (w, a)
+            })
+            .collect();
+        let total: f64 = assoc.iter().map(|a| a.0).sum();
+        let prob =
+            |f: &dyn Fn(&[usize]) -> bool| assoc.iter().filter(|(_, a)| f(a)).map(|(w, _)| w / total).sum::<f64>();
+        for (p, pair) in gated.pairs.iter().enumerate() {
+            let want = prob(&|a| a[pair.track] == pair.meas + 2);
+            assert_relative_eq!(got.detection[p], want, epsilon = 1e-12, max_relative = 1e-9);
+        }
+        for i in 0..tracks.len() {
+            assert_relative_eq!(got.none[i], prob(&|a| a[i] < 2), epsilon = 1e-12, max_relative = 1e-9);
+        }
+        for j in 0..z.len() {
+            assert_relative_eq!(
+                got.assigned[j],
+                prob(&|a| a.contains(&(j + 2))),
+                epsilon = 1e-12,
+                max_relative = 1e-9
+            );
+        }
     }
 }

@@ -1,1 +1,258 @@
+//! The fusion node's scheduler, driven with an injected clock through every
+//! case the process tests cover (all inputs on time, one late, one dead, a
+//! restart, a burst of early scans, deadline chaining), and the fusion of a
+//! ready scan. Times are milliseconds since the node started.
 
+use std::time::Duration;
+
+use approx::assert_relative_eq;
+use labelfuse::daemon::fusion_node::{Arrival, FusionInput, fuse_ready};
+use labelfuse::daemon::scheduler::{Accepted, ReadyScan, Scheduler};
+use labelfuse::daemon::wire::SenderKind;
+use labelfuse::fusion::gci::fuse_tracks;
+use labelfuse::fusion::{ConsensusLabels, FusionParams};
+use labelfuse::numerics::gaussian::Mixture;
+use labelfuse::types::{FusedTrack, Label, Source, Track};
+use nalgebra::{Matrix4, Vector4};
+
+fn ms(t: u64) -> Duration {
+    Duration::from_millis(t)
+}
+
+/// A scheduler of `inputs` inputs over `scans` scans, deadline `deadline` ms,
+/// started at 0. Messages are `(input, scan)` so tests can see who arrived.
+fn scheduler(inputs: usize, scans: u32, deadline: u64) -> Scheduler<(usize, u32)> {
+    Scheduler::new(inputs, scans, ms(deadline), ms(0))
+}
+
+fn send(s: &mut Scheduler<(usize, u32)>, input: usize, scan: u32, t: u64) -> Accepted {
+    s.accept(input, scan, (input, scan), ms(t))
+}
+
+fn inputs_of(ready: &ReadyScan<(usize, u32)>) -> Vec<usize> {
+    ready.arrived.iter().map(|(i, _)| *i).collect()
+}
+
+#[test]
+fn all_inputs_on_time_fuse_each_scan_when_the_last_arrives() {
+    let mut s = scheduler(3, 5, 500);
+    assert_eq!(s.wait_time(ms(0)), None, "nothing pending: wait for a message");
+    for k in 0..5u32 {
+        let t = 100 * k as u64;
+        send(&mut s, 0, k, t);
+        send(&mut s, 2, k, t + 1);
+        assert_eq!(s.due(ms(t + 1)), None, "scan {k} waits for input 1");
+        assert_eq!(s.wait_time(ms(t + 1)), Some(ms(499)));
+        send(&mut s, 1, k, t + 2);
+        let ready = s.due(ms(t + 2)).expect("complete");
+        assert_eq!(
+            (ready.scan, ready.complete, inputs_of(&ready)),
+            (k, true, vec![0, 1, 2])
+        );
+        assert_eq!(s.due(ms(t + 2)), None);
+    }
+    assert!(s.finished());
+}
+
+#[test]
+fn a_late_input_is_left_out_at_the_deadline_and_its_message_dropped() {
+    let mut s = scheduler(3, 2, 500);
+    send(&mut s, 0, 0, 10);
+    send(&mut s, 1, 0, 20);
+    assert_eq!(s.due(ms(509)), None, "the deadline runs from the first message");
+    let ready = s.due(ms(510)).expect("deadline passed");
+    assert_eq!((ready.complete, inputs_of(&ready)), (false, vec![0, 1]));
+    assert_eq!(send(&mut s, 2, 0, 600), Accepted::Late);
+    assert_eq!(s.next_scan(), 1);
+}
+
+#[test]
+fn a_dead_input_costs_one_deadline_per_scan_and_never_stalls() {
+    let mut s = scheduler(3, 4, 200);
+    let mut fused_at = Vec::new();
+    let mut t = 0;
+    for k in 0..4u32 {
+        send(&mut s, 0, k, t);
+        send(&mut s, 1, k, t);
+        // The shell blocks for wait_time, then asks again.
+        let wake = t + s.wait_time(ms(t)).expect("pending").as_millis() as u64;
+        let ready = s.due(ms(wake)).expect("due at the deadline");
+        assert_eq!((ready.scan, ready.complete, inputs_of(&ready)), (k, false, vec![0, 1]));
+        fused_at.push(wake);
+        t = wake + 10;
+    }
+    assert_eq!(fused_at, vec![200, 410, 620, 830]);
+    assert!(s.finished());
+    assert_eq!(s.due(ms(10_000)), None);
+}
+
+#[test]
+fn a_restarted_input_rejoins_at_the_scan_it_sends() {
+    let mut s = scheduler(2, 12, 100);
+    let mut complete = Vec::new();
+    for k in 0..12u32 {
+        let t = 1000 * k as u64;
+        send(&mut s, 0, k, t);
+        // Input 1 is down for scans 4..8 and comes back at scan 8.
+        if !(4..8).contains(&k) {
+            send(&mut s, 1, k, t + 5);
+        }
+        let ready = s.due(ms(t + 100)).expect("complete or expired");
+        assert_eq!(ready.scan, k);
+        complete.push(ready.complete);
+    }
+    let expected: Vec<bool> = (0..12).map(|k| !(4..8).contains(&k)).collect();
+    assert_eq!(complete, expected);
+}
+
+#[test]
+fn a_burst_of_early_scans_does_not_use_up_later_deadlines() {
+    // Input 0 sends scans 0..8 at once; inputs 1 and 2 send scan k at 100 k ms.
+    // Were the deadline counted from the first message of each scan, scans
+    // 3.. would expire at 250 ms, before the other inputs send them.
+    let mut s = scheduler(3, 8, 250);
+    for k in 0..8 {
+        send(&mut s, 0, k, 0);
+    }
+    for k in 0..8u32 {
+        let t = 100 * k as u64;
+        assert_eq!(s.due(ms(t)), None, "scan {k} must wait for inputs 1 and 2");
+        send(&mut s, 1, k, t);
+        send(&mut s, 2, k, t);
+        let ready = s.due(ms(t)).expect("complete");
+        assert_eq!((ready.scan, ready.complete), (k, true));
+    }
+}
+
+#[test]
+fn deadlines_chain_from_when_the_previous_scan_was_fused() {
+    // Inputs 0 and 1 are ahead (scans 0..3 at t = 0); input 2 is dead.
+    let mut s = scheduler(3, 3, 100);
+    for k in 0..3 {
+        send(&mut s, 0, k, 0);
+        send(&mut s, 1, k, 0);
+    }
+    assert_eq!(s.due(ms(99)), None);
+    assert_eq!(s.due(ms(100)).map(|r| r.scan), Some(0));
+    assert_eq!(s.due(ms(100)), None, "scan 1's deadline starts when scan 0 was fused");
+    assert_eq!(s.wait_time(ms(150)), Some(ms(50)));
+    assert_eq!(s.due(ms(199)), None);
+    assert_eq!(s.due(ms(200)).map(|r| r.scan), Some(1));
+    assert_eq!(s.due(ms(300)).map(|r| r.scan), Some(2));
+}
+
+#[test]
+fn a_scan_nobody_sent_is_fused_empty_at_the_deadline_of_a_later_one() {
+    let mut s = scheduler(2, 3, 100);
+    send(&mut s, 0, 0, 0);
+    send(&mut s, 1, 0, 0);
+    assert!(s.due(ms(0)).is_some_and(|r| r.complete));
+    // Scan 1 never comes; scan 2 does.
+    send(&mut s, 0, 2, 50);
+    send(&mut s, 1, 2, 60);
+    assert_eq!(s.due(ms(149)), None);
+    let empty = s.due(ms(150)).expect("scan 1 expired");
+    assert_eq!((empty.scan, empty.complete, empty.arrived.len()), (1, false, 0));
+    assert!(s.due(ms(150)).is_some_and(|r| r.scan == 2 && r.complete));
+}
+
+#[test]
+fn a_newer_message_of_a_pending_scan_replaces_the_older() {
+    let mut s: Scheduler<&str> = Scheduler::new(2, 1, ms(100), ms(0));
+    s.accept(0, 0, "first", ms(0));
+    s.accept(0, 0, "second", ms(1));
+    s.accept(1, 0, "other", ms(2));
+    let ready = s.due(ms(2)).expect("complete");
+    assert_eq!(ready.arrived, vec![(0, "second"), (1, "other")]);
+}
+
+fn track(label: (u32, u32), x: f64, r: f64) -> Track {
+    Track {
+        label: Label::new(label.0, label.1),
+        existence: r,
+        density: Mixture::single(Vector4::new(x, 0.0, 1.0, 0.0), Matrix4::identity() * 4.0),
+    }
+}
+
+fn input(name: &str, source: Source, weight: f64) -> FusionInput {
+    FusionInput {
+        name: name.into(),
+        source,
+        weight,
+        sender: name.into(),
+        kind: SenderKind::Sensor,
+    }
+}
+
+#[test]
+fn a_ready_scan_is_fused_with_weights_renormalised_over_what_arrived() {
+    let inputs = [
+        input("sensor/1", Source::Sensor(1), 0.2),
+        input("sensor/2", Source::Sensor(2), 0.3),
+        input("sensor/3", Source::Sensor(3), 0.5),
+    ];
+    let (a, c) = (track((0, 0), 0.0, 0.9), track((0, 4), 1.0, 0.8));
+    let ready = ReadyScan {
+        scan: 7,
+        arrived: vec![
+            (
+                0,
+                Arrival {
+                    tracks: vec![a.clone()],
+                    sent_ns: 5,
+                },
+            ),
+            (
+                2,
+                Arrival {
+                    tracks: vec![c.clone()],
+                    sent_ns: 9,
+                },
+            ),
+        ],
+        complete: false,
+    };
+    let params = FusionParams::default();
+    let out = fuse_ready(ready, &inputs, &params, &mut ConsensusLabels::new()).unwrap();
+    assert_eq!(out.contributors, vec!["sensor/1", "sensor/3"]);
+    assert_eq!((out.scan, out.complete, out.last_sent_ns), (7, false, 9));
+    assert_eq!(out.tracks.len(), 1);
+    // Sensor 2 is missing: the weights are 0.2 / 0.7 and 0.5 / 0.7.
+    let (mut want, _) = fuse_tracks(&a, &c, 0.2 / 0.7, 0.5 / 0.7).unwrap();
+    want.density.manage_density(&params.mixture);
+    assert_relative_eq!(out.tracks[0].track.existence, want.existence, max_relative = 1e-12);
+    assert_relative_eq!(
+        out.tracks[0].track.density.moments().1,
+        want.density.moments().1,
+        max_relative = 1e-12
+    );
+    assert_eq!(
+        out.tracks[0].sources,
+        vec![
+            (Source::Sensor(1), Label::new(0, 0)),
+            (Source::Sensor(3), Label::new(0, 4))
+        ]
+    );
+}
+
+#[test]
+fn a_sensor_numbered_like_a_fusion_node_is_another_source() {
+    // With fusion nodes packed into the sensor ids (10 000 + index), sensor
+    // 10 000 and fusion node 0 were one source: the consensus carried a label
+    // over from one to the other.
+    let local = Label::new(3, 0);
+    let fused = |source| FusedTrack {
+        track: track((0, 0), 0.0, 0.9),
+        sources: vec![(source, local)],
+    };
+    let mut labels = ConsensusLabels::new();
+    let mut first = vec![fused(Source::Sensor(10_000))];
+    labels.assign(0, &mut first);
+    let mut second = vec![fused(Source::Fusion(0))];
+    labels.assign(1, &mut second);
+    assert_eq!(first[0].track.label, Label::new(0, 0));
+    assert_eq!(second[0].track.label, Label::new(1, 0), "a new consensus label");
+    let mut third = vec![fused(Source::Fusion(0))];
+    labels.assign(2, &mut third);
+    assert_eq!(third[0].track.label, Label::new(1, 0), "kept while its source stays");
+}

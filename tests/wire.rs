@@ -64,7 +64,7 @@ fn round_trip_is_bit_exact_through_uninitialised_memory() {
 }
 
 #[test]
-fn every_bad_message_is_a_typed_error() {
+fn every_bad_header_or_frame_is_a_typed_error() {
     let good = Payload::from_tracks(&tracks());
     let (bytes, crc) = wire::encode_to_vec(&good);
     let h = header(&bytes, crc);
@@ -125,7 +125,11 @@ fn every_bad_message_is_a_typed_error() {
     trailing.push(0);
     let th = header(&trailing, crc32fast::hash(&trailing));
     assert!(matches!(check(&th, &trailing, 1 << 20), Err(DecodeError::Trailing(1))));
+}
 
+#[test]
+fn every_bad_payload_value_is_a_typed_error() {
+    let good = Payload::from_tracks(&tracks());
     let reencode = |p: &Payload| {
         let (b, c) = wire::encode_to_vec(p);
         wire::decode(&header(&b, c), &b, 1 << 20)

@@ -161,6 +161,12 @@ impl NetworkConfig {
                 c.fail(format!("sensors[{i}].id"), format!("duplicate sensor {}", s.id));
             }
         }
+        self.check_fusion(&mut c);
+        c.problems
+    }
+
+    /// The `[[fusion]]` nodes: names, connections, and no cycle.
+    fn check_fusion(&self, c: &mut Checker) {
         if self.fusion.is_empty() {
             c.fail("fusion", "expected at least one [[fusion]] node");
         }
@@ -209,7 +215,6 @@ impl NetworkConfig {
                 "fusion_inputs form a cycle: each node would wait for the other",
             );
         }
-        c.problems
     }
 
     fn fusion_cycle(&self) -> bool {

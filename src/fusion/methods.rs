@@ -208,6 +208,45 @@ pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
     fold_sensors(inputs, |fused, next, weights| gmb_fold(fused, next, weights, params))
 }
 
+/// The Murty costs of GCI-GMB: `ln((a + b)/b)` of every pair within the
+/// spatial gate, and a free "unpaired" column per row. Pairs whose gain is
+/// below 1e-9 are left out: pairing them would change a map's weight by less
+/// than that, yet each would add a near-tied map to the K best.
+fn gmb_costs(
+    fused: &[FusedTrack],
+    next: &SensorPosterior,
+    (w1, w2): (f64, f64),
+    params: &FusionParams,
+) -> Result<CostMatrix, NumericError> {
+    let (n1, n2) = (fused.len(), next.tracks.len());
+    let p2: Vec<Prepared<4>> = next
+        .tracks
+        .iter()
+        .map(|t| Prepared::new(&t.density))
+        .collect::<Result<_, _>>()?;
+    let mut costs = CostMatrix::forbidden(n1, n2 + n1).expect("rows never exceed columns");
+    for (i, f) in fused.iter().enumerate() {
+        let pa = Prepared::new(&f.track.density)?;
+        for (j, (t2, pb)) in next.tracks.iter().zip(&p2).enumerate() {
+            if -gci::log_normaliser_upper_bound(&pa, pb, w1, w2) > params.spatial_gate {
+                continue;
+            }
+            let log_k = log_normaliser_prepared(&pa, pb, w1, w2)?;
+            if -log_k > params.spatial_gate {
+                continue;
+            }
+            let (la, lb) = gci::bernoulli_terms(f.track.existence, t2.existence, log_k, w1, w2);
+            // −ln(1 + a/b), never positive.
+            let cost = -(la - lb).exp().ln_1p();
+            if cost < -1e-9 {
+                costs.set(i, j, cost).expect("finite");
+            }
+        }
+        costs.set(i, n2 + i, 0.0).expect("finite");
+    }
+    Ok(costs)
+}
+
 fn gmb_fold(
     fused: &[FusedTrack],
     next: &SensorPosterior,
@@ -222,35 +261,7 @@ fn gmb_fold(
         input: next.source,
         cause,
     };
-    // ln((a + b)/b) of every pair within the spatial gate. Pairs whose gain
-    // is below 1e-9 are left out: pairing them would change a map's weight by
-    // less than that, yet each would add a near-tied map to the K best.
-    let p2: Vec<Prepared<4>> = next
-        .tracks
-        .iter()
-        .map(|t| Prepared::new(&t.density))
-        .collect::<Result<_, _>>()
-        .map_err(numeric)?;
-    let mut costs = CostMatrix::forbidden(n1, n2 + n1).expect("rows never exceed columns");
-    for (i, f) in fused.iter().enumerate() {
-        let pa = Prepared::new(&f.track.density).map_err(numeric)?;
-        for (j, (t2, pb)) in next.tracks.iter().zip(&p2).enumerate() {
-            if -gci::log_normaliser_upper_bound(&pa, pb, w1, w2) > params.spatial_gate {
-                continue;
-            }
-            let log_k = log_normaliser_prepared(&pa, pb, w1, w2).map_err(numeric)?;
-            if -log_k > params.spatial_gate {
-                continue;
-            }
-            let (la, lb) = gci::bernoulli_terms(f.track.existence, t2.existence, log_k, w1, w2);
-            // −ln(1 + a/b), never positive.
-            let cost = -(la - lb).exp().ln_1p();
-            if cost < -1e-9 {
-                costs.set(i, j, cost).expect("finite");
-            }
-        }
-        costs.set(i, n2 + i, 0.0).expect("finite");
-    }
+    let costs = gmb_costs(fused, next, (w1, w2), params).map_err(numeric)?;
     let maps = murty(&costs, params.gmb_hypotheses);
     let best = maps.first().map_or(0.0, |m| m.cost);
     let weights: Vec<f64> = maps.iter().map(|m| (best - m.cost).exp()).collect();

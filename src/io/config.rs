@@ -15,7 +15,7 @@ use crate::eval::sim::TargetSpec;
 use crate::eval::{Scenario, Sensor};
 use crate::filter::{LmbParams, PhdParams};
 use crate::fusion::{FusionParams, WeightRule};
-use crate::models::{BirthKind, BirthModel, MotionModel, Region, SensorModel};
+use crate::models::{AdaptiveBirth, BirthKind, BirthModel, MotionModel, Region, SensorModel};
 use crate::numerics::gaussian::GmParams;
 
 /// The motion model's parameters.
@@ -289,30 +289,7 @@ impl ScenarioConfig {
         c.probability("sensor.detection_probability", self.sensor.detection_probability, false);
         c.positive("sensor.noise_std", self.sensor.noise_std);
         c.non_negative("sensor.clutter_rate", self.sensor.clutter_rate);
-        if self.sensors.is_empty() {
-            c.fail("sensors", "expected at least one [[sensors]] entry");
-        }
-        for (i, s) in self.sensors.iter().enumerate() {
-            let p = format!("sensors[{i}]");
-            if s.id == 0 {
-                c.fail(format!("{p}.id"), "sensor ids start at 1");
-            }
-            if self.sensors[..i].iter().any(|o| o.id == s.id) {
-                c.fail(format!("{p}.id"), format!("duplicate sensor id {}", s.id));
-            }
-            if let Some(v) = s.detection_probability {
-                c.probability(&format!("{p}.detection_probability"), v, false);
-            }
-            if let Some(v) = s.noise_std {
-                c.positive(&format!("{p}.noise_std"), v);
-            }
-            if let Some(v) = s.clutter_rate {
-                c.non_negative(&format!("{p}.clutter_rate"), v);
-            }
-            if let Some(pos) = s.position {
-                c.finite(&format!("{p}.position"), &pos);
-            }
-        }
+        self.check_sensors(&mut c);
         for (i, t) in self.targets.iter().enumerate() {
             let p = format!("targets[{i}]");
             if t.born >= t.dies {
@@ -337,11 +314,7 @@ impl ScenarioConfig {
         }
         c.probability("filter.gate_probability", f.gate_probability, true);
         check_mixture(&mut c, "phd.mixture", &self.phd.mixture);
-        let b = &self.phd.birth;
-        c.probability("phd.birth.max_existence", b.max_existence, false);
-        c.non_negative("phd.birth.expected_births", b.expected_births);
-        c.positive("phd.birth.position_std", b.position_std);
-        c.positive("phd.birth.velocity_std", b.velocity_std);
+        check_adaptive_birth(&mut c, "phd.birth", &self.phd.birth);
         self.check_fusion(&mut c);
         let m = &self.metrics;
         if !(m.ospa_order.is_finite() && m.ospa_order >= 1.0) {
@@ -353,6 +326,33 @@ impl ScenarioConfig {
         c.positive("metrics.ospa_cutoff", m.ospa_cutoff);
         c.at_least("metrics.ospa2_window", m.ospa2_window, 1);
         c.problems
+    }
+
+    fn check_sensors(&self, c: &mut Checker) {
+        if self.sensors.is_empty() {
+            c.fail("sensors", "expected at least one [[sensors]] entry");
+        }
+        for (i, s) in self.sensors.iter().enumerate() {
+            let p = format!("sensors[{i}]");
+            if s.id == 0 {
+                c.fail(format!("{p}.id"), "sensor ids start at 1");
+            }
+            if self.sensors[..i].iter().any(|o| o.id == s.id) {
+                c.fail(format!("{p}.id"), format!("duplicate sensor id {}", s.id));
+            }
+            if let Some(v) = s.detection_probability {
+                c.probability(&format!("{p}.detection_probability"), v, false);
+            }
+            if let Some(v) = s.noise_std {
+                c.positive(&format!("{p}.noise_std"), v);
+            }
+            if let Some(v) = s.clutter_rate {
+                c.non_negative(&format!("{p}.clutter_rate"), v);
+            }
+            if let Some(pos) = s.position {
+                c.finite(&format!("{p}.position"), &pos);
+            }
+        }
     }
 
     fn check_fusion(&self, c: &mut Checker) {
@@ -390,11 +390,7 @@ impl ScenarioConfig {
     }
 
     fn check_birth(&self, c: &mut Checker) {
-        let a = &self.birth.adaptive;
-        c.probability("birth.adaptive.max_existence", a.max_existence, false);
-        c.non_negative("birth.adaptive.expected_births", a.expected_births);
-        c.positive("birth.adaptive.position_std", a.position_std);
-        c.positive("birth.adaptive.velocity_std", a.velocity_std);
+        check_adaptive_birth(c, "birth.adaptive", &self.birth.adaptive);
         if self.birth.kind == BirthKind::Prior && self.birth.locations.is_empty() {
             c.fail(
                 "birth.locations",
@@ -410,6 +406,13 @@ impl ScenarioConfig {
             c.probability(&format!("{p}.existence"), l.existence, false);
         }
     }
+}
+
+fn check_adaptive_birth(c: &mut Checker, path: &str, a: &AdaptiveBirth) {
+    c.probability(&format!("{path}.max_existence"), a.max_existence, false);
+    c.non_negative(&format!("{path}.expected_births"), a.expected_births);
+    c.positive(&format!("{path}.position_std"), a.position_std);
+    c.positive(&format!("{path}.velocity_std"), a.velocity_std);
 }
 
 fn check_mixture(c: &mut Checker, path: &str, m: &GmParams) {

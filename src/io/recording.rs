@@ -88,6 +88,49 @@ pub fn write_run(data: &RunData, out: impl Write, file: &str) -> Result<(), Reco
     w.flush().map_err(|e| csv_err(e.into()))
 }
 
+/// One row, checked.
+enum Parsed {
+    Truth(u32, TruthPoint),
+    Report(u32, u32, Measurement, Origin),
+}
+
+/// Checks one row: finite values, the fields its kind needs, a known kind.
+fn parse_row(row: Row) -> Result<Parsed, String> {
+    if !(row.x.is_finite() && row.y.is_finite()) {
+        return Err(format!("x, y must be finite, found {}, {}", row.x, row.y));
+    }
+    match row.kind.as_str() {
+        "truth" => {
+            let (Some(id), Some(vx), Some(vy)) = (row.id, row.vx, row.vy) else {
+                return Err("a truth row needs id, vx and vy".into());
+            };
+            if !(vx.is_finite() && vy.is_finite()) {
+                return Err("vx, vy must be finite".into());
+            }
+            let state = State::new(row.x, row.y, vx, vy);
+            Ok(Parsed::Truth(row.scan, TruthPoint { id, state }))
+        }
+        kind @ ("target" | "clutter" | "measurement") => {
+            let Some(sensor) = row.sensor else {
+                return Err(format!("a {kind} row needs a sensor"));
+            };
+            if sensor == 0 {
+                return Err("sensors are numbered from 1".into());
+            }
+            let origin = match (kind, row.id) {
+                ("target", Some(id)) => Origin::Target(id),
+                ("target", None) => return Err("a target row needs an id".into()),
+                ("clutter", _) => Origin::Clutter,
+                _ => Origin::Unknown,
+            };
+            Ok(Parsed::Report(row.scan, sensor, Measurement::new(row.x, row.y), origin))
+        }
+        other => Err(format!(
+            "unknown kind `{other}` (expected truth, target, clutter or measurement)"
+        )),
+    }
+}
+
 /// Reads a recording. Sensors come out in increasing id order; a scan with
 /// no row for a sensor is an empty scan for it.
 pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError> {
@@ -103,60 +146,25 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
     let mut record = csv::StringRecord::new();
     while reader.read_record(&mut record).map_err(csv_err)? {
         let line = record.position().map_or(0, |p| p.line());
-        let row: Row = record.deserialize(Some(&headers)).map_err(|e| RecordingError::Row {
-            file: name.clone(),
-            line,
-            message: e.to_string(),
-        })?;
         let bad = |message: String| RecordingError::Row {
             file: name.clone(),
             line,
             message,
         };
-        if !(row.x.is_finite() && row.y.is_finite()) {
-            return Err(bad(format!("x, y must be finite, found {}, {}", row.x, row.y)));
-        }
-        match row.kind.as_str() {
-            "truth" => {
-                let (Some(id), Some(vx), Some(vy)) = (row.id, row.vx, row.vy) else {
-                    return Err(bad("a truth row needs id, vx and vy".into()));
-                };
-                if !(vx.is_finite() && vy.is_finite()) {
-                    return Err(bad("vx, vy must be finite".into()));
-                }
-                truth_rows.push((
-                    row.scan,
-                    TruthPoint {
-                        id,
-                        state: State::new(row.x, row.y, vx, vy),
-                    },
-                ));
-            }
-            kind @ ("target" | "clutter" | "measurement") => {
-                let Some(sensor) = row.sensor else {
-                    return Err(bad(format!("a {kind} row needs a sensor")));
-                };
-                if sensor == 0 {
-                    return Err(bad("sensors are numbered from 1".into()));
-                }
-                let origin = match (kind, row.id) {
-                    ("target", Some(id)) => Origin::Target(id),
-                    ("target", None) => return Err(bad("a target row needs an id".into())),
-                    ("clutter", _) => Origin::Clutter,
-                    _ => Origin::Unknown,
-                };
-                reports.push((row.scan, sensor, Measurement::new(row.x, row.y), origin));
-            }
-            other => {
-                return Err(bad(format!(
-                    "unknown kind `{other}` (expected truth, target, clutter or measurement)"
-                )));
-            }
+        let row: Row = record.deserialize(Some(&headers)).map_err(|e| bad(e.to_string()))?;
+        match parse_row(row).map_err(bad)? {
+            Parsed::Truth(scan, point) => truth_rows.push((scan, point)),
+            Parsed::Report(scan, sensor, z, origin) => reports.push((scan, sensor, z, origin)),
         }
     }
     if reports.is_empty() {
         return Err(RecordingError::Empty { file: name });
     }
+    Ok(assemble(truth_rows, reports))
+}
+
+/// The run of the checked rows: a scan per number up to the largest.
+fn assemble(truth_rows: Vec<(u32, TruthPoint)>, reports: Vec<(u32, u32, Measurement, Origin)>) -> RunData {
     let scans = reports
         .iter()
         .map(|r| r.0)
@@ -188,5 +196,5 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
         }
         t
     });
-    Ok(RunData { scans, truth, sensors })
+    RunData { scans, truth, sensors }
 }

@@ -123,28 +123,45 @@ pub fn best_assignment(costs: &CostMatrix) -> Option<Assignment> {
     solve(costs, &mut Workspace::default())
 }
 
+impl Workspace {
+    /// Sizes the buffers for an `n × m` problem and clears the solution.
+    fn reset(&mut self, n: usize, m: usize) {
+        fn fill<T: Clone>(v: &mut Vec<T>, len: usize, x: T) {
+            v.clear();
+            v.resize(len, x);
+        }
+        fill(&mut self.u, n, 0.0);
+        fill(&mut self.v, m, 0.0);
+        fill(&mut self.col4row, n, NONE);
+        fill(&mut self.row4col, m, NONE);
+        fill(&mut self.path, m, NONE);
+        fill(&mut self.visited_row, n, false);
+        fill(&mut self.visited_col, m, false);
+        fill(&mut self.shortest, m, f64::INFINITY);
+    }
+}
+
 fn solve(costs: &CostMatrix, ws: &mut Workspace) -> Option<Assignment> {
-    let (n, m) = (costs.rows, costs.cols);
-    let reset = |v: &mut Vec<f64>, len: usize, x: f64| {
-        v.clear();
-        v.resize(len, x);
-    };
-    reset(&mut ws.u, n, 0.0);
-    reset(&mut ws.v, m, 0.0);
-    ws.col4row.clear();
-    ws.col4row.resize(n, NONE);
-    ws.row4col.clear();
-    ws.row4col.resize(m, NONE);
-    ws.path.clear();
-    ws.path.resize(m, NONE);
-    ws.visited_row.clear();
-    ws.visited_row.resize(n, false);
-    ws.visited_col.clear();
-    ws.visited_col.resize(m, false);
+    ws.reset(costs.rows, costs.cols);
+    for cur_row in 0..costs.rows {
+        let (sink, min_val) = shortest_augmenting_path(costs, ws, cur_row)?;
+        update_duals(ws, cur_row, min_val);
+        augment(ws, cur_row, sink);
+    }
+    let cost = costs.cost_of(&ws.col4row);
+    Some(Assignment {
+        cols: ws.col4row.clone(),
+        cost,
+    })
+}
+
+/// The Dijkstra-like search from row `cur_row` over reduced costs: the free
+/// column it reaches first (the sink) and the path length to it; None when
+/// every column left is at `+∞`.
+fn shortest_augmenting_path(costs: &CostMatrix, ws: &mut Workspace, cur_row: usize) -> Option<(usize, f64)> {
     let Workspace {
         u,
         v,
-        col4row,
         row4col,
         shortest,
         path,
@@ -153,71 +170,69 @@ fn solve(costs: &CostMatrix, ws: &mut Workspace) -> Option<Assignment> {
         visited_col,
         ..
     } = ws;
+    shortest.fill(f64::INFINITY);
+    path.fill(NONE);
+    visited_row.fill(false);
+    visited_col.fill(false);
+    remaining.clear();
+    remaining.extend((0..costs.cols).rev());
+    let mut min_val = 0.0;
+    let mut i = cur_row;
+    loop {
+        visited_row[i] = true;
+        let mut lowest = f64::INFINITY;
+        let mut index = NONE;
+        for (it, &j) in remaining.iter().enumerate() {
+            let reduced = min_val + costs.get(i, j) - u[i] - v[j];
+            if reduced < shortest[j] {
+                path[j] = i;
+                shortest[j] = reduced;
+            }
+            // Prefer a free column on ties: it ends the search sooner.
+            if shortest[j] < lowest || (shortest[j] == lowest && row4col[j] == NONE) {
+                lowest = shortest[j];
+                index = it;
+            }
+        }
+        min_val = lowest;
+        if !min_val.is_finite() {
+            return None;
+        }
+        let j = remaining.swap_remove(index);
+        visited_col[j] = true;
+        if row4col[j] == NONE {
+            return Some((j, min_val));
+        }
+        i = row4col[j];
+    }
+}
 
-    for cur_row in 0..n {
-        reset(shortest, m, f64::INFINITY);
-        path.fill(NONE);
-        visited_row.fill(false);
-        visited_col.fill(false);
-        remaining.clear();
-        remaining.extend((0..m).rev());
-        let mut min_val = 0.0;
-        let mut i = cur_row;
-        let sink = loop {
-            visited_row[i] = true;
-            let mut lowest = f64::INFINITY;
-            let mut index = NONE;
-            for (it, &j) in remaining.iter().enumerate() {
-                let reduced = min_val + costs.get(i, j) - u[i] - v[j];
-                if reduced < shortest[j] {
-                    path[j] = i;
-                    shortest[j] = reduced;
-                }
-                // Prefer a free column on ties: it ends the search sooner.
-                if shortest[j] < lowest || (shortest[j] == lowest && row4col[j] == NONE) {
-                    lowest = shortest[j];
-                    index = it;
-                }
-            }
-            min_val = lowest;
-            if !min_val.is_finite() {
-                return None;
-            }
-            let j = remaining.swap_remove(index);
-            visited_col[j] = true;
-            if row4col[j] == NONE {
-                break j;
-            }
-            i = row4col[j];
-        };
-        // Update the dual potentials along the search tree.
-        u[cur_row] += min_val;
-        for r in 0..n {
-            if visited_row[r] && r != cur_row {
-                u[r] += min_val - shortest[col4row[r]];
-            }
-        }
-        for c in 0..m {
-            if visited_col[c] {
-                v[c] -= min_val - shortest[c];
-            }
-        }
-        // Augment along the alternating path ending at `sink`.
-        let mut j = sink;
-        loop {
-            let r = path[j];
-            row4col[j] = r;
-            std::mem::swap(&mut col4row[r], &mut j);
-            if r == cur_row {
-                break;
-            }
+/// Updates the dual potentials along the search tree of `cur_row`.
+fn update_duals(ws: &mut Workspace, cur_row: usize, min_val: f64) {
+    ws.u[cur_row] += min_val;
+    for r in 0..ws.u.len() {
+        if ws.visited_row[r] && r != cur_row {
+            ws.u[r] += min_val - ws.shortest[ws.col4row[r]];
         }
     }
-    let cost = costs.cost_of(col4row);
-    Some(Assignment {
-        cols: col4row.clone(),
-        cost,
-    })
+    for c in 0..ws.v.len() {
+        if ws.visited_col[c] {
+            ws.v[c] -= min_val - ws.shortest[c];
+        }
+    }
+}
+
+/// Augments along the alternating path from `cur_row` ending at `sink`.
+fn augment(ws: &mut Workspace, cur_row: usize, sink: usize) {
+    let mut j = sink;
+    loop {
+        let r = ws.path[j];
+        ws.row4col[j] = r;
+        std::mem::swap(&mut ws.col4row[r], &mut j);
+        if r == cur_row {
+            break;
+        }
+    }
 }
 
 /// A node of Murty's partition: a solution and the constraints it was found

@@ -1,5 +1,5 @@
 //! The LMB update against brute-force enumeration of every joint association
-//! with the three outcomes of math.md (absent, missed, measurement j).
+//! with the three outcomes of docs/math.md section 2 (absent, missed, measurement j).
 
 mod common;
 

@@ -24,7 +24,7 @@ fn permutations(n: usize) -> Vec<Vec<usize>> {
     out
 }
 
-/// Definition of math.md section 9, minimised over every permutation of the
+/// Definition of docs/math.md section 9, minimised over every permutation of the
 /// larger set.
 fn ospa_brute(x: &[Position], y: &[Position], p: f64, c: f64) -> f64 {
     let (s, l) = if x.len() <= y.len() { (x, y) } else { (y, x) };

@@ -1,4 +1,4 @@
-//! Performance metrics (math.md section 9): OSPA per scan, OSPA(2) over
+//! Performance metrics (docs/math.md section 9): OSPA per scan, OSPA(2) over
 //! tracks in a sliding window (label consistency), cardinality.
 
 use std::collections::BTreeMap;

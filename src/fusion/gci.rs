@@ -1,5 +1,5 @@
 //! Generalized covariance intersection (GCI) of Gaussian mixtures and of
-//! Bernoulli tracks (math.md sections 5 and 6), and the Rényi-divergence cost
+//! Bernoulli tracks (docs/math.md sections 5 and 6), and the Rényi-divergence cost
 //! between two tracks (section 7).
 //!
 //! The power of a mixture uses the approximation of Battistelli et al.:
@@ -221,7 +221,7 @@ pub fn bernoulli_terms(r1: f64, r2: f64, log_k: f64, w1: f64, w2: f64) -> (f64, 
 }
 
 /// The GCI of two Bernoulli tracks with weights ω1 + ω2 = 1: existence
-/// `r = a / (a + b)` and density `p1^ω1 p2^ω2 / K` (math.md section 6). The
+/// `r = a / (a + b)` and density `p1^ω1 p2^ω2 / K` (docs/math.md section 6). The
 /// label is `t1`'s. Also returns `ln(a + b)`, the pair's fusion likelihood
 /// used by GCI-GMB.
 pub fn fuse_tracks(t1: &Track, t2: &Track, w1: f64, w2: f64) -> Result<(Track, f64), NumericError> {

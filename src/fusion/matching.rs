@@ -9,7 +9,7 @@ use crate::types::Track;
 use super::gci::{Prepared, log_normaliser_prepared, log_normaliser_upper_bound, renyi_from_log_k};
 
 /// The matching cost matrix `C_ij = R_α(π1^(i) ‖ π2^(j))` (Rényi divergence
-/// between Bernoulli tracks, math.md section 7); `+∞` for pairs outside the
+/// between Bernoulli tracks, docs/math.md section 7); `+∞` for pairs outside the
 /// spatial gate.
 pub fn matching_costs<'a>(
     t1: impl IntoIterator<Item = &'a Track>,

@@ -30,7 +30,7 @@ fn write_err(file: &Path, e: impl Into<Box<dyn std::error::Error + Send + Sync>>
     }
 }
 
-/// `summary.json` as design.md specifies it.
+/// `summary.json`, as the README documents it.
 #[derive(Serialize)]
 pub struct Summary<'a> {
     pub scenario: &'a str,

@@ -1,4 +1,4 @@
-//! Birth models (math.md section 3): adaptive birth (ABP), where every
+//! Birth models (docs/math.md section 3): adaptive birth (ABP), where every
 //! measurement proposes a new track for the next scan, and prior-knowledge
 //! birth (PBP), a fixed list of birth locations added every scan.
 
@@ -39,7 +39,7 @@ pub struct AdaptiveBirth {
 
 impl Default for AdaptiveBirth {
     fn default() -> Self {
-        // r_Bmax = 0.03 as in math.md. λB = 0.3 lets r_B reach that cap with
+        // r_Bmax = 0.03 (docs/math.md section 11). λB = 0.3 lets r_B reach that cap with
         // the ~10 unexplained reports of a typical scan, so that a new target
         // is confirmed (r > 0.5) on its second detection; σp = 3σε, and
         // 30 m/s covers the scenarios' speeds (up to 25 m/s).

@@ -76,7 +76,7 @@ impl<const D: usize> Component<D> {
     }
 }
 
-/// Parameters of Gaussian-mixture management (math.md section 1).
+/// Parameters of Gaussian-mixture management (docs/math.md section 5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GmParams {

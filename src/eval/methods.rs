@@ -1,5 +1,5 @@
 //! The methods as runners built from parts: each [`Method`] becomes a
-//! [`Runner`] that turns one scan of local filters into estimates. Local
+//! runner that turns one scan of local filters into estimates. Local
 //! filters that several methods read are stepped once per scan and shared;
 //! with `fusion.feedback` a fusion method owns its local filters instead and
 //! overwrites their priors with its fused posterior.

@@ -1,6 +1,6 @@
 //! Files in and out: scenario files ([`config`]), measurement recordings
 //! ([`recording`]), and an evaluation's reports ([`report`]) and figures
-//! ([`plots`], feature `plots`). Above [`crate::eval`]: it builds its
+//! (`plots`, feature `plots`). Above [`crate::eval`]: it builds its
 //! scenarios and writes its results.
 
 pub mod config;

@@ -28,8 +28,13 @@ struct Row {
 /// Why a recording could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
-    #[error("{file}: line {line}: {message}")]
-    Row { file: String, line: u64, message: String },
+    #[error("{file}: line {line}")]
+    Row {
+        file: String,
+        line: u64,
+        #[source]
+        problem: RowProblem,
+    },
     #[error("{file}")]
     Csv {
         file: String,
@@ -38,6 +43,27 @@ pub enum RecordingError {
     },
     #[error("{file}: no measurement rows")]
     Empty { file: String },
+}
+
+/// What is wrong with one row.
+#[derive(Debug, thiserror::Error)]
+pub enum RowProblem {
+    #[error("a field does not parse")]
+    Fields(#[source] csv::Error),
+    #[error("x, y must be finite, found {0}, {1}")]
+    NotFinite(f64, f64),
+    #[error("a truth row needs id, vx and vy")]
+    TruthFields,
+    #[error("vx, vy must be finite")]
+    VelocityNotFinite,
+    #[error("a {0} row needs a sensor")]
+    NoSensor(String),
+    #[error("sensors are numbered from 1")]
+    SensorZero,
+    #[error("a target row needs an id")]
+    TargetId,
+    #[error("unknown kind `{0}` (expected truth, target, clutter or measurement)")]
+    Kind(String),
 }
 
 /// Writes a run's truth and every sensor's reports.
@@ -95,39 +121,37 @@ enum Parsed {
 }
 
 /// Checks one row: finite values, the fields its kind needs, a known kind.
-fn parse_row(row: Row) -> Result<Parsed, String> {
+fn parse_row(row: Row) -> Result<Parsed, RowProblem> {
     if !(row.x.is_finite() && row.y.is_finite()) {
-        return Err(format!("x, y must be finite, found {}, {}", row.x, row.y));
+        return Err(RowProblem::NotFinite(row.x, row.y));
     }
     match row.kind.as_str() {
         "truth" => {
             let (Some(id), Some(vx), Some(vy)) = (row.id, row.vx, row.vy) else {
-                return Err("a truth row needs id, vx and vy".into());
+                return Err(RowProblem::TruthFields);
             };
             if !(vx.is_finite() && vy.is_finite()) {
-                return Err("vx, vy must be finite".into());
+                return Err(RowProblem::VelocityNotFinite);
             }
             let state = State::new(row.x, row.y, vx, vy);
             Ok(Parsed::Truth(row.scan, TruthPoint { id, state }))
         }
         kind @ ("target" | "clutter" | "measurement") => {
             let Some(sensor) = row.sensor else {
-                return Err(format!("a {kind} row needs a sensor"));
+                return Err(RowProblem::NoSensor(kind.to_string()));
             };
             if sensor == 0 {
-                return Err("sensors are numbered from 1".into());
+                return Err(RowProblem::SensorZero);
             }
             let origin = match (kind, row.id) {
                 ("target", Some(id)) => Origin::Target(id),
-                ("target", None) => return Err("a target row needs an id".into()),
+                ("target", None) => return Err(RowProblem::TargetId),
                 ("clutter", _) => Origin::Clutter,
                 _ => Origin::Unknown,
             };
             Ok(Parsed::Report(row.scan, sensor, Measurement::new(row.x, row.y), origin))
         }
-        other => Err(format!(
-            "unknown kind `{other}` (expected truth, target, clutter or measurement)"
-        )),
+        other => Err(RowProblem::Kind(other.to_string())),
     }
 }
 
@@ -146,12 +170,14 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
     let mut record = csv::StringRecord::new();
     while reader.read_record(&mut record).map_err(csv_err)? {
         let line = record.position().map_or(0, |p| p.line());
-        let bad = |message: String| RecordingError::Row {
+        let bad = |problem| RecordingError::Row {
             file: name.clone(),
             line,
-            message,
+            problem,
         };
-        let row: Row = record.deserialize(Some(&headers)).map_err(|e| bad(e.to_string()))?;
+        let row: Row = record
+            .deserialize(Some(&headers))
+            .map_err(|e| bad(RowProblem::Fields(e)))?;
         match parse_row(row).map_err(bad)? {
             Parsed::Truth(scan, point) => truth_rows.push((scan, point)),
             Parsed::Report(scan, sensor, z, origin) => reports.push((scan, sensor, z, origin)),

@@ -253,6 +253,24 @@ impl<F: Filter> Runner for Local<F> {
 
 type LmbFusionFn = fn(&[SensorPosterior], &FusionParams) -> Result<Vec<FusedTrack>, FusionError>;
 
+/// The local filters a fusion reads at scan `k`: its own, stepped to `k`
+/// (feedback mode), or the shared ones.
+fn stepped_or_shared<'a, F: Filter>(
+    own: &'a mut Option<Bank<F>>,
+    shared: &'a Bank<F>,
+    data: &RunData,
+    k: usize,
+    run: u64,
+) -> Result<&'a Bank<F>, EvalError> {
+    match own {
+        Some(bank) => {
+            bank.step(data, k, run)?;
+            Ok(bank)
+        }
+        None => Ok(shared),
+    }
+}
+
 /// A fusion of the local LMB posteriors with persistent consensus labels.
 struct LmbFusion<'s> {
     fuse: LmbFusionFn,
@@ -265,10 +283,7 @@ struct LmbFusion<'s> {
 
 impl Runner for LmbFusion<'_> {
     fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Vec<Estimate>, EvalError> {
-        if let Some(own) = self.own.as_mut() {
-            own.step(data, k, run)?;
-        }
-        let bank = self.own.as_ref().unwrap_or(&shared.lmb);
+        let bank = stepped_or_shared(&mut self.own, &shared.lmb, data, k, run)?;
         let inputs: Vec<SensorPosterior> = bank
             .inputs(&self.weights)
             .into_iter()
@@ -297,10 +312,7 @@ struct PhdFusion<'s> {
 
 impl Runner for PhdFusion<'_> {
     fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Vec<Estimate>, EvalError> {
-        if let Some(own) = self.own.as_mut() {
-            own.step(data, k, run)?;
-        }
-        let bank = self.own.as_ref().unwrap_or(&shared.phd);
+        let bank = stepped_or_shared(&mut self.own, &shared.phd, data, k, run)?;
         let inputs: Vec<SensorIntensity> = bank
             .inputs(&self.weights)
             .into_iter()
@@ -329,16 +341,13 @@ fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn 
     let feedback = scenario.fusion.feedback;
     let weights = fusion_weights(scenario, ids);
     let lmb_fusion = |fuse: LmbFusionFn| -> Result<Box<dyn Runner + 's>, EvalError> {
-        let own = if feedback {
-            Some(Bank::new(ids, |id| scenario.lmb_filter(id))?)
-        } else {
-            None
-        };
         Ok(Box::new(LmbFusion {
             fuse,
             scenario,
             weights: weights.clone(),
-            own,
+            own: feedback
+                .then(|| Bank::new(ids, |id| scenario.lmb_filter(id)))
+                .transpose()?,
             labels: ConsensusLabels::new(),
         }))
     };
@@ -354,14 +363,13 @@ fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn 
         Method::GciLsm => lmb_fusion(gci_lsm)?,
         Method::GciLmb => lmb_fusion(gci_lmb)?,
         Method::GciGmb => lmb_fusion(gci_gmb)?,
-        Method::GciPhd => {
-            let own = if feedback {
-                Some(Bank::new(ids, |id| scenario.phd_filter(id))?)
-            } else {
-                None
-            };
-            Box::new(PhdFusion { scenario, weights, own })
-        }
+        Method::GciPhd => Box::new(PhdFusion {
+            scenario,
+            weights,
+            own: feedback
+                .then(|| Bank::new(ids, |id| scenario.phd_filter(id)))
+                .transpose()?,
+        }),
     })
 }
 

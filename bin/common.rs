@@ -2,6 +2,23 @@
 //! iceoryx2's own log level from `IOX2_LOG_LEVEL` (default: errors only);
 //! loading the network file of a node.
 
+/// SIGINT, SIGTERM and SIGHUP end a node cleanly, and no other signal does
+/// (SIGCONT after SIGSTOP only wakes its waits). iceoryx2's own capture is
+/// installed first, so that ours chains to it rather than being replaced.
+pub fn termination_signals() {
+    labelfuse::daemon::transport::prepare_signal_handling();
+    let flag = labelfuse::daemon::transport::termination_flag();
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
+        if let Err(e) = signal_hook::flag::register(sig, std::sync::Arc::clone(&flag)) {
+            tracing::warn!(signal = sig, error = %e, "cannot handle this signal");
+        }
+    }
+}
+
 pub fn init_logging() {
     tracing_subscriber::fmt()
         .with_env_filter(

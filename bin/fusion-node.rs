@@ -30,6 +30,7 @@ struct Args {
 
 fn main() -> ExitCode {
     common::init_logging();
+    common::termination_signals();
     let args = Args::parse();
     let opts = FusionOptions {
         scans: args.scans,

@@ -134,6 +134,7 @@ mod common;
 
 fn main() -> ExitCode {
     common::init_logging();
+    common::termination_signals();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -303,7 +304,11 @@ fn check(config: &Path) -> Result<()> {
 fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()> {
     let net = Network::load(config)?;
     let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handler")?;
     }
     let (dir, temporary) = match out {

@@ -47,6 +47,7 @@ fn parse_delay(s: &str) -> Result<(u32, u64), String> {
 
 fn main() -> ExitCode {
     common::init_logging();
+    common::termination_signals();
     let args = Args::parse();
     let opts = SensorOptions {
         scans: args.scans,

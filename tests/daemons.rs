@@ -616,3 +616,76 @@ fn replayed_recording_matches_the_simulation() {
     assert!(ok, "{text}");
     assert_same_as_in_process(&read_lines(&out.join("center.jsonl")), &in_process(&net));
 }
+
+fn signal(child: &Child, sig: i32) {
+    // SAFETY: sending a signal to our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, sig) }, 0);
+}
+
+/// SIGSTOP and SIGCONT are not termination: a sensor paused for 1 s and a
+/// fusion node paused for 0.3 s both resume and complete their scans, the
+/// sensor missing only the scans it was stopped for.
+#[test]
+fn paused_nodes_resume_after_sigcont() {
+    let _serial = real_time();
+    let mut net = TestNet::new("pause", 50, 40);
+    let jsonl = net.path("center.jsonl");
+    let scans = "60";
+    let fusion = net.spawn(
+        FUSION,
+        &["--id", "center", "--scans", scans, "--out", jsonl.to_str().unwrap()],
+    );
+    let epoch = (std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_millis()
+        + 500)
+        .to_string();
+    let sensors: Vec<usize> = ["1", "2", "3"]
+        .iter()
+        .map(|s| net.spawn(SENSOR, &["--id", s, "--scans", scans, "--epoch-ms", &epoch]))
+        .collect();
+    let scan_reached = |k: usize| read_lines(&jsonl).len() > k;
+    wait_until("scan 10", Duration::from_secs(30), || scan_reached(10));
+    signal(&net.children[sensors[1]], libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(1));
+    signal(&net.children[sensors[1]], libc::SIGCONT);
+    wait_until("scan 40", Duration::from_secs(30), || scan_reached(40));
+    signal(&net.children[fusion], libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(300));
+    signal(&net.children[fusion], libc::SIGCONT);
+    for (i, s) in sensors.iter().enumerate() {
+        let (ok, err) = net.wait(*s, Duration::from_secs(60));
+        assert!(ok, "sensor {} did not complete: {err}", i + 1);
+    }
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    assert!(ok, "fusion node did not complete: {err}");
+    let lines = read_lines(&jsonl);
+    assert_eq!(lines.len(), 60, "a scan was not published");
+    let has2 = |k: usize| contributors(&lines[k]).contains(&"sensor/2".to_string());
+    assert!(!(15..25).all(has2), "sensor 2 contributed while it was stopped");
+    assert!((35..60).all(has2), "sensor 2 did not resume");
+}
+
+/// SIGHUP ends a node the way SIGINT and SIGTERM do: it exits as
+/// interrupted (130), not killed by the signal, and removes its resources.
+#[test]
+fn sighup_ends_a_node_cleanly() {
+    let _serial = real_time();
+    let mut net = TestNet::new("hup", 50, 40);
+    let fusion = net.spawn(FUSION, &["--id", "center", "--scans", "1000"]);
+    wait_until("the fusion node", Duration::from_secs(10), || {
+        ipc::node_counts(&net.domain).is_ok_and(|(alive, _)| alive == 1)
+    });
+    signal(&net.children[fusion], libc::SIGHUP);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let status = loop {
+        if let Some(s) = net.children[fusion].try_wait().unwrap() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "SIGHUP did not end the node");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert_eq!(status.code(), Some(130), "{status:?}");
+    assert_eq!(ipc::node_counts(&net.domain).unwrap(), (0, 0), "resources left behind");
+}

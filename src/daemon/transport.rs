@@ -7,8 +7,11 @@
 //! subscribers block on a WaitSet instead of polling; it also reports
 //! notifiers created, dropped and dead, so a fusion node hears peers come and go.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, LazyLock};
 use std::time::Duration;
 
+use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -18,6 +21,32 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 use iceoryx2::waitset::WaitSetRunResult;
 
 use super::wire::{self, DecodeError, Header, NAME_LEN, Payload, SenderKind};
+
+static TERMINATION: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
+
+/// The process's termination request: every wait of this module ends once it
+/// is set. The node binaries set it from SIGINT, SIGTERM and SIGHUP (after
+/// [`prepare_signal_handling`]); the library installs no handler itself.
+///
+/// iceoryx2 keeps only the *last* signal it caught and clears it when it
+/// creates shared memory, so a SIGTERM followed by a SIGCONT, or one that
+/// arrives while a service is being created, would be lost without a flag
+/// of our own.
+pub fn termination_flag() -> Arc<AtomicBool> {
+    Arc::clone(&TERMINATION)
+}
+
+fn terminated() -> bool {
+    TERMINATION.load(Ordering::SeqCst)
+}
+
+/// Makes iceoryx2 install its signal capture now. It does so lazily, at the
+/// first wait or shared-memory creation, and then replaces whatever handler
+/// was there; once it is installed, handlers registered after it chain to it
+/// (a signal then both sets our flag and interrupts iceoryx2's waits).
+pub fn prepare_signal_handling() {
+    iceoryx2_bb_posix::signal::SignalHandler::call_and_fetch(|| {});
+}
 
 /// The service type: inter-process shared memory.
 pub type Ipc = ipc::Service;
@@ -362,20 +391,37 @@ impl Waiter {
             .map_err(|e| err("attach", e))
     }
 
-    /// Waits for a notification or `timeout`; false on SIGINT/SIGTERM.
+    /// Waits for a notification or `timeout`; false on a termination request
+    /// (iceoryx2's, or the [`termination_flag`]).
+    /// Any other signal (SIGCONT after SIGSTOP, for one) only ends the wait
+    /// early: the caller's loop recomputes its timeout and waits again, and
+    /// the next wait sees a termination request that came meanwhile.
     pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        if terminated() {
+            return Ok(false);
+        }
         let result = self
             .waitset
             .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
             .map_err(|e| err("wait", e))?;
-        Ok(!matches!(
-            result,
-            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
-        ))
+        Ok(result != WaitSetRunResult::TerminationRequest && !terminated())
     }
 }
 
-/// Sleeps up to `d`, returning false on SIGINT/SIGTERM.
+/// Sleeps for `d`, returning false on a termination request. Other signals
+/// interrupt the underlying sleep (a stopped and continued process gets
+/// EINTR); the sleep then resumes for the time that is left.
 pub fn sleep(node: &Node<Ipc>, d: Duration) -> bool {
-    node.wait(d).is_ok()
+    let end = std::time::Instant::now() + d;
+    loop {
+        if terminated() {
+            return false;
+        }
+        match node.wait(end.saturating_duration_since(std::time::Instant::now())) {
+            Ok(()) => return true,
+            Err(NodeWaitFailure::TerminationRequest) => return false,
+            Err(NodeWaitFailure::Interrupt) if std::time::Instant::now() >= end => return true,
+            Err(NodeWaitFailure::Interrupt) => {}
+        }
+    }
 }

@@ -39,18 +39,15 @@ fn main() -> ExitCode {
     let result = common::with_network(&args.config, |net| run_fusion(net, &args.id, &opts));
     match result {
         Ok(r) => {
-            let mut lat = r.latencies_ns.clone();
-            lat.sort_unstable();
-            let pct = |q: f64| {
-                lat.get(((lat.len() as f64 - 1.0) * q).round() as usize)
-                    .map_or(0.0, |&n| n as f64 / 1e3)
-            };
+            let pct = |q: f64| r.latency.quantile(q).map_or(0.0, |ns| ns / 1e3);
             eprintln!(
-                "fusion-node {}: published {} scans, rejected {} messages, {} late, {} deadline misses; \
-                 last input to consensus p50 {:.0} us, p99 {:.0} us",
+                "fusion-node {}: published {} scans, rejected {} messages ({} not forward, {} outside the window), \
+                 {} late, {} deadline misses; last input to consensus p50 < {:.0} us, p99 < {:.0} us",
                 args.id,
                 r.published,
-                r.rejected,
+                r.rejected + r.not_forward + r.out_of_window,
+                r.not_forward,
+                r.out_of_window,
                 r.late,
                 r.deadline_misses,
                 pct(0.5),

@@ -303,6 +303,7 @@ fn check(config: &Path) -> Result<()> {
 
 fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()> {
     let net = Network::load(config)?;
+    net.scans_to_run(scans)?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [
         signal_hook::consts::SIGINT,
@@ -369,6 +370,12 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
     if report.interrupted {
         bail!("interrupted");
     }
+    if report.sensors_gone {
+        bail!(
+            "every sensor failed with no restart left (see their exits above); fusion nodes stopped: {}",
+            failed.join(", ")
+        );
+    }
     if !failed.is_empty() {
         bail!("fusion nodes that did not complete: {}", failed.join(", "));
     }
@@ -386,6 +393,7 @@ fn print_event(event: &SupervisorEvent) {
             max,
         } => eprintln!("launch: restarting {node} in {backoff_ms} ms ({restart} of {max})"),
         SupervisorEvent::CannotStart { node, error } => eprintln!("launch: cannot start {node}: {error}"),
+        SupervisorEvent::SensorsGone => eprintln!("launch: every sensor failed with no restart left"),
         SupervisorEvent::Started { .. } | SupervisorEvent::Stopping => {}
     }
 }

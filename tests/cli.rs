@@ -258,3 +258,39 @@ fn track_refuses_a_bad_recording_with_file_and_line() {
     ]);
     assert_refused(&o, &["bad.csv", "line 2"]);
 }
+
+/// Sizes past the documented ceilings are refused by `check`, with the key,
+/// before anything tries to allocate them; so is a recording with a scan
+/// number past the ceiling, before its rows are laid out per scan.
+#[test]
+fn absurd_sizes_are_refused_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = edited_config(dir.path(), |t| {
+        t.replace("scans = 65", "scans = 1000000000")
+            .replace("clutter_rate = 10.0", "clutter_rate = 1e9")
+            .replace("max_components = 10", "max_components = 100000000")
+    });
+    let o = labelfuse(&["check", "--config", cfg.to_str().unwrap()]);
+    assert_refused(
+        &o,
+        &[
+            "scans: expected 1 to 1000000, found 1000000000",
+            "sensor.clutter_rate: expected a number from 0 to 100000",
+            "filter.mixture.max_components: expected 1 to 10000",
+        ],
+    );
+    let csv = dir.path().join("far.csv");
+    std::fs::write(
+        &csv,
+        "scan,sensor,kind,id,x,y,vx,vy\n4294967295,1,measurement,,1.0,2.0,,\n",
+    )
+    .unwrap();
+    let o = labelfuse(&[
+        "track",
+        "--config",
+        bundled("scenario2.toml").to_str().unwrap(),
+        "--measurements",
+        csv.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["far.csv", "line 2", "scan 4294967295 is past the ceiling"]);
+}

@@ -213,8 +213,10 @@ fn launch_matches_the_in_process_evaluation() {
 }
 
 /// A rogue publisher on sensor 2's service sends garbage, a wrong version, an
-/// over-long length and a NaN covariance: the fusion node rejects all four,
-/// and its consensus equals the clean in-process result.
+/// over-long length and a NaN covariance, and two valid messages for scans
+/// from the far future (u32::MAX, and 1000 of a 65-scan run): the fusion
+/// node rejects all six, and its consensus equals the clean in-process
+/// result (a future scan used to start the deadline of every later scan).
 #[test]
 fn fusion_node_rejects_bad_messages() {
     let mut net = TestNet::new("rogue", 0, 2000);
@@ -279,6 +281,9 @@ fn fusion_node_rejects_bad_messages() {
     };
     let (nb, ncrc) = wire::encode_to_vec(&nan);
     rogue.publish_raw(header(0, nb.len(), ncrc), &nb).unwrap();
+    // 5, 6. Valid messages for scans from the far future.
+    rogue.publish(u32::MAX, 0.0, &good).unwrap();
+    rogue.publish(1000, 0.0, &good).unwrap();
 
     let sensors: Vec<usize> = ["1", "2", "3"]
         .iter()
@@ -286,7 +291,10 @@ fn fusion_node_rejects_bad_messages() {
         .collect();
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));
     assert!(ok, "{err}");
-    assert!(err.contains("rejected 4 messages"), "{err}");
+    assert!(
+        err.contains("rejected 6 messages (0 not forward, 2 outside the window)"),
+        "{err}"
+    );
     for s in sensors {
         net.wait(s, Duration::from_secs(30));
     }
@@ -673,7 +681,7 @@ fn paused_nodes_resume_after_sigcont() {
 fn sighup_ends_a_node_cleanly() {
     let _serial = real_time();
     let mut net = TestNet::new("hup", 50, 40);
-    let fusion = net.spawn(FUSION, &["--id", "center", "--scans", "1000"]);
+    let fusion = net.spawn(FUSION, &["--id", "center"]);
     wait_until("the fusion node", Duration::from_secs(10), || {
         ipc::node_counts(&net.domain).is_ok_and(|(alive, _)| alive == 1)
     });
@@ -688,4 +696,45 @@ fn sighup_ends_a_node_cleanly() {
     };
     assert_eq!(status.code(), Some(130), "{status:?}");
     assert_eq!(ipc::node_counts(&net.domain).unwrap(), (0, 0), "resources left behind");
+}
+
+/// Every sensor fails at start and none may restart: `launch` stops the
+/// fusion node instead of leaving it waiting for input that cannot come, and
+/// reports it (the supervisor called in-process, on the real binaries).
+#[test]
+fn launch_gives_up_when_every_sensor_is_gone() {
+    use labelfuse::daemon::supervisor::{LaunchOptions, SupervisorEvent, launch};
+    let net = TestNet::new("gone", 20, 40);
+    let network = Network::load(&net.file).unwrap();
+    let bad_scans = vec!["--scans".to_string(), "0".to_string()];
+    let opts = LaunchOptions {
+        scans: None,
+        out: net.path("out"),
+        bin_dir: Path::new(SENSOR).parent().unwrap().to_path_buf(),
+        extra_args: ["sensor/1", "sensor/2", "sensor/3"]
+            .iter()
+            .map(|n| (n.to_string(), bad_scans.clone()))
+            .collect(),
+    };
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let mut gone_events = 0;
+    let t0 = Instant::now();
+    let report = launch(&network, &opts, &stop, &mut |e| {
+        if matches!(e, SupervisorEvent::SensorsGone) {
+            gone_events += 1;
+        }
+    })
+    .unwrap();
+    assert!(t0.elapsed() < Duration::from_secs(20), "took {:?}", t0.elapsed());
+    assert!(report.sensors_gone);
+    assert_eq!(gone_events, 1);
+    let fusion = report.nodes.iter().find(|n| n.name == "fusion/center").unwrap();
+    assert!(!fusion.succeeded, "{fusion:?}");
+    assert!(
+        report
+            .nodes
+            .iter()
+            .filter(|n| n.name.starts_with("sensor/"))
+            .all(|n| !n.succeeded)
+    );
 }

@@ -66,3 +66,52 @@ fn cycles_are_refused() {
         "{problems:?}"
     );
 }
+
+/// A network is refused up front, with the key named, when a sensor's
+/// recording is missing, malformed, has no rows for it or is too short;
+/// and a node or launch may not run more scans than the network has.
+#[test]
+fn recordings_and_scans_are_checked_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
+    let load = |measurements: &str| {
+        let text = format!(
+            "name = \"n\"\nscenario = \"{}\"\n[[sensors]]\nid = 1\nmeasurements = \"{measurements}\"\n\
+             [[fusion]]\nid = \"c\"\nsensors = [1]\n",
+            scenario.display()
+        );
+        let file = dir.path().join("net.toml");
+        std::fs::write(&file, text).unwrap();
+        Network::load(&file).map_err(|e| e.problems())
+    };
+    let refused = |measurements: &str, needle: &str| {
+        let problems = load(measurements).expect_err(measurements);
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(problems[0].path, "sensors[0].measurements");
+        assert!(problems[0].message.contains(needle), "{problems:?}");
+    };
+    refused("missing.csv", "cannot open");
+    let header = "scan,sensor,kind,id,x,y,vx,vy\n";
+    std::fs::write(dir.path().join("bad.csv"), format!("{header}0,1,radar,,1,2,,\n")).unwrap();
+    refused("bad.csv", "unknown kind `radar`");
+    std::fs::write(
+        dir.path().join("other.csv"),
+        format!("{header}64,2,measurement,,1,2,,\n"),
+    )
+    .unwrap();
+    refused("other.csv", "no rows for sensor 1");
+    std::fs::write(
+        dir.path().join("short.csv"),
+        format!("{header}9,1,measurement,,1,2,,\n"),
+    )
+    .unwrap();
+    refused("short.csv", "10 scans, fewer than the network's 65");
+    std::fs::write(dir.path().join("ok.csv"), format!("{header}64,1,measurement,,1,2,,\n")).unwrap();
+    let net = load("ok.csv").unwrap();
+    assert_eq!(net.scans_to_run(None).unwrap(), 65);
+    assert_eq!(net.scans_to_run(Some(10)).unwrap(), 10);
+    for bad in [0, 66, 2000] {
+        let problems = net.scans_to_run(Some(bad)).unwrap_err().problems();
+        assert_eq!(problems[0].path, "--scans", "{problems:?}");
+    }
+}

@@ -22,7 +22,7 @@ fn ms(t: u64) -> Duration {
 /// A scheduler of `inputs` inputs over `scans` scans, deadline `deadline` ms,
 /// started at 0. Messages are `(input, scan)` so tests can see who arrived.
 fn scheduler(inputs: usize, scans: u32, deadline: u64) -> Scheduler<(usize, u32)> {
-    Scheduler::new(inputs, scans, ms(deadline), ms(0))
+    Scheduler::new(inputs, scans, ms(deadline), 16, ms(0))
 }
 
 fn send(s: &mut Scheduler<(usize, u32)>, input: usize, scan: u32, t: u64) -> Accepted {
@@ -157,13 +157,37 @@ fn a_scan_nobody_sent_is_fused_empty_at_the_deadline_of_a_later_one() {
 }
 
 #[test]
-fn a_newer_message_of_a_pending_scan_replaces_the_older() {
-    let mut s: Scheduler<&str> = Scheduler::new(2, 1, ms(100), ms(0));
-    s.accept(0, 0, "first", ms(0));
-    s.accept(0, 0, "second", ms(1));
-    s.accept(1, 0, "other", ms(2));
-    let ready = s.due(ms(2)).expect("complete");
-    assert_eq!(ready.arrived, vec![(0, "second"), (1, "other")]);
+fn an_input_only_moves_forward() {
+    let mut s = scheduler(2, 10, 100);
+    assert_eq!(send(&mut s, 0, 3, 0), Accepted::Stored);
+    assert_eq!(send(&mut s, 0, 3, 1), Accepted::NotForward, "a repeat");
+    assert_eq!(send(&mut s, 0, 1, 2), Accepted::NotForward, "an older scan");
+    assert_eq!(send(&mut s, 1, 1, 3), Accepted::Stored, "another input is not affected");
+    assert_eq!(send(&mut s, 0, 4, 4), Accepted::Stored);
+}
+
+#[test]
+fn scans_outside_the_window_are_refused_and_cannot_start_a_deadline() {
+    // A window of 16 scans past the next to fuse, and never past the last scan.
+    let mut s = scheduler(2, 100, 100);
+    assert_eq!(send(&mut s, 0, u32::MAX, 0), Accepted::OutOfWindow);
+    assert_eq!(send(&mut s, 1, 16, 0), Accepted::OutOfWindow);
+    assert_eq!(s.wait_time(ms(0)), None, "no deadline runs");
+    assert_eq!(s.due(ms(1_000_000)), None, "nothing was fused");
+    // The refused messages did not count as the inputs' last scans.
+    assert_eq!(send(&mut s, 0, 0, 10), Accepted::Stored);
+    assert_eq!(send(&mut s, 1, 15, 10), Accepted::Stored);
+    let mut t = scheduler(1, 5, 100);
+    assert_eq!(send(&mut t, 0, 5, 0), Accepted::OutOfWindow, "past the last scan");
+}
+
+#[test]
+fn a_flood_keeps_at_most_a_window_of_messages_per_input() {
+    let mut s = scheduler(2, 100_000, 100);
+    let stored = (0..100_000u32)
+        .filter(|&k| send(&mut s, 0, k, 0) == Accepted::Stored)
+        .count();
+    assert_eq!(stored, 16);
 }
 
 fn track(label: (u32, u32), x: f64, r: f64) -> Track {
@@ -255,4 +279,31 @@ fn a_sensor_numbered_like_a_fusion_node_is_another_source() {
     let mut third = vec![fused(Source::Fusion(0))];
     labels.assign(2, &mut third);
     assert_eq!(third[0].track.label, Label::new(1, 0), "kept while its source stays");
+}
+
+/// The latency histogram's quantiles against the exact ones of the sorted
+/// values: never below, and less than one bucket (a factor 10^(1/20)) above.
+#[test]
+fn histogram_quantiles_bound_the_exact_ones() {
+    use labelfuse::daemon::stats::Histogram;
+    use rand::{RngExt, SeedableRng};
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for case in 0..20 {
+        let n = r.random_range(1..5000);
+        let values: Vec<u64> = (0..n).map(|_| 10f64.powf(r.random_range(2.0..9.0)) as u64).collect();
+        let mut h = Histogram::default();
+        values.iter().for_each(|&v| h.record(v));
+        let mut sorted = values.clone();
+        sorted.sort_unstable();
+        for q in [0.0, 0.5, 0.9, 0.99, 1.0] {
+            let rank = ((q * n as f64).ceil() as usize).max(1);
+            let exact = sorted[rank - 1] as f64;
+            let got = h.quantile(q).unwrap();
+            assert!(
+                got >= exact && got < exact * 10f64.powf(1.0 / 20.0) * 1.000001,
+                "case {case} q {q}: {got} vs {exact}"
+            );
+        }
+    }
+    assert_eq!(Histogram::default().quantile(0.5), None);
 }

@@ -15,6 +15,7 @@ use crate::types::{FusedTrack, Source, Track, extract_estimates};
 use super::network::Network;
 use super::node::{Ending, NodeError, linger, publishable, wait_for_subscribers};
 use super::scheduler::{Accepted, ReadyScan, Scheduler};
+use super::stats::Histogram;
 use super::transport::{self as ipc, Inlet, IpcNode, Outlet, Waiter};
 use super::wire::{Payload, SenderKind};
 
@@ -36,13 +37,16 @@ pub struct FusionReport {
     pub rejected: u32,
     /// Messages for scans already fused (arrived after the deadline).
     pub late: u32,
-    /// Contributing inputs of every published scan.
-    pub contributors: Vec<Vec<String>>,
+    /// Messages for a scan not after the last one their input sent (a
+    /// repeat, a replay, or a second publisher under the same name).
+    pub not_forward: u32,
+    /// Messages for a scan beyond the scan window or the last scan.
+    pub out_of_window: u32,
     /// Scans fused without every input (a deadline passed).
     pub deadline_misses: u32,
-    /// Per scan fused with every input: ns from the last input's publish to
-    /// the consensus publish (the end-to-end latency).
-    pub latencies_ns: Vec<u64>,
+    /// Over the scans fused with every input: ns from the last input's
+    /// publish to the consensus publish (the end-to-end latency).
+    pub latency: Histogram,
     pub ending: Option<Ending>,
 }
 
@@ -278,9 +282,20 @@ impl Ports {
                     tracks: payload.tracks.iter().map(|t| t.to_track()).collect(),
                     sent_ns: header.sent_ns,
                 };
-                if scheduler.accept(idx, header.scan, arrival, now) == Accepted::Late {
-                    report.late += 1;
-                    debug!(input = %input.name, scan = header.scan, "late message dropped");
+                match scheduler.accept(idx, header.scan, arrival, now) {
+                    Accepted::Stored => {}
+                    Accepted::Late => {
+                        report.late += 1;
+                        debug!(input = %input.name, scan = header.scan, "late message dropped");
+                    }
+                    Accepted::NotForward => {
+                        report.not_forward += 1;
+                        warn!(input = %input.name, scan = header.scan, "message for a scan this input already passed rejected");
+                    }
+                    Accepted::OutOfWindow => {
+                        report.out_of_window += 1;
+                        warn!(input = %input.name, scan = header.scan, next = scheduler.next_scan(), "message for a scan outside the window rejected");
+                    }
                 }
             }
         }
@@ -304,6 +319,7 @@ impl Ports {
 /// every due scan is fused with GCI-LSM ([`fuse_ready`]), published with
 /// its contributors, and handed to the observers.
 pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<FusionReport, NodeError> {
+    let scans = net.scans_to_run(opts.scans)?;
     let inputs = fusion_inputs(net, id)?;
     let ports = Ports::open(net, id, &inputs)?;
     let mut observers: Vec<Box<dyn ConsensusObserver>> = Vec::new();
@@ -318,7 +334,6 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
         net.listeners_of_fusion(id),
         Duration::from_secs(10),
     );
-    let scans = opts.scans.unwrap_or(net.scans());
     let report = fusion_loop(net, id, scans, &inputs, &ports, &mut observers)?;
     for o in &mut observers {
         o.finish()?;
@@ -345,7 +360,7 @@ fn fusion_loop(
     let clock = Instant::now();
     let now = || clock.elapsed();
     let deadline = Duration::from_millis(net.config.deadline_ms);
-    let mut scheduler = Scheduler::new(inputs.len(), scans, deadline, now());
+    let mut scheduler = Scheduler::new(inputs.len(), scans, deadline, net.config.scan_window, now());
     let mut labels = ConsensusLabels::new();
     let mut report = FusionReport::default();
     let waiter = Waiter::new()?;
@@ -374,13 +389,12 @@ fn fusion_loop(
             }
             ports.publish(net, &c)?;
             if c.complete {
-                report.latencies_ns.push(ipc::unix_ns().saturating_sub(c.last_sent_ns));
+                report.latency.record(ipc::unix_ns().saturating_sub(c.last_sent_ns));
             }
             for o in observers.iter_mut() {
                 o.on_consensus(&c)?;
             }
             report.published += 1;
-            report.contributors.push(c.contributors);
         }
     }
     info!(

@@ -12,6 +12,7 @@ pub mod network;
 pub mod node;
 pub mod scheduler;
 pub mod sensor_node;
+pub mod stats;
 pub mod supervisor;
 pub mod transport;
 pub mod wire;

@@ -72,6 +72,11 @@ pub struct NetworkConfig {
     /// Largest accepted payload (bytes).
     #[serde(default = "default_max_message")]
     pub max_message_bytes: u64,
+    /// A fusion node keeps scans up to this many ahead of the next one it
+    /// fuses, and refuses any further ahead (the bound of its store: at most
+    /// this many messages per input).
+    #[serde(default = "default_scan_window")]
+    pub scan_window: u32,
     /// iceoryx2 domain: the prefix of every shared-memory resource.
     #[serde(default = "default_domain")]
     pub domain: String,
@@ -93,6 +98,11 @@ fn default_deadline() -> u64 {
 fn default_max_message() -> u64 {
     1 << 20
 }
+fn default_scan_window() -> u32 {
+    // As many samples as a subscriber's buffer holds: scans further ahead
+    // would be lost in the transport anyway.
+    super::transport::SUBSCRIBER_BUFFER as u32
+}
 fn default_domain() -> String {
     "labelfuse_".into()
 }
@@ -109,6 +119,21 @@ pub struct Network {
     pub config: NetworkConfig,
     pub file: PathBuf,
     pub scenario: Scenario,
+}
+
+/// Displays an error with its causes, `a: b: c`.
+struct ErrorChain<'a>(&'a dyn std::error::Error);
+
+impl std::fmt::Display for ErrorChain<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)?;
+        let mut cause = self.0.source();
+        while let Some(c) = cause {
+            write!(f, ": {c}")?;
+            cause = c.source();
+        }
+        Ok(())
+    }
 }
 
 fn valid_name(s: &str) -> bool {
@@ -140,10 +165,11 @@ impl NetworkConfig {
             );
         }
         if let Some(s) = self.scans {
-            c.at_least("scans", s as usize, 1);
+            c.count("scans", s as usize, 1, crate::io::config::ceilings::SCANS);
         }
         c.at_least("deadline_ms", self.deadline_ms as usize, 1);
         c.at_least("max_message_bytes", self.max_message_bytes as usize, 1024);
+        c.at_least("scan_window", self.scan_window as usize, 1);
         if self.sensors.is_empty() {
             c.fail("sensors", "expected at least one [[sensors]] entry");
         }
@@ -247,18 +273,75 @@ impl Network {
         let scenario_path = file.parent().unwrap_or(Path::new(".")).join(&config.scenario);
         let scenario = load_scenario(&scenario_path)?;
         let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
-        let problems = config.check(&ids);
+        let mut problems = config.check(&ids);
+        let net = Self {
+            config,
+            file: file.to_path_buf(),
+            scenario,
+        };
+        if problems.is_empty() {
+            problems.extend(net.check_recordings());
+        }
         if !problems.is_empty() {
             return Err(ConfigError::Invalid {
                 file: file.to_path_buf(),
                 problems,
             });
         }
-        Ok(Self {
-            config,
-            file: file.to_path_buf(),
-            scenario,
-        })
+        Ok(net)
+    }
+
+    /// Every recording a sensor replays exists, parses, has rows for that
+    /// sensor and covers the network's scans (a sensor that ran out of data
+    /// would leave its fusion nodes waiting).
+    fn check_recordings(&self) -> Vec<Problem> {
+        let mut c = Checker::default();
+        for (i, s) in self.config.sensors.iter().enumerate() {
+            let Some(path) = self.recording(s.id) else {
+                continue;
+            };
+            let key = format!("sensors[{i}].measurements");
+            let data = std::fs::File::open(&path)
+                .map_err(|e| format!("{}: cannot open: {e}", path.display()))
+                .and_then(|f| {
+                    crate::io::recording::read_run(std::io::BufReader::new(f), &path)
+                        .map_err(|e| ErrorChain(&e).to_string())
+                });
+            match data {
+                Err(message) => c.fail(key, message),
+                Ok(d) if d.reports(s.id).is_none() => {
+                    c.fail(key, format!("{}: no rows for sensor {}", path.display(), s.id));
+                }
+                Ok(d) if d.scans < self.scans() as usize => c.fail(
+                    key,
+                    format!(
+                        "{}: {} scans, fewer than the network's {}",
+                        path.display(),
+                        d.scans,
+                        self.scans()
+                    ),
+                ),
+                Ok(_) => {}
+            }
+        }
+        c.problems
+    }
+
+    /// The scans a node or launch runs: `requested` if given (it may not
+    /// exceed the network's, for no sensor has data past them), else the
+    /// network's.
+    pub fn scans_to_run(&self, requested: Option<u32>) -> Result<u32, ConfigError> {
+        match requested {
+            Some(n) if n == 0 || n > self.scans() => Err(ConfigError::Invalid {
+                file: self.file.clone(),
+                problems: vec![Problem {
+                    path: "--scans".into(),
+                    message: format!("expected 1 to {} (the network's scans), found {n}", self.scans()),
+                }],
+            }),
+            Some(n) => Ok(n),
+            None => Ok(self.scans()),
+        }
     }
 
     pub fn scans(&self) -> u32 {

@@ -6,6 +6,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use crate::filter::FilterError;
 use crate::fusion::FusionError;
+use crate::io::config::ConfigError;
 use crate::io::recording::RecordingError;
 
 use super::transport::{self as ipc, IpcError, Outlet};
@@ -30,6 +31,8 @@ pub enum NodeError {
     },
     #[error(transparent)]
     Recording(#[from] RecordingError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     #[error("{file}: no rows for sensor {sensor}")]
     NoRows { file: PathBuf, sensor: u32 },
     #[error("sensor {sensor}")]

@@ -7,9 +7,14 @@
 //! starts at the first message of any scan at or after k (so that a scan
 //! nobody sent cannot stall the node), but never before scan k − 1 was fused
 //! (so that a burst of early scans from one input cannot use up the
-//! deadlines of the scans behind it). Messages for scans already fused are
-//! late and dropped; a newer message of a pending scan from the same input
-//! replaces the older one.
+//! deadlines of the scans behind it).
+//!
+//! What is stored is bounded: an input's scans must increase (a repeat or an
+//! older scan is refused, so a replay or a second publisher under the same
+//! name cannot overwrite what arrived), and only scans within `window` of
+//! the next one to fuse are kept (a scan number from the far future cannot
+//! occupy the store). With forward-only inputs that is at most `window`
+//! messages per input.
 
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -21,6 +26,10 @@ pub enum Accepted {
     Stored,
     /// Its scan was already fused: dropped.
     Late,
+    /// Not after the last scan this input sent: dropped.
+    NotForward,
+    /// Too far ahead of the next scan to fuse: dropped.
+    OutOfWindow,
 }
 
 /// A scan ready to fuse: the messages that arrived, by input index.
@@ -40,6 +49,10 @@ pub struct Scheduler<M> {
     inputs: usize,
     scans: u32,
     deadline: Duration,
+    /// Scans `next..next + window` are accepted.
+    window: u32,
+    /// The last scan accepted from each input.
+    last: Vec<Option<u32>>,
     /// The next scan to fuse.
     next: u32,
     /// When the node turned to `next` (scan `next − 1` was fused).
@@ -50,12 +63,15 @@ pub struct Scheduler<M> {
 
 impl<M> Scheduler<M> {
     /// A node with `inputs` inputs that fuses scans `0..scans`, waiting at
-    /// most `deadline` per scan; `now` is the time it starts.
-    pub fn new(inputs: usize, scans: u32, deadline: Duration, now: Duration) -> Self {
+    /// most `deadline` per scan and keeping scans up to `window` ahead
+    /// (at least 1); `now` is the time it starts.
+    pub fn new(inputs: usize, scans: u32, deadline: Duration, window: u32, now: Duration) -> Self {
         Self {
             inputs,
             scans,
             deadline,
+            window: window.max(1),
+            last: vec![None; inputs],
             next: 0,
             turned_at: now,
             pending: BTreeMap::new(),
@@ -77,9 +93,16 @@ impl<M> Scheduler<M> {
     /// number of inputs), received at `now`.
     pub fn accept(&mut self, input: usize, scan: u32, message: M, now: Duration) -> Accepted {
         debug_assert!(input < self.inputs, "input {input} of {}", self.inputs);
+        if self.last[input].is_some_and(|last| scan <= last) {
+            return Accepted::NotForward;
+        }
         if scan < self.next {
             return Accepted::Late;
         }
+        if scan - self.next >= self.window || scan >= self.scans {
+            return Accepted::OutOfWindow;
+        }
+        self.last[input] = Some(scan);
         self.pending.entry(scan).or_default().insert(input, message);
         self.first_arrival.entry(scan).or_insert(now);
         Accepted::Stored

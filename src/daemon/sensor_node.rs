@@ -71,9 +71,10 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<Vec<ScanReports>, NodeEr
 /// posterior after every scan, paced by the network's scan period.
 pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<SensorReport, NodeError> {
     let cfg = &net.config;
+    let requested = net.scans_to_run(opts.scans)?;
     let reports = sensor_reports(net, id)?;
     let mut filter = net.scenario.lmb_filter(id).expect("checked by sensor_reports");
-    let scans = opts.scans.unwrap_or(net.scans()).min(reports.len() as u32);
+    let scans = requested.min(reports.len() as u32);
 
     let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
     ipc::cleanup_dead_nodes(&node);

@@ -39,6 +39,9 @@ pub struct NodeRecord {
 pub struct LaunchReport {
     pub nodes: Vec<NodeRecord>,
     pub interrupted: bool,
+    /// Every sensor failed with no restart left, so the fusion nodes were
+    /// stopped rather than left waiting for input that cannot come.
+    pub sensors_gone: bool,
 }
 
 impl LaunchReport {
@@ -139,6 +142,8 @@ pub enum SupervisorEvent<'a> {
     },
     /// SIGINT or SIGTERM: every node is being stopped.
     Stopping,
+    /// Every sensor failed for good: the fusion nodes are being stopped.
+    SensorsGone,
 }
 
 /// The nodes of a launch, fusion nodes first (so they subscribe before
@@ -244,7 +249,8 @@ fn reap(
 }
 
 /// Stops every node still running (SIGTERM, SIGKILL after 5 s): the
-/// fusion nodes are done, and sensors linger until their subscribers leave.
+/// fusion nodes are done (or have no sensor left), and sensors linger until
+/// their subscribers leave.
 fn stop_remaining(nodes: &mut [Managed]) -> std::io::Result<()> {
     for n in nodes.iter_mut() {
         n.restart_at = None;
@@ -264,8 +270,8 @@ fn stop_remaining(nodes: &mut [Managed]) -> std::io::Result<()> {
             let status = c.wait()?;
             n.record.exits.push(describe(status));
             // A sensor stopped by the supervisor after the fusion nodes
-            // finished has done its job.
-            n.record.succeeded = true;
+            // finished has done its job; a fusion node stopped has not.
+            n.record.succeeded = !n.is_fusion;
         }
     }
     Ok(())
@@ -302,7 +308,16 @@ pub fn launch(
         let fusion_running = nodes
             .iter()
             .any(|n| n.is_fusion && (n.child.is_some() || n.restart_at.is_some()));
-        if !fusion_running {
+        let sensors_gone = nodes
+            .iter()
+            .filter(|n| !n.is_fusion)
+            .all(|n| n.child.is_none() && n.restart_at.is_none() && !n.record.succeeded);
+        if fusion_running && sensors_gone {
+            report.sensors_gone = true;
+            warn!("every sensor failed with no restart left: stopping the fusion nodes");
+            on_event(&SupervisorEvent::SensorsGone);
+        }
+        if !fusion_running || sensors_gone {
             stop_remaining(&mut nodes)?;
             break;
         }

@@ -267,6 +267,42 @@ impl Checker {
             self.fail(path, format!("expected at least {min}, found {v}"));
         }
     }
+
+    /// A count in `[min, max]`.
+    pub fn count(&mut self, path: &str, v: usize, min: usize, max: usize) {
+        if v < min || v > max {
+            self.fail(path, format!("expected {min} to {max}, found {v}"));
+        }
+    }
+
+    /// A number in `[0, max]`.
+    pub fn at_most(&mut self, path: &str, v: f64, max: f64) {
+        if !(v.is_finite() && (0.0..=max).contains(&v)) {
+            self.fail(path, format!("expected a number from 0 to {max}, found {v}"));
+        }
+    }
+}
+
+/// Ceilings of a scenario's sizes. Past them a run would take hours or
+/// exhaust memory before it said anything, so `check` and every command
+/// refuse them up front, naming the key.
+pub mod ceilings {
+    /// Scans of a scenario, a network or a recording.
+    pub const SCANS: usize = 1_000_000;
+    /// Monte Carlo runs.
+    pub const RUNS: usize = 1_000_000;
+    /// Sensors of a scenario.
+    pub const SENSORS: usize = 256;
+    /// Targets of a scenario.
+    pub const TARGETS: usize = 100_000;
+    /// Mean clutter reports per scan and sensor.
+    pub const CLUTTER_RATE: f64 = 100_000.0;
+    /// Components of one mixture (`max_components`).
+    pub const COMPONENTS: usize = 10_000;
+    /// Joint associations per group, and GCI-GMB fusion maps.
+    pub const HYPOTHESES: usize = 100_000;
+    /// Birth locations of prior-knowledge birth.
+    pub const BIRTH_LOCATIONS: usize = 100_000;
 }
 
 impl ScenarioConfig {
@@ -276,8 +312,15 @@ impl ScenarioConfig {
         if self.name.trim().is_empty() {
             c.fail("name", "expected a non-empty name");
         }
-        c.at_least("scans", self.scans as usize, 1);
-        c.at_least("runs", self.runs, 1);
+        c.count("scans", self.scans as usize, 1, ceilings::SCANS);
+        c.count("runs", self.runs, 1, ceilings::RUNS);
+        c.count("targets", self.targets.len(), 0, ceilings::TARGETS);
+        c.count(
+            "birth.locations",
+            self.birth.locations.len(),
+            0,
+            ceilings::BIRTH_LOCATIONS,
+        );
         for (axis, r) in [("region.x", self.region.x), ("region.y", self.region.y)] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
                 c.fail(axis, format!("expected [min, max] with min < max, found {r:?}"));
@@ -288,7 +331,7 @@ impl ScenarioConfig {
         c.probability("motion.survival_probability", self.motion.survival_probability, false);
         c.probability("sensor.detection_probability", self.sensor.detection_probability, false);
         c.positive("sensor.noise_std", self.sensor.noise_std);
-        c.non_negative("sensor.clutter_rate", self.sensor.clutter_rate);
+        c.at_most("sensor.clutter_rate", self.sensor.clutter_rate, ceilings::CLUTTER_RATE);
         self.check_sensors(&mut c);
         for (i, t) in self.targets.iter().enumerate() {
             let p = format!("targets[{i}]");
@@ -305,7 +348,7 @@ impl ScenarioConfig {
         check_mixture(&mut c, "filter.mixture", &f.mixture);
         c.probability("filter.truncation_threshold", f.truncation_threshold, false);
         c.probability("filter.estimate_threshold", f.estimate_threshold, true);
-        c.at_least("filter.max_hypotheses", f.max_hypotheses, 1);
+        c.count("filter.max_hypotheses", f.max_hypotheses, 1, ceilings::HYPOTHESES);
         if !(0.0..1.0).contains(&f.min_hypothesis_weight) {
             c.fail(
                 "filter.min_hypothesis_weight",
@@ -332,6 +375,16 @@ impl ScenarioConfig {
         if self.sensors.is_empty() {
             c.fail("sensors", "expected at least one [[sensors]] entry");
         }
+        if self.sensors.len() > ceilings::SENSORS {
+            c.fail(
+                "sensors",
+                format!(
+                    "expected at most {} [[sensors]], found {}",
+                    ceilings::SENSORS,
+                    self.sensors.len()
+                ),
+            );
+        }
         for (i, s) in self.sensors.iter().enumerate() {
             let p = format!("sensors[{i}]");
             if s.id == 0 {
@@ -347,7 +400,7 @@ impl ScenarioConfig {
                 c.positive(&format!("{p}.noise_std"), v);
             }
             if let Some(v) = s.clutter_rate {
-                c.non_negative(&format!("{p}.clutter_rate"), v);
+                c.at_most(&format!("{p}.clutter_rate"), v, ceilings::CLUTTER_RATE);
             }
             if let Some(pos) = s.position {
                 c.finite(&format!("{p}.position"), &pos);
@@ -365,7 +418,7 @@ impl ScenarioConfig {
         }
         c.positive("fusion.match_threshold", f.match_threshold);
         c.positive("fusion.spatial_gate", f.spatial_gate);
-        c.at_least("fusion.gmb_hypotheses", f.gmb_hypotheses, 1);
+        c.count("fusion.gmb_hypotheses", f.gmb_hypotheses, 1, ceilings::HYPOTHESES);
         check_mixture(c, "fusion.mixture", &f.mixture);
         check_mixture(c, "fusion.phd_mixture", &f.phd_mixture);
         for (i, e) in f.edges.iter().enumerate() {
@@ -418,7 +471,12 @@ fn check_adaptive_birth(c: &mut Checker, path: &str, a: &AdaptiveBirth) {
 fn check_mixture(c: &mut Checker, path: &str, m: &GmParams) {
     c.probability(&format!("{path}.prune_threshold"), m.prune_threshold, false);
     c.non_negative(&format!("{path}.merge_threshold"), m.merge_threshold);
-    c.at_least(&format!("{path}.max_components"), m.max_components, 1);
+    c.count(
+        &format!("{path}.max_components"),
+        m.max_components,
+        1,
+        ceilings::COMPONENTS,
+    );
 }
 
 impl ScenarioConfig {

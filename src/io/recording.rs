@@ -64,6 +64,8 @@ pub enum RowProblem {
     TargetId,
     #[error("unknown kind `{0}` (expected truth, target, clutter or measurement)")]
     Kind(String),
+    #[error("scan {0} is past the ceiling of {max} scans", max = crate::io::config::ceilings::SCANS)]
+    ScanCeiling(u32),
 }
 
 /// Writes a run's truth and every sensor's reports.
@@ -122,6 +124,10 @@ enum Parsed {
 
 /// Checks one row: finite values, the fields its kind needs, a known kind.
 fn parse_row(row: Row) -> Result<Parsed, RowProblem> {
+    // Every scan up to the largest is a filter step and a slot in memory.
+    if row.scan as usize >= crate::io::config::ceilings::SCANS {
+        return Err(RowProblem::ScanCeiling(row.scan));
+    }
     if !(row.x.is_finite() && row.y.is_finite()) {
         return Err(RowProblem::NotFinite(row.x, row.y));
     }

@@ -26,6 +26,14 @@ struct Args {
     /// Also write every consensus as a JSON line to this file.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// A restart: append to --out and resume after its last scan, with its
+    /// consensus labels; scans missed while down are marked as gaps.
+    #[arg(long, requires = "out")]
+    resume: bool,
+    /// Wall-clock time of scan 0 in ms since the Unix epoch (set by
+    /// `labelfuse launch`): a resuming node skips to the scan that is due.
+    #[arg(long)]
+    epoch_ms: Option<u64>,
 }
 
 fn main() -> ExitCode {
@@ -35,6 +43,8 @@ fn main() -> ExitCode {
     let opts = FusionOptions {
         scans: args.scans,
         out: args.out.clone(),
+        resume: args.resume,
+        epoch_ms: args.epoch_ms,
     };
     let result = common::with_network(&args.config, |net| run_fusion(net, &args.id, &opts));
     match result {
@@ -42,7 +52,7 @@ fn main() -> ExitCode {
             let pct = |q: f64| r.latency.quantile(q).map_or(0.0, |ns| ns / 1e3);
             eprintln!(
                 "fusion-node {}: published {} scans, rejected {} messages ({} not forward, {} outside the window), \
-                 {} late, {} deadline misses; last input to consensus p50 < {:.0} us, p99 < {:.0} us",
+                 {} late, {} deadline misses, {} gaps; last input to consensus p50 < {:.0} us, p99 < {:.0} us",
                 args.id,
                 r.published,
                 r.rejected + r.not_forward + r.out_of_window,
@@ -50,6 +60,7 @@ fn main() -> ExitCode {
                 r.out_of_window,
                 r.late,
                 r.deadline_misses,
+                r.gaps,
                 pct(0.5),
                 pct(0.99)
             );

@@ -15,7 +15,7 @@ use std::sync::atomic::AtomicBool;
 
 use labelfuse::daemon::network::Network;
 use labelfuse::daemon::supervisor::SupervisorEvent;
-use labelfuse::daemon::{listen as consensus, supervisor, transport};
+use labelfuse::daemon::{consensus_log, listen as consensus, supervisor, transport};
 use labelfuse::eval::{self, Evaluation, Method, Scenario};
 use labelfuse::io::config::{self as scenario_file, ConfigError};
 use labelfuse::io::{recording, report};
@@ -341,6 +341,35 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
     let start = Instant::now();
     let report = supervisor::launch(&net, &opts, &stop, &mut print_event)?;
     let wall = start.elapsed().as_secs_f64();
+    print_launch(&net, &report, &dir, wall);
+    if !temporary {
+        println!("consensus written to {}", dir.display());
+    }
+    let unfused = unfused(&net, &dir, net.scans_to_run(scans)?);
+    if temporary {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let failed = report.failed_fusion_nodes();
+    if report.interrupted {
+        bail!("interrupted");
+    }
+    if report.sensors_gone {
+        bail!(
+            "every sensor failed with no restart left (see their exits above); fusion nodes stopped: {}",
+            failed.join(", ")
+        );
+    }
+    if !failed.is_empty() {
+        bail!("fusion nodes that did not complete: {}", failed.join(", "));
+    }
+    if !unfused.is_empty() {
+        bail!("{}", unfused.join("; "));
+    }
+    Ok(())
+}
+
+/// Every node's exits and restarts, then every fusion node's consensus.
+fn print_launch(net: &Network, report: &supervisor::LaunchReport, dir: &Path, wall: f64) {
     println!("network `{}`: {:.2} s", net.config.name, wall);
     for n in &report.nodes {
         println!(
@@ -356,30 +385,25 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
     }
     for f in &net.config.fusion {
         let path = dir.join(format!("{}.jsonl", f.id));
-        match consensus::consensus_table(&net, &path) {
+        match consensus::consensus_table(net, &path) {
             Ok(table) => print!("{table}"),
             Err(e) => println!("  {:#}", anyhow::Error::from(e)),
         }
     }
-    if temporary {
-        let _ = std::fs::remove_dir_all(&dir);
-    } else {
-        println!("consensus written to {}", dir.display());
-    }
-    let failed = report.failed_fusion_nodes();
-    if report.interrupted {
-        bail!("interrupted");
-    }
-    if report.sensors_gone {
-        bail!(
-            "every sensor failed with no restart left (see their exits above); fusion nodes stopped: {}",
-            failed.join(", ")
-        );
-    }
-    if !failed.is_empty() {
-        bail!("fusion nodes that did not complete: {}", failed.join(", "));
-    }
-    Ok(())
+}
+
+/// `"<node> did not fuse scans 3-5"` for every fusion node whose output
+/// lacks a scan of `0..scans` or marks it as a gap.
+fn unfused(net: &Network, dir: &Path, scans: u32) -> Vec<String> {
+    net.config
+        .fusion
+        .iter()
+        .filter_map(|f| {
+            let lines = consensus_log::read(&dir.join(format!("{}.jsonl", f.id))).unwrap_or_default();
+            let missing = consensus_log::unfused_scans(&lines, scans);
+            (!missing.is_empty()).then(|| format!("{} did not fuse scans {}", f.id, consensus_log::ranges(&missing)))
+        })
+        .collect()
 }
 
 /// How `launch` shows its supervisor's events on stderr.

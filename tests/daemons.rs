@@ -502,7 +502,7 @@ fn launch_restarts_a_killed_sensor_and_listen_prints_the_consensus() {
         pids_with(&[&file]).len() == 4
     });
     std::thread::sleep(Duration::from_millis(800));
-    let sensor2: Vec<i32> = pids_with(&[&file, "--id 2 --epoch-ms"]);
+    let sensor2: Vec<i32> = pids_with(&[&file, "sensor-node", "--id 2"]);
     assert_eq!(sensor2.len(), 1, "{sensor2:?}");
     unsafe { libc::kill(sensor2[0], libc::SIGKILL) };
     let o = launch.wait_with_output().unwrap();
@@ -736,5 +736,76 @@ fn launch_gives_up_when_every_sensor_is_gone() {
             .iter()
             .filter(|n| n.name.starts_with("sensor/"))
             .all(|n| !n.succeeded)
+    );
+}
+
+/// kill -9 of the fusion node under `launch`: the restart appends to its
+/// output (the scans before the kill are kept as they were), resumes the
+/// consensus labels, marks the scans it was down for as gaps, and `launch`
+/// exits non-zero naming them. (It used to truncate the output, restart the
+/// labels, and exit 0.)
+#[test]
+fn a_restarted_fusion_node_keeps_its_history() {
+    let _serial = real_time();
+    let net = TestNet::new("fusionkill", 50, 25);
+    let text = std::fs::read_to_string(&net.file)
+        .unwrap()
+        .replace("restart = \"never\"", "restart = \"on-failure\"");
+    std::fs::write(&net.file, text).unwrap();
+    let out = net.path("out");
+    let jsonl = out.join("center.jsonl");
+    let launch = Command::new(LABELFUSE)
+        .args([
+            "launch",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let file = net.file.to_str().unwrap().to_string();
+    wait_until("scan 20", Duration::from_secs(30), || read_lines(&jsonl).len() > 20);
+    let fusion = pids_with(&[&file, "fusion-node"]);
+    assert_eq!(fusion.len(), 1, "{fusion:?}");
+    unsafe { libc::kill(fusion[0], libc::SIGKILL) };
+    let before = read_lines(&jsonl);
+    let o = launch.wait_with_output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!o.status.success(), "{text}");
+    assert!(text.contains("restarting fusion/center"), "{text}");
+    assert!(text.contains("center did not fuse scans"), "{text}");
+
+    let lines = read_lines(&jsonl);
+    let scans: Vec<u64> = lines.iter().map(|l| l["scan"].as_u64().unwrap()).collect();
+    assert_eq!(scans, (0..65).collect::<Vec<u64>>(), "every scan once, in order");
+    assert_eq!(
+        lines[..before.len()],
+        before[..],
+        "the scans before the kill were rewritten"
+    );
+    let gap = |l: &serde_json::Value| l["gap"].as_bool() == Some(true);
+    let first_gap = lines.iter().position(gap).expect("the scans missed are marked");
+    let resumed = lines.iter().skip(first_gap).position(|l| !gap(l)).unwrap() + first_gap;
+    assert!(first_gap >= before.len() && resumed < 40, "gap {first_gap}..{resumed}");
+    assert!(lines[resumed..].iter().all(|l| !gap(l)));
+    let labels = |ls: &[serde_json::Value]| -> std::collections::BTreeSet<(u64, u64)> {
+        ls.iter()
+            .flat_map(|l| l["tracks"].as_array().unwrap().clone())
+            .map(|t| (t["label"][0].as_u64().unwrap(), t["label"][1].as_u64().unwrap()))
+            .collect()
+    };
+    let kept = labels(&lines[first_gap - 1..first_gap]);
+    let after = labels(&lines[resumed..resumed + 3]);
+    assert!(
+        kept.len() >= 2 && kept.is_subset(&after),
+        "labels {kept:?} not resumed in {after:?}"
     );
 }

@@ -307,3 +307,49 @@ fn histogram_quantiles_bound_the_exact_ones() {
     }
     assert_eq!(Histogram::default().quantile(0.5), None);
 }
+
+/// The fusion node's output read back: lines in order, a last line cut
+/// short by a kill left out, an out-of-order line refused; the labels it
+/// restores are inherited by the next scan's tracks with the same sources.
+#[test]
+fn the_output_is_read_back_to_resume() {
+    use labelfuse::daemon::consensus_log::{self, ConsensusLine};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.jsonl");
+    let sources = vec![
+        (Source::Sensor(1), Label::new(2, 0)),
+        (Source::Fusion(0), Label::new(3, 1)),
+    ];
+    let mut fused = vec![FusedTrack {
+        track: track((5, 0), 0.0, 0.9),
+        sources: sources.clone(),
+    }];
+    let mut text = Vec::new();
+    ConsensusLine::new(7, &fused, &["sensor/1".into()], 0.5)
+        .write(&mut text)
+        .unwrap();
+    ConsensusLine::gap(8).write(&mut text).unwrap();
+    text.extend_from_slice(b"{\"method\":\"gci-lsm\",\"sca");
+    std::fs::write(&path, &text).unwrap();
+    let lines = consensus_log::read(&path).unwrap();
+    assert_eq!(
+        lines.iter().map(|l| (l.scan, l.gap)).collect::<Vec<_>>(),
+        vec![(7, false), (8, true)]
+    );
+    assert_eq!(
+        consensus_log::unfused_scans(&lines, 10),
+        vec![0, 1, 2, 3, 4, 5, 6, 8, 9]
+    );
+    assert_eq!(consensus_log::ranges(&[0, 1, 2, 5, 7, 8]), "0-2, 5, 7-8");
+
+    let mut labels = consensus_log::labels_after(&lines[0]);
+    fused[0].track.label = Label::new(99, 9);
+    labels.assign(9, &mut fused);
+    assert_eq!(fused[0].track.label, Label::new(5, 0), "the label was not restored");
+
+    let mut text = Vec::new();
+    ConsensusLine::gap(8).write(&mut text).unwrap();
+    ConsensusLine::gap(8).write(&mut text).unwrap();
+    std::fs::write(&path, &text).unwrap();
+    assert!(consensus_log::read(&path).is_err(), "a repeated scan is refused");
+}

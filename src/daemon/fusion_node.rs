@@ -10,10 +10,11 @@ use std::time::{Duration, Instant};
 use tracing::{debug, info, warn};
 
 use crate::fusion::{ConsensusLabels, FusionParams, SensorPosterior, gci_lsm};
-use crate::types::{FusedTrack, Source, Track, extract_estimates};
+use crate::types::{FusedTrack, Source, Track};
 
+use super::consensus_log::{self, ConsensusLine};
 use super::network::Network;
-use super::node::{Ending, NodeError, linger, publishable, wait_for_subscribers};
+use super::node::{Ending, NodeError, linger, publishable, unix_ms_now, wait_for_subscribers};
 use super::scheduler::{Accepted, ReadyScan, Scheduler};
 use super::stats::Histogram;
 use super::transport::{self as ipc, Inlet, IpcNode, Outlet, Waiter};
@@ -24,8 +25,15 @@ use super::wire::{Payload, SenderKind};
 pub struct FusionOptions {
     pub scans: Option<u32>,
     /// Write every consensus as a JSON line (the `estimates.jsonl` format,
-    /// method `gci-lsm`, plus `contributors`).
+    /// method `gci-lsm`, plus contributors and sources; see
+    /// [`consensus_log`](super::consensus_log)).
     pub out: Option<PathBuf>,
+    /// A restart: append to `out` and resume after its last scan, with its
+    /// consensus labels (instead of truncating it and starting at scan 0).
+    pub resume: bool,
+    /// Wall-clock time of scan 0 (ms since the Unix epoch), shared with the
+    /// sensors: a resuming node skips to the scan that is due.
+    pub epoch_ms: Option<u64>,
 }
 
 /// What a fusion node did.
@@ -44,6 +52,10 @@ pub struct FusionReport {
     pub out_of_window: u32,
     /// Scans fused without every input (a deadline passed).
     pub deadline_misses: u32,
+    /// Scans this node could not fuse (it was down), marked as gaps.
+    pub gaps: u32,
+    /// The scan a restarted node resumed at.
+    pub resumed_at: Option<u32>,
     /// Over the scans fused with every input: ns from the last input's
     /// publish to the consensus publish (the end-to-end latency).
     pub latency: Histogram,
@@ -107,7 +119,11 @@ pub fn fuse_ready(
         scan: ready.scan,
         cause,
     })?;
-    labels.assign(ready.scan, &mut tracks);
+    // A scan no input sent says nothing about the tracks: the labels carry
+    // over it rather than being forgotten.
+    if !ready.arrived.is_empty() {
+        labels.assign(ready.scan, &mut tracks);
+    }
     Ok(Consensus {
         scan: ready.scan,
         tracks,
@@ -120,14 +136,15 @@ pub fn fuse_ready(
 /// Receives every published consensus (after it was sent).
 pub trait ConsensusObserver {
     fn on_consensus(&mut self, consensus: &Consensus) -> Result<(), NodeError>;
+    /// A scan this node could not fuse.
+    fn on_gap(&mut self, scan: u32) -> Result<(), NodeError>;
     /// Called once when the node stops.
     fn finish(&mut self) -> Result<(), NodeError> {
         Ok(())
     }
 }
 
-/// Writes every consensus as a line of `estimates.jsonl` (method `gci-lsm`)
-/// with its contributors, flushed per line.
+/// Writes every consensus as a [`ConsensusLine`], flushed per line.
 pub struct JsonlWriter {
     path: PathBuf,
     out: std::io::BufWriter<std::fs::File>,
@@ -135,12 +152,19 @@ pub struct JsonlWriter {
 }
 
 impl JsonlWriter {
-    /// Creates (truncates) `path`; estimates are the tracks with `r ≥ threshold`.
-    pub fn create(path: PathBuf, threshold: f64) -> Result<Self, NodeError> {
-        let file = std::fs::File::create(&path).map_err(|cause| NodeError::Output {
-            file: path.clone(),
-            cause,
-        })?;
+    /// Opens `path`, truncated or (a restart) appended to; the lines report
+    /// the tracks with `r ≥ threshold`.
+    pub fn open(path: PathBuf, threshold: f64, append: bool) -> Result<Self, NodeError> {
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .write(true)
+            .append(append)
+            .truncate(!append)
+            .open(&path)
+            .map_err(|cause| NodeError::Output {
+                file: path.clone(),
+                cause,
+            })?;
         Ok(Self {
             path,
             out: std::io::BufWriter::new(file),
@@ -148,31 +172,40 @@ impl JsonlWriter {
         })
     }
 
-    fn output_error(&self, cause: std::io::Error) -> NodeError {
-        NodeError::Output {
-            file: self.path.clone(),
-            cause,
-        }
+    fn write(&mut self, line: &ConsensusLine) -> Result<(), NodeError> {
+        line.write(&mut self.out)
+            .and_then(|_| self.out.flush())
+            .map_err(|cause| NodeError::Output {
+                file: self.path.clone(),
+                cause,
+            })
     }
 }
 
 impl ConsensusObserver for JsonlWriter {
+    /// A scan no input contributed to is written as a gap.
     fn on_consensus(&mut self, c: &Consensus) -> Result<(), NodeError> {
-        let tracks: Vec<Track> = c.tracks.iter().map(|f| f.track.clone()).collect();
-        let estimates = extract_estimates(&tracks, self.threshold);
-        crate::io::report::write_estimate_line(
-            &mut self.out,
-            "gci-lsm",
-            c.scan as usize,
-            &estimates,
-            Some(&c.contributors),
-        )
-        .and_then(|_| self.out.flush())
-        .map_err(|e| self.output_error(e))
+        if c.contributors.is_empty() {
+            return self.on_gap(c.scan);
+        }
+        self.write(&ConsensusLine::new(c.scan, &c.tracks, &c.contributors, self.threshold))
+    }
+
+    fn on_gap(&mut self, scan: u32) -> Result<(), NodeError> {
+        self.write(&ConsensusLine::gap(scan))
     }
 
     fn finish(&mut self) -> Result<(), NodeError> {
-        self.out.flush().map_err(|e| self.output_error(e))
+        self.write_flush()
+    }
+}
+
+impl JsonlWriter {
+    fn write_flush(&mut self) -> Result<(), NodeError> {
+        self.out.flush().map_err(|cause| NodeError::Output {
+            file: self.path.clone(),
+            cause,
+        })
     }
 }
 
@@ -315,6 +348,45 @@ impl Ports {
     }
 }
 
+/// Where a (re)started node begins: the first scan to fuse and the
+/// consensus labels to carry on.
+struct Start {
+    scan: u32,
+    labels: ConsensusLabels,
+    /// The scans between the last one published and `scan`, never fused.
+    gaps: std::ops::Range<u32>,
+}
+
+/// A fresh node starts at scan 0. A resuming one starts after the last scan
+/// of its output, with the labels of that scan, or at the scan that is due
+/// now if that is later (the scans it was down for are gaps).
+fn start_point(net: &Network, opts: &FusionOptions, scans: u32) -> Result<Start, NodeError> {
+    let fresh = Start {
+        scan: 0,
+        labels: ConsensusLabels::new(),
+        gaps: 0..0,
+    };
+    let Some(path) = opts.out.as_ref().filter(|p| opts.resume && p.exists()) else {
+        return Ok(fresh);
+    };
+    let lines = consensus_log::read(path)?;
+    let (after, labels) = match lines.last() {
+        Some(last) => (last.scan + 1, consensus_log::labels_after(last)),
+        None => (0, ConsensusLabels::new()),
+    };
+    let period = net.config.scan_period_ms;
+    let due = match opts.epoch_ms {
+        Some(epoch) if period > 0 => (unix_ms_now().saturating_sub(epoch) / period).min(scans as u64) as u32,
+        _ => 0,
+    };
+    let scan = after.max(due);
+    Ok(Start {
+        scan,
+        labels,
+        gaps: after..scan,
+    })
+}
+
 /// Runs fusion node `id`: the [`Scheduler`] decides when each scan is due;
 /// every due scan is fused with GCI-LSM ([`fuse_ready`]), published with
 /// its contributors, and handed to the observers.
@@ -322,10 +394,11 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
     let scans = net.scans_to_run(opts.scans)?;
     let inputs = fusion_inputs(net, id)?;
     let ports = Ports::open(net, id, &inputs)?;
+    let start = start_point(net, opts, scans)?;
     let mut observers: Vec<Box<dyn ConsensusObserver>> = Vec::new();
     if let Some(path) = &opts.out {
         let threshold = net.scenario.filter.estimate_threshold;
-        observers.push(Box::new(JsonlWriter::create(path.clone(), threshold)?));
+        observers.push(Box::new(JsonlWriter::open(path.clone(), threshold, opts.resume)?));
     }
     // Downstream fusion nodes must be subscribed before the first consensus.
     wait_for_subscribers(
@@ -334,7 +407,10 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
         net.listeners_of_fusion(id),
         Duration::from_secs(10),
     );
-    let report = fusion_loop(net, id, scans, &inputs, &ports, &mut observers)?;
+    if opts.resume {
+        info!(node = id, scan = start.scan, gaps = ?start.gaps, "resuming");
+    }
+    let report = fusion_loop(net, id, scans, start, &inputs, &ports, &mut observers)?;
     for o in &mut observers {
         o.finish()?;
     }
@@ -353,6 +429,7 @@ fn fusion_loop(
     net: &Network,
     id: &str,
     scans: u32,
+    start: Start,
     inputs: &[FusionInput],
     ports: &Ports,
     observers: &mut [Box<dyn ConsensusObserver>],
@@ -361,8 +438,16 @@ fn fusion_loop(
     let now = || clock.elapsed();
     let deadline = Duration::from_millis(net.config.deadline_ms);
     let mut scheduler = Scheduler::new(inputs.len(), scans, deadline, net.config.scan_window, now());
-    let mut labels = ConsensusLabels::new();
-    let mut report = FusionReport::default();
+    scheduler.skip_to(start.scan, now());
+    let mut labels = start.labels;
+    let mut report = FusionReport {
+        resumed_at: (start.scan > 0 || !start.gaps.is_empty()).then_some(start.scan),
+        ..FusionReport::default()
+    };
+    for scan in start.gaps {
+        observers.iter_mut().try_for_each(|o| o.on_gap(scan))?;
+        report.gaps += 1;
+    }
     let waiter = Waiter::new()?;
     let inlets: Vec<&Inlet> = ports.inlets.iter().collect();
     let _guards = waiter.attach(&inlets)?;

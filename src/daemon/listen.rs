@@ -2,111 +2,66 @@
 //! every consensus to a callback) and the table `launch` prints from a
 //! fusion node's JSONL output.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Duration;
 
 use tracing::warn;
 
 use crate::eval::generate_truth;
+use crate::eval::metrics::{self, Position};
 use crate::types::Track;
 
+use super::consensus_log::{self, LogError};
 use super::network::Network;
 use super::node::NodeError;
 use super::transport as ipc;
 
-/// Why a consensus file could not be tabulated.
-#[derive(Debug, thiserror::Error)]
-pub enum TableError {
-    #[error("{file}: cannot read")]
-    Read {
-        file: PathBuf,
-        #[source]
-        cause: std::io::Error,
-    },
-    #[error("{file}: line {line}")]
-    Line {
-        file: PathBuf,
-        line: usize,
-        #[source]
-        cause: serde_json::Error,
-    },
-}
-
 /// The consensus a fusion node wrote (`<id>.jsonl`) as a printable table:
 /// per scan the contributors, the reported tracks and, when the network
-/// simulates its data, the OSPA against the truth.
-pub fn consensus_table(net: &Network, path: &Path) -> Result<String, TableError> {
+/// simulates its data, the OSPA against the truth (gaps are listed, and
+/// left out of the mean).
+pub fn consensus_table(net: &Network, path: &Path) -> Result<String, LogError> {
     use std::fmt::Write as _;
-    let text = std::fs::read_to_string(path).map_err(|cause| TableError::Read {
-        file: path.to_path_buf(),
-        cause,
-    })?;
+    let lines = consensus_log::read(path)?;
     let sc = &net.scenario;
     let simulated = net.config.sensors.iter().all(|s| s.measurements.is_none());
     let truth = simulated.then(|| generate_truth(&sc.targets, net.scans().max(sc.scans), &sc.motion));
-    let mut out = String::new();
     let name = path
         .file_stem()
         .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-    let _ = writeln!(out, "consensus of {name}:");
+    let mut out = format!("consensus of {name}:\n");
     let _ = writeln!(
         out,
         "  {:>4}  {:>6}  {:>9}  {:<28}  tracks [label] (x, y)",
         "scan", "truth", "OSPA (m)", "contributors"
     );
-    let mut total = 0.0;
-    let mut n = 0usize;
-    for (index, line) in text.lines().enumerate() {
-        let v: serde_json::Value = serde_json::from_str(line).map_err(|cause| TableError::Line {
-            file: path.to_path_buf(),
-            line: index + 1,
-            cause,
-        })?;
-        let scan = v["scan"].as_u64().unwrap_or(0) as usize;
-        let tracks = v["tracks"].as_array().cloned().unwrap_or_default();
-        let positions: Vec<crate::eval::metrics::Position> = tracks
-            .iter()
-            .filter_map(|t| {
-                Some(crate::eval::metrics::Position::new(
-                    t["x"][0].as_f64()?,
-                    t["x"][1].as_f64()?,
-                ))
-            })
-            .collect();
-        let contributors: Vec<String> = v["contributors"]
-            .as_array()
-            .map(|a| a.iter().filter_map(|c| c.as_str().map(String::from)).collect())
-            .unwrap_or_default();
-        let (truth_n, ospa) = match &truth {
-            Some(t) => {
-                let tk: Vec<crate::eval::metrics::Position> = t.scans.get(scan).map_or_else(Vec::new, |s| {
-                    s.iter()
-                        .map(|p| crate::eval::metrics::Position::new(p.state[0], p.state[1]))
-                        .collect()
-                });
-                let d = crate::eval::metrics::ospa(&positions, &tk, sc.metrics.ospa_order, sc.metrics.ospa_cutoff);
+    let (mut total, mut n) = (0.0, 0usize);
+    for line in &lines {
+        let scan = line.scan;
+        if line.gap {
+            let _ = writeln!(out, "  {scan:>4}  {:>6}  {:>9}  (not fused)", "-", "-");
+            continue;
+        }
+        let positions: Vec<Position> = line.tracks.iter().map(|t| Position::new(t.x[0], t.x[1])).collect();
+        let (truth_n, ospa) = match truth.as_ref().and_then(|t| t.scans.get(scan as usize)) {
+            Some(present) => {
+                let tk: Vec<Position> = present.iter().map(|p| Position::new(p.state[0], p.state[1])).collect();
+                let d = metrics::ospa(&positions, &tk, sc.metrics.ospa_order, sc.metrics.ospa_cutoff);
                 total += d;
                 n += 1;
                 (tk.len().to_string(), format!("{d:.2}"))
             }
             None => ("-".into(), "-".into()),
         };
-        let listed: Vec<String> = tracks
+        let listed: Vec<String> = line
+            .tracks
             .iter()
-            .map(|t| {
-                format!(
-                    "[{},{}] ({:.0}, {:.0})",
-                    t["label"][0],
-                    t["label"][1],
-                    t["x"][0].as_f64().unwrap_or(f64::NAN),
-                    t["x"][1].as_f64().unwrap_or(f64::NAN)
-                )
-            })
+            .map(|t| format!("[{},{}] ({:.0}, {:.0})", t.label[0], t.label[1], t.x[0], t.x[1]))
             .collect();
         let _ = writeln!(
             out,
             "  {scan:>4}  {truth_n:>6}  {ospa:>9}  {:<28}  {}",
-            contributors.join(","),
+            line.contributors.join(","),
             listed.join(" ")
         );
     }

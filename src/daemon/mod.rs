@@ -6,6 +6,7 @@
 //! and `labelfuse listen` ([`listen`]). The top layer: uses all the others.
 //! These modules read the clock: pacing and deadlines are wall-clock matters.
 
+pub mod consensus_log;
 pub mod fusion_node;
 pub mod listen;
 pub mod network;

@@ -33,6 +33,8 @@ pub enum NodeError {
     Recording(#[from] RecordingError),
     #[error(transparent)]
     Config(#[from] ConfigError),
+    #[error(transparent)]
+    Resume(#[from] super::consensus_log::LogError),
     #[error("{file}: no rows for sensor {sensor}")]
     NoRows { file: PathBuf, sensor: u32 },
     #[error("sensor {sensor}")]

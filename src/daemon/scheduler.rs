@@ -89,6 +89,18 @@ impl<M> Scheduler<M> {
         self.next >= self.scans
     }
 
+    /// Moves on to `scan` without fusing the scans before it (a restarted
+    /// node resuming after the last scan it published, or at the scan that
+    /// is due); what is stored for them is dropped.
+    pub fn skip_to(&mut self, scan: u32, now: Duration) {
+        if scan > self.next {
+            self.next = scan;
+            self.turned_at = now;
+            self.pending = self.pending.split_off(&scan);
+            self.first_arrival = self.first_arrival.split_off(&scan);
+        }
+    }
+
     /// Takes `message` of `scan` from input `input` (an index below the
     /// number of inputs), received at `now`.
     pub fn accept(&mut self, input: usize, scan: u32, message: M, now: Duration) -> Accepted {

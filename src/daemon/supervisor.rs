@@ -158,6 +158,7 @@ fn plan(net: &Network, opts: &LaunchOptions) -> Vec<Managed> {
     if let Some(s) = opts.scans {
         common.extend(["--scans".into(), s.to_string()]);
     }
+    common.extend(["--epoch-ms".into(), epoch_ms.to_string()]);
     let mut nodes: Vec<Managed> = Vec::new();
     for f in &net.config.fusion {
         let mut args = common.clone();
@@ -171,12 +172,7 @@ fn plan(net: &Network, opts: &LaunchOptions) -> Vec<Managed> {
     }
     for s in &net.config.sensors {
         let mut args = common.clone();
-        args.extend([
-            "--id".into(),
-            s.id.to_string(),
-            "--epoch-ms".into(),
-            epoch_ms.to_string(),
-        ]);
+        args.extend(["--id".into(), s.id.to_string()]);
         nodes.push(Managed::new(format!("sensor/{}", s.id), opts, "sensor-node", args));
     }
     nodes
@@ -189,7 +185,12 @@ fn start_if_due(n: &mut Managed, on_event: &mut dyn FnMut(&SupervisorEvent)) {
         return;
     }
     n.restart_at = None;
-    match spawn(&n.program, &n.args) {
+    let mut args = n.args.clone();
+    if n.is_fusion && n.record.restarts > 0 {
+        // Keep what the node published before it failed, and its labels.
+        args.push("--resume".into());
+    }
+    match spawn(&n.program, &args) {
         Ok(c) => {
             info!(node = %n.record.name, pid = c.id(), "started");
             on_event(&SupervisorEvent::Started {

@@ -16,6 +16,12 @@ impl ConsensusLabels {
         Self::default()
     }
 
+    /// The state after a scan whose fused tracks had these labels and
+    /// sources (a restarted fusion node resuming from its output).
+    pub fn restore(previous: Vec<(Label, Vec<(Source, Label)>)>) -> Self {
+        Self { previous }
+    }
+
     /// Relabels `fused` (in place) for scan `scan`.
     pub fn assign(&mut self, scan: u32, fused: &mut [FusedTrack]) {
         // Candidate (shared sources, fused index, previous index), best first;

@@ -11,6 +11,7 @@ use super::{Label, Track};
 /// spaces are distinct, so a sensor numbered like a fusion node never
 /// collides with it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Source {
     Sensor(u32),
     Fusion(u32),

@@ -304,6 +304,7 @@ fn check(config: &Path) -> Result<()> {
 fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()> {
     let net = Network::load(config)?;
     net.scans_to_run(scans)?;
+    let _claim = labelfuse::daemon::node::claim(&net.config.domain, &net.config.name, "launch")?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [
         signal_hook::consts::SIGINT,

@@ -809,3 +809,54 @@ fn a_restarted_fusion_node_keeps_its_history() {
         "labels {kept:?} not resumed in {after:?}"
     );
 }
+
+/// A second `launch` of a network already running in the same domain is
+/// refused at once, naming the running one; so is a second copy of one of
+/// its nodes. The first run is undisturbed. (Both used to run, mixing
+/// their messages, and both exited 0.)
+#[test]
+fn a_network_runs_once_per_domain() {
+    let _serial = real_time();
+    let net = TestNet::new("twice", 30, 25);
+    let out = net.path("out");
+    let first = Command::new(LABELFUSE)
+        .args([
+            "launch",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let file = net.file.to_str().unwrap().to_string();
+    wait_until("the nodes", Duration::from_secs(10), || pids_with(&[&file]).len() == 4);
+    let t0 = Instant::now();
+    let (ok, text) = run_launch(&net, &net.path("out2"));
+    assert!(!ok && t0.elapsed() < Duration::from_secs(5), "{text}");
+    assert!(
+        text.contains("launch of network `s2` is already running in domain")
+            && text.contains(&format!("pid {}", first.id())),
+        "{text}"
+    );
+    let o = Command::new(SENSOR)
+        .args(["--config", &file, "--id", "2"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("sensor-2 of network `s2` is already running"),
+        "{err}"
+    );
+    let o = first.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(lines.len(), 65);
+    assert!(
+        lines.iter().all(|l| contributors(l).len() == 3),
+        "the first run was disturbed"
+    );
+}

@@ -14,7 +14,7 @@ use crate::types::{FusedTrack, Source, Track};
 
 use super::consensus_log::{self, ConsensusLine};
 use super::network::Network;
-use super::node::{Ending, NodeError, linger, publishable, unix_ms_now, wait_for_subscribers};
+use super::node::{Ending, NodeError, claim, linger, publishable, unix_ms_now, wait_for_subscribers};
 use super::scheduler::{Accepted, ReadyScan, Scheduler};
 use super::stats::Histogram;
 use super::transport::{self as ipc, Inlet, IpcNode, Outlet, Waiter};
@@ -393,6 +393,7 @@ fn start_point(net: &Network, opts: &FusionOptions, scans: u32) -> Result<Start,
 pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<FusionReport, NodeError> {
     let scans = net.scans_to_run(opts.scans)?;
     let inputs = fusion_inputs(net, id)?;
+    let _claim = claim(&net.config.domain, &net.config.name, &format!("fusion-{id}"))?;
     let ports = Ports::open(net, id, &inputs)?;
     let start = start_point(net, opts, scans)?;
     let mut observers: Vec<Box<dyn ConsensusObserver>> = Vec::new();

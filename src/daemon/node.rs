@@ -49,6 +49,13 @@ pub enum NodeError {
         #[source]
         cause: FusionError,
     },
+    #[error("{role} of network `{network}` is already running in domain `{domain}` (pid {pid}); stop it first")]
+    AlreadyRunning {
+        role: String,
+        network: String,
+        domain: String,
+        pid: String,
+    },
     #[error("{file}: cannot write")]
     Output {
         file: PathBuf,
@@ -107,4 +114,48 @@ pub(crate) fn linger(node: &ipc::IpcNode, outlet: &Outlet, bound: Duration) {
             break;
         }
     }
+}
+
+/// An exclusive claim on one role of a network in an iceoryx2 domain (its
+/// launch, or one node), held for the life of the process: the kernel
+/// releases it however the process ends, kill -9 included, so a restart
+/// can claim it again while a second copy cannot.
+#[derive(Debug)]
+pub struct Claim {
+    _file: std::fs::File,
+}
+
+/// Claims `role` (`launch`, `sensor-1`, `fusion-center`) of `network` in
+/// `domain`, or names the process that holds it.
+pub fn claim(domain: &str, network: &str, role: &str) -> Result<Claim, NodeError> {
+    use std::io::{Read, Seek, Write};
+    use std::os::unix::fs::OpenOptionsExt;
+    let path = std::env::temp_dir().join(format!("labelfuse-{domain}-{network}-{role}.lock"));
+    let io_err = |cause| NodeError::Output {
+        file: path.clone(),
+        cause,
+    };
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .mode(0o600)
+        .open(&path)
+        .map_err(io_err)?;
+    // SAFETY: flock on a descriptor we own; LOCK_NB makes it return at once.
+    if unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&file), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        let mut holder = String::new();
+        let _ = file.read_to_string(&mut holder);
+        return Err(NodeError::AlreadyRunning {
+            role: role.to_string(),
+            network: network.to_string(),
+            domain: domain.to_string(),
+            pid: holder.trim().to_string(),
+        });
+    }
+    file.set_len(0).map_err(io_err)?;
+    file.rewind().map_err(io_err)?;
+    write!(file, "{}", std::process::id()).map_err(io_err)?;
+    Ok(Claim { _file: file })
 }

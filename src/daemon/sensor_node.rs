@@ -10,7 +10,7 @@ use crate::filter::{Filter, FilterError};
 use crate::types::ScanReports;
 
 use super::network::Network;
-use super::node::{Ending, NodeError, linger, publishable, unix_ms_now, wait_for_subscribers};
+use super::node::{Ending, NodeError, claim, linger, publishable, unix_ms_now, wait_for_subscribers};
 use super::transport::{self as ipc, Outlet};
 use super::wire::{Payload, SenderKind};
 
@@ -76,6 +76,7 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     let mut filter = net.scenario.lmb_filter(id).expect("checked by sensor_reports");
     let scans = requested.min(reports.len() as u32);
 
+    let _claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
     let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
     ipc::cleanup_dead_nodes(&node);
     let service = ipc::sensor_service(&cfg.name, id);

@@ -56,7 +56,7 @@ const MAX: u64 = 8 << 20;
 
 /// One-way latency over iceoryx2; `codec` decides whether the payload is
 /// encoded into the sample and decoded from it, or copied as raw bytes.
-fn iceoryx(payload: &Payload, n: usize, codec: bool) -> (f64, f64) {
+fn iceoryx(payload: &Payload, n: usize, codec: bool, key: Option<wire::AuthKey>) -> (f64, f64) {
     let domain = format!("lfbench{}", std::process::id());
     let service = "labelfuse/bench/latency";
     let (bytes, crc) = wire::encode_to_vec(payload);
@@ -75,7 +75,7 @@ fn iceoryx(payload: &Payload, n: usize, codec: bool) -> (f64, f64) {
             inlet
                 .drain_with(|h, bytes| {
                     if codec {
-                        wire::decode(&h, bytes, MAX).expect("valid");
+                        wire::decode_authenticated(&h, bytes, MAX, key.as_ref()).expect("valid");
                     } else {
                         assert_eq!(bytes.len() as u64, h.payload_len);
                     }
@@ -90,7 +90,7 @@ fn iceoryx(payload: &Payload, n: usize, codec: bool) -> (f64, f64) {
     });
     ready_rx.recv().unwrap();
     let node = ipc::create_node(&domain, "bench-tx").unwrap();
-    let outlet = Outlet::new(&node, service, "bench", SenderKind::Sensor, "1", len).unwrap();
+    let outlet = Outlet::new(&node, service, "bench", SenderKind::Sensor, "1", len, key).unwrap();
     while outlet.subscribers() < 1 {
         std::thread::sleep(Duration::from_millis(1));
     }
@@ -147,6 +147,9 @@ fn uds(payload: &Payload, n: usize, codec: bool) -> (f64, f64) {
                     payload_len: len as u64,
                     checksum: crc,
                     sent_ns: t0,
+                    nonce: 0,
+                    sequence: 0,
+                    mac: [0; 32],
                 };
                 wire::decode(&h, &buf, MAX).expect("valid");
             }
@@ -187,7 +190,7 @@ fn main() {
         let bytes = wire::encoded_len(&payload);
         println!("{name}: {} tracks, {bytes} bytes", payload.tracks.len());
         for codec in [true, false] {
-            let (ip50, ip99) = iceoryx(&payload, n, codec);
+            let (ip50, ip99) = iceoryx(&payload, n, codec, None);
             let (up50, up99) = uds(&payload, n, codec);
             let what = if codec { "with codec" } else { "raw bytes " };
             println!(
@@ -195,5 +198,7 @@ fn main() {
                 up50 / ip50
             );
         }
+        let (a50, a99) = iceoryx(&payload, n, true, Some([7; 32]));
+        println!("  with codec and MAC (auth_key_file)  iceoryx2 p50 {a50:8.1} us  p99 {a99:8.1} us");
     }
 }

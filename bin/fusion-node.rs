@@ -51,13 +51,14 @@ fn main() -> ExitCode {
         Ok(r) => {
             let pct = |q: f64| r.latency.quantile(q).map_or(0.0, |ns| ns / 1e3);
             eprintln!(
-                "fusion-node {}: published {} scans, rejected {} messages ({} not forward, {} outside the window), \
+                "fusion-node {}: published {} scans, rejected {} messages ({} not forward, {} outside the window, {} replayed), \
                  {} late, {} deadline misses, {} gaps; last input to consensus p50 < {:.0} us, p99 < {:.0} us",
                 args.id,
                 r.published,
-                r.rejected + r.not_forward + r.out_of_window,
+                r.rejected + r.not_forward + r.out_of_window + r.replayed,
                 r.not_forward,
                 r.out_of_window,
+                r.replayed,
                 r.late,
                 r.deadline_misses,
                 r.gaps,

@@ -445,6 +445,7 @@ fn listen(
         &net.config.domain,
         &service,
         net.config.max_message_bytes,
+        net.auth_key.as_ref(),
         |scan, tracks, contributors| {
             let estimates = labelfuse::types::extract_estimates(tracks, threshold);
             let mut line = Vec::new();

@@ -230,6 +230,7 @@ fn fusion_node_rejects_bad_messages() {
         SenderKind::Sensor,
         "2",
         4096,
+        None,
     )
     .unwrap();
     let t0 = Instant::now();
@@ -292,7 +293,7 @@ fn fusion_node_rejects_bad_messages() {
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));
     assert!(ok, "{err}");
     assert!(
-        err.contains("rejected 6 messages (0 not forward, 2 outside the window)"),
+        err.contains("rejected 6 messages (0 not forward, 2 outside the window, 0 replayed)"),
         "{err}"
     );
     for s in sensors {
@@ -859,4 +860,56 @@ fn a_network_runs_once_per_domain() {
         lines.iter().all(|l| contributors(l).len() == 3),
         "the first run was disturbed"
     );
+}
+
+/// On a network with `auth_key_file`, a process without the key (or with
+/// another key) that publishes a confident phantom track as sensor 2 for
+/// every scan is refused message by message: the consensus equals the clean
+/// in-process result. (Without a key the phantom reached the consensus.)
+#[test]
+fn forged_messages_are_refused_on_an_authenticated_network() {
+    use std::os::unix::fs::PermissionsExt;
+    let mut net = TestNet::new("auth", 0, 2000);
+    let key = net.path("net.key");
+    std::fs::write(&key, [42u8; 32]).unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let text = std::fs::read_to_string(&net.file).unwrap();
+    std::fs::write(&net.file, format!("auth_key_file = \"net.key\"\n{text}")).unwrap();
+    let jsonl = net.path("center.jsonl");
+    let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
+    let node = ipc::create_node(&net.domain, "rogue").unwrap();
+    let service = ipc::sensor_service("s2", 2);
+    let unkeyed = Outlet::new(&node, &service, "s2", SenderKind::Sensor, "2", 4096, None).unwrap();
+    let wrong = Outlet::new(&node, &service, "s2", SenderKind::Sensor, "2", 4096, Some([1; 32])).unwrap();
+    wait_until("the fusion node", Duration::from_secs(10), || {
+        unkeyed.subscribers() == 1
+    });
+    let phantom = Payload {
+        tracks: vec![WireTrack {
+            label: [0, 0],
+            existence: 0.99,
+            components: vec![WireComponent {
+                weight: 1.0,
+                mean: [500.0, 500.0, 0.0, 0.0],
+                cov: std::array::from_fn(|k| if k % 5 == 0 { 4.0 } else { 0.0 }),
+            }],
+            sources: vec![],
+        }],
+        contributors: vec![],
+    };
+    for k in 0..65 {
+        unkeyed.publish(k, k as f64, &phantom).unwrap();
+        wrong.publish(k, k as f64, &phantom).unwrap();
+    }
+    let sensors: Vec<usize> = ["1", "2", "3"]
+        .iter()
+        .map(|s| net.spawn(SENSOR, &["--id", s]))
+        .collect();
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    assert!(ok, "{err}");
+    assert!(err.contains("rejected 130 messages"), "{err}");
+    for s in sensors {
+        net.wait(s, Duration::from_secs(30));
+    }
+    assert_same_as_in_process(&read_lines(&jsonl), &in_process(&net));
 }

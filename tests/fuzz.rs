@@ -23,6 +23,9 @@ fn header(bytes: &[u8], scan_time: f64) -> Header {
         payload_len: bytes.len() as u64,
         checksum: crc32fast::hash(bytes),
         sent_ns: 0,
+        nonce: 0,
+        sequence: 0,
+        mac: [0; 32],
     }
 }
 

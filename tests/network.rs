@@ -115,3 +115,38 @@ fn recordings_and_scans_are_checked_before_anything_runs() {
         assert_eq!(problems[0].path, "--scans", "{problems:?}");
     }
 }
+
+/// `auth_key_file` must hold exactly 32 bytes readable by its owner alone.
+#[test]
+fn the_key_file_is_checked() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
+    let file = dir.path().join("net.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "name = \"n\"\nscenario = \"{}\"\nauth_key_file = \"key\"\n[[sensors]]\nid = 1\n[[fusion]]\nid = \"c\"\nsensors = [1]\n",
+            scenario.display()
+        ),
+    )
+    .unwrap();
+    let key = dir.path().join("key");
+    let write = |bytes: &[u8], mode: u32| {
+        std::fs::write(&key, bytes).unwrap();
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(mode)).unwrap();
+    };
+    let refused = |needle: &str| {
+        let problems = Network::load(&file).unwrap_err().problems();
+        assert_eq!(problems[0].path, "auth_key_file", "{problems:?}");
+        assert!(problems[0].message.contains(needle), "{problems:?}");
+    };
+    write(&[1; 32], 0o644);
+    refused("mode 644 lets others read the key");
+    write(&[1; 31], 0o600);
+    refused("expected a 32-byte key, found 31 bytes");
+    write(&[1; 32], 0o600);
+    assert_eq!(Network::load(&file).unwrap().auth_key, Some([1; 32]));
+    std::fs::remove_file(&key).unwrap();
+    refused("No such file");
+}

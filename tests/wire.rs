@@ -36,6 +36,9 @@ fn header(bytes: &[u8], crc: u32) -> Header {
         payload_len: bytes.len() as u64,
         checksum: crc,
         sent_ns: 0,
+        nonce: 0,
+        sequence: 0,
+        mac: [0; 32],
     }
 }
 
@@ -156,4 +159,56 @@ fn every_bad_payload_value_is_a_typed_error() {
     p.tracks[3].label = p.tracks[0].label;
     assert!(matches!(reencode(&p), Err(DecodeError::DuplicateLabel(_))));
     assert!(reencode(&good).is_ok());
+}
+
+/// On an authenticated network a message verifies only under its key and
+/// only as sent: any changed header field or payload byte is a forgery.
+#[test]
+fn the_mac_binds_header_and_payload_to_the_key() {
+    let payload = Payload::from_tracks(&tracks());
+    let (bytes, crc) = wire::encode_to_vec(&payload);
+    let key = [7u8; 32];
+    let mut h = header(&bytes, crc);
+    h.nonce = 0x1234;
+    h.sequence = 9;
+    h.mac = wire::mac(&key, &h, &bytes);
+    let check = |h: &Header, b: &[u8], k: &[u8; 32]| wire::decode_authenticated(h, b, 1 << 20, Some(k));
+    assert_eq!(check(&h, &bytes, &key).unwrap(), payload);
+    assert!(
+        matches!(check(&h, &bytes, &[8u8; 32]), Err(DecodeError::Forged)),
+        "another key"
+    );
+    for changed in [
+        Header { scan: 8, ..h.clone() },
+        Header {
+            sender: "3".into(),
+            ..h.clone()
+        },
+        Header {
+            sequence: 10,
+            ..h.clone()
+        },
+        Header {
+            nonce: 0x1235,
+            ..h.clone()
+        },
+        Header {
+            scan_time: 7.5,
+            ..h.clone()
+        },
+    ] {
+        assert!(
+            matches!(check(&changed, &bytes, &key), Err(DecodeError::Forged)),
+            "{changed:?}"
+        );
+    }
+    let mut flipped = bytes.clone();
+    flipped[bytes.len() / 2] ^= 1;
+    let fh = Header {
+        checksum: crc32fast::hash(&flipped),
+        ..h.clone()
+    };
+    assert!(matches!(check(&fh, &flipped, &key), Err(DecodeError::Forged)));
+    // Without a key the MAC is not looked at.
+    assert!(wire::decode_authenticated(&Header { mac: [0; 32], ..h }, &bytes, 1 << 20, None).is_ok());
 }

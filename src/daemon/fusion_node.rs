@@ -50,6 +50,8 @@ pub struct FusionReport {
     pub not_forward: u32,
     /// Messages for a scan beyond the scan window or the last scan.
     pub out_of_window: u32,
+    /// Authenticated messages whose sequence did not increase (replays).
+    pub replayed: u32,
     /// Scans fused without every input (a deadline passed).
     pub deadline_misses: u32,
     /// Scans this node could not fuse (it was down), marked as gaps.
@@ -239,6 +241,17 @@ pub fn fusion_inputs(net: &Network, id: &str) -> Result<Vec<FusionInput>, NodeEr
         .collect())
 }
 
+/// Says, once at start, that an unauthenticated network trusts every
+/// process of its user.
+pub(crate) fn warn_if_unauthenticated(net: &Network) {
+    if net.auth_key.is_none() {
+        warn!(
+            network = %net.config.name,
+            "no auth_key_file: any process of the same user can publish on this network's services"
+        );
+    }
+}
+
 /// Removes what dead peers left behind, logging how many.
 fn clean_up(node: &IpcNode, id: &str) {
     let cleaned = ipc::cleanup_dead_nodes(node);
@@ -277,22 +290,26 @@ impl Ports {
             SenderKind::Fusion,
             id,
             initial,
+            net.auth_key,
         )?;
         Ok(Self { node, inlets, outlet })
     }
 
     /// Drains every inlet into the scheduler; returns whether a peer died.
+    /// On an authenticated network `sequences` holds every input's last
+    /// `(nonce, sequence)`: within one incarnation the sequence must grow.
     fn receive(
         &self,
         net: &Network,
         inputs: &[FusionInput],
         scheduler: &mut Scheduler<Arrival>,
         now: Duration,
+        sequences: &mut [Option<(u64, u64)>],
         report: &mut FusionReport,
     ) -> Result<bool, NodeError> {
         let mut peer_died = false;
         for (idx, (input, inlet)) in inputs.iter().zip(&self.inlets).enumerate() {
-            let (messages, died) = inlet.drain(net.config.max_message_bytes)?;
+            let (messages, died) = inlet.drain(net.config.max_message_bytes, net.auth_key.as_ref())?;
             peer_died |= died;
             for (header, decoded) in messages {
                 let wrong_sender = header.network != net.config.name
@@ -311,6 +328,15 @@ impl Ports {
                     }
                     Ok(p) => p,
                 };
+                let last = &mut sequences[idx];
+                if net.auth_key.is_some() {
+                    if last.is_some_and(|(nonce, seq)| nonce == header.nonce && header.sequence <= seq) {
+                        report.replayed += 1;
+                        warn!(input = %input.name, scan = header.scan, sequence = header.sequence, "replayed message rejected");
+                        continue;
+                    }
+                    *last = Some((header.nonce, header.sequence));
+                }
                 let arrival = Arrival {
                     tracks: payload.tracks.iter().map(|t| t.to_track()).collect(),
                     sent_ns: header.sent_ns,
@@ -393,6 +419,7 @@ fn start_point(net: &Network, opts: &FusionOptions, scans: u32) -> Result<Start,
 pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<FusionReport, NodeError> {
     let scans = net.scans_to_run(opts.scans)?;
     let inputs = fusion_inputs(net, id)?;
+    warn_if_unauthenticated(net);
     let _claim = claim(&net.config.domain, &net.config.name, &format!("fusion-{id}"))?;
     let ports = Ports::open(net, id, &inputs)?;
     let start = start_point(net, opts, scans)?;
@@ -453,13 +480,14 @@ fn fusion_loop(
     let inlets: Vec<&Inlet> = ports.inlets.iter().collect();
     let _guards = waiter.attach(&inlets)?;
     let mut last_cleanup = Instant::now();
+    let mut sequences = vec![None; inputs.len()];
     while !scheduler.finished() {
         let timeout = scheduler.wait_time(now()).unwrap_or(IDLE);
         if !timeout.is_zero() && !waiter.wait(timeout)? {
             report.ending = Some(Ending::Interrupted);
             return Ok(report);
         }
-        let peer_died = ports.receive(net, inputs, &mut scheduler, now(), &mut report)?;
+        let peer_died = ports.receive(net, inputs, &mut scheduler, now(), &mut sequences, &mut report)?;
         if peer_died || last_cleanup.elapsed() > Duration::from_secs(1) {
             clean_up(&ports.node, id);
             last_cleanup = Instant::now();

@@ -15,6 +15,7 @@ use super::consensus_log::{self, LogError};
 use super::network::Network;
 use super::node::NodeError;
 use super::transport as ipc;
+use super::wire::AuthKey;
 
 /// The consensus a fusion node wrote (`<id>.jsonl`) as a printable table:
 /// per scan the contributors, the reported tracks and, when the network
@@ -78,6 +79,7 @@ pub fn listen(
     domain: &str,
     service: &str,
     max_len: u64,
+    key: Option<&AuthKey>,
     mut on_message: impl FnMut(u32, &[Track], &[String]) -> std::io::Result<bool>,
 ) -> Result<(), NodeError> {
     let node = ipc::create_node(domain, &format!("listen-{}", std::process::id()))?;
@@ -88,7 +90,7 @@ pub fn listen(
         if !waiter.wait(Duration::from_millis(500))? {
             return Ok(());
         }
-        let (messages, _) = inlet.drain(max_len)?;
+        let (messages, _) = inlet.drain(max_len, key)?;
         for (header, decoded) in messages {
             match decoded {
                 Ok(p) => {

@@ -10,6 +10,8 @@ use crate::fusion::WeightRule;
 use crate::io::config::{Checker, ConfigError, Problem, load_scenario, parse_toml, read_file};
 use crate::types::Source;
 
+use super::wire::AuthKey;
+
 /// What `launch` does when a node exits with an error.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -77,6 +79,11 @@ pub struct NetworkConfig {
     /// this many messages per input).
     #[serde(default = "default_scan_window")]
     pub scan_window: u32,
+    /// A 32-byte key file (relative to the network file, mode 0600): every
+    /// message then carries a keyed MAC, and forged or replayed ones are
+    /// refused. Without it, any process of the same user can publish.
+    #[serde(default)]
+    pub auth_key_file: Option<PathBuf>,
     /// iceoryx2 domain: the prefix of every shared-memory resource.
     #[serde(default = "default_domain")]
     pub domain: String,
@@ -113,12 +120,29 @@ fn default_max_restarts() -> u32 {
     3
 }
 
-/// A validated network with its scenario loaded.
+/// A validated network with its scenario (and key) loaded.
 #[derive(Clone, Debug)]
 pub struct Network {
     pub config: NetworkConfig,
     pub file: PathBuf,
     pub scenario: Scenario,
+    /// The key of `auth_key_file`, when the network has one.
+    pub auth_key: Option<AuthKey>,
+}
+
+/// Reads a network key: exactly 32 bytes, readable by its owner alone.
+fn read_key(path: &Path) -> Result<AuthKey, String> {
+    use std::os::unix::fs::PermissionsExt;
+    let shown = path.display();
+    let meta = std::fs::metadata(path).map_err(|e| format!("{shown}: {e}"))?;
+    let mode = meta.permissions().mode() & 0o777;
+    if mode & 0o077 != 0 {
+        return Err(format!("{shown}: mode {mode:o} lets others read the key; expected 600"));
+    }
+    let bytes = std::fs::read(path).map_err(|e| format!("{shown}: {e}"))?;
+    bytes
+        .try_into()
+        .map_err(|b: Vec<u8>| format!("{shown}: expected a 32-byte key, found {} bytes", b.len()))
 }
 
 /// Displays an error with its causes, `a: b: c`.
@@ -274,13 +298,23 @@ impl Network {
         let scenario = load_scenario(&scenario_path)?;
         let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
         let mut problems = config.check(&ids);
-        let net = Self {
+        let mut net = Self {
             config,
             file: file.to_path_buf(),
             scenario,
+            auth_key: None,
         };
         if problems.is_empty() {
             problems.extend(net.check_recordings());
+        }
+        if let Some(key_file) = &net.config.auth_key_file {
+            match read_key(&net.file.parent().unwrap_or(Path::new(".")).join(key_file)) {
+                Ok(key) => net.auth_key = Some(key),
+                Err(message) => problems.push(Problem {
+                    path: "auth_key_file".into(),
+                    message,
+                }),
+            }
         }
         if !problems.is_empty() {
             return Err(ConfigError::Invalid {

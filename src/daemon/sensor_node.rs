@@ -76,12 +76,21 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     let mut filter = net.scenario.lmb_filter(id).expect("checked by sensor_reports");
     let scans = requested.min(reports.len() as u32);
 
+    super::fusion_node::warn_if_unauthenticated(net);
     let _claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
     let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
     ipc::cleanup_dead_nodes(&node);
     let service = ipc::sensor_service(&cfg.name, id);
     let initial = (64 * 1024).min(cfg.max_message_bytes as usize);
-    let outlet = Outlet::new(&node, &service, &cfg.name, SenderKind::Sensor, &id.to_string(), initial)?;
+    let outlet = Outlet::new(
+        &node,
+        &service,
+        &cfg.name,
+        SenderKind::Sensor,
+        &id.to_string(),
+        initial,
+        net.auth_key,
+    )?;
     let mut report = SensorReport::default();
     let interrupted = |mut report: SensorReport| {
         report.ending = Some(Ending::Interrupted);

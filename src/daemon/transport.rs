@@ -20,7 +20,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use super::wire::{self, DecodeError, Header, NAME_LEN, Payload, SenderKind};
+use super::wire::{self, AuthKey, DecodeError, Header, NAME_LEN, Payload, SenderKind};
 
 static TERMINATION: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
 
@@ -89,6 +89,9 @@ pub struct MessageHeader {
     pub scan_time: f64,
     pub payload_len: u64,
     pub sent_ns: u64,
+    pub nonce: u64,
+    pub sequence: u64,
+    pub mac: [u8; 32],
 }
 
 /// Wall-clock time in ns since the Unix epoch (shared by all processes).
@@ -123,6 +126,9 @@ impl MessageHeader {
             payload_len: self.payload_len,
             checksum: self.checksum,
             sent_ns: self.sent_ns,
+            nonce: self.nonce,
+            sequence: self.sequence,
+            mac: self.mac,
         }
     }
 }
@@ -228,12 +234,16 @@ pub struct Outlet {
     network: [u8; NAME_LEN],
     sender: [u8; NAME_LEN],
     kind: SenderKind,
+    auth: Option<AuthKey>,
+    nonce: u64,
+    sequence: std::cell::Cell<u64>,
 }
 
 impl Outlet {
     /// Opens (or creates) `service` and a publisher whose samples start at
     /// `max_len` bytes (sized for the largest expected message, since growing
-    /// the segment can lose a message sent just before exiting).
+    /// the segment can lose a message sent just before exiting). With `auth`,
+    /// every message carries a MAC under that key.
     pub fn new(
         node: &Node<Ipc>,
         service: &str,
@@ -241,6 +251,7 @@ impl Outlet {
         kind: SenderKind,
         sender: &str,
         max_len: usize,
+        auth: Option<AuthKey>,
     ) -> Result<Self, IpcError> {
         let factory = pubsub(node, service)?;
         let publisher = factory
@@ -260,6 +271,9 @@ impl Outlet {
             network: pack(network),
             sender: pack(sender),
             kind,
+            auth,
+            nonce: rand::random(),
+            sequence: std::cell::Cell::new(0),
         })
     }
 
@@ -273,19 +287,22 @@ impl Outlet {
         let len = wire::encoded_len(payload);
         let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| err("loan", e))?;
         let checksum = wire::encode_into(payload, sample.payload_mut()).map_err(|e| err("encode", e))?;
-        *sample.user_header_mut() = MessageHeader {
-            version: wire::FORMAT_VERSION,
-            kind: self.kind as u32,
-            network: self.network,
-            sender: self.sender,
+        self.sequence.set(self.sequence.get() + 1);
+        let header = MessageHeader {
             scan,
             checksum,
             scan_time,
             payload_len: len as u64,
             sent_ns: unix_ns(),
+            ..self.header_template()
         };
         // SAFETY: `encode_into` succeeded, so it initialised every byte.
-        let sample = unsafe { sample.assume_init() };
+        let mut sample = unsafe { sample.assume_init() };
+        *sample.user_header_mut() = header;
+        if let Some(key) = &self.auth {
+            let mac = wire::mac(key, &header.to_header(), sample.payload());
+            sample.user_header_mut().mac = mac;
+        }
         sample.send().map_err(|e| err("send", e))?;
         self.notifier
             .notify_with_custom_event_id(Event::Sample.id())
@@ -309,12 +326,16 @@ impl Outlet {
         Ok(())
     }
 
+    /// The header of this publisher's next message, before its scan,
+    /// payload fields and MAC are filled in.
     pub fn header_template(&self) -> MessageHeader {
         MessageHeader {
             version: wire::FORMAT_VERSION,
             kind: self.kind as u32,
             network: self.network,
             sender: self.sender,
+            nonce: self.nonce,
+            sequence: self.sequence.get(),
             ..MessageHeader::default()
         }
     }
@@ -343,13 +364,14 @@ impl Inlet {
         Ok(Self { subscriber, listener })
     }
 
-    /// Every message waiting, decoded in place from shared memory (payloads
-    /// over `max_len` are refused before decoding). Also drains the
-    /// listener's events and reports whether a notifier died.
-    pub fn drain(&self, max_len: u64) -> Result<(Vec<Received>, bool), IpcError> {
+    /// Every message waiting, authenticated when a key is given and decoded
+    /// in place from shared memory (payloads over `max_len` are refused
+    /// before decoding). Also drains the listener's events and reports
+    /// whether a notifier died.
+    pub fn drain(&self, max_len: u64, key: Option<&AuthKey>) -> Result<(Vec<Received>, bool), IpcError> {
         let mut out = Vec::new();
         let died = self.drain_with(|header, bytes| {
-            let decoded = wire::decode(&header, bytes, max_len);
+            let decoded = wire::decode_authenticated(&header, bytes, max_len, key);
             out.push((header, decoded));
         })?;
         Ok((out, died))

@@ -11,8 +11,12 @@ use crate::numerics::gaussian::{Component, Mixture};
 use crate::types::{FusedTrack, Label, Source, State, StateCov, Track};
 
 /// Version of the header and payload layout; bumped on any change
-/// (2: sources name sensors and fusion nodes apart).
-pub const FORMAT_VERSION: u32 = 2;
+/// (2: sources name sensors and fusion nodes apart; 3: nonce, sequence and
+/// MAC in the header).
+pub const FORMAT_VERSION: u32 = 3;
+
+/// The 32-byte key of an authenticated network.
+pub type AuthKey = [u8; 32];
 
 /// Who sent a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -52,6 +56,13 @@ pub struct Header {
     pub checksum: u32,
     /// Wall-clock send time (ns since the Unix epoch), for latency figures.
     pub sent_ns: u64,
+    /// The sender's incarnation, drawn at random when its publisher starts.
+    pub nonce: u64,
+    /// Counts the sender's messages within its incarnation, from 1.
+    pub sequence: u64,
+    /// Keyed BLAKE3 of every other field and the payload; zero on a network
+    /// without a key.
+    pub mac: [u8; 32],
 }
 
 /// Longest network or sender name on the wire.
@@ -181,6 +192,8 @@ pub enum DecodeError {
     DuplicateLabel([u32; 2]),
     #[error("the sender kind is neither a sensor (1) nor a fusion node (2)")]
     SenderKind,
+    #[error("the message authentication code does not match (wrong key, or forged)")]
+    Forged,
     #[error("scan time {0} is not finite")]
     BadScanTime(f64),
 }
@@ -239,6 +252,43 @@ pub fn encode_to_vec(payload: &Payload) -> (Vec<u8>, u32) {
     let bytes = bincode::serde::encode_to_vec(payload, config()).expect("encoding to a Vec never fails");
     let crc = crc32fast::hash(&bytes);
     (bytes, crc)
+}
+
+/// The keyed BLAKE3 of a header (every field but the MAC itself, in a fixed
+/// little-endian layout) and its payload.
+pub fn mac(key: &AuthKey, h: &Header, payload: &[u8]) -> [u8; 32] {
+    let mut hasher = blake3::Hasher::new_keyed(key);
+    hasher.update(&h.version.to_le_bytes());
+    hasher.update(&h.kind.map_or(0, |k| k as u32).to_le_bytes());
+    for name in [&h.network, &h.sender] {
+        hasher.update(&(name.len() as u64).to_le_bytes());
+        hasher.update(name.as_bytes());
+    }
+    hasher.update(&h.scan.to_le_bytes());
+    hasher.update(&h.scan_time.to_bits().to_le_bytes());
+    hasher.update(&h.payload_len.to_le_bytes());
+    hasher.update(&h.checksum.to_le_bytes());
+    hasher.update(&h.sent_ns.to_le_bytes());
+    hasher.update(&h.nonce.to_le_bytes());
+    hasher.update(&h.sequence.to_le_bytes());
+    hasher.update(payload);
+    *hasher.finalize().as_bytes()
+}
+
+/// [`decode`] on an authenticated network: the MAC is checked first (in
+/// constant time), so a forged message costs one hash and no parsing.
+pub fn decode_authenticated(
+    header: &Header,
+    bytes: &[u8],
+    max_len: u64,
+    key: Option<&AuthKey>,
+) -> Result<Payload, DecodeError> {
+    if let Some(key) = key
+        && blake3::Hash::from_bytes(mac(key, header, bytes)) != blake3::Hash::from_bytes(header.mac)
+    {
+        return Err(DecodeError::Forged);
+    }
+    decode(header, bytes, max_len)
 }
 
 /// Checks the header against the received bytes, decodes and validates the

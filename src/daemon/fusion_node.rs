@@ -241,17 +241,6 @@ pub fn fusion_inputs(net: &Network, id: &str) -> Result<Vec<FusionInput>, NodeEr
         .collect())
 }
 
-/// Says, once at start, that an unauthenticated network trusts every
-/// process of its user.
-pub(crate) fn warn_if_unauthenticated(net: &Network) {
-    if net.auth_key.is_none() {
-        warn!(
-            network = %net.config.name,
-            "no auth_key_file: any process of the same user can publish on this network's services"
-        );
-    }
-}
-
 /// Removes what dead peers left behind, logging how many.
 fn clean_up(node: &IpcNode, id: &str) {
     let cleaned = ipc::cleanup_dead_nodes(node);
@@ -419,7 +408,7 @@ fn start_point(net: &Network, opts: &FusionOptions, scans: u32) -> Result<Start,
 pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<FusionReport, NodeError> {
     let scans = net.scans_to_run(opts.scans)?;
     let inputs = fusion_inputs(net, id)?;
-    warn_if_unauthenticated(net);
+    super::node::warn_if_unauthenticated(net);
     let _claim = claim(&net.config.domain, &net.config.name, &format!("fusion-{id}"))?;
     let ports = Ports::open(net, id, &inputs)?;
     let start = start_point(net, opts, scans)?;

@@ -4,6 +4,8 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use tracing::warn;
+
 use crate::filter::FilterError;
 use crate::fusion::FusionError;
 use crate::io::config::ConfigError;
@@ -71,6 +73,17 @@ pub enum Ending {
     Completed,
     /// SIGINT or SIGTERM arrived first.
     Interrupted,
+}
+
+/// Says, once at start, that an unauthenticated network trusts every
+/// process of its user.
+pub(crate) fn warn_if_unauthenticated(net: &super::network::Network) {
+    if net.auth_key.is_none() {
+        warn!(
+            network = %net.config.name,
+            "no auth_key_file: any process of the same user can publish on this network's services"
+        );
+    }
 }
 
 /// Wall-clock milliseconds since the Unix epoch (shared by all processes).

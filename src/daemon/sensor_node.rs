@@ -76,7 +76,7 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     let mut filter = net.scenario.lmb_filter(id).expect("checked by sensor_reports");
     let scans = requested.min(reports.len() as u32);
 
-    super::fusion_node::warn_if_unauthenticated(net);
+    super::node::warn_if_unauthenticated(net);
     let _claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
     let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
     ipc::cleanup_dead_nodes(&node);

@@ -913,3 +913,43 @@ fn forged_messages_are_refused_on_an_authenticated_network() {
     }
     assert_same_as_in_process(&read_lines(&jsonl), &in_process(&net));
 }
+
+/// Unpaced (`scan_period_ms = 0`) over many more scans than the fusion
+/// node's window: the sensors wait for its consensus (credit), so every scan
+/// is fused with every input. (Without it the sensors outran the window and
+/// the fusion node stalled.)
+#[test]
+fn an_unpaced_network_fuses_every_scan_of_a_long_run() {
+    let _serial = real_time();
+    let net = TestNet::new("credit", 0, 2000);
+    let scenario =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml"))
+            .unwrap()
+            .replace("scans = 65 ", "scans = 1500 ");
+    let long = net.path("long.toml");
+    std::fs::write(&long, scenario).unwrap();
+    let text = std::fs::read_to_string(&net.file).unwrap();
+    let text = text.replace("scan_period_ms = 0", "scan_period_ms = 0\nscan_window = 32");
+    let text = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("scenario = ") {
+                format!("scenario = \"{}\"", long.display())
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&net.file, text).unwrap();
+    let out = net.path("out");
+    let (ok, text) = run_launch(&net, &out);
+    assert!(ok, "{text}");
+    assert!(text.contains("published 1500 scans, rejected 0 messages"), "{text}");
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(lines.len(), 1500);
+    assert!(
+        lines.iter().all(|l| contributors(l).len() == 3),
+        "a scan was fused without every input"
+    );
+}

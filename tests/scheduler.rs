@@ -167,18 +167,30 @@ fn an_input_only_moves_forward() {
 }
 
 #[test]
-fn scans_outside_the_window_are_refused_and_cannot_start_a_deadline() {
+fn scans_outside_the_window_are_refused() {
     // A window of 16 scans past the next to fuse, and never past the last scan.
     let mut s = scheduler(2, 100, 100);
     assert_eq!(send(&mut s, 0, u32::MAX, 0), Accepted::OutOfWindow);
-    assert_eq!(send(&mut s, 1, 16, 0), Accepted::OutOfWindow);
-    assert_eq!(s.wait_time(ms(0)), None, "no deadline runs");
+    assert_eq!(send(&mut s, 0, 100, 0), Accepted::OutOfWindow);
+    assert_eq!(s.wait_time(ms(0)), None, "a scan past the run starts no deadline");
     assert_eq!(s.due(ms(1_000_000)), None, "nothing was fused");
     // The refused messages did not count as the inputs' last scans.
     assert_eq!(send(&mut s, 0, 0, 10), Accepted::Stored);
     assert_eq!(send(&mut s, 1, 15, 10), Accepted::Stored);
-    let mut t = scheduler(1, 5, 100);
-    assert_eq!(send(&mut t, 0, 5, 0), Accepted::OutOfWindow, "past the last scan");
+}
+
+#[test]
+fn inputs_that_outran_the_window_cannot_stall_the_node() {
+    // Both inputs are 20 scans ahead and nothing is stored: each scan still
+    // ends at one deadline from the refusal (or from the previous scan).
+    let mut s = scheduler(2, 100, 100);
+    assert_eq!(send(&mut s, 0, 20, 0), Accepted::OutOfWindow);
+    assert_eq!(send(&mut s, 1, 20, 5), Accepted::OutOfWindow);
+    assert_eq!(s.wait_time(ms(10)), Some(ms(90)));
+    assert!(s.due(ms(100)).is_some_and(|r| r.scan == 0 && r.arrived.is_empty()));
+    assert!(s.due(ms(150)).is_none(), "scan 1 waits its own deadline");
+    assert_eq!(send(&mut s, 0, 21, 150), Accepted::OutOfWindow);
+    assert!(s.due(ms(250)).is_some_and(|r| r.scan == 1));
 }
 
 #[test]

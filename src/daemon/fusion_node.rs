@@ -54,7 +54,8 @@ pub struct FusionReport {
     pub replayed: u32,
     /// Scans fused without every input (a deadline passed).
     pub deadline_misses: u32,
-    /// Scans this node could not fuse (it was down), marked as gaps.
+    /// Scans this node could not fuse (it was down, or no input sent them),
+    /// marked as gaps.
     pub gaps: u32,
     /// The scan a restarted node resumed at.
     pub resumed_at: Option<u32>,
@@ -483,6 +484,9 @@ fn fusion_loop(
         }
         while let Some(ready) = scheduler.due(now()) {
             let c = fuse_ready(ready, inputs, &net.scenario.fusion, &mut labels)?;
+            if c.contributors.is_empty() {
+                report.gaps += 1;
+            }
             if !c.complete {
                 // A missing input may be a dead process: clean up after it
                 // now rather than at the next periodic sweep.

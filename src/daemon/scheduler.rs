@@ -59,6 +59,11 @@ pub struct Scheduler<M> {
     turned_at: Duration,
     pending: BTreeMap<u32, BTreeMap<usize, M>>,
     first_arrival: BTreeMap<u32, Duration>,
+    /// When a message of this run was first refused as beyond the window
+    /// since the node turned to `next`: its input has moved past, so the
+    /// wait for `next` must not last longer than a deadline from then (or
+    /// a node whose inputs outran it would idle for ever).
+    refused_since: Option<Duration>,
 }
 
 impl<M> Scheduler<M> {
@@ -76,6 +81,7 @@ impl<M> Scheduler<M> {
             turned_at: now,
             pending: BTreeMap::new(),
             first_arrival: BTreeMap::new(),
+            refused_since: None,
         }
     }
 
@@ -98,6 +104,7 @@ impl<M> Scheduler<M> {
             self.turned_at = now;
             self.pending = self.pending.split_off(&scan);
             self.first_arrival = self.first_arrival.split_off(&scan);
+            self.refused_since = None;
         }
     }
 
@@ -111,7 +118,11 @@ impl<M> Scheduler<M> {
         if scan < self.next {
             return Accepted::Late;
         }
-        if scan - self.next >= self.window || scan >= self.scans {
+        if scan >= self.scans {
+            return Accepted::OutOfWindow;
+        }
+        if scan - self.next >= self.window {
+            self.refused_since.get_or_insert(now);
             return Accepted::OutOfWindow;
         }
         self.last[input] = Some(scan);
@@ -125,6 +136,7 @@ impl<M> Scheduler<M> {
         self.first_arrival
             .range(self.next..)
             .map(|(_, t)| *t)
+            .chain(self.refused_since)
             .min()
             .map(|t| t.max(self.turned_at))
     }
@@ -154,6 +166,7 @@ impl<M> Scheduler<M> {
         let scan = self.next;
         let arrived = self.pending.remove(&scan).unwrap_or_default().into_iter().collect();
         self.first_arrival.remove(&scan);
+        self.refused_since = None;
         self.next += 1;
         self.turned_at = now;
         Some(ReadyScan {

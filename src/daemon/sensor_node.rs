@@ -11,7 +11,7 @@ use crate::types::ScanReports;
 
 use super::network::Network;
 use super::node::{Ending, NodeError, claim, linger, publishable, unix_ms_now, wait_for_subscribers};
-use super::transport::{self as ipc, Outlet};
+use super::transport::{self as ipc, Inlet, Outlet, Waiter};
 use super::wire::{Payload, SenderKind};
 
 /// Options of a sensor node.
@@ -97,23 +97,14 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         Ok(report)
     };
 
-    // Wait for every fusion node that listens to this sensor.
-    let expected = net.listeners_of_sensor(id);
-    let bound = opts.connect_timeout.unwrap_or(Duration::from_secs(10));
-    if !wait_for_subscribers(&node, &outlet, expected, bound) {
+    if !connect(net, id, &node, &outlet, opts) {
         return interrupted(report);
-    }
-    if outlet.subscribers() < expected {
-        warn!(
-            sensor = id,
-            connected = outlet.subscribers(),
-            expected,
-            "starting before every fusion node subscribed"
-        );
     }
 
     let period = Duration::from_millis(cfg.scan_period_ms);
     let epoch_ms = opts.epoch_ms.unwrap_or_else(unix_ms_now);
+    // Unpaced, a sensor would outrun its fusion nodes' scan windows.
+    let mut credit = period.is_zero().then(|| Credit::new(net, id, &node)).transpose()?;
     for k in 0..scans {
         let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
         let now_ms = unix_ms_now();
@@ -135,6 +126,11 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
                 return interrupted(report);
             }
         }
+        if let Some(c) = credit.as_mut()
+            && !c.wait_for(k, net)?
+        {
+            return interrupted(report);
+        }
         let payload = Payload::from_tracks(filter.posterior());
         if let Err(e) = publishable(&payload, cfg.max_message_bytes) {
             // Never publish what receivers must refuse; the next scan may be fine.
@@ -150,7 +146,101 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         skipped = report.skipped,
         "all scans done"
     );
+    // Stop listening first: a fusion node lingers until its subscribers go.
+    drop(credit);
     linger(&node, &outlet, Duration::from_secs(60));
     report.ending = Some(Ending::Completed);
     Ok(report)
+}
+
+/// Waits for every fusion node that listens to this sensor to subscribe (at
+/// most the connect timeout; starting earlier only warns); false on
+/// termination.
+fn connect(net: &Network, id: u32, node: &ipc::IpcNode, outlet: &Outlet, opts: &SensorOptions) -> bool {
+    let expected = net.listeners_of_sensor(id);
+    let bound = opts.connect_timeout.unwrap_or(Duration::from_secs(10));
+    if !wait_for_subscribers(node, outlet, expected, bound) {
+        return false;
+    }
+    if outlet.subscribers() < expected {
+        warn!(
+            sensor = id,
+            connected = outlet.subscribers(),
+            expected,
+            "starting before every fusion node subscribed"
+        );
+    }
+    true
+}
+
+/// Flow control of an unpaced network (`scan_period_ms = 0`): a sensor
+/// publishes scan k only once every fusion node that fuses it has published
+/// its consensus of scan `k − scan_window / 2`, so that no scan it sends
+/// falls outside their windows. It hears their progress on their consensus
+/// services. A fusion node that keeps the sensor waiting for `CREDIT_WAIT`
+/// (dead, or restarting) no longer holds it back until it speaks again.
+struct Credit {
+    inlets: Vec<Inlet>,
+    waiter: Waiter,
+    /// The last consensus scan heard from each fusion node.
+    progress: Vec<Option<u32>>,
+    /// Fusion nodes given up on: silent past `CREDIT_WAIT`.
+    silent: Vec<bool>,
+}
+
+/// How long a sensor waits for a silent fusion node before going on.
+const CREDIT_WAIT: Duration = Duration::from_secs(10);
+
+impl Credit {
+    fn new(net: &Network, id: u32, node: &ipc::IpcNode) -> Result<Self, NodeError> {
+        let inlets = net
+            .config
+            .fusion
+            .iter()
+            .filter(|f| f.sensors.contains(&id))
+            .map(|f| Inlet::new(node, &ipc::fusion_service(&net.config.name, &f.id)))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            progress: vec![None; inlets.len()],
+            silent: vec![false; inlets.len()],
+            inlets,
+            waiter: Waiter::new()?,
+        })
+    }
+
+    /// Waits until scan `k` may be published; false on termination.
+    fn wait_for(&mut self, k: u32, net: &Network) -> Result<bool, NodeError> {
+        let ahead = (net.config.scan_window / 2).max(1);
+        let Some(needed) = k.checked_sub(ahead) else {
+            return Ok(true);
+        };
+        let inlets: Vec<&Inlet> = self.inlets.iter().collect();
+        let _guards = self.waiter.attach(&inlets)?;
+        let give_up = std::time::Instant::now() + CREDIT_WAIT;
+        loop {
+            for (f, inlet) in self.inlets.iter().enumerate() {
+                let (messages, _) = inlet.drain(net.config.max_message_bytes, net.auth_key.as_ref())?;
+                for (header, decoded) in messages {
+                    if decoded.is_ok() && header.sender_is_fusion() {
+                        self.progress[f] = Some(self.progress[f].map_or(header.scan, |p| p.max(header.scan)));
+                        self.silent[f] = false;
+                    }
+                }
+            }
+            let behind: Vec<usize> = (0..self.inlets.len())
+                .filter(|&f| !self.silent[f] && self.progress[f].is_none_or(|p| p < needed))
+                .collect();
+            if behind.is_empty() {
+                return Ok(true);
+            }
+            if std::time::Instant::now() >= give_up {
+                warn!(scan = k, "a fusion node is silent: publishing without its credit");
+                behind.iter().for_each(|&f| self.silent[f] = true);
+                return Ok(true);
+            }
+            if !self.waiter.wait(Duration::from_millis(100))? {
+                return Ok(false);
+            }
+        }
+    }
 }

@@ -65,6 +65,13 @@ pub struct Header {
     pub mac: [u8; 32],
 }
 
+impl Header {
+    /// Whether the header says a fusion node sent it.
+    pub fn sender_is_fusion(&self) -> bool {
+        self.kind == Some(SenderKind::Fusion)
+    }
+}
+
 /// Longest network or sender name on the wire.
 pub const NAME_LEN: usize = 32;
 

@@ -953,3 +953,64 @@ fn an_unpaced_network_fuses_every_scan_of_a_long_run() {
         "a scan was fused without every input"
     );
 }
+
+fn peak_rss_kb(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap_or(0)
+}
+
+/// A flood of 10⁵ valid-looking messages for sensor 2, without the key of an
+/// authenticated network, for scans anywhere in the run and past it: the
+/// fusion node's memory stays bounded, its log does not grow with the flood
+/// (an unread stderr pipe would otherwise block it), and the consensus of
+/// the real scans is the clean in-process one.
+#[test]
+fn a_flood_neither_grows_the_fusion_node_nor_changes_the_consensus() {
+    use std::os::unix::fs::PermissionsExt;
+    let _serial = real_time();
+    let mut net = TestNet::new("flood", 0, 2000);
+    let key = net.path("net.key");
+    std::fs::write(&key, [9u8; 32]).unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let text = std::fs::read_to_string(&net.file).unwrap();
+    std::fs::write(&net.file, format!("auth_key_file = \"net.key\"\n{text}")).unwrap();
+    let jsonl = net.path("center.jsonl");
+    let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
+    let node = ipc::create_node(&net.domain, "flood").unwrap();
+    let rogue = Outlet::new(
+        &node,
+        &ipc::sensor_service("s2", 2),
+        "s2",
+        SenderKind::Sensor,
+        "2",
+        4096,
+        None,
+    )
+    .unwrap();
+    wait_until("the fusion node", Duration::from_secs(10), || rogue.subscribers() == 1);
+    let payload = Payload::from_tracks(&[]);
+    for i in 0..100_000u32 {
+        rogue
+            .publish(i.wrapping_mul(2_654_435_761) % 100_000, 0.0, &payload)
+            .unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let rss = peak_rss_kb(net.children[fusion].id());
+    assert!(rss > 0 && rss < 64 * 1024, "fusion node peak RSS {rss} kB");
+    let sensors: Vec<usize> = ["1", "2", "3"]
+        .iter()
+        .map(|s| net.spawn(SENSOR, &["--id", s]))
+        .collect();
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    assert!(ok, "{err}");
+    assert!(err.lines().count() < 100, "{} log lines", err.lines().count());
+    for s in sensors {
+        net.wait(s, Duration::from_secs(30));
+    }
+    assert_same_as_in_process(&read_lines(&jsonl), &in_process(&net));
+    eprintln!("fusion node peak RSS after the flood: {rss} kB");
+}

@@ -242,6 +242,13 @@ pub fn fusion_inputs(net: &Network, id: &str) -> Result<Vec<FusionInput>, NodeEr
         .collect())
 }
 
+/// Whether the n-th refusal of a kind is logged: the first ten, then every
+/// power of two. A flood must not become a flood of log lines (a full
+/// stderr pipe would block the node), and the totals are in the report.
+fn worth_logging(n: u32) -> bool {
+    n <= 10 || n.is_power_of_two()
+}
+
 /// Removes what dead peers left behind, logging how many.
 fn clean_up(node: &IpcNode, id: &str) {
     let cleaned = ipc::cleanup_dead_nodes(node);
@@ -308,12 +315,16 @@ impl Ports {
                 let payload = match decoded {
                     Err(e) => {
                         report.rejected += 1;
-                        warn!(input = %input.name, scan = header.scan, error = %e, "message rejected");
+                        if worth_logging(report.rejected) {
+                            warn!(input = %input.name, scan = header.scan, error = %e, total = report.rejected, "message rejected");
+                        }
                         continue;
                     }
                     Ok(_) if wrong_sender => {
                         report.rejected += 1;
-                        warn!(input = %input.name, network = %header.network, sender = %header.sender, "message from an unexpected sender rejected");
+                        if worth_logging(report.rejected) {
+                            warn!(input = %input.name, network = %header.network, sender = %header.sender, total = report.rejected, "message from an unexpected sender rejected");
+                        }
                         continue;
                     }
                     Ok(p) => p,
@@ -322,7 +333,9 @@ impl Ports {
                 if net.auth_key.is_some() {
                     if last.is_some_and(|(nonce, seq)| nonce == header.nonce && header.sequence <= seq) {
                         report.replayed += 1;
-                        warn!(input = %input.name, scan = header.scan, sequence = header.sequence, "replayed message rejected");
+                        if worth_logging(report.replayed) {
+                            warn!(input = %input.name, scan = header.scan, sequence = header.sequence, total = report.replayed, "replayed message rejected");
+                        }
                         continue;
                     }
                     *last = Some((header.nonce, header.sequence));
@@ -339,11 +352,15 @@ impl Ports {
                     }
                     Accepted::NotForward => {
                         report.not_forward += 1;
-                        warn!(input = %input.name, scan = header.scan, "message for a scan this input already passed rejected");
+                        if worth_logging(report.not_forward) {
+                            warn!(input = %input.name, scan = header.scan, total = report.not_forward, "message for a scan this input already passed rejected");
+                        }
                     }
                     Accepted::OutOfWindow => {
                         report.out_of_window += 1;
-                        warn!(input = %input.name, scan = header.scan, next = scheduler.next_scan(), "message for a scan outside the window rejected");
+                        if worth_logging(report.out_of_window) {
+                            warn!(input = %input.name, scan = header.scan, next = scheduler.next_scan(), total = report.out_of_window, "message for a scan outside the window rejected");
+                        }
                     }
                 }
             }

@@ -1014,3 +1014,33 @@ fn a_flood_neither_grows_the_fusion_node_nor_changes_the_consensus() {
     assert_same_as_in_process(&read_lines(&jsonl), &in_process(&net));
     eprintln!("fusion node peak RSS after the flood: {rss} kB");
 }
+
+/// A process that holds every publisher slot of sensor 2's service keeps
+/// the real sensor from starting: it fails at once, naming the holder.
+#[test]
+fn a_sensor_whose_publisher_slots_are_taken_names_the_holder() {
+    let net = TestNet::new("slots", 0, 2000);
+    let node = ipc::create_node(&net.domain, "hog").unwrap();
+    let service = ipc::sensor_service("s2", 2);
+    let _held: Vec<Outlet> = (0..4)
+        .map(|_| Outlet::new(&node, &service, "s2", SenderKind::Sensor, "2", 1024, None).unwrap())
+        .collect();
+    let o = Command::new(SENSOR)
+        .args([
+            "--config",
+            net.file.to_str().unwrap(),
+            "--id",
+            "2",
+            "--connect-timeout-s",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("every publisher slot of labelfuse/s2/sensor/2/posterior is taken")
+            && err.contains(&format!("node `hog` (pid {})", std::process::id())),
+        "{err}"
+    );
+}

@@ -11,10 +11,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, LazyLock};
 use std::time::Duration;
 
-use iceoryx2::node::NodeWaitFailure;
+use iceoryx2::node::{NodeView, NodeWaitFailure};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::publisher::PublisherCreateError;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
@@ -226,6 +227,30 @@ fn event(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory
         .map_err(|e| err(name, e))
 }
 
+/// The nodes (name and pid) that hold publishers of a service: who is in the
+/// way when its slots are all taken.
+fn publisher_holders(node: &Node<Ipc>, factory: &PubSubFactory<Ipc, [u8], MessageHeader>) -> Vec<String> {
+    let mut ids = Vec::new();
+    factory.dynamic_config().list_publishers(|d| {
+        ids.push(d.node_id);
+        CallbackProgression::Continue
+    });
+    let mut holders = Vec::new();
+    let _ = Node::<Ipc>::list(node.config(), |state| {
+        if let NodeState::Alive(view) = &state
+            && ids.contains(view.id())
+            && let Some(d) = view.details()
+        {
+            holders.push(format!("node `{}` (pid {})", d.name(), d.process_id().value()));
+        }
+        CallbackProgression::Continue
+    });
+    if holders.is_empty() {
+        holders.push("nodes that could not be named".into());
+    }
+    holders
+}
+
 /// The sending side of a service: publisher plus notifier.
 pub struct Outlet {
     service: PubSubFactory<Ipc, [u8], MessageHeader>,
@@ -259,7 +284,16 @@ impl Outlet {
             .initial_max_slice_len(max_len)
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
-            .map_err(|e| err("publisher", e))?;
+            .map_err(|e| {
+                let context = match e {
+                    PublisherCreateError::ExceedsMaxSupportedPublishers => format!(
+                        "publisher: every publisher slot of {service} is taken, by {}",
+                        publisher_holders(node, &factory).join(", ")
+                    ),
+                    _ => "publisher".to_string(),
+                };
+                err(&context, e)
+            })?;
         let notifier = event(node, service)?
             .notifier_builder()
             .create()

@@ -122,7 +122,7 @@ impl Drop for TestNet {
         for f in self.shm_files() {
             let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
         }
-        for sub in ["nodes", "services"] {
+        for sub in ["", "nodes", "services"] {
             if let Ok(d) = std::fs::read_dir(Path::new("/tmp/iceoryx2").join(sub)) {
                 for e in d.flatten() {
                     if e.file_name().to_string_lossy().starts_with(&self.domain) {
@@ -1043,4 +1043,47 @@ fn a_sensor_whose_publisher_slots_are_taken_names_the_holder() {
             && err.contains(&format!("node `hog` (pid {})", std::process::id())),
         "{err}"
     );
+}
+
+/// Run as root, another Unix user (created here) can neither publish on nor
+/// subscribe to a running network's services: iceoryx2 keeps its files
+/// owner-only. Skipped, with a note, when not root.
+#[test]
+fn another_user_cannot_publish_or_subscribe() {
+    use std::os::unix::fs::PermissionsExt;
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: needs root to create a second user");
+        return;
+    }
+    let user = "lfother";
+    let exists = Command::new("id").arg(user).output().is_ok_and(|o| o.status.success());
+    if !exists {
+        let o = Command::new("useradd")
+            .args(["--system", "--no-create-home", "--shell", "/usr/sbin/nologin", user])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "useradd: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let mut net = TestNet::new("peruser", 0, 2000);
+    // The other user may read the network file, not the shared memory.
+    std::fs::set_permissions(net.dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    std::fs::set_permissions(&net.file, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let fusion = net.spawn(FUSION, &["--id", "center", "--scans", "5"]);
+    wait_until("the fusion node", Duration::from_secs(10), || {
+        ipc::node_counts(&net.domain).is_ok_and(|(alive, _)| alive == 1)
+    });
+    let config = net.file.to_str().unwrap().to_string();
+    let as_other = |program: &str, args: &[&str]| {
+        let o = Command::new("runuser")
+            .args(["-u", user, "--", program])
+            .args(args)
+            .output()
+            .unwrap();
+        (o.status.success(), String::from_utf8_lossy(&o.stderr).into_owned())
+    };
+    let (ok, err) = as_other(SENSOR, &["--config", &config, "--id", "2", "--scans", "5"]);
+    assert!(!ok && err.contains("iceoryx2"), "the other user published: {err}");
+    let (ok, err) = as_other(LABELFUSE, &["listen", "--config", &config, "--count", "1"]);
+    assert!(!ok && err.contains("iceoryx2"), "the other user subscribed: {err}");
+    let _ = net.children[fusion].kill();
 }

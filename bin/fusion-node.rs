@@ -67,6 +67,15 @@ fn main() -> ExitCode {
             );
             if r.ending == Some(Ending::Interrupted) {
                 ExitCode::from(130)
+            } else if r.not_forward > 0 {
+                // An input's scans repeated or went back: a second publisher
+                // speaks for it, and what it said may be in the consensus.
+                eprintln!(
+                    "fusion-node {}: error: {} messages repeated or went back in an input's scans: \
+                     two publishers speak for one input (give the network an auth_key_file)",
+                    args.id, r.not_forward
+                );
+                ExitCode::from(3)
             } else {
                 ExitCode::SUCCESS
             }

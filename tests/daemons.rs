@@ -1087,3 +1087,41 @@ fn another_user_cannot_publish_or_subscribe() {
     assert!(!ok && err.contains("iceoryx2"), "the other user subscribed: {err}");
     let _ = net.children[fusion].kill();
 }
+
+/// Without a key, a process publishing early scans as sensor 2 cannot be
+/// told from it; but the real sensor's scans then repeat the input's, so the
+/// fusion node ends with an error naming the conflict instead of exiting 0.
+#[test]
+fn two_publishers_for_one_input_fail_the_fusion_node() {
+    let _serial = real_time();
+    let mut net = TestNet::new("twopub", 50, 40);
+    let jsonl = net.path("center.jsonl");
+    let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
+    let node = ipc::create_node(&net.domain, "impostor").unwrap();
+    let impostor = Outlet::new(
+        &node,
+        &ipc::sensor_service("s2", 2),
+        "s2",
+        SenderKind::Sensor,
+        "2",
+        4096,
+        None,
+    )
+    .unwrap();
+    wait_until("the fusion node", Duration::from_secs(10), || {
+        impostor.subscribers() == 1
+    });
+    for k in 0..65 {
+        impostor.publish(k, k as f64, &Payload::from_tracks(&[])).unwrap();
+    }
+    let sensors: Vec<usize> = ["1", "2", "3"]
+        .iter()
+        .map(|s| net.spawn(SENSOR, &["--id", s]))
+        .collect();
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    assert!(!ok, "{err}");
+    assert!(err.contains("two publishers speak for one input"), "{err}");
+    for s in sensors {
+        net.wait(s, Duration::from_secs(30));
+    }
+}

@@ -37,5 +37,8 @@ pub fn with_network<R, E: Into<anyhow::Error>>(
     node: impl FnOnce(&labelfuse::daemon::network::Network) -> Result<R, E>,
 ) -> anyhow::Result<R> {
     let net = labelfuse::daemon::network::Network::load(config)?;
-    node(&net).map_err(Into::into)
+    let result = node(&net).map_err(Into::into);
+    // The node is gone: if it was the domain's last, leave nothing behind.
+    labelfuse::daemon::transport::remove_domain_leftovers(&net.config.domain);
+    result
 }

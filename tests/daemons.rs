@@ -210,6 +210,8 @@ fn launch_matches_the_in_process_evaluation() {
     let lines = read_lines(&out.join("center.jsonl"));
     assert!(lines.iter().all(|l| contributors(l).len() == 3));
     assert_same_as_in_process(&lines, &in_process(&net));
+    // The last node to leave removed the domain's management segment too.
+    assert_eq!(net.shm_files(), Vec::<String>::new(), "left in /dev/shm");
 }
 
 /// A rogue publisher on sensor 2's service sends garbage, a wrong version, an

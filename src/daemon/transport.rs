@@ -195,6 +195,28 @@ pub fn node_counts(domain: &str) -> Result<(usize, usize), IpcError> {
     Ok((alive, dead))
 }
 
+/// Removes what iceoryx2 leaves in `/dev/shm` for a domain after its last
+/// node has gone: the 16-byte, world-writable global management segment
+/// (`<domain>…global_mgmt`). Does nothing while any node of the domain is
+/// alive or dead-but-not-cleaned; returns the files removed. Called by the
+/// binaries after their node has been dropped.
+pub fn remove_domain_leftovers(domain: &str) -> usize {
+    if node_counts(domain).map_or(true, |counts| counts != (0, 0)) {
+        return 0;
+    }
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    dir.flatten()
+        .filter(|e| {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            name.starts_with(domain) && name.ends_with("global_mgmt")
+        })
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
+}
+
 /// Removes what dead nodes of this domain left behind; returns how many
 /// were cleaned.
 pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> usize {

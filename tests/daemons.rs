@@ -72,6 +72,24 @@ sensors = [1, 2, 3]
         self.dir.path().join(name)
     }
 
+    /// Gives the network a key file (mode 0600) holding `key`.
+    fn authenticate(&self, key: [u8; 32]) {
+        use std::os::unix::fs::PermissionsExt;
+        let path = self.path("net.key");
+        std::fs::write(&path, key).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+        let text = std::fs::read_to_string(&self.file).unwrap();
+        std::fs::write(&self.file, format!("auth_key_file = \"net.key\"\n{text}")).unwrap();
+    }
+
+    /// Starts the three sensors with `args`; their indices among the children.
+    fn spawn_sensors(&mut self, args: &[&str]) -> Vec<usize> {
+        ["1", "2", "3"]
+            .iter()
+            .map(|s| self.spawn(SENSOR, &[&["--id", s][..], args].concat()))
+            .collect()
+    }
+
     fn spawn(&mut self, program: &str, args: &[&str]) -> usize {
         let child = Command::new(program)
             .arg("--config")
@@ -288,10 +306,7 @@ fn fusion_node_rejects_bad_messages() {
     rogue.publish(u32::MAX, 0.0, &good).unwrap();
     rogue.publish(1000, 0.0, &good).unwrap();
 
-    let sensors: Vec<usize> = ["1", "2", "3"]
-        .iter()
-        .map(|s| net.spawn(SENSOR, &["--id", s]))
-        .collect();
+    let sensors = net.spawn_sensors(&[]);
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));
     assert!(ok, "{err}");
     assert!(
@@ -315,12 +330,7 @@ fn slow_sensor_is_fused_without_on_late_scans() {
         FUSION,
         &["--id", "center", "--scans", "30", "--out", jsonl.to_str().unwrap()],
     );
-    let epoch = (std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_millis()
-        + 500)
-        .to_string();
+    let epoch = epoch_in_ms(500);
     for s in ["1", "2"] {
         net.spawn(SENSOR, &["--id", s, "--scans", "30", "--epoch-ms", &epoch]);
     }
@@ -352,12 +362,7 @@ fn fusion_survives_a_killed_sensor_and_picks_up_its_restart() {
         FUSION,
         &["--id", "center", "--scans", scans, "--out", jsonl.to_str().unwrap()],
     );
-    let epoch = (std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_millis()
-        + 500)
-        .to_string();
+    let epoch = epoch_in_ms(500);
     let mut sensor2 = 0;
     for s in ["1", "2", "3"] {
         let i = net.spawn(SENSOR, &["--id", s, "--scans", scans, "--epoch-ms", &epoch]);
@@ -628,6 +633,16 @@ fn replayed_recording_matches_the_simulation() {
     assert_same_as_in_process(&read_lines(&out.join("center.jsonl")), &in_process(&net));
 }
 
+/// Wall-clock ms since the Unix epoch, `ms` from now: a shared scan-0 time.
+fn epoch_in_ms(ms: u128) -> String {
+    (std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_millis()
+        + ms)
+        .to_string()
+}
+
 fn signal(child: &Child, sig: i32) {
     // SAFETY: sending a signal to our own child's pid.
     assert_eq!(unsafe { libc::kill(child.id() as i32, sig) }, 0);
@@ -646,16 +661,8 @@ fn paused_nodes_resume_after_sigcont() {
         FUSION,
         &["--id", "center", "--scans", scans, "--out", jsonl.to_str().unwrap()],
     );
-    let epoch = (std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_millis()
-        + 500)
-        .to_string();
-    let sensors: Vec<usize> = ["1", "2", "3"]
-        .iter()
-        .map(|s| net.spawn(SENSOR, &["--id", s, "--scans", scans, "--epoch-ms", &epoch]))
-        .collect();
+    let epoch = epoch_in_ms(500);
+    let sensors = net.spawn_sensors(&["--scans", scans, "--epoch-ms", &epoch]);
     let scan_reached = |k: usize| read_lines(&jsonl).len() > k;
     wait_until("scan 10", Duration::from_secs(30), || scan_reached(10));
     signal(&net.children[sensors[1]], libc::SIGSTOP);
@@ -870,13 +877,8 @@ fn a_network_runs_once_per_domain() {
 /// in-process result. (Without a key the phantom reached the consensus.)
 #[test]
 fn forged_messages_are_refused_on_an_authenticated_network() {
-    use std::os::unix::fs::PermissionsExt;
     let mut net = TestNet::new("auth", 0, 2000);
-    let key = net.path("net.key");
-    std::fs::write(&key, [42u8; 32]).unwrap();
-    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
-    let text = std::fs::read_to_string(&net.file).unwrap();
-    std::fs::write(&net.file, format!("auth_key_file = \"net.key\"\n{text}")).unwrap();
+    net.authenticate([42u8; 32]);
     let jsonl = net.path("center.jsonl");
     let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
     let node = ipc::create_node(&net.domain, "rogue").unwrap();
@@ -903,10 +905,7 @@ fn forged_messages_are_refused_on_an_authenticated_network() {
         unkeyed.publish(k, k as f64, &phantom).unwrap();
         wrong.publish(k, k as f64, &phantom).unwrap();
     }
-    let sensors: Vec<usize> = ["1", "2", "3"]
-        .iter()
-        .map(|s| net.spawn(SENSOR, &["--id", s]))
-        .collect();
+    let sensors = net.spawn_sensors(&[]);
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));
     assert!(ok, "{err}");
     assert!(err.contains("rejected 130 messages"), "{err}");
@@ -972,14 +971,9 @@ fn peak_rss_kb(pid: u32) -> u64 {
 /// the real scans is the clean in-process one.
 #[test]
 fn a_flood_neither_grows_the_fusion_node_nor_changes_the_consensus() {
-    use std::os::unix::fs::PermissionsExt;
     let _serial = real_time();
     let mut net = TestNet::new("flood", 0, 2000);
-    let key = net.path("net.key");
-    std::fs::write(&key, [9u8; 32]).unwrap();
-    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
-    let text = std::fs::read_to_string(&net.file).unwrap();
-    std::fs::write(&net.file, format!("auth_key_file = \"net.key\"\n{text}")).unwrap();
+    net.authenticate([9u8; 32]);
     let jsonl = net.path("center.jsonl");
     let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
     let node = ipc::create_node(&net.domain, "flood").unwrap();
@@ -1003,10 +997,7 @@ fn a_flood_neither_grows_the_fusion_node_nor_changes_the_consensus() {
     std::thread::sleep(Duration::from_millis(500));
     let rss = peak_rss_kb(net.children[fusion].id());
     assert!(rss > 0 && rss < 64 * 1024, "fusion node peak RSS {rss} kB");
-    let sensors: Vec<usize> = ["1", "2", "3"]
-        .iter()
-        .map(|s| net.spawn(SENSOR, &["--id", s]))
-        .collect();
+    let sensors = net.spawn_sensors(&[]);
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));
     assert!(ok, "{err}");
     assert!(err.lines().count() < 100, "{} log lines", err.lines().count());
@@ -1116,10 +1107,7 @@ fn two_publishers_for_one_input_fail_the_fusion_node() {
     for k in 0..65 {
         impostor.publish(k, k as f64, &Payload::from_tracks(&[])).unwrap();
     }
-    let sensors: Vec<usize> = ["1", "2", "3"]
-        .iter()
-        .map(|s| net.spawn(SENSOR, &["--id", s]))
-        .collect();
+    let sensors = net.spawn_sensors(&[]);
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));
     assert!(!ok, "{err}");
     assert!(err.contains("two publishers speak for one input"), "{err}");

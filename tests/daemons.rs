@@ -72,6 +72,16 @@ sensors = [1, 2, 3]
         self.dir.path().join(name)
     }
 
+    /// `launch` restarts failed nodes.
+    fn restart_on_failure(&self) {
+        let text = std::fs::read_to_string(&self.file).unwrap();
+        std::fs::write(
+            &self.file,
+            text.replace("restart = \"never\"", "restart = \"on-failure\""),
+        )
+        .unwrap();
+    }
+
     /// Gives the network a key file (mode 0600) holding `key`.
     fn authenticate(&self, key: [u8; 32]) {
         use std::os::unix::fs::PermissionsExt;
@@ -150,6 +160,25 @@ impl Drop for TestNet {
             }
         }
     }
+}
+
+/// Starts `labelfuse launch` on the test network with its consensus in
+/// `out`, its output piped.
+fn start_launch(net: &TestNet, out: &Path, extra: &[&str]) -> Child {
+    Command::new(LABELFUSE)
+        .args([
+            "launch",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(extra)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
 }
 
 /// Runs `labelfuse launch` on the test network with its consensus in `out`;
@@ -480,26 +509,9 @@ fn wait_until(what: &str, timeout: Duration, mut cond: impl FnMut() -> bool) {
 fn launch_restarts_a_killed_sensor_and_listen_prints_the_consensus() {
     let _serial = real_time();
     let net = TestNet::new("restart", 50, 25);
-    let text = std::fs::read_to_string(&net.file)
-        .unwrap()
-        .replace("restart = \"never\"", "restart = \"on-failure\"");
-    std::fs::write(&net.file, text).unwrap();
+    net.restart_on_failure();
     let out = net.path("out");
-    let launch = Command::new(LABELFUSE)
-        .args([
-            "launch",
-            "--config",
-            net.file.to_str().unwrap(),
-            "--scans",
-            "40",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let launch = start_launch(&net, &out, &["--scans", "40"]);
     let listen = Command::new(LABELFUSE)
         .args(["listen", "--config", net.file.to_str().unwrap(), "--count", "5"])
         .stdout(Stdio::piped())
@@ -758,25 +770,10 @@ fn launch_gives_up_when_every_sensor_is_gone() {
 fn a_restarted_fusion_node_keeps_its_history() {
     let _serial = real_time();
     let net = TestNet::new("fusionkill", 50, 25);
-    let text = std::fs::read_to_string(&net.file)
-        .unwrap()
-        .replace("restart = \"never\"", "restart = \"on-failure\"");
-    std::fs::write(&net.file, text).unwrap();
+    net.restart_on_failure();
     let out = net.path("out");
     let jsonl = out.join("center.jsonl");
-    let launch = Command::new(LABELFUSE)
-        .args([
-            "launch",
-            "--config",
-            net.file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let launch = start_launch(&net, &out, &[]);
     let file = net.file.to_str().unwrap().to_string();
     wait_until("scan 20", Duration::from_secs(30), || read_lines(&jsonl).len() > 20);
     let fusion = pids_with(&[&file, "fusion-node"]);
@@ -829,19 +826,7 @@ fn a_network_runs_once_per_domain() {
     let _serial = real_time();
     let net = TestNet::new("twice", 30, 25);
     let out = net.path("out");
-    let first = Command::new(LABELFUSE)
-        .args([
-            "launch",
-            "--config",
-            net.file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let first = start_launch(&net, &out, &[]);
     let file = net.file.to_str().unwrap().to_string();
     wait_until("the nodes", Duration::from_secs(10), || pids_with(&[&file]).len() == 4);
     let t0 = Instant::now();

@@ -199,12 +199,6 @@ impl ConsensusObserver for JsonlWriter {
     }
 
     fn finish(&mut self) -> Result<(), NodeError> {
-        self.write_flush()
-    }
-}
-
-impl JsonlWriter {
-    fn write_flush(&mut self) -> Result<(), NodeError> {
         self.out.flush().map_err(|cause| NodeError::Output {
             file: self.path.clone(),
             cause,

@@ -7,9 +7,12 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use labelfuse::daemon::network::Network;
-use labelfuse::daemon::transport::{self as ipc, Outlet};
-use labelfuse::daemon::wire::{self, Payload, SenderKind, WireComponent, WireTrack};
+use labelfuse::daemon::transport as ipc;
+use labelfuse::daemon::wire::Payload;
+mod support;
+
 use labelfuse::eval::{Method, run_methods, simulate_run};
+use support::rogue::Rogue;
 
 /// The tests that depend on real-time deadlines run one at a time, so that
 /// the others' CPU bursts on a 2-core machine cannot make a deadline pass.
@@ -271,69 +274,15 @@ fn fusion_node_rejects_bad_messages() {
     let mut net = TestNet::new("rogue", 0, 2000);
     let jsonl = net.path("center.jsonl");
     let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
-    let node = ipc::create_node(&net.domain, "rogue").unwrap();
-    let rogue = Outlet::new(
-        &node,
-        &ipc::sensor_service("s2", 2),
-        "s2",
-        SenderKind::Sensor,
-        "2",
-        4096,
-        None,
-    )
-    .unwrap();
-    let t0 = Instant::now();
-    while rogue.subscribers() < 1 {
-        assert!(t0.elapsed() < Duration::from_secs(10), "fusion node never subscribed");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let good = Payload::from_tracks(&[]);
-    let (bytes, crc) = wire::encode_to_vec(&good);
-    let header = |scan: u32, len: usize, crc: u32| {
-        let mut h = rogue.header_template();
-        h.scan = scan;
-        h.payload_len = len as u64;
-        h.checksum = crc;
-        h
-    };
-    // 1. Garbage with a matching length and checksum.
-    let garbage = vec![0xffu8; 64];
-    rogue
-        .publish_raw(header(0, 64, crc32fast::hash(&garbage)), &garbage)
-        .unwrap();
-    // 2. A wrong format version.
-    let mut h = header(0, bytes.len(), crc);
-    h.version = 99;
-    rogue.publish_raw(h, &bytes).unwrap();
-    // 3. A length over the network's maximum.
-    rogue.publish_raw(header(0, 10 << 20, crc), &bytes).unwrap();
-    // 4. A NaN covariance.
-    let nan = Payload {
-        tracks: vec![WireTrack {
-            label: [0, 0],
-            existence: 0.9,
-            components: vec![WireComponent {
-                weight: 1.0,
-                mean: [0.0; 4],
-                cov: std::array::from_fn(|k| {
-                    if k == 5 {
-                        f64::NAN
-                    } else if k % 5 == 0 {
-                        1.0
-                    } else {
-                        0.0
-                    }
-                }),
-            }],
-            sources: vec![],
-        }],
-        contributors: vec![],
-    };
-    let (nb, ncrc) = wire::encode_to_vec(&nan);
-    rogue.publish_raw(header(0, nb.len(), ncrc), &nb).unwrap();
-    // 5, 6. Valid messages for scans from the far future.
-    rogue.publish(u32::MAX, 0.0, &good).unwrap();
-    rogue.publish(1000, 0.0, &good).unwrap();
+    let rogue = Rogue::on_sensor(&net.domain, "rogue", "s2", 2, 1, None);
+    rogue.wait_for_listeners(1);
+    rogue.garbage();
+    rogue.wrong_version();
+    rogue.over_long();
+    rogue.nan_covariance();
+    // Valid messages for scans from the far future.
+    rogue.send(u32::MAX, &Payload::from_tracks(&[]));
+    rogue.send(1000, &Payload::from_tracks(&[]));
 
     let sensors = net.spawn_sensors(&[]);
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));
@@ -866,29 +815,12 @@ fn forged_messages_are_refused_on_an_authenticated_network() {
     net.authenticate([42u8; 32]);
     let jsonl = net.path("center.jsonl");
     let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
-    let node = ipc::create_node(&net.domain, "rogue").unwrap();
-    let service = ipc::sensor_service("s2", 2);
-    let unkeyed = Outlet::new(&node, &service, "s2", SenderKind::Sensor, "2", 4096, None).unwrap();
-    let wrong = Outlet::new(&node, &service, "s2", SenderKind::Sensor, "2", 4096, Some([1; 32])).unwrap();
-    wait_until("the fusion node", Duration::from_secs(10), || {
-        unkeyed.subscribers() == 1
-    });
-    let phantom = Payload {
-        tracks: vec![WireTrack {
-            label: [0, 0],
-            existence: 0.99,
-            components: vec![WireComponent {
-                weight: 1.0,
-                mean: [500.0, 500.0, 0.0, 0.0],
-                cov: std::array::from_fn(|k| if k % 5 == 0 { 4.0 } else { 0.0 }),
-            }],
-            sources: vec![],
-        }],
-        contributors: vec![],
-    };
+    let unkeyed = Rogue::on_sensor(&net.domain, "unkeyed", "s2", 2, 1, None);
+    let wrong = Rogue::on_sensor(&net.domain, "wrongkey", "s2", 2, 1, Some([1; 32]));
+    unkeyed.wait_for_listeners(1);
     for k in 0..65 {
-        unkeyed.publish(k, k as f64, &phantom).unwrap();
-        wrong.publish(k, k as f64, &phantom).unwrap();
+        unkeyed.phantom(k);
+        wrong.phantom(k);
     }
     let sensors = net.spawn_sensors(&[]);
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));
@@ -961,24 +893,9 @@ fn a_flood_neither_grows_the_fusion_node_nor_changes_the_consensus() {
     net.authenticate([9u8; 32]);
     let jsonl = net.path("center.jsonl");
     let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
-    let node = ipc::create_node(&net.domain, "flood").unwrap();
-    let rogue = Outlet::new(
-        &node,
-        &ipc::sensor_service("s2", 2),
-        "s2",
-        SenderKind::Sensor,
-        "2",
-        4096,
-        None,
-    )
-    .unwrap();
-    wait_until("the fusion node", Duration::from_secs(10), || rogue.subscribers() == 1);
-    let payload = Payload::from_tracks(&[]);
-    for i in 0..100_000u32 {
-        rogue
-            .publish(i.wrapping_mul(2_654_435_761) % 100_000, 0.0, &payload)
-            .unwrap();
-    }
+    let rogue = Rogue::on_sensor(&net.domain, "flood", "s2", 2, 1, None);
+    rogue.wait_for_listeners(1);
+    rogue.flood(100_000, 100_000);
     std::thread::sleep(Duration::from_millis(500));
     let rss = peak_rss_kb(net.children[fusion].id());
     assert!(rss > 0 && rss < 64 * 1024, "fusion node peak RSS {rss} kB");
@@ -998,11 +915,7 @@ fn a_flood_neither_grows_the_fusion_node_nor_changes_the_consensus() {
 #[test]
 fn a_sensor_whose_publisher_slots_are_taken_names_the_holder() {
     let net = TestNet::new("slots", 0, 2000);
-    let node = ipc::create_node(&net.domain, "hog").unwrap();
-    let service = ipc::sensor_service("s2", 2);
-    let _held: Vec<Outlet> = (0..4)
-        .map(|_| Outlet::new(&node, &service, "s2", SenderKind::Sensor, "2", 1024, None).unwrap())
-        .collect();
+    let _hog = Rogue::on_sensor(&net.domain, "hog", "s2", 2, 4, None);
     let o = Command::new(SENSOR)
         .args([
             "--config",
@@ -1075,22 +988,10 @@ fn two_publishers_for_one_input_fail_the_fusion_node() {
     let mut net = TestNet::new("twopub", 50, 40);
     let jsonl = net.path("center.jsonl");
     let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
-    let node = ipc::create_node(&net.domain, "impostor").unwrap();
-    let impostor = Outlet::new(
-        &node,
-        &ipc::sensor_service("s2", 2),
-        "s2",
-        SenderKind::Sensor,
-        "2",
-        4096,
-        None,
-    )
-    .unwrap();
-    wait_until("the fusion node", Duration::from_secs(10), || {
-        impostor.subscribers() == 1
-    });
+    let impostor = Rogue::on_sensor(&net.domain, "impostor", "s2", 2, 1, None);
+    impostor.wait_for_listeners(1);
     for k in 0..65 {
-        impostor.publish(k, k as f64, &Payload::from_tracks(&[])).unwrap();
+        impostor.send(k, &Payload::from_tracks(&[]));
     }
     let sensors = net.spawn_sensors(&[]);
     let (ok, err) = net.wait(fusion, Duration::from_secs(60));

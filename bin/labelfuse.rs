@@ -391,6 +391,23 @@ fn print_launch(net: &Network, report: &supervisor::LaunchReport, dir: &Path, wa
             Err(e) => println!("  {:#}", anyhow::Error::from(e)),
         }
     }
+    for f in &net.config.fusion {
+        let lines = consensus_log::read(&dir.join(format!("{}.jsonl", f.id))).unwrap_or_default();
+        let inputs = f.sensors.len() + f.fusion_inputs.len();
+        let fused = lines.iter().filter(|l| !l.gap).count();
+        let partial = lines.iter().filter(|l| !l.gap && l.contributors.len() < inputs).count();
+        let gaps: Vec<u32> = lines.iter().filter(|l| l.gap).map(|l| l.scan).collect();
+        println!(
+            "fusion/{}: {fused} scans fused, {partial} without every input, gaps: {} \
+             (its own line above counts the messages it refused, by reason)",
+            f.id,
+            if gaps.is_empty() {
+                "none".to_string()
+            } else {
+                consensus_log::ranges(&gaps)
+            }
+        );
+    }
 }
 
 /// `"<node> did not fuse scans 3-5"` for every fusion node whose output

@@ -366,6 +366,13 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
     if !unfused.is_empty() {
         bail!("{}", unfused.join("; "));
     }
+    let failed_sensors = report.failed_sensors();
+    if !failed_sensors.is_empty() {
+        bail!(
+            "sensors that failed for good, so every scan was fused without them: {}",
+            failed_sensors.join(", ")
+        );
+    }
     Ok(())
 }
 

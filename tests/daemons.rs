@@ -911,10 +911,12 @@ fn a_flood_neither_grows_the_fusion_node_nor_changes_the_consensus() {
 }
 
 /// A process that holds every publisher slot of sensor 2's service keeps
-/// the real sensor from starting: it fails at once, naming the holder.
+/// the real sensor from starting: it fails at once, naming the holder, and
+/// `launch` exits non-zero naming the sensor (it used to exit 0).
 #[test]
 fn a_sensor_whose_publisher_slots_are_taken_names_the_holder() {
-    let net = TestNet::new("slots", 0, 2000);
+    let _serial = real_time();
+    let net = TestNet::new("slots", 20, 30);
     let _hog = Rogue::on_sensor(&net.domain, "hog", "s2", 2, 4, None);
     let o = Command::new(SENSOR)
         .args([
@@ -933,6 +935,11 @@ fn a_sensor_whose_publisher_slots_are_taken_names_the_holder() {
         err.contains("every publisher slot of labelfuse/s2/sensor/2/posterior is taken")
             && err.contains(&format!("node `hog` (pid {})", std::process::id())),
         "{err}"
+    );
+    let (ok, text) = run_launch(&net, &net.path("out"));
+    assert!(
+        !ok && text.contains("sensors that failed for good") && text.contains("sensor/2 (exit code 1)"),
+        "{text}"
     );
 }
 

@@ -53,6 +53,21 @@ impl LaunchReport {
             .map(|n| n.name.as_str())
             .collect()
     }
+
+    /// Sensors that failed for good (no restart left), with their last exit.
+    pub fn failed_sensors(&self) -> Vec<String> {
+        self.nodes
+            .iter()
+            .filter(|n| n.name.starts_with("sensor/") && !n.succeeded)
+            .map(|n| {
+                format!(
+                    "{} ({})",
+                    n.name,
+                    n.exits.last().map_or("never started", String::as_str)
+                )
+            })
+            .collect()
+    }
 }
 
 struct Managed {

@@ -264,6 +264,20 @@ fn launch_matches_the_in_process_evaluation() {
     assert_eq!(net.shm_files(), Vec::<String>::new(), "left in /dev/shm");
 }
 
+/// Starts the three sensors, waits for the fusion node (which must succeed)
+/// and them, and checks its consensus in `jsonl` against the clean
+/// in-process result; returns what the fusion node printed.
+fn run_sensors_to_the_clean_consensus(net: &mut TestNet, fusion: usize, jsonl: &Path) -> String {
+    let sensors = net.spawn_sensors(&[]);
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    assert!(ok, "{err}");
+    for s in sensors {
+        net.wait(s, Duration::from_secs(30));
+    }
+    assert_same_as_in_process(&read_lines(jsonl), &in_process(net));
+    err
+}
+
 /// A rogue publisher on sensor 2's service sends garbage, a wrong version, an
 /// over-long length and a NaN covariance, and two valid messages for scans
 /// from the far future (u32::MAX, and 1000 of a 65-scan run): the fusion
@@ -284,17 +298,11 @@ fn fusion_node_rejects_bad_messages() {
     rogue.send(u32::MAX, &Payload::from_tracks(&[]));
     rogue.send(1000, &Payload::from_tracks(&[]));
 
-    let sensors = net.spawn_sensors(&[]);
-    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
-    assert!(ok, "{err}");
+    let err = run_sensors_to_the_clean_consensus(&mut net, fusion, &jsonl);
     assert!(
         err.contains("rejected 6 messages (0 not forward, 2 outside the window, 0 replayed)"),
         "{err}"
     );
-    for s in sensors {
-        net.wait(s, Duration::from_secs(30));
-    }
-    assert_same_as_in_process(&read_lines(&jsonl), &in_process(&net));
 }
 
 /// A sensor delayed past the deadline: those scans are fused without it, the
@@ -822,14 +830,8 @@ fn forged_messages_are_refused_on_an_authenticated_network() {
         unkeyed.phantom(k);
         wrong.phantom(k);
     }
-    let sensors = net.spawn_sensors(&[]);
-    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
-    assert!(ok, "{err}");
+    let err = run_sensors_to_the_clean_consensus(&mut net, fusion, &jsonl);
     assert!(err.contains("rejected 130 messages"), "{err}");
-    for s in sensors {
-        net.wait(s, Duration::from_secs(30));
-    }
-    assert_same_as_in_process(&read_lines(&jsonl), &in_process(&net));
 }
 
 /// Unpaced (`scan_period_ms = 0`) over many more scans than the fusion
@@ -899,14 +901,8 @@ fn a_flood_neither_grows_the_fusion_node_nor_changes_the_consensus() {
     std::thread::sleep(Duration::from_millis(500));
     let rss = peak_rss_kb(net.children[fusion].id());
     assert!(rss > 0 && rss < 64 * 1024, "fusion node peak RSS {rss} kB");
-    let sensors = net.spawn_sensors(&[]);
-    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
-    assert!(ok, "{err}");
+    let err = run_sensors_to_the_clean_consensus(&mut net, fusion, &jsonl);
     assert!(err.lines().count() < 100, "{} log lines", err.lines().count());
-    for s in sensors {
-        net.wait(s, Duration::from_secs(30));
-    }
-    assert_same_as_in_process(&read_lines(&jsonl), &in_process(&net));
     eprintln!("fusion node peak RSS after the flood: {rss} kB");
 }
 

@@ -153,6 +153,15 @@ impl Drop for TestNet {
         for f in self.shm_files() {
             let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
         }
+        // The role claims of the test's nodes (see `daemon::node::claim`).
+        if let Ok(d) = std::fs::read_dir(std::env::temp_dir()) {
+            let prefix = format!("labelfuse-{}-", self.domain);
+            for e in d.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
         for sub in ["", "nodes", "services"] {
             if let Ok(d) = std::fs::read_dir(Path::new("/tmp/iceoryx2").join(sub)) {
                 for e in d.flatten() {

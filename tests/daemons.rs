@@ -358,19 +358,11 @@ fn fusion_survives_a_killed_sensor_and_picks_up_its_restart() {
         &["--id", "center", "--scans", scans, "--out", jsonl.to_str().unwrap()],
     );
     let epoch = epoch_in_ms(500);
-    let mut sensor2 = 0;
-    for s in ["1", "2", "3"] {
-        let i = net.spawn(SENSOR, &["--id", s, "--scans", scans, "--epoch-ms", &epoch]);
-        if s == "2" {
-            sensor2 = i;
-        }
-    }
+    let sensor2 = net.spawn_sensors(&["--scans", scans, "--epoch-ms", &epoch])[1];
     let wait_for_scan = |k: usize| {
-        let t0 = Instant::now();
-        while read_lines(&jsonl).len() <= k {
-            assert!(t0.elapsed() < Duration::from_secs(30), "no consensus for scan {k}");
-            std::thread::sleep(Duration::from_millis(5));
-        }
+        wait_until(&format!("the consensus of scan {k}"), Duration::from_secs(30), || {
+            read_lines(&jsonl).len() > k
+        })
     };
     wait_for_scan(20);
     assert_eq!(ipc::node_counts(&net.domain).unwrap(), (4, 0));

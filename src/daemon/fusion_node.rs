@@ -57,8 +57,6 @@ pub struct FusionReport {
     /// Scans this node could not fuse (it was down, or no input sent them),
     /// marked as gaps.
     pub gaps: u32,
-    /// The scan a restarted node resumed at.
-    pub resumed_at: Option<u32>,
     /// Over the scans fused with every input: ns from the last input's
     /// publish to the consensus publish (the end-to-end latency).
     pub latency: Histogram,
@@ -469,10 +467,7 @@ fn fusion_loop(
     let mut scheduler = Scheduler::new(inputs.len(), scans, deadline, net.config.scan_window, now());
     scheduler.skip_to(start.scan, now());
     let mut labels = start.labels;
-    let mut report = FusionReport {
-        resumed_at: (start.scan > 0 || !start.gaps.is_empty()).then_some(start.scan),
-        ..FusionReport::default()
-    };
+    let mut report = FusionReport::default();
     for scan in start.gaps {
         observers.iter_mut().try_for_each(|o| o.on_gap(scan))?;
         report.gaps += 1;

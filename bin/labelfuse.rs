@@ -18,7 +18,8 @@ use labelfuse::daemon::supervisor::SupervisorEvent;
 use labelfuse::daemon::{consensus_log, listen as consensus, supervisor, transport};
 use labelfuse::eval::{self, Evaluation, Method, Scenario};
 use labelfuse::io::config::{self as scenario_file, ConfigError};
-use labelfuse::io::{recording, report};
+use labelfuse::io::{generate, recording, report};
+use labelfuse::models::BirthKind;
 
 const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
 
@@ -36,6 +37,12 @@ struct Cli {
     threads: Option<usize>,
     #[command(subcommand)]
     command: Command,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum GenerateBirth {
+    Prior,
+    Adaptive,
 }
 
 #[derive(Subcommand)]
@@ -88,6 +95,35 @@ enum Command {
         #[arg(long, default_value = DEFAULT_METHODS)]
         methods: String,
         #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Write a random scenario file of any size: straight-line targets in a
+    /// square region whose side (2000·√(N/5) m) keeps scenario 2's target
+    /// density, sensors around its border, and (prior birth) one birth
+    /// location at every target's birth point. The same seed gives the same
+    /// file; run it with `simulate --config <file>`.
+    Generate {
+        /// Number of targets N.
+        #[arg(long, default_value_t = 100)]
+        targets: usize,
+        /// Number of sensors.
+        #[arg(long, default_value_t = 3)]
+        sensors: usize,
+        /// λc, mean clutter reports per scan and sensor.
+        #[arg(long, default_value_t = 10.0)]
+        clutter: f64,
+        /// Birth model of the filters: `prior` (a location per target birth
+        /// point) or `adaptive` (births from unexplained measurements).
+        #[arg(long, value_enum, default_value_t = GenerateBirth::Prior)]
+        birth: GenerateBirth,
+        /// Number of scans.
+        #[arg(long, default_value_t = 30)]
+        scans: u32,
+        /// Seed of the targets (and the scenario's seed for its measurements).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output scenario file.
+        #[arg(long)]
         out: PathBuf,
     },
     /// Validate a scenario or network file and print every problem with its
@@ -170,6 +206,28 @@ fn run(cli: Cli) -> Result<()> {
             methods,
             out,
         } => track(&config, &measurements, &methods, &out),
+        Command::Generate {
+            targets,
+            sensors,
+            clutter,
+            birth,
+            scans,
+            seed,
+            out,
+        } => {
+            let spec = generate::GenerateSpec {
+                targets,
+                sensors,
+                clutter_rate: clutter,
+                birth: match birth {
+                    GenerateBirth::Prior => BirthKind::Prior,
+                    GenerateBirth::Adaptive => BirthKind::Adaptive,
+                },
+                scans,
+                seed,
+            };
+            generate_scenario(&spec, &out)
+        }
         Command::Check { config } => check(&config),
         Command::Launch { config, scans, out } => launch(&config, scans, out),
         Command::Listen {
@@ -236,6 +294,29 @@ fn finish(scenario: &Scenario, evaluation: &Evaluation, wall_s: f64, out: &Path)
         );
     }
     println!("outputs in {}", out.display());
+    Ok(())
+}
+
+fn generate_scenario(spec: &generate::GenerateSpec, out: &Path) -> Result<()> {
+    let problems = spec.problems();
+    if !problems.is_empty() {
+        bail!("{}", problems.join("\n"));
+    }
+    let text = generate::scenario_toml(spec);
+    // What was generated must load as it will be loaded.
+    scenario_file::parse_scenario(&text, out)?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    }
+    std::fs::write(out, text).with_context(|| format!("{}: cannot write", out.display()))?;
+    println!(
+        "{}: {} targets, {} sensors, {} scans written to {}",
+        generate::scenario_name(spec),
+        spec.targets,
+        spec.sensors,
+        spec.scans,
+        out.display()
+    );
     Ok(())
 }
 

@@ -4,6 +4,7 @@
 //! scenarios and writes its results.
 
 pub mod config;
+pub mod generate;
 #[cfg(feature = "plots")]
 pub mod plots;
 pub mod recording;

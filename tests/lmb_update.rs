@@ -301,6 +301,67 @@ fn gate_and_groups_match_brute_force() {
     }
 }
 
+/// The spatial index behind the gate: many tracks and measurements spread
+/// over a wide area (the index's tree path, not its linear scan) give the
+/// pairs of the all-pairs loop, in its order. Some tracks are wide births
+/// that reach many measurements, some measurements sit on a gate's edge.
+#[test]
+fn gate_over_a_wide_area_matches_all_pairs() {
+    let mut r = rng(77);
+    let sensor = SensorModel::position(
+        2.0,
+        0.9,
+        100.0,
+        Region {
+            x: [-3000.0, 3000.0],
+            y: [-3000.0, 3000.0],
+        },
+    );
+    let params = LmbParams::default();
+    let threshold = params.gate_threshold();
+    let tracks: Vec<Track> = (0..300)
+        .map(|i| {
+            let centre = Vector4::new(r.random_range(-3000.0..3000.0), r.random_range(-3000.0..3000.0), 0.0, 0.0);
+            let spread = if i % 10 == 0 { 60.0 } else { 4.0 };
+            let comps = (0..r.random_range(1..4))
+                .map(|_| {
+                    Component::new(
+                        r.random_range(0.1..1.0),
+                        centre + common::random_vector::<4>(&mut r, spread),
+                        random_spd::<4>(&mut r, spread),
+                    )
+                })
+                .collect();
+            let mut density = Mixture::new(comps);
+            density.rescale_to(1.0);
+            Track {
+                label: Label::new(0, i as u32),
+                existence: 0.5,
+                density,
+            }
+        })
+        .collect();
+    let mut z: Vec<Measurement> = (0..2000)
+        .map(|_| Vector2::new(r.random_range(-3000.0..3000.0), r.random_range(-3000.0..3000.0)))
+        .collect();
+    // Measurements near tracks, and some exactly on a component's gate box
+    // corner along an axis (inside the gate only when S is diagonal-dominant).
+    for t in tracks.iter().take(100) {
+        let c = &t.density.components[0];
+        let s = sensor.h * c.cov * sensor.h.transpose() + sensor.r;
+        z.push(Vector2::new(c.mean[0] + (threshold * s[(0, 0)]).sqrt(), c.mean[1]));
+        z.push(Vector2::new(c.mean[0] + r.random_range(-5.0..5.0), c.mean[1] + r.random_range(-5.0..5.0)));
+    }
+    let gated = gate(&tracks, &z, &sensor, &params).unwrap();
+    let want: Vec<(usize, usize)> = (0..tracks.len())
+        .flat_map(|i| (0..z.len()).map(move |j| (i, j)))
+        .filter(|&(i, j)| pair_reference(&tracks[i], &z[j], &sensor, threshold).1)
+        .collect();
+    let got: Vec<(usize, usize)> = gated.pairs.iter().map(|p| (p.track, p.meas)).collect();
+    assert!(want.len() > 300, "the case gates many pairs: {}", want.len());
+    assert_eq!(got, want);
+}
+
 /// Phase 3 on its own: the association marginals of every pair, of "no
 /// measurement" per track, and r_U per measurement, against the enumeration
 /// of every joint association with the three outcomes absent, missed, j.

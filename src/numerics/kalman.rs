@@ -26,6 +26,9 @@ pub fn predict<const D: usize>(
 pub struct UpdateTerms<const D: usize, const M: usize> {
     /// Predicted measurement `H m`.
     pub predicted: SVector<f64, M>,
+    /// The diagonal of the innovation covariance `S` (for gate boxes: an
+    /// innovation with `νᵀ S⁻¹ ν ≤ γ` has `ν_i² ≤ γ S_ii`).
+    pub innovation_var: SVector<f64, M>,
     /// Cholesky factor of the innovation covariance `S = H P Hᵀ + R`.
     s_chol: Cholesky<f64, Const<M>>,
     /// `−½ (M ln 2π + ln det S)`.
@@ -56,6 +59,7 @@ impl<const D: usize, const M: usize> UpdateTerms<D, M> {
         r: &SMatrix<f64, M, M>,
     ) -> Result<Self, NumericError> {
         let s = symmetrise(&(h * cov * h.transpose() + r));
+        let innovation_var = s.diagonal();
         let s_chol = Cholesky::new(s).ok_or(NumericError::NotPositiveDefinite)?;
         let l = s_chol.l_dirty();
         let log_det: f64 = (0..M).map(|i| l[(i, i)].ln()).sum::<f64>() * 2.0;
@@ -65,6 +69,7 @@ impl<const D: usize, const M: usize> UpdateTerms<D, M> {
         let updated = i_kh * cov * i_kh.transpose() + gain * r * gain.transpose();
         Ok(Self {
             predicted: h * mean,
+            innovation_var,
             s_chol,
             log_norm: -0.5 * (M as f64 * LN_2PI + log_det),
             gain,

@@ -15,6 +15,7 @@ use crate::models::SensorModel;
 use crate::numerics::assignment::{CostMatrix, murty_within};
 use crate::numerics::gaussian::{Component, Mixture, NumericError, log_sum_exp};
 use crate::numerics::kalman::UpdateTerms;
+use crate::numerics::spatial::{Aabb, BoxIndex};
 use crate::types::{Measurement, Track};
 
 use super::LmbParams;
@@ -59,6 +60,14 @@ pub struct Gated {
 /// Phase 1: the pairs whose innovation lies inside the ellipsoidal gate for
 /// at least one component, with their predicted likelihoods
 /// `q_ij = Σ_c w_c N(z_j; H m_c, H P_c Hᵀ + R)`.
+///
+/// The gate `νᵀ S⁻¹ ν ≤ γ` implies `ν_x² ≤ γ S_xx` and `ν_y² ≤ γ S_yy`
+/// (a marginal of the quadratic form), so every gated measurement lies in
+/// the box `H m_c ± √(γ diag S)` of some component: a spatial index over the
+/// measurements hands each track the ones in the union of its boxes, and
+/// only those are tested exactly. The pairs are those of the all-pairs loop,
+/// in the same order, at a cost that grows with the pairs found rather than
+/// with tracks × measurements.
 pub fn gate(
     predicted: &[Track],
     measurements: &[Measurement],
@@ -79,8 +88,15 @@ pub fn gate(
     let mut pairs = Vec::new();
     let mut pairs_of_track = vec![Vec::new(); predicted.len()];
     let mut scratch: Vec<f64> = Vec::new();
+    let index = BoxIndex::new(measurements.iter().map(|z| Aabb::point([z.x, z.y])).collect());
+    let mut candidates = Vec::new();
     for (i, track) in predicted.iter().enumerate() {
-        for (j, z) in measurements.iter().enumerate() {
+        let Some(reach) = gate_box(&terms[i], threshold) else {
+            continue;
+        };
+        index.intersecting(&reach.padded(), &mut candidates);
+        for &j in &candidates {
+            let z = &measurements[j];
             let mut inside = false;
             scratch.clear();
             scratch.extend(terms[i].iter().map(|t| {
@@ -112,6 +128,21 @@ pub fn gate(
         pairs,
         pairs_of_track,
     })
+}
+
+/// The union over a track's components of their gate boxes
+/// `H m_c ± √(γ diag S_c)`; None for a track without components.
+fn gate_box(terms: &[UpdateTerms<4, 2>], threshold: f64) -> Option<Aabb> {
+    terms
+        .iter()
+        .map(|t| {
+            let half = [
+                (threshold * t.innovation_var[0]).sqrt(),
+                (threshold * t.innovation_var[1]).sqrt(),
+            ];
+            Aabb::around([t.predicted[0], t.predicted[1]], half)
+        })
+        .reduce(|a, b| a.union(&b))
 }
 
 /// Disjoint-set forest used to split the association problem into

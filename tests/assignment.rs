@@ -5,7 +5,7 @@ mod common;
 
 use approx::assert_relative_eq;
 use common::rng;
-use labelfuse::numerics::assignment::{AssignmentError, CostMatrix, best_assignment, murty, murty_within};
+use labelfuse::numerics::assignment::{AssignmentError, CostMatrix, best_assignment, k_best_sums, murty, murty_within};
 use proptest::prelude::*;
 use rand::RngExt;
 
@@ -169,4 +169,64 @@ fn bad_matrices_are_refused() {
     let mut c = CostMatrix::forbidden(1, 1).unwrap();
     assert!(c.set(0, 0, f64::NAN).is_err());
     assert!(best_assignment(&c).is_none(), "all-forbidden has no assignment");
+}
+
+/// Every way of choosing one entry per list, with its sum.
+fn all_sums(lists: &[Vec<f64>]) -> Vec<(f64, Vec<usize>)> {
+    let mut out = vec![(0.0, Vec::new())];
+    for l in lists {
+        out = out
+            .into_iter()
+            .flat_map(|(s, picks)| {
+                l.iter().enumerate().map(move |(i, v)| {
+                    let mut p = picks.clone();
+                    p.push(i);
+                    (s + v, p)
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+/// The K best sums against sorting every combination: the same sums in
+/// the same order, each a real combination with its sum, none repeated.
+#[test]
+fn k_best_sums_match_brute_force() {
+    let mut r = rng(31);
+    for case in 0..300 {
+        let lists: Vec<Vec<f64>> = (0..r.random_range(0..6))
+            .map(|_| {
+                let mut l: Vec<f64> = (0..r.random_range(1..5))
+                    // Integers make ties, which must not lose or repeat a choice.
+                    .map(|_| {
+                        if case % 2 == 0 {
+                            r.random_range(0..4) as f64
+                        } else {
+                            r.random_range(-3.0..3.0)
+                        }
+                    })
+                    .collect();
+                l.sort_by(f64::total_cmp);
+                l
+            })
+            .collect();
+        let mut want = all_sums(&lists);
+        want.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let k = r.random_range(1..40);
+        let refs: Vec<&[f64]> = lists.iter().map(Vec::as_slice).collect();
+        let got = k_best_sums(&refs, k);
+        assert_eq!(got.len(), k.min(want.len()), "case {case}");
+        for (g, w) in got.iter().zip(&want) {
+            assert_relative_eq!(g.0, w.0, epsilon = 1e-12);
+            let sum: f64 = g.1.iter().zip(&lists).map(|(&p, l)| l[p]).sum();
+            assert_relative_eq!(sum, g.0, epsilon = 1e-12);
+        }
+        let mut picks: Vec<&Vec<usize>> = got.iter().map(|g| &g.1).collect();
+        picks.sort();
+        picks.dedup();
+        assert_eq!(picks.len(), got.len(), "case {case}: a choice repeated");
+    }
+    assert!(k_best_sums(&[&[1.0], &[]], 3).is_empty());
+    assert!(k_best_sums(&[&[1.0]], 0).is_empty());
 }

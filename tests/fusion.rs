@@ -643,3 +643,139 @@ fn phd_fusion_mass_matches_the_bhattacharyya_coefficient() {
         );
     }
 }
+
+/// The spatial index of the fusion gate loses no pair: every pair whose
+/// exact `−ln K(ω1, ω2)` is within the gate is a candidate, on tracks spread
+/// over a wide area (the index's tree path), with mixtures, wide tracks and
+/// uneven weights. The index must also prune, or this test would pass with
+/// all pairs.
+#[test]
+fn gate_candidates_keep_every_pair_within_the_gate() {
+    use labelfuse::fusion::gci::{Prepared, gate_candidates, log_normaliser_prepared};
+    let mut r = rng(51);
+    for case in 0..6 {
+        let spread = |r: &mut rand_chacha::ChaCha8Rng, n: usize, sensor: u32| -> Vec<Track> {
+            (0..n)
+                .map(|i| {
+                    // Targets on a coarse lattice so both sides have near pairs.
+                    let c = Vector4::new((i % 12) as f64 * 40.0, (i / 12) as f64 * 40.0, 0.0, 0.0);
+                    let (jitter, k) = (random_vector::<4>(r, 8.0), r.random_range(1..4));
+                    let mut t = random_track(r, (sensor, i as u32), c + jitter, k);
+                    if i % 9 == 0 {
+                        t.density.components.iter_mut().for_each(|c| c.cov *= 60.0);
+                    }
+                    t
+                })
+                .collect()
+        };
+        let (a, b) = (spread(&mut r, 120, 1), spread(&mut r, 100, 2));
+        let pa: Vec<Prepared<4>> = a.iter().map(|t| Prepared::new(&t.density).unwrap()).collect();
+        let pb: Vec<Prepared<4>> = b.iter().map(|t| Prepared::new(&t.density).unwrap()).collect();
+        let w1 = [0.5, 0.2, 0.8][case % 3];
+        let gate = [10.0, 3.0][case % 2];
+        let found = gate_candidates(&pa, &pb, w1, 1.0 - w1, gate);
+        let mut within = 0;
+        for (i, x) in pa.iter().enumerate() {
+            assert!(found[i].windows(2).all(|w| w[0] < w[1]), "ascending");
+            for (j, y) in pb.iter().enumerate() {
+                if -log_normaliser_prepared(x, y, w1, 1.0 - w1).unwrap() <= gate {
+                    within += 1;
+                    assert!(found[i].contains(&j), "case {case}: pair ({i}, {j}) lost");
+                }
+            }
+        }
+        let candidates: usize = found.iter().map(Vec::len).sum();
+        assert!(within > 20, "case {case}: {within} pairs within the gate");
+        assert!(
+            candidates < a.len() * b.len() / 4,
+            "case {case}: {candidates} candidates"
+        );
+    }
+}
+
+/// Sparse costs in several independent clusters, `+∞` elsewhere.
+fn clustered_costs(r: &mut rand_chacha::ChaCha8Rng, n1: usize, n2: usize, lo: f64, hi: f64) -> Vec<Vec<f64>> {
+    let cluster1: Vec<usize> = (0..n1).map(|_| r.random_range(0..5)).collect();
+    let cluster2: Vec<usize> = (0..n2).map(|_| r.random_range(0..5)).collect();
+    (0..n1)
+        .map(|i| {
+            (0..n2)
+                .map(|j| {
+                    if cluster1[i] == cluster2[j] && r.random::<f64>() < 0.7 {
+                        r.random_range(lo..hi)
+                    } else {
+                        f64::INFINITY
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Matching group by group gives the assignment of the whole matrix
+/// `[C | diag(Γm)]`, solved at once.
+#[test]
+fn label_matching_by_groups_equals_the_whole_assignment() {
+    use labelfuse::numerics::assignment::{CostMatrix, best_assignment};
+    let mut r = rng(52);
+    let threshold = 10.0;
+    for case in 0..300 {
+        let (n1, n2) = (r.random_range(0..14), r.random_range(0..14));
+        let costs = clustered_costs(&mut r, n1, n2, 0.0, 14.0);
+        let got = match_label_spaces(&costs, n2, threshold);
+        if n1 == 0 {
+            assert!(got.is_empty());
+            continue;
+        }
+        let mut m = CostMatrix::forbidden(n1, n2 + n1).unwrap();
+        for i in 0..n1 {
+            for j in 0..n2 {
+                if costs[i][j] < threshold {
+                    m.set(i, j, costs[i][j]).unwrap();
+                }
+            }
+            m.set(i, n2 + i, threshold).unwrap();
+        }
+        let best = best_assignment(&m).unwrap();
+        let want: Vec<(usize, usize)> = best.cols.iter().copied().enumerate().filter(|&(_, j)| j < n2).collect();
+        assert_eq!(got, want, "case {case}");
+    }
+}
+
+/// GCI-GMB's K best fusion maps found group by group are Murty's K best on
+/// the whole `n1 × (n2 + n1)` matrix: the same maps at the same costs.
+#[test]
+fn gmb_maps_by_groups_equal_murty_on_the_whole_matrix() {
+    use labelfuse::fusion::SparseCosts;
+    use labelfuse::fusion::methods::gmb_maps;
+    use labelfuse::numerics::assignment::{CostMatrix, murty};
+    let mut r = rng(53);
+    for case in 0..200 {
+        let (n1, n2) = (r.random_range(1..9), r.random_range(0..9));
+        let costs = clustered_costs(&mut r, n1, n2, -6.0, -0.01);
+        let k = r.random_range(1..25);
+        let got = gmb_maps(&SparseCosts::from_dense(&costs, n2), k);
+        let mut m = CostMatrix::forbidden(n1, n2 + n1).unwrap();
+        for i in 0..n1 {
+            for j in 0..n2 {
+                if costs[i][j].is_finite() {
+                    m.set(i, j, costs[i][j]).unwrap();
+                }
+            }
+            m.set(i, n2 + i, 0.0).unwrap();
+        }
+        let want = murty(&m, k);
+        assert_eq!(got.len(), want.len(), "case {case}");
+        for (g, w) in got.iter().zip(&want) {
+            assert_relative_eq!(g.cost, w.cost, epsilon = 1e-12);
+            assert_relative_eq!(g.cost, m.cost_of(&g.cols), epsilon = 1e-12);
+        }
+        let sorted = |maps: &[labelfuse::numerics::assignment::Assignment]| {
+            let mut c: Vec<Vec<usize>> = maps.iter().map(|a| a.cols.clone()).collect();
+            c.sort();
+            c
+        };
+        // Continuous costs: no ties, so the same set of maps.
+        assert_eq!(sorted(&got), sorted(&want), "case {case}");
+    }
+}

@@ -321,7 +321,12 @@ fn gate_over_a_wide_area_matches_all_pairs() {
     let threshold = params.gate_threshold();
     let tracks: Vec<Track> = (0..300)
         .map(|i| {
-            let centre = Vector4::new(r.random_range(-3000.0..3000.0), r.random_range(-3000.0..3000.0), 0.0, 0.0);
+            let centre = Vector4::new(
+                r.random_range(-3000.0..3000.0),
+                r.random_range(-3000.0..3000.0),
+                0.0,
+                0.0,
+            );
             let spread = if i % 10 == 0 { 60.0 } else { 4.0 };
             let comps = (0..r.random_range(1..4))
                 .map(|_| {
@@ -350,7 +355,10 @@ fn gate_over_a_wide_area_matches_all_pairs() {
         let c = &t.density.components[0];
         let s = sensor.h * c.cov * sensor.h.transpose() + sensor.r;
         z.push(Vector2::new(c.mean[0] + (threshold * s[(0, 0)]).sqrt(), c.mean[1]));
-        z.push(Vector2::new(c.mean[0] + r.random_range(-5.0..5.0), c.mean[1] + r.random_range(-5.0..5.0)));
+        z.push(Vector2::new(
+            c.mean[0] + r.random_range(-5.0..5.0),
+            c.mean[1] + r.random_range(-5.0..5.0),
+        ));
     }
     let gated = gate(&tracks, &z, &sensor, &params).unwrap();
     let want: Vec<(usize, usize)> = (0..tracks.len())

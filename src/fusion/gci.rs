@@ -14,6 +14,7 @@ use nalgebra::{SMatrix, SVector};
 use crate::numerics::gaussian::{
     Component, LN_2PI, Mixture, NumericError, inverse_spd, log_det_spd, log_normal_pdf, log_sum_exp, symmetrise,
 };
+use crate::numerics::spatial::{Aabb, BoxIndex};
 use crate::types::Track;
 
 /// `ln ρ(P, ω) = ½ [(1 − ω)(D ln 2π + ln det P) − D ln ω]`.
@@ -104,7 +105,6 @@ fn pair_log_weight<const D: usize>(
 /// marginal Mahalanobis distance never exceeds the joint one. The power sums
 /// are bounded in turn by `ln Σ w^ω ≤ (1 − ω) ln n + ω ln Σ w`.
 pub fn log_normaliser_upper_bound(a: &Prepared<4>, b: &Prepared<4>, w1: f64, w2: f64) -> f64 {
-    let mass = |p: &Prepared<4>, w: f64| (1.0 - w) * p.log_count + w * p.log_mass;
     let mut min_d2 = f64::INFINITY;
     for ca in &a.components {
         for cb in &b.components {
@@ -119,7 +119,62 @@ pub fn log_normaliser_upper_bound(a: &Prepared<4>, b: &Prepared<4>, w1: f64, w2:
             min_d2 = min_d2.min(d2);
         }
     }
-    mass(a, w1) + mass(b, w2) - 0.5 * min_d2
+    a.log_mass_bound(w1) + b.log_mass_bound(w2) - 0.5 * min_d2
+}
+
+impl Prepared<4> {
+    /// The bound `(1 − ω) ln n + ω ln Σ_c w_c ≥ ln Σ_c w_c^ω` used by
+    /// [`log_normaliser_upper_bound`].
+    pub fn log_mass_bound(&self, omega: f64) -> f64 {
+        (1.0 - omega) * self.log_count + omega * self.log_mass
+    }
+
+    /// The union over components of the boxes `m_c ± √(2 G tr(P_c)/ω)`
+    /// (position coordinates), None without components. Two tracks whose
+    /// reaches for the same `G` do not meet cannot pass a gate
+    /// `−ln K(ω1, ω2) ≤ g` when `G ≥ g + log_mass_bound(ω1) + log_mass_bound(ω2)`:
+    /// by [`log_normaliser_upper_bound`] passing needs `½ Δᵀ S⁻¹ Δ ≤ G` for
+    /// some component pair, `Δᵀ S⁻¹ Δ ≥ |Δ|² / tr S` and
+    /// `tr S = tr P_a/ω1 + tr P_b/ω2`, so `|Δ| ≤ √(2G tr P_a/ω1) + √(2G tr P_b/ω2)`,
+    /// and then the two boxes intersect.
+    pub fn reach(&self, g: f64, omega: f64) -> Option<Aabb> {
+        self.components
+            .iter()
+            .map(|c| {
+                let radius = (2.0 * g.max(0.0) * (c.cov[(0, 0)] + c.cov[(1, 1)]) / omega).sqrt();
+                Aabb::around([c.mean[0], c.mean[1]], [radius, radius])
+            })
+            .reduce(|a, b| a.union(&b))
+    }
+}
+
+/// For each track of `a`, the tracks of `b` (ascending) that may pass the
+/// spatial gate `−ln K(ω1, ω2) ≤ gate` with it: every pair that passes is
+/// among them (see [`Prepared::reach`]), found through a spatial index
+/// rather than by testing every pair.
+pub fn gate_candidates(a: &[Prepared<4>], b: &[Prepared<4>], w1: f64, w2: f64, gate: f64) -> Vec<Vec<usize>> {
+    let max_bound = |p: &[Prepared<4>], w: f64| p.iter().map(|t| t.log_mass_bound(w)).fold(f64::NEG_INFINITY, f64::max);
+    let g = gate + max_bound(a, w1) + max_bound(b, w2);
+    // A track without components reaches nothing; an empty box stands in.
+    let nowhere = Aabb {
+        lo: [f64::INFINITY; 2],
+        hi: [f64::NEG_INFINITY; 2],
+    };
+    let index = BoxIndex::new(
+        b.iter()
+            .map(|t| t.reach(g, w2).map_or(nowhere, |r| r.padded()))
+            .collect(),
+    );
+    let mut found = Vec::new();
+    a.iter()
+        .map(|t| match t.reach(g, w1) {
+            Some(r) => {
+                index.intersecting(&r.padded(), &mut found);
+                found.clone()
+            }
+            None => Vec::new(),
+        })
+        .collect()
 }
 
 /// `ln K(ω1, ω2) = ln Σ_ab w̃_ab ≈ ln ∫ p1^ω1 p2^ω2 dx`, on prepared mixtures.

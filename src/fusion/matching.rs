@@ -1,70 +1,155 @@
 //! Label-space matching (docs/math.md section 7; the paper's Section IV-B):
 //! the Rényi-divergence cost between Bernoulli tracks of two sensors, and the
 //! assignment that picks the consensual label space.
+//!
+//! Costs are sparse: only pairs whose densities overlap (the spatial gate)
+//! have one, and they are found through a spatial index. The assignment
+//! splits into the connected groups of those pairs, each solved on its own.
 
 use crate::numerics::assignment::{CostMatrix, best_assignment};
 use crate::numerics::gaussian::NumericError;
+use crate::numerics::groups::bipartite_components;
 use crate::types::Track;
 
-use super::gci::{Prepared, log_normaliser_prepared, log_normaliser_upper_bound, renyi_from_log_k};
+use super::gci::{Prepared, gate_candidates, log_normaliser_prepared, log_normaliser_upper_bound, renyi_from_log_k};
 
-/// The matching cost matrix `C_ij = R_α(π1^(i) ‖ π2^(j))` (Rényi divergence
-/// between Bernoulli tracks, docs/math.md section 7); `+∞` for pairs outside the
-/// spatial gate.
+/// A sparse `rows × cols` cost matrix: for each row, its finite entries
+/// `(col, cost)` in ascending column order; every other entry is `+∞`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SparseCosts {
+    pub cols: usize,
+    pub rows: Vec<Vec<(usize, f64)>>,
+}
+
+impl SparseCosts {
+    /// The finite entries of a dense matrix with `cols` columns.
+    pub fn from_dense(costs: &[Vec<f64>], cols: usize) -> Self {
+        Self {
+            cols,
+            rows: costs
+                .iter()
+                .map(|row| row.iter().copied().enumerate().filter(|(_, c)| c.is_finite()).collect())
+                .collect(),
+        }
+    }
+
+    /// The dense matrix, `+∞` off the entries.
+    pub fn to_dense(&self) -> Vec<Vec<f64>> {
+        self.rows
+            .iter()
+            .map(|row| {
+                let mut dense = vec![f64::INFINITY; self.cols];
+                row.iter().for_each(|&(j, c)| dense[j] = c);
+                dense
+            })
+            .collect()
+    }
+
+    /// The entry at `(row, col)`, `+∞` when absent.
+    pub fn get(&self, row: usize, col: usize) -> f64 {
+        let entries = &self.rows[row];
+        entries
+            .binary_search_by_key(&col, |e| e.0)
+            .map_or(f64::INFINITY, |k| entries[k].1)
+    }
+}
+
+/// The matching costs `C_ij = R_α(π1^(i) ‖ π2^(j))` (Rényi divergence
+/// between Bernoulli tracks, docs/math.md section 7) of the pairs inside the
+/// spatial gate `−ln K(α, 1 − α) ≤ gate`; pairs outside it have none.
+pub fn sparse_matching_costs<'a>(
+    t1: impl IntoIterator<Item = &'a Track>,
+    t2: &[Track],
+    alpha: f64,
+    spatial_gate: f64,
+) -> Result<SparseCosts, NumericError> {
+    let t1: Vec<&Track> = t1.into_iter().collect();
+    let p1: Vec<Prepared<4>> = t1.iter().map(|t| Prepared::new(&t.density)).collect::<Result<_, _>>()?;
+    let p2: Vec<Prepared<4>> = t2.iter().map(|t| Prepared::new(&t.density)).collect::<Result<_, _>>()?;
+    let candidates = gate_candidates(&p1, &p2, alpha, 1.0 - alpha, spatial_gate);
+    let rows = t1
+        .iter()
+        .zip(&p1)
+        .zip(candidates)
+        .map(|((a, pa), cols)| {
+            let mut row = Vec::new();
+            for j in cols {
+                let pb = &p2[j];
+                if -log_normaliser_upper_bound(pa, pb, alpha, 1.0 - alpha) > spatial_gate {
+                    continue;
+                }
+                let log_k = log_normaliser_prepared(pa, pb, alpha, 1.0 - alpha)?;
+                if -log_k <= spatial_gate {
+                    row.push((j, renyi_from_log_k(a.existence, t2[j].existence, log_k, alpha)));
+                }
+            }
+            Ok(row)
+        })
+        .collect::<Result<_, NumericError>>()?;
+    Ok(SparseCosts { cols: t2.len(), rows })
+}
+
+/// The matching cost matrix, dense: [`sparse_matching_costs`] with `+∞`
+/// for pairs outside the spatial gate.
 pub fn matching_costs<'a>(
     t1: impl IntoIterator<Item = &'a Track>,
     t2: &[Track],
     alpha: f64,
     spatial_gate: f64,
 ) -> Result<Vec<Vec<f64>>, NumericError> {
-    let p2: Vec<Prepared<4>> = t2.iter().map(|t| Prepared::new(&t.density)).collect::<Result<_, _>>()?;
-    t1.into_iter()
-        .map(|a| {
-            let pa = Prepared::new(&a.density)?;
-            t2.iter()
-                .zip(&p2)
-                .map(|(b, pb)| {
-                    if -log_normaliser_upper_bound(&pa, pb, alpha, 1.0 - alpha) > spatial_gate {
-                        return Ok(f64::INFINITY);
-                    }
-                    let log_k = log_normaliser_prepared(&pa, pb, alpha, 1.0 - alpha)?;
-                    Ok(if -log_k > spatial_gate {
-                        f64::INFINITY
-                    } else {
-                        renyi_from_log_k(a.existence, b.existence, log_k, alpha)
-                    })
-                })
-                .collect()
-        })
-        .collect()
+    Ok(sparse_matching_costs(t1, t2, alpha, spatial_gate)?.to_dense())
 }
 
 /// Label-space matching: the assignment minimising `Σ C_ij S_ij` where a track
 /// may stay unmatched at cost Γm/2 on each side, so a pair is matched only
-/// when `C_ij < Γm`. The matrix is `n1 × (n2 + n1)`: `[C | diag(Γm)]`, the
-/// same objective up to a constant as the symmetric augmentation with Γm/2
-/// dummies on both sides. Returns the matched `(i, j)` pairs, the consensual
-/// label space of the paper.
-pub fn match_label_spaces(costs: &[Vec<f64>], n2: usize, threshold: f64) -> Vec<(usize, usize)> {
-    let n1 = costs.len();
-    if n1 == 0 || n2 == 0 {
-        return Vec::new();
-    }
-    let mut m = CostMatrix::forbidden(n1, n2 + n1).expect("rows never exceed columns");
-    for (i, row) in costs.iter().enumerate() {
-        for (j, &c) in row.iter().enumerate() {
-            // A cost at or above Γm can never beat leaving both unmatched.
-            if c < threshold {
-                m.set(i, j, c).expect("costs are finite");
-            }
-        }
-        m.set(i, n2 + i, threshold).expect("a finite threshold");
-    }
-    let best = best_assignment(&m).expect("every row has its unmatched column");
-    best.cols
+/// when `C_ij < Γm`. Per group the matrix is `n1 × (n2 + n1)`: `[C | diag(Γm)]`,
+/// the same objective up to a constant as the symmetric augmentation with
+/// Γm/2 dummies on both sides. Returns the matched `(i, j)` pairs by
+/// ascending `i`, the consensual label space of the paper.
+///
+/// Only pairs with `C_ij < Γm` can be matched, and every row has its own
+/// unmatched column, so the problem is the sum of independent problems over
+/// the connected groups of those pairs: solving each group alone gives the
+/// optimum of the whole matrix.
+pub fn match_sparse(costs: &SparseCosts, threshold: f64) -> Vec<(usize, usize)> {
+    let n1 = costs.rows.len();
+    let edges = costs
+        .rows
         .iter()
         .enumerate()
-        .filter(|&(_, &j)| j < n2)
-        .map(|(i, &j)| (i, j))
-        .collect()
+        .flat_map(|(i, row)| row.iter().filter(|e| e.1 < threshold).map(move |e| (i, e.0)));
+    let mut out = Vec::new();
+    for group in bipartite_components(n1, costs.cols, edges) {
+        let (rows, cols) = (&group.left, &group.right);
+        if cols.is_empty() {
+            continue;
+        }
+        let mut m = CostMatrix::forbidden(rows.len(), cols.len() + rows.len()).expect("rows never exceed columns");
+        for (r, &i) in rows.iter().enumerate() {
+            for &(j, c) in &costs.rows[i] {
+                // A cost at or above Γm can never beat leaving both unmatched.
+                if c < threshold {
+                    let col = cols.binary_search(&j).expect("a pair's column is in its group");
+                    m.set(r, col, c).expect("costs are finite");
+                }
+            }
+            m.set(r, cols.len() + r, threshold).expect("a finite threshold");
+        }
+        let best = best_assignment(&m).expect("every row has its unmatched column");
+        out.extend(
+            best.cols
+                .iter()
+                .enumerate()
+                .filter(|&(_, &c)| c < cols.len())
+                .map(|(r, &c)| (rows[r], cols[c])),
+        );
+    }
+    out.sort_unstable();
+    out
+}
+
+/// [`match_sparse`] on a dense cost matrix with `n2` columns (`+∞` for
+/// pairs that may not match).
+pub fn match_label_spaces(costs: &[Vec<f64>], n2: usize, threshold: f64) -> Vec<(usize, usize)> {
+    match_sparse(&SparseCosts::from_dense(costs, n2), threshold)
 }

@@ -5,12 +5,13 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::numerics::assignment::{CostMatrix, murty};
+use crate::numerics::assignment::{Assignment, CostMatrix, k_best_sums, murty};
 use crate::numerics::gaussian::{GmParams, Mixture, NumericError};
+use crate::numerics::groups::{Component, bipartite_components};
 use crate::types::{FusedTrack, Source, Track};
 
 use super::gci::{self, Prepared, fuse_tracks, log_normaliser_prepared};
-use super::matching::{match_label_spaces, matching_costs};
+use super::matching::{SparseCosts, match_sparse, sparse_matching_costs};
 use super::weights::{WeightRule, fold_weights};
 
 /// Parameters of the fusion methods.
@@ -161,7 +162,7 @@ fn fold_sensors(
 pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
     fold_sensors(inputs, |fused, next, weights| {
         // 1) The consensual label space.
-        let costs = matching_costs(
+        let costs = sparse_matching_costs(
             fused.iter().map(|f| &f.track),
             next.tracks,
             params.alpha,
@@ -171,7 +172,7 @@ pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
             input: next.source,
             cause,
         })?;
-        let consensual = match_label_spaces(&costs, next.tracks.len(), params.match_threshold);
+        let consensual = match_sparse(&costs, params.match_threshold);
         // 2) GCI fusion on it.
         fuse_pairs(fused, next, &consensual, weights, &params.mixture)
     })
@@ -208,43 +209,116 @@ pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
     fold_sensors(inputs, |fused, next, weights| gmb_fold(fused, next, weights, params))
 }
 
-/// The Murty costs of GCI-GMB: `ln((a + b)/b)` of every pair within the
-/// spatial gate, and a free "unpaired" column per row. Pairs whose gain is
-/// below 1e-9 are left out: pairing them would change a map's weight by less
-/// than that, yet each would add a near-tied map to the K best.
+/// The Murty costs of GCI-GMB: `−ln((a + b)/b)` of every pair within the
+/// spatial gate (candidates from [`gci::gate_candidates`]); "unpaired" costs
+/// 0. Pairs whose gain is below 1e-9 are left out: pairing them would change
+/// a map's weight by less than that, yet each would add a near-tied map to
+/// the K best.
 fn gmb_costs(
     fused: &[FusedTrack],
     next: &SensorPosterior,
     (w1, w2): (f64, f64),
     params: &FusionParams,
-) -> Result<CostMatrix, NumericError> {
-    let (n1, n2) = (fused.len(), next.tracks.len());
+) -> Result<SparseCosts, NumericError> {
+    let p1: Vec<Prepared<4>> = fused
+        .iter()
+        .map(|f| Prepared::new(&f.track.density))
+        .collect::<Result<_, _>>()?;
     let p2: Vec<Prepared<4>> = next
         .tracks
         .iter()
         .map(|t| Prepared::new(&t.density))
         .collect::<Result<_, _>>()?;
-    let mut costs = CostMatrix::forbidden(n1, n2 + n1).expect("rows never exceed columns");
-    for (i, f) in fused.iter().enumerate() {
-        let pa = Prepared::new(&f.track.density)?;
-        for (j, (t2, pb)) in next.tracks.iter().zip(&p2).enumerate() {
-            if -gci::log_normaliser_upper_bound(&pa, pb, w1, w2) > params.spatial_gate {
-                continue;
+    let candidates = gci::gate_candidates(&p1, &p2, w1, w2, params.spatial_gate);
+    let rows = fused
+        .iter()
+        .zip(&p1)
+        .zip(candidates)
+        .map(|((f, pa), cols)| {
+            let mut row = Vec::new();
+            for j in cols {
+                let pb = &p2[j];
+                if -gci::log_normaliser_upper_bound(pa, pb, w1, w2) > params.spatial_gate {
+                    continue;
+                }
+                let log_k = log_normaliser_prepared(pa, pb, w1, w2)?;
+                if -log_k > params.spatial_gate {
+                    continue;
+                }
+                let (la, lb) = gci::bernoulli_terms(f.track.existence, next.tracks[j].existence, log_k, w1, w2);
+                // −ln(1 + a/b), never positive.
+                let cost = -(la - lb).exp().ln_1p();
+                if cost < -1e-9 {
+                    row.push((j, cost));
+                }
             }
-            let log_k = log_normaliser_prepared(&pa, pb, w1, w2)?;
-            if -log_k > params.spatial_gate {
-                continue;
+            Ok(row)
+        })
+        .collect::<Result<_, NumericError>>()?;
+    Ok(SparseCosts {
+        cols: next.tracks.len(),
+        rows,
+    })
+}
+
+/// The K best fusion maps, as assignments of every row `i` to a column
+/// (`j < n2` paired, `n2 + i` unpaired) with their costs: those Murty finds
+/// on the dense `n1 × (n2 + n1)` matrix of [`gmb_costs`], found group by
+/// group. Rows of different connected groups of the pairs share no column,
+/// so a map is one assignment per group and its cost the sum of theirs; the
+/// K best maps are the K smallest sums of the groups' K best lists
+/// ([`k_best_sums`]). Each map's cost is then summed row by row, as the
+/// dense matrix's would be.
+pub fn gmb_maps(costs: &SparseCosts, k: usize) -> Vec<Assignment> {
+    let (n1, n2) = (costs.rows.len(), costs.cols);
+    let edges = costs
+        .rows
+        .iter()
+        .enumerate()
+        .flat_map(|(i, row)| row.iter().map(move |e| (i, e.0)));
+    let groups: Vec<Component> = bipartite_components(n1, n2, edges)
+        .into_iter()
+        .filter(|g| !g.right.is_empty())
+        .collect();
+    let best_of_group: Vec<Vec<Assignment>> = groups
+        .iter()
+        .map(|g| {
+            let (rows, cols) = (&g.left, &g.right);
+            let mut m = CostMatrix::forbidden(rows.len(), cols.len() + rows.len()).expect("rows never exceed columns");
+            for (r, &i) in rows.iter().enumerate() {
+                for &(j, c) in &costs.rows[i] {
+                    let col = cols.binary_search(&j).expect("a pair's column is in its group");
+                    m.set(r, col, c).expect("finite");
+                }
+                m.set(r, cols.len() + r, 0.0).expect("finite");
             }
-            let (la, lb) = gci::bernoulli_terms(f.track.existence, t2.existence, log_k, w1, w2);
-            // −ln(1 + a/b), never positive.
-            let cost = -(la - lb).exp().ln_1p();
-            if cost < -1e-9 {
-                costs.set(i, j, cost).expect("finite");
+            murty(&m, k)
+        })
+        .collect();
+    let lists: Vec<Vec<f64>> = best_of_group
+        .iter()
+        .map(|list| list.iter().map(|a| a.cost).collect())
+        .collect();
+    let list_refs: Vec<&[f64]> = lists.iter().map(Vec::as_slice).collect();
+    let mut maps: Vec<Assignment> = k_best_sums(&list_refs, k)
+        .into_iter()
+        .map(|(_, picks)| {
+            let mut cols: Vec<usize> = (0..n1).map(|i| n2 + i).collect();
+            for ((g, group), &p) in groups.iter().enumerate().zip(&picks) {
+                for (r, &c) in best_of_group[g][p].cols.iter().enumerate() {
+                    if c < group.right.len() {
+                        cols[group.left[r]] = group.right[c];
+                    }
+                }
             }
-        }
-        costs.set(i, n2 + i, 0.0).expect("finite");
-    }
-    Ok(costs)
+            let cost = (0..n1)
+                .map(|i| if cols[i] < n2 { costs.get(i, cols[i]) } else { 0.0 })
+                .sum();
+            Assignment { cols, cost }
+        })
+        .collect();
+    maps.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    maps
 }
 
 fn gmb_fold(
@@ -262,7 +336,7 @@ fn gmb_fold(
         cause,
     };
     let costs = gmb_costs(fused, next, (w1, w2), params).map_err(numeric)?;
-    let maps = murty(&costs, params.gmb_hypotheses);
+    let maps = gmb_maps(&costs, params.gmb_hypotheses);
     let best = maps.first().map_or(0.0, |m| m.cost);
     let weights: Vec<f64> = maps.iter().map(|m| (best - m.cost).exp()).collect();
     let total: f64 = weights.iter().sum();

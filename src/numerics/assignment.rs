@@ -422,3 +422,85 @@ pub fn murty_within(costs: &CostMatrix, k: usize, max_excess: f64) -> Vec<Assign
     }
     out
 }
+
+/// A candidate of [`k_best_sums`]: the choice `parent` (an index into the
+/// output) with list `movable[pivot]` advanced by one, and its sum.
+#[derive(Clone, Copy)]
+struct Child {
+    cost: f64,
+    parent: usize,
+    pivot: usize,
+}
+
+impl PartialEq for Child {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for Child {}
+impl PartialOrd for Child {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Child {
+    // Reversed for a min-heap; ties broken by birth, so the order is total.
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .cost
+            .total_cmp(&self.cost)
+            .then_with(|| (other.parent, other.pivot).cmp(&(self.parent, self.pivot)))
+    }
+}
+
+/// The `k` smallest sums choosing one entry from each list, cheapest first,
+/// as `(sum, index chosen in each list)`. Each list must be sorted ascending
+/// and non-empty. This is how the K best joint assignments of independent
+/// groups are built from each group's K best: a joint assignment is one
+/// assignment per group and its cost is the sum of theirs.
+///
+/// Best-first search over index vectors, starting from all zeros. A vector
+/// is reached only from the one with its last advanced list's index one
+/// lower, advancing lists in non-decreasing order (lists at or after the
+/// parent's pivot), so each is generated once, and no child is cheaper
+/// than its parent. Heap entries name their parent instead of copying its
+/// indices: `O(k (L + M log(k M)))` for L lists of which M have two entries
+/// or more.
+pub fn k_best_sums(lists: &[&[f64]], k: usize) -> Vec<(f64, Vec<usize>)> {
+    let mut out: Vec<(f64, Vec<usize>)> = Vec::with_capacity(k);
+    if k == 0 || lists.iter().any(|l| l.is_empty()) {
+        return out;
+    }
+    // Only lists with a second entry can ever advance.
+    let movable: Vec<usize> = (0..lists.len()).filter(|&g| lists[g].len() > 1).collect();
+    // The pivot of each output entry: the first movable list it may advance.
+    let mut pivots: Vec<usize> = Vec::with_capacity(k);
+    let mut heap = BinaryHeap::new();
+    out.push((lists.iter().map(|l| l[0]).sum::<f64>(), vec![0; lists.len()]));
+    pivots.push(0);
+    loop {
+        let id = out.len() - 1;
+        if out.len() == k {
+            break;
+        }
+        let (cost, picks) = &out[id];
+        for (m, &g) in movable.iter().enumerate().skip(pivots[id]) {
+            let next = picks[g] + 1;
+            if next < lists[g].len() {
+                heap.push(Child {
+                    cost: cost - lists[g][next - 1] + lists[g][next],
+                    parent: id,
+                    pivot: m,
+                });
+            }
+        }
+        let Some(child) = heap.pop() else { break };
+        let mut picks = out[child.parent].1.clone();
+        picks[movable[child.pivot]] += 1;
+        // Summed afresh rather than by differences, so no rounding accumulates.
+        let cost = picks.iter().zip(lists).map(|(&p, l)| l[p]).sum();
+        out.push((cost, picks));
+        pivots.push(child.pivot);
+    }
+    out
+}

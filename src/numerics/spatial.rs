@@ -46,14 +46,8 @@ impl Aabb {
         let pad = |v: f64, w: f64| 1e-9 * (v.abs() + w) + 1e-12;
         let w = [self.hi[0] - self.lo[0], self.hi[1] - self.lo[1]];
         Self {
-            lo: [
-                self.lo[0] - pad(self.lo[0], w[0]),
-                self.lo[1] - pad(self.lo[1], w[1]),
-            ],
-            hi: [
-                self.hi[0] + pad(self.hi[0], w[0]),
-                self.hi[1] + pad(self.hi[1], w[1]),
-            ],
+            lo: [self.lo[0] - pad(self.lo[0], w[0]), self.lo[1] - pad(self.lo[1], w[1])],
+            hi: [self.hi[0] + pad(self.hi[0], w[0]), self.hi[1] + pad(self.hi[1], w[1])],
         }
     }
 
@@ -127,7 +121,12 @@ impl BoxIndex {
                 let clamp = |v: f64| v.clamp(f64::MIN, f64::MAX);
                 let envelope = AABB::from_corners(query.lo.map(clamp), query.hi.map(clamp));
                 out.extend(tree.locate_in_envelope_intersecting(envelope).map(|e| e.data));
-                out.extend(self.unbounded.iter().copied().filter(|&i| self.boxes[i].intersects(query)));
+                out.extend(
+                    self.unbounded
+                        .iter()
+                        .copied()
+                        .filter(|&i| self.boxes[i].intersects(query)),
+                );
                 out.sort_unstable();
             }
         }

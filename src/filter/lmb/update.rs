@@ -14,6 +14,7 @@
 use crate::models::SensorModel;
 use crate::numerics::assignment::{CostMatrix, murty_within};
 use crate::numerics::gaussian::{Component, Mixture, NumericError, log_sum_exp};
+use crate::numerics::groups::bipartite_components;
 use crate::numerics::kalman::UpdateTerms;
 use crate::numerics::spatial::{Aabb, BoxIndex};
 use crate::types::{Measurement, Track};
@@ -145,29 +146,6 @@ fn gate_box(terms: &[UpdateTerms<4, 2>], threshold: f64) -> Option<Aabb> {
         .reduce(|a, b| a.union(&b))
 }
 
-/// Disjoint-set forest used to split the association problem into
-/// independent groups.
-struct DisjointSets(Vec<usize>);
-
-impl DisjointSets {
-    fn new(n: usize) -> Self {
-        Self((0..n).collect())
-    }
-    fn find(&mut self, mut x: usize) -> usize {
-        while self.0[x] != x {
-            self.0[x] = self.0[self.0[x]];
-            x = self.0[x];
-        }
-        x
-    }
-    fn union(&mut self, a: usize, b: usize) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        if ra != rb {
-            self.0[ra.max(rb)] = ra.min(rb);
-        }
-    }
-}
-
 /// Tracks and measurements linked by gated pairs: no association in one
 /// group changes the weight of any in another, so each is solved alone.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -183,19 +161,13 @@ pub struct Group {
 /// measurements that no track gates are in none. Groups are ordered by their
 /// smallest track.
 pub fn groups(n: usize, m: usize, pairs: &[Pair]) -> Vec<Group> {
-    let mut sets = DisjointSets::new(n + m);
-    for p in pairs {
-        sets.union(p.track, n + p.meas);
-    }
-    // Union keeps the smaller index as root, so a group's root is its first track.
-    let mut by_root: Vec<Group> = vec![Group::default(); n + m];
-    for i in 0..n {
-        by_root[sets.find(i)].tracks.push(i);
-    }
-    for j in 0..m {
-        by_root[sets.find(n + j)].measurements.push(j);
-    }
-    by_root.into_iter().filter(|g| !g.tracks.is_empty()).collect()
+    bipartite_components(n, m, pairs.iter().map(|p| (p.track, p.meas)))
+        .into_iter()
+        .map(|c| Group {
+            tracks: c.left,
+            measurements: c.right,
+        })
+        .collect()
 }
 
 /// Marginal association weights of every track and measurement.

@@ -712,11 +712,32 @@ fn clustered_costs(r: &mut rand_chacha::ChaCha8Rng, n1: usize, n2: usize, lo: f6
         .collect()
 }
 
+/// The whole `n1 × (n2 + n1)` matrix `[C | diag(d)]`, keeping the entries
+/// of `C` that `keep` accepts.
+fn augmented(
+    costs: &[Vec<f64>],
+    n2: usize,
+    d: f64,
+    keep: impl Fn(f64) -> bool,
+) -> labelfuse::numerics::assignment::CostMatrix {
+    let n1 = costs.len();
+    let mut m = labelfuse::numerics::assignment::CostMatrix::forbidden(n1, n2 + n1).unwrap();
+    for (i, row) in costs.iter().enumerate() {
+        for (j, &c) in row.iter().enumerate() {
+            if keep(c) {
+                m.set(i, j, c).unwrap();
+            }
+        }
+        m.set(i, n2 + i, d).unwrap();
+    }
+    m
+}
+
 /// Matching group by group gives the assignment of the whole matrix
 /// `[C | diag(Γm)]`, solved at once.
 #[test]
 fn label_matching_by_groups_equals_the_whole_assignment() {
-    use labelfuse::numerics::assignment::{CostMatrix, best_assignment};
+    use labelfuse::numerics::assignment::best_assignment;
     let mut r = rng(52);
     let threshold = 10.0;
     for case in 0..300 {
@@ -727,15 +748,7 @@ fn label_matching_by_groups_equals_the_whole_assignment() {
             assert!(got.is_empty());
             continue;
         }
-        let mut m = CostMatrix::forbidden(n1, n2 + n1).unwrap();
-        for i in 0..n1 {
-            for j in 0..n2 {
-                if costs[i][j] < threshold {
-                    m.set(i, j, costs[i][j]).unwrap();
-                }
-            }
-            m.set(i, n2 + i, threshold).unwrap();
-        }
+        let m = augmented(&costs, n2, threshold, |c| c < threshold);
         let best = best_assignment(&m).unwrap();
         let want: Vec<(usize, usize)> = best.cols.iter().copied().enumerate().filter(|&(_, j)| j < n2).collect();
         assert_eq!(got, want, "case {case}");
@@ -748,22 +761,14 @@ fn label_matching_by_groups_equals_the_whole_assignment() {
 fn gmb_maps_by_groups_equal_murty_on_the_whole_matrix() {
     use labelfuse::fusion::SparseCosts;
     use labelfuse::fusion::methods::gmb_maps;
-    use labelfuse::numerics::assignment::{CostMatrix, murty};
+    use labelfuse::numerics::assignment::murty;
     let mut r = rng(53);
     for case in 0..200 {
         let (n1, n2) = (r.random_range(1..9), r.random_range(0..9));
         let costs = clustered_costs(&mut r, n1, n2, -6.0, -0.01);
         let k = r.random_range(1..25);
         let got = gmb_maps(&SparseCosts::from_dense(&costs, n2), k);
-        let mut m = CostMatrix::forbidden(n1, n2 + n1).unwrap();
-        for i in 0..n1 {
-            for j in 0..n2 {
-                if costs[i][j].is_finite() {
-                    m.set(i, j, costs[i][j]).unwrap();
-                }
-            }
-            m.set(i, n2 + i, 0.0).unwrap();
-        }
+        let m = augmented(&costs, n2, 0.0, f64::is_finite);
         let want = murty(&m, k);
         assert_eq!(got.len(), want.len(), "case {case}");
         for (g, w) in got.iter().zip(&want) {

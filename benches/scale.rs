@@ -1,5 +1,6 @@
 //! How cost grows with targets, sensors and clutter, with accuracy beside
-//! every cost: `cargo bench --bench scale [-- --quick] [-- --scans K]`.
+//! every cost: `cargo bench --bench scale -- [--quick] [--scans K]
+//! [--targets N,N,..] [--only=targets|sensors|clutter|scoring]`.
 //!
 //! Every case is a `labelfuse generate` scenario (run 0 of its seed), so a
 //! row can be reproduced with `labelfuse generate` + `simulate`. Times are
@@ -293,10 +294,15 @@ fn main() {
     let only = |name: &str| {
         !args.iter().any(|a| a.starts_with("--only=")) || args.iter().any(|a| a == &format!("--only={name}"))
     };
-    let sizes: &[usize] = if quick {
-        &[10, 100, 300]
-    } else {
-        &[10, 20, 50, 100, 200, 500, 1000]
+    let listed: Option<Vec<usize>> = args
+        .iter()
+        .position(|a| a == "--targets")
+        .and_then(|i| args.get(i + 1))
+        .map(|s| s.split(',').filter_map(|n| n.parse().ok()).collect());
+    let sizes: &[usize] = match &listed {
+        Some(l) => l,
+        None if quick => &[10, 100, 300],
+        None => &[10, 20, 50, 100, 200, 500, 1000],
     };
     println!("# labelfuse scale benchmark ({scans} scans per case)");
     if only("targets") {

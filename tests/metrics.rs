@@ -6,7 +6,8 @@ use std::collections::BTreeMap;
 
 use approx::assert_relative_eq;
 use common::rng;
-use labelfuse::eval::metrics::{Position, TrackHistory, ospa, ospa2};
+use labelfuse::eval::metrics::{Position, TrackHistory, ospa, ospa2, ospa2_series};
+use labelfuse::numerics::assignment::{CostMatrix, best_assignment};
 use rand::RngExt;
 
 fn permutations(n: usize) -> Vec<Vec<usize>> {
@@ -107,4 +108,130 @@ fn ospa2_sees_label_switches() {
     // Base distance: mean over scans where either exists, offset 10 m.
     let offset = vec![history(&[(0, 10.0), (1, 10.0), (2, 10.0), (3, 10.0)])];
     assert_relative_eq!(ospa2(&offset, &truth, 3, 4, 1.0, 100.0), 10.0);
+}
+
+/// OSPA from the dense matrix of every pair's `min(c, d)^p`, solved at once.
+fn ospa_dense(x: &[Position], y: &[Position], p: f64, c: f64, base: impl Fn(usize, usize) -> f64) -> f64 {
+    let (m, n) = (x.len().min(y.len()), x.len().max(y.len()));
+    if n == 0 {
+        return 0.0;
+    }
+    let flip = x.len() > y.len();
+    let data = (0..m)
+        .flat_map(|i| (0..n).map(move |j| (i, j)))
+        .map(|(i, j)| if flip { base(j, i) } else { base(i, j) }.min(c).powf(p))
+        .collect();
+    let best = best_assignment(&CostMatrix::new(m, n, data).unwrap()).unwrap().cost;
+    ((best + c.powf(p) * (n - m) as f64) / n as f64).powf(1.0 / p)
+}
+
+/// Large sets (the spatial index's tree path, many groups of close pairs)
+/// against the dense assignment over every pair.
+#[test]
+fn ospa_of_large_sets_matches_the_dense_assignment() {
+    let mut r = rng(32);
+    for _ in 0..20 {
+        let n = r.random_range(50..300);
+        let spread = |r: &mut rand_chacha::ChaCha8Rng, k: usize| -> Vec<Position> {
+            (0..k)
+                .map(|_| Position::new(r.random_range(-3000.0..3000.0), r.random_range(-3000.0..3000.0)))
+                .collect()
+        };
+        let x = spread(&mut r, n);
+        // y: most of x perturbed (close pairs), some missing, some extra.
+        let mut y: Vec<Position> = Vec::new();
+        for a in &x {
+            if r.random::<f64>() < 0.8 {
+                y.push(a + Position::new(r.random_range(-80.0..80.0), r.random_range(-80.0..80.0)));
+            }
+        }
+        let extra = r.random_range(0..40);
+        y.extend(spread(&mut r, extra));
+        for (p, c) in [(1.0, 100.0), (2.0, 50.0)] {
+            let want = ospa_dense(&x, &y, p, c, |i, j| (x[i] - y[j]).norm());
+            assert_relative_eq!(ospa(&x, &y, p, c), want, epsilon = 1e-9);
+            assert_relative_eq!(ospa(&y, &x, p, c), want, epsilon = 1e-9);
+        }
+    }
+}
+
+/// Random labelled tracks with gaps, some estimated tracks following a
+/// true one with noise, some switching between true tracks.
+fn random_tracks(r: &mut rand_chacha::ChaCha8Rng, scans: usize) -> (Vec<TrackHistory>, Vec<TrackHistory>) {
+    let truth: Vec<TrackHistory> = (0..r.random_range(0..6))
+        .map(|_| {
+            let (born, dies) = (r.random_range(0..scans), r.random_range(0..=scans));
+            let (x0, v) = (r.random_range(-200.0..200.0), r.random_range(-20.0..20.0));
+            (born.min(dies)..born.max(dies))
+                .map(|k| (k, Position::new(x0 + v * k as f64, r.random_range(-5.0..5.0))))
+                .collect()
+        })
+        .collect();
+    let mut est: Vec<TrackHistory> = Vec::new();
+    for t in &truth {
+        let mut cur = TrackHistory::new();
+        for (&k, x) in t {
+            if r.random::<f64>() < 0.15 {
+                continue; // a missed estimate
+            }
+            if r.random::<f64>() < 0.1 && !cur.is_empty() {
+                est.push(std::mem::take(&mut cur)); // a new label
+            }
+            cur.insert(
+                k,
+                x + Position::new(r.random_range(-30.0..30.0), r.random_range(-30.0..30.0)),
+            );
+        }
+        est.push(cur);
+    }
+    for _ in 0..r.random_range(0..3) {
+        let k = r.random_range(0..scans);
+        est.push(
+            [(k, Position::new(r.random_range(-300.0..300.0), 0.0))]
+                .into_iter()
+                .collect(),
+        );
+    }
+    est.retain(|t| !t.is_empty());
+    (est, truth)
+}
+
+/// OSPA(2) at every scan against its definition computed directly: the
+/// tracks active in the window, every pair's mean base distance over the
+/// scans where either exists, and the best assignment over all of them.
+#[test]
+fn ospa2_series_matches_the_definition() {
+    let mut r = rng(33);
+    for case in 0..300 {
+        let scans = r.random_range(1..25);
+        let (est, truth) = random_tracks(&mut r, scans);
+        let window = r.random_range(1..12);
+        let (p, c) = [(1.0, 100.0), (2.0, 50.0), (1.0, 20.0)][case % 3];
+        let series = ospa2_series(&est, &truth, scans, window, p, c);
+        for (end, &got) in series.iter().enumerate() {
+            let start = (end + 1).saturating_sub(window);
+            let active = |t: &[TrackHistory]| -> Vec<TrackHistory> {
+                t.iter()
+                    .filter(|h| h.range(start..=end).next().is_some())
+                    .cloned()
+                    .collect()
+            };
+            let (ea, ta) = (active(&est), active(&truth));
+            let base = |a: &TrackHistory, b: &TrackHistory| -> f64 {
+                let terms: Vec<f64> = (start..=end)
+                    .filter_map(|k| match (a.get(&k), b.get(&k)) {
+                        (Some(u), Some(v)) => Some((u - v).norm().min(c).powf(p)),
+                        (None, None) => None,
+                        _ => Some(c.powf(p)),
+                    })
+                    .collect();
+                (terms.iter().sum::<f64>() / terms.len() as f64).powf(1.0 / p)
+            };
+            // Positions are not used: `ospa_dense` reads distances from `base`.
+            let (xs, ys) = (vec![Position::zeros(); ea.len()], vec![Position::zeros(); ta.len()]);
+            let want = ospa_dense(&xs, &ys, p, c, |i, j| base(&ea[i], &ta[j]));
+            assert_relative_eq!(got, want, epsilon = 1e-9, max_relative = 1e-9);
+            assert_relative_eq!(ospa2(&est, &truth, end, window, p, c), got, epsilon = 1e-12);
+        }
+    }
 }

@@ -13,7 +13,7 @@ use serde::Serialize;
 use crate::types::{Estimate, Label, RunData, State, Truth};
 
 use super::methods::{EvalError, Method, RunOutput, run_methods};
-use super::metrics::{Position, TrackHistory, ospa, ospa2};
+use super::metrics::{Position, TrackHistory, ospa, ospa2_series};
 use super::scenario::Scenario;
 use super::sim::simulate_run;
 
@@ -64,11 +64,7 @@ pub fn score(truth: &Truth, estimates: &[Vec<Estimate>], labeled: bool, scenario
         }
         let est: Vec<TrackHistory> = tracks.into_values().collect();
         let tru: Vec<TrackHistory> = true_tracks.into_values().collect();
-        s.ospa2 = Some(
-            (0..estimates.len())
-                .map(|k| ospa2(&est, &tru, k, mp.ospa2_window, p, c))
-                .collect(),
-        );
+        s.ospa2 = Some(ospa2_series(&est, &tru, estimates.len(), mp.ospa2_window, p, c));
     }
     s
 }

@@ -256,7 +256,7 @@ fn clutter_table(rates: &[f64], scans: u32) {
 /// then OSPA and OSPA(2) of its estimates, as `simulate --methods local` does.
 fn scoring_table(sizes: &[usize], scans: u32) {
     println!("\n## Scoring: OSPA + OSPA(2) against the LMB filter, 1 sensor, prior birth\n");
-    println!("| targets N | filter ms (all scans) | scoring ms | scoring share |");
+    println!("| targets N | filter ms (all scans) | scoring ms (of which OSPA) | scoring share |");
     println!("|---|---|---|---|");
     for &n in sizes {
         let c = case(n, 1, 10.0, BirthKind::Prior, scans);
@@ -275,8 +275,9 @@ fn scoring_table(sizes: &[usize], scans: u32) {
         });
         let truth = c.data.truth.as_ref().expect("truth");
         let (_, score_ms, _) = measured(|| score(truth, &estimates, true, sc));
+        let (_, ospa_ms, _) = measured(|| score(truth, &estimates, false, sc));
         println!(
-            "| {n} | {filter_ms:.1} | {score_ms:.1} | {:.0} % |",
+            "| {n} | {filter_ms:.1} | {score_ms:.1} (OSPA {ospa_ms:.1}) | {:.0} % |",
             100.0 * score_ms / (filter_ms + score_ms)
         );
     }

@@ -60,20 +60,46 @@ fn ospa_from_close_pairs(n1: usize, n2: usize, close: &[(usize, usize, f64)], p:
         return 0.0;
     }
     let cp = pow_p(c, p);
+    // A pair whose two elements have no other close partner is a group of
+    // its own, matched for sure (its gain is negative): most pairs of a
+    // tracker that works. The rest are split into groups and solved.
+    let (mut deg1, mut deg2) = (vec![0u32; n1], vec![0u32; n2]);
+    close.iter().for_each(|&(i, j, _)| {
+        deg1[i] += 1;
+        deg2[j] += 1;
+    });
     let mut gain = 0.0;
-    let groups = bipartite_components(n1, n2, close.iter().map(|&(i, j, _)| (i, j)));
-    // Close pairs by row, for each group's matrix.
-    let mut by_row: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n1];
-    close.iter().for_each(|&(i, j, d)| by_row[i].push((j, d - cp)));
-    for g in groups.iter().filter(|g| !g.right.is_empty()) {
-        if let ([i], [_]) = (g.left.as_slice(), g.right.as_slice()) {
-            gain += by_row[*i][0].1;
-            continue;
+    let mut shared: Vec<(usize, usize, f64)> = Vec::new();
+    for &(i, j, d) in close {
+        if deg1[i] == 1 && deg2[j] == 1 {
+            gain += d - cp;
+        } else {
+            shared.push((i, j, d - cp));
         }
+    }
+    if shared.is_empty() {
+        return root_p(((cp * n as f64 + gain) / n as f64).max(0.0), p);
+    }
+    // The groups of the shared pairs, over the elements they touch only.
+    let compact = |ids: &mut Vec<usize>| {
+        ids.sort_unstable();
+        ids.dedup();
+    };
+    let (mut left, mut right): (Vec<usize>, Vec<usize>) = shared.iter().map(|e| (e.0, e.1)).unzip();
+    compact(&mut left);
+    compact(&mut right);
+    for e in &mut shared {
+        e.0 = left.binary_search(&e.0).expect("listed");
+        e.1 = right.binary_search(&e.1).expect("listed");
+    }
+    shared.sort_unstable_by_key(|e| (e.0, e.1));
+    let groups = bipartite_components(left.len(), right.len(), shared.iter().map(|&(i, j, _)| (i, j)));
+    for g in groups.iter().filter(|g| !g.right.is_empty()) {
         let (rows, cols) = (g.left.len(), g.right.len());
         let mut m = CostMatrix::forbidden(rows, cols + rows).expect("rows never exceed columns");
         for (r, &i) in g.left.iter().enumerate() {
-            for &(j, v) in &by_row[i] {
+            let from = shared.partition_point(|e| e.0 < i);
+            for &(_, j, v) in shared[from..].iter().take_while(|e| e.0 == i) {
                 let col = g
                     .right
                     .binary_search(&j)
@@ -89,6 +115,12 @@ fn ospa_from_close_pairs(n1: usize, n2: usize, close: &[(usize, usize, f64)], p:
 
 /// OSPA distance of order `p` with cut-off `c` between two position sets.
 pub fn ospa(x: &[Position], y: &[Position], p: f64, c: f64) -> f64 {
+    ospa_of_close_pairs(x.len(), y.len(), &close_pairs(x, y, c), p, c)
+}
+
+/// The pairs `(i, j, ‖x_i − y_j‖)` closer than `c`, by ascending `i`, found
+/// through a spatial index of `y`.
+pub fn close_pairs(x: &[Position], y: &[Position], c: f64) -> Vec<(usize, usize, f64)> {
     let index = BoxIndex::new(y.iter().map(|b| Aabb::point([b.x, b.y])).collect());
     let mut near = Vec::new();
     let mut close = Vec::new();
@@ -97,18 +129,27 @@ pub fn ospa(x: &[Position], y: &[Position], p: f64, c: f64) -> f64 {
         for &j in &near {
             let d = (a - y[j]).norm();
             if d < c {
-                close.push((i, j, pow_p(d, p)));
+                close.push((i, j, d));
             }
         }
     }
-    ospa_from_close_pairs(x.len(), y.len(), &close, p, c)
+    close
+}
+
+/// OSPA between sets of `n1` and `n2` positions from their [`close_pairs`].
+pub fn ospa_of_close_pairs(n1: usize, n2: usize, close: &[(usize, usize, f64)], p: f64, c: f64) -> f64 {
+    if p == 1.0 {
+        return ospa_from_close_pairs(n1, n2, close, p, c);
+    }
+    let powered: Vec<(usize, usize, f64)> = close.iter().map(|&(i, j, d)| (i, j, pow_p(d, p))).collect();
+    ospa_from_close_pairs(n1, n2, &powered, p, c)
 }
 
 /// A track as a function of time: its position at each scan where it exists.
 pub type TrackHistory = BTreeMap<usize, Position>;
 
 /// Tracks laid out by scan: which tracks exist at each scan and where.
-struct ByScan {
+pub struct TracksByScan {
     /// Per scan, `(track, position)` of every track that exists then.
     scans: Vec<Vec<(usize, Position)>>,
     /// Per track, its positions by scan (flat: `first` and one slot per scan).
@@ -116,8 +157,39 @@ struct ByScan {
     positions: Vec<Vec<Option<Position>>>,
 }
 
-impl ByScan {
-    fn new(tracks: &[TrackHistory], scans: usize) -> Self {
+impl TracksByScan {
+    /// From each scan's `(track, position)` list, tracks numbered `0..tracks`.
+    pub fn from_scans(scans: Vec<Vec<(usize, Position)>>, tracks: usize) -> Self {
+        let (mut first, mut last) = (vec![usize::MAX; tracks], vec![0; tracks]);
+        for (k, scan) in scans.iter().enumerate() {
+            for &(i, _) in scan {
+                first[i] = first[i].min(k);
+                last[i] = k;
+            }
+        }
+        let mut positions: Vec<Vec<Option<Position>>> = (0..tracks)
+            .map(|i| {
+                if first[i] == usize::MAX {
+                    Vec::new()
+                } else {
+                    vec![None; last[i] - first[i] + 1]
+                }
+            })
+            .collect();
+        for (k, scan) in scans.iter().enumerate() {
+            for &(i, x) in scan {
+                positions[i][k - first[i]] = Some(x);
+            }
+        }
+        Self {
+            scans,
+            first,
+            positions,
+        }
+    }
+
+    /// From one history per track, over scans `0..scans`.
+    pub fn from_histories(tracks: &[TrackHistory], scans: usize) -> Self {
         let mut by_scan = vec![Vec::new(); scans];
         let (mut first, mut positions) = (Vec::with_capacity(tracks.len()), Vec::with_capacity(tracks.len()));
         for (i, t) in tracks.iter().enumerate() {
@@ -141,6 +213,15 @@ impl ByScan {
             first,
             positions,
         }
+    }
+
+    pub fn scans(&self) -> usize {
+        self.scans.len()
+    }
+
+    /// The track of entry `i` of scan `k`'s list.
+    pub fn track_at(&self, k: usize, i: usize) -> usize {
+        self.scans[k][i].0
     }
 
     fn at(&self, track: usize, scan: usize) -> Option<Position> {
@@ -167,40 +248,62 @@ pub fn ospa2_series(
     p: f64,
     c: f64,
 ) -> Vec<f64> {
-    let (est, tru) = (ByScan::new(estimated, scans), ByScan::new(truth, scans));
-    // Close (estimated, true) track pairs at each scan.
-    let mut near = Vec::new();
-    let close_at: Vec<Vec<(usize, usize)>> = (0..scans)
+    let est = TracksByScan::from_histories(estimated, scans);
+    let tru = TracksByScan::from_histories(truth, scans);
+    ospa2_by_scan(&est, &tru, window, p, c)
+}
+
+/// [`ospa2_series`] on tracks already laid out by scan, over the scans of
+/// `est`.
+pub fn ospa2_by_scan(est: &TracksByScan, tru: &TracksByScan, window: usize, p: f64, c: f64) -> Vec<f64> {
+    let close_at: Vec<Vec<(usize, usize)>> = (0..est.scans())
         .map(|k| {
-            let e = &est.scans[k];
-            let index = BoxIndex::new(e.iter().map(|(_, x)| Aabb::point([x.x, x.y])).collect());
-            let mut out = Vec::new();
-            for &(ti, y) in &tru.scans[k] {
-                index.intersecting(&Aabb::around([y.x, y.y], [c, c]).padded(), &mut near);
-                out.extend(near.iter().filter(|&&n| (e[n].1 - y).norm() < c).map(|&n| (e[n].0, ti)));
-            }
-            out
+            let positions = |t: &TracksByScan| -> Vec<Position> { t.scans[k].iter().map(|e| e.1).collect() };
+            close_pairs(&positions(est), &positions(tru), c)
+                .into_iter()
+                .map(|(i, j, _)| (est.scans[k][i].0, tru.scans[k][j].0))
+                .collect()
         })
         .collect();
+    ospa2_of_close_pairs(est, tru, &close_at, window, p, c)
+}
+
+/// [`ospa2_by_scan`] given, for each scan, the (estimated, true) track
+/// pairs closer than c at that scan.
+pub fn ospa2_of_close_pairs(
+    est: &TracksByScan,
+    tru: &TracksByScan,
+    close_at: &[Vec<(usize, usize)>],
+    window: usize,
+    p: f64,
+    c: f64,
+) -> Vec<f64> {
+    let scans = est.scans();
     let cp = pow_p(c, p);
-    let (mut est_local, mut tru_local) = (vec![usize::MAX; estimated.len()], vec![usize::MAX; truth.len()]);
+    // The close pairs of the sliding window, with the number of its scans
+    // at which each is close: pairs enter and leave as the window moves.
+    let mut open: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+    let (mut est_local, mut tru_local) = (Local::new(est.first.len()), Local::new(tru.first.len()));
     (0..scans)
         .map(|end| {
             let start = (end + 1).saturating_sub(window);
-            // The tracks active in the window, numbered locally.
-            let active = |set: &ByScan, local: &mut Vec<usize>| -> Vec<usize> {
-                let mut ids: Vec<usize> = (start..=end).flat_map(|k| set.scans[k].iter().map(|t| t.0)).collect();
-                ids.sort_unstable();
-                ids.dedup();
-                ids.iter().enumerate().for_each(|(n, &i)| local[i] = n);
-                ids
-            };
-            let (ea, ta) = (active(&est, &mut est_local), active(&tru, &mut tru_local));
-            let mut pairs: Vec<(usize, usize)> = (start..=end).flat_map(|k| close_at[k].iter().copied()).collect();
-            pairs.sort_unstable();
-            pairs.dedup();
-            let close: Vec<(usize, usize, f64)> = pairs
-                .iter()
+            for &pair in &close_at[end] {
+                *open.entry(pair).or_default() += 1;
+            }
+            if let Some(gone) = end.checked_sub(window) {
+                for pair in &close_at[gone] {
+                    if let Some(n) = open.get_mut(pair) {
+                        *n -= 1;
+                        if *n == 0 {
+                            open.remove(pair);
+                        }
+                    }
+                }
+            }
+            let n_est = est_local.number(end, (start..=end).flat_map(|k| est.scans[k].iter().map(|t| t.0)));
+            let n_tru = tru_local.number(end, (start..=end).flat_map(|k| tru.scans[k].iter().map(|t| t.0)));
+            let close: Vec<(usize, usize, f64)> = open
+                .keys()
                 .map(|&(e, t)| {
                     let (mut sum, mut count) = (0.0, 0usize);
                     for k in start..=end {
@@ -213,12 +316,41 @@ pub fn ospa2_series(
                         count += 1;
                     }
                     // A base distance is its p-th root; the OSPA takes its p-th power again.
-                    (est_local[e], tru_local[t], (sum / count as f64).min(cp))
+                    (est_local.index[e], tru_local.index[t], (sum / count as f64).min(cp))
                 })
                 .collect();
-            ospa_from_close_pairs(ea.len(), ta.len(), &close, p, c)
+            ospa_from_close_pairs(n_est, n_tru, &close, p, c)
         })
         .collect()
+}
+
+/// Local numbers of the tracks active in a window, by first appearance.
+struct Local {
+    index: Vec<usize>,
+    /// The window (its last scan) that numbered each track.
+    stamp: Vec<usize>,
+}
+
+impl Local {
+    fn new(n: usize) -> Self {
+        Self {
+            index: vec![0; n],
+            stamp: vec![usize::MAX; n],
+        }
+    }
+
+    /// Numbers the tracks of window `end` and returns how many there are.
+    fn number(&mut self, end: usize, tracks: impl Iterator<Item = usize>) -> usize {
+        let mut n = 0;
+        for i in tracks {
+            if self.stamp[i] != end {
+                self.stamp[i] = end;
+                self.index[i] = n;
+                n += 1;
+            }
+        }
+        n
+    }
 }
 
 /// [`ospa2_series`] at the single scan `end`.

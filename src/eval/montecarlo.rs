@@ -5,7 +5,7 @@
 //! computed in parallel with rayon and summed in run order: the result does
 //! not depend on the number of threads.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -13,7 +13,7 @@ use serde::Serialize;
 use crate::types::{Estimate, Label, RunData, State, Truth};
 
 use super::methods::{EvalError, Method, RunOutput, run_methods};
-use super::metrics::{Position, TrackHistory, ospa, ospa2_series};
+use super::metrics::{Position, TracksByScan, close_pairs, ospa_of_close_pairs, ospa2_of_close_pairs};
 use super::scenario::Scenario;
 use super::sim::simulate_run;
 
@@ -36,35 +36,75 @@ pub fn score(truth: &Truth, estimates: &[Vec<Estimate>], labeled: bool, scenario
     let mp = &scenario.metrics;
     let (p, c) = (mp.ospa_order, mp.ospa_cutoff);
     let mut s = Scores::default();
+    // The close (estimate, true target) pairs of every scan serve the OSPA
+    // and the OSPA(2) alike.
+    let mut close_at = Vec::with_capacity(estimates.len());
     for (k, est) in estimates.iter().enumerate() {
         let truth_k: Vec<Position> = truth
             .scans
             .get(k)
             .map_or_else(Vec::new, |t| t.iter().map(|t| position(&t.state)).collect());
         let est_k: Vec<Position> = est.iter().map(|e| position(&e.state)).collect();
-        s.ospa.push(ospa(&est_k, &truth_k, p, c));
+        let close = close_pairs(&est_k, &truth_k, c);
+        s.ospa
+            .push(ospa_of_close_pairs(est_k.len(), truth_k.len(), &close, p, c));
         s.cardinality.push(est.len() as f64);
         s.abs_cardinality_error
             .push((est.len() as f64 - truth_k.len() as f64).abs());
+        close_at.push(close);
     }
     if labeled {
-        let mut tracks: BTreeMap<Label, TrackHistory> = BTreeMap::new();
-        for (k, est) in estimates.iter().enumerate() {
-            for e in est {
-                if let Some(l) = e.label {
-                    tracks.entry(l).or_default().insert(k, position(&e.state));
-                }
-            }
-        }
-        let mut true_tracks: BTreeMap<u32, TrackHistory> = BTreeMap::new();
-        for (k, scan) in truth.scans.iter().enumerate() {
-            for t in scan {
-                true_tracks.entry(t.id).or_default().insert(k, position(&t.state));
-            }
-        }
-        let est: Vec<TrackHistory> = tracks.into_values().collect();
-        let tru: Vec<TrackHistory> = true_tracks.into_values().collect();
-        s.ospa2 = Some(ospa2_series(&est, &tru, estimates.len(), mp.ospa2_window, p, c));
+        // Tracks numbered by first appearance; the map is only looked up.
+        let mut number: HashMap<Label, usize> = HashMap::new();
+        // Each estimate's track number (None: an unlabeled estimate, which
+        // the OSPA(2) cannot follow).
+        let numbers: Vec<Vec<Option<usize>>> = estimates
+            .iter()
+            .map(|est| {
+                est.iter()
+                    .map(|e| {
+                        let next = number.len();
+                        e.label.map(|l| *number.entry(l).or_insert(next))
+                    })
+                    .collect()
+            })
+            .collect();
+        let est_scans: Vec<Vec<(usize, Position)>> = estimates
+            .iter()
+            .zip(&numbers)
+            .map(|(est, nums)| {
+                est.iter()
+                    .zip(nums)
+                    .filter_map(|(e, n)| n.map(|n| (n, position(&e.state))))
+                    .collect()
+            })
+            .collect();
+        let est = TracksByScan::from_scans(est_scans, number.len());
+        let mut ids: HashMap<u32, usize> = HashMap::new();
+        let tru_scans: Vec<Vec<(usize, Position)>> = (0..estimates.len())
+            .map(|k| {
+                truth.scans.get(k).map_or_else(Vec::new, |scan| {
+                    scan.iter()
+                        .map(|t| {
+                            let next = ids.len();
+                            (*ids.entry(t.id).or_insert(next), position(&t.state))
+                        })
+                        .collect()
+                })
+            })
+            .collect();
+        let tru = TracksByScan::from_scans(tru_scans, ids.len());
+        let track_pairs: Vec<Vec<(usize, usize)>> = close_at
+            .iter()
+            .enumerate()
+            .map(|(k, close)| {
+                close
+                    .iter()
+                    .filter_map(|&(i, j, _)| Some((numbers[k][i]?, tru.track_at(k, j))))
+                    .collect()
+            })
+            .collect();
+        s.ospa2 = Some(ospa2_of_close_pairs(&est, &tru, &track_pairs, mp.ospa2_window, p, c));
     }
     s
 }

@@ -42,13 +42,23 @@ pub fn bipartite_components(n: usize, m: usize, edges: impl IntoIterator<Item = 
         sets.union(a, n + b);
     }
     // Union keeps the smaller index as root, so a component's root is its
-    // first left vertex and the roots come out in that order.
-    let mut by_root: Vec<Component> = vec![Component::default(); n + m];
+    // first left vertex: numbering roots as left vertices are met keeps the
+    // components in that order.
+    let mut group_of_root = vec![usize::MAX; n + m];
+    let mut out: Vec<Component> = Vec::new();
     for i in 0..n {
-        by_root[sets.find(i)].left.push(i);
+        let root = sets.find(i);
+        if group_of_root[root] == usize::MAX {
+            group_of_root[root] = out.len();
+            out.push(Component::default());
+        }
+        out[group_of_root[root]].left.push(i);
     }
     for j in 0..m {
-        by_root[sets.find(n + j)].right.push(j);
+        let g = group_of_root[sets.find(n + j)];
+        if g != usize::MAX {
+            out[g].right.push(j);
+        }
     }
-    by_root.into_iter().filter(|g| !g.left.is_empty()).collect()
+    out
 }

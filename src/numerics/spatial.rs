@@ -8,9 +8,6 @@
 //! index changes what is computed, never the result. Results come in
 //! ascending index order, the order an all-pairs loop would visit them.
 
-use rstar::primitives::{GeomWithData, Rectangle};
-use rstar::{AABB, RTree};
-
 /// A closed axis-aligned box `[lo, hi]` (a point when `lo == hi`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb {
@@ -60,41 +57,67 @@ impl Aabb {
     }
 }
 
-/// Below this many boxes a linear scan beats building a tree.
+/// Below this many boxes a linear scan beats sorting them.
 const LINEAR_LIMIT: usize = 48;
 
-type Entry = GeomWithData<Rectangle<[f64; 2]>, usize>;
-
 /// An index of boxes, queried by box intersection.
+///
+/// Boxes are sorted by their left edge; a query scans the boxes whose left
+/// edge lies in `[q.lo.x − w, q.hi.x]`, w the widest indexed box, so the
+/// scan is a strip of the query's width plus w. The few boxes much wider
+/// than the typical one (a wide birth track, an infinite gate) would widen
+/// every strip: they are kept aside and tested on every query.
 #[derive(Debug)]
 pub struct BoxIndex {
     boxes: Vec<Aabb>,
-    tree: Option<RTree<Entry>>,
-    /// Boxes the tree cannot hold (infinite extent); always tested.
-    unbounded: Vec<usize>,
+    /// Indices of the narrow boxes, by left edge, and their left edges.
+    order: Vec<usize>,
+    left: Vec<f64>,
+    /// The widest narrow box along x.
+    width: f64,
+    /// Boxes tested on every query.
+    wide: Vec<usize>,
 }
 
 impl BoxIndex {
     pub fn new(boxes: Vec<Aabb>) -> Self {
         if boxes.len() <= LINEAR_LIMIT {
             return Self {
+                wide: (0..boxes.len()).collect(),
                 boxes,
-                tree: None,
-                unbounded: Vec::new(),
+                order: Vec::new(),
+                left: Vec::new(),
+                width: 0.0,
             };
         }
-        let (mut entries, mut unbounded) = (Vec::with_capacity(boxes.len()), Vec::new());
+        let width = |b: &Aabb| b.hi[0] - b.lo[0];
+        let mut widths: Vec<f64> = boxes.iter().filter(|b| b.is_finite()).map(width).collect();
+        let typical = if widths.is_empty() {
+            0.0
+        } else {
+            let mid = widths.len() / 2;
+            *widths.select_nth_unstable_by(mid, f64::total_cmp).1
+        };
+        // Wider than four typical boxes: aside. Boxes of no width (points)
+        // are all narrow when the typical box is a point.
+        let limit = 4.0 * typical;
+        let (mut order, mut wide) = (Vec::with_capacity(boxes.len()), Vec::new());
         for (i, b) in boxes.iter().enumerate() {
-            if b.is_finite() {
-                entries.push(GeomWithData::new(Rectangle::from_corners(b.lo, b.hi), i));
+            if b.is_finite() && width(b) <= limit {
+                order.push(i);
             } else {
-                unbounded.push(i);
+                wide.push(i);
             }
         }
+        order.sort_unstable_by(|&a, &b| boxes[a].lo[0].total_cmp(&boxes[b].lo[0]));
+        let left = order.iter().map(|&i| boxes[i].lo[0]).collect();
+        let width = order.iter().map(|&i| width(&boxes[i])).fold(0.0, f64::max);
         Self {
             boxes,
-            tree: Some(RTree::bulk_load(entries)),
-            unbounded,
+            order,
+            left,
+            width,
+            wide,
         }
     }
 
@@ -110,25 +133,18 @@ impl BoxIndex {
     /// (cleared first).
     pub fn intersecting(&self, query: &Aabb, out: &mut Vec<usize>) {
         out.clear();
-        match &self.tree {
-            None => out.extend((0..self.boxes.len()).filter(|&i| self.boxes[i].intersects(query))),
-            Some(tree) => {
-                if query.lo.iter().chain(&query.hi).any(|v| v.is_nan()) {
-                    return;
-                }
-                // rstar wants finite corners; clamping an infinite query to
-                // the largest float keeps its meaning.
-                let clamp = |v: f64| v.clamp(f64::MIN, f64::MAX);
-                let envelope = AABB::from_corners(query.lo.map(clamp), query.hi.map(clamp));
-                out.extend(tree.locate_in_envelope_intersecting(envelope).map(|e| e.data));
-                out.extend(
-                    self.unbounded
-                        .iter()
-                        .copied()
-                        .filter(|&i| self.boxes[i].intersects(query)),
-                );
-                out.sort_unstable();
-            }
+        if query.lo.iter().chain(&query.hi).any(|v| v.is_nan()) {
+            return;
         }
+        let from = self.left.partition_point(|&x| x < query.lo[0] - self.width);
+        let to = self.left.partition_point(|&x| x <= query.hi[0]);
+        out.extend(
+            self.order[from..to.max(from)]
+                .iter()
+                .copied()
+                .filter(|&i| self.boxes[i].intersects(query)),
+        );
+        out.extend(self.wide.iter().copied().filter(|&i| self.boxes[i].intersects(query)));
+        out.sort_unstable();
     }
 }

@@ -1,6 +1,6 @@
 //! How cost grows with targets, sensors and clutter, with accuracy beside
 //! every cost: `cargo bench --bench scale -- [--quick] [--scans K]
-//! [--targets N,N,..] [--only=targets|sensors|clutter|scoring]`.
+//! [--targets N,N,..] [--clutter λ,λ,..] [--only=targets|sensors|clutter|scoring]`.
 //!
 //! Every case is a `labelfuse generate` scenario (run 0 of its seed), so a
 //! row can be reproduced with `labelfuse generate` + `simulate`. Times are

@@ -230,6 +230,54 @@ fn update_matches_brute_force_with_gating_and_groups() {
     }
 }
 
+/// Belief propagation (forced on every group by `exact_group_limit = 0`)
+/// against the enumeration of every joint association: exact where the
+/// graph of gated pairs is a forest, and close on graphs with loops.
+#[test]
+fn belief_propagation_against_brute_force() {
+    let params = LmbParams {
+        gate_probability: 0.9999,
+        exact_group_limit: 0,
+        ..LmbParams::default()
+    };
+    let (mut forests, mut loopy, mut worst_loopy, mut sum_loopy) = (0, 0, 0.0_f64, 0.0);
+    for seed in 3000..3600 {
+        let (tracks, z, sensor) = random_case(seed);
+        let gated = gate(&tracks, &z, &sensor, &params).unwrap();
+        let forest = groups(tracks.len(), z.len(), &gated.pairs).iter().all(|g| {
+            let edges = gated.pairs.iter().filter(|p| g.tracks.contains(&p.track)).count();
+            edges + 1 == g.tracks.len() + g.measurements.len() || g.measurements.is_empty()
+        });
+        let out = update(&tracks, &z, &sensor, &params).unwrap();
+        let (reference, assigned) = brute_force(&tracks, &z, &sensor, params.gate_threshold());
+        let err = out
+            .tracks
+            .iter()
+            .zip(&reference)
+            .map(|(t, (r, _))| (t.existence - r).abs())
+            .chain(out.assigned.iter().zip(&assigned).map(|(a, b)| (a - b).abs()))
+            .fold(0.0, f64::max);
+        if forest {
+            assert!(err < 1e-9, "seed {seed}: a forest, error {err}");
+            forests += 1;
+        } else {
+            worst_loopy = worst_loopy.max(err);
+            sum_loopy += err;
+            loopy += 1;
+        }
+    }
+    assert!(forests > 100 && loopy > 20, "{forests} forests, {loopy} with loops");
+    // Small dense loops (three tracks all gating three measurements) are
+    // the hardest case for belief propagation; large sparse groups, where it
+    // is used, are closer to forests.
+    let mean = sum_loopy / loopy as f64;
+    eprintln!("{forests} forests, {loopy} with loops: largest error {worst_loopy:.3}, mean {mean:.4}");
+    assert!(
+        worst_loopy < 0.08 && mean < 0.02,
+        "with loops: largest error {worst_loopy}, mean {mean}"
+    );
+}
+
 /// With no measurement at all, every track takes the closed form
 /// `r' = r (1 − P_D) / (1 − r P_D)` with its density unchanged.
 #[test]

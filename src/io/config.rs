@@ -301,6 +301,8 @@ pub mod ceilings {
     pub const COMPONENTS: usize = 10_000;
     /// Joint associations per group, and GCI-GMB fusion maps.
     pub const HYPOTHESES: usize = 100_000;
+    /// Tracks of a group solved exactly (Murty's cost grows with its cube).
+    pub const GROUP_TRACKS: usize = 1_000;
     /// Birth locations of prior-knowledge birth.
     pub const BIRTH_LOCATIONS: usize = 100_000;
 }
@@ -356,6 +358,12 @@ impl ScenarioConfig {
             );
         }
         c.probability("filter.gate_probability", f.gate_probability, true);
+        c.count(
+            "filter.exact_group_limit",
+            f.exact_group_limit,
+            0,
+            ceilings::GROUP_TRACKS,
+        );
         check_mixture(&mut c, "phd.mixture", &self.phd.mixture);
         check_adaptive_birth(&mut c, "phd.birth", &self.phd.birth);
         self.check_fusion(&mut c);

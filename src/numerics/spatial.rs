@@ -57,26 +57,46 @@ impl Aabb {
     }
 }
 
-/// Below this many boxes a linear scan beats sorting them.
+/// Below this many boxes a linear scan beats building a grid.
 const LINEAR_LIMIT: usize = 48;
 
 /// An index of boxes, queried by box intersection.
 ///
-/// Boxes are sorted by their left edge; a query scans the boxes whose left
-/// edge lies in `[q.lo.x − w, q.hi.x]`, w the widest indexed box, so the
-/// scan is a strip of the query's width plus w. The few boxes much wider
-/// than the typical one (a wide birth track, an infinite gate) would widen
-/// every strip: they are kept aside and tested on every query.
+/// A uniform grid over the boxes' lower corners, about two boxes per cell:
+/// a query visits the cells its box (grown by the widest and tallest
+/// indexed box) covers, and tests the boxes listed there. The few boxes much
+/// larger than the typical one (a wide birth track, an infinite gate) would
+/// grow every query: they are kept aside and tested on every query.
 #[derive(Debug)]
 pub struct BoxIndex {
     boxes: Vec<Aabb>,
-    /// Indices of the narrow boxes, by left edge, and their left edges.
-    order: Vec<usize>,
-    left: Vec<f64>,
-    /// The widest narrow box along x.
-    width: f64,
+    grid: Option<Grid>,
     /// Boxes tested on every query.
     wide: Vec<usize>,
+}
+
+#[derive(Debug)]
+struct Grid {
+    origin: [f64; 2],
+    cell: f64,
+    dims: [usize; 2],
+    /// Boxes by cell (row-major), as offsets into `items`.
+    starts: Vec<usize>,
+    items: Vec<usize>,
+    /// The largest width and height of a gridded box.
+    reach: [f64; 2],
+}
+
+impl Grid {
+    /// The cell range covering `[lo, hi]` along `axis`, clamped to the grid.
+    fn span(&self, lo: f64, hi: f64, axis: usize) -> std::ops::RangeInclusive<usize> {
+        let at = |v: f64| {
+            ((v - self.origin[axis]) / self.cell)
+                .floor()
+                .clamp(0.0, (self.dims[axis] - 1) as f64) as usize
+        };
+        at(lo)..=at(hi)
+    }
 }
 
 impl BoxIndex {
@@ -85,40 +105,85 @@ impl BoxIndex {
             return Self {
                 wide: (0..boxes.len()).collect(),
                 boxes,
-                order: Vec::new(),
-                left: Vec::new(),
-                width: 0.0,
+                grid: None,
             };
         }
-        let width = |b: &Aabb| b.hi[0] - b.lo[0];
-        let mut widths: Vec<f64> = boxes.iter().filter(|b| b.is_finite()).map(width).collect();
-        let typical = if widths.is_empty() {
+        let size = |b: &Aabb| (b.hi[0] - b.lo[0]).max(b.hi[1] - b.lo[1]);
+        let mut sizes: Vec<f64> = boxes.iter().filter(|b| b.is_finite()).map(size).collect();
+        let typical = if sizes.is_empty() {
             0.0
         } else {
-            let mid = widths.len() / 2;
-            *widths.select_nth_unstable_by(mid, f64::total_cmp).1
+            let mid = sizes.len() / 2;
+            *sizes.select_nth_unstable_by(mid, f64::total_cmp).1
         };
-        // Wider than four typical boxes: aside. Boxes of no width (points)
-        // are all narrow when the typical box is a point.
-        let limit = 4.0 * typical;
-        let (mut order, mut wide) = (Vec::with_capacity(boxes.len()), Vec::new());
+        // Larger than four typical boxes: aside. Points (size 0) are all
+        // gridded when the typical box is a point.
+        let (mut gridded, mut wide) = (Vec::with_capacity(boxes.len()), Vec::new());
         for (i, b) in boxes.iter().enumerate() {
-            if b.is_finite() && width(b) <= limit {
-                order.push(i);
+            if b.is_finite() && size(b) <= 4.0 * typical {
+                gridded.push(i);
             } else {
                 wide.push(i);
             }
         }
-        order.sort_unstable_by(|&a, &b| boxes[a].lo[0].total_cmp(&boxes[b].lo[0]));
-        let left = order.iter().map(|&i| boxes[i].lo[0]).collect();
-        let width = order.iter().map(|&i| width(&boxes[i])).fold(0.0, f64::max);
-        Self {
-            boxes,
-            order,
-            left,
-            width,
-            wide,
+        let grid = Self::grid(&boxes, &gridded);
+        Self { boxes, grid, wide }
+    }
+
+    fn grid(boxes: &[Aabb], gridded: &[usize]) -> Option<Grid> {
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        let mut reach = [0.0_f64; 2];
+        for &i in gridded {
+            let b = &boxes[i];
+            for a in 0..2 {
+                lo[a] = lo[a].min(b.lo[a]);
+                hi[a] = hi[a].max(b.lo[a]);
+                reach[a] = reach[a].max(b.hi[a] - b.lo[a]);
+            }
         }
+        if gridded.is_empty() {
+            return None;
+        }
+        let extent = [
+            (hi[0] - lo[0]).max(f64::MIN_POSITIVE),
+            (hi[1] - lo[1]).max(f64::MIN_POSITIVE),
+        ];
+        // About two boxes per cell over the occupied rectangle, and never
+        // more cells than boxes along a line.
+        let n = gridded.len() as f64;
+        let cell = (2.0 * extent[0] * extent[1] / n)
+            .sqrt()
+            .max(extent[0].max(extent[1]) / n);
+        let dims = extent.map(|e| ((e / cell).floor() as usize + 1).min(gridded.len()));
+        let mut grid = Grid {
+            origin: lo,
+            cell,
+            dims,
+            starts: vec![0; dims[0] * dims[1] + 1],
+            items: vec![0; gridded.len()],
+            reach,
+        };
+        let cell_of = |g: &Grid, b: &Aabb| {
+            let (cx, cy) = (
+                *g.span(b.lo[0], b.lo[0], 0).start(),
+                *g.span(b.lo[1], b.lo[1], 1).start(),
+            );
+            cy * g.dims[0] + cx
+        };
+        for &i in gridded {
+            let c = cell_of(&grid, &boxes[i]);
+            grid.starts[c + 1] += 1;
+        }
+        for c in 0..dims[0] * dims[1] {
+            grid.starts[c + 1] += grid.starts[c];
+        }
+        let mut fill = grid.starts.clone();
+        for &i in gridded {
+            let c = cell_of(&grid, &boxes[i]);
+            grid.items[fill[c]] = i;
+            fill[c] += 1;
+        }
+        Some(grid)
     }
 
     pub fn len(&self) -> usize {
@@ -136,14 +201,26 @@ impl BoxIndex {
         if query.lo.iter().chain(&query.hi).any(|v| v.is_nan()) {
             return;
         }
-        let from = self.left.partition_point(|&x| x < query.lo[0] - self.width);
-        let to = self.left.partition_point(|&x| x <= query.hi[0]);
-        out.extend(
-            self.order[from..to.max(from)]
-                .iter()
-                .copied()
-                .filter(|&i| self.boxes[i].intersects(query)),
-        );
+        if let Some(g) = &self.grid {
+            // A gridded box meets the query only if its lower corner lies in
+            // [q.lo − reach, q.hi].
+            let (xs, ys) = (
+                g.span(query.lo[0] - g.reach[0], query.hi[0], 0),
+                g.span(query.lo[1] - g.reach[1], query.hi[1], 1),
+            );
+            // A query wholly outside the occupied rectangle clamps to an
+            // edge cell; the exact test below rejects what it holds.
+            for cy in ys {
+                let row = cy * g.dims[0];
+                let cells = g.starts[row + xs.start()]..g.starts[row + xs.end() + 1];
+                out.extend(
+                    g.items[cells]
+                        .iter()
+                        .copied()
+                        .filter(|&i| self.boxes[i].intersects(query)),
+                );
+            }
+        }
         out.extend(self.wide.iter().copied().filter(|&i| self.boxes[i].intersects(query)));
         out.sort_unstable();
     }

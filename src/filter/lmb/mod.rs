@@ -38,6 +38,12 @@ pub struct LmbParams {
     /// Probability mass of the ellipsoidal gate; a pair whose innovation lies
     /// outside it for every component is treated as impossible.
     pub gate_probability: f64,
+    /// Groups of more tracks than this take their association marginals
+    /// from loopy belief propagation instead of the K best associations
+    /// (docs/math.md section 2): in dense clutter wide births chain hundreds
+    /// of tracks into one group, whose K best are neither affordable nor a
+    /// good summary of its mass.
+    pub exact_group_limit: usize,
 }
 
 impl Default for LmbParams {
@@ -49,6 +55,7 @@ impl Default for LmbParams {
             max_hypotheses: 100,
             min_hypothesis_weight: 1e-9,
             gate_probability: 0.9999,
+            exact_group_limit: 24,
         }
     }
 }

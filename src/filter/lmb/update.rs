@@ -42,8 +42,9 @@ pub struct Pair {
     pub meas: usize,
     /// `ln q_ij = ln Σ_c w_c N(z_j; H m_c, S_c)`.
     pub log_q: f64,
-    /// `ln N(z_j; H m_c, S_c)` per component.
-    pub component_ll: Vec<f64>,
+    /// Where the pair's `ln N(z_j; H m_c, S_c)` per component start in
+    /// [`Gated::component_ll`].
+    ll_start: usize,
 }
 
 /// The pairs inside the gate, with the measurement-independent Kalman terms
@@ -56,6 +57,15 @@ pub struct Gated {
     pub pairs: Vec<Pair>,
     /// Indices into `pairs` of every track's pairs.
     pub pairs_of_track: Vec<Vec<usize>>,
+    /// Every pair's per-component log likelihoods, one flat array.
+    component_ll: Vec<f64>,
+}
+
+impl Gated {
+    /// `ln N(z_j; H m_c, S_c)` of each component c of the pair's track.
+    pub fn component_ll(&self, pair: &Pair) -> &[f64] {
+        &self.component_ll[pair.ll_start..pair.ll_start + self.terms[pair.track].len()]
+    }
 }
 
 /// Phase 1: the pairs whose innovation lies inside the ellipsoidal gate for
@@ -89,6 +99,7 @@ pub fn gate(
     let mut pairs = Vec::new();
     let mut pairs_of_track = vec![Vec::new(); predicted.len()];
     let mut scratch: Vec<f64> = Vec::new();
+    let mut component_ll: Vec<f64> = Vec::new();
     let index = BoxIndex::new(measurements.iter().map(|z| Aabb::point([z.x, z.y])).collect());
     let mut candidates = Vec::new();
     for (i, track) in predicted.iter().enumerate() {
@@ -119,8 +130,9 @@ pub fn gate(
                     track: i,
                     meas: j,
                     log_q,
-                    component_ll: scratch.clone(),
+                    ll_start: component_ll.len(),
                 });
+                component_ll.extend_from_slice(&scratch);
             }
         }
     }
@@ -128,6 +140,7 @@ pub fn gate(
         terms,
         pairs,
         pairs_of_track,
+        component_ll,
     })
 }
 
@@ -218,6 +231,10 @@ fn group_marginals(
         tracks.iter().for_each(|&i| out.none[i] = 1.0);
         return;
     }
+    if tracks.len() > params.exact_group_limit {
+        propagated_marginals(predicted, gated, group, sensor, out);
+        return;
+    }
     let pd = sensor.detection_probability;
     let ln_kappa = sensor.clutter_intensity().ln();
     let rows = tracks.len();
@@ -258,6 +275,79 @@ fn group_marginals(
                     .expect("finite cost implies a gated pair");
                 out.detection[p] += w;
             }
+        }
+    }
+}
+
+/// Most sweeps of belief propagation; it converges in tens on association
+/// problems, and a sweep costs one pass over the group's pairs.
+const MAX_SWEEPS: usize = 200;
+
+/// Convergence: the largest change of a measurement-to-track message.
+const SWEEP_TOLERANCE: f64 = 1e-10;
+
+/// The association marginals of a group by loopy belief propagation on the
+/// bipartite association graph (Williams & Lau 2014). With
+/// `ψ_ij = η_i(j) / η_i(∅)`, track i sends measurement j
+/// `μ_ij = ψ_ij / (1 + Σ_{j'≠j} ψ_ij' ν_j'i)` and measurement j sends
+/// track i `ν_ji = 1 / (1 + Σ_{i'≠i} μ_i'j)`, from `ν = 1`; at the fixed
+/// point `P(θ(i) = j) = ψ_ij ν_ji / (1 + Σ_j' ψ_ij' ν_j'i)` and
+/// `P(θ(i) = ∅) = 1 / (1 + Σ_j' ψ_ij' ν_j'i)`. The iteration converges on
+/// this graph (Williams & Lau prove it), is exact when the graph is a forest,
+/// and costs `O(pairs)` a sweep however large the group: deterministic, with
+/// no sampling and no truncation to K associations.
+fn propagated_marginals(predicted: &[Track], gated: &Gated, group: &Group, sensor: &SensorModel, out: &mut Marginals) {
+    let pd = sensor.detection_probability;
+    let ln_kappa = sensor.clutter_intensity().ln();
+    // Pairs by track (row); ψ in the log domain, capped so sums stay finite.
+    let mut pair_ids: Vec<usize> = Vec::new();
+    let mut row_start = vec![0];
+    let mut psi: Vec<f64> = Vec::new();
+    let mut col: Vec<usize> = Vec::new();
+    for &i in &group.tracks {
+        let r = predicted[i].existence.min(MAX_EXISTENCE);
+        let ln_ratio = r.ln() + pd.ln() - ln_kappa - (1.0 - r * pd).ln();
+        for &p in &gated.pairs_of_track[i] {
+            let pair = &gated.pairs[p];
+            let ln_psi = ln_ratio + pair.log_q;
+            psi.push(if ln_psi.is_nan() { 0.0 } else { ln_psi.min(600.0).exp() });
+            col.push(
+                group
+                    .measurements
+                    .binary_search(&pair.meas)
+                    .expect("a gated measurement is in its group"),
+            );
+            pair_ids.push(p);
+        }
+        row_start.push(psi.len());
+    }
+    let (mut nu, mut mu) = (vec![1.0; psi.len()], vec![0.0; psi.len()]);
+    let mut col_sum = vec![0.0; group.measurements.len()];
+    let rows = |t: usize| row_start[t]..row_start[t + 1];
+    for _ in 0..MAX_SWEEPS {
+        for t in 0..group.tracks.len() {
+            let s: f64 = rows(t).map(|e| psi[e] * nu[e]).sum();
+            rows(t).for_each(|e| mu[e] = psi[e] / (1.0 + (s - psi[e] * nu[e]).max(0.0)));
+        }
+        col_sum.fill(0.0);
+        (0..psi.len()).for_each(|e| col_sum[col[e]] += mu[e]);
+        let mut change = 0.0_f64;
+        for e in 0..psi.len() {
+            let next = 1.0 / (1.0 + (col_sum[col[e]] - mu[e]).max(0.0));
+            change = change.max((next - nu[e]).abs());
+            nu[e] = next;
+        }
+        if change < SWEEP_TOLERANCE {
+            break;
+        }
+    }
+    for (t, &i) in group.tracks.iter().enumerate() {
+        let denom = 1.0 + rows(t).map(|e| psi[e] * nu[e]).sum::<f64>();
+        out.none[i] = 1.0 / denom;
+        for e in rows(t) {
+            let w = psi[e] * nu[e] / denom;
+            out.detection[pair_ids[e]] = w;
+            out.assigned[gated.pairs[pair_ids[e]].meas] += w;
         }
     }
 }
@@ -311,7 +401,7 @@ pub fn posterior(
                     .components
                     .iter()
                     .zip(&gated.terms[i])
-                    .zip(&pair.component_ll)
+                    .zip(gated.component_ll(pair))
                 {
                     let wc = w * (c.weight.ln() + ll - pair.log_q).exp();
                     components.push(Component::new(wc, t.updated_mean(z), t.cov));

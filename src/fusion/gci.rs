@@ -214,7 +214,15 @@ fn product_log<const D: usize>(
     w1: f64,
     w2: f64,
 ) -> Result<(Vec<f64>, Vec<Component<D>>), NumericError> {
-    let (a, b) = (Prepared::new(p1)?, Prepared::new(p2)?);
+    product_log_prepared(&Prepared::new(p1)?, &Prepared::new(p2)?, w1, w2)
+}
+
+fn product_log_prepared<const D: usize>(
+    a: &Prepared<D>,
+    b: &Prepared<D>,
+    w1: f64,
+    w2: f64,
+) -> Result<(Vec<f64>, Vec<Component<D>>), NumericError> {
     let n = a.components.len() * b.components.len();
     let mut logs = Vec::with_capacity(n);
     let mut comps = Vec::with_capacity(n);
@@ -249,7 +257,17 @@ pub fn fuse_densities<const D: usize>(
     w1: f64,
     w2: f64,
 ) -> Result<(f64, Mixture<D>), NumericError> {
-    let (logs, mut comps) = product_log(p1, p2, w1, w2)?;
+    fuse_prepared(&Prepared::new(p1)?, &Prepared::new(p2)?, w1, w2)
+}
+
+/// [`fuse_densities`] on prepared mixtures.
+pub fn fuse_prepared<const D: usize>(
+    a: &Prepared<D>,
+    b: &Prepared<D>,
+    w1: f64,
+    w2: f64,
+) -> Result<(f64, Mixture<D>), NumericError> {
+    let (logs, mut comps) = product_log_prepared(a, b, w1, w2)?;
     let log_k = log_sum_exp(logs.iter().copied());
     comps
         .iter_mut()
@@ -280,7 +298,23 @@ pub fn bernoulli_terms(r1: f64, r2: f64, log_k: f64, w1: f64, w2: f64) -> (f64, 
 /// label is `t1`'s. Also returns `ln(a + b)`, the pair's fusion likelihood
 /// used by GCI-GMB.
 pub fn fuse_tracks(t1: &Track, t2: &Track, w1: f64, w2: f64) -> Result<(Track, f64), NumericError> {
-    let (log_k, density) = fuse_densities(&t1.density, &t2.density, w1, w2)?;
+    fuse_tracks_prepared(
+        (t1, &Prepared::new(&t1.density)?),
+        (t2, &Prepared::new(&t2.density)?),
+        w1,
+        w2,
+    )
+}
+
+/// [`fuse_tracks`] with each track's density already [`Prepared`] (as the
+/// matching prepared it).
+pub fn fuse_tracks_prepared(
+    (t1, a): (&Track, &Prepared<4>),
+    (t2, b): (&Track, &Prepared<4>),
+    w1: f64,
+    w2: f64,
+) -> Result<(Track, f64), NumericError> {
+    let (log_k, density) = fuse_prepared(a, b, w1, w2)?;
     let (la, lb) = bernoulli_terms(t1.existence, t2.existence, log_k, w1, w2);
     let log_ab = log_sum_exp([la, lb]);
     let existence = (la - log_ab).exp();

@@ -64,12 +64,27 @@ pub fn sparse_matching_costs<'a>(
     spatial_gate: f64,
 ) -> Result<SparseCosts, NumericError> {
     let t1: Vec<&Track> = t1.into_iter().collect();
-    let p1: Vec<Prepared<4>> = t1.iter().map(|t| Prepared::new(&t.density)).collect::<Result<_, _>>()?;
-    let p2: Vec<Prepared<4>> = t2.iter().map(|t| Prepared::new(&t.density)).collect::<Result<_, _>>()?;
-    let candidates = gate_candidates(&p1, &p2, alpha, 1.0 - alpha, spatial_gate);
+    let p1 = prepare(t1.iter().copied())?;
+    let p2 = prepare(t2)?;
+    prepared_matching_costs((&t1, &p1), (t2, &p2), alpha, spatial_gate)
+}
+
+/// Every track's density [`Prepared`] for pairing.
+pub fn prepare<'a>(tracks: impl IntoIterator<Item = &'a Track>) -> Result<Vec<Prepared<4>>, NumericError> {
+    tracks.into_iter().map(|t| Prepared::new(&t.density)).collect()
+}
+
+/// [`sparse_matching_costs`] on tracks already [`prepare`]d.
+pub fn prepared_matching_costs(
+    (t1, p1): (&[&Track], &[Prepared<4>]),
+    (t2, p2): (&[Track], &[Prepared<4>]),
+    alpha: f64,
+    spatial_gate: f64,
+) -> Result<SparseCosts, NumericError> {
+    let candidates = gate_candidates(p1, p2, alpha, 1.0 - alpha, spatial_gate);
     let rows = t1
         .iter()
-        .zip(&p1)
+        .zip(p1)
         .zip(candidates)
         .map(|((a, pa), cols)| {
             let mut row = Vec::new();

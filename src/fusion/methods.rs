@@ -1,17 +1,17 @@
 //! The fusion methods: GCI-LSM (the paper's Algorithm 1) and its baselines
 //! GCI-LMB, GCI-GMB and GCI-PHD (docs/math.md sections 6–8).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 use serde::{Deserialize, Serialize};
 
 use crate::numerics::assignment::{Assignment, CostMatrix, k_best_sums, murty};
 use crate::numerics::gaussian::{GmParams, Mixture, NumericError};
 use crate::numerics::groups::{Component, bipartite_components};
-use crate::types::{FusedTrack, Source, Track};
+use crate::types::{FusedTrack, Label, Source, Track};
 
-use super::gci::{self, Prepared, fuse_tracks, log_normaliser_prepared};
-use super::matching::{SparseCosts, match_sparse, sparse_matching_costs};
+use super::gci::{self, Prepared, fuse_tracks_prepared, log_normaliser_prepared};
+use super::matching::{SparseCosts, match_sparse, prepare, prepared_matching_costs};
 use super::weights::{WeightRule, fold_weights};
 
 /// Parameters of the fusion methods.
@@ -109,8 +109,8 @@ fn check_weights(inputs: &[SensorPosterior]) -> Result<(), FusionError> {
 /// GCI fusion of the given pairs of `fused` and `next` tracks; unpaired
 /// tracks vanish (they fuse with an empty Bernoulli).
 fn fuse_pairs(
-    fused: &[FusedTrack],
-    next: &SensorPosterior,
+    (fused, p1): (&[FusedTrack], &[Prepared<4>]),
+    (next, p2): (&SensorPosterior, &[Prepared<4>]),
     pairs: &[(usize, usize)],
     (w1, w2): (f64, f64),
     mixture: &GmParams,
@@ -118,8 +118,8 @@ fn fuse_pairs(
     pairs
         .iter()
         .map(|&(i, j)| {
-            let (mut track, _) =
-                fuse_tracks(&fused[i].track, &next.tracks[j], w1, w2).map_err(|cause| FusionError::Numeric {
+            let (mut track, _) = fuse_tracks_prepared((&fused[i].track, &p1[i]), (&next.tracks[j], &p2[j]), w1, w2)
+                .map_err(|cause| FusionError::Numeric {
                     input: next.source,
                     cause,
                 })?;
@@ -161,20 +161,21 @@ fn fold_sensors(
 /// on it. Return π_ω.
 pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
     fold_sensors(inputs, |fused, next, weights| {
-        // 1) The consensual label space.
-        let costs = sparse_matching_costs(
-            fused.iter().map(|f| &f.track),
-            next.tracks,
-            params.alpha,
-            params.spatial_gate,
-        )
-        .map_err(|cause| FusionError::Numeric {
+        let numeric = |cause| FusionError::Numeric {
             input: next.source,
             cause,
-        })?;
+        };
+        let tracks: Vec<&Track> = fused.iter().map(|f| &f.track).collect();
+        let (p1, p2) = (
+            prepare(tracks.iter().copied()).map_err(numeric)?,
+            prepare(next.tracks).map_err(numeric)?,
+        );
+        // 1) The consensual label space.
+        let costs = prepared_matching_costs((&tracks, &p1), (next.tracks, &p2), params.alpha, params.spatial_gate)
+            .map_err(numeric)?;
         let consensual = match_sparse(&costs, params.match_threshold);
         // 2) GCI fusion on it.
-        fuse_pairs(fused, next, &consensual, weights, &params.mixture)
+        fuse_pairs((fused, &p1), (next, &p2), &consensual, weights, &params.mixture)
     })
 }
 
@@ -183,17 +184,23 @@ pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
 /// vanish; under label-space mismatch this loses targets.
 pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
     fold_sensors(inputs, |fused, next, weights| {
+        // The first track of `next` with each label, as a linear search would find it.
+        let mut by_label: HashMap<Label, usize> = HashMap::with_capacity(next.tracks.len());
+        for (j, t) in next.tracks.iter().enumerate() {
+            by_label.entry(t.label).or_insert(j);
+        }
         let pairs: Vec<(usize, usize)> = fused
             .iter()
             .enumerate()
-            .filter_map(|(i, f)| {
-                next.tracks
-                    .iter()
-                    .position(|t| t.label == f.track.label)
-                    .map(|j| (i, j))
-            })
+            .filter_map(|(i, f)| by_label.get(&f.track.label).map(|&j| (i, j)))
             .collect();
-        fuse_pairs(fused, next, &pairs, weights, &params.mixture)
+        let numeric = |cause| FusionError::Numeric {
+            input: next.source,
+            cause,
+        };
+        let p1 = prepare(fused.iter().map(|f| &f.track)).map_err(numeric)?;
+        let p2 = prepare(next.tracks).map_err(numeric)?;
+        fuse_pairs((fused, &p1), (next, &p2), &pairs, weights, &params.mixture)
     })
 }
 
@@ -215,24 +222,15 @@ pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
 /// a map's weight by less than that, yet each would add a near-tied map to
 /// the K best.
 fn gmb_costs(
-    fused: &[FusedTrack],
-    next: &SensorPosterior,
+    (fused, p1): (&[FusedTrack], &[Prepared<4>]),
+    (next, p2): (&SensorPosterior, &[Prepared<4>]),
     (w1, w2): (f64, f64),
     params: &FusionParams,
 ) -> Result<SparseCosts, NumericError> {
-    let p1: Vec<Prepared<4>> = fused
-        .iter()
-        .map(|f| Prepared::new(&f.track.density))
-        .collect::<Result<_, _>>()?;
-    let p2: Vec<Prepared<4>> = next
-        .tracks
-        .iter()
-        .map(|t| Prepared::new(&t.density))
-        .collect::<Result<_, _>>()?;
-    let candidates = gci::gate_candidates(&p1, &p2, w1, w2, params.spatial_gate);
+    let candidates = gci::gate_candidates(p1, p2, w1, w2, params.spatial_gate);
     let rows = fused
         .iter()
-        .zip(&p1)
+        .zip(p1)
         .zip(candidates)
         .map(|((f, pa), cols)| {
             let mut row = Vec::new();
@@ -335,7 +333,9 @@ fn gmb_fold(
         input: next.source,
         cause,
     };
-    let costs = gmb_costs(fused, next, (w1, w2), params).map_err(numeric)?;
+    let p1 = prepare(fused.iter().map(|f| &f.track)).map_err(numeric)?;
+    let p2 = prepare(next.tracks).map_err(numeric)?;
+    let costs = gmb_costs((fused, &p1), (next, &p2), (w1, w2), params).map_err(numeric)?;
     let maps = gmb_maps(&costs, params.gmb_hypotheses);
     let best = maps.first().map_or(0.0, |m| m.cost);
     let weights: Vec<f64> = maps.iter().map(|m| (best - m.cost).exp()).collect();
@@ -354,7 +354,9 @@ fn gmb_fold(
             .iter()
             .map(|(&j, &w)| {
                 Ok((
-                    fuse_tracks(&current.track, &next.tracks[j], w1, w2).map_err(numeric)?.0,
+                    fuse_tracks_prepared((&current.track, &p1[i]), (&next.tracks[j], &p2[j]), w1, w2)
+                        .map_err(numeric)?
+                        .0,
                     w,
                 ))
             })

@@ -57,20 +57,22 @@ impl Aabb {
     }
 }
 
-/// Below this many boxes a linear scan beats building a grid.
+/// Below this many boxes a linear scan beats building grids.
 const LINEAR_LIMIT: usize = 48;
 
 /// An index of boxes, queried by box intersection.
 ///
-/// A uniform grid over the boxes' lower corners, about two boxes per cell:
-/// a query visits the cells its box (grown by the widest and tallest
-/// indexed box) covers, and tests the boxes listed there. The few boxes much
-/// larger than the typical one (a wide birth track, an infinite gate) would
-/// grow every query: they are kept aside and tested on every query.
+/// Boxes are sorted into size classes a factor of four apart, and each class
+/// into a uniform grid over its boxes' lower corners (cells of about two
+/// boxes, and no smaller than the class's largest box): a query visits, in
+/// each class, the cells its box grown by that class's largest box covers,
+/// and tests the boxes listed there. So a few wide boxes (birth tracks among
+/// confirmed ones) cost only the queries that reach them. Boxes of infinite
+/// extent are tested on every query.
 #[derive(Debug)]
 pub struct BoxIndex {
     boxes: Vec<Aabb>,
-    grid: Option<Grid>,
+    classes: Vec<Grid>,
     /// Boxes tested on every query.
     wide: Vec<usize>,
 }
@@ -83,7 +85,7 @@ struct Grid {
     /// Boxes by cell (row-major), as offsets into `items`.
     starts: Vec<usize>,
     items: Vec<usize>,
-    /// The largest width and height of a gridded box.
+    /// The largest width and height of a box of the class.
     reach: [f64; 2],
 }
 
@@ -97,43 +99,19 @@ impl Grid {
         };
         at(lo)..=at(hi)
     }
-}
 
-impl BoxIndex {
-    pub fn new(boxes: Vec<Aabb>) -> Self {
-        if boxes.len() <= LINEAR_LIMIT {
-            return Self {
-                wide: (0..boxes.len()).collect(),
-                boxes,
-                grid: None,
-            };
-        }
-        let size = |b: &Aabb| (b.hi[0] - b.lo[0]).max(b.hi[1] - b.lo[1]);
-        let mut sizes: Vec<f64> = boxes.iter().filter(|b| b.is_finite()).map(size).collect();
-        let typical = if sizes.is_empty() {
-            0.0
-        } else {
-            let mid = sizes.len() / 2;
-            *sizes.select_nth_unstable_by(mid, f64::total_cmp).1
-        };
-        // Larger than four typical boxes: aside. Points (size 0) are all
-        // gridded when the typical box is a point.
-        let (mut gridded, mut wide) = (Vec::with_capacity(boxes.len()), Vec::new());
-        for (i, b) in boxes.iter().enumerate() {
-            if b.is_finite() && size(b) <= 4.0 * typical {
-                gridded.push(i);
-            } else {
-                wide.push(i);
-            }
-        }
-        let grid = Self::grid(&boxes, &gridded);
-        Self { boxes, grid, wide }
+    fn cell_of(&self, b: &Aabb) -> usize {
+        let (cx, cy) = (
+            *self.span(b.lo[0], b.lo[0], 0).start(),
+            *self.span(b.lo[1], b.lo[1], 1).start(),
+        );
+        cy * self.dims[0] + cx
     }
 
-    fn grid(boxes: &[Aabb], gridded: &[usize]) -> Option<Grid> {
+    fn new(boxes: &[Aabb], members: &[usize]) -> Self {
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         let mut reach = [0.0_f64; 2];
-        for &i in gridded {
+        for &i in members {
             let b = &boxes[i];
             for a in 0..2 {
                 lo[a] = lo[a].min(b.lo[a]);
@@ -141,49 +119,103 @@ impl BoxIndex {
                 reach[a] = reach[a].max(b.hi[a] - b.lo[a]);
             }
         }
-        if gridded.is_empty() {
-            return None;
-        }
         let extent = [
             (hi[0] - lo[0]).max(f64::MIN_POSITIVE),
             (hi[1] - lo[1]).max(f64::MIN_POSITIVE),
         ];
-        // About two boxes per cell over the occupied rectangle, and never
-        // more cells than boxes along a line.
-        let n = gridded.len() as f64;
+        let n = members.len() as f64;
         let cell = (2.0 * extent[0] * extent[1] / n)
             .sqrt()
-            .max(extent[0].max(extent[1]) / n);
-        let dims = extent.map(|e| ((e / cell).floor() as usize + 1).min(gridded.len()));
+            .max(extent[0].max(extent[1]) / n)
+            .max(reach[0].max(reach[1]));
+        let dims = extent.map(|e| ((e / cell).floor() as usize + 1).min(members.len()));
         let mut grid = Grid {
             origin: lo,
             cell,
             dims,
             starts: vec![0; dims[0] * dims[1] + 1],
-            items: vec![0; gridded.len()],
+            items: vec![0; members.len()],
             reach,
         };
-        let cell_of = |g: &Grid, b: &Aabb| {
-            let (cx, cy) = (
-                *g.span(b.lo[0], b.lo[0], 0).start(),
-                *g.span(b.lo[1], b.lo[1], 1).start(),
-            );
-            cy * g.dims[0] + cx
-        };
-        for &i in gridded {
-            let c = cell_of(&grid, &boxes[i]);
+        for &i in members {
+            let c = grid.cell_of(&boxes[i]);
             grid.starts[c + 1] += 1;
         }
         for c in 0..dims[0] * dims[1] {
             grid.starts[c + 1] += grid.starts[c];
         }
         let mut fill = grid.starts.clone();
-        for &i in gridded {
-            let c = cell_of(&grid, &boxes[i]);
+        for &i in members {
+            let c = grid.cell_of(&boxes[i]);
             grid.items[fill[c]] = i;
             fill[c] += 1;
         }
-        Some(grid)
+        grid
+    }
+
+    fn query(&self, boxes: &[Aabb], query: &Aabb, out: &mut Vec<usize>) {
+        // A box meets the query only if its lower corner lies in
+        // [q.lo − reach, q.hi]; a query outside the grid clamps to an edge
+        // cell, whose boxes the exact test rejects.
+        let xs = self.span(query.lo[0] - self.reach[0], query.hi[0], 0);
+        let ys = self.span(query.lo[1] - self.reach[1], query.hi[1], 1);
+        for cy in ys {
+            let row = cy * self.dims[0];
+            let cells = self.starts[row + xs.start()]..self.starts[row + xs.end() + 1];
+            out.extend(
+                self.items[cells]
+                    .iter()
+                    .copied()
+                    .filter(|&i| boxes[i].intersects(query)),
+            );
+        }
+    }
+}
+
+/// Size classes: a factor of four apart, at most this many.
+const CLASSES: usize = 24;
+
+impl BoxIndex {
+    pub fn new(boxes: Vec<Aabb>) -> Self {
+        if boxes.len() <= LINEAR_LIMIT {
+            return Self {
+                wide: (0..boxes.len()).collect(),
+                boxes,
+                classes: Vec::new(),
+            };
+        }
+        let size = |b: &Aabb| (b.hi[0] - b.lo[0]).max(b.hi[1] - b.lo[1]);
+        let smallest = boxes
+            .iter()
+            .filter(|b| b.is_finite())
+            .map(size)
+            .filter(|&s| s > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let mut members: Vec<Vec<usize>> = vec![Vec::new(); CLASSES];
+        let mut wide = Vec::new();
+        for (i, b) in boxes.iter().enumerate() {
+            if !b.is_finite() {
+                wide.push(i);
+                continue;
+            }
+            let ratio = size(b) / smallest;
+            // Points and the smallest boxes in class 0, then one class per factor 4.
+            let class = if ratio <= 1.0 {
+                0
+            } else {
+                (ratio.log2() / 2.0).ceil() as usize
+            };
+            match members.get_mut(class) {
+                Some(m) => m.push(i),
+                None => wide.push(i),
+            }
+        }
+        let classes = members
+            .iter()
+            .filter(|m| !m.is_empty())
+            .map(|m| Grid::new(&boxes, m))
+            .collect();
+        Self { boxes, classes, wide }
     }
 
     pub fn len(&self) -> usize {
@@ -201,25 +233,8 @@ impl BoxIndex {
         if query.lo.iter().chain(&query.hi).any(|v| v.is_nan()) {
             return;
         }
-        if let Some(g) = &self.grid {
-            // A gridded box meets the query only if its lower corner lies in
-            // [q.lo − reach, q.hi].
-            let (xs, ys) = (
-                g.span(query.lo[0] - g.reach[0], query.hi[0], 0),
-                g.span(query.lo[1] - g.reach[1], query.hi[1], 1),
-            );
-            // A query wholly outside the occupied rectangle clamps to an
-            // edge cell; the exact test below rejects what it holds.
-            for cy in ys {
-                let row = cy * g.dims[0];
-                let cells = g.starts[row + xs.start()]..g.starts[row + xs.end() + 1];
-                out.extend(
-                    g.items[cells]
-                        .iter()
-                        .copied()
-                        .filter(|&i| self.boxes[i].intersects(query)),
-                );
-            }
+        for class in &self.classes {
+            class.query(&self.boxes, query, out);
         }
         out.extend(self.wide.iter().copied().filter(|&i| self.boxes[i].intersects(query)));
         out.sort_unstable();

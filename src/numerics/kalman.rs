@@ -20,10 +20,12 @@ pub fn predict<const D: usize>(
     (f * mean, symmetrise(&(f * cov * f.transpose() + q)))
 }
 
-/// Measurement-independent part of the Kalman update of one Gaussian
-/// `N(x; m, P)` with `z = H x + v`, `v ~ N(0, R)`.
+/// The innovation of one Gaussian `N(x; m, P)` under `z = H x + v`,
+/// `v ~ N(0, R)`: what the likelihood of a measurement needs, without the
+/// gain and updated covariance (which [`Innovation::complete`] adds, for
+/// the components that some measurement updates).
 #[derive(Clone, Debug)]
-pub struct UpdateTerms<const D: usize, const M: usize> {
+pub struct Innovation<const D: usize, const M: usize> {
     /// Predicted measurement `H m`.
     pub predicted: SVector<f64, M>,
     /// The diagonal of the innovation covariance `S` (for gate boxes: an
@@ -33,6 +35,67 @@ pub struct UpdateTerms<const D: usize, const M: usize> {
     s_chol: Cholesky<f64, Const<M>>,
     /// `−½ (M ln 2π + ln det S)`.
     log_norm: f64,
+}
+
+impl<const D: usize, const M: usize> Innovation<D, M> {
+    pub fn new(
+        mean: &SVector<f64, D>,
+        cov: &SMatrix<f64, D, D>,
+        h: &SMatrix<f64, M, D>,
+        r: &SMatrix<f64, M, M>,
+    ) -> Result<Self, NumericError> {
+        let s = symmetrise(&(h * cov * h.transpose() + r));
+        let innovation_var = s.diagonal();
+        let s_chol = Cholesky::new(s).ok_or(NumericError::NotPositiveDefinite)?;
+        let l = s_chol.l_dirty();
+        let log_det: f64 = (0..M).map(|i| l[(i, i)].ln()).sum::<f64>() * 2.0;
+        Ok(Self {
+            predicted: h * mean,
+            innovation_var,
+            s_chol,
+            log_norm: -0.5 * (M as f64 * LN_2PI + log_det),
+        })
+    }
+
+    /// `(ln N(z; H m, S), νᵀ S⁻¹ ν)` without forming the updated state.
+    pub fn log_likelihood(&self, z: &SVector<f64, M>) -> (f64, f64) {
+        let nu = z - self.predicted;
+        let y = self
+            .s_chol
+            .l_dirty()
+            .solve_lower_triangular(&nu)
+            .expect("the Cholesky factor has a positive diagonal");
+        let maha2 = y.norm_squared();
+        (self.log_norm - 0.5 * maha2, maha2)
+    }
+
+    /// The update terms of the same Gaussian (`mean` and `cov` as given to
+    /// [`Innovation::new`]).
+    pub fn complete(
+        self,
+        mean: &SVector<f64, D>,
+        cov: &SMatrix<f64, D, D>,
+        h: &SMatrix<f64, M, D>,
+        r: &SMatrix<f64, M, M>,
+    ) -> UpdateTerms<D, M> {
+        // K = P Hᵀ S⁻¹, computed as (S⁻¹ H P)ᵀ since S and P are symmetric.
+        let gain = self.s_chol.solve(&(h * cov)).transpose();
+        let i_kh = SMatrix::<f64, D, D>::identity() - gain * h;
+        let updated = i_kh * cov * i_kh.transpose() + gain * r * gain.transpose();
+        UpdateTerms {
+            innovation: self,
+            gain,
+            cov: symmetrise(&updated),
+            mean: *mean,
+        }
+    }
+}
+
+/// Measurement-independent part of the Kalman update of one Gaussian
+/// `N(x; m, P)` with `z = H x + v`, `v ~ N(0, R)`.
+#[derive(Clone, Debug)]
+pub struct UpdateTerms<const D: usize, const M: usize> {
+    pub innovation: Innovation<D, M>,
     /// Gain `K = P Hᵀ S⁻¹`.
     pub gain: SMatrix<f64, D, M>,
     /// Updated covariance (Joseph form, symmetrised).
@@ -58,41 +121,17 @@ impl<const D: usize, const M: usize> UpdateTerms<D, M> {
         h: &SMatrix<f64, M, D>,
         r: &SMatrix<f64, M, M>,
     ) -> Result<Self, NumericError> {
-        let s = symmetrise(&(h * cov * h.transpose() + r));
-        let innovation_var = s.diagonal();
-        let s_chol = Cholesky::new(s).ok_or(NumericError::NotPositiveDefinite)?;
-        let l = s_chol.l_dirty();
-        let log_det: f64 = (0..M).map(|i| l[(i, i)].ln()).sum::<f64>() * 2.0;
-        // K = P Hᵀ S⁻¹, computed as (S⁻¹ H P)ᵀ since S and P are symmetric.
-        let gain = s_chol.solve(&(h * cov)).transpose();
-        let i_kh = SMatrix::<f64, D, D>::identity() - gain * h;
-        let updated = i_kh * cov * i_kh.transpose() + gain * r * gain.transpose();
-        Ok(Self {
-            predicted: h * mean,
-            innovation_var,
-            s_chol,
-            log_norm: -0.5 * (M as f64 * LN_2PI + log_det),
-            gain,
-            cov: symmetrise(&updated),
-            mean: *mean,
-        })
+        Ok(Innovation::new(mean, cov, h, r)?.complete(mean, cov, h, r))
     }
 
     /// `(ln N(z; H m, S), νᵀ S⁻¹ ν)` without forming the updated state.
     pub fn log_likelihood(&self, z: &SVector<f64, M>) -> (f64, f64) {
-        let nu = z - self.predicted;
-        let y = self
-            .s_chol
-            .l_dirty()
-            .solve_lower_triangular(&nu)
-            .expect("the Cholesky factor has a positive diagonal");
-        let maha2 = y.norm_squared();
-        (self.log_norm - 0.5 * maha2, maha2)
+        self.innovation.log_likelihood(z)
     }
 
     /// The updated mean `m + K (z − H m)`.
     pub fn updated_mean(&self, z: &SVector<f64, M>) -> SVector<f64, D> {
-        self.mean + self.gain * (z - self.predicted)
+        self.mean + self.gain * (z - self.innovation.predicted)
     }
 
     /// The full update with measurement `z`.

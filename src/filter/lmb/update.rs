@@ -11,11 +11,13 @@
 //! apart, so merging them into one column is exact and halves the matrix, and
 //! within it the track exists with probability `ρ_i = r_i (1 − P_D) / (1 − r_i P_D)`.
 
+use std::ops::Range;
+
 use crate::models::SensorModel;
 use crate::numerics::assignment::{CostMatrix, murty_within};
 use crate::numerics::gaussian::{Component, Mixture, NumericError, log_sum_exp};
 use crate::numerics::groups::bipartite_components;
-use crate::numerics::kalman::UpdateTerms;
+use crate::numerics::kalman::{Innovation, UpdateTerms};
 use crate::numerics::spatial::{Aabb, BoxIndex};
 use crate::types::{Measurement, Track};
 
@@ -52,11 +54,12 @@ pub struct Pair {
 /// [`posterior`]).
 #[derive(Clone, Debug)]
 pub struct Gated {
-    /// Kalman terms per track, per component.
+    /// Kalman terms per track, per component (none for a track without a
+    /// gated pair: nothing updates it).
     pub terms: Vec<Vec<UpdateTerms<4, 2>>>,
     pub pairs: Vec<Pair>,
-    /// Indices into `pairs` of every track's pairs.
-    pub pairs_of_track: Vec<Vec<usize>>,
+    /// Every track's pairs: a range of `pairs`, which are in track order.
+    pub pairs_of_track: Vec<Range<usize>>,
     /// Every pair's per-component log likelihoods, one flat array.
     component_ll: Vec<f64>,
 }
@@ -64,6 +67,7 @@ pub struct Gated {
 impl Gated {
     /// `ln N(z_j; H m_c, S_c)` of each component c of the pair's track.
     pub fn component_ll(&self, pair: &Pair) -> &[f64] {
+        // A paired track has its terms, one per component.
         &self.component_ll[pair.ll_start..pair.ll_start + self.terms[pair.track].len()]
     }
 }
@@ -86,24 +90,26 @@ pub fn gate(
     params: &LmbParams,
 ) -> Result<Gated, NumericError> {
     let threshold = params.gate_threshold();
-    let terms: Vec<Vec<UpdateTerms<4, 2>>> = predicted
+    let innovations: Vec<Vec<Innovation<4, 2>>> = predicted
         .iter()
         .map(|t| {
             t.density
                 .components
                 .iter()
-                .map(|c| UpdateTerms::new(&c.mean, &c.cov, &sensor.h, &sensor.r))
+                .map(|c| Innovation::new(&c.mean, &c.cov, &sensor.h, &sensor.r))
                 .collect::<Result<Vec<_>, _>>()
         })
         .collect::<Result<_, _>>()?;
     let mut pairs = Vec::new();
-    let mut pairs_of_track = vec![Vec::new(); predicted.len()];
+    let mut pairs_of_track = vec![0..0; predicted.len()];
     let mut scratch: Vec<f64> = Vec::new();
     let mut component_ll: Vec<f64> = Vec::new();
     let index = BoxIndex::new(measurements.iter().map(|z| Aabb::point([z.x, z.y])).collect());
     let mut candidates = Vec::new();
     for (i, track) in predicted.iter().enumerate() {
-        let Some(reach) = gate_box(&terms[i], threshold) else {
+        let first = pairs.len();
+        let Some(reach) = gate_box(&innovations[i], threshold) else {
+            pairs_of_track[i] = first..first;
             continue;
         };
         index.intersecting(&reach.padded(), &mut candidates);
@@ -111,7 +117,7 @@ pub fn gate(
             let z = &measurements[j];
             let mut inside = false;
             scratch.clear();
-            scratch.extend(terms[i].iter().map(|t| {
+            scratch.extend(innovations[i].iter().map(|t| {
                 let (ll, maha2) = t.log_likelihood(z);
                 inside |= maha2 <= threshold;
                 ll
@@ -125,7 +131,6 @@ pub fn gate(
                         .zip(&scratch)
                         .map(|(c, ll)| c.weight.ln() + ll),
                 );
-                pairs_of_track[i].push(pairs.len());
                 pairs.push(Pair {
                     track: i,
                     meas: j,
@@ -135,7 +140,25 @@ pub fn gate(
                 component_ll.extend_from_slice(&scratch);
             }
         }
+        pairs_of_track[i] = first..pairs.len();
     }
+    // Gains and updated covariances only for tracks that some measurement updates.
+    let terms = predicted
+        .iter()
+        .zip(innovations)
+        .zip(&pairs_of_track)
+        .map(|((t, inn), pairs)| {
+            if pairs.is_empty() {
+                return Vec::new();
+            }
+            t.density
+                .components
+                .iter()
+                .zip(inn)
+                .map(|(c, inn)| inn.complete(&c.mean, &c.cov, &sensor.h, &sensor.r))
+                .collect()
+        })
+        .collect();
     Ok(Gated {
         terms,
         pairs,
@@ -146,7 +169,7 @@ pub fn gate(
 
 /// The union over a track's components of their gate boxes
 /// `H m_c ± √(γ diag S_c)`; None for a track without components.
-fn gate_box(terms: &[UpdateTerms<4, 2>], threshold: f64) -> Option<Aabb> {
+fn gate_box(terms: &[Innovation<4, 2>], threshold: f64) -> Option<Aabb> {
     terms
         .iter()
         .map(|t| {
@@ -243,7 +266,7 @@ fn group_marginals(
     for (row, &i) in tracks.iter().enumerate() {
         let r = predicted[i].existence.min(MAX_EXISTENCE);
         let ln_detect = r.ln() + pd.ln() - ln_kappa;
-        for &p in &gated.pairs_of_track[i] {
+        for p in gated.pairs_of_track[i].clone() {
             let pair = &gated.pairs[p];
             set_cost(&mut costs, row, col_of_meas(pair.meas), -(ln_detect + pair.log_q));
         }
@@ -269,8 +292,7 @@ fn group_marginals(
                 let j = meas[col];
                 out.assigned[j] += w;
                 let p = gated.pairs_of_track[i]
-                    .iter()
-                    .copied()
+                    .clone()
                     .find(|&p| gated.pairs[p].meas == j)
                     .expect("finite cost implies a gated pair");
                 out.detection[p] += w;
@@ -307,7 +329,7 @@ fn propagated_marginals(predicted: &[Track], gated: &Gated, group: &Group, senso
     for &i in &group.tracks {
         let r = predicted[i].existence.min(MAX_EXISTENCE);
         let ln_ratio = r.ln() + pd.ln() - ln_kappa - (1.0 - r * pd).ln();
-        for &p in &gated.pairs_of_track[i] {
+        for p in gated.pairs_of_track[i].clone() {
             let pair = &gated.pairs[p];
             let ln_psi = ln_ratio + pair.log_q;
             psi.push(if ln_psi.is_nan() { 0.0 } else { ln_psi.min(600.0).exp() });
@@ -388,7 +410,7 @@ pub fn posterior(
                         .map(|c| Component::new(missed * c.weight, c.mean, c.cov)),
                 );
             }
-            for &p in &gated.pairs_of_track[i] {
+            for p in gated.pairs_of_track[i].clone() {
                 let w = marginals.detection[p];
                 if w <= 0.0 {
                     continue;

@@ -1,6 +1,6 @@
 //! How cost grows with targets, sensors and clutter, with accuracy beside
 //! every cost: `cargo bench --bench scale -- [--quick] [--scans K]
-//! [--targets N,N,..] [--clutter λ,λ,..] [--only=targets|sensors|clutter|scoring]`.
+//! [--targets N,N,..] [--clutter λ,λ,..] [--only=targets|sensors|clutter|messages|scoring]`.
 //!
 //! Every case is a `labelfuse generate` scenario (run 0 of its seed), so a
 //! row can be reproduced with `labelfuse generate` + `simulate`. Times are
@@ -57,6 +57,69 @@ fn measured<T>(f: impl FnOnce() -> T) -> (T, f64, usize) {
 }
 
 type FuseFn = fn(&[SensorPosterior], &FusionParams) -> Result<Vec<FusedTrack>, labelfuse::fusion::FusionError>;
+
+/// Bytes of a posterior on the wire (payload, as a sensor node publishes it).
+#[cfg(feature = "daemon")]
+fn wire_bytes(tracks: &[Track]) -> usize {
+    use labelfuse::daemon::wire::{Payload, WireTrack, encoded_len};
+    encoded_len(&Payload {
+        tracks: tracks.iter().map(|t| WireTrack::from_track(t, &[])).collect(),
+        contributors: Vec::new(),
+    })
+}
+
+#[cfg(not(feature = "daemon"))]
+fn wire_bytes(_: &[Track]) -> usize {
+    0
+}
+
+/// Message sizes of the daemons at the last scan of a case: one sensor's
+/// posterior and the consensus of all of them.
+fn sizes_table(targets: &[usize], sensors: usize, scans: u32) {
+    println!(
+        "\n## Messages: {sensors} sensors, λ = 10, prior birth, at scan {} (payload bytes)\n",
+        scans - 1
+    );
+    println!("| targets N | sensor posterior (tracks) | consensus (tracks) |");
+    println!("|---|---|---|");
+    for &n in targets {
+        let c = case(n, sensors, 10.0, BirthKind::Prior, scans);
+        let sc = &c.scenario;
+        let mut filters: Vec<LmbFilter> = sc
+            .sensors
+            .iter()
+            .map(|s| sc.lmb_filter(s.id).expect("sensor"))
+            .collect();
+        for k in 0..c.data.scans {
+            for (f, (_, reports)) in filters.iter_mut().zip(&c.data.sensors) {
+                f.step(k as u32, &reports[k].measurements).expect("filter step");
+            }
+        }
+        let weight = 1.0 / filters.len() as f64;
+        let inputs: Vec<SensorPosterior> = filters
+            .iter()
+            .zip(&sc.sensors)
+            .map(|(f, s)| SensorPosterior {
+                source: Source::Sensor(s.id),
+                weight,
+                tracks: f.posterior(),
+            })
+            .collect();
+        let fused: Vec<Track> = gci_lsm(&inputs, &sc.fusion)
+            .expect("fusion")
+            .into_iter()
+            .map(|f| f.track)
+            .collect();
+        let p = filters[0].posterior();
+        println!(
+            "| {n} | {} ({}) | {} ({}) |",
+            wire_bytes(p),
+            p.len(),
+            wire_bytes(&fused),
+            fused.len()
+        );
+    }
+}
 
 /// One method's cost and accuracy on one case.
 #[derive(Clone, Copy, Default)]
@@ -321,6 +384,9 @@ fn main() {
             },
             scans,
         );
+    }
+    if only("messages") {
+        sizes_table(if quick { &[100] } else { &[20, 100, 1000] }, 16, scans);
     }
     if only("scoring") {
         scoring_table(if quick { &[100] } else { &[100, 1000] }, scans);

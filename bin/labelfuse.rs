@@ -125,6 +125,13 @@ enum Command {
         /// Output scenario file.
         #[arg(long)]
         out: PathBuf,
+        /// Also write a network file running the scenario as processes (one
+        /// sensor node per sensor, one fusion node), for `launch`.
+        #[arg(long)]
+        network: Option<PathBuf>,
+        /// The network's real-time period per scan (ms).
+        #[arg(long, default_value_t = 100, requires = "network")]
+        period_ms: u64,
     },
     /// Validate a scenario or network file and print every problem with its
     /// key path.
@@ -214,6 +221,8 @@ fn run(cli: Cli) -> Result<()> {
             scans,
             seed,
             out,
+            network,
+            period_ms,
         } => {
             let spec = generate::GenerateSpec {
                 targets,
@@ -226,7 +235,11 @@ fn run(cli: Cli) -> Result<()> {
                 scans,
                 seed,
             };
-            generate_scenario(&spec, &out)
+            generate_scenario(&spec, &out)?;
+            match network {
+                Some(net) => generate_network(&spec, &out, &net, period_ms),
+                None => Ok(()),
+            }
         }
         Command::Check { config } => check(&config),
         Command::Launch { config, scans, out } => launch(&config, scans, out),
@@ -317,6 +330,25 @@ fn generate_scenario(spec: &generate::GenerateSpec, out: &Path) -> Result<()> {
         spec.scans,
         out.display()
     );
+    Ok(())
+}
+
+fn generate_network(spec: &generate::GenerateSpec, scenario: &Path, out: &Path, period_ms: u64) -> Result<()> {
+    let dir = out
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let scenario_abs =
+        std::path::absolute(scenario).with_context(|| format!("{}: cannot resolve", scenario.display()))?;
+    let dir_abs = std::path::absolute(dir).with_context(|| format!("{}: cannot resolve", dir.display()))?;
+    // Relative when the scenario is under the network's folder, else absolute.
+    let path = scenario_abs.strip_prefix(&dir_abs).unwrap_or(&scenario_abs);
+    let text = generate::network_toml(spec, &path.display().to_string(), period_ms);
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    std::fs::write(out, text).with_context(|| format!("{}: cannot write", out.display()))?;
+    // What was written must load as `launch` will load it.
+    Network::load(out)?;
+    println!("network for it written to {}", out.display());
     Ok(())
 }
 

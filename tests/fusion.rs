@@ -559,6 +559,60 @@ fn consensus_labels_persist() {
     assert_eq!(k2[0].track.label, a);
 }
 
+/// Consensus labels against their definition, computed over every pair of
+/// fused and previous tracks: the greatest number of shared sources first,
+/// ties to the lower fused then previous index, each previous label used once.
+#[test]
+fn consensus_labels_match_the_all_pairs_rule() {
+    let mut r = rng(54);
+    let t = || track((99, 99), 0.9, Mixture::single(Vector4::zeros(), Matrix4::identity()));
+    let random_fused = |r: &mut rand_chacha::ChaCha8Rng, n: usize| -> Vec<FusedTrack> {
+        (0..n)
+            .map(|_| FusedTrack {
+                track: t(),
+                sources: (1..=r.random_range(1..5))
+                    .map(|s| (Source::Sensor(s), Label::new(0, r.random_range(0..6))))
+                    .collect(),
+            })
+            .collect()
+    };
+    for case in 0..200 {
+        let mut c = ConsensusLabels::new();
+        let n = r.random_range(0..12);
+        let mut prev = random_fused(&mut r, n);
+        c.assign(0, &mut prev);
+        let n = r.random_range(0..12);
+        let mut now = random_fused(&mut r, n);
+        let mut want: Vec<Option<Label>> = vec![None; now.len()];
+        let mut candidates = Vec::new();
+        for (i, f) in now.iter().enumerate() {
+            for (p, g) in prev.iter().enumerate() {
+                let shared = f.sources.iter().filter(|s| g.sources.contains(s)).count();
+                if shared > 0 {
+                    candidates.push((std::cmp::Reverse(shared), i, p));
+                }
+            }
+        }
+        candidates.sort();
+        let mut taken = vec![false; prev.len()];
+        for (_, i, p) in candidates {
+            if want[i].is_none() && !taken[p] {
+                want[i] = Some(prev[p].track.label);
+                taken[p] = true;
+            }
+        }
+        c.assign(1, &mut now);
+        let mut fresh = 0;
+        for (f, w) in now.iter().zip(want) {
+            let expected = w.unwrap_or_else(|| {
+                fresh += 1;
+                Label::new(1, fresh - 1)
+            });
+            assert_eq!(f.track.label, expected, "case {case}");
+        }
+    }
+}
+
 /// A covariance matrix helper check: fused covariances stay SPD over a long
 /// chain of folds (GCI never loses positive definiteness).
 #[test]

@@ -17,6 +17,11 @@ use super::node::NodeError;
 use super::transport as ipc;
 use super::wire::AuthKey;
 
+/// Tracks shown per scan by [`consensus_table`]; a terminal line, not a dump.
+const TRACKS_LISTED: usize = 8;
+/// Contributors named per scan; past this many, only their number.
+const CONTRIBUTORS_LISTED: usize = 4;
+
 /// The consensus a fusion node wrote (`<id>.jsonl`) as a printable table:
 /// per scan the contributors, the reported tracks and, when the network
 /// simulates its data, the OSPA against the truth (gaps are listed, and
@@ -54,15 +59,26 @@ pub fn consensus_table(net: &Network, path: &Path) -> Result<String, LogError> {
             }
             None => ("-".into(), "-".into()),
         };
-        let listed: Vec<String> = line
+        let mut listed: Vec<String> = line
             .tracks
             .iter()
+            .take(TRACKS_LISTED)
             .map(|t| format!("[{},{}] ({:.0}, {:.0})", t.label[0], t.label[1], t.x[0], t.x[1]))
             .collect();
+        if line.tracks.len() > TRACKS_LISTED {
+            listed.push(format!(
+                "... {} tracks in all (the consensus file has them)",
+                line.tracks.len()
+            ));
+        }
+        let contributors = if line.contributors.len() > CONTRIBUTORS_LISTED {
+            format!("{} inputs", line.contributors.len())
+        } else {
+            line.contributors.join(",")
+        };
         let _ = writeln!(
             out,
-            "  {scan:>4}  {truth_n:>6}  {ospa:>9}  {:<28}  {}",
-            line.contributors.join(","),
+            "  {scan:>4}  {truth_n:>6}  {ospa:>9}  {contributors:<28}  {}",
             listed.join(" ")
         );
     }

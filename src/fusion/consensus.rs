@@ -1,5 +1,7 @@
 //! Consensus labels: fused tracks keep one label from scan to scan.
 
+use std::collections::HashMap;
+
 use crate::types::{FusedTrack, Label, Source};
 
 /// Keeps consensus labels stable from scan to scan: a fused track inherits
@@ -24,16 +26,32 @@ impl ConsensusLabels {
 
     /// Relabels `fused` (in place) for scan `scan`.
     pub fn assign(&mut self, scan: u32, fused: &mut [FusedTrack]) {
+        // The previous tracks of each source, so that a fused track meets
+        // only the previous tracks it shares a source with.
+        let mut holders: HashMap<(Source, Label), Vec<usize>> = HashMap::new();
+        for (p, (_, sources)) in self.previous.iter().enumerate() {
+            for s in sources {
+                let list = holders.entry(*s).or_default();
+                if list.last() != Some(&p) {
+                    list.push(p);
+                }
+            }
+        }
         // Candidate (shared sources, fused index, previous index), best first;
         // ties go to the lower indices so the result is deterministic.
         let mut candidates: Vec<(usize, usize, usize)> = Vec::new();
+        let mut shared: Vec<(usize, usize)> = Vec::new();
         for (i, f) in fused.iter().enumerate() {
-            for (p, (_, sources)) in self.previous.iter().enumerate() {
-                let shared = f.sources.iter().filter(|s| sources.contains(s)).count();
-                if shared > 0 {
-                    candidates.push((shared, i, p));
+            shared.clear();
+            for s in &f.sources {
+                for &p in holders.get(s).map_or(&[][..], Vec::as_slice) {
+                    match shared.iter_mut().find(|e| e.0 == p) {
+                        Some(e) => e.1 += 1,
+                        None => shared.push((p, 1)),
+                    }
                 }
             }
+            candidates.extend(shared.iter().map(|&(p, n)| (n, i, p)));
         }
         candidates.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
         let mut label: Vec<Option<Label>> = vec![None; fused.len()];

@@ -218,3 +218,29 @@ pub fn scenario_toml(spec: &GenerateSpec) -> String {
     }
     s
 }
+
+/// A network file running the generated scenario as processes: one sensor
+/// node per sensor and one fusion node fusing them all, at `period_ms` per
+/// scan. `scenario` is the scenario file's path relative to the network file.
+pub fn network_toml(spec: &GenerateSpec, scenario: &str, period_ms: u64) -> String {
+    let ids: Vec<String> = (1..=spec.sensors).map(|i| i.to_string()).collect();
+    let mut s = String::new();
+    let w = &mut s;
+    let _ = writeln!(
+        w,
+        "# The generated scenario as processes (`labelfuse launch --config <this file>`);\n\
+         # every key not written here takes its default (see config/networks/scenario2.toml).\n"
+    );
+    // Node names are part of service names: short, from the sizes.
+    let _ = writeln!(w, "name = \"gen-n{}-s{}\"", spec.targets, spec.sensors);
+    let _ = writeln!(w, "scenario = \"{scenario}\"");
+    let _ = writeln!(w, "scan_period_ms = {period_ms}");
+    let _ = writeln!(w, "deadline_ms = {}", (period_ms / 2).max(20));
+    // A posterior of a thousand targets and their births is about a megabyte.
+    let _ = writeln!(w, "max_message_bytes = {}\n", 16 << 20);
+    for id in &ids {
+        let _ = writeln!(w, "[[sensors]]\nid = {id}\n");
+    }
+    let _ = writeln!(w, "[[fusion]]\nid = \"center\"\nsensors = [{}]", ids.join(", "));
+    s
+}

@@ -294,3 +294,56 @@ fn absurd_sizes_are_refused_up_front() {
     ]);
     assert_refused(&o, &["far.csv", "line 2", "scan 4294967295 is past the ceiling"]);
 }
+
+/// `generate` writes a scenario and a network that load, refuses impossible
+/// options by name, and a generated scenario runs through `simulate`.
+#[test]
+fn generate_writes_a_scenario_and_network_that_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("g.toml");
+    let network = dir.path().join("nets/g-net.toml");
+    let o = labelfuse(&[
+        "generate",
+        "--targets",
+        "12",
+        "--sensors",
+        "2",
+        "--scans",
+        "8",
+        "--seed",
+        "3",
+        "--out",
+        scenario.to_str().unwrap(),
+        "--network",
+        network.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = labelfuse(&["check", "--config", scenario.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = labelfuse(&["check", "--config", network.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = dir.path().join("out");
+    let o = labelfuse(&[
+        "simulate",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--runs",
+        "2",
+        "--methods",
+        "local,gci-lsm",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(out.join("summary.json").is_file());
+    let o = labelfuse(&[
+        "generate",
+        "--sensors",
+        "0",
+        "--scans",
+        "0",
+        "--out",
+        scenario.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["--sensors", "--scans"]);
+}

@@ -75,8 +75,8 @@ const SPEED: [f64; 2] = [5.0, 25.0];
 
 /// The generated targets: half are present from scan 0, the others are born
 /// at staggered scans over the first third of the run; a quarter die during
-/// the last third. Each moves in a straight line between two points of the
-/// region (kept 5 % from its edges), so it never leaves it.
+/// the last third. Each moves in a straight line at up to 25 m/s between two
+/// points of the region (kept 5 % from its edges), so it never leaves it.
 pub fn generate_targets(spec: &GenerateSpec) -> Vec<TargetSpec> {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let half = region_side(spec.targets) / 2.0;
@@ -96,8 +96,10 @@ pub fn generate_targets(spec: &GenerateSpec) -> Vec<TargetSpec> {
             };
             let duration = f64::from(dies - born - 1).max(1.0);
             let start = [rng.random_range(-inner..=inner), rng.random_range(-inner..=inner)];
-            // A direction and speed whose end point is inside; after a few
-            // misses, aim at a random inner point at the speed that reaches it.
+            // A random heading and speed whose end point is inside; after a
+            // few misses, towards a random point of the region, slowed down
+            // if needed so as to stop short of it. Either way the segment
+            // lies in the (convex) region.
             let mut velocity = None;
             for _ in 0..16 {
                 let heading = rng.random_range(0.0..std::f64::consts::TAU);
@@ -110,8 +112,11 @@ pub fn generate_targets(spec: &GenerateSpec) -> Vec<TargetSpec> {
                 }
             }
             let v = velocity.unwrap_or_else(|| {
-                let end = [rng.random_range(-inner..=inner), rng.random_range(-inner..=inner)];
-                [(end[0] - start[0]) / duration, (end[1] - start[1]) / duration]
+                let aim = [rng.random_range(-inner..=inner), rng.random_range(-inner..=inner)];
+                let (dx, dy) = (aim[0] - start[0], aim[1] - start[1]);
+                let distance = dx.hypot(dy).max(f64::MIN_POSITIVE);
+                let speed = SPEED[1].min(distance / duration);
+                [speed * dx / distance, speed * dy / distance]
             });
             TargetSpec {
                 born,

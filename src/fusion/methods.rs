@@ -1,7 +1,7 @@
 //! The fusion methods: GCI-LSM (the paper's Algorithm 1) and its baselines
 //! GCI-LMB, GCI-GMB and GCI-PHD (docs/math.md sections 6–8).
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
@@ -10,7 +10,7 @@ use crate::numerics::gaussian::{GmParams, Mixture, NumericError};
 use crate::numerics::groups::{Component, bipartite_components};
 use crate::types::{FusedTrack, Label, Source, Track};
 
-use super::gci::{self, Prepared, fuse_tracks_prepared, log_normaliser_prepared};
+use super::gci::{self, Prepared, fuse_tracks, fuse_tracks_prepared, log_normaliser_prepared};
 use super::matching::{SparseCosts, match_sparse, prepare, prepared_matching_costs};
 use super::weights::{WeightRule, fold_weights};
 
@@ -107,10 +107,13 @@ fn check_weights(inputs: &[SensorPosterior]) -> Result<(), FusionError> {
 }
 
 /// GCI fusion of the given pairs of `fused` and `next` tracks; unpaired
-/// tracks vanish (they fuse with an empty Bernoulli).
+/// tracks vanish (they fuse with an empty Bernoulli). `prepared` holds both
+/// sides' densities when the caller prepared them already (for matching);
+/// otherwise only the paired tracks are prepared.
 fn fuse_pairs(
-    (fused, p1): (&[FusedTrack], &[Prepared<4>]),
-    (next, p2): (&SensorPosterior, &[Prepared<4>]),
+    fused: &[FusedTrack],
+    next: &SensorPosterior,
+    prepared: Option<(&[Prepared<4>], &[Prepared<4>])>,
     pairs: &[(usize, usize)],
     (w1, w2): (f64, f64),
     mixture: &GmParams,
@@ -118,11 +121,15 @@ fn fuse_pairs(
     pairs
         .iter()
         .map(|&(i, j)| {
-            let (mut track, _) = fuse_tracks_prepared((&fused[i].track, &p1[i]), (&next.tracks[j], &p2[j]), w1, w2)
-                .map_err(|cause| FusionError::Numeric {
-                    input: next.source,
-                    cause,
-                })?;
+            let (t1, t2) = (&fused[i].track, &next.tracks[j]);
+            let (mut track, _) = match prepared {
+                Some((p1, p2)) => fuse_tracks_prepared((t1, &p1[i]), (t2, &p2[j]), w1, w2),
+                None => fuse_tracks(t1, t2, w1, w2),
+            }
+            .map_err(|cause| FusionError::Numeric {
+                input: next.source,
+                cause,
+            })?;
             track.density.manage_density(mixture);
             let mut sources = fused[i].sources.clone();
             sources.push((next.source, next.tracks[j].label));
@@ -175,7 +182,7 @@ pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
             .map_err(numeric)?;
         let consensual = match_sparse(&costs, params.match_threshold);
         // 2) GCI fusion on it.
-        fuse_pairs((fused, &p1), (next, &p2), &consensual, weights, &params.mixture)
+        fuse_pairs(fused, next, Some((&p1, &p2)), &consensual, weights, &params.mixture)
     })
 }
 
@@ -184,23 +191,19 @@ pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
 /// vanish; under label-space mismatch this loses targets.
 pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
     fold_sensors(inputs, |fused, next, weights| {
-        // The first track of `next` with each label, as a linear search would find it.
-        let mut by_label: HashMap<Label, usize> = HashMap::with_capacity(next.tracks.len());
-        for (j, t) in next.tracks.iter().enumerate() {
-            by_label.entry(t.label).or_insert(j);
-        }
+        // `next`'s labels sorted (stably, so the first track of a label
+        // comes first): a lookup is a binary search, not a scan.
+        let mut by_label: Vec<(Label, usize)> = next.tracks.iter().enumerate().map(|(j, t)| (t.label, j)).collect();
+        by_label.sort_by_key(|e| e.0);
         let pairs: Vec<(usize, usize)> = fused
             .iter()
             .enumerate()
-            .filter_map(|(i, f)| by_label.get(&f.track.label).map(|&j| (i, j)))
+            .filter_map(|(i, f)| {
+                let k = by_label.partition_point(|e| e.0 < f.track.label);
+                by_label.get(k).filter(|e| e.0 == f.track.label).map(|e| (i, e.1))
+            })
             .collect();
-        let numeric = |cause| FusionError::Numeric {
-            input: next.source,
-            cause,
-        };
-        let p1 = prepare(fused.iter().map(|f| &f.track)).map_err(numeric)?;
-        let p2 = prepare(next.tracks).map_err(numeric)?;
-        fuse_pairs((fused, &p1), (next, &p2), &pairs, weights, &params.mixture)
+        fuse_pairs(fused, next, None, &pairs, weights, &params.mixture)
     })
 }
 

@@ -54,8 +54,11 @@ fn root_p(v: f64, p: f64) -> f64 {
 /// matchings of the close pairs: a sum of independent problems over the
 /// connected groups of close pairs, each solved alone. Far pairs are never
 /// stored, so the cost grows with the close pairs, not with `n1 · n2`.
-fn ospa_from_close_pairs(n1: usize, n2: usize, close: &[(usize, usize, f64)], p: f64, c: f64) -> f64 {
-    let n = n1.max(n2);
+///
+/// `n` is the size of the larger set; elements are numbered below `n1` and
+/// `n2` (which may exceed the sets' sizes when the numbers are those of a
+/// larger collection, as OSPA(2)'s tracks are).
+fn ospa_from_close_pairs(n: usize, (n1, n2): (usize, usize), close: &[(usize, usize, f64)], p: f64, c: f64) -> f64 {
     if n == 0 {
         return 0.0;
     }
@@ -139,10 +142,10 @@ pub fn close_pairs(x: &[Position], y: &[Position], c: f64) -> Vec<(usize, usize,
 /// OSPA between sets of `n1` and `n2` positions from their [`close_pairs`].
 pub fn ospa_of_close_pairs(n1: usize, n2: usize, close: &[(usize, usize, f64)], p: f64, c: f64) -> f64 {
     if p == 1.0 {
-        return ospa_from_close_pairs(n1, n2, close, p, c);
+        return ospa_from_close_pairs(n1.max(n2), (n1, n2), close, p, c);
     }
     let powered: Vec<(usize, usize, f64)> = close.iter().map(|&(i, j, d)| (i, j, pow_p(d, p))).collect();
-    ospa_from_close_pairs(n1, n2, &powered, p, c)
+    ospa_from_close_pairs(n1.max(n2), (n1, n2), &powered, p, c)
 }
 
 /// A track as a function of time: its position at each scan where it exists.
@@ -283,13 +286,16 @@ pub fn ospa2_of_close_pairs(
     // The close pairs of the sliding window, with the number of its scans
     // at which each is close: pairs enter and leave as the window moves.
     let mut open: BTreeMap<(usize, usize), usize> = BTreeMap::new();
-    let (mut est_local, mut tru_local) = (Local::new(est.first.len()), Local::new(tru.first.len()));
+    // The tracks active in the window, counted as scans enter and leave.
+    let (mut est_active, mut tru_active) = (Active::new(est.first.len()), Active::new(tru.first.len()));
     (0..scans)
         .map(|end| {
             let start = (end + 1).saturating_sub(window);
             for &pair in &close_at[end] {
                 *open.entry(pair).or_default() += 1;
             }
+            est_active.enter(&est.scans[end]);
+            tru_active.enter(&tru.scans[end]);
             if let Some(gone) = end.checked_sub(window) {
                 for pair in &close_at[gone] {
                     if let Some(n) = open.get_mut(pair) {
@@ -299,9 +305,9 @@ pub fn ospa2_of_close_pairs(
                         }
                     }
                 }
+                est_active.leave(&est.scans[gone]);
+                tru_active.leave(&tru.scans[gone]);
             }
-            let n_est = est_local.number(end, (start..=end).flat_map(|k| est.scans[k].iter().map(|t| t.0)));
-            let n_tru = tru_local.number(end, (start..=end).flat_map(|k| tru.scans[k].iter().map(|t| t.0)));
             let close: Vec<(usize, usize, f64)> = open
                 .keys()
                 .map(|&(e, t)| {
@@ -316,40 +322,42 @@ pub fn ospa2_of_close_pairs(
                         count += 1;
                     }
                     // A base distance is its p-th root; the OSPA takes its p-th power again.
-                    (est_local.index[e], tru_local.index[t], (sum / count as f64).min(cp))
+                    (e, t, (sum / count as f64).min(cp))
                 })
                 .collect();
-            ospa_from_close_pairs(n_est, n_tru, &close, p, c)
+            let n = est_active.active.max(tru_active.active);
+            ospa_from_close_pairs(n, (est.first.len(), tru.first.len()), &close, p, c)
         })
         .collect()
 }
 
-/// Local numbers of the tracks active in a window, by first appearance.
-struct Local {
-    index: Vec<usize>,
-    /// The window (its last scan) that numbered each track.
-    stamp: Vec<usize>,
+/// How many of a window's scans each track exists at, and how many tracks
+/// exist at one of them at least.
+struct Active {
+    scans: Vec<u32>,
+    active: usize,
 }
 
-impl Local {
-    fn new(n: usize) -> Self {
+impl Active {
+    fn new(tracks: usize) -> Self {
         Self {
-            index: vec![0; n],
-            stamp: vec![usize::MAX; n],
+            scans: vec![0; tracks],
+            active: 0,
         }
     }
 
-    /// Numbers the tracks of window `end` and returns how many there are.
-    fn number(&mut self, end: usize, tracks: impl Iterator<Item = usize>) -> usize {
-        let mut n = 0;
-        for i in tracks {
-            if self.stamp[i] != end {
-                self.stamp[i] = end;
-                self.index[i] = n;
-                n += 1;
-            }
+    fn enter(&mut self, scan: &[(usize, Position)]) {
+        for &(i, _) in scan {
+            self.scans[i] += 1;
+            self.active += usize::from(self.scans[i] == 1);
         }
-        n
+    }
+
+    fn leave(&mut self, scan: &[(usize, Position)]) {
+        for &(i, _) in scan {
+            self.scans[i] -= 1;
+            self.active -= usize::from(self.scans[i] == 0);
+        }
     }
 }
 

@@ -240,7 +240,9 @@ pub fn network_toml(spec: &GenerateSpec, scenario: &str, period_ms: u64) -> Stri
     let _ = writeln!(w, "name = \"gen-n{}-s{}\"", spec.targets, spec.sensors);
     let _ = writeln!(w, "scenario = \"{scenario}\"");
     let _ = writeln!(w, "scan_period_ms = {period_ms}");
-    let _ = writeln!(w, "deadline_ms = {}", (period_ms / 2).max(20));
+    // Many sensor nodes share the host's cores, so one scan's messages
+    // spread over most of a period: wait for them up to 80 % of it.
+    let _ = writeln!(w, "deadline_ms = {}", (period_ms * 4 / 5).max(20));
     // A posterior of a thousand targets and their births is about a megabyte.
     let _ = writeln!(w, "max_message_bytes = {}\n", 16 << 20);
     for id in &ids {

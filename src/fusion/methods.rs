@@ -264,7 +264,7 @@ fn gmb_costs(
 
 /// The K best fusion maps, as assignments of every row `i` to a column
 /// (`j < n2` paired, `n2 + i` unpaired) with their costs: those Murty finds
-/// on the dense `n1 × (n2 + n1)` matrix of [`gmb_costs`], found group by
+/// on the dense `n1 × (n2 + n1)` matrix of GCI-GMB's costs, found group by
 /// group. Rows of different connected groups of the pairs share no column,
 /// so a map is one assignment per group and its cost the sum of theirs; the
 /// K best maps are the K smallest sums of the groups' K best lists

@@ -95,16 +95,7 @@ fn sizes_table(targets: &[usize], sensors: usize, scans: u32) {
                 f.step(k as u32, &reports[k].measurements).expect("filter step");
             }
         }
-        let weight = 1.0 / filters.len() as f64;
-        let inputs: Vec<SensorPosterior> = filters
-            .iter()
-            .zip(&sc.sensors)
-            .map(|(f, s)| SensorPosterior {
-                source: Source::Sensor(s.id),
-                weight,
-                tracks: f.posterior(),
-            })
-            .collect();
+        let inputs = sensor_inputs(&filters, sc);
         let fused: Vec<Track> = gci_lsm(&inputs, &sc.fusion)
             .expect("fusion")
             .into_iter()
@@ -119,6 +110,20 @@ fn sizes_table(targets: &[usize], sensors: usize, scans: u32) {
             fused.len()
         );
     }
+}
+
+/// Every sensor's posterior, with equal weights, as the fusion reads them.
+fn sensor_inputs<'a>(filters: &'a [LmbFilter], sc: &Scenario) -> Vec<SensorPosterior<'a>> {
+    let weight = 1.0 / filters.len() as f64;
+    filters
+        .iter()
+        .zip(&sc.sensors)
+        .map(|(f, s)| SensorPosterior {
+            source: Source::Sensor(s.id),
+            weight,
+            tracks: f.posterior(),
+        })
+        .collect()
 }
 
 /// One method's cost and accuracy on one case.
@@ -175,15 +180,7 @@ fn run_case(case: &Case, methods: &[(&str, Option<FuseFn>)]) -> (Figure, Vec<Opt
                 local.1.push(f.estimates());
             }
         }
-        let inputs: Vec<SensorPosterior> = filters
-            .iter()
-            .zip(&sc.sensors)
-            .map(|(f, s)| SensorPosterior {
-                source: Source::Sensor(s.id),
-                weight,
-                tracks: f.posterior(),
-            })
-            .collect();
+        let inputs = sensor_inputs(&filters, sc);
         for ((_, method), (fig, est)) in methods.iter().zip(&mut fused) {
             let Some(fuse) = method else { continue };
             let (out, ms, peak) = measured(|| fuse(&inputs, &sc.fusion).expect("fusion"));

@@ -38,6 +38,14 @@ fn pair_reference(t: &Track, zj: &Measurement, sensor: &SensorModel, gate: f64) 
     (q, inside, comps)
 }
 
+/// The (track, measurement) pairs some component gates, in all-pairs order.
+fn gated_by_reference(tracks: &[Track], z: &[Measurement], sensor: &SensorModel, gate: f64) -> Vec<(usize, usize)> {
+    (0..tracks.len())
+        .flat_map(|i| (0..z.len()).map(move |j| (i, j)))
+        .filter(|&(i, j)| pair_reference(&tracks[i], &z[j], sensor, gate).1)
+        .collect()
+}
+
 /// Every joint association of `n` tracks and `m` measurements, as outcome
 /// codes per track: 0 absent, 1 missed, 2 + j measurement j (each at most once).
 fn all_associations(n: usize, m: usize) -> Vec<Vec<usize>> {
@@ -306,10 +314,7 @@ fn gate_and_groups_match_brute_force() {
     for seed in 2000..2200 {
         let (tracks, z, sensor) = random_case(seed);
         let gated = gate(&tracks, &z, &sensor, &params).unwrap();
-        let want: Vec<(usize, usize)> = (0..tracks.len())
-            .flat_map(|i| (0..z.len()).map(move |j| (i, j)))
-            .filter(|&(i, j)| pair_reference(&tracks[i], &z[j], &sensor, threshold).1)
-            .collect();
+        let want = gated_by_reference(&tracks, &z, &sensor, threshold);
         let got: Vec<(usize, usize)> = gated.pairs.iter().map(|p| (p.track, p.meas)).collect();
         assert_eq!(got, want, "seed {seed}: gated pairs");
         for p in &gated.pairs {
@@ -409,10 +414,7 @@ fn gate_over_a_wide_area_matches_all_pairs() {
         ));
     }
     let gated = gate(&tracks, &z, &sensor, &params).unwrap();
-    let want: Vec<(usize, usize)> = (0..tracks.len())
-        .flat_map(|i| (0..z.len()).map(move |j| (i, j)))
-        .filter(|&(i, j)| pair_reference(&tracks[i], &z[j], &sensor, threshold).1)
-        .collect();
+    let want = gated_by_reference(&tracks, &z, &sensor, threshold);
     let got: Vec<(usize, usize)> = gated.pairs.iter().map(|p| (p.track, p.meas)).collect();
     assert!(want.len() > 300, "the case gates many pairs: {}", want.len());
     assert_eq!(got, want);

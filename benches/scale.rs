@@ -168,7 +168,6 @@ fn run_case(case: &Case, methods: &[(&str, Option<FuseFn>)]) -> (Figure, Vec<Opt
         .iter()
         .map(|s| sc.lmb_filter(s.id).expect("a sensor of the scenario"))
         .collect();
-    let weight = 1.0 / filters.len() as f64;
     let scans = case.data.scans;
     let mut local = (0.0, Vec::with_capacity(scans));
     let mut fused: Vec<(Figure, Vec<Vec<Estimate>>)> = methods.iter().map(|_| Default::default()).collect();

@@ -177,6 +177,37 @@ pub fn gate_candidates(a: &[Prepared<4>], b: &[Prepared<4>], w1: f64, w2: f64, g
         .collect()
 }
 
+/// For each track of `a`, the tracks `j` of `b` (ascending) that pass the
+/// spatial gate `−ln K(ω1, ω2) ≤ gate` with it, and their `ln K`: the
+/// [`gate_candidates`], then the cheap [`log_normaliser_upper_bound`], then
+/// the exact normaliser. What label-space matching and GCI-GMB both cost.
+pub fn gated_pairs(
+    a: &[Prepared<4>],
+    b: &[Prepared<4>],
+    w1: f64,
+    w2: f64,
+    gate: f64,
+) -> Result<Vec<Vec<(usize, f64)>>, NumericError> {
+    gate_candidates(a, b, w1, w2, gate)
+        .into_iter()
+        .zip(a)
+        .map(|(cols, pa)| {
+            let mut row = Vec::new();
+            for j in cols {
+                let pb = &b[j];
+                if -log_normaliser_upper_bound(pa, pb, w1, w2) > gate {
+                    continue;
+                }
+                let log_k = log_normaliser_prepared(pa, pb, w1, w2)?;
+                if -log_k <= gate {
+                    row.push((j, log_k));
+                }
+            }
+            Ok(row)
+        })
+        .collect()
+}
+
 /// `ln K(ω1, ω2) = ln Σ_ab w̃_ab ≈ ln ∫ p1^ω1 p2^ω2 dx`, on prepared mixtures.
 pub fn log_normaliser_prepared<const D: usize>(
     a: &Prepared<D>,

@@ -11,7 +11,7 @@ use crate::numerics::gaussian::NumericError;
 use crate::numerics::groups::bipartite_components;
 use crate::types::Track;
 
-use super::gci::{Prepared, gate_candidates, log_normaliser_prepared, log_normaliser_upper_bound, renyi_from_log_k};
+use super::gci::{Prepared, gated_pairs, renyi_from_log_k};
 
 /// A sparse `rows × cols` cost matrix: for each row, its finite entries
 /// `(col, cost)` in ascending column order; every other entry is `+∞`.
@@ -81,26 +81,15 @@ pub fn prepared_matching_costs(
     alpha: f64,
     spatial_gate: f64,
 ) -> Result<SparseCosts, NumericError> {
-    let candidates = gate_candidates(p1, p2, alpha, 1.0 - alpha, spatial_gate);
-    let rows = t1
-        .iter()
-        .zip(p1)
-        .zip(candidates)
-        .map(|((a, pa), cols)| {
-            let mut row = Vec::new();
-            for j in cols {
-                let pb = &p2[j];
-                if -log_normaliser_upper_bound(pa, pb, alpha, 1.0 - alpha) > spatial_gate {
-                    continue;
-                }
-                let log_k = log_normaliser_prepared(pa, pb, alpha, 1.0 - alpha)?;
-                if -log_k <= spatial_gate {
-                    row.push((j, renyi_from_log_k(a.existence, t2[j].existence, log_k, alpha)));
-                }
-            }
-            Ok(row)
+    let rows = gated_pairs(p1, p2, alpha, 1.0 - alpha, spatial_gate)?
+        .into_iter()
+        .zip(t1)
+        .map(|(row, a)| {
+            row.into_iter()
+                .map(|(j, log_k)| (j, renyi_from_log_k(a.existence, t2[j].existence, log_k, alpha)))
+                .collect()
         })
-        .collect::<Result<_, NumericError>>()?;
+        .collect();
     Ok(SparseCosts { cols: t2.len(), rows })
 }
 

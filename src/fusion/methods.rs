@@ -10,7 +10,7 @@ use crate::numerics::gaussian::{GmParams, Mixture, NumericError};
 use crate::numerics::groups::{Component, bipartite_components};
 use crate::types::{FusedTrack, Label, Source, Track};
 
-use super::gci::{self, Prepared, fuse_tracks, fuse_tracks_prepared, log_normaliser_prepared};
+use super::gci::{self, Prepared, fuse_tracks, fuse_tracks_prepared};
 use super::matching::{SparseCosts, match_sparse, prepare, prepared_matching_costs};
 use super::weights::{WeightRule, fold_weights};
 
@@ -220,7 +220,7 @@ pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
 }
 
 /// The Murty costs of GCI-GMB: `−ln((a + b)/b)` of every pair within the
-/// spatial gate (candidates from [`gci::gate_candidates`]); "unpaired" costs
+/// spatial gate (from [`gci::gated_pairs`]); "unpaired" costs
 /// 0. Pairs whose gain is below 1e-9 are left out: pairing them would change
 /// a map's weight by less than that, yet each would add a near-tied map to
 /// the K best.
@@ -230,32 +230,20 @@ fn gmb_costs(
     (w1, w2): (f64, f64),
     params: &FusionParams,
 ) -> Result<SparseCosts, NumericError> {
-    let candidates = gci::gate_candidates(p1, p2, w1, w2, params.spatial_gate);
-    let rows = fused
-        .iter()
-        .zip(p1)
-        .zip(candidates)
-        .map(|((f, pa), cols)| {
-            let mut row = Vec::new();
-            for j in cols {
-                let pb = &p2[j];
-                if -gci::log_normaliser_upper_bound(pa, pb, w1, w2) > params.spatial_gate {
-                    continue;
-                }
-                let log_k = log_normaliser_prepared(pa, pb, w1, w2)?;
-                if -log_k > params.spatial_gate {
-                    continue;
-                }
-                let (la, lb) = gci::bernoulli_terms(f.track.existence, next.tracks[j].existence, log_k, w1, w2);
-                // −ln(1 + a/b), never positive.
-                let cost = -(la - lb).exp().ln_1p();
-                if cost < -1e-9 {
-                    row.push((j, cost));
-                }
-            }
-            Ok(row)
+    let rows = gci::gated_pairs(p1, p2, w1, w2, params.spatial_gate)?
+        .into_iter()
+        .zip(fused)
+        .map(|(row, f)| {
+            row.into_iter()
+                .filter_map(|(j, log_k)| {
+                    let (la, lb) = gci::bernoulli_terms(f.track.existence, next.tracks[j].existence, log_k, w1, w2);
+                    // −ln(1 + a/b), never positive.
+                    let cost = -(la - lb).exp().ln_1p();
+                    (cost < -1e-9).then_some((j, cost))
+                })
+                .collect()
         })
-        .collect::<Result<_, NumericError>>()?;
+        .collect();
     Ok(SparseCosts {
         cols: next.tracks.len(),
         rows,

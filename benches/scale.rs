@@ -85,11 +85,7 @@ fn sizes_table(targets: &[usize], sensors: usize, scans: u32) {
     for &n in targets {
         let c = case(n, sensors, 10.0, BirthKind::Prior, scans);
         let sc = &c.scenario;
-        let mut filters: Vec<LmbFilter> = sc
-            .sensors
-            .iter()
-            .map(|s| sc.lmb_filter(s.id).expect("sensor"))
-            .collect();
+        let mut filters = lmb_filters(sc);
         for k in 0..c.data.scans {
             for (f, (_, reports)) in filters.iter_mut().zip(&c.data.sensors) {
                 f.step(k as u32, &reports[k].measurements).expect("filter step");
@@ -110,6 +106,14 @@ fn sizes_table(targets: &[usize], sensors: usize, scans: u32) {
             fused.len()
         );
     }
+}
+
+/// One LMB filter per sensor of the scenario, in its order.
+fn lmb_filters(sc: &Scenario) -> Vec<LmbFilter> {
+    sc.sensors
+        .iter()
+        .map(|s| sc.lmb_filter(s.id).expect("a sensor of the scenario"))
+        .collect()
 }
 
 /// Every sensor's posterior, with equal weights, as the fusion reads them.
@@ -163,17 +167,15 @@ fn mean_ospa(case: &Case, estimates: &[Vec<Estimate>]) -> f64 {
 /// estimates, and the fusion methods on the posteriors of every scan.
 fn run_case(case: &Case, methods: &[(&str, Option<FuseFn>)]) -> (Figure, Vec<Option<Figure>>) {
     let sc = &case.scenario;
-    let mut filters: Vec<LmbFilter> = sc
-        .sensors
-        .iter()
-        .map(|s| sc.lmb_filter(s.id).expect("a sensor of the scenario"))
-        .collect();
+    let mut filters = lmb_filters(sc);
     let scans = case.data.scans;
     let mut local = (0.0, Vec::with_capacity(scans));
     let mut fused: Vec<(Figure, Vec<Vec<Estimate>>)> = methods.iter().map(|_| Default::default()).collect();
     for k in 0..scans {
         for (i, (f, (_, reports))) in filters.iter_mut().zip(&case.data.sensors).enumerate() {
-            let (_, ms, _) = measured(|| f.step(k as u32, &reports[k].measurements).map(|_| ()));
+            let (_, ms, _) = measured(|| {
+                f.step(k as u32, &reports[k].measurements).expect("filter step");
+            });
             if i == 0 {
                 local.0 += ms / scans as f64;
                 local.1.push(f.estimates());

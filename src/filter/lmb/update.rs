@@ -169,8 +169,8 @@ pub fn gate(
 
 /// The union over a track's components of their gate boxes
 /// `H m_c ± √(γ diag S_c)`; None for a track without components.
-fn gate_box(terms: &[Innovation<4, 2>], threshold: f64) -> Option<Aabb> {
-    terms
+fn gate_box(innovations: &[Innovation<4, 2>], threshold: f64) -> Option<Aabb> {
+    innovations
         .iter()
         .map(|t| {
             let half = [

@@ -253,26 +253,20 @@ pub fn ospa2_series(
 ) -> Vec<f64> {
     let est = TracksByScan::from_histories(estimated, scans);
     let tru = TracksByScan::from_histories(truth, scans);
-    ospa2_by_scan(&est, &tru, window, p, c)
-}
-
-/// [`ospa2_series`] on tracks already laid out by scan, over the scans of
-/// `est`.
-pub fn ospa2_by_scan(est: &TracksByScan, tru: &TracksByScan, window: usize, p: f64, c: f64) -> Vec<f64> {
-    let close_at: Vec<Vec<(usize, usize)>> = (0..est.scans())
+    let close_at: Vec<Vec<(usize, usize)>> = (0..scans)
         .map(|k| {
             let positions = |t: &TracksByScan| -> Vec<Position> { t.scans[k].iter().map(|e| e.1).collect() };
-            close_pairs(&positions(est), &positions(tru), c)
+            close_pairs(&positions(&est), &positions(&tru), c)
                 .into_iter()
-                .map(|(i, j, _)| (est.scans[k][i].0, tru.scans[k][j].0))
+                .map(|(i, j, _)| (est.track_at(k, i), tru.track_at(k, j)))
                 .collect()
         })
         .collect();
-    ospa2_of_close_pairs(est, tru, &close_at, window, p, c)
+    ospa2_of_close_pairs(&est, &tru, &close_at, window, p, c)
 }
 
-/// [`ospa2_by_scan`] given, for each scan, the (estimated, true) track
-/// pairs closer than c at that scan.
+/// [`ospa2_series`] on tracks laid out by scan, given for each scan the
+/// (estimated, true) track pairs closer than c at that scan.
 pub fn ospa2_of_close_pairs(
     est: &TracksByScan,
     tru: &TracksByScan,

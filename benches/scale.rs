@@ -61,11 +61,8 @@ type FuseFn = fn(&[SensorPosterior], &FusionParams) -> Result<Vec<FusedTrack>, l
 /// Bytes of a posterior on the wire (payload, as a sensor node publishes it).
 #[cfg(feature = "daemon")]
 fn wire_bytes(tracks: &[Track]) -> usize {
-    use labelfuse::daemon::wire::{Payload, WireTrack, encoded_len};
-    encoded_len(&Payload {
-        tracks: tracks.iter().map(|t| WireTrack::from_track(t, &[])).collect(),
-        contributors: Vec::new(),
-    })
+    use labelfuse::daemon::wire::{Posterior, encoded_len};
+    encoded_len(&Posterior(tracks))
 }
 
 #[cfg(not(feature = "daemon"))]

@@ -7,9 +7,10 @@
 use std::path::Path;
 
 use labelfuse::daemon::network::Network;
-use labelfuse::daemon::wire::{self, FORMAT_VERSION, Header, Payload, SenderKind};
+use labelfuse::daemon::wire::{self, FORMAT_VERSION, Header, Payload, SenderKind, WireComponent, WireTrack};
 use labelfuse::io::config::parse_scenario;
 use labelfuse::io::recording::read_run;
+use labelfuse::types::Source;
 use proptest::prelude::*;
 
 fn header(bytes: &[u8], scan_time: f64) -> Header {
@@ -37,7 +38,84 @@ fn valid_payload() -> Vec<u8> {
     for (k, scan) in data.sensors[0].1.iter().enumerate().take(12) {
         labelfuse::filter::Filter::step(&mut f, k as u32, &scan.measurements).unwrap();
     }
-    wire::encode_to_vec(&Payload::from_tracks(labelfuse::filter::Filter::posterior(&f))).0
+    wire::encode_to_vec(&wire::Posterior(labelfuse::filter::Filter::posterior(&f))).0
+}
+
+/// A covariance: `B Bᵀ + εI` (ε may be negative, so not always positive
+/// definite), sometimes made asymmetric or given a NaN or an infinity.
+fn arbitrary_cov() -> impl Strategy<Value = [f64; 16]> {
+    (
+        proptest::array::uniform16(-3.0..3.0f64),
+        prop_oneof![9 => 0.01..10.0f64, 1 => -10.0..-0.01f64],
+        0..30u8,
+        0..16usize,
+    )
+        .prop_map(|(b, eps, fault, at)| {
+            let mut a = [0.0; 16];
+            for i in 0..4 {
+                for j in 0..4 {
+                    a[4 * i + j] =
+                        (0..4).map(|k| b[4 * i + k] * b[4 * j + k]).sum::<f64>() + if i == j { eps } else { 0.0 };
+                }
+            }
+            match fault {
+                0 => a[at] = f64::NAN,
+                1 => a[at] = f64::INFINITY,
+                2 if at % 5 != 0 => a[at] += 0.5,
+                _ => {}
+            }
+            a
+        })
+}
+
+fn arbitrary_payload() -> impl Strategy<Value = Payload> {
+    let component = (
+        prop_oneof![30 => 0.01..1.0f64, 1 => Just(0.0), 1 => Just(f64::NAN)],
+        proptest::array::uniform4(prop_oneof![100 => -1e3..1e3f64, 1 => Just(f64::INFINITY)]),
+        arbitrary_cov(),
+    )
+        .prop_map(|(weight, mean, cov)| WireComponent { weight, mean, cov })
+        .boxed();
+    let track = (
+        (0..4u32, 0..4u32),
+        prop_oneof![30 => 0.0..=1.0f64, 1 => 1.0..2.0f64, 1 => Just(f64::NAN)],
+        prop_oneof![20 => proptest::collection::vec(component.clone(), 1..3), 1 => Just(vec![])],
+        proptest::collection::vec((any::<bool>(), 0..5u32, 0..4u32, 0..4u32), 0..3),
+    )
+        .prop_map(|((b, i), existence, components, sources)| WireTrack {
+            label: [b, i],
+            existence,
+            components,
+            sources: sources
+                .into_iter()
+                .map(|(sensor, id, lb, li)| (if sensor { Source::Sensor(id) } else { Source::Fusion(id) }, [lb, li]))
+                .collect(),
+        });
+    (
+        proptest::collection::vec(track, 0..6),
+        proptest::collection::vec("[a-z/0-9]{0,12}", 0..3),
+    )
+        .prop_map(|(tracks, contributors)| Payload { tracks, contributors })
+}
+
+/// The rules of `wire::check_payload`, computed another way.
+fn reference_accepts(p: &Payload) -> bool {
+    let mut labels: Vec<[u32; 2]> = p.tracks.iter().map(|t| t.label).collect();
+    labels.sort_unstable();
+    labels.dedup();
+    labels.len() == p.tracks.len()
+        && p.tracks.iter().all(|t| {
+            (0.0..=1.0).contains(&t.existence)
+                && !t.components.is_empty()
+                && t.components.iter().all(|c| {
+                    let cov = nalgebra::Matrix4::from_row_slice(&c.cov);
+                    c.weight > 0.0
+                        && c.weight.is_finite()
+                        && c.mean.iter().chain(&c.cov).all(|v| v.is_finite())
+                        && (cov - cov.transpose()).abs().max() <= 1e-9 * cov.abs().max()
+                        && nalgebra::Cholesky::new(cov).is_some()
+                })
+        })
 }
 
 fn scenario() -> labelfuse::eval::Scenario {
@@ -65,8 +143,25 @@ proptest! {
         }
         bytes.truncate(bytes.len() - cut % 8);
         if let Ok(p) = wire::decode(&header(&bytes, 1.0), &bytes, 1 << 20) {
-            // Whatever passes is valid by the same checks senders run.
-            prop_assert!(wire::validate(&p).is_ok());
+            // Whatever passes is the one encoding of what it decodes to, so
+            // no byte of it escaped the checks (padding included).
+            prop_assert_eq!(wire::encode_to_vec(&p).0, bytes);
+        }
+    }
+
+    /// The in-place checks accept exactly the payloads an independent
+    /// reference accepts: nalgebra's Cholesky for positive definiteness,
+    /// a sort for distinct labels, over payloads that break every rule
+    /// now and then.
+    #[test]
+    fn in_place_checks_agree_with_a_reference(p in arbitrary_payload()) {
+        let (bytes, crc) = wire::encode_to_vec(&p);
+        let aligned = wire::AlignedBytes::copy_from(&bytes);
+        let h = Header { checksum: crc, ..header(&bytes, 1.0) };
+        let checked = wire::view(&h, &aligned, 1 << 20);
+        prop_assert_eq!(checked.is_ok(), reference_accepts(&p), "{:?}", checked.err());
+        if let Ok(v) = checked {
+            prop_assert_eq!(v.to_payload(), p);
         }
     }
 

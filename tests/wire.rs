@@ -2,7 +2,7 @@
 
 use std::mem::MaybeUninit;
 
-use labelfuse::daemon::wire::{self, DecodeError, FORMAT_VERSION, Header, Payload, SenderKind};
+use labelfuse::daemon::wire::{self, AlignedBytes, DecodeError, FORMAT_VERSION, Header, Payload, SenderKind};
 use labelfuse::numerics::gaussian::{Component, Mixture};
 use labelfuse::types::{FusedTrack, Source};
 use labelfuse::types::{Label, Track};
@@ -211,4 +211,141 @@ fn the_mac_binds_header_and_payload_to_the_key() {
     assert!(matches!(check(&fh, &flipped, &key), Err(DecodeError::Forged)));
     // Without a key the MAC is not looked at.
     assert!(wire::decode_authenticated(&Header { mac: [0; 32], ..h }, &bytes, 1 << 20, None).is_ok());
+}
+
+/// A message of format 3 (bincode, before the records) is refused by its
+/// header's version, with both versions named.
+#[test]
+fn a_format_3_message_is_refused_by_name() {
+    let (bytes, crc) = wire::encode_to_vec(&Payload::from_tracks(&tracks()));
+    let h = Header {
+        version: 3,
+        ..header(&bytes, crc)
+    };
+    let e = wire::decode(&h, &bytes, 1 << 20).unwrap_err();
+    assert!(matches!(e, DecodeError::Version { found: 3 }));
+    assert_eq!(e.to_string(), format!("format version 3, expected {FORMAT_VERSION}"));
+    assert_eq!(FORMAT_VERSION, 4);
+}
+
+/// The view hands out the sender's values where they lie: typed slices in
+/// the documented layout, each track's own components, lookup by label.
+#[test]
+fn the_view_reads_the_records_in_place() {
+    let sent = tracks();
+    let (bytes, crc) = wire::encode_to_vec(&wire::Posterior(&sent));
+    assert_eq!(
+        (bytes.clone(), crc),
+        wire::encode_to_vec(&Payload::from_tracks(&sent)),
+        "a posterior encodes as its owned payload does"
+    );
+    let aligned = AlignedBytes::copy_from(&bytes);
+    let v = wire::view(&header(&bytes, crc), &aligned, 1 << 20).unwrap();
+    let components: usize = sent.iter().map(|t| t.density.components.len()).sum();
+    assert_eq!(
+        bytes.len(),
+        16 + 32 * sent.len() + 4 * (sent.len() + sent.len() % 2) + 168 * components
+    );
+    assert_eq!(v.tracks.as_ptr().cast::<u8>(), aligned[16..].as_ptr(), "no copy");
+    assert_eq!(v.to_tracks(), sent);
+    for t in &sent {
+        let r = v
+            .find([t.label.birth_scan, t.label.index])
+            .expect("every label is found");
+        assert_eq!(r.existence, t.existence);
+        let first = v.components_of(r)[0];
+        let c = &t.density.components[0];
+        assert_eq!(first.weight, c.weight);
+        assert_eq!(first.cov[1], c.cov[(0, 1)], "row-major");
+    }
+    assert!(v.find([99, 99]).is_none());
+    // At an odd address the view refuses rather than reading misaligned.
+    let mut shifted = AlignedBytes::zeroed(bytes.len() + 1);
+    shifted.as_mut_slice()[1..].copy_from_slice(&bytes);
+    assert!(matches!(
+        wire::check_payload(&shifted[1..]),
+        Err(DecodeError::Misaligned)
+    ));
+    // ... and the owned decoder copies it into place.
+    assert_eq!(
+        wire::decode(&header(&bytes, crc), &shifted[1..], 1 << 20).unwrap(),
+        Payload::from_tracks(&sent)
+    );
+}
+
+/// A message whose counts and records disagree is an encoding error, not
+/// a panic or an overrun.
+#[test]
+fn a_message_that_miscounts_is_refused_by_the_writer() {
+    struct Liar(Vec<Track>, usize);
+    impl wire::Encode for Liar {
+        fn counts(&self) -> wire::Counts {
+            let mut c = wire::Posterior(&self.0).counts();
+            c.components += self.1;
+            c.components -= 1;
+            c
+        }
+        fn write(&self, w: &mut wire::RecordWriter<'_>) {
+            wire::Posterior(&self.0).write(w)
+        }
+    }
+    for extra in [0, 2] {
+        let liar = Liar(tracks(), extra);
+        let mut buf = vec![MaybeUninit::<u8>::uninit(); wire::encoded_len(&liar)];
+        assert!(matches!(
+            wire::encode_into(&liar, &mut buf),
+            Err(wire::EncodeError::Counts { .. })
+        ));
+    }
+}
+
+/// The positive-definiteness test against nalgebra's Cholesky, on the
+/// edges: singular, barely definite, indefinite, asymmetric.
+#[test]
+fn positive_definiteness_matches_a_cholesky_factorisation() {
+    let b = Matrix4::new(
+        1.0, 2.0, 0.0, 1.0, 0.0, 1.0, 3.0, 0.0, 2.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0,
+    );
+    let spd = b * b.transpose();
+    let singular = {
+        let mut r = b;
+        r.set_row(3, &(b.row(0) + b.row(1)));
+        r * r.transpose()
+    };
+    let to_array = |m: Matrix4<f64>| -> [f64; 16] { std::array::from_fn(|k| m[(k / 4, k % 4)]) };
+    for (m, name) in [
+        (spd, "definite"),
+        (spd + Matrix4::identity() * 1e-9, "definite, shifted"),
+        (singular - Matrix4::identity() * 1e-6, "indefinite"),
+        (spd - Matrix4::identity() * 50.0, "indefinite, shifted"),
+        (Matrix4::identity() * 1e-300, "tiny"),
+        (Matrix4::identity() * 1e300, "huge"),
+    ] {
+        let expect = nalgebra::Cholesky::new(m).is_some();
+        assert_eq!(wire::is_spd(&to_array(m)), expect, "{name}");
+    }
+    let mut asym = to_array(spd);
+    asym[1] += 1e-6 * asym[0];
+    assert!(!wire::is_spd(&asym), "asymmetric beyond 1e-9 of the largest entry");
+    asym[1] = asym[4] + 1e-12;
+    assert!(wire::is_spd(&asym), "asymmetric within rounding");
+}
+
+/// Header names are inline, cut on a character boundary, and shown up to
+/// the first byte that is not UTF-8.
+#[test]
+fn header_names_are_inline_and_cut_cleanly() {
+    let long = "é".repeat(20);
+    let n = wire::Name::from(long.as_str());
+    assert_eq!(n.as_str(), "é".repeat(16));
+    let mut raw = [0u8; wire::NAME_LEN];
+    raw[..4].copy_from_slice(b"ab\xffc");
+    let n = wire::Name::from_bytes(raw);
+    assert_eq!(n.as_str(), "ab");
+    assert_eq!(n.as_bytes(), b"ab\xffc");
+    let network = String::from("center");
+    assert!(
+        wire::Name::from("center") == network,
+        "compares with the config's String"
+    );
 }

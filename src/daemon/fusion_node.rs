@@ -14,11 +14,11 @@ use crate::types::{FusedTrack, Source, Track};
 
 use super::consensus_log::{self, ConsensusLine};
 use super::network::Network;
-use super::node::{Ending, NodeError, claim, linger, publishable, unix_ms_now, wait_for_subscribers};
+use super::node::{Ending, NodeError, claim, linger, unix_ms_now, wait_for_subscribers};
 use super::scheduler::{Accepted, ReadyScan, Scheduler};
 use super::stats::Histogram;
-use super::transport::{self as ipc, Inlet, IpcNode, Outlet, Waiter};
-use super::wire::{Payload, SenderKind};
+use super::transport::{self as ipc, Inlet, IpcNode, Outlet, PublishError, Waiter};
+use super::wire::{self, SenderKind};
 
 /// Options of a fusion node.
 #[derive(Clone, Debug, Default)]
@@ -298,26 +298,25 @@ impl Ports {
     ) -> Result<bool, NodeError> {
         let mut peer_died = false;
         for (idx, (input, inlet)) in inputs.iter().zip(&self.inlets).enumerate() {
-            let (messages, died) = inlet.drain(net.config.max_message_bytes, net.auth_key.as_ref())?;
-            peer_died |= died;
-            for (header, decoded) in messages {
+            let max_len = net.config.max_message_bytes;
+            peer_died |= inlet.receive(max_len, net.auth_key.as_ref(), |header, checked| {
                 let wrong_sender = header.network != net.config.name
                     || header.sender != input.sender
                     || header.kind != Some(input.kind);
-                let payload = match decoded {
+                let payload = match checked {
                     Err(e) => {
                         report.rejected += 1;
                         if worth_logging(report.rejected) {
                             warn!(input = %input.name, scan = header.scan, error = %e, total = report.rejected, "message rejected");
                         }
-                        continue;
+                        return;
                     }
                     Ok(_) if wrong_sender => {
                         report.rejected += 1;
                         if worth_logging(report.rejected) {
                             warn!(input = %input.name, network = %header.network, sender = %header.sender, total = report.rejected, "message from an unexpected sender rejected");
                         }
-                        continue;
+                        return;
                     }
                     Ok(p) => p,
                 };
@@ -328,12 +327,15 @@ impl Ports {
                         if worth_logging(report.replayed) {
                             warn!(input = %input.name, scan = header.scan, sequence = header.sequence, total = report.replayed, "replayed message rejected");
                         }
-                        continue;
+                        return;
                     }
                     *last = Some((header.nonce, header.sequence));
                 }
+                // The one copy out of shared memory: the scan may wait for
+                // its other inputs up to a deadline, and a sample held that
+                // long would hold the sender's memory with it.
                 let arrival = Arrival {
-                    tracks: payload.tracks.iter().map(|t| t.to_track()).collect(),
+                    tracks: payload.to_tracks(),
                     sent_ns: header.sent_ns,
                 };
                 match scheduler.accept(idx, header.scan, arrival, now) {
@@ -355,21 +357,26 @@ impl Ports {
                         }
                     }
                 }
-            }
+            })?;
         }
         Ok(peer_died)
     }
 
     /// Publishes a consensus, unless it is not publishable (then logs why).
     fn publish(&self, net: &Network, c: &Consensus) -> Result<(), NodeError> {
-        let payload = Payload::from_fused(&c.tracks, c.contributors.clone());
-        match publishable(&payload, net.config.max_message_bytes) {
-            Ok(()) => self
-                .outlet
-                .publish(c.scan, c.scan as f64 * net.scenario.motion.period, &payload)?,
-            Err(e) => warn!(scan = c.scan, error = %e, "consensus not published"),
+        let msg = wire::Consensus {
+            tracks: &c.tracks,
+            contributors: &c.contributors,
+        };
+        let time = c.scan as f64 * net.scenario.motion.period;
+        match self.outlet.publish(c.scan, time, &msg, net.config.max_message_bytes) {
+            Ok(()) => Ok(()),
+            Err(PublishError::Refused(e)) => {
+                warn!(scan = c.scan, error = %e, "consensus not published");
+                Ok(())
+            }
+            Err(PublishError::Ipc(e)) => Err(e.into()),
         }
-        Ok(())
     }
 }
 
@@ -451,6 +458,7 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
 
 /// Waits for no message longer than this when nothing is pending.
 const IDLE: Duration = Duration::from_millis(200);
+
 
 fn fusion_loop(
     net: &Network,

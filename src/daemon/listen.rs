@@ -106,21 +106,20 @@ pub fn listen(
         if !waiter.wait(Duration::from_millis(500))? {
             return Ok(());
         }
-        let (messages, _) = inlet.drain(max_len, key)?;
-        for (header, decoded) in messages {
-            match decoded {
-                Ok(p) => {
-                    let tracks: Vec<Track> = p.tracks.iter().map(|t| t.to_track()).collect();
-                    let go_on =
-                        on_message(header.scan, &tracks, &p.contributors).map_err(|cause| NodeError::Output {
-                            file: "stdout".into(),
-                            cause,
-                        })?;
-                    if !go_on {
-                        return Ok(());
-                    }
-                }
-                Err(e) => warn!(scan = header.scan, error = %e, "message rejected"),
+        let mut outcome = Ok(true);
+        inlet.receive(max_len, key, |header, checked| match checked {
+            Ok(_) if !matches!(outcome, Ok(true)) => {}
+            Ok(p) => outcome = on_message(header.scan, &p.to_tracks(), &p.contributor_names()),
+            Err(e) => warn!(scan = header.scan, error = %e, "message rejected"),
+        })?;
+        match outcome {
+            Ok(true) => {}
+            Ok(false) => return Ok(()),
+            Err(cause) => {
+                return Err(NodeError::Output {
+                    file: "stdout".into(),
+                    cause,
+                });
             }
         }
     }

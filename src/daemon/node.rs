@@ -12,7 +12,6 @@ use crate::io::config::ConfigError;
 use crate::io::recording::RecordingError;
 
 use super::transport::{self as ipc, IpcError, Outlet};
-use super::wire::{self, DecodeError, Payload};
 
 /// Why a node stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -91,17 +90,6 @@ pub(crate) fn unix_ms_now() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_millis() as u64)
-}
-
-/// The checks a receiver applies to the payload, run before sending: valid
-/// values and a size within the network's bound.
-pub(crate) fn publishable(payload: &Payload, max_len: u64) -> Result<(), DecodeError> {
-    wire::validate(payload)?;
-    let len = wire::encoded_len(payload) as u64;
-    if len > max_len {
-        return Err(DecodeError::TooLong { len, max: max_len });
-    }
-    Ok(())
 }
 
 /// Waits until `outlet` has `expected` subscribers, at most `bound`; false

@@ -10,9 +10,9 @@ use crate::filter::{Filter, FilterError};
 use crate::types::ScanReports;
 
 use super::network::Network;
-use super::node::{Ending, NodeError, claim, linger, publishable, unix_ms_now, wait_for_subscribers};
-use super::transport::{self as ipc, Inlet, Outlet, Waiter};
-use super::wire::{Payload, SenderKind};
+use super::node::{Ending, NodeError, claim, linger, unix_ms_now, wait_for_subscribers};
+use super::transport::{self as ipc, Inlet, Outlet, PublishError, Waiter};
+use super::wire::{Posterior, SenderKind};
 
 /// Options of a sensor node.
 #[derive(Clone, Debug, Default)]
@@ -131,14 +131,13 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         {
             return interrupted(report);
         }
-        let payload = Payload::from_tracks(filter.posterior());
-        if let Err(e) = publishable(&payload, cfg.max_message_bytes) {
-            // Never publish what receivers must refuse; the next scan may be fine.
-            warn!(sensor = id, scan = k, error = %e, "posterior not published");
-            continue;
+        let time = k as f64 * net.scenario.motion.period;
+        match outlet.publish(k, time, &Posterior(filter.posterior()), cfg.max_message_bytes) {
+            Ok(()) => report.published += 1,
+            // Never published: what receivers would refuse. The next scan may be fine.
+            Err(PublishError::Refused(e)) => warn!(sensor = id, scan = k, error = %e, "posterior not published"),
+            Err(PublishError::Ipc(e)) => return Err(e.into()),
         }
-        outlet.publish(k, k as f64 * net.scenario.motion.period, &payload)?;
-        report.published += 1;
     }
     info!(
         sensor = id,
@@ -219,13 +218,17 @@ impl Credit {
         let give_up = std::time::Instant::now() + CREDIT_WAIT;
         loop {
             for (f, inlet) in self.inlets.iter().enumerate() {
-                let (messages, _) = inlet.drain(net.config.max_message_bytes, net.auth_key.as_ref())?;
-                for (header, decoded) in messages {
-                    if decoded.is_ok() && header.sender_is_fusion() {
-                        self.progress[f] = Some(self.progress[f].map_or(header.scan, |p| p.max(header.scan)));
-                        self.silent[f] = false;
-                    }
-                }
+                let (progress, silent) = (&mut self.progress[f], &mut self.silent[f]);
+                inlet.receive(
+                    net.config.max_message_bytes,
+                    net.auth_key.as_ref(),
+                    |header, checked| {
+                        if checked.is_ok() && header.sender_is_fusion() {
+                            *progress = Some(progress.map_or(header.scan, |p| p.max(header.scan)));
+                            *silent = false;
+                        }
+                    },
+                )?;
             }
             let behind: Vec<usize> = (0..self.inlets.len())
                 .filter(|&f| !self.silent[f] && self.progress[f].is_none_or(|p| p < needed))

@@ -2,8 +2,9 @@
 //!
 //! Every posterior or consensus goes over a publish-subscribe service of byte
 //! slices with a fixed `#[repr(C)]` user header ([`MessageHeader`]); the
-//! payload is encoded by [`super::wire`] straight into the loaned shared-memory
-//! sample. Beside each pub-sub service an event service of the same name lets
+//! payload's records ([`super::wire`]) are written once, straight into the
+//! loaned shared-memory sample, and the receiver checks and reads them there.
+//! Beside each pub-sub service an event service of the same name lets
 //! subscribers block on a WaitSet instead of polling; it also reports
 //! notifiers created, dropped and dead, so a fusion node hears peers come and go.
 
@@ -21,7 +22,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::waitset::WaitSetRunResult;
 
-use super::wire::{self, AuthKey, DecodeError, Header, NAME_LEN, Payload, SenderKind};
+use super::wire::{self, AuthKey, DecodeError, Encode, Header, NAME_LEN, Name, PayloadView, SenderKind};
 
 static TERMINATION: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
 
@@ -102,26 +103,14 @@ pub fn unix_ns() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
-fn pack(name: &str) -> [u8; NAME_LEN] {
-    let mut out = [0u8; NAME_LEN];
-    let bytes = name.as_bytes();
-    out[..bytes.len().min(NAME_LEN)].copy_from_slice(&bytes[..bytes.len().min(NAME_LEN)]);
-    out
-}
-
-fn unpack(bytes: &[u8; NAME_LEN]) -> String {
-    let end = bytes.iter().position(|&b| b == 0).unwrap_or(NAME_LEN);
-    String::from_utf8_lossy(&bytes[..end]).into_owned()
-}
-
 impl MessageHeader {
     /// The header as the codec sees it.
     pub fn to_header(&self) -> Header {
         Header {
             version: self.version,
-            network: unpack(&self.network),
+            network: Name::from_bytes(self.network),
             kind: SenderKind::from_wire(self.kind),
-            sender: unpack(&self.sender),
+            sender: Name::from_bytes(self.sender),
             scan: self.scan,
             scan_time: self.scan_time,
             payload_len: self.payload_len,
@@ -232,6 +221,8 @@ fn pubsub(node: &Node<Ipc>, name: &str) -> Result<PubSubFactory<Ipc, [u8], Messa
         .max_publishers(4)
         .max_nodes(32)
         .history_size(0)
+        // The payload's records are read in place: they must be aligned.
+        .payload_alignment(Alignment::new(8).expect("a power of two"))
         .open_or_create()
         .map_err(|e| err(name, e))
 }
@@ -324,8 +315,8 @@ impl Outlet {
             service: factory,
             publisher,
             notifier,
-            network: pack(network),
-            sender: pack(sender),
+            network: Name::from(network).to_bytes(),
+            sender: Name::from(sender).to_bytes(),
             kind,
             auth,
             nonce: rand::random(),
@@ -338,11 +329,23 @@ impl Outlet {
         self.service.dynamic_config().number_of_subscribers()
     }
 
-    /// Encodes `payload` into a loaned sample, sends it and notifies.
-    pub fn publish(&self, scan: u32, scan_time: f64, payload: &Payload) -> Result<(), IpcError> {
-        let len = wire::encoded_len(payload);
+    /// Writes `msg` into a loaned sample, checks it there with the
+    /// receivers' own checks ([`wire::check_payload`]), and only then sends
+    /// it and notifies: no invalid value and no payload over `max_len` is
+    /// ever published (such a message is dropped unsent, with the reason).
+    pub fn publish(&self, scan: u32, scan_time: f64, msg: &impl Encode, max_len: u64) -> Result<(), PublishError> {
+        let len = wire::encoded_len(msg);
+        if len as u64 > max_len {
+            return Err(PublishError::Refused(DecodeError::TooLong {
+                len: len as u64,
+                max: max_len,
+            }));
+        }
         let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| err("loan", e))?;
-        let checksum = wire::encode_into(payload, sample.payload_mut()).map_err(|e| err("encode", e))?;
+        let checksum = wire::encode_into(msg, sample.payload_mut()).map_err(|e| err("encode", e))?;
+        // SAFETY: `encode_into` succeeded, so it initialised every byte.
+        let mut sample = unsafe { sample.assume_init() };
+        wire::check_payload(sample.payload()).map_err(PublishError::Refused)?;
         self.sequence.set(self.sequence.get() + 1);
         let header = MessageHeader {
             scan,
@@ -352,8 +355,6 @@ impl Outlet {
             sent_ns: unix_ns(),
             ..self.header_template()
         };
-        // SAFETY: `encode_into` succeeded, so it initialised every byte.
-        let mut sample = unsafe { sample.assume_init() };
         *sample.user_header_mut() = header;
         if let Some(key) = &self.auth {
             let mac = wire::mac(key, &header.to_header(), sample.payload());
@@ -397,8 +398,15 @@ impl Outlet {
     }
 }
 
-/// A received message: its header and decoded payload, or why it was rejected.
-pub type Received = (Header, Result<Payload, DecodeError>);
+/// Why a message was not published.
+#[derive(Debug, thiserror::Error)]
+pub enum PublishError {
+    /// The message fails the receivers' checks: it was not sent.
+    #[error("not published")]
+    Refused(#[source] DecodeError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+}
 
 /// The receiving side of a service: subscriber plus listener.
 pub struct Inlet {
@@ -420,29 +428,41 @@ impl Inlet {
         Ok(Self { subscriber, listener })
     }
 
-    /// Every message waiting, authenticated when a key is given and decoded
-    /// in place from shared memory (payloads over `max_len` are refused
-    /// before decoding). Also drains the listener's events and reports
-    /// whether a notifier died.
-    pub fn drain(&self, max_len: u64, key: Option<&AuthKey>) -> Result<(Vec<Received>, bool), IpcError> {
-        let mut out = Vec::new();
-        let died = self.drain_with(|header, bytes| {
-            let decoded = wire::decode_authenticated(&header, bytes, max_len, key);
-            out.push((header, decoded));
-        })?;
-        Ok((out, died))
+    /// Calls `f(header, checked payload)` for every message waiting: the
+    /// payload is authenticated when a key is given, checked where it lies
+    /// in shared memory and handed over as typed slices (payloads over
+    /// `max_len` are refused before they are read), or as the reason it was
+    /// refused. Returns whether a notifier died.
+    pub fn receive(
+        &self,
+        max_len: u64,
+        key: Option<&AuthKey>,
+        mut f: impl FnMut(&Header, Result<PayloadView<'_>, DecodeError>),
+    ) -> Result<bool, IpcError> {
+        self.drain_with(|header, bytes| f(&header, wire::view_authenticated(&header, bytes, max_len, key)))
     }
 
-    /// Calls `f(header, payload)` for every message waiting, with the payload
-    /// read in place from shared memory; returns whether a notifier died.
+    /// Calls `f(header, payload bytes)` for every message waiting, with the
+    /// payload read in place from shared memory; returns whether a notifier
+    /// died.
+    ///
+    /// Samples are taken before the listener's events are drained, so that
+    /// a sample is in hand one read of the event socket sooner; a sample
+    /// sent between the two is taken by the second pass, so its event can
+    /// never be consumed while the sample is left waiting.
     pub fn drain_with(&self, mut f: impl FnMut(Header, &[u8])) -> Result<bool, IpcError> {
+        let mut take = || -> Result<(), IpcError> {
+            while let Some(sample) = self.subscriber.receive().map_err(|e| err("receive", e))? {
+                f(sample.user_header().to_header(), sample.payload());
+            }
+            Ok(())
+        };
+        take()?;
         let mut peer_died = false;
         self.listener
             .try_wait(|e| peer_died |= e.id == Event::NotifierDead.id())
             .map_err(|e| err("listener", e))?;
-        while let Some(sample) = self.subscriber.receive().map_err(|e| err("receive", e))? {
-            f(sample.user_header().to_header(), sample.payload());
-        }
+        take()?;
         Ok(peer_died)
     }
 }

@@ -60,7 +60,7 @@ impl Rogue {
 
     /// A well-formed message for `scan`.
     pub fn send(&self, scan: u32, payload: &Payload) {
-        self.outlet().publish(scan, scan as f64, payload).unwrap();
+        self.outlet().publish(scan, scan as f64, payload, u64::MAX).unwrap();
     }
 
     /// Raw bytes under a header made from the template by `edit`.

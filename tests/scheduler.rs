@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use approx::assert_relative_eq;
-use labelfuse::daemon::fusion_node::{Arrival, FusionInput, fuse_ready};
+use labelfuse::daemon::fusion_node::{Arrival, FusionInput, Prefold, fuse_prefolded, fuse_ready};
 use labelfuse::daemon::scheduler::{Accepted, ReadyScan, Scheduler};
 use labelfuse::daemon::wire::SenderKind;
 use labelfuse::fusion::gci::fuse_tracks;
@@ -52,6 +52,28 @@ fn all_inputs_on_time_fuse_each_scan_when_the_last_arrives() {
         assert_eq!(s.due(ms(t + 2)), None);
     }
     assert!(s.finished());
+}
+
+/// A node polls for the rest of a scan only while the scan is partly in:
+/// not before its first message, not once it is complete, not for a later
+/// scan's messages.
+#[test]
+fn a_scan_is_partly_in_between_its_first_and_last_message() {
+    let mut s = scheduler(3, 3, 500);
+    assert!(!s.partly_in(), "nothing has arrived");
+    send(&mut s, 1, 1, 0);
+    assert!(!s.partly_in(), "only a later scan has begun");
+    let mut s = scheduler(3, 3, 500);
+    send(&mut s, 0, 0, 1);
+    assert!(s.partly_in());
+    send(&mut s, 2, 0, 2);
+    assert!(s.partly_in());
+    send(&mut s, 1, 0, 3);
+    assert!(!s.partly_in(), "complete");
+    s.due(ms(3)).expect("complete");
+    assert!(!s.partly_in(), "scan 1 has not begun");
+    send(&mut s, 1, 1, 4);
+    assert!(s.partly_in());
 }
 
 #[test]
@@ -364,4 +386,68 @@ fn the_output_is_read_back_to_resume() {
     ConsensusLine::gap(8).write(&mut text).unwrap();
     std::fs::write(&path, &text).unwrap();
     assert!(consensus_log::read(&path).is_err(), "a repeated scan is refused");
+}
+
+/// A node folds each scan's inputs in as they arrive (`Prefold`); the
+/// consensus it publishes is exactly (to the bit) the one of fusing the
+/// whole scan at once, whatever the order the inputs come in, and a scan
+/// that ends at its deadline is fused from the start with renormalised
+/// weights.
+#[test]
+fn folding_inputs_as_they_arrive_gives_the_whole_scans_fusion_exactly() {
+    let inputs = [
+        input("sensor/1", Source::Sensor(1), 0.2),
+        input("sensor/2", Source::Sensor(2), 0.3),
+        input("sensor/3", Source::Sensor(3), 0.5),
+    ];
+    let params = FusionParams::default();
+    // Sensor s sees targets near 0, 100 and 300 m with its own labels and
+    // errors, and one clutter track of its own.
+    let posterior = |s: u32, scan: u32| -> Vec<Track> {
+        let mut t: Vec<Track> = [0.0, 100.0, 300.0]
+            .iter()
+            .enumerate()
+            .map(|(k, &x)| {
+                track(
+                    (s, k as u32 + 10 * s),
+                    x + 0.7 * s as f64 - 0.1 * scan as f64,
+                    0.6 + 0.1 * s as f64,
+                )
+            })
+            .collect();
+        t.push(track((s, 99), 1000.0 * s as f64, 0.3));
+        t
+    };
+    let orders = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
+    let (mut labels, mut reference_labels) = (ConsensusLabels::new(), ConsensusLabels::new());
+    let mut s = Scheduler::<Arrival>::new(3, 7, ms(50), 16, ms(0));
+    let mut prefold = Prefold::default();
+    for (scan, order) in orders.iter().chain(&[[2, 0, 1]]).enumerate() {
+        let scan = scan as u32;
+        let t = 100 * scan as u64;
+        // The last scan loses input 1 and ends at its deadline.
+        let arriving: Vec<usize> = order.iter().copied().filter(|&i| scan < 6 || i != 1).collect();
+        let mut fused = Vec::new();
+        for (k, &i) in arriving.iter().enumerate() {
+            let a = Arrival {
+                tracks: posterior(i as u32 + 1, scan),
+                sent_ns: t + k as u64,
+            };
+            assert_eq!(s.accept(i, scan, a, ms(t + k as u64)), Accepted::Stored);
+            prefold.advance(&s, &inputs, &params);
+            if let Some(ready) = s.due(ms(t + k as u64)) {
+                fused.push(ready);
+            }
+        }
+        if let Some(ready) = s.due(ms(t + 60)) {
+            fused.push(ready);
+        }
+        let ready = fused.pop().expect("the scan is fused");
+        assert!(fused.is_empty());
+        assert_eq!(ready.complete, scan < 6);
+        let want = fuse_ready(ready.clone(), &inputs, &params, &mut reference_labels).unwrap();
+        let got = fuse_prefolded(ready, &mut prefold, &inputs, &params, &mut labels).unwrap();
+        assert_eq!(got, want, "scan {scan}, order {order:?}");
+        assert!(got.tracks.len() >= 3, "the three targets are fused");
+    }
 }

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use tracing::{debug, info, warn};
 
-use crate::fusion::{ConsensusLabels, FusionParams, SensorPosterior, gci_lsm};
+use crate::fusion::{ConsensusLabels, Fold, FusionError, FusionParams, SensorPosterior, gci_lsm};
 use crate::types::{FusedTrack, Source, Track};
 
 use super::consensus_log::{self, ConsensusLine};
@@ -110,28 +110,129 @@ pub fn fuse_ready(
     let posteriors: Vec<SensorPosterior> = ready
         .arrived
         .iter()
-        .map(|(i, a)| SensorPosterior {
-            source: inputs[*i].source,
-            weight: inputs[*i].weight / total,
-            tracks: &a.tracks,
-        })
+        .map(|(i, a)| posterior(&inputs[*i], total, a))
         .collect();
-    let mut tracks = gci_lsm(&posteriors, params).map_err(|cause| NodeError::Fusion {
+    let tracks = gci_lsm(&posteriors, params).map_err(|cause| NodeError::Fusion {
         scan: ready.scan,
         cause,
     })?;
+    Ok(labelled(ready, tracks, inputs, labels))
+}
+
+/// An arrival as the fusion's input: its weight out of `total`.
+fn posterior<'a>(input: &FusionInput, total: f64, a: &'a Arrival) -> SensorPosterior<'a> {
+    SensorPosterior {
+        source: input.source,
+        weight: input.weight / total,
+        tracks: &a.tracks,
+    }
+}
+
+/// The consensus of a fused scan: its tracks with their consensus labels.
+fn labelled(
+    ready: ReadyScan<Arrival>,
+    mut tracks: Vec<FusedTrack>,
+    inputs: &[FusionInput],
+    labels: &mut ConsensusLabels,
+) -> Consensus {
     // A scan no input sent says nothing about the tracks: the labels carry
     // over it rather than being forgotten.
     if !ready.arrived.is_empty() {
         labels.assign(ready.scan, &mut tracks);
     }
-    Ok(Consensus {
+    Consensus {
         scan: ready.scan,
         tracks,
         contributors: ready.arrived.iter().map(|(i, _)| inputs[*i].name.clone()).collect(),
         complete: ready.complete,
         last_sent_ns: ready.arrived.iter().map(|(_, a)| a.sent_ns).max().unwrap_or(0),
-    })
+    }
+}
+
+/// Algorithm 1 begun before the scan is in: the inputs of the next scan
+/// that have arrived are folded in ([`Fold`]), in order, as far as the first
+/// one still missing, with the weights of a complete scan. When the scan
+/// comes in whole, only the inputs after those are left to fuse, and the
+/// result is the one [`fuse_ready`] computes, to the bit (the same steps on
+/// the same values). A scan that ends at its deadline is fused from the
+/// start instead, with its weights renormalised.
+#[derive(Debug, Default)]
+pub struct Prefold {
+    scan: u32,
+    /// Inputs `0..folded` are in `fold`.
+    folded: usize,
+    fold: Option<Fold>,
+    /// A step failed: the scan is fused from the start, which reports it.
+    failed: bool,
+}
+
+impl Prefold {
+    /// Folds in what has arrived of `scheduler`'s next scan.
+    pub fn advance(&mut self, scheduler: &Scheduler<Arrival>, inputs: &[FusionInput], params: &FusionParams) {
+        let scan = scheduler.next_scan();
+        if scan != self.scan {
+            *self = Self {
+                scan,
+                ..Self::default()
+            };
+        }
+        let total: f64 = inputs.iter().map(|i| i.weight).sum();
+        while !self.failed
+            && let Some(a) = scheduler.message(scan, self.folded)
+        {
+            self.failed = self.push(posterior(&inputs[self.folded], total, a), params).is_err();
+            self.folded += 1;
+        }
+    }
+
+    fn push(&mut self, next: SensorPosterior, params: &FusionParams) -> Result<(), FusionError> {
+        match &mut self.fold {
+            None => self.fold = Some(Fold::start(&next)?),
+            Some(fold) => fold.push_lsm(&next, params)?,
+        }
+        Ok(())
+    }
+
+    /// The fused tracks of `ready` from the fold so far, the rest folded in
+    /// now; None when there is none for this scan (it is fused from the
+    /// start).
+    fn finish(
+        &mut self,
+        ready: &ReadyScan<Arrival>,
+        inputs: &[FusionInput],
+        params: &FusionParams,
+    ) -> Option<Result<Vec<FusedTrack>, FusionError>> {
+        let done = std::mem::take(self);
+        let usable = ready.complete && ready.scan == done.scan && !done.failed;
+        let mut fold = done.fold.filter(|_| usable)?;
+        let total: f64 = inputs.iter().map(|i| i.weight).sum();
+        for (i, a) in &ready.arrived[done.folded..] {
+            if let Err(e) = fold.push_lsm(&posterior(&inputs[*i], total, a), params) {
+                return Some(Err(e));
+            }
+        }
+        Some(Ok(fold.into_tracks()))
+    }
+}
+
+/// [`fuse_ready`], from what `prefold` has already folded when it can.
+pub fn fuse_prefolded(
+    ready: ReadyScan<Arrival>,
+    prefold: &mut Prefold,
+    inputs: &[FusionInput],
+    params: &FusionParams,
+    labels: &mut ConsensusLabels,
+) -> Result<Consensus, NodeError> {
+    match prefold.finish(&ready, inputs, params) {
+        None => fuse_ready(ready, inputs, params, labels),
+        Some(fused) => {
+            let tracks = fused.map_err(|cause| NodeError::Fusion {
+                scan: ready.scan,
+                cause,
+            })?;
+            Ok(labelled(ready, tracks, inputs, labels))
+        }
+    }
 }
 
 /// Receives every published consensus (after it was sent).
@@ -362,6 +463,25 @@ impl Ports {
         Ok(peer_died)
     }
 
+    /// Polls the inlets for a sample for at most `bound`; true once one is
+    /// waiting.
+    fn poll(&self, bound: Duration) -> Result<bool, NodeError> {
+        let start = Instant::now();
+        loop {
+            for inlet in &self.inlets {
+                if inlet.has_samples()? {
+                    return Ok(true);
+                }
+            }
+            if start.elapsed() >= bound {
+                return Ok(false);
+            }
+            // Yield rather than spin: on a machine with fewer cores than nodes,
+            // the input being waited for may need this core to finish.
+            std::thread::yield_now();
+        }
+    }
+
     /// Publishes a consensus, unless it is not publishable (then logs why).
     fn publish(&self, net: &Network, c: &Consensus) -> Result<(), NodeError> {
         let msg = wire::Consensus {
@@ -459,6 +579,9 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
 /// Waits for no message longer than this when nothing is pending.
 const IDLE: Duration = Duration::from_millis(200);
 
+/// How long a node polls for the rest of a partly-in scan before it
+/// blocks: at most this much CPU per scan (0.2 % of a core at 10 Hz).
+const POLL: Duration = Duration::from_micros(200);
 
 fn fusion_loop(
     net: &Network,
@@ -485,26 +608,27 @@ fn fusion_loop(
     let _guards = waiter.attach(&inlets)?;
     let mut last_cleanup = Instant::now();
     let mut sequences = vec![None; inputs.len()];
+    let mut prefold = Prefold::default();
     while !scheduler.finished() {
         let timeout = scheduler.wait_time(now()).unwrap_or(IDLE);
-        if !timeout.is_zero() && !waiter.wait(timeout)? {
+        // The rest of a partly-in scan usually follows within microseconds:
+        // polling for it a moment keeps the node on its core and its caches
+        // warm, where blocking would cost a wake-up.
+        let polled = !timeout.is_zero() && scheduler.partly_in() && ports.poll(POLL.min(timeout))?;
+        if !timeout.is_zero() && !polled && !waiter.wait(timeout)? {
             report.ending = Some(Ending::Interrupted);
             return Ok(report);
         }
         let peer_died = ports.receive(net, inputs, &mut scheduler, now(), &mut sequences, &mut report)?;
-        if peer_died || last_cleanup.elapsed() > Duration::from_secs(1) {
-            clean_up(&ports.node, id);
-            last_cleanup = Instant::now();
-        }
+        prefold.advance(&scheduler, inputs, &net.scenario.fusion);
+        let mut missed = false;
         while let Some(ready) = scheduler.due(now()) {
-            let c = fuse_ready(ready, inputs, &net.scenario.fusion, &mut labels)?;
+            let c = fuse_prefolded(ready, &mut prefold, inputs, &net.scenario.fusion, &mut labels)?;
             if c.contributors.is_empty() {
                 report.gaps += 1;
             }
             if !c.complete {
-                // A missing input may be a dead process: clean up after it
-                // now rather than at the next periodic sweep.
-                clean_up(&ports.node, id);
+                missed = true;
                 report.deadline_misses += 1;
                 info!(node = id, scan = c.scan, contributors = ?c.contributors, "deadline passed, fused what arrived");
             }
@@ -516,6 +640,15 @@ fn fusion_loop(
                 o.on_consensus(&c)?;
             }
             report.published += 1;
+        }
+        // A missing input may be a dead process: its resources are removed
+        // now rather than at the next periodic sweep. Either comes after
+        // publishing, off the path from input to consensus: the sweep lists
+        // every node of the machine, which takes milliseconds when many are
+        // left over.
+        if peer_died || missed || last_cleanup.elapsed() > Duration::from_secs(1) {
+            clean_up(&ports.node, id);
+            last_cleanup = Instant::now();
         }
     }
     info!(

@@ -90,6 +90,19 @@ impl<M> Scheduler<M> {
         self.next
     }
 
+    /// Whether the next scan is partly in: some of its inputs sent it, and
+    /// not all.
+    pub fn partly_in(&self) -> bool {
+        self.pending
+            .get(&self.next)
+            .is_some_and(|m| !m.is_empty() && m.len() < self.inputs)
+    }
+
+    /// What input `input` sent for `scan`, while it waits to be fused.
+    pub fn message(&self, scan: u32, input: usize) -> Option<&M> {
+        self.pending.get(&scan)?.get(&input)
+    }
+
     /// Whether every scan was fused.
     pub fn finished(&self) -> bool {
         self.next >= self.scans

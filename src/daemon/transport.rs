@@ -275,6 +275,8 @@ pub struct Outlet {
     auth: Option<AuthKey>,
     nonce: u64,
     sequence: std::cell::Cell<u64>,
+    /// Whether [`Outlet::publish`] checks each message before sending it.
+    check: bool,
 }
 
 impl Outlet {
@@ -321,7 +323,16 @@ impl Outlet {
             auth,
             nonce: rand::random(),
             sequence: std::cell::Cell::new(0),
+            check: true,
         })
+    }
+
+    /// Sends messages without checking them first (the benchmark's way of
+    /// timing the check apart; a node always checks: what its receivers
+    /// would refuse is never sent).
+    pub fn without_checks(mut self) -> Self {
+        self.check = false;
+        self
     }
 
     /// Subscribers currently connected to the service.
@@ -345,7 +356,9 @@ impl Outlet {
         let checksum = wire::encode_into(msg, sample.payload_mut()).map_err(|e| err("encode", e))?;
         // SAFETY: `encode_into` succeeded, so it initialised every byte.
         let mut sample = unsafe { sample.assume_init() };
-        wire::check_payload(sample.payload()).map_err(PublishError::Refused)?;
+        if self.check {
+            wire::check_payload(sample.payload()).map_err(PublishError::Refused)?;
+        }
         self.sequence.set(self.sequence.get() + 1);
         let header = MessageHeader {
             scan,
@@ -426,6 +439,11 @@ impl Inlet {
             .create()
             .map_err(|e| err("listener", e))?;
         Ok(Self { subscriber, listener })
+    }
+
+    /// Whether a sample is waiting (a check of shared memory, no system call).
+    pub fn has_samples(&self) -> Result<bool, IpcError> {
+        self.subscriber.has_samples().map_err(|e| err("receive", e))
     }
 
     /// Calls `f(header, checked payload)` for every message waiting: the

@@ -138,10 +138,53 @@ fn fuse_pairs(
         .collect()
 }
 
-/// The skeleton shared by the LMB fusion methods (Algorithm 1's loop):
-/// start from sensor 1 and fold the others in one at a time with
-/// `step(result so far, next sensor, (ω1, ω2))`, the weights keeping every
-/// sensor's overall share equal to its input weight.
+/// Algorithm 1's loop as a value: the result so far and the total weight
+/// of the sensors folded into it. Start from sensor 1, then fold the others
+/// in one at a time and in order with `step(result so far, next sensor,
+/// (ω1, ω2))`, the weights keeping every sensor's overall share equal to its
+/// input weight. A caller that receives the sensors one by one (a fusion
+/// node) folds each in as it comes, with the same arithmetic as one call
+/// with all of them.
+#[derive(Clone, Debug)]
+pub struct Fold {
+    fused: Vec<FusedTrack>,
+    acc: f64,
+}
+
+impl Fold {
+    /// The fold of the first sensor alone.
+    pub fn start(first: &SensorPosterior) -> Result<Self, FusionError> {
+        check_weights(std::slice::from_ref(first))?;
+        Ok(Self {
+            fused: start(first),
+            acc: first.weight,
+        })
+    }
+
+    fn push(
+        &mut self,
+        next: &SensorPosterior,
+        step: impl FnOnce(&[FusedTrack], &SensorPosterior, (f64, f64)) -> Result<Vec<FusedTrack>, FusionError>,
+    ) -> Result<(), FusionError> {
+        check_weights(std::slice::from_ref(next))?;
+        self.fused = step(&self.fused, next, fold_weights(self.acc, next.weight))?;
+        self.acc += next.weight;
+        Ok(())
+    }
+
+    /// Folds `next` in with GCI-LSM's step (see [`gci_lsm`]).
+    pub fn push_lsm(&mut self, next: &SensorPosterior, params: &FusionParams) -> Result<(), FusionError> {
+        self.push(next, |fused, next, weights| lsm_step(fused, next, weights, params))
+    }
+
+    /// The fused tracks.
+    pub fn into_tracks(self) -> Vec<FusedTrack> {
+        self.fused
+    }
+}
+
+/// The skeleton shared by the LMB fusion methods: [`Fold`] over all inputs
+/// (their weights checked first, so a bad one costs no work).
 fn fold_sensors(
     inputs: &[SensorPosterior],
     mut step: impl FnMut(&[FusedTrack], &SensorPosterior, (f64, f64)) -> Result<Vec<FusedTrack>, FusionError>,
@@ -150,13 +193,11 @@ fn fold_sensors(
     let Some((first, rest)) = inputs.split_first() else {
         return Ok(Vec::new());
     };
-    let mut fused = start(first);
-    let mut acc = first.weight;
+    let mut fold = Fold::start(first)?;
     for next in rest {
-        fused = step(&fused, next, fold_weights(acc, next.weight))?;
-        acc += next.weight;
+        fold.push(next, &mut step)?;
     }
-    Ok(fused)
+    Ok(fold.into_tracks())
 }
 
 /// GCI-LSM, the paper's Algorithm 1.
@@ -167,23 +208,31 @@ fn fold_sensors(
 /// π_ω and π_s by the assignment on the Rényi cost; (2) GCI-fuse π_ω and π_s
 /// on it. Return π_ω.
 pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
-    fold_sensors(inputs, |fused, next, weights| {
-        let numeric = |cause| FusionError::Numeric {
-            input: next.source,
-            cause,
-        };
-        let tracks: Vec<&Track> = fused.iter().map(|f| &f.track).collect();
-        let (p1, p2) = (
-            prepare(tracks.iter().copied()).map_err(numeric)?,
-            prepare(next.tracks).map_err(numeric)?,
-        );
-        // 1) The consensual label space.
-        let costs = prepared_matching_costs((&tracks, &p1), (next.tracks, &p2), params.alpha, params.spatial_gate)
-            .map_err(numeric)?;
-        let consensual = match_sparse(&costs, params.match_threshold);
-        // 2) GCI fusion on it.
-        fuse_pairs(fused, next, Some((&p1, &p2)), &consensual, weights, &params.mixture)
-    })
+    fold_sensors(inputs, |fused, next, weights| lsm_step(fused, next, weights, params))
+}
+
+/// One step of Algorithm 1's loop: π_ω ← π_ω fused with π_s.
+fn lsm_step(
+    fused: &[FusedTrack],
+    next: &SensorPosterior,
+    weights: (f64, f64),
+    params: &FusionParams,
+) -> Result<Vec<FusedTrack>, FusionError> {
+    let numeric = |cause| FusionError::Numeric {
+        input: next.source,
+        cause,
+    };
+    let tracks: Vec<&Track> = fused.iter().map(|f| &f.track).collect();
+    let (p1, p2) = (
+        prepare(tracks.iter().copied()).map_err(numeric)?,
+        prepare(next.tracks).map_err(numeric)?,
+    );
+    // 1) The consensual label space.
+    let costs = prepared_matching_costs((&tracks, &p1), (next.tracks, &p2), params.alpha, params.spatial_gate)
+        .map_err(numeric)?;
+    let consensual = match_sparse(&costs, params.match_threshold);
+    // 2) GCI fusion on it.
+    fuse_pairs(fused, next, Some((&p1, &p2)), &consensual, weights, &params.mixture)
 }
 
 /// GCI-LMB (Fantacci et al.): the same fold, pairing tracks that carry the

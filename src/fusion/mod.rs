@@ -13,5 +13,7 @@ pub mod weights;
 
 pub use consensus::ConsensusLabels;
 pub use matching::{SparseCosts, match_label_spaces, match_sparse, matching_costs, sparse_matching_costs};
-pub use methods::{FusionError, FusionParams, SensorIntensity, SensorPosterior, gci_gmb, gci_lmb, gci_lsm, gci_phd};
+pub use methods::{
+    Fold, FusionError, FusionParams, SensorIntensity, SensorPosterior, gci_gmb, gci_lmb, gci_lsm, gci_phd,
+};
 pub use weights::{WeightRule, fold_weights, metropolis_weights};

@@ -144,6 +144,22 @@ sensors = [1, 2, 3]
     }
 }
 
+impl TestNet {
+    /// Whether an iceoryx2 resource is this test's: its name starts with the
+    /// domain, or it is a node's directory (named by the node's id, under
+    /// `nodes/`) whose files do. A node killed with SIGKILL leaves its
+    /// directory behind, and every later node of the machine stats it when
+    /// it looks for dead nodes.
+    fn owns(&self, path: &Path, node_dir: bool) -> bool {
+        let ours = |p: &Path| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(&self.domain))
+        };
+        ours(path)
+            || node_dir && path.is_dir() && std::fs::read_dir(path).is_ok_and(|d| d.flatten().any(|e| ours(&e.path())))
+    }
+}
+
 impl Drop for TestNet {
     fn drop(&mut self) {
         for c in &mut self.children {
@@ -165,7 +181,7 @@ impl Drop for TestNet {
         for sub in ["", "nodes", "services"] {
             if let Ok(d) = std::fs::read_dir(Path::new("/tmp/iceoryx2").join(sub)) {
                 for e in d.flatten() {
-                    if e.file_name().to_string_lossy().starts_with(&self.domain) {
+                    if self.owns(&e.path(), sub == "nodes") {
                         let _ = std::fs::remove_dir_all(e.path()).or_else(|_| std::fs::remove_file(e.path()));
                     }
                 }

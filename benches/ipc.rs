@@ -6,6 +6,9 @@
 //!   the loaned sample and checks them there; the receiver wakes on the
 //!   WaitSet and checks them in place (`wire::view`): typed slices in hand,
 //!   nothing copied.
+//! - **iceoryx2, records, sender not checking**: the same without the
+//!   sender's check of its own message (nodes always check; this row times
+//!   the check apart).
 //! - **iceoryx2, records, spinning receiver**: the same with a receiver that
 //!   polls instead of blocking, to show what the wake-up itself costs.
 //! - **iceoryx2, bincode (format 3)**: the codec this crate used before, kept
@@ -17,8 +20,10 @@
 //!   aligned buffer, then checked in place).
 //!
 //! One message in flight at a time, then a millisecond's pause, so the
-//! figures are latency, not throughput. Then the cost of the parts: writing,
-//! checking, CRC-32 and the keyed BLAKE3 MAC, per message.
+//! figures are latency, not throughput; the paths take turns in five
+//! rounds, so that the machine's load falls on all of them alike. Then the
+//! cost of the parts: writing, checking, CRC-32 and the keyed BLAKE3 MAC,
+//! per message.
 //!
 //! Run with `cargo bench --bench ipc`; `-- --quick` runs fewer messages,
 //! `-- --parts` only the costs of the parts.
@@ -186,6 +191,9 @@ impl Figures {
 
 const MAX: u64 = 16 << 20;
 
+/// Rounds each path's messages are split into.
+const ROUNDS: usize = 5;
+
 /// The bench's clock: ns since its start, exact in an f64 header field.
 fn now_ns() -> u64 {
     static START: OnceLock<Instant> = OnceLock::new();
@@ -195,12 +203,14 @@ fn now_ns() -> u64 {
 #[derive(Clone, Copy, PartialEq)]
 enum Path3 {
     Records,
+    /// Records, sent without the sender's own check.
+    Unchecked,
     Spinning,
     Bincode,
 }
 
 /// One-way latency over iceoryx2 along `path`, with a MAC under `key`.
-fn iceoryx(tracks: &[Track], n: usize, path: Path3, key: Option<wire::AuthKey>) -> Figures {
+fn iceoryx(tracks: &[Track], n: usize, path: Path3, key: Option<wire::AuthKey>) -> Vec<(u64, u64)> {
     let domain = format!("lfbench{}", std::process::id());
     let service = "labelfuse/bench/latency";
     let len = wire::encoded_len(&Posterior(tracks)).max(format3_len(tracks));
@@ -240,7 +250,10 @@ fn iceoryx(tracks: &[Track], n: usize, path: Path3, key: Option<wire::AuthKey>) 
     });
     ready_rx.recv().unwrap();
     let node = ipc::create_node(&domain, "bench-tx").unwrap();
-    let outlet = Outlet::new(&node, service, "bench", SenderKind::Sensor, "1", len, key).unwrap();
+    let mut outlet = Outlet::new(&node, service, "bench", SenderKind::Sensor, "1", len, key).unwrap();
+    if path == Path3::Unchecked {
+        outlet = outlet.without_checks();
+    }
     while outlet.subscribers() < 1 {
         std::thread::sleep(Duration::from_millis(1));
     }
@@ -269,7 +282,7 @@ fn iceoryx(tracks: &[Track], n: usize, path: Path3, key: Option<wire::AuthKey>) 
             let _ = std::fs::remove_file(e.path());
         }
     }
-    Figures::of(lat)
+    lat
 }
 
 fn format3_len(tracks: &[Track]) -> usize {
@@ -280,7 +293,7 @@ fn format3_len(tracks: &[Track]) -> usize {
 
 /// The same over a Unix domain socket: encode into a buffer, write, read
 /// into a buffer, decode (bincode) or check in place (records).
-fn uds(tracks: &[Track], n: usize, records: bool) -> Figures {
+fn uds(tracks: &[Track], n: usize, records: bool) -> Vec<(u64, u64)> {
     let (mut tx, mut rx) = UnixStream::pair().unwrap();
     let (done_tx, done_rx) = std::sync::mpsc::channel();
     let receiver = std::thread::spawn(move || {
@@ -348,7 +361,7 @@ fn uds(tracks: &[Track], n: usize, records: bool) -> Figures {
         done_rx.recv().unwrap();
         std::thread::sleep(Duration::from_millis(1));
     }
-    Figures::of(receiver.join().unwrap())
+    receiver.join().unwrap()
 }
 
 /// Writes the records of `tracks` into initialised memory.
@@ -452,7 +465,7 @@ fn main() {
         let row = |what: &str, f: Figures, socket: f64| {
             let (p50, p99) = f.written;
             println!(
-                "  {what:<36} p50 {p50:8.1}  p99 {p99:8.1}  {:5.2}× | from send p50 {:8.1}",
+                "  {what:<40} p50 {p50:8.1}  p99 {p99:8.1}  {:5.2}× | from send p50 {:8.1}",
                 p50 / socket,
                 f.sent_p50
             );
@@ -461,27 +474,42 @@ fn main() {
             parts(&tracks, n.min(200));
             continue;
         }
-        let socket = uds(&tracks, n, false);
-        let records = iceoryx(&tracks, n, Path3::Records, None);
-        let base = socket.written.0;
-        row("iceoryx2, records", records, base);
-        row(
-            "iceoryx2, records, MAC",
-            iceoryx(&tracks, n, Path3::Records, Some([7; 32])),
-            base,
-        );
-        row(
-            "iceoryx2, records, spinning receiver",
-            iceoryx(&tracks, n, Path3::Spinning, None),
-            base,
-        );
-        row(
-            "iceoryx2, bincode (format 3)",
-            iceoryx(&tracks, n, Path3::Bincode, None),
-            base,
-        );
-        row("Unix socket, records", uds(&tracks, n, true), base);
-        row("Unix socket, bincode (format 3)", socket, base);
+        // The paths take turns, a round of each at a time, so that the
+        // machine's load falls on all of them alike.
+        type Path<'a> = (&'static str, Box<dyn Fn(usize) -> Vec<(u64, u64)> + 'a>);
+        let t = &tracks;
+        let paths: Vec<Path> = vec![
+            ("iceoryx2, records", Box::new(|n| iceoryx(t, n, Path3::Records, None))),
+            (
+                "iceoryx2, records, sender not checking",
+                Box::new(|n| iceoryx(t, n, Path3::Unchecked, None)),
+            ),
+            (
+                "iceoryx2, records, MAC",
+                Box::new(|n| iceoryx(t, n, Path3::Records, Some([7; 32]))),
+            ),
+            (
+                "iceoryx2, records, spinning receiver",
+                Box::new(|n| iceoryx(t, n, Path3::Spinning, None)),
+            ),
+            (
+                "iceoryx2, bincode (format 3)",
+                Box::new(|n| iceoryx(t, n, Path3::Bincode, None)),
+            ),
+            ("Unix socket, records", Box::new(|n| uds(t, n, true))),
+            ("Unix socket, bincode (format 3)", Box::new(|n| uds(t, n, false))),
+        ];
+        let mut lat: Vec<Vec<(u64, u64)>> = vec![Vec::new(); paths.len()];
+        for _ in 0..ROUNDS {
+            for (l, (_, run)) in lat.iter_mut().zip(&paths) {
+                l.extend(run((n / ROUNDS).max(1)));
+            }
+        }
+        let figures: Vec<Figures> = lat.into_iter().map(Figures::of).collect();
+        let base = figures.last().expect("the socket with bincode").written.0;
+        for ((what, _), f) in paths.iter().zip(figures) {
+            row(what, f, base);
+        }
         parts(&tracks, n.min(200));
     }
 }

@@ -241,13 +241,16 @@ fn spd_x4(a: [&[f64; 16]; 4]) -> bool {
         ok &= (0..4).fold(true, |ok, l| ok & ((a[l] - b[l]).abs() <= tol[l]));
     }
     let (a10, a20, a30, a21, a31, a32) = (entry(4), entry(8), entry(12), entry(9), entry(13), entry(14));
+    // One division per pivot, its reciprocal shared by the column.
     let d0 = diag[0];
-    let l10 = lanes(|l| a10[l] / d0[l]);
-    let l20 = lanes(|l| a20[l] / d0[l]);
-    let l30 = lanes(|l| a30[l] / d0[l]);
+    let r0 = lanes(|l| 1.0 / d0[l]);
+    let l10 = lanes(|l| a10[l] * r0[l]);
+    let l20 = lanes(|l| a20[l] * r0[l]);
+    let l30 = lanes(|l| a30[l] * r0[l]);
     let d1 = lanes(|l| diag[1][l] - l10[l] * l10[l] * d0[l]);
-    let l21 = lanes(|l| (a21[l] - l20[l] * l10[l] * d0[l]) / d1[l]);
-    let l31 = lanes(|l| (a31[l] - l30[l] * l10[l] * d0[l]) / d1[l]);
+    let r1 = lanes(|l| 1.0 / d1[l]);
+    let l21 = lanes(|l| (a21[l] - l20[l] * l10[l] * d0[l]) * r1[l]);
+    let l31 = lanes(|l| (a31[l] - l30[l] * l10[l] * d0[l]) * r1[l]);
     let d2 = lanes(|l| diag[2][l] - l20[l] * l20[l] * d0[l] - l21[l] * l21[l] * d1[l]);
     let l32 = lanes(|l| (a32[l] - l30[l] * l20[l] * d0[l] - l31[l] * l21[l] * d1[l]) / d2[l]);
     let d3 = lanes(|l| diag[3][l] - l30[l] * l30[l] * d0[l] - l31[l] * l31[l] * d1[l] - l32[l] * l32[l] * d2[l]);

@@ -311,20 +311,7 @@ fn uds(tracks: &[Track], n: usize, records: bool) -> Vec<(u64, u64)> {
             }
             rx.read_exact(buf.as_mut_slice()).unwrap();
             if records {
-                let h = Header {
-                    version: FORMAT_VERSION,
-                    network: "bench".into(),
-                    kind: Some(SenderKind::Sensor),
-                    sender: "1".into(),
-                    scan: 0,
-                    scan_time: 0.0,
-                    payload_len: len as u64,
-                    checksum: crc,
-                    sent_ns: t0,
-                    nonce: 0,
-                    sequence: 0,
-                    mac: [0; 32],
-                };
+                let h = bench_header(len, crc);
                 std::hint::black_box(wire::view(&h, &buf, MAX).expect("valid").tracks.len());
             } else {
                 std::hint::black_box(format3::decode(&buf, crc));
@@ -364,6 +351,24 @@ fn uds(tracks: &[Track], n: usize, records: bool) -> Vec<(u64, u64)> {
     receiver.join().unwrap()
 }
 
+/// The header of a bench message of `len` bytes with checksum `crc`.
+fn bench_header(len: usize, crc: u32) -> Header {
+    Header {
+        version: FORMAT_VERSION,
+        network: "bench".into(),
+        kind: Some(SenderKind::Sensor),
+        sender: "1".into(),
+        scan: 0,
+        scan_time: 0.0,
+        payload_len: len as u64,
+        checksum: crc,
+        sent_ns: 0,
+        nonce: 0,
+        sequence: 0,
+        mac: [0; 32],
+    }
+}
+
 /// Writes the records of `tracks` into initialised memory.
 fn write_records(tracks: &[Track], out: &mut [u8]) -> u32 {
     // SAFETY: initialised bytes are valid MaybeUninit<u8>, and encoding
@@ -391,20 +396,7 @@ fn parts(tracks: &[Track], n: usize) {
     let len = wire::encoded_len(&Posterior(tracks));
     let mut buf = AlignedBytes::zeroed(len);
     let crc = write_records(tracks, buf.as_mut_slice());
-    let h = Header {
-        version: FORMAT_VERSION,
-        network: "bench".into(),
-        kind: Some(SenderKind::Sensor),
-        sender: "1".into(),
-        scan: 0,
-        scan_time: 0.0,
-        payload_len: len as u64,
-        checksum: crc,
-        sent_ns: 0,
-        nonce: 0,
-        sequence: 0,
-        mac: [0; 32],
-    };
+    let h = bench_header(len, crc);
     let write = median_us(n, || {
         write_records(tracks, buf.as_mut_slice());
     });

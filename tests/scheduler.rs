@@ -242,13 +242,18 @@ fn input(name: &str, source: Source, weight: f64) -> FusionInput {
     }
 }
 
-#[test]
-fn a_ready_scan_is_fused_with_weights_renormalised_over_what_arrived() {
-    let inputs = [
+/// Sensors 1 to 3, weighing 0.2, 0.3 and 0.5.
+fn three_inputs() -> [FusionInput; 3] {
+    [
         input("sensor/1", Source::Sensor(1), 0.2),
         input("sensor/2", Source::Sensor(2), 0.3),
         input("sensor/3", Source::Sensor(3), 0.5),
-    ];
+    ]
+}
+
+#[test]
+fn a_ready_scan_is_fused_with_weights_renormalised_over_what_arrived() {
+    let inputs = three_inputs();
     let (a, c) = (track((0, 0), 0.0, 0.9), track((0, 4), 1.0, 0.8));
     let ready = ReadyScan {
         scan: 7,
@@ -395,11 +400,7 @@ fn the_output_is_read_back_to_resume() {
 /// weights.
 #[test]
 fn folding_inputs_as_they_arrive_gives_the_whole_scans_fusion_exactly() {
-    let inputs = [
-        input("sensor/1", Source::Sensor(1), 0.2),
-        input("sensor/2", Source::Sensor(2), 0.3),
-        input("sensor/3", Source::Sensor(3), 0.5),
-    ];
+    let inputs = three_inputs();
     let params = FusionParams::default();
     // Sensor s sees targets near 0, 100 and 300 m with its own labels and
     // errors, and one clutter track of its own.

@@ -2,7 +2,7 @@
 //! [`Header`]) and a payload of fixed-size `#[repr(C)]` records that a
 //! receiver reads where they lie, in the sender's shared memory.
 //!
-//! A payload is five sections, each a whole number of 8-byte words, so that
+//! A payload is six sections, each a whole number of 8-byte words, so that
 //! every record is aligned when the payload is:
 //!
 //! | section | record | bytes |

@@ -349,3 +349,40 @@ fn header_names_are_inline_and_cut_cleanly() {
         "compares with the config's String"
     );
 }
+
+/// Through real shared memory: a message that fails the receivers' checks
+/// is refused by the publisher and never sent (nor given a sequence
+/// number); a valid one arrives whole, read in place, with its header.
+#[test]
+fn the_publisher_sends_only_what_receivers_accept() {
+    use labelfuse::daemon::transport::{self as ipc, Inlet, Outlet, PublishError};
+    let domain = format!("lfwire{}_", std::process::id());
+    {
+        let node = ipc::create_node(&domain, "wire-test").unwrap();
+        let service = ipc::sensor_service("n", 1);
+        let inlet = Inlet::new(&node, &service).unwrap();
+        let outlet = Outlet::new(&node, &service, "n", SenderKind::Sensor, "1", 4096, None).unwrap();
+        let mut bad = Payload::from_tracks(&tracks());
+        bad.tracks[2].components[0].cov[5] = f64::NAN;
+        assert!(matches!(
+            outlet.publish(3, 3.0, &bad, 1 << 20),
+            Err(PublishError::Refused(DecodeError::BadTrack { .. }))
+        ));
+        assert!(matches!(
+            outlet.publish(3, 3.0, &wire::Posterior(&tracks()), 64),
+            Err(PublishError::Refused(DecodeError::TooLong { .. }))
+        ));
+        outlet.publish(4, 4.0, &wire::Posterior(&tracks()), 1 << 20).unwrap();
+        let mut got = Vec::new();
+        inlet
+            .receive(1 << 20, None, |h, checked| {
+                got.push((h.scan, h.sequence, h.sender.to_string(), checked.map(|v| v.to_tracks())))
+            })
+            .unwrap();
+        assert_eq!(got.len(), 1, "only the valid message was sent");
+        let (scan, sequence, sender, received) = got.pop().unwrap();
+        assert_eq!((scan, sequence, sender.as_str()), (4, 1, "1"));
+        assert_eq!(received.unwrap(), tracks());
+    }
+    ipc::remove_domain_leftovers(&domain);
+}

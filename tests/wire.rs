@@ -209,6 +209,11 @@ fn the_mac_binds_header_and_payload_to_the_key() {
         ..h.clone()
     };
     assert!(matches!(check(&fh, &flipped, &key), Err(DecodeError::Forged)));
+    // A payload over the bound is refused before it is hashed.
+    assert!(matches!(
+        wire::decode_authenticated(&h, &bytes, 64, Some(&[8u8; 32])),
+        Err(DecodeError::TooLong { .. })
+    ));
     // Without a key the MAC is not looked at.
     assert!(wire::decode_authenticated(&Header { mac: [0; 32], ..h }, &bytes, 1 << 20, None).is_ok());
 }

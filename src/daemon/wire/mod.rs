@@ -324,14 +324,19 @@ pub fn view<'a>(header: &Header, bytes: &'a [u8], max_len: u64) -> Result<Payloa
     check_payload(bytes)
 }
 
-/// [`view`] on an authenticated network: the MAC is checked first (in
-/// constant time), so a forged message costs one hash and no parsing.
+/// [`view`] on an authenticated network: the length bound first, then the
+/// MAC (compared in constant time), so a forged message costs at most one
+/// hash of a bounded payload, and no parsing.
 pub fn view_authenticated<'a>(
     header: &Header,
     bytes: &'a [u8],
     max_len: u64,
     key: Option<&AuthKey>,
 ) -> Result<PayloadView<'a>, DecodeError> {
+    let len = header.payload_len.max(bytes.len() as u64);
+    if len > max_len {
+        return Err(DecodeError::TooLong { len, max: max_len });
+    }
     if let Some(key) = key
         && blake3::Hash::from_bytes(mac(key, header, bytes)) != blake3::Hash::from_bytes(header.mac)
     {

@@ -6,7 +6,6 @@ use std::mem::size_of;
 use bytemuck::Pod;
 
 use super::DecodeError;
-use super::NAME_LEN;
 use super::records::{Counts, PayloadHead, PayloadView, WireComponent};
 
 fn malformed(what: impl Into<String>) -> DecodeError {
@@ -100,8 +99,8 @@ fn check_structure(v: &PayloadView<'_>) -> Result<(), DecodeError> {
         return Err(malformed(format!("source kind {}", s.kind)));
     }
     for name in v.contributors {
-        let end = name.bytes.iter().position(|&b| b == 0).unwrap_or(NAME_LEN);
-        if std::str::from_utf8(&name.bytes[..end]).is_err() || name.bytes[end..].iter().any(|&b| b != 0) {
+        let (text, bytes) = (name.as_bytes(), name.to_bytes());
+        if std::str::from_utf8(text).is_err() || bytes[text.len()..].iter().any(|&b| b != 0) {
             return Err(malformed("a contributor name is not zero-padded UTF-8"));
         }
     }

@@ -12,7 +12,7 @@
 //! | label order | `u32` × t, then a zero `u32` if t is odd | 4 t, rounded up to 8 |
 //! | components | [`WireComponent`] × c | 168 c |
 //! | sources | [`SourceRecord`] × s | 16 s |
-//! | contributors | [`NameRecord`] × n | 32 n |
+//! | contributors | [`Name`] × n | 32 n |
 //!
 //! Track i owns the components and sources that follow those of track i − 1
 //! (the record says where they start, so a receiver indexes them in O(1)).
@@ -38,8 +38,8 @@ use std::mem::MaybeUninit;
 
 pub use check::{check_payload, is_spd};
 pub use records::{
-    Consensus, Counts, Encode, EncodeError, NameRecord, Payload, PayloadHead, PayloadView, Posterior, RecordWriter,
-    SourceRecord, TrackRecord, WireComponent, WireTrack, encode_into, encode_to_vec, encoded_len,
+    Consensus, Counts, Encode, EncodeError, Payload, PayloadHead, PayloadView, Posterior, RecordWriter, SourceRecord,
+    TrackRecord, WireComponent, WireTrack, encode_into, encode_to_vec, encoded_len,
 };
 
 #[cfg(target_endian = "big")]
@@ -111,9 +111,11 @@ impl Header {
 /// Longest network or sender name on the wire.
 pub const NAME_LEN: usize = 32;
 
-/// A network or sender name as the header carries it: up to [`NAME_LEN`]
-/// bytes, zero-padded, held inline (reading a header allocates nothing).
-#[derive(Clone, Copy, PartialEq, Eq, Default)]
+/// A network, sender or contributor name as the wire carries it: up to
+/// [`NAME_LEN`] bytes, zero-padded, held inline (reading a header
+/// allocates nothing). It is also the payload's contributor record.
+#[derive(Clone, Copy, PartialEq, Eq, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(transparent)]
 pub struct Name {
     bytes: [u8; NAME_LEN],
 }

@@ -7,7 +7,7 @@ use std::mem::{MaybeUninit, size_of};
 
 use bytemuck::{Pod, Zeroable};
 
-use super::{AlignedBytes, NAME_LEN, Name};
+use super::{AlignedBytes, Name};
 use crate::numerics::gaussian::{Component, Mixture};
 use crate::types::{FusedTrack, Label, Source, State, StateCov, Track};
 
@@ -56,20 +56,13 @@ pub struct SourceRecord {
     pub label: [u32; 2],
 }
 
-/// A contributor's name (`sensor/1`), UTF-8, zero-padded.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
-#[repr(C)]
-pub struct NameRecord {
-    pub bytes: [u8; NAME_LEN],
-}
-
 const _: () = {
     // The layout the module documentation promises.
     assert!(size_of::<PayloadHead>() == 16);
     assert!(size_of::<TrackRecord>() == 32);
     assert!(size_of::<WireComponent>() == 168);
     assert!(size_of::<SourceRecord>() == 16);
-    assert!(size_of::<NameRecord>() == 32);
+    assert!(size_of::<Name>() == 32);
 };
 
 impl SourceRecord {
@@ -93,14 +86,6 @@ impl SourceRecord {
             Source::Fusion(self.id)
         };
         (source, Label::new(self.label[0], self.label[1]))
-    }
-}
-
-impl NameRecord {
-    /// The name; only called on records [`super::view`] accepted (valid UTF-8).
-    pub fn as_str(&self) -> &str {
-        let end = self.bytes.iter().position(|&b| b == 0).unwrap_or(NAME_LEN);
-        std::str::from_utf8(&self.bytes[..end]).unwrap_or("")
     }
 }
 
@@ -151,7 +136,7 @@ impl Counts {
         let components = order.checked_add(self.tracks.checked_add(self.tracks % 2)?.checked_mul(4)?)?;
         let sources = components.checked_add(self.components.checked_mul(size_of::<WireComponent>())?)?;
         let contributors = sources.checked_add(self.sources.checked_mul(size_of::<SourceRecord>())?)?;
-        let end = contributors.checked_add(self.contributors.checked_mul(size_of::<NameRecord>())?)?;
+        let end = contributors.checked_add(self.contributors.checked_mul(size_of::<Name>())?)?;
         Some(Sections {
             tracks,
             order,
@@ -258,6 +243,21 @@ pub struct Payload {
 }
 
 impl WireTrack {
+    /// A track with the local tracks it was fused from.
+    pub fn new(track: &Track, sources: &[(Source, Label)]) -> Self {
+        Self {
+            label: [track.label.birth_scan, track.label.index],
+            existence: track.existence,
+            components: track
+                .density
+                .components
+                .iter()
+                .map(WireComponent::from_component)
+                .collect(),
+            sources: sources.iter().map(|(s, l)| (*s, [l.birth_scan, l.index])).collect(),
+        }
+    }
+
     pub fn to_track(&self) -> Track {
         Track {
             label: Label::new(self.label[0], self.label[1]),
@@ -277,34 +277,16 @@ impl WireTrack {
 impl Payload {
     /// A sensor's posterior.
     pub fn from_tracks(tracks: &[Track]) -> Self {
-        let fused: Vec<FusedTrack> = tracks
-            .iter()
-            .map(|t| FusedTrack {
-                track: t.clone(),
-                sources: Vec::new(),
-            })
-            .collect();
-        Self::from_fused(&fused, Vec::new())
+        Self {
+            tracks: tracks.iter().map(|t| WireTrack::new(t, &[])).collect(),
+            contributors: Vec::new(),
+        }
     }
 
     /// A fusion node's consensus.
     pub fn from_fused(tracks: &[FusedTrack], contributors: Vec<String>) -> Self {
         Self {
-            tracks: tracks
-                .iter()
-                .map(|f| WireTrack {
-                    label: [f.track.label.birth_scan, f.track.label.index],
-                    existence: f.track.existence,
-                    components: f
-                        .track
-                        .density
-                        .components
-                        .iter()
-                        .map(WireComponent::from_component)
-                        .collect(),
-                    sources: f.sources.iter().map(|(s, l)| (*s, [l.birth_scan, l.index])).collect(),
-                })
-                .collect(),
+            tracks: tracks.iter().map(|f| WireTrack::new(&f.track, &f.sources)).collect(),
             contributors,
         }
     }
@@ -429,19 +411,16 @@ impl<'a> RecordWriter<'a> {
         self.written.tracks += 1;
     }
 
-    /// Writes one contributor's name (cut at [`NAME_LEN`] bytes, on a
+    /// Writes one contributor's name (cut at [`super::NAME_LEN`] bytes, on a
     /// character boundary).
     pub fn contributor(&mut self, name: &str) {
         if self.overrun || self.written.contributors == self.counts.contributors {
             self.overrun = true;
             return;
         }
-        let record = NameRecord {
-            bytes: Name::from(name).to_bytes(),
-        };
         self.put(
-            self.at.contributors + self.written.contributors * size_of::<NameRecord>(),
-            &record,
+            self.at.contributors + self.written.contributors * size_of::<Name>(),
+            &Name::from(name),
         );
         self.written.contributors += 1;
     }
@@ -516,7 +495,7 @@ pub struct PayloadView<'a> {
     pub label_order: &'a [u32],
     pub components: &'a [WireComponent],
     pub sources: &'a [SourceRecord],
-    pub contributors: &'a [NameRecord],
+    pub contributors: &'a [Name],
 }
 
 impl<'a> PayloadView<'a> {

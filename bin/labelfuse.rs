@@ -31,10 +31,6 @@ const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
     long_about = None
 )]
 struct Cli {
-    /// Worker threads for Monte Carlo runs (default: one per core). Results
-    /// do not depend on it.
-    #[arg(long, global = true)]
-    threads: Option<usize>,
     #[command(subcommand)]
     command: Command,
 }
@@ -68,15 +64,21 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+        /// Worker threads for the runs and methods (default: one per core).
+        /// Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Write the truth and every sensor's measurements of one simulated run
     /// as CSV (scan,sensor,kind,id,x,y,vx,vy).
     Export {
+        /// Scenario file whose run is simulated.
         #[arg(long)]
         config: PathBuf,
         /// Run index (selects the random streams).
         #[arg(long, default_value_t = 0)]
         run: u64,
+        /// Scenario seed (default: the scenario's `seed`).
         #[arg(long)]
         seed: Option<u64>,
         /// Output CSV file.
@@ -86,16 +88,24 @@ enum Command {
     /// Run the methods on recorded measurements (CSV as written by
     /// `export`); truth rows, when present, are used for scoring.
     Track {
+        /// Scenario file giving the models and filter parameters (its
+        /// `[[targets]]` are not needed; its sensors must cover the
+        /// recording's).
         #[arg(long)]
         config: PathBuf,
-        /// Measurements CSV.
+        /// Measurements CSV (docs/formats.md).
         #[arg(long)]
         measurements: PathBuf,
         /// Comma-separated methods, as for `simulate`.
         #[arg(long, default_value = DEFAULT_METHODS)]
         methods: String,
+        /// Output directory.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+        /// Worker threads for the runs and methods (default: one per core).
+        /// Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Write a random scenario file of any size: straight-line targets in a
     /// square region whose side (2000·√(N/5) m) keeps scenario 2's target
@@ -136,6 +146,7 @@ enum Command {
     /// Validate a scenario or network file and print every problem with its
     /// key path.
     Check {
+        /// Scenario or network file (which one is recognised from its keys).
         #[arg(long)]
         config: PathBuf,
     },
@@ -188,16 +199,19 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
-    if let Some(n) = cli.threads {
-        if n == 0 {
-            bail!("--threads must be at least 1");
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .context("starting the thread pool")?;
+/// Sizes the global thread pool of `--threads`.
+fn threads(n: Option<usize>) -> Result<()> {
+    let Some(n) = n else { return Ok(()) };
+    if n == 0 {
+        bail!("--threads must be at least 1");
     }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global()
+        .context("starting the thread pool")
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate {
             config,
@@ -205,14 +219,22 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             methods,
             out,
-        } => simulate(&config, runs, seed, &methods, &out),
+            threads: n,
+        } => {
+            threads(n)?;
+            simulate(&config, runs, seed, &methods, &out)
+        }
         Command::Export { config, run, seed, out } => export(&config, run, seed, &out),
         Command::Track {
             config,
             measurements,
             methods,
             out,
-        } => track(&config, &measurements, &methods, &out),
+            threads: n,
+        } => {
+            threads(n)?;
+            track(&config, &measurements, &methods, &out)
+        }
         Command::Generate {
             targets,
             sensors,
@@ -359,7 +381,12 @@ fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> 
         std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     }
     let file = std::fs::File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
-    recording::write_run(&data, std::io::BufWriter::new(file), &out.display().to_string())?;
+    recording::write_run(
+        &data,
+        scenario.motion.period,
+        std::io::BufWriter::new(file),
+        &out.display().to_string(),
+    )?;
     println!("run {run} of {} written to {}", scenario.name, out.display());
     Ok(())
 }

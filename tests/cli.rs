@@ -131,9 +131,9 @@ fn simulate_is_deterministic_across_thread_counts_and_writes_every_output() {
     for threads in ["1", "2"] {
         let out = dir.path().join(threads);
         let o = labelfuse(&[
+            "simulate",
             "--threads",
             threads,
-            "simulate",
             "--config",
             cfg.to_str().unwrap(),
             "--runs",
@@ -190,7 +190,7 @@ fn export_then_track_reproduces_simulate() {
     assert!(o.status.success(), "{}", text(&o));
     let header = std::fs::read_to_string(&csv).unwrap();
     assert!(
-        header.starts_with("scan,sensor,kind,id,x,y,vx,vy\n"),
+        header.starts_with("scan,sensor,kind,id,x,y,vx,vy,time\n"),
         "{}",
         &header[..80]
     );
@@ -346,4 +346,66 @@ fn generate_writes_a_scenario_and_network_that_run() {
         scenario.to_str().unwrap(),
     ]);
     assert_refused(&o, &["--sensors", "--scans"]);
+}
+
+const COMMANDS: [&str; 7] = ["simulate", "export", "track", "generate", "check", "launch", "listen"];
+
+#[test]
+fn every_option_of_every_command_is_described() {
+    for cmd in COMMANDS {
+        let o = labelfuse(&[cmd, "--help"]);
+        let help = text(&o);
+        let options = help.split("Options:").nth(1).expect("an options section");
+        for line in options.lines().filter(|l| l.trim_start().starts_with("--")) {
+            // `--name <VALUE>  description`: something after the placeholder.
+            let words: Vec<&str> = line.split_whitespace().collect();
+            let described = words.len() > 2 || (words.len() == 2 && !words[1].starts_with('<'));
+            assert!(described, "{cmd}: `{}` has no description", line.trim());
+        }
+    }
+}
+
+#[test]
+fn threads_is_an_option_only_where_it_acts() {
+    for cmd in COMMANDS {
+        let o = labelfuse(&[cmd, "--help"]);
+        let acts = matches!(cmd, "simulate" | "track");
+        assert_eq!(text(&o).contains("--threads"), acts, "{cmd}");
+    }
+    let o = labelfuse(&[
+        "check",
+        "--threads",
+        "2",
+        "--config",
+        bundled("scenario2.toml").to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["--threads"]);
+}
+
+#[test]
+fn a_file_of_the_other_kind_is_named_as_such() {
+    let network = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks/scenario2.toml");
+    let o = labelfuse(&["simulate", "--config", network.to_str().unwrap(), "--runs", "1"]);
+    assert_refused(&o, &["this is a network file", "launch"]);
+    let o = labelfuse(&["launch", "--config", bundled("scenario2.toml").to_str().unwrap()]);
+    assert_refused(&o, &["this is a scenario file", "simulate"]);
+    let o = labelfuse(&[
+        "listen",
+        "--config",
+        bundled("scenario2.toml").to_str().unwrap(),
+        "--count",
+        "1",
+    ]);
+    assert_refused(&o, &["this is a scenario file"]);
+}
+
+#[test]
+fn two_typos_in_one_file_are_both_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = edited_config(dir.path(), |t| {
+        t.replacen("detection_probability =", "detection_probabilty =", 1)
+            .replacen("max_hypotheses = 100", "max_hypothesis = 100", 1)
+    });
+    let o = labelfuse(&["check", "--config", cfg.to_str().unwrap()]);
+    assert_refused(&o, &["sensor.detection_probabilty", "filter.max_hypothesis"]);
 }

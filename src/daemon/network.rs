@@ -7,7 +7,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::eval::Scenario;
 use crate::fusion::WeightRule;
-use crate::io::config::{Checker, ConfigError, Problem, load_scenario, parse_toml, read_file};
+use crate::io::config::{
+    Checker, ConfigError, Problem, load_scenario, looks_like_scenario, parse_toml_lenient, read_file,
+    with_value_problems, wrong_kind,
+};
 use crate::types::Source;
 
 use super::wire::AuthKey;
@@ -293,7 +296,30 @@ impl Network {
     }
 
     pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
-        let config: NetworkConfig = parse_toml(text, file)?;
+        if looks_like_scenario(text) {
+            return Err(wrong_kind(
+                file,
+                "this is a scenario file (it lists [[sensors]] and names no scenario), not a network: \
+                 give it to `simulate`, `track`, `export` or `check`, or give `launch` and `listen` \
+                 a network file (config/networks/) that names it",
+            ));
+        }
+        let config: NetworkConfig = match parse_toml_lenient::<NetworkConfig>(text, file)? {
+            (Some(config), problems) if problems.is_empty() => config,
+            (config, problems) => {
+                // The values can be checked against the sensors of the
+                // scenario when it loads.
+                let values = config.and_then(|c| {
+                    let path = file.parent().unwrap_or(Path::new(".")).join(&c.scenario);
+                    let ids: Vec<u32> = load_scenario(&path).ok()?.sensors.iter().map(|s| s.id).collect();
+                    Some(c.check(&ids))
+                });
+                return Err(ConfigError::Invalid {
+                    file: file.to_path_buf(),
+                    problems: with_value_problems(problems, values),
+                });
+            }
+        };
         let scenario_path = file.parent().unwrap_or(Path::new(".")).join(&config.scenario);
         let scenario = load_scenario(&scenario_path)?;
         let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();

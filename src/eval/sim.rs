@@ -112,6 +112,7 @@ pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
         scans: scenario.scans as usize,
         truth: Some(truth),
         sensors,
+        times: None,
     }
 }
 

@@ -8,6 +8,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::eval::metrics::MetricParams;
@@ -98,6 +99,9 @@ pub struct ScenarioConfig {
     #[serde(default)]
     pub sensor: SensorParams,
     pub sensors: Vec<SensorEntry>,
+    /// The simulated targets; none for a scenario that only runs `track` on
+    /// recorded measurements.
+    #[serde(default)]
     pub targets: Vec<TargetSpec>,
     #[serde(default)]
     pub birth: BirthModel,
@@ -182,21 +186,103 @@ pub fn read_file(file: &Path) -> Result<String, ConfigError> {
     })
 }
 
-/// Deserialises TOML text into `T`, reporting the key path of the first error.
-pub fn parse_toml<T: for<'de> Deserialize<'de>>(text: &str, file: &Path) -> Result<T, ConfigError> {
-    let parse_err = |path: String, message: String| ConfigError::Parse {
+/// Deserialises TOML text into `T`, reporting every problem with its key
+/// path (see [`parse_toml_lenient`]).
+pub fn parse_toml<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T, ConfigError> {
+    match parse_toml_lenient(text, file)? {
+        (Some(value), problems) if problems.is_empty() => Ok(value),
+        (_, problems) => Err(ConfigError::Invalid {
+            file: file.to_path_buf(),
+            problems,
+        }),
+    }
+}
+
+/// Most problems of one file reported in one go: after each type error or
+/// unknown key the offending key is dropped (its default then applies) and
+/// the text parsed again, so a file with two typos names both. Returns the
+/// value parsed without the dropped keys, when there is one, so that its
+/// values can be checked too. A syntax error is reported alone: past it the
+/// text has no structure.
+pub fn parse_toml_lenient<T: DeserializeOwned>(
+    text: &str,
+    file: &Path,
+) -> Result<(Option<T>, Vec<Problem>), ConfigError> {
+    let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Parse {
         file: file.to_path_buf(),
-        path,
-        message,
+        path: "(syntax)".into(),
+        message: one_line(&e, text),
+    })?;
+    let first = match serde_path_to_error::deserialize::<_, T>(de) {
+        Ok(value) => return Ok((Some(value), Vec::new())),
+        Err(e) => e,
     };
-    let de = toml::Deserializer::parse(text).map_err(|e| parse_err("(syntax)".into(), one_line(&e, text)))?;
-    serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = match e.path().to_string() {
-            p if p == "." => "(top level)".to_string(),
-            p => p,
+    let mut problems = vec![Problem {
+        path: path_text(first.path()),
+        message: one_line(first.inner(), text),
+    }];
+    let mut table: toml::Table = text.parse().map_err(|e| ConfigError::Parse {
+        file: file.to_path_buf(),
+        path: "(syntax)".into(),
+        message: one_line(&e, text),
+    })?;
+    let mut error = first.path().clone();
+    // Each round removes one key, so the rounds are bounded by the keys.
+    while remove_at(&mut table, &error) {
+        match serde_path_to_error::deserialize::<_, T>(toml::Value::Table(table.clone())) {
+            Ok(value) => return Ok((Some(value), problems)),
+            Err(e) => {
+                let path = path_text(e.path());
+                if problems.iter().any(|p| p.path == path) {
+                    break;
+                }
+                problems.push(Problem {
+                    path,
+                    message: e.inner().message().trim().to_string(),
+                });
+                error = e.path().clone();
+            }
+        }
+    }
+    Ok((None, problems))
+}
+
+fn path_text(path: &serde_path_to_error::Path) -> String {
+    match path.to_string() {
+        p if p == "." => "(top level)".to_string(),
+        p => p,
+    }
+}
+
+/// Removes the key an error points at; false when it is not a table key
+/// (a missing field, an array element), which cannot be dropped.
+fn remove_at(table: &mut toml::Table, path: &serde_path_to_error::Path) -> bool {
+    use serde_path_to_error::Segment;
+    let segments: Vec<&Segment> = path.iter().collect();
+    let Some((Segment::Map { key }, parents)) = segments.split_last() else {
+        return false;
+    };
+    let mut here = table;
+    let mut rest = parents.iter().peekable();
+    while let Some(segment) = rest.next() {
+        let Segment::Map { key } = segment else {
+            return false;
         };
-        parse_err(path, one_line(e.inner(), text))
-    })
+        // A table's key, or an array of tables' element.
+        let value = match (here.get_mut(key.as_str()), rest.peek()) {
+            (Some(toml::Value::Array(items)), Some(Segment::Seq { index })) => {
+                let index = *index;
+                rest.next();
+                items.get_mut(index)
+            }
+            (value, _) => value,
+        };
+        here = match value {
+            Some(toml::Value::Table(t)) => t,
+            _ => return false,
+        };
+    }
+    here.remove(key.as_str()).is_some()
 }
 
 /// toml's messages carry a multi-line source excerpt; keep the explanation
@@ -532,9 +618,56 @@ impl ScenarioConfig {
     }
 }
 
-/// Parses and validates scenario TOML text (`file` names it in errors).
+/// Parses and validates scenario TOML text (`file` names it in errors),
+/// reporting every problem of the file at once.
 pub fn parse_scenario(text: &str, file: &Path) -> Result<Scenario, ConfigError> {
-    parse_toml::<ScenarioConfig>(text, file)?.build(file)
+    if looks_like_network(text) {
+        return Err(wrong_kind(
+            file,
+            "this is a network file (it names a `scenario` and [[fusion]] nodes), not a scenario: \
+             give it to `launch`, `listen` or `check`, or give `simulate`, `track` and `export` its scenario file",
+        ));
+    }
+    let (config, problems) = parse_toml_lenient::<ScenarioConfig>(text, file)?;
+    match config {
+        Some(config) if problems.is_empty() => config.build(file),
+        config => Err(ConfigError::Invalid {
+            file: file.to_path_buf(),
+            problems: with_value_problems(problems, config.map(|c| c.check())),
+        }),
+    }
+}
+
+/// The parse problems, then the value problems of keys not already named.
+pub fn with_value_problems(mut problems: Vec<Problem>, values: Option<Vec<Problem>>) -> Vec<Problem> {
+    for v in values.into_iter().flatten() {
+        if !problems
+            .iter()
+            .any(|p| v.path.starts_with(&p.path) || p.path.starts_with(&v.path))
+        {
+            problems.push(v);
+        }
+    }
+    problems
+}
+
+/// A file of the other kind (a network where a scenario was expected, or
+/// the reverse), refused with one sentence that says which it is.
+pub fn wrong_kind(file: &Path, message: &str) -> ConfigError {
+    ConfigError::Invalid {
+        file: file.to_path_buf(),
+        problems: vec![Problem {
+            path: "(top level)".into(),
+            message: message.into(),
+        }],
+    }
+}
+
+/// Whether a TOML text is a scenario file: it lists sensors and names no
+/// scenario.
+pub fn looks_like_scenario(text: &str) -> bool {
+    text.parse::<toml::Table>()
+        .is_ok_and(|t| t.contains_key("sensors") && !t.contains_key("scenario"))
 }
 
 /// Reads, parses and validates a scenario file.

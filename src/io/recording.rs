@@ -1,10 +1,12 @@
 //! The measurement recording format of `labelfuse export` and `track`:
-//! CSV with header `scan,sensor,kind,id,x,y,vx,vy`.
+//! CSV with header `scan,sensor,kind,id,x,y,vx,vy,time` (docs/formats.md).
 //!
 //! Kinds: `truth` (sensor empty, id = target id, full state), `target` (a
 //! detection, id = target id), `clutter` (id empty) and `measurement` (a report
 //! of unknown origin, as in any real recording). Measurement rows leave
-//! `vx,vy` empty. Sensors are numbered from 1, scans from 0.
+//! `vx,vy` empty. Sensors are numbered from 1, scans from 0. The `time`
+//! column (s) is optional; when given, every row of a scan has the same time
+//! and times increase with the scan.
 
 use std::io::{Read, Write};
 use std::path::Path;
@@ -23,6 +25,8 @@ struct Row {
     y: f64,
     vx: Option<f64>,
     vy: Option<f64>,
+    #[serde(default)]
+    time: Option<f64>,
 }
 
 /// Why a recording could not be read or written.
@@ -43,6 +47,14 @@ pub enum RecordingError {
     },
     #[error("{file}: no measurement rows")]
     Empty { file: String },
+    #[error("{file}: scan {later} has time {later_time} s, not after scan {earlier} at {earlier_time} s")]
+    TimeOrder {
+        file: String,
+        earlier: usize,
+        earlier_time: f64,
+        later: usize,
+        later_time: f64,
+    },
 }
 
 /// What is wrong with one row.
@@ -66,16 +78,24 @@ pub enum RowProblem {
     Kind(String),
     #[error("scan {0} is past the ceiling of {max} scans", max = crate::io::config::ceilings::SCANS)]
     ScanCeiling(u32),
+    #[error("time must be finite, found {0}")]
+    TimeNotFinite(f64),
+    #[error("scan {scan} has time {found} here but {first} on an earlier row")]
+    TimeDiffers { scan: u32, first: f64, found: f64 },
+    #[error("some rows have a time and others not: give every row a time or none")]
+    TimeMissing,
 }
 
-/// Writes a run's truth and every sensor's reports.
-pub fn write_run(data: &RunData, out: impl Write, file: &str) -> Result<(), RecordingError> {
+/// Writes a run's truth and every sensor's reports, with each scan's time
+/// (`period` Δ apart unless the run has recorded times).
+pub fn write_run(data: &RunData, period: f64, out: impl Write, file: &str) -> Result<(), RecordingError> {
     let csv_err = |cause| RecordingError::Csv {
         file: file.to_string(),
         cause,
     };
     let mut w = csv::Writer::from_writer(out);
     for k in 0..data.scans {
+        let time = Some(data.time(k, period));
         if let Some(truth) = &data.truth {
             for t in &truth.scans[k] {
                 w.serialize(Row {
@@ -87,6 +107,7 @@ pub fn write_run(data: &RunData, out: impl Write, file: &str) -> Result<(), Reco
                     y: t.state[1],
                     vx: Some(t.state[2]),
                     vy: Some(t.state[3]),
+                    time,
                 })
                 .map_err(csv_err)?;
             }
@@ -108,6 +129,7 @@ pub fn write_run(data: &RunData, out: impl Write, file: &str) -> Result<(), Reco
                     y: z.y,
                     vx: None,
                     vy: None,
+                    time,
                 })
                 .map_err(csv_err)?;
             }
@@ -130,6 +152,9 @@ fn parse_row(row: Row) -> Result<Parsed, RowProblem> {
     }
     if !(row.x.is_finite() && row.y.is_finite()) {
         return Err(RowProblem::NotFinite(row.x, row.y));
+    }
+    if let Some(t) = row.time.filter(|t| !t.is_finite()) {
+        return Err(RowProblem::TimeNotFinite(t));
     }
     match row.kind.as_str() {
         "truth" => {
@@ -174,6 +199,9 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
     };
     let headers = reader.headers().map_err(csv_err)?.clone();
     let mut record = csv::StringRecord::new();
+    // Each scan's time, and whether rows have times at all.
+    let mut times: Vec<Option<f64>> = Vec::new();
+    let mut timed: Option<bool> = None;
     while reader.read_record(&mut record).map_err(csv_err)? {
         let line = record.position().map_or(0, |p| p.line());
         let bad = |problem| RecordingError::Row {
@@ -184,7 +212,22 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
         let row: Row = record
             .deserialize(Some(&headers))
             .map_err(|e| bad(RowProblem::Fields(e)))?;
-        match parse_row(row).map_err(bad)? {
+        let (scan, time) = (row.scan, row.time);
+        let parsed = parse_row(row).map_err(bad)?;
+        if *timed.get_or_insert(time.is_some()) != time.is_some() {
+            return Err(bad(RowProblem::TimeMissing));
+        }
+        if let Some(t) = time {
+            let k = scan as usize;
+            if times.len() <= k {
+                times.resize(k + 1, None);
+            }
+            match times[k] {
+                Some(first) if first != t => return Err(bad(RowProblem::TimeDiffers { scan, first, found: t })),
+                _ => times[k] = Some(t),
+            }
+        }
+        match parsed {
             Parsed::Truth(scan, point) => truth_rows.push((scan, point)),
             Parsed::Report(scan, sensor, z, origin) => reports.push((scan, sensor, z, origin)),
         }
@@ -192,7 +235,49 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
     if reports.is_empty() {
         return Err(RecordingError::Empty { file: name });
     }
-    Ok(assemble(truth_rows, reports))
+    let mut data = assemble(truth_rows, reports);
+    if timed == Some(true) {
+        data.times = Some(scan_times(&times, data.scans, &name)?);
+    }
+    Ok(data)
+}
+
+/// Every scan's time from the scans that have rows. A scan with no row at
+/// all (no report from any sensor) gets its time by linear interpolation
+/// between the nearest scans with times, or extrapolation past the ends.
+fn scan_times(times: &[Option<f64>], scans: usize, file: &str) -> Result<Vec<f64>, RecordingError> {
+    let known: Vec<(usize, f64)> = times
+        .iter()
+        .enumerate()
+        .filter_map(|(k, t)| t.map(|t| (k, t)))
+        .collect();
+    for w in known.windows(2) {
+        if w[1].1 <= w[0].1 {
+            return Err(RecordingError::TimeOrder {
+                file: file.to_string(),
+                earlier: w[0].0,
+                earlier_time: w[0].1,
+                later: w[1].0,
+                later_time: w[1].1,
+            });
+        }
+    }
+    Ok((0..scans)
+        .map(|k| {
+            if let Some(Some(t)) = times.get(k) {
+                return *t;
+            }
+            // The nearest known scans on each side (or the two nearest on one).
+            let after = known.iter().position(|&(j, _)| j > k).unwrap_or(known.len());
+            let (a, b) = match (after.checked_sub(1), known.get(after)) {
+                (Some(i), Some(_)) => (known[i], known[after]),
+                (Some(i), None) if i > 0 => (known[i - 1], known[i]),
+                (None, Some(_)) if known.len() > 1 => (known[0], known[1]),
+                _ => return known[0].1,
+            };
+            a.1 + (b.1 - a.1) * (k as f64 - a.0 as f64) / (b.0 - a.0) as f64
+        })
+        .collect())
 }
 
 /// The run of the checked rows: a scan per number up to the largest.
@@ -228,5 +313,10 @@ fn assemble(truth_rows: Vec<(u32, TruthPoint)>, reports: Vec<(u32, u32, Measurem
         }
         t
     });
-    RunData { scans, truth, sensors }
+    RunData {
+        scans,
+        truth,
+        sensors,
+        times: None,
+    }
 }

@@ -46,9 +46,20 @@ pub struct RunData {
     pub truth: Option<Truth>,
     /// `(sensor id, reports per scan)`, in the scenario's sensor order.
     pub sensors: Vec<(u32, Vec<ScanReports>)>,
+    /// Each scan's time (s) when a recording gives it; otherwise scan k is
+    /// at k·Δ.
+    pub times: Option<Vec<f64>>,
 }
 
 impl RunData {
+    /// The time of scan k (s): the recorded one, else k·Δ for the period Δ.
+    pub fn time(&self, k: usize, period: f64) -> f64 {
+        self.times
+            .as_ref()
+            .and_then(|t| t.get(k).copied())
+            .unwrap_or(k as f64 * period)
+    }
+
     /// The reports of sensor `id`, if the data has it.
     pub fn reports(&self, id: u32) -> Option<&[ScanReports]> {
         self.sensors.iter().find(|(s, _)| *s == id).map(|(_, r)| r.as_slice())

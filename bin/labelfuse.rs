@@ -304,12 +304,19 @@ fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, methods: &str
     let evaluation = eval::evaluate(&scenario, runs, &methods, &|| bar.inc(1))?;
     let wall_s = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
-    finish(&scenario, &evaluation, wall_s, out)
+    let data = report::DataSource::Simulated { seed: scenario.seed };
+    finish(&scenario, data, &evaluation, wall_s, out)
 }
 
-fn finish(scenario: &Scenario, evaluation: &Evaluation, wall_s: f64, out: &Path) -> Result<()> {
-    let summary = report::Summary::new(&scenario.name, scenario.seed, wall_s, evaluation);
-    report::write_all(out, &summary, evaluation)?;
+fn finish(
+    scenario: &Scenario,
+    data: report::DataSource,
+    evaluation: &Evaluation,
+    wall_s: f64,
+    out: &Path,
+) -> Result<()> {
+    let summary = report::Summary::new(scenario, data, wall_s, evaluation);
+    report::write_all(out, &summary, evaluation, scenario)?;
     println!(
         "{}: {} run(s) x {} scans in {:.2} s",
         scenario.name, evaluation.runs, evaluation.scans, wall_s
@@ -399,7 +406,9 @@ fn track(config: &Path, measurements: &Path, methods: &str, out: &Path) -> Resul
     let start = Instant::now();
     let evaluation = eval::evaluate_recorded(&scenario, data, &methods)
         .with_context(|| format!("{} with {}", measurements.display(), config.display()))?;
-    finish(&scenario, &evaluation, start.elapsed().as_secs_f64(), out)
+    let name = measurements.display().to_string();
+    let data = report::DataSource::Recorded { measurements: &name };
+    finish(&scenario, data, &evaluation, start.elapsed().as_secs_f64(), out)
 }
 
 fn check(config: &Path) -> Result<()> {
@@ -604,6 +613,7 @@ fn listen(
         None => None,
     };
     let threshold = net.scenario.filter.estimate_threshold;
+    let period = net.scenario.motion.period;
     let mut seen = 0u32;
     consensus::listen(
         &net.config.domain,
@@ -613,7 +623,15 @@ fn listen(
         |scan, tracks, contributors| {
             let estimates = labelfuse::types::extract_estimates(tracks, threshold);
             let mut line = Vec::new();
-            report::write_estimate_line(&mut line, "gci-lsm", scan as usize, &estimates, Some(contributors))?;
+            let time = scan as f64 * period;
+            report::write_estimate_line(
+                &mut line,
+                "gci-lsm",
+                scan as usize,
+                time,
+                &estimates,
+                Some(contributors),
+            )?;
             std::io::stdout().write_all(&line)?;
             if let Some(f) = file.as_mut() {
                 f.write_all(&line)?;

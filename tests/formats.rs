@@ -96,7 +96,8 @@ fn without_a_time_column_scans_are_a_period_apart() {
 #[test]
 fn bad_times_are_refused_with_their_line() {
     let head = "scan,sensor,kind,id,x,y,vx,vy,time\n";
-    let cases: [(&str, fn(&RowProblem) -> bool); 3] = [
+    type Expect = fn(&RowProblem) -> bool;
+    let cases: [(&str, Expect); 3] = [
         ("0,1,measurement,,1,2,,,0\n0,2,measurement,,1,2,,,1\n", |p| {
             matches!(p, RowProblem::TimeDiffers { .. })
         }),
@@ -125,4 +126,107 @@ fn bad_times_are_refused_with_their_line() {
             ..
         })
     ));
+}
+
+fn scenario2() -> labelfuse::eval::Scenario {
+    labelfuse::io::config::load_scenario(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml"))
+        .unwrap()
+}
+
+#[test]
+fn tracks_csv_holds_every_estimate_of_run_0_with_its_covariance() {
+    use labelfuse::eval::{Method, evaluate};
+    let scenario = scenario2();
+    let methods = [Method::Local, Method::GciLsm, Method::GciPhd];
+    let eval = evaluate(&scenario, 1, &methods, &|| ()).unwrap();
+    let mut out = Vec::new();
+    labelfuse::io::report::write_tracks_csv(&mut out, &eval, scenario.motion.period).unwrap();
+    let mut reader = csv::Reader::from_reader(out.as_slice());
+    assert_eq!(
+        reader.headers().unwrap(),
+        &csv::StringRecord::from(labelfuse::io::report::TRACKS_HEADER.to_vec())
+    );
+    let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    let expected: usize = eval
+        .first_output
+        .methods
+        .values()
+        .chain(eval.first_output.sensors.values())
+        .flatten()
+        .map(Vec::len)
+        .sum();
+    assert_eq!(rows.len(), expected);
+    assert!(
+        !eval.first_output.sensors.is_empty(),
+        "the fusion methods keep each sensor's estimates"
+    );
+    let f = |r: &csv::StringRecord, i: usize| r[i].parse::<f64>().unwrap();
+    // Every row is found among the estimates of its method (or sensor) and scan.
+    for r in &rows {
+        let scan: usize = r[3].parse().unwrap();
+        let scans = match &r[0] {
+            "sensor" => &eval.first_output.sensors[&r[1].parse::<u32>().unwrap()],
+            m => &eval.first_output.methods[&Method::parse_list(m).unwrap()[0]],
+        };
+        assert_eq!(f(r, 4), scan as f64 * scenario.motion.period);
+        let found = scans[scan].iter().any(|e| {
+            let label = e
+                .label
+                .map_or(String::new(), |l| format!("{}:{}", l.birth_scan, l.index));
+            label == r[5]
+                && e.state[0] == f(r, 8)
+                && e.state[3] == f(r, 11)
+                && e.covariance[(0, 0)] == f(r, 12)
+                && e.covariance[(0, 1)] == f(r, 13)
+                && e.covariance[(1, 1)] == f(r, 14)
+        });
+        assert!(found, "{r:?}");
+        // A PHD row has a weight and no label or r; an LMB row the reverse.
+        let phd = &r[0] == "gci-phd";
+        assert_eq!(
+            (r[5].is_empty(), r[6].is_empty(), r[7].is_empty()),
+            (phd, phd, !phd),
+            "{r:?}"
+        );
+    }
+}
+
+#[test]
+fn the_spread_over_runs_matches_a_direct_computation() {
+    use labelfuse::eval::Spread;
+    // 11 values: the quantiles at 10/50/90 % fall on order statistics 1, 5, 9.
+    let values = [7.0, 1.0, 3.0, 10.0, 2.0, 8.0, 4.0, 6.0, 5.0, 9.0, 0.0];
+    let s = Spread::of(&values);
+    assert_eq!((s.q10, s.q50, s.q90), (1.0, 5.0, 9.0));
+    // Sample standard deviation of 0..=10: sqrt(110 / 10).
+    assert!((s.std - 11f64.sqrt()).abs() < 1e-12);
+    // Between order statistics: 4 values, q = 0.5 sits halfway between the 2nd and 3rd.
+    assert_eq!(Spread::of(&[4.0, 1.0, 2.0, 3.0]).q50, 2.5);
+    assert_eq!(Spread::of(&[3.0]).std, 0.0);
+}
+
+#[test]
+fn summary_lists_methods_in_run_order_with_parameters_and_spreads() {
+    use labelfuse::eval::{Method, evaluate};
+    use labelfuse::io::report::{DataSource, Summary};
+    let scenario = scenario2();
+    let methods = [Method::GciPhd, Method::Local, Method::GciLsm];
+    let eval = evaluate(&scenario, 3, &methods, &|| ()).unwrap();
+    let summary = Summary::new(&scenario, DataSource::Simulated { seed: scenario.seed }, 1.0, &eval);
+    let text = serde_json::to_string(&summary).unwrap();
+    let names: Vec<&str> = eval.methods.keys().map(|m| m.name()).collect();
+    let at: Vec<usize> = names.iter().map(|n| text.find(&format!("\"{n}\":")).unwrap()).collect();
+    assert!(at.windows(2).all(|w| w[0] < w[1]), "{names:?} out of order in the JSON");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["ospa"]["c"], scenario.metrics.ospa_cutoff);
+    assert_eq!(v["seed"], scenario.seed);
+    assert!(v["revision"].as_str().is_some_and(|r| !r.is_empty()));
+    let local = &v["methods"]["local"];
+    assert!(local["ospa_spread"]["q10"].as_f64().unwrap() <= local["ospa_spread"]["q90"].as_f64().unwrap());
+    assert_eq!(local["ospa_q10"].as_array().unwrap().len(), eval.scans);
+    // Recorded data has no seed.
+    let recorded = Summary::new(&scenario, DataSource::Recorded { measurements: "r.csv" }, 1.0, &eval);
+    let v: serde_json::Value = serde_json::to_value(&recorded).unwrap();
+    assert!(v.get("seed").is_none());
+    assert_eq!(v["data"]["recorded"]["measurements"], "r.csv");
 }

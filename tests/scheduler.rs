@@ -364,10 +364,10 @@ fn the_output_is_read_back_to_resume() {
         sources: sources.clone(),
     }];
     let mut text = Vec::new();
-    ConsensusLine::new(7, &fused, &["sensor/1".into()], 0.5)
+    ConsensusLine::new(7, 7.0, &fused, &["sensor/1".into()], 0.5)
         .write(&mut text)
         .unwrap();
-    ConsensusLine::gap(8).write(&mut text).unwrap();
+    ConsensusLine::gap(8, 8.0).write(&mut text).unwrap();
     text.extend_from_slice(b"{\"method\":\"gci-lsm\",\"sca");
     std::fs::write(&path, &text).unwrap();
     let lines = consensus_log::read(&path).unwrap();
@@ -387,8 +387,8 @@ fn the_output_is_read_back_to_resume() {
     assert_eq!(fused[0].track.label, Label::new(5, 0), "the label was not restored");
 
     let mut text = Vec::new();
-    ConsensusLine::gap(8).write(&mut text).unwrap();
-    ConsensusLine::gap(8).write(&mut text).unwrap();
+    ConsensusLine::gap(8, 8.0).write(&mut text).unwrap();
+    ConsensusLine::gap(8, 8.0).write(&mut text).unwrap();
     std::fs::write(&path, &text).unwrap();
     assert!(consensus_log::read(&path).is_err(), "a repeated scan is refused");
 }

@@ -17,6 +17,9 @@ use crate::types::{FusedTrack, Label, Source};
 pub struct ConsensusLine {
     pub method: String,
     pub scan: u32,
+    /// The scan's time (s); 0 in files written before it was recorded.
+    #[serde(default)]
+    pub time: f64,
     pub tracks: Vec<ConsensusTrack>,
     pub contributors: Vec<String>,
     /// The node published nothing for this scan.
@@ -31,14 +34,18 @@ pub struct ConsensusTrack {
     pub r: f64,
     /// The mean of the heaviest component, `[px, py, vx, vy]`.
     pub x: [f64; 4],
+    /// Its covariance, row by row (absent in files written before it was).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cov: Option<[[f64; 4]; 4]>,
     /// `(source, its label)` of the tracks it was fused from.
     #[serde(default)]
     pub sources: Vec<(Source, [u32; 2])>,
 }
 
 impl ConsensusLine {
-    /// The line of a published consensus: the tracks with `r ≥ threshold`.
-    pub fn new(scan: u32, fused: &[FusedTrack], contributors: &[String], threshold: f64) -> Self {
+    /// The line of a published consensus of scan `scan` at `time` (s): the
+    /// tracks with `r ≥ threshold`.
+    pub fn new(scan: u32, time: f64, fused: &[FusedTrack], contributors: &[String], threshold: f64) -> Self {
         let tracks = fused
             .iter()
             .filter(|f| f.track.existence >= threshold)
@@ -48,6 +55,7 @@ impl ConsensusLine {
                     label: [f.track.label.birth_scan, f.track.label.index],
                     r: f.track.existence,
                     x: [c.mean[0], c.mean[1], c.mean[2], c.mean[3]],
+                    cov: Some(std::array::from_fn(|i| std::array::from_fn(|j| c.cov[(i, j)]))),
                     sources: f.sources.iter().map(|(s, l)| (*s, [l.birth_scan, l.index])).collect(),
                 })
             })
@@ -55,26 +63,31 @@ impl ConsensusLine {
         Self {
             method: "gci-lsm".into(),
             scan,
+            time,
             tracks,
             contributors: contributors.to_vec(),
             gap: false,
         }
     }
 
-    /// The line of a scan that was not fused.
-    pub fn gap(scan: u32) -> Self {
+    /// The line of a scan (at `time`, s) that was not fused.
+    pub fn gap(scan: u32, time: f64) -> Self {
         Self {
             method: "gci-lsm".into(),
             scan,
+            time,
             tracks: Vec::new(),
             contributors: Vec::new(),
             gap: true,
         }
     }
 
+    /// Writes the line with one `write_all`, so that a reader of the file
+    /// (a test, `tail -f`) never sees a line in part, even past a buffer.
     pub fn write(&self, out: &mut impl Write) -> std::io::Result<()> {
-        serde_json::to_writer(&mut *out, self)?;
-        out.write_all(b"\n")
+        let mut line = serde_json::to_vec(self)?;
+        line.push(b'\n');
+        out.write_all(&line)
     }
 }
 

@@ -251,12 +251,13 @@ pub struct JsonlWriter {
     path: PathBuf,
     out: std::io::BufWriter<std::fs::File>,
     threshold: f64,
+    period: f64,
 }
 
 impl JsonlWriter {
     /// Opens `path`, truncated or (a restart) appended to; the lines report
-    /// the tracks with `r ≥ threshold`.
-    pub fn open(path: PathBuf, threshold: f64, append: bool) -> Result<Self, NodeError> {
+    /// the tracks with `r ≥ threshold`, scan k at time k·`period`.
+    pub fn open(path: PathBuf, threshold: f64, period: f64, append: bool) -> Result<Self, NodeError> {
         let file = std::fs::OpenOptions::new()
             .create(true)
             .write(true)
@@ -271,6 +272,7 @@ impl JsonlWriter {
             path,
             out: std::io::BufWriter::new(file),
             threshold,
+            period,
         })
     }
 
@@ -290,11 +292,18 @@ impl ConsensusObserver for JsonlWriter {
         if c.contributors.is_empty() {
             return self.on_gap(c.scan);
         }
-        self.write(&ConsensusLine::new(c.scan, &c.tracks, &c.contributors, self.threshold))
+        let time = c.scan as f64 * self.period;
+        self.write(&ConsensusLine::new(
+            c.scan,
+            time,
+            &c.tracks,
+            &c.contributors,
+            self.threshold,
+        ))
     }
 
     fn on_gap(&mut self, scan: u32) -> Result<(), NodeError> {
-        self.write(&ConsensusLine::gap(scan))
+        self.write(&ConsensusLine::gap(scan, scan as f64 * self.period))
     }
 
     fn finish(&mut self) -> Result<(), NodeError> {
@@ -552,7 +561,13 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
     let mut observers: Vec<Box<dyn ConsensusObserver>> = Vec::new();
     if let Some(path) = &opts.out {
         let threshold = net.scenario.filter.estimate_threshold;
-        observers.push(Box::new(JsonlWriter::open(path.clone(), threshold, opts.resume)?));
+        let period = net.scenario.motion.period;
+        observers.push(Box::new(JsonlWriter::open(
+            path.clone(),
+            threshold,
+            period,
+            opts.resume,
+        )?));
     }
     // Downstream fusion nodes must be subscribed before the first consensus.
     wait_for_subscribers(

@@ -10,6 +10,6 @@ pub mod scenario;
 pub mod sim;
 
 pub use methods::{EvalError, Method, MethodListError, RunOutput, fusion_weights, run_methods};
-pub use montecarlo::{Evaluation, MethodSummary, Scores, evaluate, evaluate_recorded, score};
+pub use montecarlo::{Evaluation, MethodSummary, Scores, Spread, evaluate, evaluate_recorded, quantile, score};
 pub use scenario::{Scenario, Sensor};
 pub use sim::{generate_truth, simulate_run, simulate_sensor_run};

@@ -122,6 +122,54 @@ pub struct MethodSummary {
     pub mean_abs_cardinality_error: Option<f64>,
     /// Mean OSPA(2) over scans and runs (m), for labeled methods.
     pub ospa2: Option<f64>,
+    /// How the runs' mean OSPA spreads over the runs; None without truth.
+    pub ospa_spread: Option<Spread>,
+    /// Per scan, the 10 % and 90 % quantiles of the OSPA over the runs (m):
+    /// the band of the OSPA figure.
+    pub ospa_q10: Vec<f64>,
+    pub ospa_q90: Vec<f64>,
+}
+
+/// The spread of one figure over Monte Carlo runs: standard deviation (with
+/// the n − 1 denominator; 0 for one run) and the 10, 50 and 90 % quantiles.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Spread {
+    pub std: f64,
+    pub q10: f64,
+    pub q50: f64,
+    pub q90: f64,
+}
+
+impl Spread {
+    /// The spread of `values` (at least one).
+    pub fn of(values: &[f64]) -> Self {
+        let m = mean(values);
+        let n = values.len();
+        let var = values.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (n.max(2) - 1) as f64;
+        let mut sorted = values.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        Self {
+            std: if n > 1 { var.sqrt() } else { 0.0 },
+            q10: quantile(&sorted, 0.1),
+            q50: quantile(&sorted, 0.5),
+            q90: quantile(&sorted, 0.9),
+        }
+    }
+}
+
+/// The q-quantile of sorted values, interpolated linearly between the order
+/// statistics at positions q·(n − 1) (Hyndman and Fan's definition 7, the
+/// default of NumPy and R).
+pub fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let Some(&last) = sorted.last() else {
+        return f64::NAN;
+    };
+    let h = q * (sorted.len() - 1) as f64;
+    let (i, frac) = (h.floor() as usize, h - h.floor());
+    match sorted.get(i + 1) {
+        Some(&next) => sorted[i] + frac * (next - sorted[i]),
+        None => last,
+    }
 }
 
 /// The result of an evaluation.
@@ -173,7 +221,23 @@ fn summarise(
                 .map(|s| s.ospa2.as_ref())
                 .collect::<Option<Vec<_>>>()
                 .map(|rows| mean(&per_scan_mean(rows.into_iter(), scans)));
+            let run_means: Vec<f64> = scores.iter().map(|s| mean(&s.ospa)).collect();
+            let band = |q: f64| -> Vec<f64> {
+                if !has_truth {
+                    return Vec::new();
+                }
+                (0..scans)
+                    .map(|k| {
+                        let mut at_k: Vec<f64> = scores.iter().filter_map(|s| s.ospa.get(k).copied()).collect();
+                        at_k.sort_by(f64::total_cmp);
+                        quantile(&at_k, q)
+                    })
+                    .collect()
+            };
             let summary = MethodSummary {
+                ospa_spread: (has_truth && !run_means.is_empty()).then(|| Spread::of(&run_means)),
+                ospa_q10: band(0.1),
+                ospa_q90: band(0.9),
                 mean_ospa: has_truth.then(|| mean(&ospa)),
                 ospa: if has_truth { ospa } else { Vec::new() },
                 cardinality: per_scan_mean(scores.iter().map(|s| &s.cardinality), scans),

@@ -155,6 +155,7 @@ pub fn intensity_estimates(intensity: &Mixture<4>) -> Vec<Estimate> {
             label: None,
             existence: c.weight.min(1.0),
             state: c.mean,
+            covariance: c.cov,
         })
         .collect()
 }

@@ -1,10 +1,12 @@
 //! Files in and out: scenario files ([`config`]), measurement recordings
 //! ([`recording`]), and an evaluation's reports ([`report`]) and figures
-//! (`plots`, feature `plots`). Above [`crate::eval`]: it builds its
+//! (`plots`) and `report.html` (`html`, both feature `plots`). Above [`crate::eval`]: it builds its
 //! scenarios and writes its results.
 
 pub mod config;
 pub mod generate;
+#[cfg(feature = "plots")]
+pub mod html;
 #[cfg(feature = "plots")]
 pub mod plots;
 pub mod recording;

@@ -1,5 +1,11 @@
 //! The SVG figures of an evaluation (feature `plots`): the paper's OSPA and
 //! cardinality curves, and run 0 in the plane.
+//!
+//! Made to be read at a glance: the legend sits outside the plot area, the
+//! OSPA axis is logarithmic (methods a few metres apart stay apart next to
+//! the 100 m cut-off) with the 10–90 % band over the runs, counts have
+//! integer ticks, the truth is drawn dashed on top, and tracks are coloured
+//! by label, the same label in the same colour in every panel.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -7,24 +13,13 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::eval::Evaluation;
-use crate::types::Estimate;
+use crate::types::{Estimate, Label};
 
 /// A drawing failure, with its cause.
 pub type PlotError = Box<dyn std::error::Error + Send + Sync>;
 
-/// Draws the legend and writes the SVG.
-fn finish_chart<'a, X: Ranged, Y: Ranged>(
-    root: &DrawingArea<SVGBackend<'a>, plotters::coord::Shift>,
-    chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>,
-) -> Result<(), PlotError> {
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
-    root.present()?;
-    Ok(())
-}
+const FONT: &str = "sans-serif";
+const LEGEND_WIDTH: u32 = 180;
 
 fn series_color(i: usize) -> RGBColor {
     const COLORS: [RGBColor; 8] = [
@@ -40,74 +35,266 @@ fn series_color(i: usize) -> RGBColor {
     COLORS[i % COLORS.len()]
 }
 
-/// A per-scan line plot with one curve per method (and a dashed truth).
-pub fn line_plot(
+/// Distinct hues for labels (no grey: grey is the truth's and the PHD's).
+const LABEL_COLORS: [RGBColor; 19] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(57, 59, 121),
+    RGBColor(173, 73, 74),
+    RGBColor(99, 121, 57),
+    RGBColor(140, 109, 49),
+    RGBColor(123, 65, 115),
+    RGBColor(82, 84, 163),
+    RGBColor(206, 109, 189),
+    RGBColor(49, 130, 189),
+    RGBColor(230, 85, 13),
+    RGBColor(49, 163, 84),
+];
+
+/// Every label's colour: labels numbered in order of first appearance over
+/// all panels, so that a label has one colour in every panel and the labels
+/// of one panel differ unless it has more than 19.
+fn label_colors<'a>(layers: impl Iterator<Item = &'a [Vec<Estimate>]>) -> BTreeMap<Label, RGBColor> {
+    let mut colors = BTreeMap::new();
+    for e in layers.flatten().flatten() {
+        if let Some(l) = e.label {
+            let next = LABEL_COLORS[colors.len() % LABEL_COLORS.len()];
+            colors.entry(l).or_insert(next);
+        }
+    }
+    colors
+}
+
+/// Integer tick positions from 0 to `max` (at most about 12 of them).
+fn integer_ticks(max: f64) -> Vec<f64> {
+    let top = max.ceil().max(1.0);
+    let step = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0]
+        .into_iter()
+        .find(|s| top / s <= 12.0)
+        .unwrap_or_else(|| (top / 10.0).ceil());
+    (0..=(top / step) as usize).map(|i| i as f64 * step).collect()
+}
+
+/// One legend entry: a line or a dashed line, and its name.
+struct Entry<'n> {
+    name: &'n str,
+    color: RGBColor,
+    dashed: bool,
+}
+
+/// Draws the legend in its own area, right of the plot.
+fn draw_legend(area: &DrawingArea<SVGBackend, plotters::coord::Shift>, entries: &[Entry]) -> Result<(), PlotError> {
+    for (i, e) in entries.iter().enumerate() {
+        let y = 50 + 22 * i as i32;
+        if e.dashed {
+            for x in (4..28).step_by(8) {
+                area.draw(&PathElement::new(vec![(x, y), (x + 4, y)], e.color.stroke_width(2)))?;
+            }
+        } else {
+            area.draw(&PathElement::new(vec![(4, y), (28, y)], e.color.stroke_width(2)))?;
+        }
+        area.draw(&Text::new(e.name.to_string(), (34, y - 7), (FONT, 14)))?;
+    }
+    Ok(())
+}
+
+/// The OSPA per scan, one curve per method over its 10–90 % band across the
+/// runs (no band for one run), on a logarithmic axis up to the cut-off.
+pub fn ospa_plot(
     path: &Path,
     title: &str,
-    y_label: &str,
+    names: &[&str],
+    mean: &[&[f64]],
+    band: &[(&[f64], &[f64])],
+    cutoff: f64,
+) -> Result<(), PlotError> {
+    let scans = mean.iter().map(|c| c.len()).max().unwrap_or(0).max(2);
+    // From the decade below the smallest positive value to the cut-off.
+    let smallest = mean
+        .iter()
+        .copied()
+        .chain(band.iter().map(|b| b.0))
+        .flat_map(|c| c.iter().copied())
+        .filter(|&v| v > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let lo = if smallest.is_finite() {
+        10f64.powf(smallest.log10().floor()).max(cutoff * 1e-4)
+    } else {
+        cutoff * 1e-2
+    };
+    let hi = cutoff * 1.2;
+    let clamp = move |v: f64| v.clamp(lo, hi);
+    let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (plot, legend) = root.split_horizontally(900 - LEGEND_WIDTH);
+    let mut chart = ChartBuilder::on(&plot)
+        .caption(title, (FONT, 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..(scans - 1) as f64, (lo..hi).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc("scan")
+        .y_desc("OSPA (m, log scale)")
+        .x_labels(x_labels(scans))
+        .x_label_formatter(&integer_label)
+        .y_labels(12)
+        .y_label_formatter(&|v| format!("{v}"))
+        .draw()?;
+    for (i, (q10, q90)) in band.iter().enumerate() {
+        if q10.is_empty() {
+            continue;
+        }
+        let points: Vec<(f64, f64)> = q10
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| (k as f64, clamp(v)))
+            .chain(q90.iter().enumerate().rev().map(|(k, &v)| (k as f64, clamp(v))))
+            .collect();
+        chart.draw_series(std::iter::once(Polygon::new(
+            points,
+            series_color(i).mix(0.15).filled(),
+        )))?;
+    }
+    for (i, col) in mean.iter().enumerate() {
+        chart.draw_series(LineSeries::new(
+            col.iter().enumerate().map(|(k, &v)| (k as f64, clamp(v))),
+            series_color(i).stroke_width(2),
+        ))?;
+    }
+    let mut entries: Vec<Entry> = names
+        .iter()
+        .enumerate()
+        .map(|(i, name)| Entry {
+            name,
+            color: series_color(i),
+            dashed: false,
+        })
+        .collect();
+    if band.iter().any(|b| !b.0.is_empty()) {
+        entries.push(Entry {
+            name: "band: 10-90 % runs",
+            color: RGBColor(200, 200, 200),
+            dashed: false,
+        });
+    }
+    draw_legend(&legend, &entries)?;
+    root.present()?;
+    Ok(())
+}
+
+/// How many scan ticks to ask for: with at most this many, the axis steps
+/// by a whole number of scans.
+fn x_labels(scans: usize) -> usize {
+    integer_ticks((scans - 1) as f64).len()
+}
+
+/// A tick label for a count: the integer, or nothing between integers.
+fn integer_label(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        format!("{v:.0}")
+    } else {
+        String::new()
+    }
+}
+
+/// The mean estimated cardinality per scan, one curve per method, and the
+/// true cardinality dashed on top; integer ticks on both axes.
+pub fn cardinality_plot(
+    path: &Path,
+    title: &str,
     names: &[&str],
     columns: &[&[f64]],
     truth: Option<&[f64]>,
 ) -> Result<(), PlotError> {
-    let scans = columns.iter().map(|c| c.len()).max().unwrap_or(0).max(1);
+    let scans = columns.iter().map(|c| c.len()).max().unwrap_or(0).max(2);
     let y_max = columns
         .iter()
         .flat_map(|c| c.iter())
         .chain(truth.into_iter().flatten())
-        .fold(1.0f64, |a, &b| a.max(b))
-        * 1.1;
-    let root = SVGBackend::new(path, (800, 480)).into_drawing_area();
-    let draw = || -> Result<(), PlotError> {
-        root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0f64..(scans - 1).max(1) as f64, 0f64..y_max)?;
-        chart.configure_mesh().x_desc("scan").y_desc(y_label).draw()?;
-        if let Some(t) = truth {
-            chart
-                .draw_series(LineSeries::new(
-                    t.iter().enumerate().map(|(k, &v)| (k as f64, v)),
-                    BLACK.stroke_width(1),
-                ))?
-                .label("truth")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-        }
-        for (i, (name, col)) in names.iter().zip(columns).enumerate() {
-            let color = series_color(i);
-            chart
-                .draw_series(LineSeries::new(
-                    col.iter().enumerate().map(|(k, &v)| (k as f64, v)),
-                    color.stroke_width(2),
-                ))?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-        }
-        finish_chart(&root, &mut chart)
-    };
-    draw()
+        .fold(1.0f64, |a, &b| a.max(b));
+    let y_ticks = integer_ticks(y_max * 1.1);
+    let y_top = *y_ticks.last().expect("at least 0 and 1");
+    let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (plot, legend) = root.split_horizontally(900 - LEGEND_WIDTH);
+    let mut chart = ChartBuilder::on(&plot)
+        .caption(title, (FONT, 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..(scans - 1) as f64, 0f64..y_top)?;
+    chart
+        .configure_mesh()
+        .x_desc("scan")
+        .y_desc("targets (mean over runs)")
+        .x_labels(x_labels(scans))
+        .x_label_formatter(&integer_label)
+        .y_labels(y_ticks.len())
+        .y_label_formatter(&integer_label)
+        .draw()?;
+    for (i, col) in columns.iter().enumerate() {
+        chart.draw_series(LineSeries::new(
+            col.iter().enumerate().map(|(k, &v)| (k as f64, v)),
+            series_color(i).stroke_width(2),
+        ))?;
+    }
+    let mut entries: Vec<Entry> = names
+        .iter()
+        .enumerate()
+        .map(|(i, name)| Entry {
+            name,
+            color: series_color(i),
+            dashed: false,
+        })
+        .collect();
+    if let Some(t) = truth {
+        chart.draw_series(DashedLineSeries::new(
+            t.iter().enumerate().map(|(k, &v)| (k as f64, v)),
+            6,
+            4,
+            BLACK.stroke_width(2),
+        ))?;
+        entries.push(Entry {
+            name: "truth",
+            color: BLACK,
+            dashed: true,
+        });
+    }
+    draw_legend(&legend, &entries)?;
+    root.present()?;
+    Ok(())
 }
 
-/// Run 0 in the plane, one panel per sensor's local estimates and per
-/// method's estimates, each over the truth (the paper's Fig. 4 a–c).
-pub fn track_plot(path: &Path, eval: &Evaluation) -> Result<(), PlotError> {
+/// One panel of the track plot: its title and its estimates per scan.
+type Layer<'a> = (String, &'a [Vec<Estimate>]);
+
+/// Run 0 in the plane (the paper's Fig. 4 a–c): one panel per sensor's
+/// local estimates and per method's estimates, tracks coloured by label
+/// (consensus labels for the fusion methods, PHD estimates in grey), over
+/// the truth when it is known, with the sensors' positions.
+pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[(u32, [f64; 2])]) -> Result<(), PlotError> {
     let data = &eval.first_data;
-    let layers: Vec<(String, &Vec<Vec<Estimate>>)> = eval
+    let layers: Vec<Layer> = eval
         .first_output
         .sensors
         .iter()
-        .map(|(id, est)| (format!("sensor {id} (local LMB)"), est))
+        .map(|(id, est)| (format!("sensor {id} (local LMB)"), est.as_slice()))
         .chain(
             eval.first_output
                 .methods
                 .iter()
-                .map(|(m, est)| (m.name().to_string(), est)),
+                .map(|(m, est)| (m.name().to_string(), est.as_slice())),
         )
         .collect();
-    let mut xs: Vec<f64> = Vec::new();
-    let mut ys: Vec<f64> = Vec::new();
     let points = data
         .truth
         .iter()
@@ -116,59 +303,85 @@ pub fn track_plot(path: &Path, eval: &Evaluation) -> Result<(), PlotError> {
             layers
                 .iter()
                 .flat_map(|(_, e)| e.iter().flatten().map(|e| (e.state[0], e.state[1]))),
-        );
+        )
+        .chain(sensors.iter().map(|(_, p)| (p[0], p[1])));
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for (x, y) in points {
-        xs.push(x);
-        ys.push(y);
+        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
     }
-    let range = |v: &[f64]| {
-        let (lo, hi) = v
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
-        if lo.is_finite() {
-            (lo - 50.0, hi + 50.0)
-        } else {
-            (-1000.0, 1000.0)
-        }
-    };
-    let ((x0, x1), (y0, y1)) = (range(&xs), range(&ys));
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (-1000.0, 1000.0, -1000.0, 1000.0);
+    }
+    let pad = 0.05 * (x1 - x0).max(y1 - y0).max(100.0);
+    let (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
     let mut truth_lines: BTreeMap<u32, Vec<(f64, f64)>> = BTreeMap::new();
     if let Some(t) = &data.truth {
         for p in t.scans.iter().flatten() {
             truth_lines.entry(p.id).or_default().push((p.state[0], p.state[1]));
         }
     }
+    let colors = label_colors(layers.iter().map(|(_, e)| *e));
+    let title = if data.truth.is_some() {
+        "Run 0: tracks coloured by label (dots, one per scan) over the truth (grey lines); sensors as triangles"
+    } else {
+        "Run 0: tracks coloured by label (dots, one per scan); no truth in the data; sensors as triangles"
+    };
     let cols = layers.len().clamp(1, 3);
     let rows = layers.len().div_ceil(cols).max(1);
-    let root = SVGBackend::new(path, (420 * cols as u32, 420 * rows as u32 + 30)).into_drawing_area();
-    let draw = || -> Result<(), PlotError> {
-        root.fill(&WHITE)?;
-        let root = root.titled("Run 0: estimates (dots) against the truth (lines)", ("sans-serif", 20))?;
-        for (i, (panel, (name, est))) in root.split_evenly((rows, cols)).iter().zip(&layers).enumerate() {
-            let mut chart = ChartBuilder::on(panel)
-                .caption(name.as_str(), ("sans-serif", 16))
-                .margin(8)
-                .x_label_area_size(30)
-                .y_label_area_size(44)
-                .build_cartesian_2d(x0..x1, y0..y1)?;
-            chart
-                .configure_mesh()
-                .x_desc("x (m)")
-                .y_desc("y (m)")
-                .light_line_style(WHITE)
-                .draw()?;
-            for line in truth_lines.values() {
-                chart.draw_series(LineSeries::new(line.iter().copied(), BLACK.stroke_width(1)))?;
-            }
-            let color = series_color(i);
-            chart.draw_series(
-                est.iter()
-                    .flatten()
-                    .map(|e| Circle::new((e.state[0], e.state[1]), 2, color.filled())),
-            )?;
+    let root = SVGBackend::new(path, (440 * cols as u32, 440 * rows as u32 + 36)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, (FONT, 16))?;
+    for (panel, (name, est)) in root.split_evenly((rows, cols)).iter().zip(&layers) {
+        let mut chart = ChartBuilder::on(panel)
+            .caption(name.as_str(), (FONT, 16))
+            .margin(8)
+            .x_label_area_size(30)
+            .y_label_area_size(48)
+            .build_cartesian_2d(x0..x1, y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .x_labels(5)
+            .y_labels(7)
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .light_line_style(WHITE)
+            .draw()?;
+        let grey = RGBColor(170, 170, 170);
+        for line in truth_lines.values() {
+            chart.draw_series(LineSeries::new(line.iter().copied(), grey.stroke_width(1)))?;
         }
-        root.present()?;
-        Ok(())
-    };
-    draw()
+        // Each label's estimates joined in scan order, then its dots.
+        let mut by_label: BTreeMap<Label, Vec<(f64, f64)>> = BTreeMap::new();
+        for e in est.iter().flatten() {
+            if let Some(l) = e.label {
+                by_label.entry(l).or_default().push((e.state[0], e.state[1]));
+            }
+        }
+        for (label, track) in &by_label {
+            let color = colors[label];
+            chart.draw_series(LineSeries::new(track.iter().copied(), color.mix(0.6).stroke_width(1)))?;
+            chart.draw_series(track.iter().map(|&p| Circle::new(p, 2, color.filled())))?;
+        }
+        let unlabeled = est.iter().flatten().filter(|e| e.label.is_none());
+        chart
+            .draw_series(unlabeled.map(|e| Circle::new((e.state[0], e.state[1]), 2, RGBColor(90, 90, 90).filled())))?;
+        for (id, p) in sensors {
+            chart.draw_series(std::iter::once(TriangleMarker::new((p[0], p[1]), 7, BLACK.filled())))?;
+            chart.draw_series(std::iter::once(
+                EmptyElement::at((p[0], p[1])) + Text::new(format!("S{id}"), (9, -6), (FONT, 13).into_font()),
+            ))?;
+        }
+        if est.iter().all(Vec::is_empty) {
+            let (w, h) = panel.dim_in_pixel();
+            panel.draw(&Text::new(
+                "no estimates",
+                (w as i32 / 2 - 40, h as i32 / 2),
+                (FONT, 18).into_font().color(&RED),
+            ))?;
+        }
+    }
+    root.present()?;
+    Ok(())
 }

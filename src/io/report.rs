@@ -1,15 +1,15 @@
-//! Writing an evaluation's outputs: `summary.json`, `ospa.csv`,
-//! `cardinality.csv`, `estimates.jsonl` and (with the `plots` feature)
-//! `ospa.svg`, `cardinality.svg` and `tracks.svg`.
+//! Writing an evaluation's outputs (docs/formats.md): `summary.json`,
+//! `ospa.csv`, `cardinality.csv`, `estimates.jsonl`, `tracks.csv` and (with
+//! the `plots` feature) `ospa.svg`, `cardinality.svg`, `tracks.svg` and
+//! `report.html`.
 
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::eval::{Evaluation, MethodSummary};
+use crate::eval::{Evaluation, MethodSummary, Scenario};
 use crate::types::Estimate;
 
 /// Why an output could not be written.
@@ -30,26 +30,76 @@ fn write_err(file: &Path, e: impl Into<Box<dyn std::error::Error + Send + Sync>>
     }
 }
 
-/// `summary.json`, as the README documents it.
+/// Where an evaluation's data came from.
+#[derive(Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DataSource<'a> {
+    /// Monte Carlo runs simulated from the scenario with this seed.
+    Simulated { seed: u64 },
+    /// One recording (the file as given on the command line).
+    Recorded { measurements: &'a str },
+}
+
+/// The OSPA's parameters, as the figures were computed.
+#[derive(Serialize)]
+pub struct OspaParams {
+    /// p, the order.
+    pub p: f64,
+    /// c, the cut-off (m).
+    pub c: f64,
+    /// The OSPA(2) window (scans).
+    pub ospa2_window: usize,
+}
+
+/// `summary.json`, as docs/formats.md documents it.
 #[derive(Serialize)]
 pub struct Summary<'a> {
     pub scenario: &'a str,
+    /// The labelfuse version and the git revision it was built from.
+    pub labelfuse: &'static str,
+    pub revision: &'static str,
+    pub data: DataSource<'a>,
+    /// The seed of simulated data (absent for recorded data).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
     pub runs: usize,
     pub scans: usize,
-    pub seed: u64,
+    /// Δ, the scan period (s).
+    pub period_s: f64,
     pub wall_s: f64,
+    pub ospa: OspaParams,
     pub truth_cardinality: Option<&'a [usize]>,
-    pub methods: BTreeMap<&'static str, &'a MethodSummary>,
+    /// Per method, in the order the methods ran (that of the CSV columns).
+    #[serde(serialize_with = "in_order")]
+    pub methods: Vec<(&'static str, &'a MethodSummary)>,
+}
+
+/// A JSON object whose keys keep the given order.
+fn in_order<S: serde::Serializer>(methods: &[(&'static str, &MethodSummary)], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_map(methods.iter().map(|(k, v)| (*k, *v)))
 }
 
 impl<'a> Summary<'a> {
-    pub fn new(scenario: &'a str, seed: u64, wall_s: f64, eval: &'a Evaluation) -> Self {
+    pub fn new(scenario: &'a Scenario, data: DataSource<'a>, wall_s: f64, eval: &'a Evaluation) -> Self {
+        let m = &scenario.metrics;
         Self {
-            scenario,
+            scenario: &scenario.name,
+            labelfuse: env!("CARGO_PKG_VERSION"),
+            revision: env!("LABELFUSE_GIT_REVISION"),
+            seed: match data {
+                DataSource::Simulated { seed } => Some(seed),
+                DataSource::Recorded { .. } => None,
+            },
+            data,
             runs: eval.runs,
             scans: eval.scans,
-            seed,
+            period_s: scenario.motion.period,
             wall_s,
+            ospa: OspaParams {
+                p: m.ospa_order,
+                c: m.ospa_cutoff,
+                ospa2_window: m.ospa2_window,
+            },
             truth_cardinality: eval.truth_cardinality.as_deref(),
             methods: eval.methods.iter().map(|(m, s)| (m.name(), s)).collect(),
         }
@@ -61,38 +111,56 @@ impl<'a> Summary<'a> {
 struct EstimateLine<'a> {
     method: &'a str,
     scan: usize,
+    /// The scan's time (s).
+    time: f64,
     tracks: Vec<TrackLine>,
     #[serde(skip_serializing_if = "Option::is_none")]
     contributors: Option<&'a [String]>,
 }
 
+/// One estimate: a labeled track with its existence `r`, or an unlabeled
+/// PHD component with its `weight`.
 #[derive(Serialize)]
 struct TrackLine {
+    #[serde(skip_serializing_if = "Option::is_none")]
     label: Option<[u32; 2]>,
-    r: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    r: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    weight: Option<f64>,
     x: [f64; 4],
+    /// The state covariance, row by row.
+    cov: [[f64; 4]; 4],
 }
 
-/// Writes one `estimates.jsonl` line: `{"method","scan","tracks":[..]}`,
+impl From<&Estimate> for TrackLine {
+    fn from(e: &Estimate) -> Self {
+        let labeled = e.label.is_some();
+        Self {
+            label: e.label.map(|l| [l.birth_scan, l.index]),
+            r: labeled.then_some(e.existence),
+            weight: (!labeled).then_some(e.existence),
+            x: [e.state[0], e.state[1], e.state[2], e.state[3]],
+            cov: std::array::from_fn(|i| std::array::from_fn(|j| e.covariance[(i, j)])),
+        }
+    }
+}
+
+/// Writes one `estimates.jsonl` line: `{"method","scan","time","tracks":[..]}`,
 /// plus `"contributors"` when given (consensus of a fusion node).
 pub fn write_estimate_line(
     out: &mut impl Write,
     method: &str,
     scan: usize,
+    time: f64,
     estimates: &[Estimate],
     contributors: Option<&[String]>,
 ) -> std::io::Result<()> {
     let line = EstimateLine {
         method,
         scan,
-        tracks: estimates
-            .iter()
-            .map(|e| TrackLine {
-                label: e.label.map(|l| [l.birth_scan, l.index]),
-                r: e.existence,
-                x: [e.state[0], e.state[1], e.state[2], e.state[3]],
-            })
-            .collect(),
+        time,
+        tracks: estimates.iter().map(TrackLine::from).collect(),
         contributors,
     };
     serde_json::to_writer(&mut *out, &line)?;
@@ -100,15 +168,68 @@ pub fn write_estimate_line(
 }
 
 /// Writes one `estimates.jsonl` line per scan of one method.
-pub fn write_estimate_lines(out: &mut impl Write, method: &str, scans: &[Vec<Estimate>]) -> std::io::Result<()> {
+pub fn write_estimate_lines(
+    out: &mut impl Write,
+    method: &str,
+    scans: &[Vec<Estimate>],
+    time: impl Fn(usize) -> f64,
+) -> std::io::Result<()> {
     for (scan, est) in scans.iter().enumerate() {
-        write_estimate_line(out, method, scan, est, None)?;
+        write_estimate_line(out, method, scan, time(scan), est, None)?;
     }
     Ok(())
 }
 
+/// The columns of `tracks.csv`.
+pub const TRACKS_HEADER: [&str; 15] = [
+    "method", "sensor", "run", "scan", "time", "label", "r", "weight", "x", "y", "vx", "vy", "pxx", "pxy", "pyy",
+];
+
+/// Writes `tracks.csv`: one row per estimate of run 0, every method's and
+/// (method `sensor`, with the sensor's id) every sensor's local LMB
+/// estimates. Labels are `k:i`; a PHD row has an empty label and `r` and
+/// its component weight in `weight`.
+pub fn write_tracks_csv(out: impl Write, eval: &Evaluation, period: f64) -> Result<(), csv::Error> {
+    let mut w = csv::Writer::from_writer(out);
+    w.write_record(TRACKS_HEADER)?;
+    let data = &eval.first_data;
+    let methods = eval.first_output.methods.iter().map(|(m, e)| (m.name(), None, e));
+    let sensors = eval.first_output.sensors.iter().map(|(id, e)| ("sensor", Some(*id), e));
+    let num = |v: f64| format!("{v}");
+    for (method, sensor, scans) in methods.chain(sensors) {
+        for (k, estimates) in scans.iter().enumerate() {
+            for e in estimates {
+                let (label, r, weight) = match e.label {
+                    Some(l) => (format!("{}:{}", l.birth_scan, l.index), num(e.existence), String::new()),
+                    None => (String::new(), String::new(), num(e.existence)),
+                };
+                let p = &e.covariance;
+                w.write_record([
+                    method.to_string(),
+                    sensor.map_or(String::new(), |s| s.to_string()),
+                    "0".to_string(),
+                    k.to_string(),
+                    num(data.time(k, period)),
+                    label,
+                    r,
+                    weight,
+                    num(e.state[0]),
+                    num(e.state[1]),
+                    num(e.state[2]),
+                    num(e.state[3]),
+                    num(p[(0, 0)]),
+                    num(p[(0, 1)]),
+                    num(p[(1, 1)]),
+                ])?;
+            }
+        }
+    }
+    w.flush()?;
+    Ok(())
+}
+
 /// Writes every output of an evaluation into `dir` (created if needed).
-pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation) -> Result<(), ReportError> {
+pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Scenario) -> Result<(), ReportError> {
     std::fs::create_dir_all(dir).map_err(|e| write_err(dir, e))?;
     let path = dir.join("summary.json");
     let text = serde_json::to_string_pretty(summary).map_err(|e| write_err(&path, e))?;
@@ -122,7 +243,20 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation) -> Result<(),
         #[cfg(feature = "plots")]
         {
             let path = dir.join("ospa.svg");
-            super::plots::line_plot(&path, "OSPA (p = 1, c = 100 m)", "OSPA (m)", &names, &ospa, None)
+            let band: Vec<(&[f64], &[f64])> = eval
+                .methods
+                .values()
+                .map(|s| match eval.runs {
+                    1 => (&[][..], &[][..]),
+                    _ => (s.ospa_q10.as_slice(), s.ospa_q90.as_slice()),
+                })
+                .collect();
+            let m = &scenario.metrics;
+            let title = format!(
+                "OSPA per scan (p = {}, c = {} m), mean over {} run(s)",
+                m.ospa_order, m.ospa_cutoff, eval.runs
+            );
+            super::plots::ospa_plot(&path, &title, &names, &ospa, &band, m.ospa_cutoff)
                 .map_err(|e| write_err(&path, e))?;
         }
     }
@@ -134,18 +268,33 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation) -> Result<(),
     #[cfg(feature = "plots")]
     {
         let path = dir.join("cardinality.svg");
-        super::plots::line_plot(&path, "Cardinality", "targets", &names, &card, truth.as_deref())
+        let title = format!("Cardinality per scan, mean over {} run(s)", eval.runs);
+        super::plots::cardinality_plot(&path, &title, &names, &card, truth.as_deref())
             .map_err(|e| write_err(&path, e))?;
         let path = dir.join("tracks.svg");
-        super::plots::track_plot(&path, eval).map_err(|e| write_err(&path, e))?;
+        let sensors: Vec<(u32, [f64; 2])> = scenario
+            .sensors
+            .iter()
+            .filter_map(|s| Some((s.id, s.position?)))
+            .collect();
+        super::plots::track_plot(&path, eval, &sensors).map_err(|e| write_err(&path, e))?;
+        let path = dir.join("report.html");
+        let page = super::html::report_page(dir, summary, eval).map_err(|e| write_err(&path, e))?;
+        std::fs::write(&path, page).map_err(|e| write_err(&path, e))?;
     }
 
     let path = dir.join("estimates.jsonl");
     let mut out = BufWriter::new(File::create(&path).map_err(|e| write_err(&path, e))?);
+    let period = scenario.motion.period;
     for (m, scans) in &eval.first_output.methods {
-        write_estimate_lines(&mut out, m.name(), scans).map_err(|e| write_err(&path, e))?;
+        write_estimate_lines(&mut out, m.name(), scans, |k| eval.first_data.time(k, period))
+            .map_err(|e| write_err(&path, e))?;
     }
-    out.flush().map_err(|e| write_err(&path, e))
+    out.flush().map_err(|e| write_err(&path, e))?;
+
+    let path = dir.join("tracks.csv");
+    let file = File::create(&path).map_err(|e| write_err(&path, e))?;
+    write_tracks_csv(BufWriter::new(file), eval, period).map_err(|e| write_err(&path, e))
 }
 
 /// One row per scan, one column per method (and `truth` when given).

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::State;
+use super::{State, StateCov};
 use crate::numerics::gaussian::Mixture;
 
 /// A track label `ℓ = (k, i)`: birth scan k and index i among the births of
@@ -37,12 +37,14 @@ pub struct Track {
 }
 
 /// A reported target: label (None for unlabeled filters such as the PHD),
-/// existence probability (or PHD weight) and state.
+/// existence probability (or PHD weight, capped at 1), state and its
+/// covariance (of the component the state is the mean of).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Estimate {
     pub label: Option<Label>,
     pub existence: f64,
     pub state: State,
+    pub covariance: StateCov,
 }
 
 /// Tracks with `r ≥ threshold`, each reported at the mean of its heaviest
@@ -56,6 +58,7 @@ pub fn extract_estimates(tracks: &[Track], threshold: f64) -> Vec<Estimate> {
                 label: Some(t.label),
                 existence: t.existence,
                 state: c.mean,
+                covariance: c.cov,
             })
         })
         .collect()

@@ -15,7 +15,7 @@ use std::sync::atomic::AtomicBool;
 
 use labelfuse::daemon::network::Network;
 use labelfuse::daemon::supervisor::SupervisorEvent;
-use labelfuse::daemon::{consensus_log, listen as consensus, supervisor, transport};
+use labelfuse::daemon::{consensus_log, listen as consensus, producer, supervisor, transport};
 use labelfuse::eval::{self, Evaluation, Method, Scenario};
 use labelfuse::io::config::{self as scenario_file, ConfigError};
 use labelfuse::io::{generate, recording, report};
@@ -164,6 +164,24 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Publish a recording to the sensor nodes of a network that take their
+    /// measurements from their service (`source = "service"`), paced by the
+    /// recording's scan times. Start the network first (`launch`).
+    Replay {
+        /// Network file.
+        #[arg(long)]
+        config: PathBuf,
+        /// Measurements CSV (docs/formats.md); it must have rows for every
+        /// sensor fed by its service.
+        #[arg(long)]
+        recording: PathBuf,
+        /// Replay speed: 1 is real time, 10 ten times faster.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Seconds to wait for the sensor nodes to subscribe.
+        #[arg(long, default_value_t = 30)]
+        connect_timeout_s: u64,
+    },
     /// Subscribe to a fusion node's consensus and print it as JSON lines.
     Listen {
         /// Network file (gives the iceoryx2 domain and the service names).
@@ -265,6 +283,12 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Check { config } => check(&config),
         Command::Launch { config, scans, out } => launch(&config, scans, out),
+        Command::Replay {
+            config,
+            recording,
+            speed,
+            connect_timeout_s,
+        } => replay(&config, &recording, speed, connect_timeout_s),
         Command::Listen {
             config,
             id,
@@ -522,6 +546,47 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
             failed_sensors.join(", ")
         );
     }
+    Ok(())
+}
+
+fn replay(config: &Path, recording_file: &Path, speed: f64, connect_timeout_s: u64) -> Result<()> {
+    let net = Network::load(config)?;
+    let file =
+        std::fs::File::open(recording_file).with_context(|| format!("{}: cannot open", recording_file.display()))?;
+    let data = recording::read_run(std::io::BufReader::new(file), recording_file)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handler")?;
+    }
+    let sensors = producer::fed_sensors(&net);
+    eprintln!(
+        "replay: waiting for sensor nodes {sensors:?} of `{}` to subscribe (at most {connect_timeout_s} s)",
+        net.config.name
+    );
+    let bar = ProgressBar::new(u64::from(net.scans())).with_style(
+        ProgressStyle::with_template("replay [{bar:40}] scan {pos}/{len}, {elapsed}")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    let report = producer::replay(
+        &net,
+        &data,
+        speed,
+        std::time::Duration::from_secs(connect_timeout_s),
+        &stop,
+        |_| bar.inc(1),
+    )
+    .with_context(|| format!("{} to {}", recording_file.display(), config.display()))?;
+    bar.finish_and_clear();
+    if report.interrupted {
+        bail!("interrupted after {} scans", report.scans);
+    }
+    println!(
+        "replayed {} scans ({} messages) of {} to sensors {sensors:?}",
+        report.scans,
+        report.messages,
+        recording_file.display()
+    );
     Ok(())
 }
 

@@ -619,6 +619,183 @@ fn replayed_recording_matches_the_simulation() {
     assert_same_as_in_process(&read_lines(&out.join("center.jsonl")), &in_process(&net));
 }
 
+/// Writes run 0 of the test network's scenario as a recording, `name` in its folder.
+fn export_run0(net: &TestNet, name: &str) -> PathBuf {
+    let csv = net.path(name);
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
+    let o = Command::new(LABELFUSE)
+        .args([
+            "export",
+            "--config",
+            scenario.to_str().unwrap(),
+            "--out",
+            csv.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    csv
+}
+
+/// Gives every sensor of the test network `line` (a key of its entry).
+fn sensors_with(net: &TestNet, line: &str) {
+    let text = std::fs::read_to_string(&net.file).unwrap();
+    let text = (1..=3).fold(text, |t, s| {
+        t.replace(
+            &format!("[[sensors]]\nid = {s}\n"),
+            &format!("[[sensors]]\nid = {s}\n{line}\n"),
+        )
+    });
+    assert_eq!(text.matches(line).count(), 3);
+    std::fs::write(&net.file, text).unwrap();
+}
+
+/// Sensors fed by `labelfuse replay` through their measurement services
+/// give exactly the consensus of sensors that read the same file themselves
+/// (and so the in-process result).
+#[test]
+fn sensors_fed_by_replay_match_sensors_reading_the_file() {
+    let file_net = TestNet::new("fromfile", 0, 2000);
+    export_run0(&file_net, "run0.csv");
+    sensors_with(&file_net, "measurements = \"run0.csv\"");
+    let (ok, text) = run_launch(&file_net, &file_net.path("out"));
+    assert!(ok, "{text}");
+    let from_file = read_lines(&file_net.path("out/center.jsonl"));
+
+    let fed = TestNet::new("fed", 0, 2000);
+    let csv = export_run0(&fed, "run0.csv");
+    sensors_with(&fed, "source = \"service\"");
+    let out = fed.path("out");
+    let launch = start_launch(&fed, &out, &[]);
+    let replay = Command::new(LABELFUSE)
+        .args([
+            "replay",
+            "--config",
+            fed.file.to_str().unwrap(),
+            "--recording",
+            csv.to_str().unwrap(),
+        ])
+        .args(["--speed", "100"])
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    let replayed = String::from_utf8_lossy(&replay.stdout);
+    assert!(
+        replay.status.success(),
+        "{replayed}{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    assert!(replayed.contains("replayed 65 scans (195 messages)"), "{replayed}");
+    let o = launch.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let from_service = read_lines(&out.join("center.jsonl"));
+    assert_eq!(from_service.len(), 65);
+    for (a, b) in from_service.iter().zip(&from_file) {
+        assert_eq!(
+            (&a["scan"], &a["tracks"], &a["contributors"]),
+            (&b["scan"], &b["tracks"], &b["contributors"])
+        );
+    }
+    assert_same_as_in_process(&from_service, &in_process(&fed));
+}
+
+/// `replay` with no sensor node listening says so, naming the services,
+/// rather than sending into the void.
+#[test]
+fn replay_without_a_running_network_names_the_services() {
+    let net = TestNet::new("nofeed", 0, 2000);
+    let csv = export_run0(&net, "run0.csv");
+    sensors_with(&net, "source = \"service\"");
+    let o = Command::new(LABELFUSE)
+        .args([
+            "replay",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--recording",
+            csv.to_str().unwrap(),
+        ])
+        .args(["--connect-timeout-s", "1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("labelfuse/s2/sensor/1/measurements") && err.contains("start the network first"),
+        "{err}"
+    );
+}
+
+/// A sensor fed by its service, faced with a producer that lies (a report
+/// that is not finite, from a second publisher), repeats a scan and skips
+/// one: the lie is refused and counted, the repeat dropped, the skipped
+/// scan stepped with no measurements, and every scan is still fused with
+/// every sensor.
+#[test]
+fn a_fed_sensor_refuses_lies_drops_repeats_and_steps_over_a_skipped_scan() {
+    use labelfuse::daemon::producer::MeasurementFeed;
+    use labelfuse::daemon::transport::{MessageHeader, Outlet};
+    use labelfuse::daemon::wire::SenderKind;
+    let net = TestNet::new("feedfaults", 0, 2000);
+    sensors_with(&net, "source = \"service\"");
+    let network = Network::load(&net.file).unwrap();
+    let data = simulate_run(&network.scenario, 0);
+    let out = net.path("out");
+    let launch = start_launch(&net, &out, &[]);
+    let feed = MeasurementFeed::open(&network, &[1, 2, 3], "test").unwrap();
+    assert!(feed.wait_for_sensors(Duration::from_secs(10)).unwrap());
+
+    let node = ipc::create_node(&net.domain, "liar").unwrap();
+    let service = ipc::measurement_service("s2", 1);
+    let liar = Outlet::new(&node, &service, "s2", SenderKind::Producer, "liar", 4096, None).unwrap();
+    wait_until("the liar's subscriber", Duration::from_secs(10), || {
+        liar.subscribers() == 1
+    });
+    let mut payload = Vec::new();
+    for word in [
+        1u64.to_ne_bytes(),
+        0u64.to_ne_bytes(),
+        f64::NAN.to_ne_bytes(),
+        0f64.to_ne_bytes(),
+    ] {
+        payload.extend_from_slice(&word);
+    }
+    let header = MessageHeader {
+        scan: 0,
+        payload_len: payload.len() as u64,
+        checksum: crc32fast::hash(&payload),
+        ..liar.header_template()
+    };
+    liar.publish_raw(header, &payload).unwrap();
+
+    for k in 0..65u32 {
+        for (id, scans) in &data.sensors {
+            if (*id, k) == (1, 5) {
+                continue;
+            }
+            let z: Vec<[f64; 2]> = scans[k as usize].measurements.iter().map(|z| [z.x, z.y]).collect();
+            feed.publish(*id, k, k as f64, &z).unwrap();
+            if (*id, k) == (1, 7) {
+                feed.publish(*id, k, k as f64, &z).unwrap();
+            }
+        }
+    }
+    feed.finish(Duration::from_secs(30));
+    let o = launch.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("measurements refused") && err.contains("report 0 is not finite"),
+        "{err}"
+    );
+    assert!(err.contains("the producer skipped this scan"), "{err}");
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(lines.len(), 65);
+    assert!(
+        lines.iter().all(|l| contributors(l).len() == 3),
+        "a scan was fused without a sensor"
+    );
+}
+
 /// Wall-clock ms since the Unix epoch, `ms` from now: a shared scan-0 time.
 fn epoch_in_ms(ms: u128) -> String {
     (std::time::SystemTime::now()

@@ -165,8 +165,25 @@ proptest! {
         }
     }
 
+    /// The measurement check accepts exactly the payloads whose count
+    /// matches their length, whose reserved word is zero and whose values
+    /// are finite, and never panics on arbitrary bytes.
     #[test]
-    fn recording_reader_never_panics(text in "(scan,sensor,kind,id,x,y,vx,vy\n)?([0-9a-z,.\\-e ]{0,40}\n){0,8}") {
+    fn measurement_checks_agree_with_a_reference(words in proptest::collection::vec(
+        prop_oneof![Just(0u64), Just(1), Just(2), any::<u64>(), Just(f64::NAN.to_bits()), Just(1.5f64.to_bits())],
+        0..12,
+    )) {
+        let bytes: Vec<u8> = words.iter().flat_map(|w| w.to_ne_bytes()).collect();
+        let aligned = wire::AlignedBytes::copy_from(&bytes);
+        let reference = words.len() >= 2
+            && words[1] == 0
+            && usize::try_from(words[0]).is_ok_and(|n| n.checked_mul(2).is_some_and(|w| w + 2 == words.len()))
+            && words[2..].iter().all(|&w| f64::from_bits(w).is_finite());
+        prop_assert_eq!(wire::check_measurements(&aligned).is_ok(), reference);
+    }
+
+    #[test]
+    fn recording_reader_never_panics(text in "(scan,sensor,kind,id,x,y,vx,vy,time\n)?([0-9a-z,.\\-e ]{0,40}\n){0,8}") {
         let _ = read_run(text.as_bytes(), Path::new("fuzz.csv"));
     }
 

@@ -391,3 +391,121 @@ fn the_publisher_sends_only_what_receivers_accept() {
     }
     ipc::remove_domain_leftovers(&domain);
 }
+
+/// A measurement payload written the documented way, by hand: the count,
+/// a zero word, then x, y per report.
+fn measurement_bytes(count: u64, reserved: u64, reports: &[[f64; 2]]) -> AlignedBytes {
+    let mut bytes = Vec::new();
+    bytes.extend_from_slice(&count.to_ne_bytes());
+    bytes.extend_from_slice(&reserved.to_ne_bytes());
+    for r in reports {
+        bytes.extend_from_slice(&r[0].to_ne_bytes());
+        bytes.extend_from_slice(&r[1].to_ne_bytes());
+    }
+    AlignedBytes::copy_from(&bytes)
+}
+
+fn producer_header(bytes: &[u8]) -> Header {
+    Header {
+        kind: Some(SenderKind::Producer),
+        ..header(bytes, crc32fast::hash(bytes))
+    }
+}
+
+#[test]
+fn a_measurement_message_is_written_in_the_documented_layout_and_read_in_place() {
+    let reports = [[1.5, -2.0], [1e6, 3.25], [0.0, -0.0]];
+    let len = wire::measurements_len(reports.len());
+    assert_eq!(len, 16 + 16 * 3);
+    let mut buf = AlignedBytes::zeroed(len);
+    // The encoder writes through MaybeUninit; zeroed bytes are valid input.
+    let uninit: &mut [MaybeUninit<u8>] =
+        unsafe { std::slice::from_raw_parts_mut(buf.as_mut_slice().as_mut_ptr().cast(), len) };
+    let crc = wire::encode_measurements(&reports, uninit).unwrap();
+    let expected = measurement_bytes(3, 0, &reports);
+    assert_eq!(buf.as_slice(), expected.as_slice());
+    assert_eq!(crc, crc32fast::hash(expected.as_slice()));
+    let read = wire::view_measurements(&producer_header(&buf), &buf, 1 << 20, None).unwrap();
+    assert_eq!(read.iter().map(|r| [r.x, r.y]).collect::<Vec<_>>(), reports);
+    assert_eq!(
+        read.as_ptr().cast::<u8>(),
+        buf.as_slice()[16..].as_ptr(),
+        "not read in place"
+    );
+    let mut small = vec![MaybeUninit::<u8>::uninit(); len - 1];
+    assert!(wire::encode_measurements(&reports, &mut small).is_err());
+}
+
+#[test]
+fn every_bad_measurement_message_is_a_typed_error() {
+    let good = measurement_bytes(2, 0, &[[1.0, 2.0], [3.0, 4.0]]);
+    type Expect = fn(&DecodeError) -> bool;
+    type Edit = fn(Header) -> Header;
+    let same = |h: Header| h;
+    let malformed: Expect = |e| matches!(e, DecodeError::Malformed(_));
+    // (what, payload, what is done to its valid header, the error expected)
+    let cases: [(&str, AlignedBytes, Edit, Expect); 9] = [
+        ("not finite", measurement_bytes(1, 0, &[[f64::NAN, 0.0]]), same, |e| {
+            matches!(e, DecodeError::BadMeasurement { index: 0, .. })
+        }),
+        (
+            "infinite second",
+            measurement_bytes(2, 0, &[[0.0, 0.0], [0.0, f64::INFINITY]]),
+            same,
+            |e| matches!(e, DecodeError::BadMeasurement { index: 1, .. }),
+        ),
+        (
+            "count too high",
+            measurement_bytes(3, 0, &[[0.0, 0.0]]),
+            same,
+            malformed,
+        ),
+        ("count overflows", measurement_bytes(u64::MAX, 0, &[]), same, malformed),
+        ("reserved word", measurement_bytes(0, 1, &[]), same, malformed),
+        ("short", AlignedBytes::copy_from(&good[..8]), same, malformed),
+        (
+            "a sensor's header",
+            good.clone(),
+            |h| Header {
+                kind: Some(SenderKind::Sensor),
+                ..h
+            },
+            |e| matches!(e, DecodeError::SenderKind),
+        ),
+        (
+            "checksum",
+            good.clone(),
+            |h| Header { checksum: 1, ..h },
+            |e| matches!(e, DecodeError::Checksum),
+        ),
+        (
+            "scan time",
+            good.clone(),
+            |h| Header {
+                scan_time: f64::NAN,
+                ..h
+            },
+            |e| matches!(e, DecodeError::BadScanTime(_)),
+        ),
+    ];
+    for (what, bytes, edit, expected) in cases {
+        match wire::view_measurements(&edit(producer_header(&bytes)), &bytes, 1 << 20, None) {
+            Err(e) => assert!(expected(&e), "{what}: {e}"),
+            Ok(r) => panic!("{what}: accepted {r:?}"),
+        }
+    }
+    assert!(matches!(
+        wire::view_measurements(&producer_header(&good), &good, 16, None),
+        Err(DecodeError::TooLong { .. })
+    ));
+    // A producer cannot pass for a sensor on a posterior service.
+    let (bytes, crc) = wire::encode_to_vec(&Payload::from_tracks(&tracks()));
+    let as_producer = Header {
+        kind: Some(SenderKind::Producer),
+        ..header(&bytes, crc)
+    };
+    assert!(matches!(
+        wire::decode(&as_producer, &bytes, 1 << 20),
+        Err(DecodeError::SenderKind)
+    ));
+}

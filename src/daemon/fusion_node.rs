@@ -374,9 +374,11 @@ impl Ports {
         let inlets = inputs
             .iter()
             .map(|input| {
-                let service = match input.kind {
-                    SenderKind::Sensor => ipc::sensor_service(&cfg.name, input.sender.parse().expect("a sensor id")),
-                    SenderKind::Fusion => ipc::fusion_service(&cfg.name, &input.sender),
+                // Inputs are sensors and fusion nodes (`fusion_inputs`).
+                let service = if input.kind == SenderKind::Fusion {
+                    ipc::fusion_service(&cfg.name, &input.sender)
+                } else {
+                    ipc::sensor_service(&cfg.name, input.sender.parse().expect("a sensor id"))
                 };
                 Inlet::new(&node, &service)
             })

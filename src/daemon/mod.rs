@@ -1,6 +1,7 @@
 //! The daemons (feature `daemon`): the wire codec ([`wire`]), the iceoryx2
 //! transport ([`transport`], the only module that touches iceoryx2),
-//! network files ([`network`]), the sensor node ([`sensor_node`]), the
+//! network files ([`network`]), the sensor node ([`sensor_node`]) and what
+//! feeds it measurements ([`producer`]), the
 //! fusion node as a pure [`scheduler`] inside a thin shell
 //! ([`fusion_node`]), the supervisor of `labelfuse launch` ([`supervisor`])
 //! and `labelfuse listen` ([`listen`]). The top layer: uses all the others.
@@ -11,6 +12,7 @@ pub mod fusion_node;
 pub mod listen;
 pub mod network;
 pub mod node;
+pub mod producer;
 pub mod scheduler;
 pub mod sensor_node;
 pub mod stats;

@@ -24,6 +24,19 @@ pub enum RestartPolicy {
     OnFailure,
 }
 
+/// Where a sensor node gets its measurements.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MeasurementSource {
+    /// Simulated from the sensor's own seeded stream, or read from the
+    /// recording named by `measurements`.
+    #[default]
+    Scenario,
+    /// Taken scan by scan from whatever process publishes on the sensor's
+    /// measurement service (a driver, or `labelfuse replay`).
+    Service,
+}
+
 /// A sensor process.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -34,6 +47,10 @@ pub struct SensorNodeConfig {
     /// network file) instead of simulating.
     #[serde(default)]
     pub measurements: Option<PathBuf>,
+    /// `scenario` (simulate, or read `measurements`) or `service` (take
+    /// them from `labelfuse/<net>/sensor/<id>/measurements`).
+    #[serde(default)]
+    pub source: MeasurementSource,
 }
 
 /// A fusion process.
@@ -212,6 +229,12 @@ impl NetworkConfig {
             }
             if self.sensors[..i].iter().any(|o| o.id == s.id) {
                 c.fail(format!("sensors[{i}].id"), format!("duplicate sensor {}", s.id));
+            }
+            if s.source == MeasurementSource::Service && s.measurements.is_some() {
+                c.fail(
+                    format!("sensors[{i}].measurements"),
+                    "a sensor with source = \"service\" takes its measurements from its service: remove `measurements`, or the source",
+                );
             }
         }
         self.check_fusion(&mut c);
@@ -406,6 +429,10 @@ impl Network {
 
     pub fn scans(&self) -> u32 {
         self.config.scans.unwrap_or(self.scenario.scans)
+    }
+
+    pub fn sensor_node(&self, id: u32) -> Option<&SensorNodeConfig> {
+        self.config.sensors.iter().find(|s| s.id == id)
     }
 
     pub fn fusion_node(&self, id: &str) -> Option<&FusionNodeConfig> {

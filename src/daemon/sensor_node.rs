@@ -1,15 +1,17 @@
 //! `sensor-node`: one sensor's LMB filter, publishing its posterior every
-//! scan, paced by the network's scan period.
+//! scan, paced by the network's scan period, or by the producer that feeds
+//! it measurements on its measurement service (`source = "service"`).
 
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 use tracing::{debug, info, warn};
 
 use crate::eval::{generate_truth, simulate_sensor_run};
 use crate::filter::{Filter, FilterError};
-use crate::types::ScanReports;
+use crate::types::{Measurement, ScanReports};
 
-use super::network::Network;
+use super::network::{MeasurementSource, Network};
 use super::node::{Ending, NodeError, claim, linger, unix_ms_now, wait_for_subscribers};
 use super::transport::{self as ipc, Inlet, Outlet, PublishError, Waiter};
 use super::wire::{Posterior, SenderKind};
@@ -35,6 +37,12 @@ pub struct SensorReport {
     /// Scans computed but not sent because they were already overdue
     /// (catching up after a restart).
     pub skipped: u32,
+    /// Measurement messages refused by their checks (`source = "service"`).
+    pub refused_measurements: u32,
+    /// Measurement messages dropped as stale or repeated.
+    pub stale_measurements: u32,
+    /// Scans the producer skipped, stepped with no measurements.
+    pub missing_scans: u32,
     pub ending: Option<Ending>,
 }
 
@@ -68,18 +76,34 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<Vec<ScanReports>, NodeEr
 }
 
 /// Runs sensor `id`: its LMB filter over its measurements, publishing the
-/// posterior after every scan, paced by the network's scan period.
+/// posterior after every scan. Scenario measurements are paced by the
+/// network's scan period; service measurements are processed as they
+/// arrive (their producer sets the pace).
 pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<SensorReport, NodeError> {
     let cfg = &net.config;
     let requested = net.scans_to_run(opts.scans)?;
-    let reports = sensor_reports(net, id)?;
-    let mut filter = net.scenario.lmb_filter(id).expect("checked by sensor_reports");
-    let scans = requested.min(reports.len() as u32);
+    let source = net.sensor_node(id).map(|s| s.source).unwrap_or_default();
+    let reports = match source {
+        MeasurementSource::Scenario => Some(sensor_reports(net, id)?),
+        MeasurementSource::Service => None,
+    };
+    let mut filter = net.scenario.lmb_filter(id).ok_or_else(|| NodeError::Unknown {
+        kind: "sensor",
+        id: id.to_string(),
+        file: net.file.clone(),
+    })?;
+    let scans = reports.as_ref().map_or(requested, |r| requested.min(r.len() as u32));
 
     super::node::warn_if_unauthenticated(net);
     let _claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
     let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
     ipc::cleanup_dead_nodes(&node);
+    // Subscribed before anything else, so that a producer waiting for this
+    // node can start as soon as it sees it.
+    let mut feed = match source {
+        MeasurementSource::Service => Some(Feed::new(net, id, &node)?),
+        MeasurementSource::Scenario => None,
+    };
     let service = ipc::sensor_service(&cfg.name, id);
     let initial = (64 * 1024).min(cfg.max_message_bytes as usize);
     let outlet = Outlet::new(
@@ -104,19 +128,33 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     let period = Duration::from_millis(cfg.scan_period_ms);
     let epoch_ms = opts.epoch_ms.unwrap_or_else(unix_ms_now);
     // Unpaced, a sensor would outrun its fusion nodes' scan windows.
-    let mut credit = period.is_zero().then(|| Credit::new(net, id, &node)).transpose()?;
+    let mut credit = (period.is_zero() && feed.is_none())
+        .then(|| Credit::new(net, id, &node))
+        .transpose()?;
     for k in 0..scans {
-        let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
-        let now_ms = unix_ms_now();
-        if now_ms < due_ms && !ipc::sleep(&node, Duration::from_millis(due_ms - now_ms)) {
-            return interrupted(report);
-        }
+        let (time, measurements) = match (&reports, feed.as_mut()) {
+            (_, Some(feed)) => match feed.next(k, net, &mut report)? {
+                Some(scan) => scan,
+                None => return interrupted(report),
+            },
+            (Some(reports), None) => {
+                let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
+                let now_ms = unix_ms_now();
+                if now_ms < due_ms && !ipc::sleep(&node, Duration::from_millis(due_ms - now_ms)) {
+                    return interrupted(report);
+                }
+                let time = k as f64 * net.scenario.motion.period;
+                (time, reports[k as usize].measurements.clone())
+            }
+            (None, None) => unreachable!("a sensor has reports or a feed"),
+        };
         filter
-            .step(k, &reports[k as usize].measurements)
+            .step(k, &measurements)
             .map_err(|cause: FilterError| NodeError::Filter { sensor: id, cause })?;
         // More than a period late: a restarted sensor catching up. The scan
         // is processed (the filter needs it) but not sent.
-        if !period.is_zero() && unix_ms_now() > due_ms + 2 * cfg.scan_period_ms {
+        let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
+        if feed.is_none() && !period.is_zero() && unix_ms_now() > due_ms + 2 * cfg.scan_period_ms {
             report.skipped += 1;
             continue;
         }
@@ -131,7 +169,6 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         {
             return interrupted(report);
         }
-        let time = k as f64 * net.scenario.motion.period;
         match outlet.publish(k, time, &Posterior(filter.posterior()), cfg.max_message_bytes) {
             Ok(()) => report.published += 1,
             // Never published: what receivers would refuse. The next scan may be fine.
@@ -143,13 +180,109 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         sensor = id,
         published = report.published,
         skipped = report.skipped,
+        refused = report.refused_measurements,
+        missing = report.missing_scans,
         "all scans done"
     );
     // Stop listening first: a fusion node lingers until its subscribers go.
     drop(credit);
+    drop(feed);
     linger(&node, &outlet, Duration::from_secs(60));
     report.ending = Some(Ending::Completed);
     Ok(report)
+}
+
+/// The measurements of a sensor with `source = "service"`, taken from its
+/// measurement service in scan order.
+///
+/// What the producer does, and what the node does about it:
+/// - refused messages (bad values, wrong kind or network, forged, too long)
+///   are counted and logged, and the scan waits for a valid one;
+/// - a scan that arrives after a later one, or twice (a restarted or
+///   duplicated producer), is stale and dropped, counted;
+/// - a scan the producer skipped (a later scan arrived first) is stepped
+///   with no measurements, counted and logged: the filter still predicts;
+/// - a scan more than `scan_window` ahead is refused (it would be stored
+///   unboundedly);
+/// - a dead or paused producer leaves the node waiting (its fusion nodes
+///   fuse without it at their deadline) until it resumes or the node is
+///   stopped.
+struct Feed {
+    inlet: Inlet,
+    waiter: Waiter,
+    /// Scans received ahead of the one being waited for.
+    pending: BTreeMap<u32, (f64, Vec<Measurement>)>,
+    sensor: u32,
+}
+
+impl Feed {
+    fn new(net: &Network, id: u32, node: &ipc::IpcNode) -> Result<Self, NodeError> {
+        let inlet = Inlet::new(node, &ipc::measurement_service(&net.config.name, id))?;
+        Ok(Self {
+            inlet,
+            waiter: Waiter::new()?,
+            pending: BTreeMap::new(),
+            sensor: id,
+        })
+    }
+
+    /// Scan `k`'s time and measurements; None on a termination request.
+    fn next(
+        &mut self,
+        k: u32,
+        net: &Network,
+        report: &mut SensorReport,
+    ) -> Result<Option<(f64, Vec<Measurement>)>, NodeError> {
+        let _guards = self.waiter.attach(&[&self.inlet])?;
+        let window = net.config.scan_window;
+        let sensor = self.sensor;
+        loop {
+            let pending = &mut self.pending;
+            self.inlet.receive_measurements(
+                net.config.max_message_bytes,
+                net.auth_key.as_ref(),
+                |header, checked| match checked {
+                    Err(e) => {
+                        report.refused_measurements += 1;
+                        warn!(sensor, scan = header.scan, from = %header.sender, error = %e, "measurements refused");
+                    }
+                    Ok(_) if header.network != net.config.name => {
+                        report.refused_measurements += 1;
+                        warn!(sensor, scan = header.scan, network = %header.network, "measurements of another network refused");
+                    }
+                    Ok(_) if header.scan < k || pending.contains_key(&header.scan) => {
+                        report.stale_measurements += 1;
+                        debug!(sensor, scan = header.scan, expected = k, "stale or repeated measurements dropped");
+                    }
+                    Ok(_) if header.scan >= k.saturating_add(window) => {
+                        report.refused_measurements += 1;
+                        warn!(sensor, scan = header.scan, expected = k, window, "measurements too far ahead refused");
+                    }
+                    Ok(reports) => {
+                        let z = reports.iter().map(|r| Measurement::new(r.x, r.y)).collect();
+                        pending.insert(header.scan, (header.scan_time, z));
+                    }
+                },
+            )?;
+            if let Some(entry) = self.pending.first_entry() {
+                if *entry.key() == k {
+                    return Ok(Some(entry.remove()));
+                }
+                // A later scan came first: the producer skipped scan k.
+                report.missing_scans += 1;
+                warn!(
+                    sensor,
+                    scan = k,
+                    next = *entry.key(),
+                    "the producer skipped this scan: stepped with no measurements"
+                );
+                return Ok(Some((k as f64 * net.scenario.motion.period, Vec::new())));
+            }
+            if !self.waiter.wait(Duration::from_millis(500))? {
+                return Ok(None);
+            }
+        }
+    }
 }
 
 /// Waits for every fusion node that listens to this sensor to subscribe (at

@@ -145,6 +145,11 @@ pub fn sensor_service(network: &str, sensor: u32) -> String {
     format!("labelfuse/{network}/sensor/{sensor}/posterior")
 }
 
+/// Service name of the measurements a producer sends sensor `sensor`.
+pub fn measurement_service(network: &str, sensor: u32) -> String {
+    format!("labelfuse/{network}/sensor/{sensor}/measurements")
+}
+
 /// Service name of a fusion node's consensus.
 pub fn fusion_service(network: &str, node: &str) -> String {
     format!("labelfuse/{network}/fusion/{node}/consensus")
@@ -345,19 +350,52 @@ impl Outlet {
     /// it and notifies: no invalid value and no payload over `max_len` is
     /// ever published (such a message is dropped unsent, with the reason).
     pub fn publish(&self, scan: u32, scan_time: f64, msg: &impl Encode, max_len: u64) -> Result<(), PublishError> {
-        let len = wire::encoded_len(msg);
+        let write = |buf: &mut [std::mem::MaybeUninit<u8>]| wire::encode_into(msg, buf);
+        let check = |bytes: &[u8]| wire::check_payload(bytes).map(|_| ());
+        self.send(scan, scan_time, wire::encoded_len(msg), write, check, max_len)
+    }
+
+    /// [`Outlet::publish`] for a measurement message: one scan's reports
+    /// `(x, y)` for a sensor node that takes them from its service.
+    pub fn publish_measurements(
+        &self,
+        scan: u32,
+        scan_time: f64,
+        reports: &[[f64; 2]],
+        max_len: u64,
+    ) -> Result<(), PublishError> {
+        let write = |buf: &mut [std::mem::MaybeUninit<u8>]| wire::encode_measurements(reports, buf);
+        let check = |bytes: &[u8]| wire::check_measurements(bytes).map(|_| ());
+        let len = wire::measurements_len(reports.len());
+        self.send(scan, scan_time, len, write, check, max_len)
+    }
+
+    /// Loans `len` bytes, has `write` fill them, checks them with `check`
+    /// where they lie (unless checks are off), then sends and notifies.
+    fn send(
+        &self,
+        scan: u32,
+        scan_time: f64,
+        len: usize,
+        write: impl FnOnce(&mut [std::mem::MaybeUninit<u8>]) -> Result<u32, wire::EncodeError>,
+        check: impl FnOnce(&[u8]) -> Result<(), DecodeError>,
+        max_len: u64,
+    ) -> Result<(), PublishError> {
         if len as u64 > max_len {
             return Err(PublishError::Refused(DecodeError::TooLong {
                 len: len as u64,
                 max: max_len,
             }));
         }
+        if !scan_time.is_finite() {
+            return Err(PublishError::Refused(DecodeError::BadScanTime(scan_time)));
+        }
         let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| err("loan", e))?;
-        let checksum = wire::encode_into(msg, sample.payload_mut()).map_err(|e| err("encode", e))?;
-        // SAFETY: `encode_into` succeeded, so it initialised every byte.
+        let checksum = write(sample.payload_mut()).map_err(|e| err("encode", e))?;
+        // SAFETY: `write` succeeded, so it initialised every byte.
         let mut sample = unsafe { sample.assume_init() };
         if self.check {
-            wire::check_payload(sample.payload()).map_err(PublishError::Refused)?;
+            check(sample.payload()).map_err(PublishError::Refused)?;
         }
         self.sequence.set(self.sequence.get() + 1);
         let header = MessageHeader {
@@ -458,6 +496,17 @@ impl Inlet {
         mut f: impl FnMut(&Header, Result<PayloadView<'_>, DecodeError>),
     ) -> Result<bool, IpcError> {
         self.drain_with(|header, bytes| f(&header, wire::view_authenticated(&header, bytes, max_len, key)))
+    }
+
+    /// [`Inlet::receive`] for a measurement service: `f(header, the scan's
+    /// reports or the reason they were refused)` for every message waiting.
+    pub fn receive_measurements(
+        &self,
+        max_len: u64,
+        key: Option<&AuthKey>,
+        mut f: impl FnMut(&Header, Result<&[wire::MeasurementRecord], DecodeError>),
+    ) -> Result<bool, IpcError> {
+        self.drain_with(|header, bytes| f(&header, wire::view_measurements(&header, bytes, max_len, key)))
     }
 
     /// Calls `f(header, payload bytes)` for every message waiting, with the

@@ -29,14 +29,19 @@
 //! memory, and the crate refuses to build it for a big-endian target.
 //!
 //! The module's parts: [`records`] (the layout and its writer), `check`
-//! (the receiver's checks, in place).
+//! (the receiver's checks, in place), and [`measurements`] (the message a
+//! driver sends a sensor node: one scan's reports).
 
 mod check;
+pub mod measurements;
 pub mod records;
 
 use std::mem::MaybeUninit;
 
 pub use check::{check_payload, is_spd};
+pub use measurements::{
+    MeasurementHead, MeasurementRecord, check_measurements, encode_measurements, measurements_len, view_measurements,
+};
 pub use records::{
     Consensus, Counts, Encode, EncodeError, Payload, PayloadHead, PayloadView, Posterior, RecordWriter, SourceRecord,
     TrackRecord, WireComponent, WireTrack, encode_into, encode_to_vec, encoded_len,
@@ -60,6 +65,8 @@ pub type AuthKey = [u8; 32];
 pub enum SenderKind {
     Sensor = 1,
     Fusion = 2,
+    /// A measurement producer: a driver, or `labelfuse replay`.
+    Producer = 3,
 }
 
 impl SenderKind {
@@ -69,6 +76,7 @@ impl SenderKind {
         match kind {
             1 => Some(SenderKind::Sensor),
             2 => Some(SenderKind::Fusion),
+            3 => Some(SenderKind::Producer),
             _ => None,
         }
     }
@@ -206,12 +214,16 @@ pub enum DecodeError {
     BadTrack { label: [u32; 2], what: String },
     #[error("label {0:?} appears twice")]
     DuplicateLabel([u32; 2]),
-    #[error("the sender kind is neither a sensor (1) nor a fusion node (2)")]
+    #[error(
+        "the sender kind is none this service takes (posteriors and consensus: a sensor (1) or a fusion node (2); measurements: a producer (3))"
+    )]
     SenderKind,
     #[error("the message authentication code does not match (wrong key, or forged)")]
     Forged,
     #[error("scan time {0} is not finite")]
     BadScanTime(f64),
+    #[error("report {index} is not finite: ({x}, {y})")]
+    BadMeasurement { index: usize, x: f64, y: f64 },
 }
 
 /// Bytes at an 8-byte aligned address, for viewing a payload that did not
@@ -286,13 +298,13 @@ pub fn mac(key: &AuthKey, h: &Header, payload: &[u8]) -> [u8; 32] {
     *hasher.finalize().as_bytes()
 }
 
-/// Checks the header against the received bytes: version, sender kind,
-/// length bound, length, scan time, checksum.
-fn check_header(header: &Header, bytes: &[u8], max_len: u64) -> Result<(), DecodeError> {
+/// Checks the header against the received bytes: version, sender kind
+/// (one of `kinds`), length bound, length, scan time, checksum.
+fn check_header(header: &Header, bytes: &[u8], max_len: u64, kinds: &[SenderKind]) -> Result<(), DecodeError> {
     if header.version != FORMAT_VERSION {
         return Err(DecodeError::Version { found: header.version });
     }
-    if header.kind.is_none() {
+    if !header.kind.is_some_and(|k| kinds.contains(&k)) {
         return Err(DecodeError::SenderKind);
     }
     if header.payload_len > max_len {
@@ -322,8 +334,23 @@ fn check_header(header: &Header, bytes: &[u8], max_len: u64) -> Result<(), Decod
 /// iceoryx2 samples of this crate's services are; use [`AlignedBytes`] for
 /// others, or [`decode`], which copies if it must.
 pub fn view<'a>(header: &Header, bytes: &'a [u8], max_len: u64) -> Result<PayloadView<'a>, DecodeError> {
-    check_header(header, bytes, max_len)?;
+    check_header(header, bytes, max_len, &[SenderKind::Sensor, SenderKind::Fusion])?;
     check_payload(bytes)
+}
+
+/// The length bound, then the MAC under `key` (compared in constant time),
+/// so that a forged message costs at most one hash of a bounded payload.
+fn authenticate(header: &Header, bytes: &[u8], max_len: u64, key: Option<&AuthKey>) -> Result<(), DecodeError> {
+    let len = header.payload_len.max(bytes.len() as u64);
+    if len > max_len {
+        return Err(DecodeError::TooLong { len, max: max_len });
+    }
+    if let Some(key) = key
+        && blake3::Hash::from_bytes(mac(key, header, bytes)) != blake3::Hash::from_bytes(header.mac)
+    {
+        return Err(DecodeError::Forged);
+    }
+    Ok(())
 }
 
 /// [`view`] on an authenticated network: the length bound first, then the
@@ -335,15 +362,7 @@ pub fn view_authenticated<'a>(
     max_len: u64,
     key: Option<&AuthKey>,
 ) -> Result<PayloadView<'a>, DecodeError> {
-    let len = header.payload_len.max(bytes.len() as u64);
-    if len > max_len {
-        return Err(DecodeError::TooLong { len, max: max_len });
-    }
-    if let Some(key) = key
-        && blake3::Hash::from_bytes(mac(key, header, bytes)) != blake3::Hash::from_bytes(header.mac)
-    {
-        return Err(DecodeError::Forged);
-    }
+    authenticate(header, bytes, max_len, key)?;
     view(header, bytes, max_len)
 }
 

@@ -230,3 +230,72 @@ fn summary_lists_methods_in_run_order_with_parameters_and_spreads() {
     assert!(v.get("seed").is_none());
     assert_eq!(v["data"]["recorded"]["measurements"], "r.csv");
 }
+
+/// The texts an SVG draws, trimmed.
+#[cfg(feature = "plots")]
+fn svg_texts(svg: &str) -> Vec<String> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| Some(t.split_once('>')?.1.split_once("</text>")?.0.trim().to_string()))
+        .collect()
+}
+
+/// The outputs of a recorded run without truth: every file is written, the
+/// figures say that no truth is known and mark an empty panel, and the
+/// report is one page with no external resource.
+#[cfg(feature = "plots")]
+#[test]
+fn outputs_of_a_truthless_run_say_so_and_the_report_stands_alone() {
+    use labelfuse::eval::{Method, evaluate_recorded, simulate_run};
+    use labelfuse::io::report::{DataSource, Summary, write_all};
+    let scenario = scenario2();
+    let mut data = simulate_run(&scenario, 0);
+    data.truth = None;
+    // gci-lmb has no estimates on scenario 2 (its labels do not match).
+    let eval = evaluate_recorded(&scenario, data, &[Method::Local, Method::GciLsm, Method::GciLmb]).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let summary = Summary::new(&scenario, DataSource::Recorded { measurements: "r.csv" }, 0.5, &eval);
+    write_all(dir.path(), &summary, &eval, &scenario).unwrap();
+    let read = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap();
+    assert!(!dir.path().join("ospa.svg").exists(), "an OSPA figure without truth");
+    let tracks = read("tracks.svg");
+    assert!(tracks.contains("no truth in the data") && !tracks.contains("over the truth"));
+    assert!(tracks.contains("no estimates"), "the empty gci-lmb panel has no note");
+    // Sensors with positions are drawn and named.
+    let texts = svg_texts(&tracks);
+    assert!(
+        texts.iter().any(|t| t == "S1") && texts.iter().any(|t| t == "S3"),
+        "{texts:?}"
+    );
+    assert!(!svg_texts(&read("cardinality.svg")).iter().any(|t| t == "truth"));
+    let page = read("report.html");
+    assert_eq!(page.matches("<svg").count(), 2, "cardinality and tracks inline");
+    for m in ["local", "gci-lsm", "gci-lmb"] {
+        assert!(page.contains(&format!("<td>{m}</td>")), "{m} not in the table");
+    }
+    assert!(page.contains("not in the data: no OSPA"));
+    for external in ["src=", "<link", "<script", "href=\"http", "url("] {
+        assert!(!page.contains(external), "the page loads `{external}`");
+    }
+}
+
+/// With truth, the figures draw the truth dashed (the cardinality's legend
+/// names it) and the OSPA band over runs.
+#[cfg(feature = "plots")]
+#[test]
+fn the_ospa_figure_has_a_band_over_runs_and_a_log_axis() {
+    use labelfuse::eval::{Method, evaluate};
+    use labelfuse::io::report::{DataSource, Summary, write_all};
+    let scenario = scenario2();
+    let eval = evaluate(&scenario, 3, &[Method::Local], &|| ()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let summary = Summary::new(&scenario, DataSource::Simulated { seed: 1 }, 0.5, &eval);
+    write_all(dir.path(), &summary, &eval, &scenario).unwrap();
+    let ospa = std::fs::read_to_string(dir.path().join("ospa.svg")).unwrap();
+    assert!(ospa.contains("log scale") && ospa.contains("10-90 %"));
+    assert!(ospa.contains("<polygon"), "no band");
+    let cardinality = std::fs::read_to_string(dir.path().join("cardinality.svg")).unwrap();
+    assert!(svg_texts(&cardinality).iter().any(|t| t == "truth"));
+    let page = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+    assert_eq!(page.matches("<svg").count(), 3);
+}

@@ -321,16 +321,24 @@ pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[(u32, [f64; 2])]) -
         }
     }
     let colors = label_colors(layers.iter().map(|(_, e)| *e));
-    let title = if data.truth.is_some() {
-        "Run 0: tracks coloured by label (dots, one per scan) over the truth (grey lines); sensors as triangles"
-    } else {
-        "Run 0: tracks coloured by label (dots, one per scan); no truth in the data; sensors as triangles"
-    };
+    let title = format!(
+        "Run 0: tracks coloured by label (dots, one per scan){}{}",
+        if data.truth.is_some() {
+            " over the truth (grey lines)"
+        } else {
+            "; no truth in the data"
+        },
+        if sensors.is_empty() {
+            ""
+        } else {
+            "; sensors as triangles"
+        }
+    );
     let cols = layers.len().clamp(1, 3);
     let rows = layers.len().div_ceil(cols).max(1);
     let root = SVGBackend::new(path, (440 * cols as u32, 440 * rows as u32 + 36)).into_drawing_area();
     root.fill(&WHITE)?;
-    let root = root.titled(title, (FONT, 16))?;
+    let root = root.titled(&title, (FONT, 16))?;
     for (panel, (name, est)) in root.split_evenly((rows, cols)).iter().zip(&layers) {
         let mut chart = ChartBuilder::on(panel)
             .caption(name.as_str(), (FONT, 16))

@@ -591,28 +591,8 @@ fn fusion_nodes_can_form_a_chain() {
 #[test]
 fn replayed_recording_matches_the_simulation() {
     let net = TestNet::new("replay", 0, 2000);
-    let csv = net.path("run0.csv");
-    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
-    let o = Command::new(LABELFUSE)
-        .args([
-            "export",
-            "--config",
-            scenario.to_str().unwrap(),
-            "--out",
-            csv.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    let text = std::fs::read_to_string(&net.file).unwrap();
-    let text = (1..=3).fold(text, |t, s| {
-        t.replace(
-            &format!("[[sensors]]\nid = {s}\n"),
-            &format!("[[sensors]]\nid = {s}\nmeasurements = \"run0.csv\"\n"),
-        )
-    });
-    assert_eq!(text.matches("run0.csv").count(), 3);
-    std::fs::write(&net.file, text).unwrap();
+    export_run0(&net, "run0.csv");
+    sensors_with(&net, "measurements = \"run0.csv\"");
     let out = net.path("out");
     let (ok, text) = run_launch(&net, &out);
     assert!(ok, "{text}");
@@ -974,8 +954,10 @@ fn a_restarted_fusion_node_keeps_its_history() {
 /// their messages, and both exited 0.)
 #[test]
 fn a_network_runs_once_per_domain() {
-    let _serial = real_time();
-    let net = TestNet::new("twice", 30, 25);
+    // Paced, so that the network is still running while the second copies
+    // try; a deadline far past the period, so that only a disturbance (not
+    // a busy machine) could fuse a scan without all three sensors.
+    let net = TestNet::new("twice", 30, 2000);
     let out = net.path("out");
     let first = start_launch(&net, &out, &[]);
     let file = net.file.to_str().unwrap().to_string();
@@ -1005,6 +987,7 @@ fn a_network_runs_once_per_domain() {
         lines.iter().all(|l| contributors(l).len() == 3),
         "the first run was disturbed"
     );
+    assert_same_as_in_process(&lines, &in_process(&net));
 }
 
 /// On a network with `auth_key_file`, a process without the key (or with

@@ -89,6 +89,19 @@ struct Entry<'n> {
     dashed: bool,
 }
 
+/// One legend entry per method, in the curves' colours.
+fn method_entries<'n>(names: &[&'n str]) -> Vec<Entry<'n>> {
+    names
+        .iter()
+        .enumerate()
+        .map(|(i, name)| Entry {
+            name,
+            color: series_color(i),
+            dashed: false,
+        })
+        .collect()
+}
+
 /// Draws the legend in its own area, right of the plot.
 fn draw_legend(area: &DrawingArea<SVGBackend, plotters::coord::Shift>, entries: &[Entry]) -> Result<(), PlotError> {
     for (i, e) in entries.iter().enumerate() {
@@ -170,15 +183,7 @@ pub fn ospa_plot(
             series_color(i).stroke_width(2),
         ))?;
     }
-    let mut entries: Vec<Entry> = names
-        .iter()
-        .enumerate()
-        .map(|(i, name)| Entry {
-            name,
-            color: series_color(i),
-            dashed: false,
-        })
-        .collect();
+    let mut entries = method_entries(names);
     if band.iter().any(|b| !b.0.is_empty()) {
         entries.push(Entry {
             name: "band: 10-90 % runs",
@@ -247,15 +252,7 @@ pub fn cardinality_plot(
             series_color(i).stroke_width(2),
         ))?;
     }
-    let mut entries: Vec<Entry> = names
-        .iter()
-        .enumerate()
-        .map(|(i, name)| Entry {
-            name,
-            color: series_color(i),
-            dashed: false,
-        })
-        .collect();
+    let mut entries = method_entries(names);
     if let Some(t) = truth {
         chart.draw_series(DashedLineSeries::new(
             t.iter().enumerate().map(|(k, &v)| (k as f64, v)),

@@ -439,13 +439,21 @@ fn check(config: &Path) -> Result<()> {
     let text = scenario_file::read_file(config)?;
     let result = if scenario_file::looks_like_network(&text) {
         Network::from_toml(&text, config).map(|n| {
+            let fed = producer::fed_sensors(&n);
+            let pace = if fed.len() == n.config.sensors.len() {
+                "paced by their producers".to_string()
+            } else if n.config.scan_period_ms == 0 {
+                "as fast as the slowest node".to_string()
+            } else {
+                format!("every {} ms", n.config.scan_period_ms)
+            };
             format!(
-                "network `{}`: {} sensor nodes, {} fusion nodes, {} scans every {} ms",
+                "network `{}`: {} sensor nodes ({} fed by their measurement service), {} fusion nodes, {} scans {pace}",
                 n.config.name,
                 n.config.sensors.len(),
+                fed.len(),
                 n.config.fusion.len(),
                 n.scans(),
-                n.config.scan_period_ms
             )
         })
     } else {

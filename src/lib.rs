@@ -15,8 +15,8 @@
 //! | [`filter`] | the [`Filter`](filter::Filter) trait, the LMB and GM-PHD filters |
 //! | [`fusion`] | GCI, label-space matching, the fusion methods, weights, consensus labels |
 //! | [`eval`] | scenarios, simulation, metrics, methods as runners, Monte Carlo |
-//! | [`io`] | scenario files, recordings, reports and figures |
-//! | `daemon` | wire codec, iceoryx2 transport, the nodes, the fusion scheduler, launch (feature `daemon`) |
+//! | [`io`] | scenario files, recordings, reports, figures and `report.html` |
+//! | `daemon` | wire codec, iceoryx2 transport, the nodes and their measurement producers, the fusion scheduler, launch (feature `daemon`) |
 //!
 //! Algorithm folders (all but `io` and `daemon`) do no I/O and read no
 //! clock. With `--no-default-features` the crate is these layers and `io`

@@ -150,6 +150,8 @@ fn simulate_is_deterministic_across_thread_counts_and_writes_every_output() {
             "cardinality.svg",
             "tracks.svg",
             "estimates.jsonl",
+            "tracks.csv",
+            "report.html",
         ] {
             assert!(out.join(f).is_file(), "{f} missing");
         }
@@ -169,7 +171,8 @@ fn simulate_is_deterministic_across_thread_counts_and_writes_every_output() {
     assert!(s["methods"]["gci-phd"]["ospa2"].is_null(), "the PHD has no labels");
     assert!(s["methods"]["gci-lsm"]["ospa2"].as_f64().is_some());
     let jsonl = std::fs::read_to_string(dir.path().join("1/estimates.jsonl")).unwrap();
-    assert_eq!(jsonl.lines().count(), 5 * 65);
+    // Five methods and the three sensors' local filters, 65 scans each.
+    assert_eq!(jsonl.lines().count(), (5 + 3) * 65);
 }
 
 /// `export` then `track` on the CSV reproduces `simulate --runs 1` exactly.

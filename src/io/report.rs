@@ -110,6 +110,9 @@ impl<'a> Summary<'a> {
 #[derive(Serialize)]
 struct EstimateLine<'a> {
     method: &'a str,
+    /// The sensor of a `sensor` line (a sensor's own local estimates).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sensor: Option<u32>,
     scan: usize,
     /// The scan's time (s).
     time: f64,
@@ -158,12 +161,17 @@ pub fn write_estimate_line(
 ) -> std::io::Result<()> {
     let line = EstimateLine {
         method,
+        sensor: None,
         scan,
         time,
         tracks: estimates.iter().map(TrackLine::from).collect(),
         contributors,
     };
-    serde_json::to_writer(&mut *out, &line)?;
+    write_line(out, &line)
+}
+
+fn write_line(out: &mut impl Write, line: &EstimateLine) -> std::io::Result<()> {
+    serde_json::to_writer(&mut *out, line)?;
     out.write_all(b"\n")
 }
 
@@ -176,6 +184,28 @@ pub fn write_estimate_lines(
 ) -> std::io::Result<()> {
     for (scan, est) in scans.iter().enumerate() {
         write_estimate_line(out, method, scan, time(scan), est, None)?;
+    }
+    Ok(())
+}
+
+/// Writes one `estimates.jsonl` line per scan of sensor `sensor`'s own
+/// local estimates: method `sensor`, with its id.
+pub fn write_sensor_lines(
+    out: &mut impl Write,
+    sensor: u32,
+    scans: &[Vec<Estimate>],
+    time: impl Fn(usize) -> f64,
+) -> std::io::Result<()> {
+    for (scan, est) in scans.iter().enumerate() {
+        let line = EstimateLine {
+            method: "sensor",
+            sensor: Some(sensor),
+            scan,
+            time: time(scan),
+            tracks: est.iter().map(TrackLine::from).collect(),
+            contributors: None,
+        };
+        write_line(out, &line)?;
     }
     Ok(())
 }
@@ -288,6 +318,10 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
     let period = scenario.motion.period;
     for (m, scans) in &eval.first_output.methods {
         write_estimate_lines(&mut out, m.name(), scans, |k| eval.first_data.time(k, period))
+            .map_err(|e| write_err(&path, e))?;
+    }
+    for (&sensor, scans) in &eval.first_output.sensors {
+        write_sensor_lines(&mut out, sensor, scans, |k| eval.first_data.time(k, period))
             .map_err(|e| write_err(&path, e))?;
     }
     out.flush().map_err(|e| write_err(&path, e))?;

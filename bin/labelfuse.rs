@@ -205,6 +205,7 @@ enum Command {
 mod common;
 
 fn main() -> ExitCode {
+    common::default_sigpipe();
     common::init_logging();
     common::termination_signals();
     let cli = Cli::parse();

@@ -412,3 +412,24 @@ fn two_typos_in_one_file_are_both_reported() {
     let o = labelfuse(&["check", "--config", cfg.to_str().unwrap()]);
     assert_refused(&o, &["sensor.detection_probabilty", "filter.max_hypothesis"]);
 }
+
+/// A reader that stops early (`| head -1`) ends `simulate` quietly, not
+/// with a panic about a broken pipe.
+#[test]
+fn a_closed_pipe_is_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_labelfuse"))
+        .args(["simulate", "--runs", "20", "--config"])
+        .arg(bundled("scenario2.toml"))
+        .arg("--out")
+        .arg(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Closed long before the runs end and the first line is printed.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{err}");
+}

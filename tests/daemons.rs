@@ -617,6 +617,21 @@ fn export_run0(net: &TestNet, name: &str) -> PathBuf {
     csv
 }
 
+/// Moves every scan time of a recording `offset` seconds later.
+fn shift_times(csv: &Path, offset: f64) {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    assert!(header.ends_with(",time"), "{header}");
+    let shifted: Vec<String> = lines
+        .map(|l| {
+            let (rest, t) = l.rsplit_once(',').unwrap();
+            format!("{rest},{}", t.parse::<f64>().unwrap() + offset)
+        })
+        .collect();
+    std::fs::write(csv, format!("{header}\n{}\n", shifted.join("\n"))).unwrap();
+}
+
 /// Gives every sensor of the test network `line` (a key of its entry).
 fn sensors_with(net: &TestNet, line: &str) {
     let text = std::fs::read_to_string(&net.file).unwrap();
@@ -636,7 +651,7 @@ fn sensors_with(net: &TestNet, line: &str) {
 #[test]
 fn sensors_fed_by_replay_match_sensors_reading_the_file() {
     let file_net = TestNet::new("fromfile", 0, 2000);
-    export_run0(&file_net, "run0.csv");
+    shift_times(&export_run0(&file_net, "run0.csv"), 100.5);
     sensors_with(&file_net, "measurements = \"run0.csv\"");
     let (ok, text) = run_launch(&file_net, &file_net.path("out"));
     assert!(ok, "{text}");
@@ -644,6 +659,7 @@ fn sensors_fed_by_replay_match_sensors_reading_the_file() {
 
     let fed = TestNet::new("fed", 0, 2000);
     let csv = export_run0(&fed, "run0.csv");
+    shift_times(&csv, 100.5);
     sensors_with(&fed, "source = \"service\"");
     let out = fed.path("out");
     let launch = start_launch(&fed, &out, &[]);
@@ -672,9 +688,11 @@ fn sensors_fed_by_replay_match_sensors_reading_the_file() {
     assert_eq!(from_service.len(), 65);
     for (a, b) in from_service.iter().zip(&from_file) {
         assert_eq!(
-            (&a["scan"], &a["tracks"], &a["contributors"]),
-            (&b["scan"], &b["tracks"], &b["contributors"])
+            (&a["scan"], &a["time"], &a["tracks"], &a["contributors"]),
+            (&b["scan"], &b["time"], &b["tracks"], &b["contributors"])
         );
+        // The recording's times, not k·Δ, reach the consensus.
+        assert_eq!(a["time"].as_f64().unwrap(), 100.5 + a["scan"].as_f64().unwrap());
     }
     assert_same_as_in_process(&from_service, &in_process(&fed));
 }

@@ -263,6 +263,7 @@ fn a_ready_scan_is_fused_with_weights_renormalised_over_what_arrived() {
                 Arrival {
                     tracks: vec![a.clone()],
                     sent_ns: 5,
+                    scan_time: 7.0,
                 },
             ),
             (
@@ -270,6 +271,7 @@ fn a_ready_scan_is_fused_with_weights_renormalised_over_what_arrived() {
                 Arrival {
                     tracks: vec![c.clone()],
                     sent_ns: 9,
+                    scan_time: 7.0,
                 },
             ),
         ],
@@ -433,6 +435,7 @@ fn folding_inputs_as_they_arrive_gives_the_whole_scans_fusion_exactly() {
             let a = Arrival {
                 tracks: posterior(i as u32 + 1, scan),
                 sent_ns: t + k as u64,
+                scan_time: scan as f64,
             };
             assert_eq!(s.accept(i, scan, a, ms(t + k as u64)), Accepted::Stored);
             prefold.advance(&s, &inputs, &params);

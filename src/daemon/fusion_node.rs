@@ -82,6 +82,8 @@ pub struct Arrival {
     pub tracks: Vec<Track>,
     /// The sender's wall-clock send time (ns since the Unix epoch).
     pub sent_ns: u64,
+    /// The scan's time as its sender gave it (s).
+    pub scan_time: f64,
 }
 
 /// The consensus of one scan.
@@ -95,6 +97,17 @@ pub struct Consensus {
     pub complete: bool,
     /// The latest send time of the contributions.
     pub last_sent_ns: u64,
+    /// The scan's time (s): that of its first input in input order (a
+    /// recording's time when the sensors were fed one), None when no
+    /// input arrived.
+    pub time: Option<f64>,
+}
+
+impl Consensus {
+    /// The scan's time: its inputs', or k·Δ when none arrived.
+    pub fn time_or(&self, period: f64) -> f64 {
+        self.time.unwrap_or(self.scan as f64 * period)
+    }
 }
 
 /// Fuses a ready scan with GCI-LSM (Algorithm 1), the inputs' weights
@@ -146,6 +159,7 @@ fn labelled(
         contributors: ready.arrived.iter().map(|(i, _)| inputs[*i].name.clone()).collect(),
         complete: ready.complete,
         last_sent_ns: ready.arrived.iter().map(|(_, a)| a.sent_ns).max().unwrap_or(0),
+        time: ready.arrived.first().map(|(_, a)| a.scan_time),
     }
 }
 
@@ -292,7 +306,7 @@ impl ConsensusObserver for JsonlWriter {
         if c.contributors.is_empty() {
             return self.on_gap(c.scan);
         }
-        let time = c.scan as f64 * self.period;
+        let time = c.time_or(self.period);
         self.write(&ConsensusLine::new(
             c.scan,
             time,
@@ -449,6 +463,7 @@ impl Ports {
                 let arrival = Arrival {
                     tracks: payload.to_tracks(),
                     sent_ns: header.sent_ns,
+                    scan_time: header.scan_time,
                 };
                 match scheduler.accept(idx, header.scan, arrival, now) {
                     Accepted::Stored => {}
@@ -499,7 +514,7 @@ impl Ports {
             tracks: &c.tracks,
             contributors: &c.contributors,
         };
-        let time = c.scan as f64 * net.scenario.motion.period;
+        let time = c.time_or(net.scenario.motion.period);
         match self.outlet.publish(c.scan, time, &msg, net.config.max_message_bytes) {
             Ok(()) => Ok(()),
             Err(PublishError::Refused(e)) => {

@@ -46,9 +46,16 @@ pub struct SensorReport {
     pub ending: Option<Ending>,
 }
 
+/// A sensor's reports per scan, with the scan times when a recording gives
+/// them (else scan k is at k·Δ).
+pub struct SensorData {
+    pub reports: Vec<ScanReports>,
+    pub times: Option<Vec<f64>>,
+}
+
 /// The sensor's reports per scan: simulated from its own seeded stream, or
 /// read from the recording the network names.
-pub fn sensor_reports(net: &Network, id: u32) -> Result<Vec<ScanReports>, NodeError> {
+pub fn sensor_reports(net: &Network, id: u32) -> Result<SensorData, NodeError> {
     let scenario = &net.scenario;
     let sensor = scenario.sensor(id).ok_or_else(|| NodeError::Unknown {
         kind: "sensor",
@@ -62,15 +69,19 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<Vec<ScanReports>, NodeEr
                 cause,
             })?;
             let data = crate::io::recording::read_run(std::io::BufReader::new(file), &path)?;
+            let times = data.times;
             data.sensors
                 .into_iter()
                 .find(|(s, _)| *s == id)
-                .map(|(_, r)| r)
+                .map(|(_, reports)| SensorData { reports, times })
                 .ok_or(NodeError::NoRows { file: path, sensor: id })
         }
         None => {
             let truth = generate_truth(&scenario.targets, scenario.scans.max(net.scans()), &scenario.motion);
-            Ok(simulate_sensor_run(scenario, sensor, &truth, net.config.run))
+            Ok(SensorData {
+                reports: simulate_sensor_run(scenario, sensor, &truth, net.config.run),
+                times: None,
+            })
         }
     }
 }
@@ -92,7 +103,9 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         id: id.to_string(),
         file: net.file.clone(),
     })?;
-    let scans = reports.as_ref().map_or(requested, |r| requested.min(r.len() as u32));
+    let scans = reports
+        .as_ref()
+        .map_or(requested, |r| requested.min(r.reports.len() as u32));
 
     super::node::warn_if_unauthenticated(net);
     let _claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
@@ -137,14 +150,15 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
                 Some(scan) => scan,
                 None => return interrupted(report),
             },
-            (Some(reports), None) => {
+            (Some(data), None) => {
                 let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
                 let now_ms = unix_ms_now();
                 if now_ms < due_ms && !ipc::sleep(&node, Duration::from_millis(due_ms - now_ms)) {
                     return interrupted(report);
                 }
-                let time = k as f64 * net.scenario.motion.period;
-                (time, reports[k as usize].measurements.clone())
+                let recorded = data.times.as_ref().and_then(|t| t.get(k as usize).copied());
+                let time = recorded.unwrap_or(k as f64 * net.scenario.motion.period);
+                (time, data.reports[k as usize].measurements.clone())
             }
             (None, None) => unreachable!("a sensor has reports or a feed"),
         };

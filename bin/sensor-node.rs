@@ -12,7 +12,7 @@ use labelfuse::daemon::sensor_node::{SensorOptions, run_sensor};
 #[derive(Parser)]
 #[command(
     version,
-    about = "Run one sensor of a network: simulate (or replay) its measurements, run its LMB filter, publish the posterior every scan."
+    about = "Run one sensor of a network: simulate its measurements, read them from a recording or take them from its measurement service (source = \"service\"), run its LMB filter, publish the posterior every scan."
 )]
 struct Args {
     /// Network file (e.g. config/networks/scenario2.toml).

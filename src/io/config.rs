@@ -1,5 +1,5 @@
 //! Scenario files: the only module that parses TOML (network files use its
-//! [`parse_toml`] and [`Checker`]).
+//! [`parse_toml_lenient`] and [`Checker`]).
 //!
 //! Every key has a default (docs/math.md, table of defaults), unknown keys
 //! are errors, and a bad file is reported with the file, the key path and
@@ -186,18 +186,6 @@ pub fn read_file(file: &Path) -> Result<String, ConfigError> {
     })
 }
 
-/// Deserialises TOML text into `T`, reporting every problem with its key
-/// path (see [`parse_toml_lenient`]).
-pub fn parse_toml<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T, ConfigError> {
-    match parse_toml_lenient(text, file)? {
-        (Some(value), problems) if problems.is_empty() => Ok(value),
-        (_, problems) => Err(ConfigError::Invalid {
-            file: file.to_path_buf(),
-            problems,
-        }),
-    }
-}
-
 /// Most problems of one file reported in one go: after each type error or
 /// unknown key the offending key is dropped (its default then applies) and
 /// the text parsed again, so a file with two typos names both. Returns the
@@ -208,11 +196,12 @@ pub fn parse_toml_lenient<T: DeserializeOwned>(
     text: &str,
     file: &Path,
 ) -> Result<(Option<T>, Vec<Problem>), ConfigError> {
-    let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::Parse {
+    let syntax = |e: toml::de::Error| ConfigError::Parse {
         file: file.to_path_buf(),
         path: "(syntax)".into(),
         message: one_line(&e, text),
-    })?;
+    };
+    let de = toml::Deserializer::parse(text).map_err(syntax)?;
     let first = match serde_path_to_error::deserialize::<_, T>(de) {
         Ok(value) => return Ok((Some(value), Vec::new())),
         Err(e) => e,
@@ -221,11 +210,7 @@ pub fn parse_toml_lenient<T: DeserializeOwned>(
         path: path_text(first.path()),
         message: one_line(first.inner(), text),
     }];
-    let mut table: toml::Table = text.parse().map_err(|e| ConfigError::Parse {
-        file: file.to_path_buf(),
-        path: "(syntax)".into(),
-        message: one_line(&e, text),
-    })?;
+    let mut table: toml::Table = text.parse().map_err(syntax)?;
     let mut error = first.path().clone();
     // Each round removes one key, so the rounds are bounded by the keys.
     while remove_at(&mut table, &error) {

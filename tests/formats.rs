@@ -299,3 +299,26 @@ fn the_ospa_figure_has_a_band_over_runs_and_a_log_axis() {
     let page = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
     assert_eq!(page.matches("<svg").count(), 3);
 }
+
+#[cfg(feature = "daemon")]
+#[test]
+fn every_problem_of_a_network_file_is_reported_at_once() {
+    use labelfuse::daemon::network::Network;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks");
+    let text = bundled("config/networks/scenario2.toml")
+        .replacen("deadline_ms =", "dedline_ms =", 1)
+        .replacen("scan_window = 256", "scan_window = \"wide\"", 1)
+        .replacen("id = \"center\"", "id = \"a b\"", 1);
+    let e = Network::from_toml(&text, &dir.join("edited.toml")).unwrap_err();
+    let found: Vec<String> = e.problems().iter().map(|p| p.to_string()).collect();
+    for key in [
+        "dedline_ms: unknown field",
+        "scan_window: invalid type",
+        "fusion[0].id: expected 1-32 letters",
+    ] {
+        assert!(found.iter().any(|p| p.starts_with(key)), "no `{key}` in {found:#?}");
+    }
+    // A scenario file where a network is expected is named as such.
+    let e = Network::from_toml(&bundled("config/scenarios/scenario2.toml"), &dir.join("s.toml")).unwrap_err();
+    assert!(e.problems()[0].message.contains("this is a scenario file"));
+}

@@ -697,6 +697,50 @@ fn sensors_fed_by_replay_match_sensors_reading_the_file() {
     assert_same_as_in_process(&from_service, &in_process(&fed));
 }
 
+/// A replay killed mid-run and started again: the sensor nodes drop the
+/// scans they already have and carry on, and the consensus is still that
+/// of sensors reading the file themselves.
+#[test]
+fn a_killed_replay_restarted_from_scan_0_completes_the_run() {
+    let fed = TestNet::new("rereplay", 0, 5000);
+    let csv = export_run0(&fed, "run0.csv");
+    sensors_with(&fed, "source = \"service\"");
+    let out = fed.path("out");
+    let launch = start_launch(&fed, &out, &[]);
+    let replay = |speed: &str| {
+        Command::new(LABELFUSE)
+            .args([
+                "replay",
+                "--config",
+                fed.file.to_str().unwrap(),
+                "--recording",
+                csv.to_str().unwrap(),
+            ])
+            .args(["--speed", speed])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    // 65 scans at 20 scans/s, killed once 10 are fused: mid-run.
+    let mut first = replay("20");
+    let jsonl = out.join("center.jsonl");
+    wait_until("10 scans fused", Duration::from_secs(20), || {
+        read_lines(&jsonl).len() >= 10
+    });
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let fused_before = read_lines(&jsonl).len();
+    assert!(fused_before < 60, "{fused_before} scans fused before the kill");
+    let second = replay("100").wait_with_output().unwrap();
+    assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
+    let o = launch.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert!(lines.iter().all(|l| contributors(l).len() == 3));
+    assert_same_as_in_process(&lines, &in_process(&fed));
+}
+
 /// `replay` with no sensor node listening says so, naming the services,
 /// rather than sending into the void.
 #[test]

@@ -62,6 +62,8 @@ impl MeasurementFeed {
             }
         }
         let node = ipc::create_node(&cfg.domain, &format!("producer-{name}")).map_err(NodeError::from)?;
+        // A producer killed before this one may still hold a publisher slot.
+        ipc::cleanup_dead_nodes(&node);
         let mut outlets = BTreeMap::new();
         let mut services = BTreeMap::new();
         for &id in sensors {

@@ -687,17 +687,15 @@ fn listen(
         None => None,
     };
     let threshold = net.scenario.filter.estimate_threshold;
-    let period = net.scenario.motion.period;
     let mut seen = 0u32;
     consensus::listen(
         &net.config.domain,
         &service,
         net.config.max_message_bytes,
         net.auth_key.as_ref(),
-        |scan, tracks, contributors| {
+        |scan, time, tracks, contributors| {
             let estimates = labelfuse::types::extract_estimates(tracks, threshold);
             let mut line = Vec::new();
-            let time = scan as f64 * period;
             report::write_estimate_line(
                 &mut line,
                 "gci-lsm",

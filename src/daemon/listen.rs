@@ -88,15 +88,15 @@ pub fn consensus_table(net: &Network, path: &Path) -> Result<String, LogError> {
     Ok(out)
 }
 
-/// Subscribes to `service` in `domain` and calls `on_message(scan, tracks,
-/// contributors)` for every valid consensus until it returns false or a
+/// Subscribes to `service` in `domain` and calls `on_message(scan, scan time,
+/// tracks, contributors)` for every valid consensus until it returns false or a
 /// signal arrives. Rejected messages are logged and skipped.
 pub fn listen(
     domain: &str,
     service: &str,
     max_len: u64,
     key: Option<&AuthKey>,
-    mut on_message: impl FnMut(u32, &[Track], &[String]) -> std::io::Result<bool>,
+    mut on_message: impl FnMut(u32, f64, &[Track], &[String]) -> std::io::Result<bool>,
 ) -> Result<(), NodeError> {
     let node = ipc::create_node(domain, &format!("listen-{}", std::process::id()))?;
     let inlet = ipc::Inlet::new(&node, service)?;
@@ -109,7 +109,7 @@ pub fn listen(
         let mut outcome = Ok(true);
         inlet.receive(max_len, key, |header, checked| match checked {
             Ok(_) if !matches!(outcome, Ok(true)) => {}
-            Ok(p) => outcome = on_message(header.scan, &p.to_tracks(), &p.contributor_names()),
+            Ok(p) => outcome = on_message(header.scan, header.scan_time, &p.to_tracks(), &p.contributor_names()),
             Err(e) => warn!(scan = header.scan, error = %e, "message rejected"),
         })?;
         match outcome {

@@ -684,6 +684,12 @@ fn sensors_fed_by_replay_match_sensors_reading_the_file() {
     assert!(replayed.contains("replayed 65 scans (195 messages)"), "{replayed}");
     let o = launch.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Fed sensors come with no truth the scenario knows: no OSPA is claimed.
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        table.contains("consensus of center") && !table.contains("mean OSPA"),
+        "{table}"
+    );
     let from_service = read_lines(&out.join("center.jsonl"));
     assert_eq!(from_service.len(), 65);
     for (a, b) in from_service.iter().zip(&from_file) {

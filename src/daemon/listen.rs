@@ -30,7 +30,12 @@ pub fn consensus_table(net: &Network, path: &Path) -> Result<String, LogError> {
     use std::fmt::Write as _;
     let lines = consensus_log::read(path)?;
     let sc = &net.scenario;
-    let simulated = net.config.sensors.iter().all(|s| s.measurements.is_none());
+    // Recorded or fed measurements come with no truth the scenario knows.
+    let simulated = net
+        .config
+        .sensors
+        .iter()
+        .all(|s| s.measurements.is_none() && s.source == super::network::MeasurementSource::Scenario);
     let truth = simulated.then(|| generate_truth(&sc.targets, net.scans().max(sc.scans), &sc.motion));
     let name = path
         .file_stem()

@@ -182,15 +182,20 @@ enum Command {
         #[arg(long, default_value_t = 30)]
         connect_timeout_s: u64,
     },
-    /// Subscribe to a fusion node's consensus and print it as JSON lines.
+    /// Subscribe to a fusion node's consensus (or a sensor's posterior) and
+    /// print every message as a JSON line (the `estimates.jsonl` line, with
+    /// its sender and covariances).
     Listen {
         /// Network file (gives the iceoryx2 domain and the service names).
         #[arg(long)]
         config: PathBuf,
         /// Fusion node to listen to (default: the first in the file).
-        #[arg(long)]
+        #[arg(long, conflicts_with_all = ["sensor", "service"])]
         id: Option<String>,
-        /// Full service name instead of a fusion node id.
+        /// Listen to this sensor's posterior instead.
+        #[arg(long, conflicts_with = "service")]
+        sensor: Option<u32>,
+        /// Full service name instead of a node of the network.
         #[arg(long)]
         service: Option<String>,
         /// Also write the lines to this file.
@@ -199,6 +204,10 @@ enum Command {
         /// Stop after this many messages (default: until Ctrl-C).
         #[arg(long)]
         count: Option<u32>,
+        /// Stop when no message has come for this many seconds (an error if
+        /// none came at all).
+        #[arg(long)]
+        timeout: Option<f64>,
     },
 }
 
@@ -294,9 +303,11 @@ fn run(cli: Cli) -> Result<()> {
             config,
             id,
             service,
+            sensor,
             out,
             count,
-        } => listen(&config, id, service, out, count),
+            timeout,
+        } => listen(&config, Heard { id, sensor, service }, out, count, timeout),
     }
 }
 
@@ -670,40 +681,74 @@ fn print_event(event: &SupervisorEvent) {
     }
 }
 
-fn listen(
-    config: &Path,
+/// What `listen` listens to: a fusion node, a sensor, or a service by name.
+struct Heard {
     id: Option<String>,
+    sensor: Option<u32>,
     service: Option<String>,
-    out: Option<PathBuf>,
-    count: Option<u32>,
-) -> Result<()> {
+}
+
+fn listen(config: &Path, heard: Heard, out: Option<PathBuf>, count: Option<u32>, timeout: Option<f64>) -> Result<()> {
     let net = Network::load(config)?;
-    let id = id.unwrap_or_else(|| net.config.fusion[0].id.clone());
-    let service = service.unwrap_or_else(|| transport::fusion_service(&net.config.name, &id));
+    let name = &net.config.name;
+    let service = match heard {
+        Heard { service: Some(s), .. } => s,
+        Heard { sensor: Some(id), .. } => {
+            if net.sensor_node(id).is_none() {
+                let ids: Vec<String> = net.config.sensors.iter().map(|s| s.id.to_string()).collect();
+                bail!("{}: no sensor {id} (its sensors: {})", config.display(), ids.join(", "));
+            }
+            transport::sensor_service(name, id)
+        }
+        Heard { id, .. } => {
+            let id = id.unwrap_or_else(|| net.config.fusion[0].id.clone());
+            if net.fusion_node(&id).is_none() {
+                let ids: Vec<&str> = net.config.fusion.iter().map(|f| f.id.as_str()).collect();
+                bail!(
+                    "{}: no fusion node `{id}` (its fusion nodes: {})",
+                    config.display(),
+                    ids.join(", ")
+                );
+            }
+            transport::fusion_service(name, &id)
+        }
+    };
+    let timeout = match timeout {
+        Some(t) if !(t.is_finite() && t > 0.0) => bail!("--timeout must be a positive number of seconds, found {t}"),
+        t => t.map(std::time::Duration::from_secs_f64),
+    };
     let mut file = match &out {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p).with_context(|| format!("{}: cannot create", p.display()))?,
         )),
         None => None,
     };
+    eprintln!(
+        "listen: waiting on {service} (domain `{}`){}",
+        net.config.domain,
+        timeout.map_or(String::from("; Ctrl-C stops"), |t| format!(
+            "; stops after {} s without a message",
+            t.as_secs_f64()
+        ))
+    );
     let threshold = net.scenario.filter.estimate_threshold;
     let mut seen = 0u32;
-    consensus::listen(
+    let end = consensus::listen(
         &net.config.domain,
         &service,
         net.config.max_message_bytes,
         net.auth_key.as_ref(),
-        |scan, time, tracks, contributors| {
+        timeout,
+        |header, tracks, contributors| {
             let estimates = labelfuse::types::extract_estimates(tracks, threshold);
+            let (sender, sensor) = if header.sender_is_fusion() {
+                (format!("fusion/{}", header.sender), None)
+            } else {
+                (format!("sensor/{}", header.sender), header.sender.as_str().parse().ok())
+            };
             let mut line = Vec::new();
-            report::write_estimate_line(
-                &mut line,
-                "gci-lsm",
-                scan as usize,
-                time,
-                &estimates,
-                Some(contributors),
-            )?;
+            let (scan, time) = (header.scan as usize, header.scan_time);
+            report::write_heard_line(&mut line, &sender, sensor, scan, time, &estimates, contributors)?;
             std::io::stdout().write_all(&line)?;
             if let Some(f) = file.as_mut() {
                 f.write_all(&line)?;
@@ -713,5 +758,15 @@ fn listen(
             Ok(count.is_none_or(|c| seen < c))
         },
     )?;
-    Ok(())
+    match end {
+        consensus::ListenEnd::Silent if seen == 0 => bail!(
+            "no message on {service} within {} s: is the network running (labelfuse launch)?",
+            timeout.map_or(0.0, |t| t.as_secs_f64())
+        ),
+        consensus::ListenEnd::Silent => {
+            eprintln!("listen: no message for a while; stopping after {seen} messages");
+            Ok(())
+        }
+        consensus::ListenEnd::Done | consensus::ListenEnd::Interrupted => Ok(()),
+    }
 }

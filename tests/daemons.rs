@@ -844,6 +844,99 @@ fn a_fed_sensor_refuses_lies_drops_repeats_and_steps_over_a_skipped_scan() {
     );
 }
 
+/// `listen` names what it waits on, refuses a node the network does not
+/// have, gives up on silence, labels a sensor's posterior as such with its
+/// sender and covariances; and a `listen` left open no longer holds up the
+/// fusion node's exit (it used to wait up to 10 s for readers to leave).
+#[test]
+fn listen_is_checked_timed_and_never_holds_up_the_network() {
+    let net = TestNet::new("listen", 0, 2000);
+    let cfg = net.file.to_str().unwrap();
+    let o = Command::new(LABELFUSE)
+        .args(["listen", "--config", cfg, "--id", "centre"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("no fusion node `centre`") && err.contains("center"),
+        "{err}"
+    );
+    let o = Command::new(LABELFUSE)
+        .args(["listen", "--config", cfg, "--timeout", "0.5"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("listen: waiting on labelfuse/s2/fusion/center/consensus"),
+        "{err}"
+    );
+    assert!(
+        err.contains("no message on labelfuse/s2/fusion/center/consensus within 0.5 s"),
+        "{err}"
+    );
+
+    let spawn_listen = |args: &[&str]| {
+        Command::new(LABELFUSE)
+            .args(["listen", "--config", cfg, "--timeout", "60"])
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut open_reader = spawn_listen(&[]);
+    let sensor_reader = spawn_listen(&["--sensor", "2", "--count", "3"]);
+    std::thread::sleep(Duration::from_millis(300));
+    let t0 = Instant::now();
+    let (ok, text) = run_launch(&net, &net.path("out"));
+    let took = t0.elapsed();
+    assert!(ok, "{text}");
+    assert!(
+        open_reader.try_wait().unwrap().is_none(),
+        "the open reader is still there"
+    );
+    // The unpaced run takes about a second; lingering for the reader took 10 s more.
+    assert!(took < Duration::from_secs(8), "launch took {took:?} with a reader open");
+    open_reader.kill().unwrap();
+    let heard = open_reader.wait_with_output().unwrap();
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&heard.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(!lines.is_empty());
+    for v in &lines {
+        assert_eq!(
+            (&v["method"], &v["sender"]),
+            (&serde_json::json!("gci-lsm"), &serde_json::json!("fusion/center"))
+        );
+        assert!(
+            v["tracks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|t| t["cov"].as_array().is_some_and(|c| c.len() == 4))
+        );
+    }
+    let heard = sensor_reader.wait_with_output().unwrap();
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&heard.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3, "{}", String::from_utf8_lossy(&heard.stderr));
+    for v in &lines {
+        assert_eq!(
+            (&v["method"], &v["sensor"], &v["sender"]),
+            (
+                &serde_json::json!("sensor"),
+                &serde_json::json!(2),
+                &serde_json::json!("sensor/2")
+            )
+        );
+        assert!(v.get("contributors").is_none());
+    }
+}
+
 /// Wall-clock ms since the Unix epoch, `ms` from now: a shared scan-0 time.
 fn epoch_in_ms(ms: u128) -> String {
     (std::time::SystemTime::now()

@@ -601,8 +601,8 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
         o.finish()?;
     }
     if report.ending == Some(Ending::Completed) {
-        // Downstream fusion nodes read the last consensus; a `listen` left
-        // open must not hold the node (and `launch`) for long.
+        // Downstream fusion nodes (and sensors waiting for credit) read the
+        // last consensus; a `listen` left open does not hold the node.
         linger(&ports.node, &ports.outlet, Duration::from_secs(10));
     }
     Ok(report)

@@ -1,9 +1,9 @@
-//! Reading a network's consensus: `labelfuse listen` (subscribe and hand
-//! every consensus to a callback) and the table `launch` prints from a
-//! fusion node's JSONL output.
+//! Reading a network's messages: `labelfuse listen` (subscribe to a
+//! consensus or a sensor's posterior and hand every message to a callback)
+//! and the table `launch` prints from a fusion node's JSONL output.
 
 use std::path::Path;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use tracing::warn;
 
@@ -15,7 +15,7 @@ use super::consensus_log::{self, LogError};
 use super::network::Network;
 use super::node::NodeError;
 use super::transport as ipc;
-use super::wire::AuthKey;
+use super::wire::{AuthKey, Header};
 
 /// Tracks shown per scan by [`consensus_table`]; a terminal line, not a dump.
 const TRACKS_LISTED: usize = 8;
@@ -93,39 +93,62 @@ pub fn consensus_table(net: &Network, path: &Path) -> Result<String, LogError> {
     Ok(out)
 }
 
-/// Subscribes to `service` in `domain` and calls `on_message(scan, scan time,
-/// tracks, contributors)` for every valid consensus until it returns false or a
-/// signal arrives. Rejected messages are logged and skipped.
+/// How [`listen`] ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ListenEnd {
+    /// The callback asked to stop (its count was reached).
+    Done,
+    /// A termination signal.
+    Interrupted,
+    /// No valid message for the given timeout.
+    Silent,
+}
+
+/// Subscribes to `service` in `domain` and calls `on_message(header,
+/// tracks, contributors)` for every valid message (a consensus, or a
+/// sensor's posterior) until it returns false, a signal arrives, or no valid
+/// message has come for `timeout`. Rejected messages are logged and skipped.
 pub fn listen(
     domain: &str,
     service: &str,
     max_len: u64,
     key: Option<&AuthKey>,
-    mut on_message: impl FnMut(u32, f64, &[Track], &[String]) -> std::io::Result<bool>,
-) -> Result<(), NodeError> {
+    timeout: Option<Duration>,
+    mut on_message: impl FnMut(&Header, &[Track], &[String]) -> std::io::Result<bool>,
+) -> Result<ListenEnd, NodeError> {
     let node = ipc::create_node(domain, &format!("listen-{}", std::process::id()))?;
     let inlet = ipc::Inlet::new(&node, service)?;
     let waiter = ipc::Waiter::new()?;
     let _guard = waiter.attach(&[&inlet])?;
+    let mut last = Instant::now();
     loop {
-        if !waiter.wait(Duration::from_millis(500))? {
-            return Ok(());
+        let wait = timeout.map_or(Duration::from_millis(500), |t| {
+            t.saturating_sub(last.elapsed()).min(Duration::from_millis(500))
+        });
+        if !waiter.wait(wait)? {
+            return Ok(ListenEnd::Interrupted);
         }
         let mut outcome = Ok(true);
         inlet.receive(max_len, key, |header, checked| match checked {
             Ok(_) if !matches!(outcome, Ok(true)) => {}
-            Ok(p) => outcome = on_message(header.scan, header.scan_time, &p.to_tracks(), &p.contributor_names()),
+            Ok(p) => {
+                last = Instant::now();
+                outcome = on_message(header, &p.to_tracks(), &p.contributor_names());
+            }
             Err(e) => warn!(scan = header.scan, error = %e, "message rejected"),
         })?;
         match outcome {
             Ok(true) => {}
-            Ok(false) => return Ok(()),
+            Ok(false) => return Ok(ListenEnd::Done),
             Err(cause) => {
                 return Err(NodeError::Output {
                     file: "stdout".into(),
                     cause,
                 });
             }
+        }
+        if timeout.is_some_and(|t| last.elapsed() >= t) {
+            return Ok(ListenEnd::Silent);
         }
     }
 }

@@ -105,16 +105,26 @@ pub(crate) fn wait_for_subscribers(node: &ipc::IpcNode, outlet: &Outlet, expecte
     true
 }
 
-/// Stays until every subscriber has gone (at most `bound`, or until a
-/// signal): a sample lives in its publisher's shared memory, so a publisher
-/// that exited at once could take its last messages with it.
+/// Stays until no node of the network subscribes any more (at most
+/// `bound`, or until a signal): a sample lives in its publisher's shared
+/// memory, so a publisher that exited at once could take its last messages
+/// with it. Readers from outside the network (`labelfuse listen`, a
+/// dashboard) do not hold it up: they read as messages come.
 pub(crate) fn linger(node: &ipc::IpcNode, outlet: &Outlet, bound: Duration) {
     let deadline = Instant::now() + bound;
-    while outlet.subscribers() > 0 && Instant::now() < deadline {
+    let members_subscribed =
+        || outlet.subscribers() > 0 && outlet.subscriber_nodes(node).iter().any(|n| is_network_node(n));
+    while Instant::now() < deadline && members_subscribed() {
         if !ipc::sleep(node, Duration::from_millis(5)) {
             break;
         }
     }
+}
+
+/// Whether an iceoryx2 node name is one of a network's own nodes (named
+/// by [`super::sensor_node`] and [`super::fusion_node`]).
+pub fn is_network_node(name: &str) -> bool {
+    name.starts_with("sensor-") || name.starts_with("fusion-")
 }
 
 /// An exclusive claim on one role of a network in an iceoryx2 domain (its

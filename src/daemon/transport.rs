@@ -245,6 +245,21 @@ fn event(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory
         .map_err(|e| err(name, e))
 }
 
+/// The names of the live nodes among `ids`.
+fn node_names(node: &Node<Ipc>, ids: &[iceoryx2::identifiers::UniqueNodeId]) -> Vec<String> {
+    let mut names = Vec::new();
+    let _ = Node::<Ipc>::list(node.config(), |state| {
+        if let NodeState::Alive(view) = &state
+            && ids.contains(view.id())
+            && let Some(d) = view.details()
+        {
+            names.push(d.name().to_string());
+        }
+        CallbackProgression::Continue
+    });
+    names
+}
+
 /// The nodes (name and pid) that hold publishers of a service: who is in the
 /// way when its slots are all taken.
 fn publisher_holders(node: &Node<Ipc>, factory: &PubSubFactory<Ipc, [u8], MessageHeader>) -> Vec<String> {
@@ -343,6 +358,17 @@ impl Outlet {
     /// Subscribers currently connected to the service.
     pub fn subscribers(&self) -> usize {
         self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// The names of the live nodes that subscribe to the service
+    /// (`fusion-center`, `sensor-2`, `listen-4711`, …).
+    pub fn subscriber_nodes(&self, node: &Node<Ipc>) -> Vec<String> {
+        let mut ids = Vec::new();
+        self.service.dynamic_config().list_subscribers(|d| {
+            ids.push(d.node_id);
+            CallbackProgression::Continue
+        });
+        node_names(node, &ids)
     }
 
     /// Writes `msg` into a loaned sample, checks it there with the

@@ -113,6 +113,9 @@ struct EstimateLine<'a> {
     /// The sensor of a `sensor` line (a sensor's own local estimates).
     #[serde(skip_serializing_if = "Option::is_none")]
     sensor: Option<u32>,
+    /// The node that sent it (`labelfuse listen`): `sensor/2`, `fusion/center`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sender: Option<&'a str>,
     scan: usize,
     /// The scan's time (s).
     time: f64,
@@ -162,10 +165,35 @@ pub fn write_estimate_line(
     let line = EstimateLine {
         method,
         sensor: None,
+        sender: None,
         scan,
         time,
         tracks: estimates.iter().map(TrackLine::from).collect(),
         contributors,
+    };
+    write_line(out, &line)
+}
+
+/// Writes the line of a message heard on a network (`labelfuse listen`):
+/// a sensor's posterior (method `sensor`, with its id) or a fusion node's
+/// consensus (method `gci-lsm`, with its contributors), naming its sender.
+pub fn write_heard_line(
+    out: &mut impl Write,
+    sender: &str,
+    sensor: Option<u32>,
+    scan: usize,
+    time: f64,
+    estimates: &[Estimate],
+    contributors: &[String],
+) -> std::io::Result<()> {
+    let line = EstimateLine {
+        method: if sensor.is_some() { "sensor" } else { "gci-lsm" },
+        sensor,
+        sender: Some(sender),
+        scan,
+        time,
+        tracks: estimates.iter().map(TrackLine::from).collect(),
+        contributors: sensor.is_none().then_some(contributors),
     };
     write_line(out, &line)
 }
@@ -200,6 +228,7 @@ pub fn write_sensor_lines(
         let line = EstimateLine {
             method: "sensor",
             sensor: Some(sensor),
+            sender: None,
             scan,
             time: time(scan),
             tracks: est.iter().map(TrackLine::from).collect(),

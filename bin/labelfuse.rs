@@ -163,6 +163,10 @@ enum Command {
         /// Write every fusion node's consensus to DIR/<fusion id>.jsonl.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Print only the final report: no line per fused scan, no node
+        /// exits and restarts as they happen.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Publish a recording to the sensor nodes of a network that take their
     /// measurements from their service (`source = "service"`), paced by the
@@ -292,7 +296,12 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Check { config } => check(&config),
-        Command::Launch { config, scans, out } => launch(&config, scans, out),
+        Command::Launch {
+            config,
+            scans,
+            out,
+            quiet,
+        } => launch(&config, scans, out, quiet),
         Command::Replay {
             config,
             recording,
@@ -494,7 +503,7 @@ fn check(config: &Path) -> Result<()> {
     }
 }
 
-fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()> {
+fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>, quiet: bool) -> Result<()> {
     let net = Network::load(config)?;
     net.scans_to_run(scans)?;
     let _claim = labelfuse::daemon::node::claim(&net.config.domain, &net.config.name, "launch")?;
@@ -533,7 +542,13 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>) -> Result<()>
         extra_args: Default::default(),
     };
     let start = Instant::now();
-    let report = supervisor::launch(&net, &opts, &stop, &mut print_event)?;
+    let scorer = consensus::Scorer::new(&net);
+    let mut show = |event: &SupervisorEvent| {
+        if !quiet {
+            print_event(&scorer, event);
+        }
+    };
+    let report = supervisor::launch(&net, &opts, &stop, &mut show)?;
     let wall = start.elapsed().as_secs_f64();
     print_launch(&net, &report, &dir, wall);
     if !temporary {
@@ -665,9 +680,11 @@ fn unfused(net: &Network, dir: &Path, scans: u32) -> Vec<String> {
         .collect()
 }
 
-/// How `launch` shows its supervisor's events on stderr.
-fn print_event(event: &SupervisorEvent) {
+/// How `launch` shows its supervisor's events as they happen: a line per
+/// fused scan on stdout, node exits and restarts on stderr.
+fn print_event(scorer: &consensus::Scorer, event: &SupervisorEvent) {
     match event {
+        SupervisorEvent::Consensus { node, line } => println!("{}", scorer.live_line(node, line)),
         SupervisorEvent::Exited { node, status } => eprintln!("launch: {node} exited ({status})"),
         SupervisorEvent::Restarting {
             node,

@@ -937,6 +937,43 @@ fn listen_is_checked_timed_and_never_holds_up_the_network() {
     }
 }
 
+/// `launch` prints a line per fused scan as it happens (contributors,
+/// tracks, OSPA against the simulated truth, latency), each matching the
+/// consensus file; `--quiet` keeps only the final report.
+#[test]
+fn launch_shows_every_fused_scan_as_it_happens_unless_quiet() {
+    let net = TestNet::new("live", 0, 2000);
+    let out = net.path("out");
+    let (ok, text) = run_launch(&net, &out);
+    assert!(ok, "{text}");
+    let live: Vec<&str> = text.lines().filter(|l| l.starts_with("center ")).collect();
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(live.len(), 65, "{text}");
+    for (l, c) in live.iter().zip(&lines) {
+        let tracks = c["tracks"].as_array().unwrap().len();
+        let expected = format!(
+            "scan {:>4}  3/3 inputs  {tracks:>3} tracks  OSPA ",
+            c["scan"].as_u64().unwrap()
+        );
+        assert!(l.contains(&expected) && l.ends_with(" µs"), "`{l}` lacks `{expected}`");
+    }
+    // The live lines come before the final report.
+    let first_live = text.find("center     scan    0").unwrap();
+    assert!(first_live < text.find("consensus of center:").unwrap(), "{text}");
+
+    let quiet = start_launch(&net, &net.path("quiet"), &["--quiet"])
+        .wait_with_output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&quiet.stdout),
+        String::from_utf8_lossy(&quiet.stderr),
+    );
+    assert!(quiet.status.success(), "{stderr}");
+    assert!(!stdout.lines().any(|l| l.starts_with("center ")), "{stdout}");
+    assert!(!stderr.contains("launch: "), "{stderr}");
+    assert!(stdout.contains("consensus of center:"), "{stdout}");
+}
+
 /// Wall-clock ms since the Unix epoch, `ms` from now: a shared scan-0 time.
 fn epoch_in_ms(ms: u128) -> String {
     (std::time::SystemTime::now()

@@ -455,3 +455,30 @@ fn folding_inputs_as_they_arrive_gives_the_whole_scans_fusion_exactly() {
         assert!(got.tracks.len() >= 3, "the three targets are fused");
     }
 }
+
+/// `launch`'s follower of an output file: a line read before its newline
+/// waits for the next poll, a recreated (shorter) file is read from its
+/// start, and a missing file is no lines.
+#[test]
+fn a_tail_returns_each_complete_line_once() {
+    use labelfuse::daemon::consensus_log::{ConsensusLine, Tail};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("center.jsonl");
+    let mut tail = Tail::new(path.clone());
+    assert!(tail.poll().is_empty());
+    let line = |scan: u32| {
+        let mut text = Vec::new();
+        ConsensusLine::gap(scan, scan as f64).write(&mut text).unwrap();
+        text
+    };
+    let (a, b) = (line(0), line(1));
+    std::fs::write(&path, &a[..a.len() / 2]).unwrap();
+    assert!(tail.poll().is_empty(), "half a line");
+    std::fs::write(&path, [a.clone(), b.clone()].concat()).unwrap();
+    let got: Vec<u32> = tail.poll().iter().map(|l| l.scan).collect();
+    assert_eq!(got, [0, 1]);
+    assert!(tail.poll().is_empty(), "each line once");
+    std::fs::write(&path, line(5)).unwrap();
+    let got: Vec<u32> = tail.poll().iter().map(|l| l.scan).collect();
+    assert_eq!(got, [5], "a recreated file is read from its start");
+}

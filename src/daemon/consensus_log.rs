@@ -25,6 +25,10 @@ pub struct ConsensusLine {
     /// The node published nothing for this scan.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub gap: bool,
+    /// From the send of the scan's last input to this line (µs), as the
+    /// fusion node measured it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency_us: Option<u64>,
 }
 
 /// A reported consensus track.
@@ -67,6 +71,7 @@ impl ConsensusLine {
             tracks,
             contributors: contributors.to_vec(),
             gap: false,
+            latency_us: None,
         }
     }
 
@@ -79,6 +84,7 @@ impl ConsensusLine {
             tracks: Vec::new(),
             contributors: Vec::new(),
             gap: true,
+            latency_us: None,
         }
     }
 
@@ -156,6 +162,56 @@ pub fn read(path: &Path) -> Result<Vec<ConsensusLine>, LogError> {
         lines.push(line);
     }
     Ok(lines)
+}
+
+/// Follows a fusion node's output file as it grows (`launch`'s live
+/// lines): each [`Tail::poll`] returns the lines completed since the last.
+/// A line is written whole, but may be read before its newline: such a
+/// remainder waits for the next poll. A file that shrank (recreated) is
+/// read again from its start.
+#[derive(Debug)]
+pub struct Tail {
+    path: PathBuf,
+    offset: u64,
+    partial: Vec<u8>,
+}
+
+impl Tail {
+    pub fn new(path: PathBuf) -> Self {
+        Self {
+            path,
+            offset: 0,
+            partial: Vec::new(),
+        }
+    }
+
+    /// The lines completed since the last poll (none while the file does
+    /// not exist); a line that does not parse is skipped.
+    pub fn poll(&mut self) -> Vec<ConsensusLine> {
+        use std::io::{Read, Seek, SeekFrom};
+        let Ok(mut file) = std::fs::File::open(&self.path) else {
+            return Vec::new();
+        };
+        let len = file.metadata().map_or(0, |m| m.len());
+        if len < self.offset {
+            (self.offset, self.partial) = (0, Vec::new());
+        }
+        let mut bytes = Vec::new();
+        if file.seek(SeekFrom::Start(self.offset)).is_err() || file.read_to_end(&mut bytes).is_err() {
+            return Vec::new();
+        }
+        self.offset += bytes.len() as u64;
+        self.partial.extend_from_slice(&bytes);
+        let Some(end) = self.partial.iter().rposition(|&b| b == b'\n') else {
+            return Vec::new();
+        };
+        let complete: Vec<u8> = self.partial.drain(..=end).collect();
+        complete
+            .split(|&b| b == b'\n')
+            .filter(|l| !l.is_empty())
+            .filter_map(|l| serde_json::from_slice(l).ok())
+            .collect()
+    }
 }
 
 /// The consensus labels as they were after `line`: each reported track's

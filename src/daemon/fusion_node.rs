@@ -307,13 +307,9 @@ impl ConsensusObserver for JsonlWriter {
             return self.on_gap(c.scan);
         }
         let time = c.time_or(self.period);
-        self.write(&ConsensusLine::new(
-            c.scan,
-            time,
-            &c.tracks,
-            &c.contributors,
-            self.threshold,
-        ))
+        let mut line = ConsensusLine::new(c.scan, time, &c.tracks, &c.contributors, self.threshold);
+        line.latency_us = Some(ipc::unix_ns().saturating_sub(c.last_sent_ns) / 1000);
+        self.write(&line)
     }
 
     fn on_gap(&mut self, scan: u32) -> Result<(), NodeError> {

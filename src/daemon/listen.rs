@@ -11,7 +11,7 @@ use crate::eval::generate_truth;
 use crate::eval::metrics::{self, Position};
 use crate::types::Track;
 
-use super::consensus_log::{self, LogError};
+use super::consensus_log::{self, ConsensusLine, LogError};
 use super::network::Network;
 use super::node::NodeError;
 use super::transport as ipc;
@@ -22,6 +22,62 @@ const TRACKS_LISTED: usize = 8;
 /// Contributors named per scan; past this many, only their number.
 const CONTRIBUTORS_LISTED: usize = 4;
 
+/// Scores consensus lines against the truth when the network simulates
+/// its data (recorded or fed measurements come with no truth the scenario
+/// knows).
+pub struct Scorer<'n> {
+    net: &'n Network,
+    truth: Option<crate::types::Truth>,
+}
+
+impl<'n> Scorer<'n> {
+    pub fn new(net: &'n Network) -> Self {
+        let sc = &net.scenario;
+        let simulated = net
+            .config
+            .sensors
+            .iter()
+            .all(|s| s.measurements.is_none() && s.source == super::network::MeasurementSource::Scenario);
+        let truth = simulated.then(|| generate_truth(&sc.targets, net.scans().max(sc.scans), &sc.motion));
+        Self { net, truth }
+    }
+
+    /// The number of true targets at the line's scan and the OSPA of its
+    /// tracks against them, when the truth is known.
+    pub fn score(&self, line: &ConsensusLine) -> Option<(usize, f64)> {
+        let present = self.truth.as_ref()?.scans.get(line.scan as usize)?;
+        let m = &self.net.scenario.metrics;
+        let positions: Vec<Position> = line.tracks.iter().map(|t| Position::new(t.x[0], t.x[1])).collect();
+        let tk: Vec<Position> = present.iter().map(|p| Position::new(p.state[0], p.state[1])).collect();
+        Some((tk.len(), metrics::ospa(&positions, &tk, m.ospa_order, m.ospa_cutoff)))
+    }
+
+    /// One compact line per fused scan, as `launch` prints them while the
+    /// network runs: `center  scan 12  3/3 inputs  5 tracks  OSPA 1.02 m  180 µs`.
+    pub fn live_line(&self, node: &str, line: &ConsensusLine) -> String {
+        let Some(f) = self.net.fusion_node(node) else {
+            return format!("{node:<10} scan {:>4}  (not a fusion node of the network)", line.scan);
+        };
+        if line.gap {
+            return format!("{node:<10} scan {:>4}  not fused (the node was down)", line.scan);
+        }
+        let inputs = f.sensors.len() + f.fusion_inputs.len();
+        let mut text = format!(
+            "{node:<10} scan {:>4}  {}/{inputs} inputs  {:>3} tracks",
+            line.scan,
+            line.contributors.len(),
+            line.tracks.len()
+        );
+        if let Some((_, d)) = self.score(line) {
+            text.push_str(&format!("  OSPA {d:>6.2} m"));
+        }
+        if let Some(us) = line.latency_us {
+            text.push_str(&format!("  {us:>6} µs"));
+        }
+        text
+    }
+}
+
 /// The consensus a fusion node wrote (`<id>.jsonl`) as a printable table:
 /// per scan the contributors, the reported tracks and, when the network
 /// simulates its data, the OSPA against the truth (gaps are listed, and
@@ -29,14 +85,7 @@ const CONTRIBUTORS_LISTED: usize = 4;
 pub fn consensus_table(net: &Network, path: &Path) -> Result<String, LogError> {
     use std::fmt::Write as _;
     let lines = consensus_log::read(path)?;
-    let sc = &net.scenario;
-    // Recorded or fed measurements come with no truth the scenario knows.
-    let simulated = net
-        .config
-        .sensors
-        .iter()
-        .all(|s| s.measurements.is_none() && s.source == super::network::MeasurementSource::Scenario);
-    let truth = simulated.then(|| generate_truth(&sc.targets, net.scans().max(sc.scans), &sc.motion));
+    let scorer = Scorer::new(net);
     let name = path
         .file_stem()
         .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
@@ -53,14 +102,11 @@ pub fn consensus_table(net: &Network, path: &Path) -> Result<String, LogError> {
             let _ = writeln!(out, "  {scan:>4}  {:>6}  {:>9}  (not fused)", "-", "-");
             continue;
         }
-        let positions: Vec<Position> = line.tracks.iter().map(|t| Position::new(t.x[0], t.x[1])).collect();
-        let (truth_n, ospa) = match truth.as_ref().and_then(|t| t.scans.get(scan as usize)) {
-            Some(present) => {
-                let tk: Vec<Position> = present.iter().map(|p| Position::new(p.state[0], p.state[1])).collect();
-                let d = metrics::ospa(&positions, &tk, sc.metrics.ospa_order, sc.metrics.ospa_cutoff);
+        let (truth_n, ospa) = match scorer.score(line) {
+            Some((present, d)) => {
                 total += d;
                 n += 1;
-                (tk.len().to_string(), format!("{d:.2}"))
+                (present.to_string(), format!("{d:.2}"))
             }
             None => ("-".into(), "-".into()),
         };

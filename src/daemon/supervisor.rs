@@ -10,6 +10,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use tracing::{info, warn};
 
+use super::consensus_log::{ConsensusLine, Tail};
 use super::network::{Network, RestartPolicy};
 
 /// Options of a launch.
@@ -159,6 +160,12 @@ pub enum SupervisorEvent<'a> {
     Stopping,
     /// Every sensor failed for good: the fusion nodes are being stopped.
     SensorsGone,
+    /// A fusion node wrote the consensus of a scan (read from its output
+    /// file as it grows, at most 100 ms late).
+    Consensus {
+        node: &'a str,
+        line: &'a ConsensusLine,
+    },
 }
 
 /// The nodes of a launch, fusion nodes first (so they subscribe before
@@ -305,7 +312,25 @@ pub fn launch(
     std::fs::create_dir_all(&opts.out)?;
     let mut nodes = plan(net, opts);
     let mut report = LaunchReport::default();
+    let mut tails: Vec<(&str, Tail)> = net
+        .config
+        .fusion
+        .iter()
+        .map(|f| (f.id.as_str(), Tail::new(opts.out.join(format!("{}.jsonl", f.id)))))
+        .collect();
+    let mut follow = |on_event: &mut dyn FnMut(&SupervisorEvent)| {
+        for (node, tail) in &mut tails {
+            for line in tail.poll() {
+                on_event(&SupervisorEvent::Consensus { node, line: &line });
+            }
+        }
+    };
+    let mut tick = 0u32;
     loop {
+        tick = tick.wrapping_add(1);
+        if tick.is_multiple_of(10) {
+            follow(on_event);
+        }
         if stop.load(Ordering::SeqCst) && !report.interrupted {
             report.interrupted = true;
             info!("termination requested: stopping every node");
@@ -339,6 +364,7 @@ pub fn launch(
         }
         std::thread::sleep(Duration::from_millis(10));
     }
+    follow(on_event);
     report.nodes = nodes.into_iter().map(|n| n.record).collect();
     Ok(report)
 }

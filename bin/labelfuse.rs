@@ -186,6 +186,18 @@ enum Command {
         #[arg(long, default_value_t = 30)]
         connect_timeout_s: u64,
     },
+    /// Every node of a running network: pid, running / ended / silent /
+    /// dead, scan rate, scans done, contributors, latency p50 / p99, refused,
+    /// late and early messages, RSS; from the statistics each node
+    /// publishes once a second.
+    Status {
+        /// Network file.
+        #[arg(long)]
+        config: PathBuf,
+        /// Refresh the table every second until Ctrl-C.
+        #[arg(long)]
+        watch: bool,
+    },
     /// Subscribe to a fusion node's consensus (or a sensor's posterior) and
     /// print every message as a JSON line (the `estimates.jsonl` line, with
     /// its sender and covariances).
@@ -302,6 +314,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             quiet,
         } => launch(&config, scans, out, quiet),
+        Command::Status { config, watch } => status(&config, watch),
         Command::Replay {
             config,
             recording,
@@ -623,6 +636,24 @@ fn replay(config: &Path, recording_file: &Path, speed: f64, connect_timeout_s: u
         recording_file.display()
     );
     Ok(())
+}
+
+fn status(config: &Path, watch: bool) -> Result<()> {
+    let net = Network::load(config)?;
+    let mut watcher = labelfuse::daemon::status::Watcher::open(&net)?;
+    // Every node publishes once a second: a little more hears each.
+    let mut window = std::time::Duration::from_millis(1200);
+    loop {
+        if !watcher.gather(window)? {
+            return Ok(());
+        }
+        print!("{}", watcher.table(&net));
+        if !watch {
+            return Ok(());
+        }
+        println!();
+        window = std::time::Duration::from_secs(1);
+    }
 }
 
 /// Every node's exits and restarts, then every fusion node's consensus.

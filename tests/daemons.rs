@@ -974,6 +974,60 @@ fn launch_shows_every_fused_scan_as_it_happens_unless_quiet() {
     assert!(stdout.contains("consensus of center:"), "{stdout}");
 }
 
+/// `labelfuse status` on a running network lists every node running with
+/// its pid and figures, from the statistics the nodes publish once a
+/// second; a paused sensor is listed silent, a killed one dead.
+#[test]
+fn status_lists_every_node_and_a_killed_sensor_as_dead() {
+    let net = TestNet::new("status", 100, 300);
+    let cfg = net.file.to_str().unwrap().to_string();
+    let mut launch = start_launch(&net, &net.path("out"), &["--quiet"]);
+    wait_until("the nodes", Duration::from_secs(10), || pids_with(&[&cfg]).len() == 4);
+    let status = || {
+        let o = Command::new(LABELFUSE)
+            .args(["status", "--config", &cfg])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let row = |table: &str, node: &str| -> Vec<String> {
+        let line = table
+            .lines()
+            .find(|l| l.starts_with(node))
+            .unwrap_or_else(|| panic!("no {node} in {table}"));
+        line.split_whitespace().map(str::to_string).collect()
+    };
+    std::thread::sleep(Duration::from_millis(1500));
+    let table = status();
+    let sensor2: Vec<i32> = pids_with(&[&cfg, "sensor-node", "--id 2"]);
+    assert_eq!(sensor2.len(), 1);
+    for node in ["sensor/1", "sensor/2", "sensor/3", "fusion/center"] {
+        let r = row(&table, node);
+        assert_eq!(r[2], "running", "{table}");
+        let rate: f64 = r[3].parse().unwrap();
+        assert!(
+            (5.0..=15.0).contains(&rate),
+            "{node} at {rate} scans/s (10 expected):\n{table}"
+        );
+    }
+    assert_eq!(row(&table, "sensor/2")[1], sensor2[0].to_string(), "{table}");
+    assert_eq!(row(&table, "fusion/center")[5], "3", "{table}");
+    // Paused: alive but saying nothing.
+    let sensor3: Vec<i32> = pids_with(&[&cfg, "sensor-node", "--id 3"]);
+    unsafe { libc::kill(sensor3[0], libc::SIGSTOP) };
+    let table = status();
+    unsafe { libc::kill(sensor3[0], libc::SIGCONT) };
+    assert_eq!(row(&table, "sensor/3")[2], "silent", "{table}");
+    unsafe { libc::kill(sensor2[0], libc::SIGKILL) };
+    std::thread::sleep(Duration::from_millis(300));
+    let table = status();
+    assert_eq!(row(&table, "sensor/2")[2], "dead", "{table}");
+    assert_eq!(row(&table, "sensor/1")[2], "running", "{table}");
+    let _ = launch.kill();
+    let _ = launch.wait();
+}
+
 /// Wall-clock ms since the Unix epoch, `ms` from now: a shared scan-0 time.
 fn epoch_in_ms(ms: u128) -> String {
     (std::time::SystemTime::now()

@@ -509,3 +509,50 @@ fn every_bad_measurement_message_is_a_typed_error() {
         Err(DecodeError::SenderKind)
     ));
 }
+
+#[test]
+fn a_statistics_record_round_trips_and_is_checked() {
+    use labelfuse::daemon::stats::NodeStats;
+    let s = NodeStats {
+        pid: 42,
+        published: 7,
+        scan_rate_hz: 9.5,
+        latency_p50_ns: 1.5e5,
+        latency_p99_ns: 6.0e5,
+        last: 1,
+        ..NodeStats::default()
+    };
+    let bytes = s.as_bytes().to_vec();
+    assert_eq!(NodeStats::from_bytes(&bytes).unwrap(), s);
+    assert!(matches!(
+        NodeStats::from_bytes(&bytes[1..]),
+        Err(DecodeError::Malformed(_))
+    ));
+    for bad in [
+        NodeStats {
+            scan_rate_hz: f64::NAN,
+            ..s
+        },
+        NodeStats {
+            latency_p99_ns: -1.0,
+            ..s
+        },
+        NodeStats { last: 2, ..s },
+    ] {
+        assert!(NodeStats::from_bytes(bad.as_bytes()).is_err(), "{bad:?}");
+    }
+    // Through the message checks: a producer's header is refused.
+    let h = Header {
+        kind: Some(SenderKind::Sensor),
+        ..header(&bytes, crc32fast::hash(&bytes))
+    };
+    assert_eq!(wire::view_stats(&h, &bytes, bytes.len() as u64, None).unwrap(), s);
+    let p = Header {
+        kind: Some(SenderKind::Producer),
+        ..h.clone()
+    };
+    assert!(matches!(
+        wire::view_stats(&p, &bytes, bytes.len() as u64, None),
+        Err(DecodeError::SenderKind)
+    ));
+}

@@ -14,9 +14,10 @@ use crate::types::{FusedTrack, Source, Track};
 
 use super::consensus_log::{self, ConsensusLine};
 use super::network::Network;
-use super::node::{Ending, NodeError, claim, linger, unix_ms_now, wait_for_subscribers};
+use super::node::{Ending, NodeError, StatsPublisher, claim, linger, unix_ms_now, wait_for_subscribers};
 use super::scheduler::{Accepted, ReadyScan, Scheduler};
 use super::stats::Histogram;
+use super::stats::NodeStats;
 use super::transport::{self as ipc, Inlet, IpcNode, Outlet, PublishError, Waiter};
 use super::wire::{self, SenderKind};
 
@@ -60,7 +61,39 @@ pub struct FusionReport {
     /// Over the scans fused with every input: ns from the last input's
     /// publish to the consensus publish (the end-to-end latency).
     pub latency: Histogram,
+    /// Messages taken in from the inputs (valid or not).
+    pub received: u32,
+    /// Inputs seen to restart: a message from a new incarnation of a sender.
+    pub restarts_seen: u32,
+    /// The last scan published, plus one.
+    pub scans_done: u32,
+    /// Contributors of the last consensus.
+    pub contributors: u32,
     pub ending: Option<Ending>,
+}
+
+impl FusionReport {
+    /// The statistics record of the report so far (`last`: the node ends).
+    pub fn stats(&self, last: bool) -> NodeStats {
+        NodeStats {
+            messages_in: u64::from(self.received),
+            published: u64::from(self.published),
+            refused: u64::from(self.rejected),
+            late: u64::from(self.late),
+            not_forward: u64::from(self.not_forward),
+            early: u64::from(self.out_of_window),
+            replayed: u64::from(self.replayed),
+            deadline_misses: u64::from(self.deadline_misses),
+            gaps: u64::from(self.gaps),
+            restarts_seen: u64::from(self.restarts_seen),
+            scans_done: u64::from(self.scans_done),
+            contributors: u64::from(self.contributors),
+            latency_p50_ns: self.latency.quantile(0.5).unwrap_or(0.0),
+            latency_p99_ns: self.latency.quantile(0.99).unwrap_or(0.0),
+            last: u64::from(last),
+            ..NodeStats::default()
+        }
+    }
 }
 
 /// One input of a fusion node, as the fusion sees it.
@@ -374,6 +407,8 @@ struct Ports {
     node: IpcNode,
     inlets: Vec<Inlet>,
     outlet: Outlet,
+    /// The node's statistics, once a second (`labelfuse status`).
+    stats: std::cell::RefCell<StatsPublisher>,
 }
 
 impl Ports {
@@ -403,7 +438,22 @@ impl Ports {
             initial,
             net.auth_key,
         )?;
-        Ok(Self { node, inlets, outlet })
+        let stats = StatsPublisher::open(&node, net, "fusion", id, SenderKind::Fusion)?;
+        Ok(Self {
+            node,
+            inlets,
+            outlet,
+            stats: std::cell::RefCell::new(stats),
+        })
+    }
+
+    /// Publishes the node's statistics when they are due, or (`last`) as
+    /// the node ends.
+    fn publish_stats(&self, report: &FusionReport, last: bool) {
+        let mut stats = self.stats.borrow_mut();
+        if last || stats.due() {
+            stats.publish(report.stats(last));
+        }
     }
 
     /// Drains every inlet into the scheduler; returns whether a peer died.
@@ -422,6 +472,7 @@ impl Ports {
         for (idx, (input, inlet)) in inputs.iter().zip(&self.inlets).enumerate() {
             let max_len = net.config.max_message_bytes;
             peer_died |= inlet.receive(max_len, net.auth_key.as_ref(), |header, checked| {
+                report.received += 1;
                 let wrong_sender = header.network != net.config.name
                     || header.sender != input.sender
                     || header.kind != Some(input.kind);
@@ -443,7 +494,12 @@ impl Ports {
                     Ok(p) => p,
                 };
                 let last = &mut sequences[idx];
-                if net.auth_key.is_some() {
+                if last.is_some_and(|(nonce, _)| nonce != header.nonce) {
+                    report.restarts_seen += 1;
+                }
+                if net.auth_key.is_none() {
+                    *last = Some((header.nonce, header.sequence));
+                } else {
                     if last.is_some_and(|(nonce, seq)| nonce == header.nonce && header.sequence <= seq) {
                         report.replayed += 1;
                         if worth_logging(report.replayed) {
@@ -645,6 +701,7 @@ fn fusion_loop(
         let polled = !timeout.is_zero() && scheduler.partly_in() && ports.poll(POLL.min(timeout))?;
         if !timeout.is_zero() && !polled && !waiter.wait(timeout)? {
             report.ending = Some(Ending::Interrupted);
+            ports.publish_stats(&report, true);
             return Ok(report);
         }
         let peer_died = ports.receive(net, inputs, &mut scheduler, now(), &mut sequences, &mut report)?;
@@ -668,7 +725,10 @@ fn fusion_loop(
                 o.on_consensus(&c)?;
             }
             report.published += 1;
+            report.scans_done = c.scan + 1;
+            report.contributors = c.contributors.len() as u32;
         }
+        ports.publish_stats(&report, false);
         // A missing input may be a dead process: its resources are removed
         // now rather than at the next periodic sweep. Either comes after
         // publishing, off the path from input to consensus: the sweep lists
@@ -687,5 +747,6 @@ fn fusion_loop(
         "all scans fused"
     );
     report.ending = Some(Ending::Completed);
+    ports.publish_stats(&report, true);
     Ok(report)
 }

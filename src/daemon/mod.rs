@@ -4,7 +4,7 @@
 //! feeds it measurements ([`producer`]), the
 //! fusion node as a pure [`scheduler`] inside a thin shell
 //! ([`fusion_node`]), the supervisor of `labelfuse launch` ([`supervisor`])
-//! and `labelfuse listen` ([`listen`]). The top layer: uses all the others.
+//! `labelfuse listen` ([`listen`]) and `labelfuse status` ([`status`]). The top layer: uses all the others.
 //! These modules read the clock: pacing and deadlines are wall-clock matters.
 
 pub mod consensus_log;
@@ -16,6 +16,7 @@ pub mod producer;
 pub mod scheduler;
 pub mod sensor_node;
 pub mod stats;
+pub mod status;
 pub mod supervisor;
 pub mod transport;
 pub mod wire;

@@ -170,3 +170,49 @@ pub fn claim(domain: &str, network: &str, role: &str) -> Result<Claim, NodeError
     write!(file, "{}", std::process::id()).map_err(io_err)?;
     Ok(Claim { _file: file })
 }
+
+/// A node's statistics publisher: once a second while it runs (when the
+/// node asks, [`StatsPublisher::due`]) and once as it ends.
+pub(crate) struct StatsPublisher {
+    outlet: Outlet,
+    clock: super::stats::StatsClock,
+}
+
+impl StatsPublisher {
+    /// On `labelfuse/<net>/<role>/<id>/stats`, sending as `kind` `id`.
+    pub fn open(
+        node: &ipc::IpcNode,
+        net: &super::network::Network,
+        role: &str,
+        id: &str,
+        kind: super::wire::SenderKind,
+    ) -> Result<Self, NodeError> {
+        let cfg = &net.config;
+        let outlet = Outlet::new(
+            node,
+            &ipc::stats_service(&cfg.name, role, id),
+            &cfg.name,
+            kind,
+            id,
+            std::mem::size_of::<super::stats::NodeStats>(),
+            net.auth_key,
+        )?;
+        Ok(Self {
+            outlet,
+            clock: Default::default(),
+        })
+    }
+
+    pub fn due(&self) -> bool {
+        self.clock.due()
+    }
+
+    /// Stamps and sends `stats`. A failure is logged, never fatal: the
+    /// statistics serve those who watch, not the tracking.
+    pub fn publish(&mut self, mut stats: super::stats::NodeStats) {
+        self.clock.stamp(&mut stats);
+        if let Err(e) = self.outlet.publish_stats(&stats) {
+            tracing::debug!(error = %e, "statistics not published");
+        }
+    }
+}

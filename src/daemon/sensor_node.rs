@@ -12,7 +12,8 @@ use crate::filter::{Filter, FilterError};
 use crate::types::{Measurement, ScanReports};
 
 use super::network::{MeasurementSource, Network};
-use super::node::{Ending, NodeError, claim, linger, unix_ms_now, wait_for_subscribers};
+use super::node::{Ending, NodeError, StatsPublisher, claim, linger, unix_ms_now, wait_for_subscribers};
+use super::stats::NodeStats;
 use super::transport::{self as ipc, Inlet, Outlet, PublishError, Waiter};
 use super::wire::{Posterior, SenderKind};
 
@@ -43,7 +44,24 @@ pub struct SensorReport {
     pub stale_measurements: u32,
     /// Scans the producer skipped, stepped with no measurements.
     pub missing_scans: u32,
+    /// The last scan stepped, plus one.
+    pub scans_done: u32,
     pub ending: Option<Ending>,
+}
+
+impl SensorReport {
+    /// The statistics record of the report so far (`last`: the node ends).
+    pub fn stats(&self, last: bool) -> NodeStats {
+        NodeStats {
+            published: u64::from(self.published),
+            refused: u64::from(self.refused_measurements),
+            not_forward: u64::from(self.stale_measurements),
+            gaps: u64::from(self.missing_scans + self.skipped),
+            scans_done: u64::from(self.scans_done),
+            last: u64::from(last),
+            ..NodeStats::default()
+        }
+    }
 }
 
 /// A sensor's reports per scan, with the scan times when a recording gives
@@ -128,14 +146,16 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         initial,
         net.auth_key,
     )?;
+    let mut stats = StatsPublisher::open(&node, net, "sensor", &id.to_string(), SenderKind::Sensor)?;
     let mut report = SensorReport::default();
-    let interrupted = |mut report: SensorReport| {
+    let interrupted = |mut report: SensorReport, stats: &mut StatsPublisher| {
         report.ending = Some(Ending::Interrupted);
+        stats.publish(report.stats(true));
         Ok(report)
     };
 
     if !connect(net, id, &node, &outlet, opts) {
-        return interrupted(report);
+        return interrupted(report, &mut stats);
     }
 
     let period = Duration::from_millis(cfg.scan_period_ms);
@@ -148,13 +168,13 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         let (time, measurements) = match (&reports, feed.as_mut()) {
             (_, Some(feed)) => match feed.next(k, net, &mut report)? {
                 Some(scan) => scan,
-                None => return interrupted(report),
+                None => return interrupted(report, &mut stats),
             },
             (Some(data), None) => {
                 let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
                 let now_ms = unix_ms_now();
                 if now_ms < due_ms && !ipc::sleep(&node, Duration::from_millis(due_ms - now_ms)) {
-                    return interrupted(report);
+                    return interrupted(report, &mut stats);
                 }
                 let recorded = data.times.as_ref().and_then(|t| t.get(k as usize).copied());
                 let time = recorded.unwrap_or(k as f64 * net.scenario.motion.period);
@@ -165,6 +185,10 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         filter
             .step(k, &measurements)
             .map_err(|cause: FilterError| NodeError::Filter { sensor: id, cause })?;
+        report.scans_done = k + 1;
+        if stats.due() {
+            stats.publish(report.stats(false));
+        }
         // More than a period late: a restarted sensor catching up. The scan
         // is processed (the filter needs it) but not sent.
         let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
@@ -175,13 +199,13 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         if let Some(&(_, ms)) = opts.delays.iter().find(|(s, _)| *s == k) {
             debug!(sensor = id, scan = k, ms, "injected delay");
             if !ipc::sleep(&node, Duration::from_millis(ms)) {
-                return interrupted(report);
+                return interrupted(report, &mut stats);
             }
         }
         if let Some(c) = credit.as_mut()
             && !c.wait_for(k, net)?
         {
-            return interrupted(report);
+            return interrupted(report, &mut stats);
         }
         match outlet.publish(k, time, &Posterior(filter.posterior()), cfg.max_message_bytes) {
             Ok(()) => report.published += 1,
@@ -203,6 +227,7 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     drop(feed);
     linger(&node, &outlet, Duration::from_secs(60));
     report.ending = Some(Ending::Completed);
+    stats.publish(report.stats(true));
     Ok(report)
 }
 

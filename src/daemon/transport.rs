@@ -150,6 +150,11 @@ pub fn measurement_service(network: &str, sensor: u32) -> String {
     format!("labelfuse/{network}/sensor/{sensor}/measurements")
 }
 
+/// Service name of a node's statistics (`role`: `sensor` or `fusion`).
+pub fn stats_service(network: &str, role: &str, id: &str) -> String {
+    format!("labelfuse/{network}/{role}/{id}/stats")
+}
+
 /// Service name of a fusion node's consensus.
 pub fn fusion_service(network: &str, node: &str) -> String {
     format!("labelfuse/{network}/fusion/{node}/consensus")
@@ -243,6 +248,20 @@ fn event(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory
         .notifier_dead_event(Event::NotifierDead.id())
         .open_or_create()
         .map_err(|e| err(name, e))
+}
+
+/// The names of every live node of the domain.
+pub fn live_node_names(node: &Node<Ipc>) -> Vec<String> {
+    let mut names = Vec::new();
+    let _ = Node::<Ipc>::list(node.config(), |state| {
+        if let NodeState::Alive(view) = &state
+            && let Some(d) = view.details()
+        {
+            names.push(d.name().to_string());
+        }
+        CallbackProgression::Continue
+    });
+    names
 }
 
 /// The names of the live nodes among `ids`.
@@ -396,6 +415,20 @@ impl Outlet {
         self.send(scan, scan_time, len, write, check, max_len)
     }
 
+    /// Sends a node's statistics record (scan: the scans done so far).
+    pub fn publish_stats(&self, stats: &super::stats::NodeStats) -> Result<(), PublishError> {
+        let bytes = stats.as_bytes();
+        let write = |buf: &mut [std::mem::MaybeUninit<u8>]| {
+            for (dst, &b) in buf.iter_mut().zip(bytes) {
+                dst.write(b);
+            }
+            Ok(crc32fast::hash(bytes))
+        };
+        let check = |b: &[u8]| super::stats::NodeStats::from_bytes(b).map(|_| ());
+        let scan = u32::try_from(stats.scans_done).unwrap_or(u32::MAX);
+        self.send(scan, 0.0, bytes.len(), write, check, bytes.len() as u64)
+    }
+
     /// Loans `len` bytes, has `write` fill them, checks them with `check`
     /// where they lie (unless checks are off), then sends and notifies.
     fn send(
@@ -533,6 +566,17 @@ impl Inlet {
         mut f: impl FnMut(&Header, Result<&[wire::MeasurementRecord], DecodeError>),
     ) -> Result<bool, IpcError> {
         self.drain_with(|header, bytes| f(&header, wire::view_measurements(&header, bytes, max_len, key)))
+    }
+
+    /// Every statistics record waiting: `f(header, the record or why it was
+    /// refused)`.
+    pub fn receive_stats(
+        &self,
+        key: Option<&AuthKey>,
+        mut f: impl FnMut(&Header, Result<super::stats::NodeStats, DecodeError>),
+    ) -> Result<bool, IpcError> {
+        let len = std::mem::size_of::<super::stats::NodeStats>() as u64;
+        self.drain_with(|header, bytes| f(&header, wire::view_stats(&header, bytes, len, key)))
     }
 
     /// Calls `f(header, payload bytes)` for every message waiting, with the

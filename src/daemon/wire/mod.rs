@@ -366,6 +366,19 @@ pub fn view_authenticated<'a>(
     view(header, bytes, max_len)
 }
 
+/// Checks a statistics message (a sensor's or fusion node's header, its MAC
+/// when a key is given) and returns its record.
+pub fn view_stats(
+    header: &Header,
+    bytes: &[u8],
+    max_len: u64,
+    key: Option<&AuthKey>,
+) -> Result<super::stats::NodeStats, DecodeError> {
+    authenticate(header, bytes, max_len, key)?;
+    check_header(header, bytes, max_len, &[SenderKind::Sensor, SenderKind::Fusion])?;
+    super::stats::NodeStats::from_bytes(bytes)
+}
+
 /// [`view`] into an owned [`Payload`], from bytes at any address.
 pub fn decode(header: &Header, bytes: &[u8], max_len: u64) -> Result<Payload, DecodeError> {
     decode_authenticated(header, bytes, max_len, None)

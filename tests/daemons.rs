@@ -617,6 +617,21 @@ fn export_run0(net: &TestNet, name: &str) -> PathBuf {
     csv
 }
 
+/// `labelfuse replay` of `csv` to the test network, with `args`.
+fn replay_cmd(net: &TestNet, csv: &Path, args: &[&str]) -> Command {
+    let mut c = Command::new(LABELFUSE);
+    c.args([
+        "replay",
+        "--config",
+        net.file.to_str().unwrap(),
+        "--recording",
+        csv.to_str().unwrap(),
+    ])
+    .args(args)
+    .env("RUST_LOG", "warn");
+    c
+}
+
 /// Moves every scan time of a recording `offset` seconds later.
 fn shift_times(csv: &Path, offset: f64) {
     let text = std::fs::read_to_string(csv).unwrap();
@@ -663,18 +678,7 @@ fn sensors_fed_by_replay_match_sensors_reading_the_file() {
     sensors_with(&fed, "source = \"service\"");
     let out = fed.path("out");
     let launch = start_launch(&fed, &out, &[]);
-    let replay = Command::new(LABELFUSE)
-        .args([
-            "replay",
-            "--config",
-            fed.file.to_str().unwrap(),
-            "--recording",
-            csv.to_str().unwrap(),
-        ])
-        .args(["--speed", "100"])
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
+    let replay = replay_cmd(&fed, &csv, &["--speed", "100"]).output().unwrap();
     let replayed = String::from_utf8_lossy(&replay.stdout);
     assert!(
         replay.status.success(),
@@ -714,15 +718,7 @@ fn a_killed_replay_restarted_from_scan_0_completes_the_run() {
     let out = fed.path("out");
     let launch = start_launch(&fed, &out, &[]);
     let replay = |speed: &str| {
-        Command::new(LABELFUSE)
-            .args([
-                "replay",
-                "--config",
-                fed.file.to_str().unwrap(),
-                "--recording",
-                csv.to_str().unwrap(),
-            ])
-            .args(["--speed", speed])
+        replay_cmd(&fed, &csv, &["--speed", speed])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -754,17 +750,7 @@ fn replay_without_a_running_network_names_the_services() {
     let net = TestNet::new("nofeed", 0, 2000);
     let csv = export_run0(&net, "run0.csv");
     sensors_with(&net, "source = \"service\"");
-    let o = Command::new(LABELFUSE)
-        .args([
-            "replay",
-            "--config",
-            net.file.to_str().unwrap(),
-            "--recording",
-            csv.to_str().unwrap(),
-        ])
-        .args(["--connect-timeout-s", "1"])
-        .output()
-        .unwrap();
+    let o = replay_cmd(&net, &csv, &["--connect-timeout-s", "1"]).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "{err}");
     assert!(

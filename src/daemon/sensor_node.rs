@@ -124,6 +124,7 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     let scans = reports
         .as_ref()
         .map_or(requested, |r| requested.min(r.reports.len() as u32));
+    let scheduled = reports.is_some();
 
     super::node::warn_if_unauthenticated(net);
     let _claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
@@ -131,9 +132,9 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     ipc::cleanup_dead_nodes(&node);
     // Subscribed before anything else, so that a producer waiting for this
     // node can start as soon as it sees it.
-    let mut feed = match source {
-        MeasurementSource::Service => Some(Feed::new(net, id, &node)?),
-        MeasurementSource::Scenario => None,
+    let mut scans_from = match reports {
+        Some(data) => Scans::Scheduled(data),
+        None => Scans::Fed(Box::new(Feed::new(net, id, &node)?)),
     };
     let service = ipc::sensor_service(&cfg.name, id);
     let initial = (64 * 1024).min(cfg.max_message_bytes as usize);
@@ -161,16 +162,16 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     let period = Duration::from_millis(cfg.scan_period_ms);
     let epoch_ms = opts.epoch_ms.unwrap_or_else(unix_ms_now);
     // Unpaced, a sensor would outrun its fusion nodes' scan windows.
-    let mut credit = (period.is_zero() && feed.is_none())
+    let mut credit = (period.is_zero() && scheduled)
         .then(|| Credit::new(net, id, &node))
         .transpose()?;
     for k in 0..scans {
-        let (time, measurements) = match (&reports, feed.as_mut()) {
-            (_, Some(feed)) => match feed.next(k, net, &mut report)? {
+        let (time, measurements) = match &mut scans_from {
+            Scans::Fed(feed) => match feed.next(k, net, &mut report)? {
                 Some(scan) => scan,
                 None => return interrupted(report, &mut stats),
             },
-            (Some(data), None) => {
+            Scans::Scheduled(data) => {
                 let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
                 let now_ms = unix_ms_now();
                 if now_ms < due_ms && !ipc::sleep(&node, Duration::from_millis(due_ms - now_ms)) {
@@ -180,7 +181,6 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
                 let time = recorded.unwrap_or(k as f64 * net.scenario.motion.period);
                 (time, data.reports[k as usize].measurements.clone())
             }
-            (None, None) => unreachable!("a sensor has reports or a feed"),
         };
         filter
             .step(k, &measurements)
@@ -192,7 +192,7 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         // More than a period late: a restarted sensor catching up. The scan
         // is processed (the filter needs it) but not sent.
         let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
-        if feed.is_none() && !period.is_zero() && unix_ms_now() > due_ms + 2 * cfg.scan_period_ms {
+        if scheduled && !period.is_zero() && unix_ms_now() > due_ms + 2 * cfg.scan_period_ms {
             report.skipped += 1;
             continue;
         }
@@ -224,11 +224,20 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
     );
     // Stop listening first: a fusion node lingers until its subscribers go.
     drop(credit);
-    drop(feed);
+    drop(scans_from);
     linger(&node, &outlet, Duration::from_secs(60));
     report.ending = Some(Ending::Completed);
     stats.publish(report.stats(true));
     Ok(report)
+}
+
+/// Where a sensor node's scans come from.
+enum Scans {
+    /// Simulated or recorded, each due at the epoch plus k periods.
+    Scheduled(SensorData),
+    /// From the measurement service, as the producer sends them (boxed:
+    /// its ports are large, and there is one per node).
+    Fed(Box<Feed>),
 }
 
 /// The measurements of a sensor with `source = "service"`, taken from its

@@ -34,8 +34,15 @@ fn every_problem_of_a_scenario_is_reported_at_once() {
     ] {
         assert!(found.iter().any(|p| p.starts_with(key)), "no `{key}` in {found:#?}");
     }
-    // The first is located in the text.
-    assert!(found[0].contains("(line "), "{found:#?}");
+    // Parse problems are located in the text, the later ones too.
+    for key in [
+        "sensor.detection_probabilty",
+        "sensor.noise_sdt",
+        "filter.max_hypotheses",
+    ] {
+        let p = found.iter().find(|p| p.starts_with(key)).unwrap();
+        assert!(p.contains("(line "), "{p}");
+    }
     assert_eq!(found.len(), 4, "{found:#?}");
 }
 

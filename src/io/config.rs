@@ -221,15 +221,51 @@ pub fn parse_toml_lenient<T: DeserializeOwned>(
                 if problems.iter().any(|p| p.path == path) {
                     break;
                 }
-                problems.push(Problem {
-                    path,
-                    message: e.inner().message().trim().to_string(),
-                });
+                let message = e.inner().message().trim().to_string();
+                let message = match locate(text, e.path()) {
+                    Some(at) => format!("{message} ({at})"),
+                    None => message,
+                };
+                problems.push(Problem { path, message });
                 error = e.path().clone();
             }
         }
     }
     Ok((None, problems))
+}
+
+/// `line L, column C` of the key a path names in `text`, found on the
+/// parsed text's spans (the re-parses work on a table without positions).
+fn locate(text: &str, path: &serde_path_to_error::Path) -> Option<String> {
+    use serde_path_to_error::Segment;
+    use toml::de::{DeTable, DeValue};
+    let root = DeTable::parse(text).ok()?;
+    let mut table = root.get_ref();
+    let mut span = None;
+    let mut segments = path.iter().peekable();
+    while let Some(segment) = segments.next() {
+        let Segment::Map { key } = segment else {
+            return None;
+        };
+        let (k, v) = table.iter().find(|(k, _)| k.get_ref().as_ref() == key.as_str())?;
+        span = Some(k.span());
+        let mut value = v.get_ref();
+        if let (DeValue::Array(items), Some(Segment::Seq { index })) = (value, segments.peek()) {
+            let item = items.get(*index)?;
+            span = Some(item.span());
+            value = item.get_ref();
+            segments.next();
+        }
+        match value {
+            DeValue::Table(t) => table = t,
+            _ if segments.peek().is_none() => break,
+            _ => return None,
+        }
+    }
+    let before = &text[..span?.start.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+    Some(format!("line {line}, column {column}"))
 }
 
 fn path_text(path: &serde_path_to_error::Path) -> String {

@@ -329,3 +329,20 @@ fn every_problem_of_a_network_file_is_reported_at_once() {
     let e = Network::from_toml(&bundled("config/scenarios/scenario2.toml"), &dir.join("s.toml")).unwrap_err();
     assert!(e.problems()[0].message.contains("this is a scenario file"));
 }
+
+#[test]
+fn value_problems_are_located_too() {
+    let text = bundled("config/scenarios/scenario2.toml").replacen(
+        "detection_probability = 0.99",
+        "detection_probability = 1.5",
+        1,
+    );
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("detection_probability = 1.5"))
+        .unwrap()
+        + 1;
+    let found = problems(&text);
+    assert_eq!(found.len(), 1, "{found:#?}");
+    assert!(found[0].ends_with(&format!("(line {line}, column 1)")), "{found:#?}");
+}

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::eval::Scenario;
 use crate::fusion::WeightRule;
 use crate::io::config::{
-    Checker, ConfigError, Problem, load_scenario, looks_like_scenario, parse_toml_lenient, read_file,
+    Checker, ConfigError, Problem, load_scenario, located, looks_like_scenario, parse_toml_lenient, read_file,
     with_value_problems, wrong_kind,
 };
 use crate::types::Source;
@@ -339,7 +339,7 @@ impl Network {
                 });
                 return Err(ConfigError::Invalid {
                     file: file.to_path_buf(),
-                    problems: with_value_problems(problems, values),
+                    problems: located(text, with_value_problems(problems, values)),
                 });
             }
         };
@@ -368,7 +368,7 @@ impl Network {
         if !problems.is_empty() {
             return Err(ConfigError::Invalid {
                 file: file.to_path_buf(),
-                problems,
+                problems: located(text, problems),
             });
         }
         Ok(net)

@@ -238,27 +238,48 @@ pub fn parse_toml_lenient<T: DeserializeOwned>(
 /// parsed text's spans (the re-parses work on a table without positions).
 fn locate(text: &str, path: &serde_path_to_error::Path) -> Option<String> {
     use serde_path_to_error::Segment;
+    let mut keys: Vec<(String, Option<usize>)> = Vec::new();
+    for segment in path.iter() {
+        match (segment, keys.last_mut()) {
+            (Segment::Map { key }, _) => keys.push((key.clone(), None)),
+            (Segment::Seq { index }, Some(last)) if last.1.is_none() => last.1 = Some(*index),
+            _ => return None,
+        }
+    }
+    locate_keys(text, &keys)
+}
+
+/// [`locate`] for a dotted key path as problems print it
+/// (`sensors[0].noise_std`).
+fn locate_dotted(text: &str, path: &str) -> Option<String> {
+    let keys = path
+        .split('.')
+        .map(|part| match part.split_once('[') {
+            Some((key, index)) => Some((key.to_string(), Some(index.strip_suffix(']')?.parse().ok()?))),
+            None => Some((part.to_string(), None)),
+        })
+        .collect::<Option<Vec<_>>>()?;
+    locate_keys(text, &keys)
+}
+
+/// Walks `(key, array index)` steps down the spanned parse of `text`.
+fn locate_keys(text: &str, keys: &[(String, Option<usize>)]) -> Option<String> {
     use toml::de::{DeTable, DeValue};
     let root = DeTable::parse(text).ok()?;
     let mut table = root.get_ref();
     let mut span = None;
-    let mut segments = path.iter().peekable();
-    while let Some(segment) = segments.next() {
-        let Segment::Map { key } = segment else {
-            return None;
-        };
+    for (i, (key, index)) in keys.iter().enumerate() {
         let (k, v) = table.iter().find(|(k, _)| k.get_ref().as_ref() == key.as_str())?;
         span = Some(k.span());
         let mut value = v.get_ref();
-        if let (DeValue::Array(items), Some(Segment::Seq { index })) = (value, segments.peek()) {
+        if let (DeValue::Array(items), Some(index)) = (value, index) {
             let item = items.get(*index)?;
             span = Some(item.span());
             value = item.get_ref();
-            segments.next();
         }
         match value {
             DeValue::Table(t) => table = t,
-            _ if segments.peek().is_none() => break,
+            _ if i + 1 == keys.len() => break,
             _ => return None,
         }
     }
@@ -266,6 +287,21 @@ fn locate(text: &str, path: &serde_path_to_error::Path) -> Option<String> {
     let line = before.matches('\n').count() + 1;
     let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
     Some(format!("line {line}, column {column}"))
+}
+
+/// Adds `(line L, column C)` to every problem whose key is in `text` and
+/// that does not say where it is yet.
+pub fn located(text: &str, problems: Vec<Problem>) -> Vec<Problem> {
+    problems
+        .into_iter()
+        .map(|p| match locate_dotted(text, &p.path) {
+            Some(at) if !p.message.contains("(line ") => Problem {
+                message: format!("{} ({at})", p.message),
+                ..p
+            },
+            _ => p,
+        })
+        .collect()
 }
 
 fn path_text(path: &serde_path_to_error::Path) -> String {
@@ -651,10 +687,16 @@ pub fn parse_scenario(text: &str, file: &Path) -> Result<Scenario, ConfigError> 
     }
     let (config, problems) = parse_toml_lenient::<ScenarioConfig>(text, file)?;
     match config {
-        Some(config) if problems.is_empty() => config.build(file),
+        Some(config) if problems.is_empty() => config.build(file).map_err(|e| match e {
+            ConfigError::Invalid { file, problems } => ConfigError::Invalid {
+                file,
+                problems: located(text, problems),
+            },
+            e => e,
+        }),
         config => Err(ConfigError::Invalid {
             file: file.to_path_buf(),
-            problems: with_value_problems(problems, config.map(|c| c.check())),
+            problems: located(text, with_value_problems(problems, config.map(|c| c.check()))),
         }),
     }
 }

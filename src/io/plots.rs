@@ -89,6 +89,20 @@ struct Entry<'n> {
     dashed: bool,
 }
 
+/// The frame of a per-scan figure: its title and axis areas.
+fn per_scan_chart<'a, 'b>(
+    plot: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+) -> ChartBuilder<'a, 'b, SVGBackend<'b>> {
+    let mut builder = ChartBuilder::on(plot);
+    builder
+        .caption(title, (FONT, 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60);
+    builder
+}
+
 /// One legend entry per method, in the curves' colours.
 fn method_entries<'n>(names: &[&'n str]) -> Vec<Entry<'n>> {
     names
@@ -147,12 +161,7 @@ pub fn ospa_plot(
     let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
     root.fill(&WHITE)?;
     let (plot, legend) = root.split_horizontally(900 - LEGEND_WIDTH);
-    let mut chart = ChartBuilder::on(&plot)
-        .caption(title, (FONT, 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0f64..(scans - 1) as f64, (lo..hi).log_scale())?;
+    let mut chart = per_scan_chart(&plot, title).build_cartesian_2d(0f64..(scans - 1) as f64, (lo..hi).log_scale())?;
     chart
         .configure_mesh()
         .x_desc("scan")
@@ -231,12 +240,7 @@ pub fn cardinality_plot(
     let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
     root.fill(&WHITE)?;
     let (plot, legend) = root.split_horizontally(900 - LEGEND_WIDTH);
-    let mut chart = ChartBuilder::on(&plot)
-        .caption(title, (FONT, 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0f64..(scans - 1) as f64, 0f64..y_top)?;
+    let mut chart = per_scan_chart(&plot, title).build_cartesian_2d(0f64..(scans - 1) as f64, 0f64..y_top)?;
     chart
         .configure_mesh()
         .x_desc("scan")

@@ -563,7 +563,7 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>, quiet: bool) 
     };
     let report = supervisor::launch(&net, &opts, &stop, &mut show)?;
     let wall = start.elapsed().as_secs_f64();
-    print_launch(&net, &report, &dir, wall);
+    print_launch(&net, &scorer, &report, &dir, wall);
     if !temporary {
         println!("consensus written to {}", dir.display());
     }
@@ -657,7 +657,7 @@ fn status(config: &Path, watch: bool) -> Result<()> {
 }
 
 /// Every node's exits and restarts, then every fusion node's consensus.
-fn print_launch(net: &Network, report: &supervisor::LaunchReport, dir: &Path, wall: f64) {
+fn print_launch(net: &Network, scorer: &consensus::Scorer, report: &supervisor::LaunchReport, dir: &Path, wall: f64) {
     println!("network `{}`: {:.2} s", net.config.name, wall);
     for n in &report.nodes {
         println!(
@@ -673,7 +673,7 @@ fn print_launch(net: &Network, report: &supervisor::LaunchReport, dir: &Path, wa
     }
     for f in &net.config.fusion {
         let path = dir.join(format!("{}.jsonl", f.id));
-        match consensus::consensus_table(net, &path) {
+        match consensus::consensus_table(scorer, &path) {
             Ok(table) => print!("{table}"),
             Err(e) => println!("  {:#}", anyhow::Error::from(e)),
         }

@@ -82,10 +82,9 @@ impl<'n> Scorer<'n> {
 /// per scan the contributors, the reported tracks and, when the network
 /// simulates its data, the OSPA against the truth (gaps are listed, and
 /// left out of the mean).
-pub fn consensus_table(net: &Network, path: &Path) -> Result<String, LogError> {
+pub fn consensus_table(scorer: &Scorer, path: &Path) -> Result<String, LogError> {
     use std::fmt::Write as _;
     let lines = consensus_log::read(path)?;
-    let scorer = Scorer::new(net);
     let name = path
         .file_stem()
         .map_or_else(String::new, |s| s.to_string_lossy().into_owned());

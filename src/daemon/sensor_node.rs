@@ -166,13 +166,13 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         .then(|| Credit::new(net, id, &node))
         .transpose()?;
     for k in 0..scans {
+        let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
         let (time, measurements) = match &mut scans_from {
             Scans::Fed(feed) => match feed.next(k, net, &mut report)? {
                 Some(scan) => scan,
                 None => return interrupted(report, &mut stats),
             },
             Scans::Scheduled(data) => {
-                let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
                 let now_ms = unix_ms_now();
                 if now_ms < due_ms && !ipc::sleep(&node, Duration::from_millis(due_ms - now_ms)) {
                     return interrupted(report, &mut stats);
@@ -191,7 +191,6 @@ pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<Sensor
         }
         // More than a period late: a restarted sensor catching up. The scan
         // is processed (the filter needs it) but not sent.
-        let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
         if scheduled && !period.is_zero() && unix_ms_now() > due_ms + 2 * cfg.scan_period_ms {
             report.skipped += 1;
             continue;

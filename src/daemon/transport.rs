@@ -250,33 +250,24 @@ fn event(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory
         .map_err(|e| err(name, e))
 }
 
-/// The names of every live node of the domain.
-pub fn live_node_names(node: &Node<Ipc>) -> Vec<String> {
-    let mut names = Vec::new();
+/// `(name, pid)` of every live node of the domain that `keep` selects by id.
+fn live_nodes(node: &Node<Ipc>, keep: impl Fn(&iceoryx2::identifiers::UniqueNodeId) -> bool) -> Vec<(String, i32)> {
+    let mut nodes = Vec::new();
     let _ = Node::<Ipc>::list(node.config(), |state| {
         if let NodeState::Alive(view) = &state
+            && keep(view.id())
             && let Some(d) = view.details()
         {
-            names.push(d.name().to_string());
+            nodes.push((d.name().to_string(), d.process_id().value()));
         }
         CallbackProgression::Continue
     });
-    names
+    nodes
 }
 
-/// The names of the live nodes among `ids`.
-fn node_names(node: &Node<Ipc>, ids: &[iceoryx2::identifiers::UniqueNodeId]) -> Vec<String> {
-    let mut names = Vec::new();
-    let _ = Node::<Ipc>::list(node.config(), |state| {
-        if let NodeState::Alive(view) = &state
-            && ids.contains(view.id())
-            && let Some(d) = view.details()
-        {
-            names.push(d.name().to_string());
-        }
-        CallbackProgression::Continue
-    });
-    names
+/// The names of every live node of the domain.
+pub fn live_node_names(node: &Node<Ipc>) -> Vec<String> {
+    live_nodes(node, |_| true).into_iter().map(|(name, _)| name).collect()
 }
 
 /// The nodes (name and pid) that hold publishers of a service: who is in the
@@ -287,16 +278,10 @@ fn publisher_holders(node: &Node<Ipc>, factory: &PubSubFactory<Ipc, [u8], Messag
         ids.push(d.node_id);
         CallbackProgression::Continue
     });
-    let mut holders = Vec::new();
-    let _ = Node::<Ipc>::list(node.config(), |state| {
-        if let NodeState::Alive(view) = &state
-            && ids.contains(view.id())
-            && let Some(d) = view.details()
-        {
-            holders.push(format!("node `{}` (pid {})", d.name(), d.process_id().value()));
-        }
-        CallbackProgression::Continue
-    });
+    let mut holders: Vec<String> = live_nodes(node, |id| ids.contains(id))
+        .into_iter()
+        .map(|(name, pid)| format!("node `{name}` (pid {pid})"))
+        .collect();
     if holders.is_empty() {
         holders.push("nodes that could not be named".into());
     }
@@ -387,7 +372,10 @@ impl Outlet {
             ids.push(d.node_id);
             CallbackProgression::Continue
         });
-        node_names(node, &ids)
+        live_nodes(node, |id| ids.contains(id))
+            .into_iter()
+            .map(|(name, _)| name)
+            .collect()
     }
 
     /// Writes `msg` into a loaned sample, checks it there with the

@@ -152,28 +152,6 @@ impl From<&Estimate> for TrackLine {
     }
 }
 
-/// Writes one `estimates.jsonl` line: `{"method","scan","time","tracks":[..]}`,
-/// plus `"contributors"` when given (consensus of a fusion node).
-pub fn write_estimate_line(
-    out: &mut impl Write,
-    method: &str,
-    scan: usize,
-    time: f64,
-    estimates: &[Estimate],
-    contributors: Option<&[String]>,
-) -> std::io::Result<()> {
-    let line = EstimateLine {
-        method,
-        sensor: None,
-        sender: None,
-        scan,
-        time,
-        tracks: estimates.iter().map(TrackLine::from).collect(),
-        contributors,
-    };
-    write_line(out, &line)
-}
-
 /// Writes the line of a message heard on a network (`labelfuse listen`):
 /// a sensor's posterior (method `sensor`, with its id) or a fusion node's
 /// consensus (method `gci-lsm`, with its contributors), naming its sender.
@@ -203,31 +181,20 @@ fn write_line(out: &mut impl Write, line: &EstimateLine) -> std::io::Result<()> 
     out.write_all(b"\n")
 }
 
-/// Writes one `estimates.jsonl` line per scan of one method.
+/// Writes one `estimates.jsonl` line per scan,
+/// `{"method","scan","time","tracks":[..]}`: a method's estimates, or with
+/// `sensor` a sensor's own local ones (method `sensor`, with its id).
 pub fn write_estimate_lines(
     out: &mut impl Write,
     method: &str,
-    scans: &[Vec<Estimate>],
-    time: impl Fn(usize) -> f64,
-) -> std::io::Result<()> {
-    for (scan, est) in scans.iter().enumerate() {
-        write_estimate_line(out, method, scan, time(scan), est, None)?;
-    }
-    Ok(())
-}
-
-/// Writes one `estimates.jsonl` line per scan of sensor `sensor`'s own
-/// local estimates: method `sensor`, with its id.
-pub fn write_sensor_lines(
-    out: &mut impl Write,
-    sensor: u32,
+    sensor: Option<u32>,
     scans: &[Vec<Estimate>],
     time: impl Fn(usize) -> f64,
 ) -> std::io::Result<()> {
     for (scan, est) in scans.iter().enumerate() {
         let line = EstimateLine {
-            method: "sensor",
-            sensor: Some(sensor),
+            method,
+            sensor,
             sender: None,
             scan,
             time: time(scan),
@@ -346,12 +313,14 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
     let mut out = BufWriter::new(File::create(&path).map_err(|e| write_err(&path, e))?);
     let period = scenario.motion.period;
     for (m, scans) in &eval.first_output.methods {
-        write_estimate_lines(&mut out, m.name(), scans, |k| eval.first_data.time(k, period))
+        write_estimate_lines(&mut out, m.name(), None, scans, |k| eval.first_data.time(k, period))
             .map_err(|e| write_err(&path, e))?;
     }
     for (&sensor, scans) in &eval.first_output.sensors {
-        write_sensor_lines(&mut out, sensor, scans, |k| eval.first_data.time(k, period))
-            .map_err(|e| write_err(&path, e))?;
+        write_estimate_lines(&mut out, "sensor", Some(sensor), scans, |k| {
+            eval.first_data.time(k, period)
+        })
+        .map_err(|e| write_err(&path, e))?;
     }
     out.flush().map_err(|e| write_err(&path, e))?;
 

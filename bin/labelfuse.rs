@@ -186,6 +186,28 @@ enum Command {
         #[arg(long, default_value_t = 30)]
         connect_timeout_s: u64,
     },
+    /// A map in the browser: a running network live (`--config`: the
+    /// region, the sensors, the consensus tracks with their 2σ ellipses and
+    /// tails, each sensor's local tracks, node health), or a finished run
+    /// with a scan slider (`--replay`). Read-only; serves on loopback.
+    #[command(group(clap::ArgGroup::new("what").required(true).multiple(true).args(["config", "replay"])))]
+    View {
+        /// Network file to follow live; with --replay, a scenario or network
+        /// file that gives the region, the sensors and the truth.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// A finished run to show instead: estimates.jsonl (simulate,
+        /// track), a fusion node's consensus file, or a `listen --out` file.
+        #[arg(long)]
+        replay: Option<PathBuf>,
+        /// Address and port to serve on (port 0: any free port).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        listen: std::net::SocketAddr,
+        /// Allow an address other than loopback: the page is then open to
+        /// every host that reaches it.
+        #[arg(long)]
+        allow_remote: bool,
+    },
     /// Every node of a running network: pid, running / ended / silent /
     /// dead, scan rate, scans done, contributors, latency p50 / p99, refused,
     /// late and early messages, RSS; from the statistics each node
@@ -315,6 +337,12 @@ fn run(cli: Cli) -> Result<()> {
             quiet,
         } => launch(&config, scans, out, quiet),
         Command::Status { config, watch } => status(&config, watch),
+        Command::View {
+            config,
+            replay,
+            listen,
+            allow_remote,
+        } => view(config.as_deref(), replay.as_deref(), listen, allow_remote),
         Command::Replay {
             config,
             recording,
@@ -653,6 +681,108 @@ fn status(config: &Path, watch: bool) -> Result<()> {
         }
         println!();
         window = std::time::Duration::from_secs(1);
+    }
+}
+
+fn view(config: Option<&Path>, replay: Option<&Path>, addr: std::net::SocketAddr, allow_remote: bool) -> Result<()> {
+    use labelfuse::view::{live, replay::Run, scene::Scene, server};
+    let flag = transport::termination_flag();
+    let stopped = move || flag.load(std::sync::atomic::Ordering::SeqCst);
+    let announce = |what: String| {
+        move |bound: std::net::SocketAddr| {
+            println!("view: {what} on http://{bound}/ (Ctrl-C stops)");
+            let _ = std::io::stdout().flush();
+        }
+    };
+    if let Some(file) = replay {
+        let run = Run::read(file)?;
+        let name = file.display().to_string();
+        let scene = match config {
+            Some(c) => {
+                let (scenario, scans) = scene_source(c)?;
+                let scene = Scene::of_scenario(&name, "replay", &scenario, scans, run.sources.clone());
+                if let Some(id) = run
+                    .sensors
+                    .iter()
+                    .find(|id| !scene.sensors.iter().any(|s| s.id == **id))
+                {
+                    bail!("{}: sensor {id} of {name} is not in this scenario", c.display());
+                }
+                scene
+            }
+            None => run.bare_scene(&name),
+        };
+        let what = format!("{} ({} frames)", name, run.frames.len());
+        server::serve(
+            server::Content::Replay { scene, run },
+            addr,
+            allow_remote,
+            announce(what),
+            stopped,
+        )?;
+        return Ok(());
+    }
+    let config = config.context("--config or --replay is required")?;
+    let net = Network::load(config)?;
+    let cfg = &net.config;
+    // Fusion nodes no other one takes as input come first: the top of a chain.
+    let mut sources: Vec<(bool, String)> = cfg
+        .fusion
+        .iter()
+        .map(|f| {
+            let consumed = cfg.fusion.iter().any(|g| g.fusion_inputs.contains(&f.id));
+            (consumed, format!("fusion/{}", f.id))
+        })
+        .collect();
+    sources.sort_by_key(|(consumed, _)| *consumed);
+    let scans = cfg.scans.unwrap_or(net.scenario.scans);
+    let scene = Scene::of_scenario(
+        &cfg.name,
+        "live",
+        &net.scenario,
+        scans,
+        sources.into_iter().map(|(_, s)| s).collect(),
+    );
+    let hub = Arc::new(live::Hub::default());
+    // The server stops with the follower too, so that its error is seen.
+    let follower_ended = Arc::new(AtomicBool::new(false));
+    let follower = {
+        let (net, hub, ended) = (net.clone(), Arc::clone(&hub), Arc::clone(&follower_ended));
+        std::thread::spawn(move || {
+            let r = live::follow(&net, &hub);
+            ended.store(true, std::sync::atomic::Ordering::SeqCst);
+            r
+        })
+    };
+    let what = format!("network `{}` (domain `{}`)", cfg.name, cfg.domain);
+    let stop = move || stopped() || follower_ended.load(std::sync::atomic::Ordering::SeqCst);
+    let served = server::serve(
+        server::Content::Live { scene, hub },
+        addr,
+        allow_remote,
+        announce(what),
+        stop,
+    );
+    transport::termination_flag().store(true, std::sync::atomic::Ordering::SeqCst);
+    let followed = follower
+        .join()
+        .map_err(|_| anyhow::anyhow!("the network follower panicked"))?;
+    served?;
+    followed?;
+    Ok(())
+}
+
+/// The scenario (and its scan count) of a scenario or network file.
+fn scene_source(file: &Path) -> Result<(Scenario, u32)> {
+    let text = std::fs::read_to_string(file).with_context(|| format!("{}: cannot read", file.display()))?;
+    if scenario_file::looks_like_scenario(&text) {
+        let s = scenario_file::load_scenario(file)?;
+        let scans = s.scans;
+        Ok((s, scans))
+    } else {
+        let net = Network::load(file)?;
+        let scans = net.config.scans.unwrap_or(net.scenario.scans);
+        Ok((net.scenario, scans))
     }
 }
 

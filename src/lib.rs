@@ -17,8 +17,9 @@
 //! | [`eval`] | scenarios, simulation, metrics, methods as runners, Monte Carlo |
 //! | [`io`] | scenario files, recordings, reports, figures and `report.html` |
 //! | `daemon` | wire codec, iceoryx2 transport, the nodes and their measurement producers, the fusion scheduler, launch (feature `daemon`) |
+//! | `view` | the live map in the browser and the replay of a finished run (feature `view`) |
 //!
-//! Algorithm folders (all but `io` and `daemon`) do no I/O and read no
+//! Algorithm folders (all but `io`, `daemon` and `view`) do no I/O and read no
 //! clock. With `--no-default-features` the crate is these layers and `io`
 //! alone, without iceoryx2, plotters or clap.
 //!
@@ -35,3 +36,5 @@ pub mod io;
 pub mod models;
 pub mod numerics;
 pub mod types;
+#[cfg(feature = "view")]
+pub mod view;

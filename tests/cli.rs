@@ -351,19 +351,26 @@ fn generate_writes_a_scenario_and_network_that_run() {
     assert_refused(&o, &["--sensors", "--scans"]);
 }
 
-const COMMANDS: [&str; 7] = ["simulate", "export", "track", "generate", "check", "launch", "listen"];
+const COMMANDS: [&str; 10] = [
+    "simulate", "export", "track", "generate", "check", "launch", "listen", "status", "replay", "view",
+];
 
 #[test]
 fn every_option_of_every_command_is_described() {
     for cmd in COMMANDS {
         let o = labelfuse(&[cmd, "--help"]);
         let help = text(&o);
-        let options = help.split("Options:").nth(1).expect("an options section");
-        for line in options.lines().filter(|l| l.trim_start().starts_with("--")) {
-            // `--name <VALUE>  description`: something after the placeholder.
+        let options: Vec<&str> = help.split("Options:").nth(1).expect("an options section").lines().collect();
+        for (i, line) in options.iter().enumerate().filter(|(_, l)| l.trim_start().starts_with("--")) {
+            // `--name <VALUE>  description`, or (clap's long layout, when a
+            // description is long) the description on the next line.
             let words: Vec<&str> = line.split_whitespace().collect();
-            let described = words.len() > 2 || (words.len() == 2 && !words[1].starts_with('<'));
-            assert!(described, "{cmd}: `{}` has no description", line.trim());
+            let same_line = words.len() > 2 || (words.len() == 2 && !words[1].starts_with('<'));
+            let next_line = options.get(i + 1).is_some_and(|n| {
+                let t = n.trim_start();
+                !t.is_empty() && !t.starts_with('-') && n.len() - t.len() > line.len() - line.trim_start().len()
+            });
+            assert!(same_line || next_line, "{cmd}: `{}` has no description", line.trim());
         }
     }
 }
@@ -432,4 +439,47 @@ fn a_closed_pipe_is_not_a_panic() {
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{err}");
+}
+
+#[test]
+fn view_refuses_what_it_cannot_show_and_stays_on_loopback() {
+    let dir = tempfile::tempdir().unwrap();
+    let net = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks/scenario2.toml");
+    let net = net.to_str().unwrap();
+    // Another host could reach it: only with the flag that says so.
+    let o = labelfuse(&["view", "--config", net, "--listen", "0.0.0.0:0"]);
+    assert_refused(&o, &["0.0.0.0:0 is not a loopback address", "--allow-remote"]);
+    // Neither a network nor a run.
+    assert_refused(&labelfuse(&["view"]), &["--config", "--replay"]);
+    // A replay file that is not one, named with its line.
+    let bad = dir.path().join("bad.jsonl");
+    std::fs::write(&bad, "{\"method\":\"gci-lsm\",\"scan\":0,\"tracks\":[]}\nnot json\n").unwrap();
+    let o = labelfuse(&["view", "--replay", bad.to_str().unwrap()]);
+    assert_refused(&o, &["bad.jsonl:2:", "estimates.jsonl"]);
+    let empty = dir.path().join("empty.jsonl");
+    std::fs::write(&empty, "\n").unwrap();
+    assert_refused(
+        &labelfuse(&["view", "--replay", empty.to_str().unwrap()]),
+        &["empty.jsonl: no estimates"],
+    );
+    assert_refused(
+        &labelfuse(&["view", "--replay", "/nonexistent/run.jsonl"]),
+        &["/nonexistent/run.jsonl"],
+    );
+    // A run of sensors the scenario given has not.
+    let run = dir.path().join("run.jsonl");
+    std::fs::write(&run, "{\"method\":\"sensor\",\"sensor\":7,\"scan\":0,\"tracks\":[]}\n").unwrap();
+    let o = labelfuse(&[
+        "view",
+        "--replay",
+        run.to_str().unwrap(),
+        "--config",
+        bundled("scenario2.toml").to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["sensor 7", "not in this scenario"]);
+    // A port taken.
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let o = labelfuse(&["view", "--replay", run.to_str().unwrap(), "--listen", &addr]);
+    assert_refused(&o, &[&format!("cannot listen on {addr}")]);
 }

@@ -1,0 +1,336 @@
+// labelfuse view: draws the scene once, then frames as they come (live,
+// over server-sent events) or as the slider picks them (replay). No
+// library, nothing loaded from elsewhere.
+//
+// Test hooks: `window.labelfuseView` holds the page's state (mode, scan
+// shown, tracks drawn, node states and the map latencies measured).
+"use strict";
+
+const SVG = "http://www.w3.org/2000/svg";
+const TAIL = 10; // scans of history behind each consensus track
+const LATENCIES = 10000; // map latencies kept for the figures
+
+const view = (window.labelfuseView = {
+  mode: null,
+  ready: false,
+  source: null,
+  scan: null,
+  tracksDrawn: 0,
+  framesDrawn: 0,
+  nodes: {},
+  latencies: [],
+  lagged: 0,
+});
+
+const $ = (id) => document.getElementById(id);
+const el = (name, attrs, parent) => {
+  const e = document.createElementNS(SVG, name);
+  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, v);
+  if (parent) parent.appendChild(e);
+  return e;
+};
+
+let scene = null;
+let layers = {};
+let unit = 1; // metres per screen pixel, roughly: sizes marks and text
+
+// Colours by label, in order of first appearance: neighbouring labels get
+// distant hues (golden angle).
+const colours = new Map();
+function colour(label) {
+  if (label == null) return "#555";
+  if (!colours.has(label)) colours.set(label, `hsl(${(colours.size * 137.508) % 360} 70% 40%)`);
+  return colours.get(label);
+}
+const SENSOR_COLOURS = ["#6b7fd7", "#d77f6b", "#5fae8a", "#b46bd7", "#c9a43a", "#4fa3c7"];
+const sensorColour = (id) => SENSOR_COLOURS[(id - 1) % SENSOR_COLOURS.length];
+
+// World (y up) to SVG (y down): y is negated, the viewBox is in metres.
+const sx = (x) => x;
+const sy = (y) => -y;
+
+function niceStep(span) {
+  const raw = span / 8;
+  const p = Math.pow(10, Math.floor(Math.log10(raw)));
+  for (const m of [1, 2, 2.5, 5, 10]) if (m * p >= raw) return m * p;
+  return 10 * p;
+}
+
+function drawScene() {
+  const map = $("map");
+  const [x0, x1, y0, y1] = scene.region;
+  const w = x1 - x0, h = y1 - y0, pad = 0.05 * Math.max(w, h);
+  map.setAttribute("viewBox", `${x0 - 1.5 * pad} ${-y1 - pad} ${w + 2.5 * pad} ${h + 2 * pad}`);
+  unit = Math.max(w, h) / 800;
+  map.replaceChildren();
+  const grid = el("g", { class: "grid" }, map);
+  const step = niceStep(Math.max(w, h));
+  const fs = 11 * unit;
+  // Ticks outside the region: x below it, y to its left.
+  for (let x = Math.ceil(x0 / step) * step; x <= x1; x += step) {
+    el("line", { x1: sx(x), x2: sx(x), y1: sy(y0), y2: sy(y1) }, grid);
+    el("text", { x: sx(x), y: sy(y0) + 14 * unit, "font-size": fs, "text-anchor": "middle" }, grid).textContent = `${x}`;
+  }
+  for (let y = Math.ceil(y0 / step) * step; y <= y1; y += step) {
+    el("line", { x1: sx(x0), x2: sx(x1), y1: sy(y), y2: sy(y) }, grid);
+    el("text", { x: sx(x0) - 5 * unit, y: sy(y) + 4 * unit, "font-size": fs, "text-anchor": "end" }, grid).textContent = `${y}`;
+  }
+  el("rect", { class: "region", x: sx(x0), y: sy(y1), width: w, height: h }, map);
+  const truth = el("g", { id: "truth" }, map);
+  for (const path of scene.truth) {
+    el("polyline", { class: "truth", points: path.map(([x, y]) => `${sx(x)},${sy(y)}`).join(" ") }, truth);
+  }
+  const sensors = el("g", { id: "sensors" }, map);
+  for (const s of scene.sensors) {
+    if (!s.position) continue;
+    const [x, y] = s.position, r = 12 * unit;
+    el("polygon", { class: "sensor", points: `${sx(x)},${sy(y) - r} ${sx(x) - r},${sy(y) + r * 0.7} ${sx(x) + r},${sy(y) + r * 0.7}` }, sensors);
+    el("text", { class: "sensor-label label", x: sx(x) + 1.3 * r, y: sy(y) + 0.4 * r, "font-size": 12 * unit }, sensors).textContent = `sensor ${s.id}`;
+  }
+  layers = {
+    local: el("g", { id: "local" }, map),
+    tails: el("g", { id: "tails" }, map),
+    tracks: el("g", { id: "tracks" }, map),
+  };
+  $("title").textContent = `labelfuse · ${scene.name}`;
+  const select = $("source");
+  select.replaceChildren();
+  for (const s of scene.sources) {
+    const o = document.createElement("option");
+    o.value = o.textContent = s;
+    select.appendChild(o);
+  }
+  view.source = scene.sources[0] || null;
+}
+
+// One source's frame with tails (arrays of [x, y] per label) and the
+// sensors' local frames behind it.
+function drawFrame(frame, tails, locals) {
+  layers.tracks.replaceChildren();
+  layers.tails.replaceChildren();
+  layers.local.replaceChildren();
+  if ($("show-sensors").checked) {
+    for (const f of locals) {
+      const id = Number(f.source.split("/")[1]);
+      const g = el("g", { class: "local", "data-sensor": id }, layers.local);
+      for (const t of f.tracks) {
+        el("circle", { cx: sx(t.x[0]), cy: sy(t.x[1]), r: 7 * unit, stroke: sensorColour(id) }, g);
+      }
+    }
+  }
+  for (const [label, points] of tails) {
+    if (points.length < 2) continue;
+    el("polyline", { class: "tail", stroke: colour(label), points: points.map(([x, y]) => `${sx(x)},${sy(y)}`).join(" ") }, layers.tails);
+  }
+  let n = 0;
+  for (const t of frame ? frame.tracks : []) {
+    const c = colour(t.label);
+    const g = el("g", { class: "track", "data-label": t.label ?? "" }, layers.tracks);
+    const [x, y] = [sx(t.x[0]), sy(t.x[1])];
+    if (t.ellipse) {
+      // The SVG y axis points down, so a counter-clockwise world angle is
+      // a clockwise (negative) SVG rotation.
+      const deg = (-t.ellipse.angle * 180) / Math.PI;
+      el("ellipse", { cx: x, cy: y, rx: t.ellipse.a, ry: t.ellipse.b, transform: `rotate(${deg} ${x} ${y})`, fill: c, stroke: c }, g);
+    }
+    el("circle", { class: "mark", cx: x, cy: y, r: 5 * unit, fill: c }, g);
+    if (t.label != null) {
+      el("text", { class: "label", x: x + 8 * unit, y: y - 8 * unit, "font-size": 12 * unit, fill: c }, g).textContent = t.label;
+    }
+    n += 1;
+  }
+  $("empty").hidden = frame != null;
+  view.tracksDrawn = n;
+  view.scan = frame ? frame.scan : null;
+  view.framesDrawn += 1;
+  $("f-scan").textContent = frame ? frame.scan : "–";
+  $("f-time").textContent = frame ? `${frame.time.toFixed(1)} s` : "–";
+  $("f-tracks").textContent = frame ? (frame.gap ? "not fused (gap)" : n) : "–";
+  $("f-contributors").textContent = frame && frame.contributors.length ? frame.contributors.join(", ") : "–";
+}
+
+function quantile(xs, q) {
+  if (!xs.length) return null;
+  const s = [...xs].sort((a, b) => a - b);
+  return s[Math.min(s.length - 1, Math.ceil(q * s.length) - 1)];
+}
+const ms = (v) => (v == null ? "–" : v < 1 ? `${(v * 1000).toFixed(0)} µs` : `${v.toFixed(1)} ms`);
+
+function drawNodes(nodes) {
+  const body = $("nodes").tBodies[0];
+  body.replaceChildren();
+  let refused = 0;
+  for (const n of nodes) {
+    view.nodes[n.name] = { state: n.state, pid: n.pid };
+    refused += n.refused;
+    const tr = document.createElement("tr");
+    tr.dataset.node = n.name;
+    tr.dataset.state = n.state;
+    if (n.state === "dead") tr.className = "dead";
+    const cells = [n.name, n.state, n.pid ?? "–", n.scans, n.rate_hz.toFixed(1), n.refused];
+    cells.forEach((v, i) => {
+      const td = document.createElement("td");
+      td.textContent = v;
+      if (i === 1) td.className = `state state-${n.state}`;
+      tr.appendChild(td);
+    });
+    body.appendChild(tr);
+  }
+  $("f-refused").textContent = refused;
+  const fusion = nodes.find((n) => n.name === view.source);
+  if (fusion) {
+    $("f-latency").textContent = fusion.p50_us == null ? "–" : `p50 ${ms(fusion.p50_us / 1000)} · p99 ${ms(fusion.p99_us / 1000)}`;
+    $("f-misses").textContent = fusion.deadline_misses;
+  }
+}
+
+// ---- live: frames over server-sent events, drawn once per animation frame
+
+function live() {
+  const latest = new Map(); // source -> frame
+  const tails = new Map(); // label -> [[x, y]] of the shown source
+  let pending = false;
+  let health = [];
+  $("mode").textContent = "live";
+  const redraw = () => {
+    if (pending) return;
+    pending = true;
+    requestAnimationFrame(() => {
+      pending = false;
+      const frame = latest.get(view.source) || null;
+      const locals = [...latest.values()].filter((f) => f.source.startsWith("sensor/"));
+      drawFrame(frame, tails, locals);
+      drawNodes(health);
+      // Drawn: the DOM holds the frame, painted right after this callback.
+      if (frame && frame.sent_ns && !frame.measured) {
+        frame.measured = true;
+        const lat = performance.timeOrigin + performance.now() - frame.sent_ns / 1e6;
+        view.latencies.push(lat);
+        if (view.latencies.length > LATENCIES) view.latencies.shift();
+        const recent = view.latencies.slice(-600);
+        $("f-map-latency").textContent = `p50 ${ms(quantile(recent, 0.5))} · p99 ${ms(quantile(recent, 0.99))}`;
+      }
+    });
+  };
+  $("source").onchange = (e) => {
+    view.source = e.target.value;
+    tails.clear();
+    redraw();
+  };
+  $("show-sensors").onchange = redraw;
+  const events = new EventSource("events");
+  // `latest`: a frame sent before this page connected, drawn but not timed.
+  const onFrame = (e) => {
+    const f = JSON.parse(e.data);
+    if (e.type === "latest") f.measured = true;
+    latest.set(f.source, f);
+    if (f.source === view.source) {
+      const seen = new Set();
+      for (const t of f.tracks) {
+        if (t.label == null) continue;
+        seen.add(t.label);
+        const path = tails.get(t.label) || [];
+        path.push([t.x[0], t.x[1]]);
+        if (path.length > TAIL) path.shift();
+        tails.set(t.label, path);
+      }
+      for (const label of [...tails.keys()]) if (!seen.has(label)) tails.delete(label);
+    }
+    redraw();
+  };
+  events.addEventListener("frame", onFrame);
+  events.addEventListener("latest", onFrame);
+  events.addEventListener("health", (e) => {
+    health = JSON.parse(e.data);
+    redraw();
+  });
+  events.addEventListener("lagged", (e) => {
+    view.lagged += Number(e.data);
+    $("note").textContent = `this page fell behind and skipped ${view.lagged} events`;
+  });
+  events.onerror = () => {
+    $("note").textContent = "connection to labelfuse view lost; retrying…";
+  };
+  events.onopen = () => {
+    $("note").textContent = "";
+  };
+  view.ready = true;
+}
+
+// ---- replay: the whole run at once, a scan slider
+
+async function replay() {
+  const run = await (await fetch("run.json")).json();
+  const index = new Map(); // source -> Map(scan -> frame)
+  for (const f of run.frames) {
+    if (!index.has(f.source)) index.set(f.source, new Map());
+    index.get(f.source).set(f.scan, f);
+  }
+  $("mode").textContent = `replay · scans ${run.scans[0]}–${run.scans[1]}`;
+  $("replay-controls").hidden = false;
+  for (const e of document.querySelectorAll(".live-only")) e.hidden = true;
+  const slider = $("scan");
+  slider.min = run.scans[0];
+  slider.max = run.scans[1];
+  const params = new URLSearchParams(location.search);
+  if (params.has("source") && index.has(params.get("source"))) {
+    view.source = params.get("source");
+    $("source").value = view.source;
+  }
+  slider.value = params.has("scan") ? params.get("scan") : run.scans[0];
+  // A finished run has no nodes to watch.
+  $("nodes").hidden = $("nodes-title").hidden = true;
+  const show = () => {
+    const scan = Number(slider.value);
+    const frames = index.get(view.source) || new Map();
+    const tails = new Map();
+    for (let k = scan - TAIL + 1; k <= scan; k++) {
+      for (const t of frames.get(k)?.tracks ?? []) {
+        if (t.label == null) continue;
+        if (!tails.has(t.label)) tails.set(t.label, []);
+        tails.get(t.label).push([t.x[0], t.x[1]]);
+      }
+    }
+    const current = new Set((frames.get(scan)?.tracks ?? []).map((t) => t.label));
+    for (const label of [...tails.keys()]) if (!current.has(label)) tails.delete(label);
+    const locals = run.sensors.map((id) => index.get(`sensor/${id}`)?.get(scan)).filter(Boolean);
+    drawFrame(frames.get(scan) || { source: view.source, scan, time: 0, tracks: [], contributors: [], gap: false }, tails, locals);
+  };
+  slider.oninput = show;
+  $("source").onchange = (e) => {
+    view.source = e.target.value;
+    show();
+  };
+  $("show-sensors").onchange = show;
+  let timer = null;
+  $("play").onclick = () => {
+    if (timer) {
+      clearInterval(timer);
+      timer = null;
+      $("play").textContent = "play";
+      return;
+    }
+    $("play").textContent = "pause";
+    if (Number(slider.value) >= run.scans[1]) slider.value = run.scans[0];
+    timer = setInterval(() => {
+      slider.value = Number(slider.value) + 1;
+      show();
+      if (Number(slider.value) >= run.scans[1]) $("play").onclick();
+    }, 100);
+  };
+  show();
+  view.ready = true;
+}
+
+async function main() {
+  scene = await (await fetch("scene.json")).json();
+  view.mode = scene.mode;
+  drawScene();
+  if (scene.mode === "live") live();
+  else await replay();
+}
+
+main().catch((e) => {
+  $("note").textContent = `cannot start: ${e}`;
+  view.error = String(e);
+});

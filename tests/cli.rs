@@ -360,8 +360,17 @@ fn every_option_of_every_command_is_described() {
     for cmd in COMMANDS {
         let o = labelfuse(&[cmd, "--help"]);
         let help = text(&o);
-        let options: Vec<&str> = help.split("Options:").nth(1).expect("an options section").lines().collect();
-        for (i, line) in options.iter().enumerate().filter(|(_, l)| l.trim_start().starts_with("--")) {
+        let options: Vec<&str> = help
+            .split("Options:")
+            .nth(1)
+            .expect("an options section")
+            .lines()
+            .collect();
+        for (i, line) in options
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| l.trim_start().starts_with("--"))
+        {
             // `--name <VALUE>  description`, or (clap's long layout, when a
             // description is long) the description on the next line.
             let words: Vec<&str> = line.split_whitespace().collect();

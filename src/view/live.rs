@@ -192,37 +192,3 @@ pub fn follow(net: &Network, hub: &Hub) -> Result<(), NodeError> {
         }
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn frame(source: &str, scan: u32) -> Frame {
-        Frame {
-            source: source.into(),
-            scan,
-            time: scan as f64,
-            tracks: vec![],
-            contributors: vec![],
-            gap: false,
-            sent_ns: 0,
-        }
-    }
-
-    /// A page that connects late gets the latest frame of every source and
-    /// the latest health, then every later event, none twice.
-    #[test]
-    fn a_late_page_starts_from_the_latest_events() {
-        let hub = Hub::default();
-        hub.frame(frame("fusion/a", 1));
-        hub.frame(frame("fusion/a", 2));
-        hub.frame(frame("sensor/1", 2));
-        hub.health(&[]);
-        let (now, mut rx) = hub.subscribe();
-        let kinds: Vec<_> = now.iter().map(|e| (e.kind, e.json.contains("\"scan\":2"))).collect();
-        assert_eq!(kinds, [("frame", true), ("frame", true), ("health", false)]);
-        hub.frame(frame("fusion/a", 3));
-        assert!(rx.try_recv().unwrap().json.contains("\"scan\":3"));
-        assert!(rx.try_recv().is_err());
-    }
-}

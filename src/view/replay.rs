@@ -83,7 +83,8 @@ impl Run {
         })
     }
 
-    fn parse(text: &str) -> Result<Self, ParseError> {
+    /// Reads the text of a file.
+    pub fn parse(text: &str) -> Result<Self, ParseError> {
         let mut run = Run {
             sources: Vec::new(),
             sensors: Vec::new(),
@@ -172,62 +173,10 @@ impl Run {
     }
 }
 
-enum ParseError {
+/// Why a text is not a run: the line (from 1) that is not a line of the
+/// format, or no line at all.
+#[derive(Debug)]
+pub enum ParseError {
     Line(usize, serde_json::Error),
     Empty,
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_three_line_formats_read_as_frames() {
-        let text = concat!(
-            r#"{"method":"gci-lsm","scan":0,"time":0.0,"tracks":[{"label":[0,1],"r":0.9,"x":[1,2,3,4]}]}"#,
-            "\n",
-            r#"{"method":"gm-phd","scan":0,"time":0.0,"tracks":[{"weight":0.7,"x":[1,2,3,4]}]}"#,
-            "\n",
-            r#"{"method":"sensor","sensor":2,"scan":0,"time":0.0,"tracks":[]}"#,
-            "\n\n",
-            r#"{"method":"gci-lsm","scan":1,"tracks":[],"contributors":[],"gap":true}"#,
-            "\n",
-            r#"{"method":"sensor","sender":"sensor/3","sensor":3,"scan":4,"time":4.0,"tracks":[]}"#,
-            "\n",
-            r#"{"method":"gci-lsm","sender":"fusion/c","scan":4,"time":4.0,"tracks":[],"contributors":["sensor/3"]}"#,
-        );
-        let run = Run::parse(text).ok().unwrap();
-        assert_eq!(run.sources, ["gci-lsm", "gm-phd", "fusion/c"]);
-        let later = Run::parse(
-            "{\"method\":\"local\",\"scan\":0,\"tracks\":[]}\n{\"method\":\"gci-lsm\",\"scan\":0,\"tracks\":[]}",
-        )
-        .ok()
-        .unwrap();
-        assert_eq!(later.sources, ["gci-lsm", "local"]);
-        assert_eq!(run.sensors, [2, 3]);
-        assert_eq!(run.scans, [0, 4]);
-        assert_eq!(run.frames.len(), 6);
-        assert_eq!(run.frames[0].tracks[0].label.as_deref(), Some("0:1"));
-        assert_eq!(
-            (run.frames[1].tracks[0].label.clone(), run.frames[1].tracks[0].r),
-            (None, 0.7)
-        );
-        assert!(run.frames[3].gap);
-        assert_eq!(run.frames[4].source, "sensor/3");
-    }
-
-    #[test]
-    fn a_bad_line_is_named_by_its_number() {
-        let text = "{\"method\":\"a\",\"scan\":0,\"tracks\":[]}\n{\"method\":\"a\",\"scan\":\"x\"}\n";
-        assert!(matches!(Run::parse(text), Err(ParseError::Line(2, _))));
-        assert!(matches!(Run::parse("\n \n"), Err(ParseError::Empty)));
-    }
-
-    #[test]
-    fn a_bare_scene_holds_every_track() {
-        let text = r#"{"method":"a","scan":0,"tracks":[{"x":[100,-50,0,0]},{"x":[300,50,0,0]}]}"#;
-        let run = Run::parse(text).ok().unwrap();
-        let [x0, x1, y0, y1] = run.bare_scene("f").region;
-        assert!(x0 < 100.0 && x1 > 300.0 && y0 < -50.0 && y1 > 50.0);
-    }
 }

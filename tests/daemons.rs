@@ -39,28 +39,7 @@ impl TestNet {
     fn new(test: &str, period_ms: u64, deadline_ms: u64) -> Self {
         let dir = tempfile::tempdir().unwrap();
         let domain = format!("lft{}_{test}", std::process::id());
-        let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
-        let text = format!(
-            r#"name = "s2"
-scenario = "{}"
-scan_period_ms = {period_ms}
-deadline_ms = {deadline_ms}
-domain = "{domain}"
-restart = "never"
-
-[[sensors]]
-id = 1
-[[sensors]]
-id = 2
-[[sensors]]
-id = 3
-
-[[fusion]]
-id = "center"
-sensors = [1, 2, 3]
-"#,
-            scenario.display()
-        );
+        let text = support::scenario2_network(&domain, period_ms, deadline_ms, "");
         let file = dir.path().join("net.toml");
         std::fs::write(&file, text).unwrap();
         Self {

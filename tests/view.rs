@@ -14,6 +14,8 @@ use std::time::{Duration, Instant};
 use fantoccini::{Client, ClientBuilder};
 use serde_json::{Value, json};
 
+mod support;
+
 const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
 
 /// One browser at a time: the live test's latencies should not pay for
@@ -295,28 +297,7 @@ fn a_replay_shows_each_scan_as_the_file_has_it() {
 
 /// A network file of scenario 2 at 10 Hz in a domain of its own, `scans` long.
 fn live_network(dir: &Path, domain: &str, scans: u32) -> PathBuf {
-    let text = format!(
-        r#"name = "live"
-scenario = "{}"
-scans = {scans}
-scan_period_ms = 100
-deadline_ms = 50
-domain = "{domain}"
-restart = "never"
-
-[[sensors]]
-id = 1
-[[sensors]]
-id = 2
-[[sensors]]
-id = 3
-
-[[fusion]]
-id = "center"
-sensors = [1, 2, 3]
-"#,
-        scenario2().display()
-    );
+    let text = support::scenario2_network(domain, 100, 50, &format!("scans = {scans}"));
     let file = dir.join("net.toml");
     std::fs::write(&file, text).unwrap();
     file

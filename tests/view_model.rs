@@ -94,6 +94,12 @@ fn the_three_line_formats_read_as_frames() {
 }
 
 #[test]
+fn a_file_of_one_sensor_shows_that_sensor() {
+    let run = Run::parse(r#"{"method":"sensor","sender":"sensor/2","sensor":2,"scan":0,"tracks":[]}"#).unwrap();
+    assert_eq!(run.sources, ["sensor/2"]);
+}
+
+#[test]
 fn a_bad_line_is_named_by_its_number() {
     let text = "{\"method\":\"a\",\"scan\":0,\"tracks\":[]}\n{\"method\":\"a\",\"scan\":\"x\"}\n";
     assert!(matches!(Run::parse(text), Err(ParseError::Line(2, _))));

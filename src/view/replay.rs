@@ -43,7 +43,7 @@ struct LineTrack {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Run {
     /// Methods or fusion nodes, in the order of their first line but
-    /// `gci-lsm` first.
+    /// `gci-lsm` first; the sensors when the file has nothing else.
     pub sources: Vec<String>,
     /// Sensors with local estimates in the file.
     pub sensors: Vec<u32>,
@@ -135,6 +135,11 @@ impl Run {
             return Err(ParseError::Empty);
         }
         run.sensors.sort_unstable();
+        // A file of sensor posteriors alone (`listen --sensor`): those are
+        // the tracks to show.
+        if run.sources.is_empty() {
+            run.sources = run.sensors.iter().map(|id| format!("sensor/{id}")).collect();
+        }
         // The paper's method is the one to see first.
         if let Some(i) = run.sources.iter().position(|s| s == "gci-lsm") {
             run.sources[..=i].rotate_right(1);

@@ -49,7 +49,7 @@ struct App {
 pub enum ServeError {
     #[error("{0} is not a loopback address: the view would be open to other hosts; pass --allow-remote to mean it")]
     NotLoopback(SocketAddr),
-    #[error("cannot listen on {addr}: {cause}")]
+    #[error("cannot listen on {addr}: {cause} (--listen 127.0.0.1:0 takes any free port)")]
     Bind { addr: SocketAddr, cause: std::io::Error },
     #[error("the HTTP server failed: {0}")]
     Server(std::io::Error),

@@ -223,8 +223,12 @@ function live() {
   const onFrame = (e) => {
     const f = JSON.parse(e.data);
     if (e.type === "latest") f.measured = true;
+    const before = latest.get(f.source);
     latest.set(f.source, f);
     if (f.source === view.source) {
+      // A scan not after the last: the network was started again, and its
+      // labels are new ones even where they read the same.
+      if (before && f.scan <= before.scan) tails.clear();
       const seen = new Set();
       for (const t of f.tracks) {
         if (t.label == null) continue;

@@ -92,6 +92,14 @@ function drawScene() {
     tails: el("g", { id: "tails" }, map),
     tracks: el("g", { id: "tracks" }, map),
   };
+  const legend = $("sensor-legend");
+  legend.replaceChildren();
+  for (const s of scene.sensors) {
+    const item = document.createElement("span");
+    item.textContent = `○ ${s.id}`;
+    item.style.color = sensorColour(s.id);
+    legend.appendChild(item);
+  }
   $("title").textContent = `labelfuse · ${scene.name}`;
   const select = $("source");
   select.replaceChildren();
@@ -327,6 +335,8 @@ async function replay() {
 }
 
 async function main() {
+  // `?sensors=1` opens with the sensors' local tracks shown.
+  $("show-sensors").checked = new URLSearchParams(location.search).has("sensors");
   scene = await (await fetch("scene.json")).json();
   view.mode = scene.mode;
   drawScene();

@@ -379,7 +379,9 @@ fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
     browser.screenshot(&shot);
     eprintln!("screenshot: {}", shot.display());
 
-    // Map latency, and the view's CPU, over 200 scans at 10 Hz.
+    // Map latency, and the view's CPU, over the next 200 scans at 10 Hz
+    // (not counting the frames the screenshot held up).
+    browser.eval("labelfuseView.latencies.length = 0", Value::Null);
     let cpu0 = (cpu_seconds(view.pid()), Instant::now());
     browser.wait_for("return labelfuseView.latencies.length >= 200", Duration::from_secs(40));
     let cpu = (cpu_seconds(view.pid()) - cpu0.0) / cpu0.1.elapsed().as_secs_f64();

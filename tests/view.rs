@@ -414,6 +414,15 @@ fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
         Duration::from_secs(5),
     );
     let red = killed.elapsed();
+    browser.screenshot(&shot.with_file_name("view-dead.png"));
+    assert_eq!(
+        browser.eval(
+            "return [...document.querySelectorAll('#sensors polygon.dead')].map(p => p.dataset.sensor)",
+            Value::Null
+        ),
+        json!(["2"]),
+        "its mark on the map turns red too"
+    );
     eprintln!("sensor 2 shown dead {} ms after its kill", red.as_millis());
     assert!(red < Duration::from_secs(1), "shown dead after {red:?}");
     // The others carry on, and the consensus goes on without it.

@@ -84,7 +84,7 @@ function drawScene() {
   for (const s of scene.sensors) {
     if (!s.position) continue;
     const [x, y] = s.position, r = 12 * unit;
-    el("polygon", { class: "sensor", points: `${sx(x)},${sy(y) - r} ${sx(x) - r},${sy(y) + r * 0.7} ${sx(x) + r},${sy(y) + r * 0.7}` }, sensors);
+    el("polygon", { class: "sensor", "data-sensor": s.id, points: `${sx(x)},${sy(y) - r} ${sx(x) - r},${sy(y) + r * 0.7} ${sx(x) + r},${sy(y) + r * 0.7}` }, sensors);
     el("text", { class: "sensor-label label", x: sx(x) + 1.3 * r, y: sy(y) + 0.4 * r, "font-size": 12 * unit }, sensors).textContent = `sensor ${s.id}`;
   }
   layers = {
@@ -170,6 +170,10 @@ function drawNodes(nodes) {
   let refused = 0;
   for (const n of nodes) {
     view.nodes[n.name] = { state: n.state, pid: n.pid };
+    if (n.name.startsWith("sensor/")) {
+      const mark = document.querySelector(`#sensors polygon[data-sensor="${n.name.slice(7)}"]`);
+      if (mark) mark.classList.toggle("dead", n.state === "dead");
+    }
     refused += n.refused;
     const tr = document.createElement("tr");
     tr.dataset.node = n.name;

@@ -64,6 +64,11 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+        /// Also report every labeled method's fixed-lag estimates: scan k
+        /// reported after scan k + L (default: the scenario's
+        /// `estimate.lag`; 0: none). Figures of both are written.
+        #[arg(long)]
+        lag: Option<usize>,
         /// Worker threads for the runs and methods (default: one per core).
         /// Results do not depend on it.
         #[arg(long)]
@@ -102,6 +107,11 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+        /// Also report every labeled method's fixed-lag estimates: scan k
+        /// reported after scan k + L (default: the scenario's
+        /// `estimate.lag`; 0: none). Figures of both are written.
+        #[arg(long)]
+        lag: Option<usize>,
         /// Worker threads for the runs and methods (default: one per core).
         /// Results do not depend on it.
         #[arg(long)]
@@ -285,10 +295,11 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             methods,
             out,
+            lag,
             threads: n,
         } => {
             threads(n)?;
-            simulate(&config, runs, seed, &methods, &out)
+            simulate(&config, runs, seed, lag, &methods, &out)
         }
         Command::Export { config, run, seed, out } => export(&config, run, seed, &out),
         Command::Track {
@@ -296,10 +307,11 @@ fn run(cli: Cli) -> Result<()> {
             measurements,
             methods,
             out,
+            lag,
             threads: n,
         } => {
             threads(n)?;
-            track(&config, &measurements, &methods, &out)
+            track(&config, &measurements, lag, &methods, &out)
         }
         Command::Generate {
             targets,
@@ -361,10 +373,17 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-fn load(config: &Path, seed: Option<u64>) -> Result<Scenario> {
+fn load(config: &Path, seed: Option<u64>, lag: Option<usize>) -> Result<Scenario> {
     let mut scenario = scenario_file::load_scenario(config)?;
     if let Some(s) = seed {
         scenario.seed = s;
+    }
+    if let Some(l) = lag {
+        let max = labelfuse::filter::lag::MAX_LAG;
+        if l > max {
+            bail!("--lag must be at most {max} scans, found {l}");
+        }
+        scenario.estimate.lag = l;
     }
     Ok(scenario)
 }
@@ -373,8 +392,15 @@ fn parse_methods(text: &str) -> Result<Vec<Method>> {
     Method::parse_list(text).map_err(|e| anyhow::anyhow!("--methods: {e}"))
 }
 
-fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, methods: &str, out: &Path) -> Result<()> {
-    let scenario = load(config, seed)?;
+fn simulate(
+    config: &Path,
+    runs: Option<usize>,
+    seed: Option<u64>,
+    lag: Option<usize>,
+    methods: &str,
+    out: &Path,
+) -> Result<()> {
+    let scenario = load(config, seed, lag)?;
     let methods = parse_methods(methods)?;
     let runs = runs.unwrap_or(scenario.runs);
     if runs == 0 {
@@ -412,10 +438,13 @@ fn finish(
         "method", "OSPA (m)", "|card err|", "OSPA2 (m)"
     );
     let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
-    for (m, s) in &evaluation.methods {
+    let rows = evaluation.methods.iter().map(|(m, s)| (m.name().to_string(), s));
+    let lag = evaluation.lag;
+    let lagged = evaluation.lagged.iter().map(|(m, s)| (format!("{m}@lag{lag}"), s));
+    for (name, s) in rows.chain(lagged) {
         println!(
             "{:<12} {:>10} {:>10} {:>10}",
-            m.name(),
+            name,
             fmt(s.mean_ospa),
             fmt(s.mean_abs_cardinality_error),
             fmt(s.ospa2)
@@ -468,7 +497,7 @@ fn generate_network(spec: &generate::GenerateSpec, scenario: &Path, out: &Path, 
 }
 
 fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> {
-    let scenario = load(config, seed)?;
+    let scenario = load(config, seed, None)?;
     let data = eval::simulate_run(&scenario, run);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
@@ -484,8 +513,8 @@ fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> 
     Ok(())
 }
 
-fn track(config: &Path, measurements: &Path, methods: &str, out: &Path) -> Result<()> {
-    let scenario = load(config, None)?;
+fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: &str, out: &Path) -> Result<()> {
+    let scenario = load(config, None, lag)?;
     let methods = parse_methods(methods)?;
     let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
     let data = recording::read_run(std::io::BufReader::new(file), measurements)?;

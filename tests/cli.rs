@@ -492,3 +492,57 @@ fn view_refuses_what_it_cannot_show_and_stays_on_loopback() {
     let o = labelfuse(&["view", "--replay", run.to_str().unwrap(), "--listen", &addr]);
     assert_refused(&o, &[&format!("cannot listen on {addr}")]);
 }
+
+#[test]
+fn lag_adds_the_fixed_lag_figures_of_the_labeled_methods() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let config = bundled("scenario2.toml");
+    let o = labelfuse(&[
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--runs",
+        "2",
+        "--methods",
+        "local,gci-lsm,gci-phd",
+        "--lag",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("gci-lsm@lag1"));
+    let s = summary_without_wall_time(&out);
+    assert_eq!(s["lag"], 1);
+    let lagged: Vec<&String> = s["lagged"].as_object().unwrap().keys().collect();
+    assert_eq!(
+        lagged,
+        ["gci-lsm", "local"],
+        "labeled methods only (keys as serde_json sorts them)"
+    );
+    // The lag-0 figures are those of a run without a lag.
+    let plain = dir.path().join("plain");
+    let o = labelfuse(&[
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--runs",
+        "2",
+        "--methods",
+        "local,gci-lsm,gci-phd",
+        "--out",
+        plain.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    let p = summary_without_wall_time(&plain);
+    assert_eq!(s["methods"], p["methods"]);
+    assert_eq!(p["lag"], 0);
+    assert!(p.get("lagged").is_none());
+    // Bounds, on the command line and in the file.
+    let o = labelfuse(&["simulate", "--config", config.to_str().unwrap(), "--lag", "101"]);
+    assert_refused(&o, &["--lag must be at most 100"]);
+    let bad = edited_config(dir.path(), |t| format!("{t}\n[estimate]\nlag = 1000\n"));
+    let o = labelfuse(&["check", "--config", bad.to_str().unwrap()]);
+    assert_refused(&o, &["estimate.lag", "expected 0 to 100, found 1000"]);
+}

@@ -9,12 +9,14 @@ use std::fmt;
 
 use serde::Serialize;
 
+use crate::filter::lag::FixedLag;
 use crate::filter::phd::intensity_estimates;
 use crate::filter::{Filter, FilterError, LmbFilter, PhdFilter};
 use crate::fusion::{
     ConsensusLabels, FusionError, FusionParams, SensorIntensity, SensorPosterior, WeightRule, gci_gmb, gci_lmb,
     gci_lsm, gci_phd, metropolis_weights,
 };
+use crate::models::BirthKind;
 use crate::types::{Estimate, FusedTrack, RunData, Source, Track, extract_estimates};
 
 use super::scenario::Scenario;
@@ -140,6 +142,16 @@ pub enum EvalError {
 pub struct RunOutput {
     pub methods: BTreeMap<Method, Vec<Vec<Estimate>>>,
     pub sensors: BTreeMap<u32, Vec<Vec<Estimate>>>,
+    /// With `estimate.lag` L > 0, the labeled methods' fixed-lag estimates
+    /// (docs/math.md section 14): scan k reported after scan k + L.
+    pub lagged: BTreeMap<Method, Vec<Vec<Estimate>>>,
+}
+
+/// What a method has after a scan: a labeled posterior, from which the
+/// estimates of any lag are made, or the estimates of an unlabeled one.
+enum Posterior {
+    Labeled(Vec<Track>),
+    Unlabeled(Vec<Estimate>),
 }
 
 /// One filter per sensor, by sensor id.
@@ -233,21 +245,21 @@ impl Shared {
 /// One method in one run: the estimates of every scan, given the shared
 /// local filters already stepped to that scan.
 trait Runner {
-    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Vec<Estimate>, EvalError>;
+    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Posterior, EvalError>;
 }
 
 /// A local filter's own estimates (`local`, `local-phd`).
 struct Local<F> {
     sensor: u32,
     bank: fn(&Shared) -> &Bank<F>,
+    report: fn(&F) -> Posterior,
 }
 
 impl<F: Filter> Runner for Local<F> {
-    fn step(&mut self, shared: &Shared, _: &RunData, _: usize, _: u64) -> Result<Vec<Estimate>, EvalError> {
+    fn step(&mut self, shared: &Shared, _: &RunData, _: usize, _: u64) -> Result<Posterior, EvalError> {
         Ok((self.bank)(shared)
             .get(self.sensor)
-            .map(F::estimates)
-            .unwrap_or_default())
+            .map_or(Posterior::Unlabeled(Vec::new()), self.report))
     }
 }
 
@@ -282,7 +294,7 @@ struct LmbFusion<'s> {
 }
 
 impl Runner for LmbFusion<'_> {
-    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Vec<Estimate>, EvalError> {
+    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Posterior, EvalError> {
         let bank = stepped_or_shared(&mut self.own, &shared.lmb, data, k, run)?;
         let inputs: Vec<SensorPosterior> = bank
             .inputs(&self.weights)
@@ -299,7 +311,7 @@ impl Runner for LmbFusion<'_> {
         if let Some(own) = self.own.as_mut() {
             own.feed_back(&tracks);
         }
-        Ok(extract_estimates(&tracks, self.scenario.filter.estimate_threshold))
+        Ok(Posterior::Labeled(tracks))
     }
 }
 
@@ -311,7 +323,7 @@ struct PhdFusion<'s> {
 }
 
 impl Runner for PhdFusion<'_> {
-    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Vec<Estimate>, EvalError> {
+    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Posterior, EvalError> {
         let bank = stepped_or_shared(&mut self.own, &shared.phd, data, k, run)?;
         let inputs: Vec<SensorIntensity> = bank
             .inputs(&self.weights)
@@ -331,7 +343,7 @@ impl Runner for PhdFusion<'_> {
         if let Some(own) = self.own.as_mut() {
             own.feed_back(&fused);
         }
-        Ok(estimates)
+        Ok(Posterior::Unlabeled(estimates))
     }
 }
 
@@ -355,10 +367,12 @@ fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn 
         Method::Local => Box::new(Local::<LmbFilter> {
             sensor: ids[0],
             bank: |s| &s.lmb,
+            report: |f| Posterior::Labeled(f.posterior().to_vec()),
         }),
         Method::LocalPhd => Box::new(Local::<PhdFilter> {
             sensor: ids[0],
             bank: |s| &s.phd,
+            report: |f| Posterior::Unlabeled(f.estimates()),
         }),
         Method::GciLsm => lmb_fusion(gci_lsm)?,
         Method::GciLmb => lmb_fusion(gci_lmb)?,
@@ -420,6 +434,10 @@ pub fn run_methods(
         .iter()
         .map(|&m| Ok((m, runner(m, scenario, &ids)?)))
         .collect::<Result<Vec<_>, EvalError>>()?;
+    let threshold = scenario.filter.estimate_threshold;
+    let lag = scenario.estimate.lag;
+    let adaptive = scenario.birth.kind == BirthKind::Adaptive;
+    let mut lagged: BTreeMap<Method, FixedLag> = BTreeMap::new();
     let mut out = RunOutput::default();
     for k in 0..data.scans {
         shared.step(data, k, run)?;
@@ -429,9 +447,26 @@ pub fn run_methods(
             }
         }
         for (m, r) in &mut runners {
-            let estimates = r.step(&shared, data, k, run)?;
+            let estimates = match r.step(&shared, data, k, run)? {
+                Posterior::Unlabeled(estimates) => estimates,
+                Posterior::Labeled(tracks) => {
+                    let estimates = extract_estimates(&tracks, threshold);
+                    if lag > 0 {
+                        let reporter = lagged
+                            .entry(*m)
+                            .or_insert_with(|| FixedLag::new(lag, scenario.motion.clone(), threshold, adaptive));
+                        if let Some(e) = reporter.push(tracks) {
+                            out.lagged.entry(*m).or_default().push(e);
+                        }
+                    }
+                    estimates
+                }
+            };
             out.methods.entry(*m).or_default().push(estimates);
         }
+    }
+    for (m, reporter) in lagged {
+        out.lagged.entry(m).or_default().extend(reporter.finish());
     }
     Ok(out)
 }

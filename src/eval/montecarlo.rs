@@ -179,6 +179,10 @@ pub struct Evaluation {
     pub scans: usize,
     pub truth_cardinality: Option<Vec<usize>>,
     pub methods: BTreeMap<Method, MethodSummary>,
+    /// `estimate.lag` (0: none).
+    pub lag: usize,
+    /// With a lag, the labeled methods' fixed-lag figures.
+    pub lagged: BTreeMap<Method, MethodSummary>,
     /// Run 0's data and output, for the track plot and `estimates.jsonl`.
     pub first_data: RunData,
     pub first_output: RunOutput,
@@ -249,6 +253,9 @@ fn summarise(
         .collect()
 }
 
+/// One run's scores (and its lagged scores, with a lag).
+type RunScores = (BTreeMap<Method, Scores>, BTreeMap<Method, Scores>);
+
 /// Runs and scores one run's data; keeps the output when `keep` is set.
 fn evaluate_run(
     scenario: &Scenario,
@@ -256,22 +263,31 @@ fn evaluate_run(
     methods: &[Method],
     run: u64,
     keep: bool,
-) -> Result<(BTreeMap<Method, Scores>, Option<RunOutput>), EvalError> {
+) -> Result<(RunScores, Option<RunOutput>), EvalError> {
     let output = run_methods(scenario, data, methods, run, keep)?;
     let empty = Truth::default();
     let truth = data.truth.as_ref().unwrap_or(&empty);
-    let scores = output
-        .methods
-        .iter()
-        .map(|(&m, est)| (m, score(truth, est, m.labeled(), scenario)))
-        .collect();
+    let score_all = |by: &BTreeMap<Method, Vec<Vec<Estimate>>>| {
+        by.iter()
+            .map(|(&m, est)| (m, score(truth, est, m.labeled(), scenario)))
+            .collect()
+    };
+    let scores = (score_all(&output.methods), score_all(&output.lagged));
     Ok((scores, keep.then_some(output)))
 }
 
 /// One run's scores, and its data and output when they are kept (run 0).
 struct RunResult {
-    scores: BTreeMap<Method, Scores>,
+    scores: RunScores,
     kept: Option<(RunData, RunOutput)>,
+}
+
+/// The methods that have lagged figures: the labeled ones, with a lag.
+fn lagged_methods(scenario: &Scenario, methods: &[Method]) -> Vec<Method> {
+    if scenario.estimate.lag == 0 {
+        return Vec::new();
+    }
+    methods.iter().copied().filter(|m| m.labeled()).collect()
 }
 
 /// The Monte Carlo evaluation of `methods` over `runs` simulated runs.
@@ -295,10 +311,11 @@ pub fn evaluate(
         })
         .collect::<Result<_, EvalError>>()?;
     let scans = scenario.scans as usize;
-    let mut scores = Vec::with_capacity(runs);
+    let (mut scores, mut lagged) = (Vec::with_capacity(runs), Vec::with_capacity(runs));
     let (mut first_data, mut first_output) = (RunData::default(), RunOutput::default());
     for r in results {
-        scores.push(r.scores);
+        scores.push(r.scores.0);
+        lagged.push(r.scores.1);
         if let Some((d, o)) = r.kept {
             (first_data, first_output) = (d, o);
         }
@@ -308,6 +325,8 @@ pub fn evaluate(
         scans,
         truth_cardinality: first_data.truth.as_ref().map(Truth::cardinality),
         methods: summarise(methods, &scores, scans, true),
+        lag: scenario.estimate.lag,
+        lagged: summarise(&lagged_methods(scenario, methods), &lagged, scans, true),
         first_data,
         first_output,
     })
@@ -315,13 +334,15 @@ pub fn evaluate(
 
 /// The same methods on one recorded run (truth used for scoring when present).
 pub fn evaluate_recorded(scenario: &Scenario, data: RunData, methods: &[Method]) -> Result<Evaluation, EvalError> {
-    let (scores, output) = evaluate_run(scenario, &data, methods, 0, true)?;
+    let ((scores, lagged), output) = evaluate_run(scenario, &data, methods, 0, true)?;
     let has_truth = data.truth.is_some();
     Ok(Evaluation {
         runs: 1,
         scans: data.scans,
         truth_cardinality: data.truth.as_ref().map(Truth::cardinality),
         methods: summarise(methods, &[scores], data.scans, has_truth),
+        lag: scenario.estimate.lag,
+        lagged: summarise(&lagged_methods(scenario, methods), &[lagged], data.scans, has_truth),
         first_data: data,
         first_output: output.unwrap_or_default(),
     })

@@ -2,6 +2,7 @@
 //! every algorithm, the targets and the seed. Built in code, or from a file
 //! by [`crate::io::config`] (which owns the file format and its checks).
 
+use crate::filter::lag::EstimateParams;
 use crate::filter::{LmbFilter, LmbParams, PhdFilter, PhdParams};
 use crate::fusion::FusionParams;
 use crate::models::{BirthModel, MotionModel, Region, SensorModel};
@@ -39,6 +40,8 @@ pub struct Scenario {
     pub phd: PhdParams,
     pub metrics: MetricParams,
     pub fusion: FusionParams,
+    /// Fixed-lag reporting (docs/math.md section 14).
+    pub estimate: EstimateParams,
 }
 
 impl Scenario {

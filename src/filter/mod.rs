@@ -1,9 +1,11 @@
 //! The local filters of one sensor behind one interface, [`Filter`]:
 //! `step(scan, measurements) -> posterior`. The LMB filter ([`lmb`]) is the
 //! local filter of every labeled fusion method; the GM-PHD filter ([`phd`])
-//! that of the GCI-PHD baseline. Uses [`crate::numerics`], [`crate::types`]
+//! that of the GCI-PHD baseline. [`lag`] makes the fixed-lag estimates of
+//! any labeled posterior. Uses [`crate::numerics`], [`crate::types`]
 //! and [`crate::models`].
 
+pub mod lag;
 pub mod lmb;
 pub mod phd;
 

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::eval::metrics::MetricParams;
 use crate::eval::sim::TargetSpec;
 use crate::eval::{Scenario, Sensor};
+use crate::filter::lag::EstimateParams;
 use crate::filter::{LmbParams, PhdParams};
 use crate::fusion::{FusionParams, WeightRule};
 use crate::models::{AdaptiveBirth, BirthKind, BirthModel, MotionModel, Region, SensorModel};
@@ -116,6 +117,9 @@ pub struct ScenarioConfig {
     /// Fusion methods' parameters.
     #[serde(default)]
     pub fusion: FusionParams,
+    /// How estimates are reported: `lag` (docs/math.md section 14).
+    #[serde(default)]
+    pub estimate: EstimateParams,
 }
 
 fn default_scans() -> u32 {
@@ -519,6 +523,7 @@ impl ScenarioConfig {
         }
         c.positive("metrics.ospa_cutoff", m.ospa_cutoff);
         c.at_least("metrics.ospa2_window", m.ospa2_window, 1);
+        c.count("estimate.lag", self.estimate.lag, 0, crate::filter::lag::MAX_LAG);
         c.problems
     }
 
@@ -671,6 +676,7 @@ impl ScenarioConfig {
             phd: self.phd,
             metrics: self.metrics,
             fusion: self.fusion,
+            estimate: self.estimate,
         })
     }
 }

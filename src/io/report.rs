@@ -72,10 +72,17 @@ pub struct Summary<'a> {
     /// Per method, in the order the methods ran (that of the CSV columns).
     #[serde(serialize_with = "in_order")]
     pub methods: Vec<(&'static str, &'a MethodSummary)>,
+    /// `estimate.lag`: scans each lagged estimate waited for (0: none).
+    pub lag: usize,
+    /// With a lag, the labeled methods' figures from their fixed-lag
+    /// estimates (docs/math.md section 14), in the same form.
+    #[serde(serialize_with = "in_order", skip_serializing_if = "Vec::is_empty")]
+    pub lagged: Vec<(&'static str, &'a MethodSummary)>,
 }
 
 /// A JSON object whose keys keep the given order.
-fn in_order<S: serde::Serializer>(methods: &[(&'static str, &MethodSummary)], s: S) -> Result<S::Ok, S::Error> {
+#[allow(clippy::ptr_arg)] // serde's `skip_serializing_if` above takes the Vec
+fn in_order<S: serde::Serializer>(methods: &Vec<(&'static str, &MethodSummary)>, s: S) -> Result<S::Ok, S::Error> {
     s.collect_map(methods.iter().map(|(k, v)| (*k, *v)))
 }
 
@@ -102,6 +109,8 @@ impl<'a> Summary<'a> {
             },
             truth_cardinality: eval.truth_cardinality.as_deref(),
             methods: eval.methods.iter().map(|(m, s)| (m.name(), s)).collect(),
+            lag: eval.lag,
+            lagged: eval.lagged.iter().map(|(m, s)| (m.name(), s)).collect(),
         }
     }
 }

@@ -318,8 +318,5 @@ fn an_adaptive_birth_is_reported_at_the_scan_of_its_measurement() {
     // Not with prior birth (a prior birth is no measurement of the scan
     // before), nor below the threshold.
     assert_eq!(lagged_estimates(&[&scan0, &scan1], &m, 0.5, false).len(), 1);
-    assert_eq!(
-        lagged_estimates(&[&scan0, &[old, born(0.3)]], &m, 0.5, true).len(),
-        1
-    );
+    assert_eq!(lagged_estimates(&[&scan0, &[old, born(0.3)]], &m, 0.5, true).len(), 1);
 }

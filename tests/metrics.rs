@@ -6,7 +6,9 @@ use std::collections::BTreeMap;
 
 use approx::assert_relative_eq;
 use common::rng;
-use labelfuse::eval::metrics::{Position, TrackHistory, ospa, ospa2, ospa2_series};
+use labelfuse::eval::metrics::{
+    Position, TrackHistory, close_pairs, ospa, ospa_split_of_close_pairs, ospa2, ospa2_series,
+};
 use labelfuse::numerics::assignment::{CostMatrix, best_assignment};
 use rand::RngExt;
 
@@ -38,6 +40,73 @@ fn ospa_brute(x: &[Position], y: &[Position], p: f64, c: f64) -> f64 {
         .map(|perm| (0..m).map(|i| (s[i] - l[perm[i]]).norm().min(c).powf(p)).sum::<f64>())
         .fold(f64::INFINITY, f64::min);
     ((best + c.powf(p) * (n - m) as f64) / n as f64).powf(1.0 / p)
+}
+
+/// The OSPA of estimates `x` against truth `y` split by cause, from the
+/// best permutation found by brute force: matched pairs within c are
+/// localisation, pairs at c or beyond half a miss and half a false track,
+/// the larger set's unassigned elements misses (truth) or false tracks
+/// (estimates); scaled to sum to the OSPA.
+fn split_brute(x: &[Position], y: &[Position], p: f64, c: f64) -> [f64; 3] {
+    let n = x.len().max(y.len());
+    if n == 0 {
+        return [0.0; 3];
+    }
+    let cp = c.powf(p);
+    let mut best = (f64::INFINITY, [0.0; 3]);
+    for perm in permutations(n) {
+        // Element i of x with element perm[i] of y, where both exist.
+        let mut parts = [0.0; 3];
+        for (i, &j) in perm.iter().enumerate() {
+            match (i < x.len(), j < y.len()) {
+                (true, true) => {
+                    let d = (x[i] - y[j]).norm();
+                    if d < c {
+                        parts[0] += d.powf(p);
+                    } else {
+                        parts[1] += cp / 2.0;
+                        parts[2] += cp / 2.0;
+                    }
+                }
+                (false, true) => parts[1] += cp,
+                (true, false) => parts[2] += cp,
+                (false, false) => {}
+            }
+        }
+        let total: f64 = parts.iter().sum();
+        if total < best.0 - 1e-12 {
+            best = (total, parts);
+        }
+    }
+    let ospa = (best.0 / n as f64).powf(1.0 / p);
+    best.1.map(|v| if best.0 > 0.0 { v * ospa / best.0 } else { 0.0 })
+}
+
+#[test]
+fn ospa_split_matches_brute_force_and_sums_to_the_ospa() {
+    let mut r = rng(31);
+    for _ in 0..500 {
+        let x = {
+            let n = r.random_range(0..6);
+            random_set(&mut r, n)
+        };
+        let y = {
+            let n = r.random_range(0..6);
+            random_set(&mut r, n)
+        };
+        for (p, c) in [(1.0, 100.0), (2.0, 50.0), (1.0, 20.0)] {
+            let s = ospa_split_of_close_pairs(x.len(), y.len(), &close_pairs(&x, &y, c), p, c);
+            let [loc, missed, false_tracks] = split_brute(&x, &y, p, c);
+            assert_relative_eq!(s.localisation, loc, epsilon = 1e-9);
+            assert_relative_eq!(s.missed, missed, epsilon = 1e-9);
+            assert_relative_eq!(s.false_tracks, false_tracks, epsilon = 1e-9);
+            assert_relative_eq!(
+                s.localisation + s.missed + s.false_tracks,
+                ospa(&x, &y, p, c),
+                epsilon = 1e-9
+            );
+        }
+    }
 }
 
 fn random_set(r: &mut rand_chacha::ChaCha8Rng, n: usize) -> Vec<Position> {

@@ -63,6 +63,14 @@ fn ospa_from_close_pairs(n: usize, (n1, n2): (usize, usize), close: &[(usize, us
         return 0.0;
     }
     let cp = pow_p(c, p);
+    let (gain, _) = best_matching((n1, n2), close, cp);
+    root_p(((cp * n as f64 + gain) / n as f64).max(0.0), p)
+}
+
+/// The best partial matching of the close pairs `(i, j, d^p)`: its gain
+/// `Σ (d^p − c^p)` over the matched pairs (at most 0) and how many pairs it
+/// matches.
+fn best_matching((n1, n2): (usize, usize), close: &[(usize, usize, f64)], cp: f64) -> (f64, usize) {
     // A pair whose two elements have no other close partner is a group of
     // its own, matched for sure (its gain is negative): most pairs of a
     // tracker that works. The rest are split into groups and solved.
@@ -71,17 +79,18 @@ fn ospa_from_close_pairs(n: usize, (n1, n2): (usize, usize), close: &[(usize, us
         deg1[i] += 1;
         deg2[j] += 1;
     });
-    let mut gain = 0.0;
+    let (mut gain, mut matched) = (0.0, 0);
     let mut shared: Vec<(usize, usize, f64)> = Vec::new();
     for &(i, j, d) in close {
         if deg1[i] == 1 && deg2[j] == 1 {
             gain += d - cp;
+            matched += 1;
         } else {
             shared.push((i, j, d - cp));
         }
     }
     if shared.is_empty() {
-        return root_p(((cp * n as f64 + gain) / n as f64).max(0.0), p);
+        return (gain, matched);
     }
     // The groups of the shared pairs, over the elements they touch only.
     let compact = |ids: &mut Vec<usize>| {
@@ -111,9 +120,11 @@ fn ospa_from_close_pairs(n: usize, (n1, n2): (usize, usize), close: &[(usize, us
             }
             m.set(r, cols + r, 0.0).expect("finite");
         }
-        gain += best_assignment(&m).expect("every row has its own free column").cost;
+        let best = best_assignment(&m).expect("every row has its own free column");
+        gain += best.cost;
+        matched += best.cols.iter().filter(|&&col| col < cols).count();
     }
-    root_p(((cp * n as f64 + gain) / n as f64).max(0.0), p)
+    (gain, matched)
 }
 
 /// OSPA distance of order `p` with cut-off `c` between two position sets.
@@ -146,6 +157,52 @@ pub fn ospa_of_close_pairs(n1: usize, n2: usize, close: &[(usize, usize, f64)], 
     }
     let powered: Vec<(usize, usize, f64)> = close.iter().map(|&(i, j, d)| (i, j, pow_p(d, p))).collect();
     ospa_from_close_pairs(n1.max(n2), (n1, n2), &powered, p, c)
+}
+
+/// The OSPA of one scan split by cause (m): localisation of the matched
+/// estimates, missed targets and false tracks; the three sum to the OSPA.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct OspaSplit {
+    pub localisation: f64,
+    pub missed: f64,
+    pub false_tracks: f64,
+}
+
+/// [`ospa_of_close_pairs`] between `n_est` estimates and `n_truth` true
+/// targets, split by cause. In `n·OSPA^p = Σ_matched d^p + c^p (n − m)`
+/// (m pairs matched within c), the first sum is localisation; of the
+/// `n − m = max(u_est, u_truth)` unmatched terms, `|u_truth − u_est|` are a
+/// missed target or a false track by which side has more, and each of the
+/// other `min(u_est, u_truth)` pairs an estimate with a target beyond c, a
+/// miss and a false track at once, counted half to each. The terms are
+/// then scaled to sum to the OSPA (for p = 1 each is its own share of it).
+pub fn ospa_split_of_close_pairs(
+    n_est: usize,
+    n_truth: usize,
+    close: &[(usize, usize, f64)],
+    p: f64,
+    c: f64,
+) -> OspaSplit {
+    let n = n_est.max(n_truth);
+    if n == 0 {
+        return OspaSplit::default();
+    }
+    let cp = pow_p(c, p);
+    let powered: Vec<(usize, usize, f64)> = close.iter().map(|&(i, j, d)| (i, j, pow_p(d, p))).collect();
+    let (gain, matched) = best_matching((n_est, n_truth), &powered, cp);
+    let localisation = (gain + cp * matched as f64).max(0.0);
+    let (ue, ut) = ((n_est - matched) as f64, (n_truth - matched) as f64);
+    let both = ue.min(ut);
+    let missed = cp * (ut - both + both / 2.0);
+    let false_tracks = cp * (ue - both + both / 2.0);
+    let total = localisation + missed + false_tracks;
+    let ospa = root_p((total / n as f64).max(0.0), p);
+    let share = if total > 0.0 { ospa / total } else { 0.0 };
+    OspaSplit {
+        localisation: localisation * share,
+        missed: missed * share,
+        false_tracks: false_tracks * share,
+    }
 }
 
 /// A track as a function of time: its position at each scan where it exists.

@@ -13,7 +13,10 @@ use serde::Serialize;
 use crate::types::{Estimate, Label, RunData, State, Truth};
 
 use super::methods::{EvalError, Method, RunOutput, run_methods};
-use super::metrics::{Position, TracksByScan, close_pairs, ospa_of_close_pairs, ospa2_of_close_pairs};
+use super::metrics::{
+    OspaSplit, Position, TracksByScan, close_pairs, ospa_of_close_pairs, ospa_split_of_close_pairs,
+    ospa2_of_close_pairs,
+};
 use super::scenario::Scenario;
 use super::sim::simulate_run;
 
@@ -21,6 +24,8 @@ use super::sim::simulate_run;
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Scores {
     pub ospa: Vec<f64>,
+    /// The OSPA of each scan by cause.
+    pub ospa_split: Vec<OspaSplit>,
     pub cardinality: Vec<f64>,
     pub abs_cardinality_error: Vec<f64>,
     /// OSPA(2) per scan, for labeled methods.
@@ -48,6 +53,8 @@ pub fn score(truth: &Truth, estimates: &[Vec<Estimate>], labeled: bool, scenario
         let close = close_pairs(&est_k, &truth_k, c);
         s.ospa
             .push(ospa_of_close_pairs(est_k.len(), truth_k.len(), &close, p, c));
+        s.ospa_split
+            .push(ospa_split_of_close_pairs(est_k.len(), truth_k.len(), &close, p, c));
         s.cardinality.push(est.len() as f64);
         s.abs_cardinality_error
             .push((est.len() as f64 - truth_k.len() as f64).abs());
@@ -114,6 +121,9 @@ pub fn score(truth: &Truth, estimates: &[Vec<Estimate>], labeled: bool, scenario
 pub struct MethodSummary {
     /// Mean OSPA over scans and runs (m); None without truth.
     pub mean_ospa: Option<f64>,
+    /// The mean OSPA by cause (m): localisation, missed targets, false
+    /// tracks; None without truth.
+    pub ospa_split: Option<OspaSplit>,
     /// Per-scan mean OSPA over the runs (m).
     pub ospa: Vec<f64>,
     /// Per-scan mean estimated cardinality.
@@ -243,6 +253,15 @@ fn summarise(
                 ospa_q10: band(0.1),
                 ospa_q90: band(0.9),
                 mean_ospa: has_truth.then(|| mean(&ospa)),
+                ospa_split: has_truth.then(|| {
+                    let all: Vec<&OspaSplit> = scores.iter().flat_map(|s| &s.ospa_split).collect();
+                    let avg = |f: fn(&OspaSplit) -> f64| mean(&all.iter().map(|s| f(s)).collect::<Vec<_>>());
+                    OspaSplit {
+                        localisation: avg(|s| s.localisation),
+                        missed: avg(|s| s.missed),
+                        false_tracks: avg(|s| s.false_tracks),
+                    }
+                }),
                 ospa: if has_truth { ospa } else { Vec::new() },
                 cardinality: per_scan_mean(scores.iter().map(|s| &s.cardinality), scans),
                 mean_abs_cardinality_error: has_truth.then(|| mean(&ace)),

@@ -5,10 +5,10 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix2x4, Matrix4, Vector2, Vector4};
 use rand::RngExt;
 
-use labelfuse::filter::lag::{FixedLag, lagged_estimates, smoothed_existence};
+use labelfuse::filter::lag::{FixedLag, ReportRule, lagged_estimates, one_report, smoothed_existence};
 use labelfuse::models::MotionModel;
 use labelfuse::numerics::gaussian::Mixture;
-use labelfuse::types::{Label, Track, extract_estimates};
+use labelfuse::types::{Estimate, Label, Track, extract_estimates};
 
 mod common;
 
@@ -266,14 +266,18 @@ fn lag_zero_is_the_filtering_estimate_and_every_scan_is_reported_once() {
     let mut rng = common::rng(7);
     let scans = random_scans(&mut rng, 30);
     let m = motion(0.95);
-    let mut zero = FixedLag::new(0, m.clone(), 0.5, true);
+    let rule = ReportRule {
+        threshold: 0.5,
+        one_report: false,
+    };
+    let mut zero = FixedLag::new(0, m.clone(), rule, true);
     for tracks in &scans {
         assert_eq!(zero.push(tracks.clone()), Some(extract_estimates(tracks, 0.5)));
     }
     assert!(zero.finish().is_empty());
 
     for lag in 1..4 {
-        let mut fl = FixedLag::new(lag, m.clone(), 0.5, false);
+        let mut fl = FixedLag::new(lag, m.clone(), rule, false);
         let mut out: Vec<_> = scans.iter().filter_map(|t| fl.push(t.clone())).collect();
         assert_eq!(out.len(), scans.len() - lag);
         out.extend(fl.finish());
@@ -319,4 +323,116 @@ fn an_adaptive_birth_is_reported_at_the_scan_of_its_measurement() {
     // before), nor below the threshold.
     assert_eq!(lagged_estimates(&[&scan0, &scan1], &m, 0.5, false).len(), 1);
     assert_eq!(lagged_estimates(&[&scan0, &[old, born(0.3)]], &m, 0.5, true).len(), 1);
+}
+
+fn at(label: u32, r: f64, x: f64, y: f64, var: f64) -> Estimate {
+    Estimate {
+        label: Some(Label::new(0, label)),
+        existence: r,
+        state: Vector4::new(x, y, 0.0, 0.0),
+        covariance: Matrix4::identity() * var,
+    }
+}
+
+/// The groups of mutually gated candidates, by brute force over all pairs.
+fn groups_brute(c: &[Estimate]) -> Vec<Vec<usize>> {
+    let gated = |a: &Estimate, b: &Estimate| {
+        let d = Vector2::new(a.state[0] - b.state[0], a.state[1] - b.state[1]);
+        let s = Matrix2::new(
+            a.covariance[(0, 0)] + b.covariance[(0, 0)],
+            a.covariance[(0, 1)] + b.covariance[(0, 1)],
+            a.covariance[(1, 0)] + b.covariance[(1, 0)],
+            a.covariance[(1, 1)] + b.covariance[(1, 1)],
+        );
+        (d.transpose() * s.try_inverse().unwrap() * d)[0] <= 9.21
+    };
+    let mut group: Vec<usize> = (0..c.len()).collect();
+    // Relabel until stable: each element takes the smallest group id among
+    // the elements gated with it.
+    loop {
+        let mut changed = false;
+        for i in 0..c.len() {
+            for j in 0..c.len() {
+                if gated(&c[i], &c[j]) && group[j] < group[i] {
+                    group[i] = group[j];
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    let mut out: std::collections::BTreeMap<usize, Vec<usize>> = Default::default();
+    for (i, g) in group.into_iter().enumerate() {
+        out.entry(g).or_default().push(i);
+    }
+    out.into_values().collect()
+}
+
+#[test]
+fn a_split_target_is_reported_once() {
+    // The split birth: 0.4989 and 0.0108 at one place, 1 − (1 − r1)(1 − r2) = 0.5043.
+    let split = vec![at(0, 0.4989, 10.0, 10.0, 2.0), at(1, 0.0108, 11.0, 9.5, 2.0)];
+    let out = one_report(split.clone(), 0.5);
+    assert_eq!(out.len(), 1);
+    assert_eq!(out[0].label, Some(Label::new(0, 0)));
+    assert!((out[0].existence - (1.0 - 0.5011 * 0.9892)).abs() < 1e-12);
+    // Far apart, they are two unconfirmed tracks.
+    let apart = vec![at(0, 0.4989, 10.0, 10.0, 2.0), at(1, 0.0108, 110.0, 9.5, 2.0)];
+    assert!(one_report(apart, 0.5).is_empty());
+    // Two confirmed tracks side by side are both reported, and a weak one
+    // beside a confirmed one adds nothing.
+    let pair = vec![
+        at(0, 0.9, 0.0, 0.0, 2.0),
+        at(1, 0.8, 1.0, 0.0, 2.0),
+        at(2, 0.45, 0.5, 0.5, 2.0),
+    ];
+    assert_eq!(one_report(pair, 0.5).len(), 2);
+
+    // Random scenes against the rule applied to brute-force groups.
+    let mut rng = common::rng(5);
+    for _ in 0..300 {
+        let n = rng.random_range(0..12);
+        let c: Vec<Estimate> = (0..n)
+            .map(|i| {
+                at(
+                    i,
+                    rng.random_range(0.0..0.8),
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(1.0..20.0),
+                )
+            })
+            .collect();
+        let mut expected: Vec<(Option<Label>, f64)> = c
+            .iter()
+            .filter(|e| e.existence >= 0.5)
+            .map(|e| (e.label, e.existence))
+            .collect();
+        for g in groups_brute(&c) {
+            if g.len() < 2 || g.iter().any(|&i| c[i].existence >= 0.5) {
+                continue;
+            }
+            let union = 1.0 - g.iter().map(|&i| 1.0 - c[i].existence).product::<f64>();
+            let best = *g
+                .iter()
+                .max_by(|&&a, &&b| c[a].existence.total_cmp(&c[b].existence))
+                .unwrap();
+            if union >= 0.5 {
+                expected.push((c[best].label, union));
+            }
+        }
+        let mut got: Vec<(Option<Label>, f64)> = one_report(c.clone(), 0.5)
+            .iter()
+            .map(|e| (e.label, e.existence))
+            .collect();
+        expected.sort_by_key(|e| e.0);
+        got.sort_by_key(|e| e.0);
+        assert_eq!(got.len(), expected.len());
+        for (g, e) in got.iter().zip(&expected) {
+            assert_eq!(g.0, e.0);
+            assert!((g.1 - e.1).abs() < 1e-12);
+        }
+    }
 }

@@ -9,7 +9,7 @@ use std::fmt;
 
 use serde::Serialize;
 
-use crate::filter::lag::FixedLag;
+use crate::filter::lag::{FixedLag, ReportRule};
 use crate::filter::phd::intensity_estimates;
 use crate::filter::{Filter, FilterError, LmbFilter, PhdFilter};
 use crate::fusion::{
@@ -17,7 +17,7 @@ use crate::fusion::{
     gci_lsm, gci_phd, metropolis_weights,
 };
 use crate::models::BirthKind;
-use crate::types::{Estimate, FusedTrack, RunData, Source, Track, extract_estimates};
+use crate::types::{Estimate, FusedTrack, RunData, Source, Track};
 
 use super::scenario::Scenario;
 
@@ -434,7 +434,10 @@ pub fn run_methods(
         .iter()
         .map(|&m| Ok((m, runner(m, scenario, &ids)?)))
         .collect::<Result<Vec<_>, EvalError>>()?;
-    let threshold = scenario.filter.estimate_threshold;
+    let rule = ReportRule {
+        threshold: scenario.filter.estimate_threshold,
+        one_report: scenario.estimate.one_report,
+    };
     let lag = scenario.estimate.lag;
     let adaptive = scenario.birth.kind == BirthKind::Adaptive;
     let mut lagged: BTreeMap<Method, FixedLag> = BTreeMap::new();
@@ -450,11 +453,11 @@ pub fn run_methods(
             let estimates = match r.step(&shared, data, k, run)? {
                 Posterior::Unlabeled(estimates) => estimates,
                 Posterior::Labeled(tracks) => {
-                    let estimates = extract_estimates(&tracks, threshold);
+                    let estimates = rule.estimates(&tracks);
                     if lag > 0 {
                         let reporter = lagged
                             .entry(*m)
-                            .or_insert_with(|| FixedLag::new(lag, scenario.motion.clone(), threshold, adaptive));
+                            .or_insert_with(|| FixedLag::new(lag, scenario.motion.clone(), rule, adaptive));
                         if let Some(e) = reporter.push(tracks) {
                             out.lagged.entry(*m).or_default().push(e);
                         }

@@ -33,6 +33,95 @@ pub struct EstimateParams {
     /// estimates, the paper's).
     #[serde(default)]
     pub lag: usize,
+    /// Report a target whose existence is split over co-located tracks
+    /// once (see [`one_report`]); off by default, as in the paper.
+    #[serde(default)]
+    pub one_report: bool,
+}
+
+/// Squared Mahalanobis distance within which two tracks' positions are one
+/// target's: the 99 % quantile of χ² with 2 degrees of freedom.
+pub const ONE_REPORT_GATE: f64 = 9.21;
+
+/// The estimates of one scan from every track's candidate (label,
+/// existence, state, covariance), one target once.
+///
+/// A target whose existence is split over co-located tracks (a missed
+/// birth scan leaves the previous birth track beside the new one, each
+/// under 0.5) is reported by none of them. The rule: tracks whose positions
+/// lie within [`ONE_REPORT_GATE`] of each other (Mahalanobis, under the sum
+/// of their position covariances) form groups; a group none of whose
+/// tracks is reported on its own is reported once, at its most likely
+/// track, with the probability that at least one of them exists,
+/// `1 − Π (1 − r_i)` (the LMB's independent existences), when that reaches
+/// the threshold. A track near a reported one adds nothing. It only ever
+/// adds reports: two confirmed tracks, however close, are both reported.
+pub fn one_report(candidates: Vec<Estimate>, threshold: f64) -> Vec<Estimate> {
+    let n = candidates.len();
+    let pos = |e: &Estimate| (e.state[0], e.state[1]);
+    // Sweep along x: a pair within the gate is within √(gate·(tr Pi + tr Pj))
+    // along x.
+    let trace = |e: &Estimate| e.covariance[(0, 0)] + e.covariance[(1, 1)];
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| pos(&candidates[a]).0.total_cmp(&pos(&candidates[b]).0));
+    let max_trace = candidates.iter().map(trace).fold(0.0, f64::max);
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for (a, &i) in order.iter().enumerate() {
+        let ei = &candidates[i];
+        let reach = (ONE_REPORT_GATE * (trace(ei) + max_trace)).sqrt();
+        for &j in &order[a + 1..] {
+            let ej = &candidates[j];
+            if pos(ej).0 - pos(ei).0 > reach {
+                break;
+            }
+            if gated(ei, ej) {
+                let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
+                parent[ri] = rj;
+            }
+        }
+    }
+    let mut groups: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for i in 0..n {
+        groups.entry(root(&mut parent, i)).or_default().push(i);
+    }
+    let mut out: Vec<Estimate> = candidates
+        .iter()
+        .filter(|e| e.existence >= threshold)
+        .cloned()
+        .collect();
+    for members in groups.values() {
+        if members.len() < 2 || members.iter().any(|&i| candidates[i].existence >= threshold) {
+            continue;
+        }
+        let absent: f64 = members.iter().map(|&i| 1.0 - candidates[i].existence).product();
+        let best = members
+            .iter()
+            .copied()
+            .max_by(|&a, &b| candidates[a].existence.total_cmp(&candidates[b].existence))
+            .expect("a group has members");
+        if 1.0 - absent >= threshold {
+            out.push(Estimate {
+                existence: 1.0 - absent,
+                ..candidates[best].clone()
+            });
+        }
+    }
+    out
+}
+
+/// Whether two tracks' positions are within the one-report gate.
+fn gated(a: &Estimate, b: &Estimate) -> bool {
+    let d = nalgebra::Vector2::new(a.state[0] - b.state[0], a.state[1] - b.state[1]);
+    let s = a.covariance.fixed_view::<2, 2>(0, 0) + b.covariance.fixed_view::<2, 2>(0, 0);
+    s.try_inverse()
+        .is_some_and(|inv| (d.transpose() * inv * d)[0] <= ONE_REPORT_GATE)
 }
 
 /// `P(e_j | ¬e_{j+1}, Z_{1:j})`: the chance that a label with existence
@@ -107,11 +196,20 @@ pub fn lagged_estimates(
     threshold: f64,
     adaptive_births: bool,
 ) -> Vec<Estimate> {
+    let mut out = lagged_candidates(window, motion, adaptive_births);
+    out.retain(|e| e.existence >= threshold);
+    out
+}
+
+/// What [`lagged_estimates`] reports before the threshold: every track of
+/// scan `window[0]` (and, with `adaptive_births`, every birth of the next
+/// scan) at its smoothed existence and state.
+pub fn lagged_candidates(window: &[&[Track]], motion: &MotionModel, adaptive_births: bool) -> Vec<Estimate> {
     let Some((first, later)) = window.split_first() else {
         return Vec::new();
     };
     if later.is_empty() {
-        return extract_estimates(first, threshold);
+        return extract_estimates(first, 0.0);
     }
     let by_label: Vec<BTreeMap<Label, &Track>> = later
         .iter()
@@ -129,7 +227,7 @@ pub fn lagged_estimates(
         h
     };
     let report = |label, (r, state, covariance): (f64, State, StateCov)| {
-        (r >= threshold).then_some(Estimate {
+        Some(Estimate {
             label: Some(label),
             existence: r,
             state,
@@ -161,6 +259,33 @@ fn filtered(t: &Track) -> Option<Filtered> {
     })
 }
 
+/// Which candidates are reported: those at or above the existence
+/// threshold, and with `one_report` the split targets of [`one_report`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReportRule {
+    pub threshold: f64,
+    pub one_report: bool,
+}
+
+impl ReportRule {
+    pub fn select(&self, mut candidates: Vec<Estimate>) -> Vec<Estimate> {
+        if self.one_report {
+            return one_report(candidates, self.threshold);
+        }
+        candidates.retain(|e| e.existence >= self.threshold);
+        candidates
+    }
+
+    /// The estimates of one posterior at lag 0.
+    pub fn estimates(&self, tracks: &[Track]) -> Vec<Estimate> {
+        if self.one_report {
+            one_report(extract_estimates(tracks, 0.0), self.threshold)
+        } else {
+            extract_estimates(tracks, self.threshold)
+        }
+    }
+}
+
 /// The fixed-lag reporter of one method: takes each scan's tracks and gives
 /// the estimates of the scan `lag` back; [`FixedLag::finish`] gives the
 /// last scans with the lag that is left.
@@ -168,7 +293,7 @@ fn filtered(t: &Track) -> Option<Filtered> {
 pub struct FixedLag {
     lag: usize,
     motion: MotionModel,
-    threshold: f64,
+    rule: ReportRule,
     adaptive_births: bool,
     window: VecDeque<Vec<Track>>,
 }
@@ -176,11 +301,11 @@ pub struct FixedLag {
 impl FixedLag {
     /// `adaptive_births`: births are proposed by the previous scan's
     /// measurements (see [`lagged_estimates`]).
-    pub fn new(lag: usize, motion: MotionModel, threshold: f64, adaptive_births: bool) -> Self {
+    pub fn new(lag: usize, motion: MotionModel, rule: ReportRule, adaptive_births: bool) -> Self {
         Self {
             lag,
             motion,
-            threshold,
+            rule,
             adaptive_births,
             window: VecDeque::with_capacity(lag + 1),
         }
@@ -210,6 +335,7 @@ impl FixedLag {
 
     fn report(&self) -> Vec<Estimate> {
         let window: Vec<&[Track]> = self.window.iter().map(Vec::as_slice).collect();
-        lagged_estimates(&window, &self.motion, self.threshold, self.adaptive_births)
+        self.rule
+            .select(lagged_candidates(&window, &self.motion, self.adaptive_births))
     }
 }

@@ -8,8 +8,8 @@ use approx::assert_relative_eq;
 use common::{normal_pdf, random_spd, random_vector, rng};
 use labelfuse::fusion::gci::{fuse_densities, fuse_tracks, log_normaliser, power, renyi_cost};
 use labelfuse::fusion::{
-    ConsensusLabels, FusionParams, SensorPosterior, gci_gmb, gci_lmb, gci_lsm, match_label_spaces, matching_costs,
-    metropolis_weights,
+    ConsensusLabels, FusionParams, SensorPosterior, Unmatched, gci_gmb, gci_lmb, gci_lsm, match_label_spaces,
+    matching_costs, metropolis_weights,
 };
 use labelfuse::numerics::gaussian::{Component, Mixture};
 use labelfuse::types::{FusedTrack, Label, Source, Track};
@@ -836,5 +836,84 @@ fn gmb_maps_by_groups_equal_murty_on_the_whole_matrix() {
         };
         // Continuous costs: no ties, so the same set of maps.
         assert_eq!(sorted(&got), sorted(&want), "case {case}");
+    }
+}
+
+/// `fusion.unmatched = "floor"` against the joint GCI of three sensors'
+/// Bernoullis, evaluated directly: a sensor that does not hold a target
+/// stands for a Bernoulli at the floor with the same density, so the fused
+/// existence is `Π r_s^ω / (Π (1 − r_s)^ω + Π r_s^ω)`, whatever the order of
+/// the fold and whichever sensor starts it; with `drop`, a target not held
+/// by every sensor is gone.
+#[test]
+fn unmatched_tracks_are_fused_with_a_floor_counterpart_as_the_joint_gci_says() {
+    let mut rng = rng(77);
+    let floor = 1e-4;
+    for case in 0..50 {
+        // Eight targets far apart, each held by a random non-empty subset.
+        let mut holders: Vec<[bool; 3]> = Vec::new();
+        let mut sensors: Vec<Vec<Track>> = vec![Vec::new(); 3];
+        let mut truth: Vec<(Vector4<f64>, f64)> = Vec::new();
+        for t in 0..8u32 {
+            let held = loop {
+                let h = [rng.random_bool(0.6), rng.random_bool(0.6), rng.random_bool(0.6)];
+                if h.iter().any(|&x| x) {
+                    break h;
+                }
+            };
+            let centre = Vector4::new(500.0 * t as f64, 0.0, 1.0, 0.0);
+            let cov = random_spd::<4>(&mut rng, 1.0);
+            let mut joint = (0.0, 0.0); // ln Π r^ω, ln Π (1 − r)^ω
+            for (s, tracks) in sensors.iter_mut().enumerate() {
+                let r = if held[s] { rng.random_range(0.6..0.99) } else { floor };
+                if held[s] {
+                    tracks.push(track((t, s as u32), r, Mixture::single(centre, cov)));
+                }
+                joint.0 += r.ln() / 3.0;
+                joint.1 += (1.0 - r).ln() / 3.0;
+            }
+            holders.push(held);
+            truth.push((centre, 1.0 / (1.0 + (joint.1 - joint.0).exp())));
+        }
+        for tracks in &mut sensors {
+            tracks.shuffle(&mut rng);
+        }
+        let inputs: Vec<SensorPosterior> = sensors
+            .iter()
+            .enumerate()
+            .map(|(s, tracks)| SensorPosterior {
+                source: Source::Sensor(s as u32 + 1),
+                weight: 1.0 / 3.0,
+                tracks,
+            })
+            .collect();
+        let floor_params = FusionParams {
+            unmatched: Unmatched::Floor,
+            unmatched_floor: floor,
+            ..FusionParams::default()
+        };
+        let fused = gci_lsm(&inputs, &floor_params).unwrap();
+        for (t, (centre, r)) in truth.iter().enumerate() {
+            let found: Vec<&FusedTrack> = fused
+                .iter()
+                .filter(|f| (f.track.density.heaviest().unwrap().mean - centre).norm() < 1e-6)
+                .collect();
+            if *r < floor {
+                assert!(found.is_empty(), "case {case}, target {t}");
+                continue;
+            }
+            assert_eq!(found.len(), 1, "case {case}, target {t}: {:?}", holders[t]);
+            assert_relative_eq!(found[0].track.existence, *r, max_relative = 1e-9);
+            let mut from: Vec<Source> = found[0].sources.iter().map(|(s, _)| *s).collect();
+            from.sort();
+            let expected: Vec<Source> = (0..3)
+                .filter(|&s| holders[t][s])
+                .map(|s| Source::Sensor(s as u32 + 1))
+                .collect();
+            assert_eq!(from, expected, "case {case}, target {t}: its sources");
+        }
+        // The paper's rule: only the targets every sensor holds.
+        let dropped = gci_lsm(&inputs, &FusionParams::default()).unwrap();
+        assert_eq!(dropped.len(), holders.iter().filter(|h| h.iter().all(|&x| x)).count());
     }
 }

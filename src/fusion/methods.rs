@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::numerics::assignment::{Assignment, CostMatrix, k_best_sums, murty};
-use crate::numerics::gaussian::{GmParams, Mixture, NumericError};
+use crate::numerics::gaussian::{GmParams, Mixture, NumericError, log_sum_exp};
 use crate::numerics::groups::{Component, bipartite_components};
 use crate::types::{FusedTrack, Label, Source, Track};
 
@@ -45,6 +45,25 @@ pub struct FusionParams {
     pub edges: Vec<[u32; 2]>,
     /// Feed the fused posterior back as every local filter's next prior.
     pub feedback: bool,
+    /// What GCI-LSM does with a track that finds no match (docs/math.md
+    /// section 7): `drop` it, as the paper does, or fuse it with a
+    /// counterpart at the existence `floor`.
+    pub unmatched: Unmatched,
+    /// The existence of that counterpart: a track a sensor's LMB does not
+    /// hold had r below the local filters' truncation threshold.
+    pub unmatched_floor: f64,
+}
+
+/// GCI-LSM's treatment of a track without a match in a step of the fold.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Unmatched {
+    /// Left out of the fused density (the paper).
+    #[default]
+    Drop,
+    /// Fused with the other side's counterpart: a Bernoulli at the existence
+    /// floor with the track's own density.
+    Floor,
 }
 
 impl Default for FusionParams {
@@ -62,6 +81,8 @@ impl Default for FusionParams {
             weights: WeightRule::Equal,
             edges: Vec::new(),
             feedback: false,
+            unmatched: Unmatched::Drop,
+            unmatched_floor: 1e-4,
         }
     }
 }
@@ -232,7 +253,69 @@ fn lsm_step(
         .map_err(numeric)?;
     let consensual = match_sparse(&costs, params.match_threshold);
     // 2) GCI fusion on it.
-    fuse_pairs(fused, next, Some((&p1, &p2)), &consensual, weights, &params.mixture)
+    let mut out = fuse_pairs(fused, next, Some((&p1, &p2)), &consensual, weights, &params.mixture)?;
+    if params.unmatched == Unmatched::Floor {
+        keep_unmatched(&mut out, fused, next, &consensual, weights, params.unmatched_floor);
+    }
+    Ok(out)
+}
+
+/// The existence of the GCI of a track (r, p) with weight `w_own` and a
+/// counterpart (floor, p) with weight `w_other`: the densities are the
+/// same, so `K = ∫ p^w_own p^w_other = 1` and the fused density is p.
+pub fn fused_with_floor(r: f64, floor: f64, w_own: f64, w_other: f64) -> f64 {
+    let (la, lb) = gci::bernoulli_terms(r, floor, 0.0, w_own, w_other);
+    (la - log_sum_exp([la, lb])).exp()
+}
+
+/// `Unmatched::Floor`: every track of either side without a match is fused
+/// with a counterpart at `floor`, and kept unless its existence falls below
+/// the floor (which an LMB would not keep either). Tracks of `next` get
+/// labels of their own, `(u32::MAX, i)`, distinct from every other in the
+/// fold (consensus labels are assigned from the sources afterwards).
+fn keep_unmatched(
+    out: &mut Vec<FusedTrack>,
+    fused: &[FusedTrack],
+    next: &SensorPosterior,
+    pairs: &[(usize, usize)],
+    (w1, w2): (f64, f64),
+    floor: f64,
+) {
+    let (mut in1, mut in2) = (vec![false; fused.len()], vec![false; next.tracks.len()]);
+    for &(i, j) in pairs {
+        (in1[i], in2[j]) = (true, true);
+    }
+    for (f, _) in fused.iter().zip(&in1).filter(|(_, m)| !**m) {
+        let r = fused_with_floor(f.track.existence, floor, w1, w2);
+        if r >= floor {
+            let mut track = f.track.clone();
+            track.existence = r;
+            out.push(FusedTrack {
+                track,
+                sources: f.sources.clone(),
+            });
+        }
+    }
+    let mut index = fused
+        .iter()
+        .filter(|f| f.track.label.birth_scan == u32::MAX)
+        .map(|f| f.track.label.index + 1)
+        .max()
+        .unwrap_or(0);
+    for (t, _) in next.tracks.iter().zip(&in2).filter(|(_, m)| !**m) {
+        let r = fused_with_floor(t.existence, floor, w2, w1);
+        if r >= floor {
+            out.push(FusedTrack {
+                track: Track {
+                    label: Label::new(u32::MAX, index),
+                    existence: r,
+                    density: t.density.clone(),
+                },
+                sources: vec![(next.source, t.label)],
+            });
+            index += 1;
+        }
+    }
 }
 
 /// GCI-LMB (Fantacci et al.): the same fold, pairing tracks that carry the

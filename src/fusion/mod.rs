@@ -14,6 +14,7 @@ pub mod weights;
 pub use consensus::ConsensusLabels;
 pub use matching::{SparseCosts, match_label_spaces, match_sparse, matching_costs, sparse_matching_costs};
 pub use methods::{
-    Fold, FusionError, FusionParams, SensorIntensity, SensorPosterior, gci_gmb, gci_lmb, gci_lsm, gci_phd,
+    Fold, FusionError, FusionParams, SensorIntensity, SensorPosterior, Unmatched, fused_with_floor, gci_gmb, gci_lmb,
+    gci_lsm, gci_phd,
 };
 pub use weights::{WeightRule, fold_weights, metropolis_weights};

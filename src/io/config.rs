@@ -575,6 +575,12 @@ impl ScenarioConfig {
         c.positive("fusion.match_threshold", f.match_threshold);
         c.positive("fusion.spatial_gate", f.spatial_gate);
         c.count("fusion.gmb_hypotheses", f.gmb_hypotheses, 1, ceilings::HYPOTHESES);
+        if !(f.unmatched_floor > 0.0 && f.unmatched_floor < 0.5) {
+            c.fail(
+                "fusion.unmatched_floor",
+                format!("expected an existence in (0, 0.5), found {}", f.unmatched_floor),
+            );
+        }
         check_mixture(c, "fusion.mixture", &f.mixture);
         check_mixture(c, "fusion.phd_mixture", &f.phd_mixture);
         for (i, e) in f.edges.iter().enumerate() {

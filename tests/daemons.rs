@@ -54,6 +54,16 @@ impl TestNet {
         self.dir.path().join(name)
     }
 
+    /// Runs the network on scenario 2 with `extra` appended to it.
+    fn scenario_with(&self, extra: &str) {
+        let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
+        let scenario = self.path("scenario.toml");
+        std::fs::write(&scenario, std::fs::read_to_string(&bundled).unwrap() + extra).unwrap();
+        let text = std::fs::read_to_string(&self.file).unwrap();
+        let text = text.replace(&bundled.display().to_string(), &scenario.display().to_string());
+        std::fs::write(&self.file, text).unwrap();
+    }
+
     /// `launch` restarts failed nodes.
     fn restart_on_failure(&self) {
         let text = std::fs::read_to_string(&self.file).unwrap();
@@ -266,6 +276,31 @@ fn launch_matches_the_in_process_evaluation() {
     assert_same_as_in_process(&lines, &in_process(&net));
     // The last node to leave removed the domain's management segment too.
     assert_eq!(net.shm_files(), Vec::<String>::new(), "left in /dev/shm");
+}
+
+/// With `estimate.lag = 1` a fusion node also writes (and publishes) the
+/// lagged consensus: equal to the in-process lagged GCI-LSM estimates, scan
+/// by scan, while its live consensus stays that of lag 0.
+#[test]
+fn a_lagged_consensus_matches_the_in_process_lagged_estimates() {
+    let net = TestNet::new("lagged", 0, 2000);
+    net.scenario_with("\n[estimate]\nlag = 1\n");
+    let out = net.path("out");
+    let (ok, text) = run_launch(&net, &out);
+    assert!(ok, "{text}");
+    let network = Network::load(&net.file).unwrap();
+    assert_eq!(network.scenario.estimate.lag, 1);
+    let data = simulate_run(&network.scenario, 0);
+    let expected = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
+    assert_same_as_in_process(
+        &read_lines(&out.join("center.jsonl")),
+        &expected.methods[&Method::GciLsm],
+    );
+    let lagged = read_lines(&out.join("center.lag.jsonl"));
+    assert_same_as_in_process(&lagged, &expected.lagged[&Method::GciLsm]);
+    // Smoothing changed something: some scan reports a target the live
+    // consensus did not, or the same ones elsewhere.
+    assert_ne!(expected.lagged[&Method::GciLsm], expected.methods[&Method::GciLsm]);
 }
 
 /// Starts the three sensors, waits for the fusion node (which must succeed)

@@ -4,11 +4,12 @@
 //! reports it to a [`ConsensusObserver`] (the JSONL file of `--out`).
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use tracing::{debug, info, warn};
 
+use crate::filter::lag::{FixedLag, ReportRule};
 use crate::fusion::{ConsensusLabels, Fold, FusionError, FusionParams, SensorPosterior, gci_lsm};
 use crate::types::{FusedTrack, Source, Track};
 
@@ -357,6 +358,124 @@ impl ConsensusObserver for JsonlWriter {
     }
 }
 
+/// With `estimate.lag` L > 0, the lagged consensus (docs/math.md section
+/// 14): scan k reported after scan k + L from the consensus tracks' label
+/// histories, published on `labelfuse/<net>/fusion/<id>/consensus-lag` and,
+/// with `--out`, written beside the live file (`<stem>.lag.jsonl`). The
+/// live consensus is unchanged. A gap ends the lag window: the scans held
+/// are reported with the lag they have, and the window starts afresh. A
+/// restarted node starts with an empty window, so the last L scans before
+/// a crash are not reported lagged.
+pub struct LaggedConsensus {
+    lag: FixedLag,
+    /// Scan, time and contributors of each scan the window holds.
+    held: std::collections::VecDeque<(u32, f64, Vec<String>)>,
+    outlet: Outlet,
+    file: Option<JsonlWriter>,
+    max_len: u64,
+    period: f64,
+}
+
+impl LaggedConsensus {
+    fn open(net: &Network, id: &str, node: &IpcNode, out: Option<&Path>, append: bool) -> Result<Self, NodeError> {
+        let cfg = &net.config;
+        let sc = &net.scenario;
+        let rule = ReportRule {
+            threshold: sc.filter.estimate_threshold,
+            one_report: sc.estimate.one_report,
+        };
+        let adaptive = sc.birth.kind == crate::models::BirthKind::Adaptive;
+        let outlet = Outlet::new(
+            node,
+            &ipc::fusion_lag_service(&cfg.name, id),
+            &cfg.name,
+            SenderKind::Fusion,
+            id,
+            (256 * 1024).min(cfg.max_message_bytes as usize),
+            net.auth_key,
+        )?;
+        let file = out
+            .map(|p| JsonlWriter::open(p.with_extension("lag.jsonl"), 0.0, sc.motion.period, append))
+            .transpose()?;
+        Ok(Self {
+            lag: FixedLag::new(sc.estimate.lag, sc.motion.clone(), rule, adaptive),
+            held: Default::default(),
+            outlet,
+            file,
+            max_len: cfg.max_message_bytes,
+            period: sc.motion.period,
+        })
+    }
+
+    /// Publishes and writes the estimates of the oldest scan held.
+    fn emit(&mut self, estimates: Vec<crate::types::Estimate>) -> Result<(), NodeError> {
+        let Some((scan, time, contributors)) = self.held.pop_front() else {
+            return Ok(());
+        };
+        let tracks: Vec<FusedTrack> = estimates
+            .into_iter()
+            .filter_map(|e| {
+                Some(FusedTrack {
+                    track: Track {
+                        label: e.label?,
+                        existence: e.existence,
+                        density: crate::numerics::gaussian::Mixture::single(e.state, e.covariance),
+                    },
+                    sources: Vec::new(),
+                })
+            })
+            .collect();
+        let msg = wire::Consensus {
+            tracks: &tracks,
+            contributors: &contributors,
+        };
+        if let Err(e) = self.outlet.publish(scan, time, &msg, self.max_len) {
+            warn!(scan, error = %e, "lagged consensus not published");
+        }
+        if let Some(f) = self.file.as_mut() {
+            f.write(&ConsensusLine::new(scan, time, &tracks, &contributors, 0.0))?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), NodeError> {
+        for estimates in self.lag.flush() {
+            self.emit(estimates)?;
+        }
+        Ok(())
+    }
+}
+
+impl ConsensusObserver for LaggedConsensus {
+    fn on_consensus(&mut self, c: &Consensus) -> Result<(), NodeError> {
+        if c.contributors.is_empty() {
+            return self.on_gap(c.scan);
+        }
+        self.held
+            .push_back((c.scan, c.time_or(self.period), c.contributors.clone()));
+        match self.lag.push(c.tracks.iter().map(|f| f.track.clone()).collect()) {
+            Some(estimates) => self.emit(estimates),
+            None => Ok(()),
+        }
+    }
+
+    fn on_gap(&mut self, scan: u32) -> Result<(), NodeError> {
+        self.flush()?;
+        match self.file.as_mut() {
+            Some(f) => f.on_gap(scan),
+            None => Ok(()),
+        }
+    }
+
+    fn finish(&mut self) -> Result<(), NodeError> {
+        self.flush()?;
+        match self.file.as_mut() {
+            Some(f) => f.finish(),
+            None => Ok(()),
+        }
+    }
+}
+
 /// The inputs of fusion node `id` in fusion order (sensors, then fusion
 /// nodes), with their weights.
 pub fn fusion_inputs(net: &Network, id: &str) -> Result<Vec<FusionInput>, NodeError> {
@@ -637,6 +756,10 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
             period,
             opts.resume,
         )?));
+    }
+    if net.scenario.estimate.lag > 0 {
+        let lagged = LaggedConsensus::open(net, id, &ports.node, opts.out.as_deref(), opts.resume)?;
+        observers.push(Box::new(lagged));
     }
     // Downstream fusion nodes must be subscribed before the first consensus.
     wait_for_subscribers(

@@ -160,6 +160,11 @@ pub fn fusion_service(network: &str, node: &str) -> String {
     format!("labelfuse/{network}/fusion/{node}/consensus")
 }
 
+/// The lagged consensus of fusion node `node` (`estimate.lag` > 0).
+pub fn fusion_lag_service(network: &str, node: &str) -> String {
+    format!("{}-lag", fusion_service(network, node))
+}
+
 /// A node in the iceoryx2 domain `domain` (the file prefix of every shared
 /// resource, so tests and networks can be isolated). The configuration is
 /// built in code: no config file is looked up.

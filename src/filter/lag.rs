@@ -325,6 +325,12 @@ impl FixedLag {
 
     /// The estimates of the scans still held, oldest first.
     pub fn finish(mut self) -> Vec<Vec<Estimate>> {
+        self.flush()
+    }
+
+    /// The estimates of the scans held so far, oldest first, each with the
+    /// lag that is left; the reporter then starts afresh (after a gap).
+    pub fn flush(&mut self) -> Vec<Vec<Estimate>> {
         let mut out = Vec::with_capacity(self.window.len());
         while !self.window.is_empty() {
             out.push(self.report());

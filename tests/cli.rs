@@ -496,22 +496,27 @@ fn view_refuses_what_it_cannot_show_and_stays_on_loopback() {
 #[test]
 fn lag_adds_the_fixed_lag_figures_of_the_labeled_methods() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out");
     let config = bundled("scenario2.toml");
-    let o = labelfuse(&[
-        "simulate",
-        "--config",
-        config.to_str().unwrap(),
-        "--runs",
-        "2",
-        "--methods",
-        "local,gci-lsm,gci-phd",
-        "--lag",
-        "1",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    // Two runs of three methods, one labeled method without labels.
+    let simulate = |out: &Path, extra: &[&str]| {
+        let (config, out) = (config.to_str().unwrap(), out.to_str().unwrap());
+        let args = [
+            "simulate",
+            "--config",
+            config,
+            "--runs",
+            "2",
+            "--methods",
+            "local,gci-lsm,gci-phd",
+            "--out",
+            out,
+        ];
+        let o = labelfuse(&[&args[..], extra].concat());
+        assert!(o.status.success(), "{}", text(&o));
+        o
+    };
+    let out = dir.path().join("out");
+    let o = simulate(&out, &["--lag", "1"]);
     assert!(text(&o).contains("gci-lsm@lag1"));
     let s = summary_without_wall_time(&out);
     assert_eq!(s["lag"], 1);
@@ -523,18 +528,7 @@ fn lag_adds_the_fixed_lag_figures_of_the_labeled_methods() {
     );
     // The lag-0 figures are those of a run without a lag.
     let plain = dir.path().join("plain");
-    let o = labelfuse(&[
-        "simulate",
-        "--config",
-        config.to_str().unwrap(),
-        "--runs",
-        "2",
-        "--methods",
-        "local,gci-lsm,gci-phd",
-        "--out",
-        plain.to_str().unwrap(),
-    ]);
-    assert!(o.status.success());
+    simulate(&plain, &[]);
     let p = summary_without_wall_time(&plain);
     assert_eq!(s["methods"], p["methods"]);
     assert_eq!(p["lag"], 0);

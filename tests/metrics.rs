@@ -86,14 +86,7 @@ fn split_brute(x: &[Position], y: &[Position], p: f64, c: f64) -> [f64; 3] {
 fn ospa_split_matches_brute_force_and_sums_to_the_ospa() {
     let mut r = rng(31);
     for _ in 0..500 {
-        let x = {
-            let n = r.random_range(0..6);
-            random_set(&mut r, n)
-        };
-        let y = {
-            let n = r.random_range(0..6);
-            random_set(&mut r, n)
-        };
+        let (x, y) = random_pair(&mut r);
         for (p, c) in [(1.0, 100.0), (2.0, 50.0), (1.0, 20.0)] {
             let s = ospa_split_of_close_pairs(x.len(), y.len(), &close_pairs(&x, &y, c), p, c);
             let [loc, missed, false_tracks] = split_brute(&x, &y, p, c);
@@ -109,6 +102,14 @@ fn ospa_split_matches_brute_force_and_sums_to_the_ospa() {
     }
 }
 
+/// Two random sets of 0 to 5 points.
+fn random_pair(r: &mut rand_chacha::ChaCha8Rng) -> (Vec<Position>, Vec<Position>) {
+    let n = r.random_range(0..6);
+    let x = random_set(r, n);
+    let n = r.random_range(0..6);
+    (x, random_set(r, n))
+}
+
 fn random_set(r: &mut rand_chacha::ChaCha8Rng, n: usize) -> Vec<Position> {
     (0..n)
         .map(|_| Position::new(r.random_range(-150.0..150.0), r.random_range(-150.0..150.0)))
@@ -119,14 +120,7 @@ fn random_set(r: &mut rand_chacha::ChaCha8Rng, n: usize) -> Vec<Position> {
 fn ospa_matches_brute_force() {
     let mut r = rng(30);
     for _ in 0..500 {
-        let x = {
-            let n = r.random_range(0..6);
-            random_set(&mut r, n)
-        };
-        let y = {
-            let n = r.random_range(0..6);
-            random_set(&mut r, n)
-        };
+        let (x, y) = random_pair(&mut r);
         for (p, c) in [(1.0, 100.0), (2.0, 50.0), (1.5, 300.0)] {
             assert_relative_eq!(ospa(&x, &y, p, c), ospa_brute(&x, &y, p, c), epsilon = 1e-9);
         }

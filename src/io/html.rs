@@ -78,12 +78,21 @@ pub fn report_page(dir: &Path, summary: &Summary, eval: &Evaluation) -> std::io:
     }
     page.push_str(
         "</table>\n<h2>Methods</h2>\n<table>\n<tr><th>method</th><th>mean OSPA (m)</th>\
+<th>localisation</th><th>missed</th><th>false</th>\
 <th>std over runs</th><th>10 %</th><th>50 %</th><th>90 %</th><th>|card err|</th><th>OSPA(2) (m)</th></tr>\n",
     );
-    for (name, s) in &summary.methods {
+    let lagged = summary
+        .lagged
+        .iter()
+        .map(|(name, s)| (format!("{name}, lag {}", summary.lag), *s));
+    for (name, s) in summary.methods.iter().map(|(n, s)| (n.to_string(), *s)).chain(lagged) {
         let spread = s.ospa_spread.as_ref();
+        let split = s.ospa_split.as_ref();
         let cells = [
             num(s.mean_ospa),
+            num(split.map(|s| s.localisation)),
+            num(split.map(|s| s.missed)),
+            num(split.map(|s| s.false_tracks)),
             num(spread.map(|s| s.std)),
             num(spread.map(|s| s.q10)),
             num(spread.map(|s| s.q50)),
@@ -91,13 +100,17 @@ pub fn report_page(dir: &Path, summary: &Summary, eval: &Evaluation) -> std::io:
             num(s.mean_abs_cardinality_error),
             num(s.ospa2),
         ];
-        let _ = write!(page, "<tr><td>{}</td>", escape(name));
+        let _ = write!(page, "<tr><td>{}</td>", escape(&name));
         for c in cells {
             let _ = write!(page, "<td class=\"n\">{c}</td>");
         }
         page.push_str("</tr>\n");
     }
-    page.push_str("</table>\n<p>The spread columns are over the runs' mean OSPA (10, 50 and 90 % quantiles).</p>\n");
+    page.push_str(
+        "</table>\n<p>Localisation, missed and false split the mean OSPA by cause and sum to it. \
+The spread columns are over the runs' mean OSPA (10, 50 and 90 % quantiles). \
+Rows <em>lag L</em> report scan k after scan k + L (fixed-lag estimates); the figures are of lag 0.</p>\n",
+    );
     let figures = [
         (
             "ospa.svg",

@@ -518,6 +518,9 @@ fn lag_adds_the_fixed_lag_figures_of_the_labeled_methods() {
     let out = dir.path().join("out");
     let o = simulate(&out, &["--lag", "1"]);
     assert!(text(&o).contains("gci-lsm@lag1"));
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(page.contains("<td>gci-lsm, lag 1</td>") && page.contains("<th>localisation</th>"));
+    assert!(!page.contains("gci-phd, lag 1"));
     let s = summary_without_wall_time(&out);
     assert_eq!(s["lag"], 1);
     let lagged: Vec<&String> = s["lagged"].as_object().unwrap().keys().collect();

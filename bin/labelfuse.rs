@@ -754,24 +754,7 @@ fn view(config: Option<&Path>, replay: Option<&Path>, addr: std::net::SocketAddr
     let config = config.context("--config or --replay is required")?;
     let net = Network::load(config)?;
     let cfg = &net.config;
-    // Fusion nodes no other one takes as input come first: the top of a chain.
-    let mut sources: Vec<(bool, String)> = cfg
-        .fusion
-        .iter()
-        .map(|f| {
-            let consumed = cfg.fusion.iter().any(|g| g.fusion_inputs.contains(&f.id));
-            (consumed, format!("fusion/{}", f.id))
-        })
-        .collect();
-    sources.sort_by_key(|(consumed, _)| *consumed);
-    let scans = cfg.scans.unwrap_or(net.scenario.scans);
-    let scene = Scene::of_scenario(
-        &cfg.name,
-        "live",
-        &net.scenario,
-        scans,
-        sources.into_iter().map(|(_, s)| s).collect(),
-    );
+    let scene = live::scene(&net);
     let hub = Arc::new(live::Hub::default());
     // The server stops with the follower too, so that its error is seen.
     let follower_ended = Arc::new(AtomicBool::new(false));

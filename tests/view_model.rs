@@ -142,3 +142,15 @@ fn a_late_page_starts_from_the_latest_events() {
     assert!(rx.try_recv().unwrap().json.contains("\"scan\":3"));
     assert!(rx.try_recv().is_err());
 }
+
+#[test]
+fn a_chain_is_drawn_from_its_top() {
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks/scenario2-chain.toml");
+    let net = labelfuse::daemon::network::Network::load(&file).unwrap();
+    let scene = labelfuse::view::live::scene(&net);
+    // `left` feeds `top`: the consensus of the whole chain is top's.
+    assert_eq!(scene.sources, ["fusion/top", "fusion/left"]);
+    assert_eq!(scene.mode, "live");
+    assert_eq!(scene.sensors.len(), 3);
+    assert_eq!(scene.truth.len(), 5, "scenario 2's five targets");
+}

@@ -23,7 +23,7 @@ use crate::daemon::status::Watcher;
 use crate::daemon::transport::{self as ipc, Inlet, Waiter};
 use crate::types::extract_estimates;
 
-use super::scene::{DrawnTrack, Frame, NodeHealth};
+use super::scene::{DrawnTrack, Frame, NodeHealth, Scene};
 
 /// How often node health is looked at: a node killed is shown dead within
 /// this plus the page's drawing.
@@ -101,6 +101,30 @@ impl Hub {
         now.extend(latest.health.clone());
         (now, rx)
     }
+}
+
+/// The scene of a running network: its scenario's region, sensors and
+/// truth over the scans it runs, and its fusion nodes, those no other one
+/// takes as input (the top of a chain) first.
+pub fn scene(net: &Network) -> Scene {
+    let cfg = &net.config;
+    let mut sources: Vec<(bool, String)> = cfg
+        .fusion
+        .iter()
+        .map(|f| {
+            let consumed = cfg.fusion.iter().any(|g| g.fusion_inputs.contains(&f.id));
+            (consumed, format!("fusion/{}", f.id))
+        })
+        .collect();
+    sources.sort_by_key(|(consumed, _)| *consumed);
+    let scans = cfg.scans.unwrap_or(net.scenario.scans);
+    Scene::of_scenario(
+        &cfg.name,
+        "live",
+        &net.scenario,
+        scans,
+        sources.into_iter().map(|(_, s)| s).collect(),
+    )
 }
 
 /// The health rows of a watcher's nodes.

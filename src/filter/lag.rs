@@ -1,5 +1,7 @@
-//! Fixed-lag estimates (docs/math.md section 14): the report of scan k made
-//! after scan k + L, from each label's history over the lag.
+//! How a labeled posterior is reported (docs/math.md section 14): the
+//! fixed-lag estimates, the report of scan k made after scan k + L from each
+//! label's history over the lag, and the rule that reports a target split
+//! over co-located tracks once ([`one_report`]).
 //!
 //! Labels persist, so whether track ℓ existed at scan k is known far better
 //! once the next scans are in: a track still there at k + 1 existed at k,

@@ -714,7 +714,7 @@ fn status(config: &Path, watch: bool) -> Result<()> {
 }
 
 fn view(config: Option<&Path>, replay: Option<&Path>, addr: std::net::SocketAddr, allow_remote: bool) -> Result<()> {
-    use labelfuse::view::{live, replay::Run, scene::Scene, server};
+    use labelfuse::view::{live, replay::Run, server};
     let flag = transport::termination_flag();
     let stopped = move || flag.load(std::sync::atomic::Ordering::SeqCst);
     let announce = |what: String| {
@@ -729,15 +729,8 @@ fn view(config: Option<&Path>, replay: Option<&Path>, addr: std::net::SocketAddr
         let scene = match config {
             Some(c) => {
                 let (scenario, scans) = scene_source(c)?;
-                let scene = Scene::of_scenario(&name, "replay", &scenario, scans, run.sources.clone());
-                if let Some(id) = run
-                    .sensors
-                    .iter()
-                    .find(|id| !scene.sensors.iter().any(|s| s.id == **id))
-                {
-                    bail!("{}: sensor {id} of {name} is not in this scenario", c.display());
-                }
-                scene
+                run.scene_of(&name, &scenario, scans)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", c.display()))?
             }
             None => run.bare_scene(&name),
         };

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use approx::assert_relative_eq;
 use common::rng;
 use labelfuse::eval::metrics::{
-    Position, TrackHistory, close_pairs, ospa, ospa_split_of_close_pairs, ospa2, ospa2_series,
+    Position, TrackHistory, close_pairs, ospa, ospa_with_split_of_close_pairs, ospa2, ospa2_series,
 };
 use labelfuse::numerics::assignment::{CostMatrix, best_assignment};
 use rand::RngExt;
@@ -88,7 +88,8 @@ fn ospa_split_matches_brute_force_and_sums_to_the_ospa() {
     for _ in 0..500 {
         let (x, y) = random_pair(&mut r);
         for (p, c) in [(1.0, 100.0), (2.0, 50.0), (1.0, 20.0)] {
-            let s = ospa_split_of_close_pairs(x.len(), y.len(), &close_pairs(&x, &y, c), p, c);
+            let (o, s) = ospa_with_split_of_close_pairs(x.len(), y.len(), &close_pairs(&x, &y, c), p, c);
+            assert_eq!(o, ospa(&x, &y, p, c), "the same OSPA, bit for bit");
             let [loc, missed, false_tracks] = split_brute(&x, &y, p, c);
             assert_relative_eq!(s.localisation, loc, epsilon = 1e-9);
             assert_relative_eq!(s.missed, missed, epsilon = 1e-9);

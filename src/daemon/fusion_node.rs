@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use tracing::{debug, info, warn};
 
-use crate::filter::lag::{FixedLag, ReportRule};
+use crate::filter::lag::FixedLag;
 use crate::fusion::{ConsensusLabels, Fold, FusionError, FusionParams, SensorPosterior, gci_lsm};
 use crate::types::{FusedTrack, Source, Track};
 
@@ -380,11 +380,6 @@ impl LaggedConsensus {
     fn open(net: &Network, id: &str, node: &IpcNode, out: Option<&Path>, append: bool) -> Result<Self, NodeError> {
         let cfg = &net.config;
         let sc = &net.scenario;
-        let rule = ReportRule {
-            threshold: sc.filter.estimate_threshold,
-            one_report: sc.estimate.one_report,
-        };
-        let adaptive = sc.birth.kind == crate::models::BirthKind::Adaptive;
         let outlet = Outlet::new(
             node,
             &ipc::fusion_lag_service(&cfg.name, id),
@@ -398,7 +393,7 @@ impl LaggedConsensus {
             .map(|p| JsonlWriter::open(p.with_extension("lag.jsonl"), 0.0, sc.motion.period, append))
             .transpose()?;
         Ok(Self {
-            lag: FixedLag::new(sc.estimate.lag, sc.motion.clone(), rule, adaptive),
+            lag: sc.fixed_lag(),
             held: Default::default(),
             outlet,
             file,

@@ -144,12 +144,19 @@ impl NodeStats {
     }
 }
 
+/// The memory page size (KiB): 4 on most Linux hosts, 16 or 64 on some.
+fn page_kib() -> u64 {
+    // SAFETY: sysconf only reads a system constant.
+    let bytes = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    if bytes > 0 { bytes as u64 / 1024 } else { 4 }
+}
+
 /// This process's resident set size (KiB), from /proc; 0 where unknown.
 pub fn rss_kib() -> u64 {
     std::fs::read_to_string("/proc/self/statm")
         .ok()
         .and_then(|s| s.split_whitespace().nth(1)?.parse::<u64>().ok())
-        .map_or(0, |pages| pages * 4)
+        .map_or(0, |pages| pages * page_kib())
 }
 
 /// Paces a node's statistics: due once a second, and the rate of scans

@@ -4,19 +4,19 @@
 //! with `fusion.feedback` a fusion method owns its local filters instead and
 //! overwrites their priors with its fused posterior.
 
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fmt;
 
 use serde::Serialize;
 
-use crate::filter::lag::{FixedLag, ReportRule};
+use crate::filter::lag::FixedLag;
 use crate::filter::phd::intensity_estimates;
 use crate::filter::{Filter, FilterError, LmbFilter, PhdFilter};
 use crate::fusion::{
     ConsensusLabels, FusionError, FusionParams, SensorIntensity, SensorPosterior, WeightRule, gci_gmb, gci_lmb,
     gci_lsm, gci_phd, metropolis_weights,
 };
-use crate::models::BirthKind;
 use crate::types::{Estimate, FusedTrack, RunData, Source, Track};
 
 use super::scenario::Scenario;
@@ -148,9 +148,10 @@ pub struct RunOutput {
 }
 
 /// What a method has after a scan: a labeled posterior, from which the
-/// estimates of any lag are made, or the estimates of an unlabeled one.
-enum Posterior {
-    Labeled(Vec<Track>),
+/// estimates of any lag are made (borrowed from a shared local filter, so
+/// that lag 0 copies nothing), or the estimates of an unlabeled one.
+enum Posterior<'a> {
+    Labeled(Cow<'a, [Track]>),
     Unlabeled(Vec<Estimate>),
 }
 
@@ -245,18 +246,18 @@ impl Shared {
 /// One method in one run: the estimates of every scan, given the shared
 /// local filters already stepped to that scan.
 trait Runner {
-    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Posterior, EvalError>;
+    fn step<'s>(&mut self, shared: &'s Shared, data: &RunData, k: usize, run: u64) -> Result<Posterior<'s>, EvalError>;
 }
 
 /// A local filter's own estimates (`local`, `local-phd`).
 struct Local<F> {
     sensor: u32,
     bank: fn(&Shared) -> &Bank<F>,
-    report: fn(&F) -> Posterior,
+    report: fn(&F) -> Posterior<'_>,
 }
 
-impl<F: Filter> Runner for Local<F> {
-    fn step(&mut self, shared: &Shared, _: &RunData, _: usize, _: u64) -> Result<Posterior, EvalError> {
+impl<F: Filter + 'static> Runner for Local<F> {
+    fn step<'s>(&mut self, shared: &'s Shared, _: &RunData, _: usize, _: u64) -> Result<Posterior<'s>, EvalError> {
         Ok((self.bank)(shared)
             .get(self.sensor)
             .map_or(Posterior::Unlabeled(Vec::new()), self.report))
@@ -294,7 +295,7 @@ struct LmbFusion<'s> {
 }
 
 impl Runner for LmbFusion<'_> {
-    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Posterior, EvalError> {
+    fn step<'s>(&mut self, shared: &'s Shared, data: &RunData, k: usize, run: u64) -> Result<Posterior<'s>, EvalError> {
         let bank = stepped_or_shared(&mut self.own, &shared.lmb, data, k, run)?;
         let inputs: Vec<SensorPosterior> = bank
             .inputs(&self.weights)
@@ -311,7 +312,7 @@ impl Runner for LmbFusion<'_> {
         if let Some(own) = self.own.as_mut() {
             own.feed_back(&tracks);
         }
-        Ok(Posterior::Labeled(tracks))
+        Ok(Posterior::Labeled(Cow::Owned(tracks)))
     }
 }
 
@@ -323,7 +324,7 @@ struct PhdFusion<'s> {
 }
 
 impl Runner for PhdFusion<'_> {
-    fn step(&mut self, shared: &Shared, data: &RunData, k: usize, run: u64) -> Result<Posterior, EvalError> {
+    fn step<'s>(&mut self, shared: &'s Shared, data: &RunData, k: usize, run: u64) -> Result<Posterior<'s>, EvalError> {
         let bank = stepped_or_shared(&mut self.own, &shared.phd, data, k, run)?;
         let inputs: Vec<SensorIntensity> = bank
             .inputs(&self.weights)
@@ -367,7 +368,7 @@ fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn 
         Method::Local => Box::new(Local::<LmbFilter> {
             sensor: ids[0],
             bank: |s| &s.lmb,
-            report: |f| Posterior::Labeled(f.posterior().to_vec()),
+            report: |f| Posterior::Labeled(Cow::Borrowed(f.posterior())),
         }),
         Method::LocalPhd => Box::new(Local::<PhdFilter> {
             sensor: ids[0],
@@ -434,12 +435,8 @@ pub fn run_methods(
         .iter()
         .map(|&m| Ok((m, runner(m, scenario, &ids)?)))
         .collect::<Result<Vec<_>, EvalError>>()?;
-    let rule = ReportRule {
-        threshold: scenario.filter.estimate_threshold,
-        one_report: scenario.estimate.one_report,
-    };
+    let rule = scenario.report_rule();
     let lag = scenario.estimate.lag;
-    let adaptive = scenario.birth.kind == BirthKind::Adaptive;
     let mut lagged: BTreeMap<Method, FixedLag> = BTreeMap::new();
     let mut out = RunOutput::default();
     for k in 0..data.scans {
@@ -455,10 +452,8 @@ pub fn run_methods(
                 Posterior::Labeled(tracks) => {
                     let estimates = rule.estimates(&tracks);
                     if lag > 0 {
-                        let reporter = lagged
-                            .entry(*m)
-                            .or_insert_with(|| FixedLag::new(lag, scenario.motion.clone(), rule, adaptive));
-                        if let Some(e) = reporter.push(tracks) {
+                        let reporter = lagged.entry(*m).or_insert_with(|| scenario.fixed_lag());
+                        if let Some(e) = reporter.push(tracks.into_owned()) {
                             out.lagged.entry(*m).or_default().push(e);
                         }
                     }

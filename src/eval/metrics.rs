@@ -150,13 +150,18 @@ pub fn close_pairs(x: &[Position], y: &[Position], c: f64) -> Vec<(usize, usize,
     close
 }
 
+/// The close pairs with their distances raised to the power p (borrowed
+/// as they are for p = 1).
+fn powered(close: &[(usize, usize, f64)], p: f64) -> std::borrow::Cow<'_, [(usize, usize, f64)]> {
+    if p == 1.0 {
+        return close.into();
+    }
+    close.iter().map(|&(i, j, d)| (i, j, pow_p(d, p))).collect()
+}
+
 /// OSPA between sets of `n1` and `n2` positions from their [`close_pairs`].
 pub fn ospa_of_close_pairs(n1: usize, n2: usize, close: &[(usize, usize, f64)], p: f64, c: f64) -> f64 {
-    if p == 1.0 {
-        return ospa_from_close_pairs(n1.max(n2), (n1, n2), close, p, c);
-    }
-    let powered: Vec<(usize, usize, f64)> = close.iter().map(|&(i, j, d)| (i, j, pow_p(d, p))).collect();
-    ospa_from_close_pairs(n1.max(n2), (n1, n2), &powered, p, c)
+    ospa_from_close_pairs(n1.max(n2), (n1, n2), &powered(close, p), p, c)
 }
 
 /// The OSPA of one scan split by cause (m): localisation of the matched
@@ -169,40 +174,41 @@ pub struct OspaSplit {
 }
 
 /// [`ospa_of_close_pairs`] between `n_est` estimates and `n_truth` true
-/// targets, split by cause. In `n·OSPA^p = Σ_matched d^p + c^p (n − m)`
-/// (m pairs matched within c), the first sum is localisation; of the
+/// targets (the same value, from the same one matching), and its split by
+/// cause. In `n·OSPA^p = Σ_matched d^p + c^p (n − m)` (m pairs matched
+/// within c), the first sum is localisation; of the
 /// `n − m = max(u_est, u_truth)` unmatched terms, `|u_truth − u_est|` are a
 /// missed target or a false track by which side has more, and each of the
 /// other `min(u_est, u_truth)` pairs an estimate with a target beyond c, a
 /// miss and a false track at once, counted half to each. The terms are
 /// then scaled to sum to the OSPA (for p = 1 each is its own share of it).
-pub fn ospa_split_of_close_pairs(
+pub fn ospa_with_split_of_close_pairs(
     n_est: usize,
     n_truth: usize,
     close: &[(usize, usize, f64)],
     p: f64,
     c: f64,
-) -> OspaSplit {
+) -> (f64, OspaSplit) {
     let n = n_est.max(n_truth);
     if n == 0 {
-        return OspaSplit::default();
+        return (0.0, OspaSplit::default());
     }
     let cp = pow_p(c, p);
-    let powered: Vec<(usize, usize, f64)> = close.iter().map(|&(i, j, d)| (i, j, pow_p(d, p))).collect();
-    let (gain, matched) = best_matching((n_est, n_truth), &powered, cp);
+    let (gain, matched) = best_matching((n_est, n_truth), &powered(close, p), cp);
+    let ospa = root_p(((cp * n as f64 + gain) / n as f64).max(0.0), p);
     let localisation = (gain + cp * matched as f64).max(0.0);
     let (ue, ut) = ((n_est - matched) as f64, (n_truth - matched) as f64);
-    let both = ue.min(ut);
-    let missed = cp * (ut - both + both / 2.0);
-    let false_tracks = cp * (ue - both + both / 2.0);
+    let half_both = ue.min(ut) / 2.0;
+    let missed = cp * (ut - half_both);
+    let false_tracks = cp * (ue - half_both);
     let total = localisation + missed + false_tracks;
-    let ospa = root_p((total / n as f64).max(0.0), p);
     let share = if total > 0.0 { ospa / total } else { 0.0 };
-    OspaSplit {
+    let split = OspaSplit {
         localisation: localisation * share,
         missed: missed * share,
         false_tracks: false_tracks * share,
-    }
+    };
+    (ospa, split)
 }
 
 /// A track as a function of time: its position at each scan where it exists.

@@ -14,8 +14,7 @@ use crate::types::{Estimate, Label, RunData, State, Truth};
 
 use super::methods::{EvalError, Method, RunOutput, run_methods};
 use super::metrics::{
-    OspaSplit, Position, TracksByScan, close_pairs, ospa_of_close_pairs, ospa_split_of_close_pairs,
-    ospa2_of_close_pairs,
+    OspaSplit, Position, TracksByScan, close_pairs, ospa_with_split_of_close_pairs, ospa2_of_close_pairs,
 };
 use super::scenario::Scenario;
 use super::sim::simulate_run;
@@ -51,10 +50,9 @@ pub fn score(truth: &Truth, estimates: &[Vec<Estimate>], labeled: bool, scenario
             .map_or_else(Vec::new, |t| t.iter().map(|t| position(&t.state)).collect());
         let est_k: Vec<Position> = est.iter().map(|e| position(&e.state)).collect();
         let close = close_pairs(&est_k, &truth_k, c);
-        s.ospa
-            .push(ospa_of_close_pairs(est_k.len(), truth_k.len(), &close, p, c));
-        s.ospa_split
-            .push(ospa_split_of_close_pairs(est_k.len(), truth_k.len(), &close, p, c));
+        let (ospa, split) = ospa_with_split_of_close_pairs(est_k.len(), truth_k.len(), &close, p, c);
+        s.ospa.push(ospa);
+        s.ospa_split.push(split);
         s.cardinality.push(est.len() as f64);
         s.abs_cardinality_error
             .push((est.len() as f64 - truth_k.len() as f64).abs());

@@ -2,10 +2,10 @@
 //! every algorithm, the targets and the seed. Built in code, or from a file
 //! by [`crate::io::config`] (which owns the file format and its checks).
 
-use crate::filter::lag::EstimateParams;
+use crate::filter::lag::{EstimateParams, FixedLag, ReportRule};
 use crate::filter::{LmbFilter, LmbParams, PhdFilter, PhdParams};
 use crate::fusion::FusionParams;
-use crate::models::{BirthModel, MotionModel, Region, SensorModel};
+use crate::models::{BirthKind, BirthModel, MotionModel, Region, SensorModel};
 
 use super::metrics::MetricParams;
 use super::sim::TargetSpec;
@@ -58,6 +58,20 @@ impl Scenario {
             self.filter.clone(),
             self.birth.clone(),
         ))
+    }
+
+    /// How the labeled methods' posteriors are reported.
+    pub fn report_rule(&self) -> ReportRule {
+        ReportRule {
+            threshold: self.filter.estimate_threshold,
+            one_report: self.estimate.one_report,
+        }
+    }
+
+    /// The fixed-lag reporter of one labeled method (`estimate.lag`).
+    pub fn fixed_lag(&self) -> FixedLag {
+        let adaptive = self.birth.kind == BirthKind::Adaptive;
+        FixedLag::new(self.estimate.lag, self.motion.clone(), self.report_rule(), adaptive)
     }
 
     /// Sensor `id`'s GM-PHD filter, before its first scan.

@@ -18,7 +18,7 @@
 //! (the target died after j) by `a_j = s_{j+1} / s_j`, and moment-matched.
 //! Lag 0 is the filtering estimate of [`extract_estimates`], exactly.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use crate::models::MotionModel;
 use crate::numerics::gaussian::{inverse_spd, symmetrise};
@@ -137,6 +137,12 @@ pub fn existed_given_gone(r: f64, survival: f64) -> f64 {
     }
 }
 
+/// One step back: `s_j = s_{j+1} + (1 − s_{j+1}) ρ_j`, from the smoothed
+/// existence at j + 1 and the filtered one at j.
+fn existence_back(s_next: f64, r: f64, survival: f64) -> f64 {
+    s_next + (1.0 - s_next) * existed_given_gone(r, survival)
+}
+
 /// The existence of a label at the first scan of its history
 /// `r[0..=L]` (its filtered existence per scan, 0 once it is gone), given
 /// every scan of the history.
@@ -147,7 +153,7 @@ pub fn smoothed_existence(r: &[f64], survival: f64) -> f64 {
     earlier
         .iter()
         .rev()
-        .fold(last, |s, &rj| s + (1.0 - s) * existed_given_gone(rj, survival))
+        .fold(last, |s, &rj| existence_back(s, rj, survival))
 }
 
 /// One scan of a label's filtered history: existence and the heaviest
@@ -168,7 +174,7 @@ fn smooth(history: &[Option<Filtered>], motion: &MotionModel) -> Option<(f64, St
     for j in (0..last).rev() {
         let fj = history[j]?;
         let s_next = s;
-        s = s_next + (1.0 - s_next) * existed_given_gone(fj.r, motion.survival_probability);
+        s = existence_back(s_next, fj.r, motion.survival_probability);
         // Given e_{j+1}: one RTS step back from (mean, cov) at j + 1.
         let pred_cov = symmetrise(&(motion.f * fj.cov * motion.f.transpose() + motion.q));
         // A prediction that cannot be inverted carries nothing back.
@@ -228,26 +234,23 @@ pub fn lagged_candidates(window: &[&[Track]], motion: &MotionModel, adaptive_bir
         }
         h
     };
-    let report = |label, (r, state, covariance): (f64, State, StateCov)| {
-        Some(Estimate {
-            label: Some(label),
-            existence: r,
-            state,
-            covariance,
-        })
+    let estimate = |label, (existence, state, covariance): (f64, State, StateCov)| Estimate {
+        label: Some(label),
+        existence,
+        state,
+        covariance,
     };
     let mut out: Vec<Estimate> = first
         .iter()
-        .filter_map(|t| report(t.label, smooth(&history(t, 0), motion)?))
+        .filter_map(|t| Some(estimate(t.label, smooth(&history(t, 0), motion)?)))
         .collect();
     if adaptive_births && let Some(back) = motion.f.try_inverse() {
-        let here: BTreeMap<Label, ()> = first.iter().map(|t| (t.label, ())).collect();
-        for t in later[0].iter().filter(|t| !here.contains_key(&t.label)) {
-            let Some((r, m, p)) = smooth(&history(t, 1), motion) else {
-                continue;
-            };
-            let cov = symmetrise(&(back * (p + motion.q) * back.transpose()));
-            out.extend(report(t.label, (r, back * m, cov)));
+        let here: BTreeSet<Label> = first.iter().map(|t| t.label).collect();
+        for t in later[0].iter().filter(|t| !here.contains(&t.label)) {
+            if let Some((r, m, p)) = smooth(&history(t, 1), motion) {
+                let cov = symmetrise(&(back * (p + motion.q) * back.transpose()));
+                out.push(estimate(t.label, (r, back * m, cov)));
+            }
         }
     }
     out
@@ -278,13 +281,11 @@ impl ReportRule {
         candidates
     }
 
-    /// The estimates of one posterior at lag 0.
+    /// The estimates of one posterior at lag 0 (without the one-report
+    /// rule, the tracks under the threshold are not even made candidates).
     pub fn estimates(&self, tracks: &[Track]) -> Vec<Estimate> {
-        if self.one_report {
-            one_report(extract_estimates(tracks, 0.0), self.threshold)
-        } else {
-            extract_estimates(tracks, self.threshold)
-        }
+        let floor = if self.one_report { 0.0 } else { self.threshold };
+        self.select(extract_estimates(tracks, floor))
     }
 }
 

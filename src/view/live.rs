@@ -175,7 +175,7 @@ pub fn follow(net: &Network, hub: &Hub) -> Result<(), NodeError> {
     let _guards = waiter.attach(&inlets.iter().map(|(_, i)| i).collect::<Vec<_>>())?;
     let mut watcher = Watcher::open(net)?;
     let threshold = net.scenario.filter.estimate_threshold;
-    let (mut last_health, mut sent_health) = (Vec::new(), Instant::now() - HEALTH_REFRESH);
+    let (mut last_health, mut sent_health) = (Vec::new(), None::<Instant>);
     let mut next_health = Instant::now();
     loop {
         if !waiter.wait(next_health.saturating_duration_since(Instant::now()))? {
@@ -208,9 +208,9 @@ pub fn follow(net: &Network, hub: &Hub) -> Result<(), NodeError> {
         if Instant::now() >= next_health {
             watcher.poll()?;
             let rows = health_rows(&watcher);
-            if rows != last_health || sent_health.elapsed() >= HEALTH_REFRESH {
+            if rows != last_health || sent_health.is_none_or(|t| t.elapsed() >= HEALTH_REFRESH) {
                 hub.health(&rows);
-                (last_health, sent_health) = (rows, Instant::now());
+                (last_health, sent_health) = (rows, Some(Instant::now()));
             }
             next_health = Instant::now() + HEALTH_PERIOD;
         }

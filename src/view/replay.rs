@@ -6,6 +6,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::eval::Scenario;
+
 use super::scene::{DrawnTrack, Frame, Scene, SceneSensor};
 
 #[derive(Deserialize)]
@@ -145,6 +147,21 @@ impl Run {
             run.sources[..=i].rotate_right(1);
         }
         Ok(run)
+    }
+
+    /// The run's scene from `scenario` over `scans` scans; every sensor of
+    /// the run must be one of the scenario's.
+    pub fn scene_of(&self, name: &str, scenario: &Scenario, scans: u32) -> Result<Scene, String> {
+        if let Some(id) = self.sensors.iter().find(|&&id| scenario.sensor(id).is_none()) {
+            return Err(format!("sensor {id} of {name} is not in this scenario"));
+        }
+        Ok(Scene::of_scenario(
+            name,
+            "replay",
+            scenario,
+            scans,
+            self.sources.clone(),
+        ))
     }
 
     /// A scene for the run when no scenario is given: the tracks' bounding

@@ -117,15 +117,11 @@ async fn run_json(State(app): State<Arc<App>>) -> Response {
     }
 }
 
-fn sse(e: &Event) -> Result<SseEvent, Infallible> {
-    Ok(SseEvent::default().event(e.kind).data(&e.json))
-}
-
-/// An event of the hub's latest, sent on connecting: a frame is then
-/// `latest`, so that the page does not count the time it waited in the
-/// hub as latency.
-fn sse_latest(e: &Event) -> Result<SseEvent, Infallible> {
-    let kind = if e.kind == "frame" { "latest" } else { e.kind };
+/// An event as SSE. An event of the hub's latest, sent on connecting
+/// (`latest`), is named `latest` when it is a frame, so that the page does
+/// not count the time it waited in the hub as latency.
+fn sse(e: &Event, latest: bool) -> Result<SseEvent, Infallible> {
+    let kind = if latest && e.kind == "frame" { "latest" } else { e.kind };
     Ok(SseEvent::default().event(kind).data(&e.json))
 }
 
@@ -137,10 +133,10 @@ async fn events(State(app): State<Arc<App>>) -> Response {
         return (StatusCode::NOT_FOUND, "a replay has no live events; see /run.json").into_response();
     };
     let (now, rx) = hub.subscribe();
-    let now: Vec<_> = now.iter().map(|e| sse_latest(e)).collect();
+    let now: Vec<_> = now.iter().map(|e| sse(e, true)).collect();
     let later = futures_util::stream::unfold(rx, |mut rx| async move {
         let next = match rx.recv().await {
-            Ok(e) => sse(&e),
+            Ok(e) => sse(&e, false),
             Err(RecvError::Lagged(n)) => Ok(SseEvent::default().event("lagged").data(n.to_string())),
             Err(RecvError::Closed) => return None,
         };

@@ -543,3 +543,24 @@ fn lag_adds_the_fixed_lag_figures_of_the_labeled_methods() {
     let o = labelfuse(&["check", "--config", bad.to_str().unwrap()]);
     assert_refused(&o, &["estimate.lag", "expected 0 to 100, found 1000"]);
 }
+
+#[test]
+fn the_unmatched_rule_and_its_floor_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let with = |fusion: &'static str| {
+        edited_config(dir.path(), move |t| {
+            t.replace("[fusion]", &format!("[fusion]\n{fusion}"))
+        })
+    };
+    let base = std::fs::read_to_string(bundled("scenario2.toml")).unwrap();
+    assert!(base.contains("[fusion]"), "the bundled scenario has a [fusion] table");
+    let ok = with("unmatched = \"floor\"");
+    assert!(labelfuse(&["check", "--config", ok.to_str().unwrap()]).status.success());
+    let o = labelfuse(&["check", "--config", with("unmatched_floor = 0.7").to_str().unwrap()]);
+    assert_refused(
+        &o,
+        &["fusion.unmatched_floor", "expected an existence in (0, 0.5), found 0.7"],
+    );
+    let o = labelfuse(&["check", "--config", with("unmatched = \"keep\"").to_str().unwrap()]);
+    assert_refused(&o, &["fusion.unmatched", "keep"]);
+}

@@ -547,13 +547,16 @@ fn lag_adds_the_fixed_lag_figures_of_the_labeled_methods() {
 #[test]
 fn the_unmatched_rule_and_its_floor_are_checked() {
     let dir = tempfile::tempdir().unwrap();
-    let with = |fusion: &'static str| {
-        edited_config(dir.path(), move |t| {
-            t.replace("[fusion]", &format!("[fusion]\n{fusion}"))
-        })
-    };
     let base = std::fs::read_to_string(bundled("scenario2.toml")).unwrap();
-    assert!(base.contains("[fusion]"), "the bundled scenario has a [fusion] table");
+    let pinned = base
+        .lines()
+        .find(|l| l.starts_with("unmatched = \"drop\""))
+        .expect("the paper's scenario pins the paper's rule")
+        .to_owned();
+    let with = |line: &'static str| {
+        let pinned = pinned.clone();
+        edited_config(dir.path(), move |t| t.replace(&pinned, line))
+    };
     let ok = with("unmatched = \"floor\"");
     assert!(labelfuse(&["check", "--config", ok.to_str().unwrap()]).status.success());
     let o = labelfuse(&["check", "--config", with("unmatched_floor = 0.7").to_str().unwrap()]);

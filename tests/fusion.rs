@@ -297,11 +297,15 @@ fn renyi_cost_grows_with_separation() {
 /// Two sensors see the same targets under unrelated labels: sensor 2 is a
 /// noisy copy of sensor 1, relabelled by a hidden permutation, with some
 /// tracks dropped and spurious ones added. GCI-LSM pairs every true pair and
-/// leaves the spurious ones out; GCI-LMB, pairing equal labels, loses them.
+/// leaves the spurious ones out (the paper's rule for unmatched tracks);
+/// GCI-LMB, pairing equal labels, loses them.
 #[test]
 fn matching_recovers_a_hidden_permutation_where_label_fusion_fails() {
     let mut r = rng(46);
-    let params = FusionParams::default();
+    let params = FusionParams {
+        unmatched: Unmatched::Drop,
+        ..FusionParams::default()
+    };
     for case in 0..50 {
         let n = r.random_range(3..9);
         let s1: Vec<Track> = (0..n)
@@ -913,7 +917,11 @@ fn unmatched_tracks_are_fused_with_a_floor_counterpart_as_the_joint_gci_says() {
             assert_eq!(from, expected, "case {case}, target {t}: its sources");
         }
         // The paper's rule: only the targets every sensor holds.
-        let dropped = gci_lsm(&inputs, &FusionParams::default()).unwrap();
+        let paper = FusionParams {
+            unmatched: Unmatched::Drop,
+            ..FusionParams::default()
+        };
+        let dropped = gci_lsm(&inputs, &paper).unwrap();
         assert_eq!(dropped.len(), holders.iter().filter(|h| h.iter().all(|&x| x)).count());
     }
 }

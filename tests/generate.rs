@@ -7,6 +7,7 @@ use std::path::Path;
 use labelfuse::eval::generate_truth;
 use labelfuse::io::config::parse_scenario;
 use labelfuse::io::generate::{GenerateSpec, region_side, scenario_toml};
+use labelfuse::fusion::Unmatched;
 use labelfuse::models::BirthKind;
 
 fn spec(targets: usize, birth: BirthKind, seed: u64) -> GenerateSpec {
@@ -32,6 +33,9 @@ fn generated_scenarios_have_the_sizes_asked_for_and_stay_in_their_region() {
         assert_eq!((sc.targets.len(), sc.sensors.len(), sc.scans), (n, 4, 40));
         assert!(sc.sensors.iter().all(|x| x.model.clutter_rate == 25.0));
         assert_eq!(sc.birth.kind, birth);
+        // A network of its own fuses with the rule that never loses a sensor's
+        // track (the paper's scenario files pin theirs).
+        assert_eq!(sc.fusion.unmatched, Unmatched::Floor);
         let half = region_side(n) / 2.0;
         assert_eq!(sc.region.x, [-half, half]);
         // Density is scenario 2's: five targets per 4 km².

@@ -58,11 +58,13 @@ pub struct FusionParams {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Unmatched {
-    /// Left out of the fused density (the paper).
-    #[default]
+    /// Left out of the fused density (the paper; its scenarios pin it).
     Drop,
     /// Fused with the other side's counterpart: a Bernoulli at the existence
-    /// floor with the track's own density.
+    /// floor with the track's own density. The default: with it, an added
+    /// sensor never makes the fusion worse (README, "More sensors never
+    /// hurt").
+    #[default]
     Floor,
 }
 
@@ -81,7 +83,7 @@ impl Default for FusionParams {
             weights: WeightRule::Equal,
             edges: Vec::new(),
             feedback: false,
-            unmatched: Unmatched::Drop,
+            unmatched: Unmatched::Floor,
             unmatched_floor: 1e-4,
         }
     }

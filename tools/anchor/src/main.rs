@@ -32,7 +32,10 @@ struct Models {
 
 fn models(sc: &labelfuse::eval::Scenario) -> Result<Models, String> {
     if sc.birth.kind != BirthKind::Prior {
-        return Err(format!("{}: the library has prior-knowledge birth only (birth.kind = \"prior\")", sc.name));
+        return Err(format!(
+            "{}: the library has prior-knowledge birth only (birth.kind = \"prior\")",
+            sc.name
+        ));
     }
     let m = &sc.motion;
     let motion = MotionModel::new(
@@ -69,7 +72,11 @@ fn models(sc: &labelfuse::eval::Scenario) -> Result<Models, String> {
         .enumerate()
         .map(|(i, l)| {
             let (mean, cov) = l.density();
-            BirthLocation::new(i, DVector::from_fn(4, |k, _| mean[k]), DMatrix::from_fn(4, 4, |a, b| cov[(a, b)]))
+            BirthLocation::new(
+                i,
+                DVector::from_fn(4, |k, _| mean[k]),
+                DMatrix::from_fn(4, 4, |a, b| cov[(a, b)]),
+            )
         })
         .collect();
     Ok(Models {
@@ -169,7 +176,10 @@ fn main() -> ExitCode {
         }
     };
     let runs = runs.unwrap_or(sc.runs as u64);
-    println!("{}: {runs} runs x {} scans, OSPA p = {}, c = {} m", sc.name, sc.scans, sc.metrics.ospa_order, sc.metrics.ospa_cutoff);
+    println!(
+        "{}: {runs} runs x {} scans, OSPA p = {}, c = {} m",
+        sc.name, sc.scans, sc.metrics.ospa_order, sc.metrics.ospa_cutoff
+    );
     println!("filter  OSPA (m)  localisation  missed  false   wall (s)");
     for name in filters.split(',').filter(|f| !f.is_empty()) {
         let started = std::time::Instant::now();

@@ -246,6 +246,10 @@ enum Command {
         /// Full service name instead of a node of the network.
         #[arg(long)]
         service: Option<String>,
+        /// The fusion node's lagged consensus (scan k after scan k + L, with
+        /// the scenario's `estimate.lag` L > 0) instead of its live one.
+        #[arg(long, conflicts_with_all = ["sensor", "service"])]
+        lagged: bool,
         /// Also write the lines to this file.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -366,10 +370,22 @@ fn run(cli: Cli) -> Result<()> {
             id,
             service,
             sensor,
+            lagged,
             out,
             count,
             timeout,
-        } => listen(&config, Heard { id, sensor, service }, out, count, timeout),
+        } => listen(
+            &config,
+            Heard {
+                id,
+                sensor,
+                service,
+                lagged,
+            },
+            out,
+            count,
+            timeout,
+        ),
     }
 }
 
@@ -869,6 +885,7 @@ struct Heard {
     id: Option<String>,
     sensor: Option<u32>,
     service: Option<String>,
+    lagged: bool,
 }
 
 fn listen(config: &Path, heard: Heard, out: Option<PathBuf>, count: Option<u32>, timeout: Option<f64>) -> Result<()> {
@@ -883,7 +900,7 @@ fn listen(config: &Path, heard: Heard, out: Option<PathBuf>, count: Option<u32>,
             }
             transport::sensor_service(name, id)
         }
-        Heard { id, .. } => {
+        Heard { id, lagged, .. } => {
             let id = id.unwrap_or_else(|| net.config.fusion[0].id.clone());
             if net.fusion_node(&id).is_none() {
                 let ids: Vec<&str> = net.config.fusion.iter().map(|f| f.id.as_str()).collect();
@@ -893,7 +910,16 @@ fn listen(config: &Path, heard: Heard, out: Option<PathBuf>, count: Option<u32>,
                     ids.join(", ")
                 );
             }
-            transport::fusion_service(name, &id)
+            if !lagged {
+                transport::fusion_service(name, &id)
+            } else if net.scenario.estimate.lag == 0 {
+                bail!(
+                    "{}: fusion node `{id}` publishes no lagged consensus: its scenario's estimate.lag is 0",
+                    config.display()
+                );
+            } else {
+                transport::fusion_lag_service(name, &id)
+            }
         }
     };
     let timeout = match timeout {

@@ -286,8 +286,30 @@ fn a_lagged_consensus_matches_the_in_process_lagged_estimates() {
     let net = TestNet::new("lagged", 0, 2000);
     net.scenario_with("\n[estimate]\nlag = 1\n");
     let out = net.path("out");
+    let listener = Command::new(LABELFUSE)
+        .args([
+            "listen",
+            "--config",
+            net.file.to_str().unwrap(),
+            "--lagged",
+            "--timeout",
+            "60",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
     let (ok, text) = run_launch(&net, &out);
     assert!(ok, "{text}");
+    let mut listener = listener;
+    listener.kill().unwrap();
+    let heard = listener.wait_with_output().unwrap();
+    assert!(
+        String::from_utf8_lossy(&heard.stderr).contains("waiting on labelfuse/s2/fusion/center/consensus-lag"),
+        "{}",
+        String::from_utf8_lossy(&heard.stderr)
+    );
     let network = Network::load(&net.file).unwrap();
     assert_eq!(network.scenario.estimate.lag, 1);
     let data = simulate_run(&network.scenario, 0);
@@ -298,6 +320,26 @@ fn a_lagged_consensus_matches_the_in_process_lagged_estimates() {
     );
     let lagged = read_lines(&out.join("center.lag.jsonl"));
     assert_same_as_in_process(&lagged, &expected.lagged[&Method::GciLsm]);
+    // `listen --lagged` hears the same lagged scans (a reader may miss some
+    // of an unpaced run, never change one).
+    let heard: Vec<serde_json::Value> = String::from_utf8_lossy(&heard.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(!heard.is_empty(), "listen --lagged heard nothing");
+    let labels = |v: &serde_json::Value| -> Vec<String> {
+        v["tracks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t["label"].to_string())
+            .collect()
+    };
+    for h in &heard {
+        let scan = h["scan"].as_u64().unwrap();
+        let line = lagged.iter().find(|l| l["scan"].as_u64() == Some(scan)).unwrap();
+        assert_eq!(labels(h), labels(line), "scan {scan}");
+    }
     // Smoothing changed something: some scan reports a target the live
     // consensus did not, or the same ones elsewhere.
     assert_ne!(expected.lagged[&Method::GciLsm], expected.methods[&Method::GciLsm]);
@@ -873,6 +915,16 @@ fn listen_is_checked_timed_and_never_holds_up_the_network() {
     );
     assert!(
         err.contains("no message on labelfuse/s2/fusion/center/consensus within 0.5 s"),
+        "{err}"
+    );
+
+    let o = Command::new(LABELFUSE)
+        .args(["listen", "--config", cfg, "--lagged"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("publishes no lagged consensus: its scenario's estimate.lag is 0"),
         "{err}"
     );
 

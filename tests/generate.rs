@@ -5,9 +5,9 @@
 use std::path::Path;
 
 use labelfuse::eval::generate_truth;
+use labelfuse::fusion::Unmatched;
 use labelfuse::io::config::parse_scenario;
 use labelfuse::io::generate::{GenerateSpec, region_side, scenario_toml};
-use labelfuse::fusion::Unmatched;
 use labelfuse::models::BirthKind;
 
 fn spec(targets: usize, birth: BirthKind, seed: u64) -> GenerateSpec {

@@ -177,6 +177,25 @@ enum Command {
         /// exits and restarts as they happen.
         #[arg(long)]
         quiet: bool,
+        /// On a network split over hosts (`[[hosts]]`): start this host's
+        /// nodes and its bridge only. Run it on every host.
+        #[arg(long)]
+        host: Option<String>,
+        /// Scan 0's wall-clock time in ms since the Unix epoch. Every host of
+        /// a split, paced network needs the same (default: 300 ms from now).
+        #[arg(long)]
+        epoch_ms: Option<u64>,
+    },
+    /// Carry the services that cross from this host to the others of a split
+    /// network over Zenoh (started by `launch --host`; needs a build with
+    /// `--features hosts`).
+    Bridge {
+        /// Network file (its `[[hosts]]` give the endpoints).
+        #[arg(long)]
+        config: PathBuf,
+        /// This host's name in `[[hosts]]`.
+        #[arg(long)]
+        host: String,
     },
     /// Publish a recording to the sensor nodes of a network that take their
     /// measurements from their service (`source = "service"`), paced by the
@@ -351,7 +370,10 @@ fn run(cli: Cli) -> Result<()> {
             scans,
             out,
             quiet,
-        } => launch(&config, scans, out, quiet),
+            host,
+            epoch_ms,
+        } => launch(&config, scans, out, quiet, host, epoch_ms),
+        Command::Bridge { config, host } => bridge(&config, &host),
         Command::Status { config, watch } => status(&config, watch),
         Command::View {
             config,
@@ -589,10 +611,37 @@ fn check(config: &Path) -> Result<()> {
     }
 }
 
-fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>, quiet: bool) -> Result<()> {
+fn launch(
+    config: &Path,
+    scans: Option<u32>,
+    out: Option<PathBuf>,
+    quiet: bool,
+    host: Option<String>,
+    epoch_ms: Option<u64>,
+) -> Result<()> {
     let net = Network::load(config)?;
     net.scans_to_run(scans)?;
-    let _claim = labelfuse::daemon::node::claim(&net.config.domain, &net.config.name, "launch")?;
+    match (&host, net.config.hosts.is_empty()) {
+        (Some(h), _) if !net.config.hosts.iter().any(|x| &x.name == h) => {
+            let names: Vec<&str> = net.config.hosts.iter().map(|x| x.name.as_str()).collect();
+            bail!(
+                "{}: no host {h:?} (its hosts: {})",
+                config.display(),
+                if names.is_empty() {
+                    "none: it runs on one host".into()
+                } else {
+                    names.join(", ")
+                }
+            );
+        }
+        (None, false) => bail!(
+            "{}: the network is split over hosts: start each with `launch --host NAME` on that host",
+            config.display()
+        ),
+        _ => {}
+    }
+    let role = host.as_ref().map_or("launch".to_string(), |h| format!("launch-{h}"));
+    let _claim = labelfuse::daemon::node::claim(&net.config.domain, &net.config.name, &role)?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [
         signal_hook::consts::SIGINT,
@@ -613,7 +662,12 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>, quiet: bool) 
         .parent()
         .map(Path::to_path_buf)
         .context("locating the node executables")?;
-    for exe in ["sensor-node", "fusion-node"] {
+    let exes: &[&str] = if host.is_some() {
+        &["sensor-node", "fusion-node", "labelfuse"]
+    } else {
+        &["sensor-node", "fusion-node"]
+    };
+    for exe in exes {
         if !bin_dir.join(exe).is_file() {
             bail!(
                 "{exe} not found in {} (launch starts it as a process): build every binary with `cargo build --release`",
@@ -626,6 +680,8 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>, quiet: bool) 
         out: dir.clone(),
         bin_dir,
         extra_args: Default::default(),
+        host: host.clone(),
+        epoch_ms,
     };
     let start = Instant::now();
     let scorer = consensus::Scorer::new(&net);
@@ -636,11 +692,11 @@ fn launch(config: &Path, scans: Option<u32>, out: Option<PathBuf>, quiet: bool) 
     };
     let report = supervisor::launch(&net, &opts, &stop, &mut show)?;
     let wall = start.elapsed().as_secs_f64();
-    print_launch(&net, &scorer, &report, &dir, wall);
+    print_launch(&net, host.as_deref(), &scorer, &report, &dir, wall);
     if !temporary {
         println!("consensus written to {}", dir.display());
     }
-    let unfused = unfused(&net, &dir, net.scans_to_run(scans)?);
+    let unfused = unfused(&net, host.as_deref(), &dir, net.scans_to_run(scans)?);
     if temporary {
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -807,8 +863,42 @@ fn scene_source(file: &Path) -> Result<(Scenario, u32)> {
     }
 }
 
+/// `labelfuse bridge`: this host's end of the services that cross hosts.
+#[cfg(feature = "hosts")]
+fn bridge(config: &Path, host: &str) -> Result<()> {
+    let net = Network::load(config)?;
+    let report = labelfuse::daemon::bridge::run(&net, host)?;
+    let quantiles = |what: &str, q: Option<(f64, f64)>| {
+        q.map_or(String::new(), |(p50, p99)| {
+            format!("; {what} p50 {p50:.0} µs, p99 {p99:.0} µs")
+        })
+    };
+    eprintln!(
+        "bridge {host}: {} messages sent, {} received, {} refused{}{}",
+        report.sent,
+        report.received,
+        report.refused,
+        quantiles("send to put", report.pickup_us),
+        quantiles("send to arrival", report.latency_us),
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "hosts"))]
+fn bridge(config: &Path, _host: &str) -> Result<()> {
+    Network::load(config)?;
+    bail!("this labelfuse was built without the bridge: build it with `cargo build --release --features hosts`")
+}
+
 /// Every node's exits and restarts, then every fusion node's consensus.
-fn print_launch(net: &Network, scorer: &consensus::Scorer, report: &supervisor::LaunchReport, dir: &Path, wall: f64) {
+fn print_launch(
+    net: &Network,
+    host: Option<&str>,
+    scorer: &consensus::Scorer,
+    report: &supervisor::LaunchReport,
+    dir: &Path,
+    wall: f64,
+) {
     println!("network `{}`: {:.2} s", net.config.name, wall);
     for n in &report.nodes {
         println!(
@@ -822,14 +912,14 @@ fn print_launch(net: &Network, scorer: &consensus::Scorer, report: &supervisor::
             n.restarts
         );
     }
-    for f in &net.config.fusion {
+    for f in net.fusion_on(host) {
         let path = dir.join(format!("{}.jsonl", f.id));
         match consensus::consensus_table(scorer, &path) {
             Ok(table) => print!("{table}"),
             Err(e) => println!("  {:#}", anyhow::Error::from(e)),
         }
     }
-    for f in &net.config.fusion {
+    for f in net.fusion_on(host) {
         let lines = consensus_log::read(&dir.join(format!("{}.jsonl", f.id))).unwrap_or_default();
         let inputs = f.sensors.len() + f.fusion_inputs.len();
         let fused = lines.iter().filter(|l| !l.gap).count();
@@ -850,10 +940,8 @@ fn print_launch(net: &Network, scorer: &consensus::Scorer, report: &supervisor::
 
 /// `"<node> did not fuse scans 3-5"` for every fusion node whose output
 /// lacks a scan of `0..scans` or marks it as a gap.
-fn unfused(net: &Network, dir: &Path, scans: u32) -> Vec<String> {
-    net.config
-        .fusion
-        .iter()
+fn unfused(net: &Network, host: Option<&str>, dir: &Path, scans: u32) -> Vec<String> {
+    net.fusion_on(host)
         .filter_map(|f| {
             let lines = consensus_log::read(&dir.join(format!("{}.jsonl", f.id))).unwrap_or_default();
             let missing = consensus_log::unfused_scans(&lines, scans);

@@ -12,6 +12,7 @@ use labelfuse::daemon::wire::Payload;
 mod support;
 
 use labelfuse::eval::{Method, run_methods, simulate_run};
+use support::assert_same_as_in_process;
 use support::rogue::Rogue;
 
 /// The tests that depend on real-time deadlines run one at a time, so that
@@ -243,23 +244,6 @@ fn in_process(net: &TestNet) -> Vec<Vec<labelfuse::types::Estimate>> {
     let data = simulate_run(&network.scenario, 0);
     let out = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
     out.methods[&Method::GciLsm].clone()
-}
-
-fn assert_same_as_in_process(lines: &[serde_json::Value], expected: &[Vec<labelfuse::types::Estimate>]) {
-    assert_eq!(lines.len(), expected.len());
-    for (line, want) in lines.iter().zip(expected) {
-        let scan = line["scan"].as_u64().unwrap();
-        let got = line["tracks"].as_array().unwrap();
-        assert_eq!(got.len(), want.len(), "scan {scan}");
-        for (g, w) in got.iter().zip(want) {
-            let l = w.label.unwrap();
-            assert_eq!(g["label"], serde_json::json!([l.birth_scan, l.index]), "scan {scan}");
-            for d in 0..4 {
-                let x = g["x"][d].as_f64().unwrap();
-                assert!((x - w.state[d]).abs() <= 1e-9, "scan {scan}: {x} vs {}", w.state[d]);
-            }
-        }
-    }
 }
 
 /// `launch` on the scenario-2 network, all 65 scans, gives exactly the
@@ -1172,6 +1156,7 @@ fn launch_gives_up_when_every_sensor_is_gone() {
             .iter()
             .map(|n| (n.to_string(), bad_scans.clone()))
             .collect(),
+        ..LaunchOptions::default()
     };
     let stop = std::sync::atomic::AtomicBool::new(false);
     let mut gone_events = 0;

@@ -4,11 +4,16 @@
 //! feeds it measurements ([`producer`]), the
 //! fusion node as a pure [`scheduler`] inside a thin shell
 //! ([`fusion_node`]), the supervisor of `labelfuse launch` ([`supervisor`])
-//! `labelfuse listen` ([`listen`]) and `labelfuse status` ([`status`]). The top layer: uses all the others.
+//! `labelfuse listen` ([`listen`]) and `labelfuse status` ([`status`]),
+//! placement over several hosts ([`hosts`]) and, with feature `hosts`,
+//! the bridge that carries services between them (`bridge`). The top layer: uses all the others.
 //! These modules read the clock: pacing and deadlines are wall-clock matters.
 
+#[cfg(feature = "hosts")]
+pub mod bridge;
 pub mod consensus_log;
 pub mod fusion_node;
+pub mod hosts;
 pub mod listen;
 pub mod network;
 pub mod node;

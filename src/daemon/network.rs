@@ -51,6 +51,9 @@ pub struct SensorNodeConfig {
     /// them from `labelfuse/<net>/sensor/<id>/measurements`).
     #[serde(default)]
     pub source: MeasurementSource,
+    /// The `[[hosts]]` entry this node runs on (a network with hosts only).
+    #[serde(default)]
+    pub host: Option<String>,
 }
 
 /// A fusion process.
@@ -68,6 +71,9 @@ pub struct FusionNodeConfig {
     /// `equal` or `metropolis` (from the network graph).
     #[serde(default)]
     pub weights: WeightRule,
+    /// The `[[hosts]]` entry this node runs on (a network with hosts only).
+    #[serde(default)]
+    pub host: Option<String>,
 }
 
 /// A network file, as written.
@@ -117,6 +123,9 @@ pub struct NetworkConfig {
     pub max_restarts: u32,
     pub sensors: Vec<SensorNodeConfig>,
     pub fusion: Vec<FusionNodeConfig>,
+    /// The machines of a network split over several (empty: one host).
+    #[serde(default)]
+    pub hosts: Vec<super::hosts::HostConfig>,
 }
 
 fn default_deadline() -> u64 {
@@ -180,7 +189,7 @@ impl std::fmt::Display for ErrorChain<'_> {
     }
 }
 
-fn valid_name(s: &str) -> bool {
+pub(crate) fn valid_name(s: &str) -> bool {
     !s.is_empty()
         && s.len() <= super::wire::NAME_LEN
         && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
@@ -238,6 +247,7 @@ impl NetworkConfig {
             }
         }
         self.check_fusion(&mut c);
+        super::hosts::check(self, &mut c);
         c.problems
     }
 
@@ -435,6 +445,14 @@ impl Network {
         self.config.sensors.iter().find(|s| s.id == id)
     }
 
+    /// The fusion nodes that run on `host` (all of them when None).
+    pub fn fusion_on<'a>(&'a self, host: Option<&'a str>) -> impl Iterator<Item = &'a FusionNodeConfig> + 'a {
+        self.config
+            .fusion
+            .iter()
+            .filter(move |f| host.is_none() || f.host.as_deref() == host)
+    }
+
     pub fn fusion_node(&self, id: &str) -> Option<&FusionNodeConfig> {
         self.config.fusion.iter().find(|f| f.id == id)
     }
@@ -449,18 +467,25 @@ impl Network {
             .map(|i| Source::Fusion(i as u32))
     }
 
-    /// Fusion nodes that subscribe to sensor `id`.
+    /// Subscribers sensor `id` waits for: the fusion nodes of its host that
+    /// fuse it, and its host's bridge if any on another host do.
     pub fn listeners_of_sensor(&self, id: u32) -> usize {
-        self.config.fusion.iter().filter(|f| f.sensors.contains(&id)).count()
+        let host = self.sensor_node(id).and_then(|s| s.host.as_deref());
+        let listeners = self.config.fusion.iter().filter(|f| f.sensors.contains(&id));
+        super::hosts::local_subscribers(host, listeners)
     }
 
-    /// Fusion nodes that subscribe to fusion node `id`.
+    /// Subscribers fusion node `id` waits for: the fusion nodes of its host
+    /// that fuse its consensus, and its host's bridge if any on another
+    /// host do.
     pub fn listeners_of_fusion(&self, id: &str) -> usize {
-        self.config
+        let host = self.fusion_node(id).and_then(|f| f.host.as_deref());
+        let listeners = self
+            .config
             .fusion
             .iter()
-            .filter(|f| f.fusion_inputs.iter().any(|g| g == id))
-            .count()
+            .filter(|f| f.fusion_inputs.iter().any(|g| g == id));
+        super::hosts::local_subscribers(host, listeners)
     }
 
     /// Recording path of a sensor, resolved against the network file.

@@ -122,9 +122,10 @@ pub(crate) fn linger(node: &ipc::IpcNode, outlet: &Outlet, bound: Duration) {
 }
 
 /// Whether an iceoryx2 node name is one of a network's own nodes (named
-/// by [`super::sensor_node`] and [`super::fusion_node`]).
+/// by [`super::sensor_node`] and [`super::fusion_node`]), or a host's
+/// bridge, which subscribes only while a node on another host does.
 pub fn is_network_node(name: &str) -> bool {
-    name.starts_with("sensor-") || name.starts_with("fusion-")
+    name.starts_with("sensor-") || name.starts_with("fusion-") || name.starts_with("bridge-")
 }
 
 /// An exclusive claim on one role of a network in an iceoryx2 domain (its

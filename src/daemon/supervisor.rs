@@ -24,6 +24,12 @@ pub struct LaunchOptions {
     /// Extra arguments per node name (`sensor/1`, `fusion/center`), e.g. fault
     /// injection in tests.
     pub extra_args: BTreeMap<String, Vec<String>>,
+    /// On a network split over hosts: start only this host's nodes, and its
+    /// bridge (`labelfuse bridge`, from `bin_dir`).
+    pub host: Option<String>,
+    /// Scan 0's wall-clock time (ms since the Unix epoch); every host of a
+    /// split network needs the same. Default: 300 ms from now.
+    pub epoch_ms: Option<u64>,
 }
 
 /// One node's life as seen by the supervisor.
@@ -78,6 +84,8 @@ struct Managed {
     child: Option<Child>,
     restart_at: Option<Instant>,
     is_fusion: bool,
+    /// A host's bridge: it runs until the host's nodes are done.
+    is_bridge: bool,
 }
 
 impl Managed {
@@ -87,6 +95,7 @@ impl Managed {
         args.extend(opts.extra_args.get(&name).cloned().unwrap_or_default());
         Self {
             is_fusion: program == "fusion-node",
+            is_bridge: name.starts_with("bridge/"),
             record: NodeRecord {
                 name,
                 ..Default::default()
@@ -171,10 +180,13 @@ pub enum SupervisorEvent<'a> {
 /// The nodes of a launch, fusion nodes first (so they subscribe before
 /// sensors publish), every sensor with the same scan-0 epoch.
 fn plan(net: &Network, opts: &LaunchOptions) -> Vec<Managed> {
-    let epoch_ms = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
-        + 300;
+    let epoch_ms = opts.epoch_ms.unwrap_or_else(|| {
+        SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_millis() as u64)
+            + 300
+    });
+    let here = |host: &Option<String>| opts.host.is_none() || host == &opts.host;
     let file = net.file.display().to_string();
     let mut common = vec!["--config".to_string(), file];
     if let Some(s) = opts.scans {
@@ -182,7 +194,19 @@ fn plan(net: &Network, opts: &LaunchOptions) -> Vec<Managed> {
     }
     common.extend(["--epoch-ms".into(), epoch_ms.to_string()]);
     let mut nodes: Vec<Managed> = Vec::new();
-    for f in &net.config.fusion {
+    if let Some(host) = &opts.host {
+        // First, so that the remote nodes' services are there when the
+        // local nodes look for their subscribers.
+        let args = vec![
+            "bridge".into(),
+            "--config".into(),
+            net.file.display().to_string(),
+            "--host".into(),
+            host.clone(),
+        ];
+        nodes.push(Managed::new(format!("bridge/{host}"), opts, "labelfuse", args));
+    }
+    for f in net.config.fusion.iter().filter(|f| here(&f.host)) {
         let mut args = common.clone();
         args.extend([
             "--id".into(),
@@ -192,7 +216,7 @@ fn plan(net: &Network, opts: &LaunchOptions) -> Vec<Managed> {
         ]);
         nodes.push(Managed::new(format!("fusion/{}", f.id), opts, "fusion-node", args));
     }
-    for s in &net.config.sensors {
+    for s in net.config.sensors.iter().filter(|s| here(&s.host)) {
         let mut args = common.clone();
         args.extend(["--id".into(), s.id.to_string()]);
         nodes.push(Managed::new(format!("sensor/{}", s.id), opts, "sensor-node", args));
@@ -292,8 +316,8 @@ fn stop_remaining(nodes: &mut [Managed]) -> std::io::Result<()> {
             }
             let status = c.wait()?;
             n.record.exits.push(describe(status));
-            // A sensor stopped by the supervisor after the fusion nodes
-            // finished has done its job; a fusion node stopped has not.
+            // A sensor (or bridge) stopped by the supervisor after the
+            // fusion nodes finished has done its job; a fusion node has not.
             n.record.succeeded = !n.is_fusion;
         }
     }
@@ -316,6 +340,7 @@ pub fn launch(
         .config
         .fusion
         .iter()
+        .filter(|f| opts.host.is_none() || f.host == opts.host)
         .map(|f| (f.id.as_str(), Tail::new(opts.out.join(format!("{}.jsonl", f.id)))))
         .collect();
     let mut follow = |on_event: &mut dyn FnMut(&SupervisorEvent)| {
@@ -346,19 +371,25 @@ pub fn launch(
             start_if_due(n, on_event);
             reap(n, net, report.interrupted, on_event)?;
         }
-        let fusion_running = nodes
-            .iter()
-            .any(|n| n.is_fusion && (n.child.is_some() || n.restart_at.is_some()));
-        let sensors_gone = nodes
-            .iter()
-            .filter(|n| !n.is_fusion)
-            .all(|n| n.child.is_none() && n.restart_at.is_none() && !n.record.succeeded);
+        let running = |n: &Managed| n.child.is_some() || n.restart_at.is_some();
+        let fusion_running = nodes.iter().any(|n| n.is_fusion && running(n));
+        let sensors = || nodes.iter().filter(|n| !n.is_fusion && !n.is_bridge);
+        // On a split network the fusion nodes have sensors elsewhere; a host
+        // without fusion nodes is done when its sensors are.
+        let sensors_gone = opts.host.is_none()
+            && sensors().all(|n| n.child.is_none() && n.restart_at.is_none() && !n.record.succeeded);
+        let has_fusion = nodes.iter().any(|n| n.is_fusion);
+        let done = if has_fusion {
+            !fusion_running
+        } else {
+            !sensors().any(running)
+        };
         if fusion_running && sensors_gone {
             report.sensors_gone = true;
             warn!("every sensor failed with no restart left: stopping the fusion nodes");
             on_event(&SupervisorEvent::SensorsGone);
         }
-        if !fusion_running || sensors_gone {
+        if done || sensors_gone {
             stop_remaining(&mut nodes)?;
             break;
         }

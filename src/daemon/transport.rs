@@ -38,7 +38,7 @@ pub fn termination_flag() -> Arc<AtomicBool> {
     Arc::clone(&TERMINATION)
 }
 
-fn terminated() -> bool {
+pub fn terminated() -> bool {
     TERMINATION.load(Ordering::SeqCst)
 }
 
@@ -104,6 +104,61 @@ pub fn unix_ns() -> u64 {
 }
 
 impl MessageHeader {
+    /// Bytes of [`MessageHeader::to_le_bytes`].
+    pub const WIRE_LEN: usize = 152;
+
+    /// The header as bytes for another host (little-endian, field by field
+    /// in declaration order), so that it crosses unchanged, MAC included.
+    pub fn to_le_bytes(&self) -> [u8; Self::WIRE_LEN] {
+        let mut out = [0u8; Self::WIRE_LEN];
+        let mut at = 0;
+        let mut put = |b: &[u8]| {
+            out[at..at + b.len()].copy_from_slice(b);
+            at += b.len();
+        };
+        put(&self.version.to_le_bytes());
+        put(&self.kind.to_le_bytes());
+        put(&self.network);
+        put(&self.sender);
+        put(&self.scan.to_le_bytes());
+        put(&self.checksum.to_le_bytes());
+        put(&self.scan_time.to_bits().to_le_bytes());
+        put(&self.payload_len.to_le_bytes());
+        put(&self.sent_ns.to_le_bytes());
+        put(&self.nonce.to_le_bytes());
+        put(&self.sequence.to_le_bytes());
+        put(&self.mac);
+        out
+    }
+
+    /// The header of [`MessageHeader::to_le_bytes`], or None when `bytes`
+    /// is shorter.
+    pub fn from_le_bytes(bytes: &[u8]) -> Option<Self> {
+        let bytes: &[u8; Self::WIRE_LEN] = bytes.get(..Self::WIRE_LEN)?.try_into().ok()?;
+        let mut at = 0;
+        let mut take = |n: usize| {
+            let b = &bytes[at..at + n];
+            at += n;
+            b
+        };
+        let u32_ = |b: &[u8]| u32::from_le_bytes(b.try_into().expect("4 bytes"));
+        let u64_ = |b: &[u8]| u64::from_le_bytes(b.try_into().expect("8 bytes"));
+        Some(Self {
+            version: u32_(take(4)),
+            kind: u32_(take(4)),
+            network: take(NAME_LEN).try_into().expect("a name"),
+            sender: take(NAME_LEN).try_into().expect("a name"),
+            scan: u32_(take(4)),
+            checksum: u32_(take(4)),
+            scan_time: f64::from_bits(u64_(take(8))),
+            payload_len: u64_(take(8)),
+            sent_ns: u64_(take(8)),
+            nonce: u64_(take(8)),
+            sequence: u64_(take(8)),
+            mac: take(32).try_into().expect("a MAC"),
+        })
+    }
+
     /// The header as the codec sees it.
     pub fn to_header(&self) -> Header {
         Header {
@@ -470,14 +525,28 @@ impl Outlet {
         Ok(())
     }
 
-    /// Sends raw bytes under a caller-made header (fault injection in tests:
-    /// a well-behaved node always uses [`Outlet::publish`]).
-    pub fn publish_raw(&self, header: MessageHeader, bytes: &[u8]) -> Result<(), IpcError> {
+    /// Sends raw bytes under a header made elsewhere: a message from another
+    /// host that a bridge forwards unchanged (its MAC intact), or a fault
+    /// injected by a test (a node always uses [`Outlet::publish`]).
+    pub fn publish_raw(&self, header: MessageHeader, bytes: &[u8]) -> Result<(), PublishError> {
+        self.forward(header, bytes, |_| Ok(()))
+    }
+
+    /// [`Outlet::publish_raw`] after `check` accepts the bytes where they
+    /// lie in shared memory (aligned, as a node reads them): a bridge's
+    /// check of a message from another host costs no extra copy.
+    pub fn forward(
+        &self,
+        header: MessageHeader,
+        bytes: &[u8],
+        check: impl FnOnce(&[u8]) -> Result<(), DecodeError>,
+    ) -> Result<(), PublishError> {
         let sample = self
             .publisher
             .loan_slice_uninit(bytes.len())
             .map_err(|e| err("loan", e))?;
         let mut sample = sample.write_from_slice(bytes);
+        check(sample.payload()).map_err(PublishError::Refused)?;
         *sample.user_header_mut() = header;
         sample.send().map_err(|e| err("send", e))?;
         self.notifier
@@ -581,9 +650,15 @@ impl Inlet {
     /// sent between the two is taken by the second pass, so its event can
     /// never be consumed while the sample is left waiting.
     pub fn drain_with(&self, mut f: impl FnMut(Header, &[u8])) -> Result<bool, IpcError> {
+        self.drain_raw(|header, bytes| f(header.to_header(), bytes))
+    }
+
+    /// [`Inlet::drain_with`] with the header as it lies in shared memory
+    /// (what a bridge forwards).
+    pub fn drain_raw(&self, mut f: impl FnMut(&MessageHeader, &[u8])) -> Result<bool, IpcError> {
         let mut take = || -> Result<(), IpcError> {
             while let Some(sample) = self.subscriber.receive().map_err(|e| err("receive", e))? {
-                f(sample.user_header().to_header(), sample.payload());
+                f(sample.user_header(), sample.payload());
             }
             Ok(())
         };

@@ -1,4 +1,5 @@
-//! Helpers of the process tests: a network file, and a rogue publisher.
+//! Helpers of the process tests: a network file, the check of a consensus
+//! file against the in-process estimates, and a rogue publisher.
 #![allow(dead_code)]
 
 pub mod rogue;
@@ -30,4 +31,23 @@ sensors = [1, 2, 3]
 "#,
         scenario.display()
     )
+}
+
+/// A consensus file's lines equal the in-process estimates, scan by scan:
+/// the same labels in the same order, states to 1e-9.
+pub fn assert_same_as_in_process(lines: &[serde_json::Value], expected: &[Vec<labelfuse::types::Estimate>]) {
+    assert_eq!(lines.len(), expected.len());
+    for (line, want) in lines.iter().zip(expected) {
+        let scan = line["scan"].as_u64().unwrap();
+        let got = line["tracks"].as_array().unwrap();
+        assert_eq!(got.len(), want.len(), "scan {scan}");
+        for (g, w) in got.iter().zip(want) {
+            let l = w.label.unwrap();
+            assert_eq!(g["label"], serde_json::json!([l.birth_scan, l.index]), "scan {scan}");
+            for d in 0..4 {
+                let x = g["x"][d].as_f64().unwrap();
+                assert!((x - w.state[d]).abs() <= 1e-9, "scan {scan}: {x} vs {}", w.state[d]);
+            }
+        }
+    }
 }

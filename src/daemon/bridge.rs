@@ -1,0 +1,374 @@
+//! `labelfuse bridge` (feature `hosts`): one host's end of the services
+//! that cross a host boundary ([`super::hosts::crossings`]), over one
+//! Zenoh session.
+//!
+//! - **Out**: for a service published on this host and read elsewhere, the
+//!   bridge subscribes locally only while Zenoh reports a matching remote
+//!   subscriber, and puts each message (header and payload, unchanged) on
+//!   the Zenoh key of the same name. A local publisher therefore waits for
+//!   (and lingers for) a remote reader exactly as for a local one.
+//! - **In**: for a service read on this host and published elsewhere, the
+//!   bridge declares its Zenoh subscriber only while a local node
+//!   subscribes, checks every message on arrival as a node would (format,
+//!   length bound, checksum, and the MAC on an authenticated network), and
+//!   publishes it on the local service, then raises the event itself, so a
+//!   wake-up never precedes its sample.
+//!
+//! A fusion node's consensus that crosses only for unpaced sensors, which
+//! follow its progress without waiting for it to subscribe, is read from
+//! the start instead, by a reader that holds no publisher up (the sensors
+//! lose nothing by missing its last messages).
+//!
+//! Zenoh puts with congestion control Block (nothing is dropped under
+//! load) and express (no batching delay). Within a host nothing goes
+//! through Zenoh. A dead remote node raises no event here: the fusion
+//! nodes' deadlines fuse the scans without it, as for a dead local one.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, mpsc};
+use std::time::{Duration, Instant};
+
+use tracing::{info, warn};
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+
+use super::hosts::{Crossing, HostConfig, crossings};
+use super::network::Network;
+use super::node::NodeError;
+use super::stats::Histogram;
+use super::transport::{self as ipc, Inlet, MessageHeader, Outlet, PublishError, Waiter};
+use super::wire::{self, SenderKind};
+
+/// How often the bridge looks at who subscribes, on either side.
+const PRESENCE_PERIOD: Duration = Duration::from_millis(20);
+
+/// Why the bridge could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    #[error("{0}")]
+    Config(String),
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    #[error(transparent)]
+    Ipc(#[from] ipc::IpcError),
+}
+
+fn zerr(context: &str, e: impl std::fmt::Display) -> BridgeError {
+    BridgeError::Zenoh(format!("{context}: {e}"))
+}
+
+/// What a bridge did, for its exit line.
+#[derive(Debug, Default)]
+pub struct BridgeReport {
+    pub sent: u64,
+    pub received: u64,
+    pub refused: u64,
+    /// One-way latency of the received messages (send on the other host to
+    /// published here), p50 and p99 in µs (meaningful when the hosts'
+    /// clocks agree).
+    pub latency_us: Option<(f64, f64)>,
+    /// Send on this host to put on Zenoh, p50 and p99 in µs.
+    pub pickup_us: Option<(f64, f64)>,
+}
+
+/// p50 and p99 of a histogram of ns, in µs.
+fn p50_p99_us(h: &Histogram) -> Option<(f64, f64)> {
+    h.quantile(0.5).zip(h.quantile(0.99)).map(|(a, b)| (a / 1e3, b / 1e3))
+}
+
+/// The Zenoh configuration of `host`: its file (if any), then the
+/// endpoints, peer mode and scouting of the network file on top.
+pub fn zenoh_config(net: &Network, host: &HostConfig) -> Result<zenoh::Config, BridgeError> {
+    let mut config = match &host.zenoh_config {
+        Some(p) => {
+            let path = net.file.parent().unwrap_or(std::path::Path::new(".")).join(p);
+            zenoh::Config::from_file(&path).map_err(|e| BridgeError::Config(format!("{}: {e}", path.display())))?
+        }
+        None => zenoh::Config::default(),
+    };
+    let json = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
+    let set = |config: &mut zenoh::Config, key: &str, value: &str| {
+        config
+            .insert_json5(key, value)
+            .map_err(|e| zerr(&format!("config {key}"), e))
+    };
+    set(&mut config, "mode", "\"peer\"")?;
+    set(&mut config, "listen/endpoints", &json(&host.listen))?;
+    set(&mut config, "connect/endpoints", &json(&host.connect))?;
+    set(
+        &mut config,
+        "scouting/multicast/enabled",
+        if host.multicast_scouting { "true" } else { "false" },
+    )?;
+    // A peer that is not up yet is retried, not given up on.
+    set(&mut config, "connect/timeout_ms", "-1")?;
+    set(&mut config, "connect/exit_on_failure", "false")?;
+    Ok(config)
+}
+
+/// The crossings this host sends and receives.
+fn split(net: &Network, host: &str) -> (Vec<Crossing>, Vec<Crossing>) {
+    crossings(&net.config)
+        .into_iter()
+        .filter(|c| c.from == host || c.to.contains(host))
+        .partition(|c| c.from == host)
+}
+
+/// Runs host `host`'s bridge until SIGINT/SIGTERM.
+pub fn run(net: &Network, host: &str) -> Result<BridgeReport, BridgeError> {
+    let Some(cfg) = net.config.hosts.iter().find(|h| h.name == host) else {
+        let names: Vec<&str> = net.config.hosts.iter().map(|h| h.name.as_str()).collect();
+        return Err(BridgeError::Config(format!(
+            "{}: no host {host:?} (its hosts: {})",
+            net.file.display(),
+            if names.is_empty() {
+                "none".into()
+            } else {
+                names.join(", ")
+            }
+        )));
+    };
+    let (outgoing, incoming) = split(net, host);
+    let session = zenoh::open(zenoh_config(net, cfg)?)
+        .wait()
+        .map_err(|e| zerr("open", e))?;
+    info!(
+        host,
+        out = outgoing.len(),
+        r#in = incoming.len(),
+        "bridge up: {}",
+        outgoing
+            .iter()
+            .map(|c| format!(
+                "{} -> {}",
+                c.service,
+                c.to.iter().cloned().collect::<Vec<_>>().join(",")
+            ))
+            .chain(incoming.iter().map(|c| format!("{} <- {}", c.service, c.from)))
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    let out = {
+        let (session, stop, net, host) = (session.clone(), stop.clone(), net.clone(), host.to_owned());
+        std::thread::Builder::new()
+            .name("bridge-out".into())
+            .spawn(move || send_loop(&net, &host, &session, &outgoing, &stop))
+            .map_err(|e| BridgeError::Config(format!("cannot start a thread: {e}")))?
+    };
+    let result = receive_loop(net, host, &session, &incoming);
+    stop.store(true, Ordering::Relaxed);
+    let sent = out
+        .join()
+        .unwrap_or_else(|_| Err(BridgeError::Config("the send thread panicked".into())));
+    let _ = session.close().wait();
+    let mut report = result?;
+    let (sent, pickup) = sent?;
+    report.sent = sent;
+    report.pickup_us = p50_p99_us(&pickup);
+    Ok(report)
+}
+
+/// One outgoing service: its Zenoh publisher, and the local subscriber
+/// held while a remote one matches.
+struct Out {
+    service: String,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    inlet: Option<Inlet>,
+    /// Subscribed locally only while a remote reader matches.
+    gated: bool,
+}
+
+/// Local messages to Zenoh: waits on the held subscribers' events and puts
+/// every waiting message as `header (MessageHeader::to_le_bytes) ‖ payload`.
+fn send_loop(
+    net: &Network,
+    host: &str,
+    session: &zenoh::Session,
+    crossings: &[Crossing],
+    stop: &AtomicBool,
+) -> Result<(u64, Histogram), BridgeError> {
+    let node = ipc::create_node(&net.config.domain, &format!("bridge-{host}-out"))?;
+    // Not a network node (see `node::is_network_node`): it holds no
+    // publisher up at exit.
+    let progress_node = ipc::create_node(&net.config.domain, &format!("progress-{host}-out"))?;
+    let mut outs = crossings
+        .iter()
+        .map(|c| {
+            let publisher = session
+                .declare_publisher(c.service.clone())
+                .congestion_control(CongestionControl::Block)
+                .express(true)
+                .wait()
+                .map_err(|e| zerr(&format!("publisher {}", c.service), e))?;
+            let inlet = (!c.to_fusion)
+                .then(|| Inlet::new(&progress_node, &c.service))
+                .transpose()?;
+            Ok(Out {
+                service: c.service.clone(),
+                publisher,
+                inlet,
+                gated: c.to_fusion,
+            })
+        })
+        .collect::<Result<Vec<_>, BridgeError>>()?;
+    let waiter = Waiter::new()?;
+    let mut message = Vec::new();
+    let (mut sent, mut pickup) = (0u64, Histogram::default());
+    let mut next_presence = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        if Instant::now() >= next_presence {
+            next_presence = Instant::now() + PRESENCE_PERIOD;
+            for o in outs.iter_mut().filter(|o| o.gated) {
+                let remote = o.publisher.matching_status().wait().is_ok_and(|m| m.matching());
+                if remote && o.inlet.is_none() {
+                    o.inlet = Some(Inlet::new(&node, &o.service)?);
+                    info!(service = o.service, "a remote reader: forwarding");
+                } else if !remote && o.inlet.is_some() {
+                    o.inlet = None;
+                    info!(service = o.service, "no remote reader: stopped forwarding");
+                }
+            }
+        }
+        let wait = next_presence.saturating_duration_since(Instant::now());
+        let active: Vec<&Inlet> = outs.iter().filter_map(|o| o.inlet.as_ref()).collect();
+        let go_on = if active.is_empty() {
+            ipc::sleep(&node, wait)
+        } else {
+            let _guards = waiter.attach(&active)?;
+            waiter.wait(wait)?
+        };
+        drop(active);
+        if !go_on {
+            break;
+        }
+        for o in &outs {
+            let Some(inlet) = &o.inlet else { continue };
+            let mut failed = None;
+            inlet.drain_raw(|header, payload| {
+                message.clear();
+                message.extend_from_slice(&header.to_le_bytes());
+                message.extend_from_slice(payload);
+                match o.publisher.put(message.as_slice()).wait() {
+                    Ok(()) => {
+                        sent += 1;
+                        pickup.record(ipc::unix_ns().saturating_sub(header.sent_ns));
+                    }
+                    Err(e) => failed = Some(zerr(&format!("put {}", o.service), e)),
+                }
+            })?;
+            if let Some(e) = failed {
+                return Err(e);
+            }
+        }
+    }
+    Ok((sent, pickup))
+}
+
+/// One incoming service: the local publisher, and the Zenoh subscriber
+/// declared while a local node subscribes.
+struct In {
+    service: String,
+    outlet: Outlet,
+    subscriber: Option<zenoh::pubsub::Subscriber<()>>,
+    /// Subscribed on Zenoh only while a local node subscribes; otherwise
+    /// (progress for unpaced sensors) from the start.
+    gated: bool,
+}
+
+/// Zenoh to local messages: every message is checked as a node checks it,
+/// then published with its header unchanged.
+fn receive_loop(
+    net: &Network,
+    host: &str,
+    session: &zenoh::Session,
+    crossings: &[Crossing],
+) -> Result<BridgeReport, BridgeError> {
+    let cfg = &net.config;
+    let node = ipc::create_node(&cfg.domain, &format!("bridge-{host}-in"))?;
+    let sender = format!("bridge-{host}");
+    let mut ins = crossings
+        .iter()
+        .map(|c| {
+            let outlet = Outlet::new(
+                &node,
+                &c.service,
+                &cfg.name,
+                SenderKind::Fusion,
+                &sender,
+                (256 * 1024).min(cfg.max_message_bytes as usize),
+                None,
+            )?;
+            Ok(In {
+                service: c.service.clone(),
+                outlet,
+                subscriber: None,
+                gated: c.to_fusion,
+            })
+        })
+        .collect::<Result<Vec<_>, BridgeError>>()?;
+    let (tx, rx) = mpsc::channel::<(usize, zenoh::sample::Sample)>();
+    let mut report = BridgeReport::default();
+    let mut latency = Histogram::default();
+    let mut next_presence = Instant::now();
+    loop {
+        if Instant::now() >= next_presence {
+            next_presence = Instant::now() + PRESENCE_PERIOD;
+            for (i, x) in ins.iter_mut().enumerate() {
+                let local = !x.gated || x.outlet.subscribers() > 0;
+                if local && x.subscriber.is_none() {
+                    let tx = tx.clone();
+                    let sub = session
+                        .declare_subscriber(x.service.clone())
+                        .callback(move |sample| {
+                            let _ = tx.send((i, sample));
+                        })
+                        .wait()
+                        .map_err(|e| zerr(&format!("subscriber {}", x.service), e))?;
+                    x.subscriber = Some(sub);
+                    info!(service = x.service, "a local reader: receiving");
+                } else if !local && let Some(sub) = x.subscriber.take() {
+                    let _ = sub.undeclare().wait();
+                    info!(service = x.service, "no local reader: stopped receiving");
+                }
+            }
+        }
+        if ipc::terminated() {
+            break;
+        }
+        let wait = next_presence.saturating_duration_since(Instant::now());
+        let Ok((i, sample)) = rx.recv_timeout(wait) else {
+            continue;
+        };
+        let bytes = sample.payload().to_bytes();
+        let x = &ins[i];
+        match forward(net, x, &bytes) {
+            Ok(sent_ns) => {
+                report.received += 1;
+                latency.record(ipc::unix_ns().saturating_sub(sent_ns));
+            }
+            Err(why) => {
+                report.refused += 1;
+                warn!(service = x.service, "refused a message from another host: {why}");
+            }
+        }
+    }
+    report.latency_us = p50_p99_us(&latency);
+    Ok(report)
+}
+
+/// Checks one message from Zenoh and publishes it locally; its send time.
+fn forward(net: &Network, x: &In, bytes: &[u8]) -> Result<u64, String> {
+    let header = MessageHeader::from_le_bytes(bytes).ok_or("shorter than a header")?;
+    let payload = &bytes[MessageHeader::WIRE_LEN..];
+    let max = net.config.max_message_bytes;
+    let key = net.auth_key.as_ref();
+    let check = |b: &[u8]| wire::view_authenticated(&header.to_header(), b, max, key).map(|_| ());
+    x.outlet.forward(header, payload, check).map_err(|e| match e {
+        PublishError::Refused(why) => why.to_string(),
+        PublishError::Ipc(e) => e.to_string(),
+    })?;
+    Ok(header.sent_ns)
+}

@@ -1,0 +1,328 @@
+//! A network split over two hosts: each host is a network namespace with
+//! its own /dev/shm and iceoryx2 directory (so its nodes share memory only
+//! with each other), the two joined by a veth pair with test addresses
+//! inside them only. Sensors 1 and 2 run on host A; sensor 3 and the fusion
+//! node on host B; each host's bridge carries what crosses over Zenoh.
+//!
+//! Needs root and `ip netns` (CI runs as root); otherwise each test says it
+//! is skipped and why. Every wait is bounded, and the namespaces are
+//! deleted at the end even when a test fails.
+#![cfg(feature = "hosts")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use labelfuse::daemon::network::Network;
+use labelfuse::eval::{Method, run_methods, simulate_run};
+
+mod support;
+use support::assert_same_as_in_process;
+
+const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
+
+/// Two network namespaces joined by a veth pair, removed on drop.
+struct Hosts {
+    a: String,
+    b: String,
+    veth_a: String,
+    addr_a: String,
+    addr_b: String,
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let o = Command::new("ip").args(args).output().map_err(|e| format!("ip: {e}"))?;
+    if o.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&o.stderr).trim()
+        ))
+    }
+}
+
+impl Hosts {
+    /// The pair for test `n`, or why it cannot be made here.
+    fn new(n: u32) -> Result<Self, String> {
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } != 0 {
+            return Err("not root: network namespaces need root".into());
+        }
+        let tag = format!("lf{}{n}", std::process::id() % 100_000);
+        let subnet = 10 + (std::process::id() % 200) as u8 + n as u8;
+        let hosts = Self {
+            a: format!("{tag}a"),
+            b: format!("{tag}b"),
+            veth_a: format!("{tag}a0"),
+            addr_a: format!("10.97.{subnet}.1"),
+            addr_b: format!("10.97.{subnet}.2"),
+        };
+        let veth_b = format!("{tag}b0");
+        ip(&["netns", "add", &hosts.a])?;
+        ip(&["netns", "add", &hosts.b])?;
+        ip(&["link", "add", &hosts.veth_a, "type", "veth", "peer", "name", &veth_b])?;
+        ip(&["link", "set", &hosts.veth_a, "netns", &hosts.a])?;
+        ip(&["link", "set", &veth_b, "netns", &hosts.b])?;
+        for (ns, dev, addr) in [
+            (&hosts.a, &hosts.veth_a, &hosts.addr_a),
+            (&hosts.b, &veth_b, &hosts.addr_b),
+        ] {
+            ip(&["-n", ns, "addr", "add", &format!("{addr}/24"), "dev", dev])?;
+            ip(&["-n", ns, "link", "set", dev, "up"])?;
+            ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(hosts)
+    }
+
+    /// `labelfuse args…` on host `ns`, with its own /dev/shm, iceoryx2
+    /// directory and temporary directory (`tmp`, for the nodes' claims).
+    fn labelfuse(&self, ns: &str, tmp: &Path, args: &[&str]) -> Command {
+        std::fs::create_dir_all(tmp).unwrap();
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns, "sh", "-c"])
+            .arg(
+                "mount -t tmpfs tmpfs /dev/shm && mkdir -p /tmp/iceoryx2 && \
+                 mount -t tmpfs tmpfs /tmp/iceoryx2 && exec \"$0\" \"$@\"",
+            )
+            .arg(LABELFUSE)
+            .args(args)
+            .env("TMPDIR", tmp)
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        c
+    }
+
+    /// Takes host A's end of the link down or up.
+    fn link(&self, up: bool) {
+        ip(&[
+            "-n",
+            &self.a,
+            "link",
+            "set",
+            &self.veth_a,
+            if up { "up" } else { "down" },
+        ])
+        .unwrap();
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        // Deleting a namespace deletes its end of the veth pair, and so both.
+        let _ = ip(&["netns", "del", &self.a]);
+        let _ = ip(&["netns", "del", &self.b]);
+    }
+}
+
+/// The split scenario-2 network: sensors 1 and 2 on A, sensor 3 and the
+/// fusion node `center` on B, B connecting to A's endpoint.
+fn split_network(dir: &Path, hosts: &Hosts, keys: &str) -> PathBuf {
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
+    let text = format!(
+        r#"name = "s2split"
+scenario = "{}"
+restart = "never"
+domain = "lfhosts_"
+{keys}
+
+[[hosts]]
+name = "A"
+listen = ["tcp/{}:7447"]
+
+[[hosts]]
+name = "B"
+connect = ["tcp/{}:7447"]
+
+[[sensors]]
+id = 1
+host = "A"
+[[sensors]]
+id = 2
+host = "A"
+[[sensors]]
+id = 3
+host = "B"
+
+[[fusion]]
+id = "center"
+sensors = [1, 2, 3]
+host = "B"
+"#,
+        scenario.display(),
+        hosts.addr_a,
+        hosts.addr_a
+    );
+    let file = dir.join("net.toml");
+    std::fs::write(&file, text).unwrap();
+    file
+}
+
+/// Waits for a child at most `bound`, killing it after.
+fn finish(mut child: Child, bound: Duration) -> Output {
+    let end = Instant::now() + bound;
+    while child.try_wait().unwrap().is_none() && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if child.try_wait().unwrap().is_none() {
+        let _ = child.kill();
+    }
+    child.wait_with_output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn read_lines(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn contributors(line: &serde_json::Value) -> Vec<String> {
+    line["contributors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap().to_string())
+        .collect()
+}
+
+/// Starts both hosts' `launch` (B first: it connects to A) and waits for
+/// both; `during` runs while they do.
+fn run_split(hosts: &Hosts, dir: &Path, net: &Path, extra: &[&str], during: impl FnOnce()) -> (Output, Output) {
+    let cfg = net.to_str().unwrap();
+    let launch = |ns: &str, host: &str| {
+        let out = dir.join(format!("out{host}"));
+        let mut args = vec![
+            "launch",
+            "--config",
+            cfg,
+            "--host",
+            host,
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        hosts
+            .labelfuse(ns, &dir.join(format!("tmp{host}")), &args)
+            .spawn()
+            .unwrap()
+    };
+    let b = launch(&hosts.b, "B");
+    let a = launch(&hosts.a, "A");
+    during();
+    let a = finish(a, Duration::from_secs(60));
+    let b = finish(b, Duration::from_secs(60));
+    (a, b)
+}
+
+macro_rules! hosts_or_skip {
+    ($n:expr) => {
+        match Hosts::new($n) {
+            Ok(h) => h,
+            Err(why) => {
+                eprintln!("skipped: {why}");
+                return;
+            }
+        }
+    };
+}
+
+/// Split over two hosts, the unpaced scenario-2 network gives exactly the
+/// consensus of the in-process evaluation (so, of one host), to 1e-9, every
+/// scan fused from all three sensors; the sensors on A follow the fusion
+/// node's progress across the link (a window of 16 scans makes them wait
+/// for it), and nothing is refused on the way.
+#[test]
+fn a_network_split_over_two_hosts_fuses_as_on_one() {
+    let hosts = hosts_or_skip!(0);
+    let dir = tempfile::tempdir().unwrap();
+    let net = split_network(
+        dir.path(),
+        &hosts,
+        "scan_period_ms = 0\ndeadline_ms = 2000\nscan_window = 16",
+    );
+    let network = Network::load(&net).unwrap();
+    let t0 = Instant::now();
+    let (a, b) = run_split(&hosts, dir.path(), &net, &[], || {});
+    eprintln!("split run: {:.2} s", t0.elapsed().as_secs_f64());
+    assert!(a.status.success(), "host A: {}", text(&a));
+    assert!(b.status.success(), "host B: {}", text(&b));
+    let lines = read_lines(&dir.path().join("outB/center.jsonl"));
+    assert_eq!(lines.len(), 65, "{}", text(&b));
+    assert!(lines.iter().all(|l| contributors(l).len() == 3), "{}", text(&b));
+    let data = simulate_run(&network.scenario, 0);
+    let expected = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
+    assert_same_as_in_process(&lines, &expected.methods[&Method::GciLsm]);
+    // Host A has no fusion node: it writes no consensus.
+    assert!(!dir.path().join("outA/center.jsonl").exists());
+    let (ta, tb) = (text(&a), text(&b));
+    assert!(ta.contains("bridge A: 130 messages sent"), "{ta}");
+    assert!(tb.contains("130 received, 0 refused"), "{tb}");
+}
+
+/// A cut link (host A's end down for a second) is a dead pair of sensors
+/// to the fusion node: the scans go on, fused from sensor 3 alone within
+/// their deadline, and once the link is back they are fused from all three
+/// again. Paced at 100 ms, both hosts with the same scan-0 time.
+#[test]
+fn a_cut_link_is_fused_around_and_rejoined() {
+    let hosts = hosts_or_skip!(1);
+    let dir = tempfile::tempdir().unwrap();
+    let net = split_network(dir.path(), &hosts, "scan_period_ms = 100\ndeadline_ms = 60\nscans = 40");
+    let epoch = SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_millis() as u64 + 2500;
+    let epoch = epoch.to_string();
+    let consensus = dir.path().join("outB/center.jsonl");
+    let (a, b) = run_split(&hosts, dir.path(), &net, &["--epoch-ms", &epoch], || {
+        // Cut after scan 10 has been fused from every sensor.
+        let end = Instant::now() + Duration::from_secs(20);
+        while Instant::now() < end
+            && read_lines(&consensus)
+                .iter()
+                .filter(|l| l["scan"].as_u64() >= Some(10))
+                .count()
+                == 0
+        {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        hosts.link(false);
+        std::thread::sleep(Duration::from_millis(1000));
+        hosts.link(true);
+    });
+    let (ta, tb) = (text(&a), text(&b));
+    assert!(b.status.success(), "host B: {tb}");
+    assert!(a.status.success(), "host A: {ta}");
+    let lines = read_lines(&consensus);
+    assert_eq!(lines.len(), 40, "{tb}");
+    let alone: Vec<u64> = lines
+        .iter()
+        .filter(|l| contributors(l) == ["sensor/3"])
+        .map(|l| l["scan"].as_u64().unwrap())
+        .collect();
+    assert!(alone.len() >= 5, "scans fused from sensor 3 alone: {alone:?}\n{tb}");
+    assert!(alone.iter().all(|&k| k > 10), "{alone:?}");
+    let last_alone = *alone.last().unwrap();
+    let rejoined: Vec<u64> = lines
+        .iter()
+        .filter(|l| l["scan"].as_u64().unwrap() > last_alone && contributors(l).len() == 3)
+        .map(|l| l["scan"].as_u64().unwrap())
+        .collect();
+    assert!(
+        rejoined.len() >= 5,
+        "scans fused from all three after the cut: {rejoined:?}\n{tb}"
+    );
+    for line in tb.lines().chain(ta.lines()).filter(|l| l.starts_with("bridge ")) {
+        eprintln!("{line}");
+    }
+}

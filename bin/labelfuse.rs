@@ -1,6 +1,7 @@
 //! `labelfuse`: the command-line front end. A thin shell: arguments are
 //! parsed and validated here, everything else is a library call.
 
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -15,7 +16,7 @@ use std::sync::atomic::AtomicBool;
 
 use labelfuse::daemon::network::Network;
 use labelfuse::daemon::supervisor::SupervisorEvent;
-use labelfuse::daemon::{consensus_log, listen as consensus, producer, supervisor, transport};
+use labelfuse::daemon::{consensus_log, hosts, listen as consensus, producer, supervisor, transport};
 use labelfuse::eval::{self, Evaluation, Method, Scenario};
 use labelfuse::io::config::{self as scenario_file, ConfigError};
 use labelfuse::io::{generate, recording, report};
@@ -566,8 +567,9 @@ fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: &str, 
 
 fn check(config: &Path) -> Result<()> {
     let text = scenario_file::read_file(config)?;
-    let result = if scenario_file::looks_like_network(&text) {
-        Network::from_toml(&text, config).map(|n| {
+    let result =
+        if scenario_file::looks_like_network(&text) {
+            Network::from_toml(&text, config).map(|n| {
             let fed = producer::fed_sensors(&n);
             let pace = if fed.len() == n.config.sensors.len() {
                 "paced by their producers".to_string()
@@ -576,26 +578,32 @@ fn check(config: &Path) -> Result<()> {
             } else {
                 format!("every {} ms", n.config.scan_period_ms)
             };
-            format!(
+            let mut line = format!(
                 "network `{}`: {} sensor nodes ({} fed by their measurement service), {} fusion nodes, {} scans {pace}",
                 n.config.name,
                 n.config.sensors.len(),
                 fed.len(),
                 n.config.fusion.len(),
                 n.scans(),
-            )
+            );
+            if !n.config.hosts.is_empty() {
+                let _ = write!(line, "; on {} hosts: {}", n.config.hosts.len(), hosts::placement(&n.config));
+                let crossing = hosts::crossings(&n.config);
+                let _ = write!(line, "; {} services cross hosts", crossing.len());
+            }
+            line
         })
-    } else {
-        scenario_file::parse_scenario(&text, config).map(|s: Scenario| {
-            format!(
-                "scenario `{}`, {} sensors, {} targets, {} scans",
-                s.name,
-                s.sensors.len(),
-                s.targets.len(),
-                s.scans
-            )
-        })
-    };
+        } else {
+            scenario_file::parse_scenario(&text, config).map(|s: Scenario| {
+                format!(
+                    "scenario `{}`, {} sensors, {} targets, {} scans",
+                    s.name,
+                    s.sensors.len(),
+                    s.targets.len(),
+                    s.scans
+                )
+            })
+        };
     match result {
         Ok(summary) => {
             println!("{}: ok ({summary})", config.display());

@@ -117,9 +117,18 @@ impl Drop for Hosts {
     }
 }
 
+/// A network key (32 bytes, mode 0600) in `dir`, every byte `byte`.
+fn key_file(dir: &Path, byte: u8) {
+    use std::os::unix::fs::PermissionsExt;
+    let key = dir.join("network.key");
+    std::fs::write(&key, [byte; 32]).unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+}
+
 /// The split scenario-2 network: sensors 1 and 2 on A, sensor 3 and the
 /// fusion node `center` on B, B connecting to A's endpoint.
 fn split_network(dir: &Path, hosts: &Hosts, keys: &str) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
     let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
     let text = format!(
         r#"name = "s2split"
@@ -200,9 +209,14 @@ fn contributors(line: &serde_json::Value) -> Vec<String> {
 /// Starts both hosts' `launch` (B first: it connects to A) and waits for
 /// both; `during` runs while they do.
 fn run_split(hosts: &Hosts, dir: &Path, net: &Path, extra: &[&str], during: impl FnOnce()) -> (Output, Output) {
-    let cfg = net.to_str().unwrap();
+    run_hosts(hosts, dir, [net, net], extra, during)
+}
+
+/// [`run_split`] with each host's own copy of the network file (A's, B's).
+fn run_hosts(hosts: &Hosts, dir: &Path, nets: [&Path; 2], extra: &[&str], during: impl FnOnce()) -> (Output, Output) {
     let launch = |ns: &str, host: &str| {
         let out = dir.join(format!("out{host}"));
+        let cfg = nets[usize::from(host == "B")].to_str().unwrap();
         let mut args = vec![
             "launch",
             "--config",
@@ -243,16 +257,15 @@ macro_rules! hosts_or_skip {
 /// consensus of the in-process evaluation (so, of one host), to 1e-9, every
 /// scan fused from all three sensors; the sensors on A follow the fusion
 /// node's progress across the link (a window of 16 scans makes them wait
-/// for it), and nothing is refused on the way.
+/// for it), and nothing is refused on the way: the messages keep their MAC
+/// end to end (the network has a key).
 #[test]
 fn a_network_split_over_two_hosts_fuses_as_on_one() {
     let hosts = hosts_or_skip!(0);
     let dir = tempfile::tempdir().unwrap();
-    let net = split_network(
-        dir.path(),
-        &hosts,
-        "scan_period_ms = 0\ndeadline_ms = 2000\nscan_window = 16",
-    );
+    key_file(dir.path(), 7);
+    let keys = "scan_period_ms = 0\ndeadline_ms = 2000\nscan_window = 16\nauth_key_file = \"network.key\"";
+    let net = split_network(dir.path(), &hosts, keys);
     let network = Network::load(&net).unwrap();
     let t0 = Instant::now();
     let (a, b) = run_split(&hosts, dir.path(), &net, &[], || {});
@@ -325,4 +338,27 @@ fn a_cut_link_is_fused_around_and_rejoined() {
     for line in tb.lines().chain(ta.lines()).filter(|l| l.starts_with("bridge ")) {
         eprintln!("{line}");
     }
+}
+
+/// A host whose messages do not carry the network's MAC (its key differs)
+/// is refused at the other host's bridge, message by message, as a forged
+/// shared-memory message would be at a node: the fusion node never sees
+/// them and fuses sensor 3 alone, every scan.
+#[test]
+fn a_host_with_another_key_is_refused_at_the_bridge() {
+    let hosts = hosts_or_skip!(2);
+    let dir = tempfile::tempdir().unwrap();
+    let keys = "scan_period_ms = 0\ndeadline_ms = 100\nscans = 12\nauth_key_file = \"network.key\"";
+    let (da, db) = (dir.path().join("a"), dir.path().join("b"));
+    let (na, nb) = (split_network(&da, &hosts, keys), split_network(&db, &hosts, keys));
+    key_file(&da, 1);
+    key_file(&db, 2);
+    let (a, b) = run_hosts(&hosts, dir.path(), [&na, &nb], &[], || {});
+    let (ta, tb) = (text(&a), text(&b));
+    assert!(b.status.success(), "host B: {tb}");
+    let lines = read_lines(&dir.path().join("outB/center.jsonl"));
+    assert_eq!(lines.len(), 12, "{tb}");
+    assert!(lines.iter().all(|l| contributors(l) == ["sensor/3"]), "{tb}");
+    assert!(tb.contains("refused a message from another host"), "{tb}");
+    assert!(tb.contains("0 received, 24 refused"), "{tb}\n{ta}");
 }

@@ -35,6 +35,7 @@ fn every_bundled_network_loads() {
         "scenario2.toml",
         "scenario2-pbp.toml",
         "scenario2-chain.toml",
+        "scenario2-hosts.toml",
     ] {
         let net = bundled(name);
         assert!(net.scans() > 0, "{name}");
@@ -149,4 +150,156 @@ fn the_key_file_is_checked() {
     assert_eq!(Network::load(&file).unwrap().auth_key, Some([1; 32]));
     std::fs::remove_file(&key).unwrap();
     refused("No such file");
+}
+
+/// A network file with hosts, from its `[[hosts]]` and node lines (the
+/// scenario-2 scenario, given by its absolute path).
+fn split(dir: &Path, top: &str, body: &str) -> Result<Network, Vec<labelfuse::io::config::Problem>> {
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/scenarios/scenario2.toml");
+    let file = dir.join("net.toml");
+    std::fs::write(
+        &file,
+        format!("name = \"n\"\nscenario = \"{}\"\n{top}\n{body}", scenario.display()),
+    )
+    .unwrap();
+    Network::load(&file).map_err(|e| e.problems())
+}
+
+const TWO_HOSTS: &str = "[[hosts]]\nname = \"A\"\nlisten = [\"tcp/10.0.0.1:7447\"]\n\
+                         [[hosts]]\nname = \"B\"\nconnect = [\"tcp/10.0.0.1:7447\"]\n";
+
+/// What crosses hosts follows the graph: a sensor's posterior to the host of
+/// a fusion node that fuses it, a consensus to the host of a fusion node
+/// that takes it, and (unpaced) to the hosts of the sensors that follow its
+/// progress, flagged as such; nothing within a host. Each publisher waits
+/// for its local readers and one bridge for all its remote ones.
+#[test]
+fn only_what_crosses_a_host_boundary_goes_over_the_bridge() {
+    let net = bundled("scenario2-hosts.toml");
+    let crossing = labelfuse::daemon::hosts::crossings(&net.config);
+    let got: Vec<(&str, &str, Vec<&str>, bool)> = crossing
+        .iter()
+        .map(|c| {
+            (
+                c.service.as_str(),
+                c.from.as_str(),
+                c.to.iter().map(String::as_str).collect(),
+                c.to_fusion,
+            )
+        })
+        .collect();
+    assert_eq!(
+        got,
+        vec![
+            (
+                "labelfuse/scenario2-hosts/sensor/1/posterior",
+                "mast",
+                vec!["cabinet"],
+                true
+            ),
+            (
+                "labelfuse/scenario2-hosts/sensor/2/posterior",
+                "mast",
+                vec!["cabinet"],
+                true
+            ),
+        ]
+    );
+    assert_eq!(
+        (net.listeners_of_sensor(1), net.listeners_of_sensor(3)),
+        (1, 1),
+        "the bridge, and the local fusion node"
+    );
+
+    // The chain split: left (sensors 1, 2) on A, top (sensor 3 and left) on B,
+    // unpaced, with sensor 1 read by both fusion nodes.
+    let dir = tempfile::tempdir().unwrap();
+    let body = "[[sensors]]\nid = 1\nhost = \"A\"\n[[sensors]]\nid = 2\nhost = \"A\"\n[[sensors]]\nid = 3\nhost = \"B\"\n\
+                [[fusion]]\nid = \"left\"\nsensors = [1, 2]\nhost = \"A\"\n\
+                [[fusion]]\nid = \"top\"\nsensors = [1, 3]\nfusion_inputs = [\"left\"]\nhost = \"B\"\n";
+    let net = split(dir.path(), &format!("scan_period_ms = 0\n{TWO_HOSTS}"), body).unwrap();
+    let got: Vec<(String, String, bool)> = labelfuse::daemon::hosts::crossings(&net.config)
+        .into_iter()
+        .map(|c| {
+            (
+                c.service,
+                format!("{}->{}", c.from, c.to.into_iter().collect::<Vec<_>>().join(",")),
+                c.to_fusion,
+            )
+        })
+        .collect();
+    assert_eq!(
+        got,
+        vec![
+            ("labelfuse/n/fusion/left/consensus".into(), "A->B".into(), true),
+            ("labelfuse/n/fusion/top/consensus".into(), "B->A".into(), false),
+            ("labelfuse/n/sensor/1/posterior".into(), "A->B".into(), true),
+        ]
+    );
+    // Sensor 1: `left` here and the bridge for `top`; `left`: the bridge.
+    assert_eq!(net.listeners_of_sensor(1), 2);
+    assert_eq!(net.listeners_of_sensor(3), 1);
+    assert_eq!(net.listeners_of_fusion("left"), 1);
+    assert_eq!(net.listeners_of_fusion("top"), 0);
+    assert_eq!(
+        net.fusion_on(Some("B")).map(|f| f.id.as_str()).collect::<Vec<_>>(),
+        ["top"]
+    );
+    assert_eq!(net.fusion_on(None).count(), 2);
+}
+
+/// Every placement mistake is named with its key: a node without a host
+/// once there are hosts, a host key without `[[hosts]]`, an unknown or
+/// duplicate host, an endpoint that is not `tcp/<address>:<port>`, and a
+/// crossing between two hosts neither of which connects to the other.
+#[test]
+fn placements_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let nodes = |h1: &str, h3: &str| {
+        format!(
+            "[[sensors]]\nid = 1\n{h1}\n[[sensors]]\nid = 3\nhost = \"B\"\n[[fusion]]\nid = \"c\"\nsensors = [1, 3]\n{h3}\n"
+        )
+    };
+    let refused = |top: &str, body: &str, path: &str, needle: &str| {
+        let problems = split(dir.path(), top, body)
+            .err()
+            .unwrap_or_else(|| panic!("accepted: {top}\n{body}"));
+        assert!(
+            problems.iter().any(|p| p.path == path && p.message.contains(needle)),
+            "{path}: {needle}\n{problems:?}"
+        );
+    };
+    let ok = nodes("host = \"A\"", "host = \"B\"");
+    assert!(split(dir.path(), TWO_HOSTS, &ok).is_ok());
+    refused(
+        TWO_HOSTS,
+        &nodes("", "host = \"B\""),
+        "sensors[0].host",
+        "sensor 1 names no host",
+    );
+    refused(
+        TWO_HOSTS,
+        &nodes("host = \"C\"", "host = \"B\""),
+        "sensors[0].host",
+        "unknown host \"C\"",
+    );
+    refused(
+        "",
+        &nodes("host = \"A\"", "host = \"B\""),
+        "sensors[0].host",
+        "the network has no [[hosts]]",
+    );
+    let twice = format!("{TWO_HOSTS}[[hosts]]\nname = \"A\"\n");
+    refused(&twice, &ok, "hosts[2].name", "duplicate host \"A\"");
+    let bad = TWO_HOSTS.replace("tcp/10.0.0.1:7447\"]\n[[hosts]]", "udp/10.0.0.1:7447\"]\n[[hosts]]");
+    refused(&bad, &ok, "hosts[0].listen[0]", "expected a Zenoh TCP endpoint");
+    let apart = "[[hosts]]\nname = \"A\"\nlisten = [\"tcp/10.0.0.1:7447\"]\n[[hosts]]\nname = \"B\"\nlisten = [\"tcp/10.0.0.2:7447\"]\n";
+    refused(
+        apart,
+        &ok,
+        "hosts",
+        "crosses between hosts \"A\" and \"B\", but neither connects to an endpoint the other listens on",
+    );
+    // On one host, nothing needs a link.
+    assert!(split(dir.path(), apart, &nodes("host = \"B\"", "host = \"B\"")).is_ok());
 }

@@ -556,3 +556,44 @@ fn a_statistics_record_round_trips_and_is_checked() {
         Err(DecodeError::SenderKind)
     ));
 }
+
+/// The header crosses hosts as little-endian fields in declaration order:
+/// on a little-endian machine that is exactly its `#[repr(C)]` memory (it
+/// has no padding), and it comes back field for field; a short buffer is
+/// refused.
+#[test]
+fn a_header_crosses_hosts_unchanged() {
+    use labelfuse::daemon::transport::MessageHeader;
+    assert_eq!(std::mem::size_of::<MessageHeader>(), MessageHeader::WIRE_LEN);
+    use rand::{Rng, RngExt as _};
+    let mut rng = rand::rng();
+    for _ in 0..100 {
+        let mut h = MessageHeader {
+            version: rng.random(),
+            kind: rng.random(),
+            scan: rng.random(),
+            checksum: rng.random(),
+            scan_time: rng.random::<f64>() * 1e6,
+            payload_len: rng.random(),
+            sent_ns: rng.random(),
+            nonce: rng.random(),
+            sequence: rng.random(),
+            ..MessageHeader::default()
+        };
+        rng.fill(&mut h.network[..]);
+        rng.fill(&mut h.sender[..]);
+        rng.fill(&mut h.mac[..]);
+        let bytes = h.to_le_bytes();
+        if cfg!(target_endian = "little") {
+            // SAFETY: a plain-old-data repr(C) struct read as its bytes.
+            let memory = unsafe {
+                std::slice::from_raw_parts((&h as *const MessageHeader).cast::<u8>(), MessageHeader::WIRE_LEN)
+            };
+            assert_eq!(&bytes[..], memory);
+        }
+        let back = MessageHeader::from_le_bytes(&bytes).unwrap();
+        assert_eq!(back.to_le_bytes(), bytes);
+        assert_eq!(back.to_header(), h.to_header());
+        assert!(MessageHeader::from_le_bytes(&bytes[..MessageHeader::WIRE_LEN - 1]).is_none());
+    }
+}

@@ -65,6 +65,42 @@ pub fn local_subscribers<'a>(host: Option<&str>, readers: impl Iterator<Item = &
     here + usize::from(away)
 }
 
+/// Which nodes run where: `mast: sensors 1, 2; cabinet: sensor 3, fusion center`.
+pub fn placement(cfg: &NetworkConfig) -> String {
+    let mut parts = Vec::new();
+    for h in &cfg.hosts {
+        let here = |host: &Option<String>| host.as_deref() == Some(h.name.as_str());
+        let sensors: Vec<String> = cfg
+            .sensors
+            .iter()
+            .filter(|s| here(&s.host))
+            .map(|s| s.id.to_string())
+            .collect();
+        let fusion: Vec<&str> = cfg
+            .fusion
+            .iter()
+            .filter(|f| here(&f.host))
+            .map(|f| f.id.as_str())
+            .collect();
+        let mut nodes = Vec::new();
+        if !sensors.is_empty() {
+            nodes.push(format!(
+                "sensor{} {}",
+                if sensors.len() > 1 { "s" } else { "" },
+                sensors.join(", ")
+            ));
+        }
+        if !fusion.is_empty() {
+            nodes.push(format!("fusion {}", fusion.join(", ")));
+        }
+        if nodes.is_empty() {
+            nodes.push("no node".into());
+        }
+        parts.push(format!("{}: {}", h.name, nodes.join(", ")));
+    }
+    parts.join("; ")
+}
+
 /// The host of sensor `id` and of fusion node `id` (None on one host).
 fn sensor_host(cfg: &NetworkConfig, id: u32) -> Option<&str> {
     cfg.sensors.iter().find(|s| s.id == id)?.host.as_deref()

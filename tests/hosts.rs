@@ -285,15 +285,21 @@ fn a_network_split_over_two_hosts_fuses_as_on_one() {
     assert!(tb.contains("130 received, 0 refused"), "{tb}");
 }
 
-/// A cut link (host A's end down for a second) is a dead pair of sensors
-/// to the fusion node: the scans go on, fused from sensor 3 alone within
-/// their deadline, and once the link is back they are fused from all three
-/// again. Paced at 100 ms, both hosts with the same scan-0 time.
+/// A cut link (host A's end down for 3 s, longer than the bridges' 2 s
+/// lease) is a dead pair of sensors to the fusion node: the scans go on,
+/// fused from sensor 3 alone within their deadline; the bridges report the
+/// other host unreachable, then reachable again once the link is back, and
+/// the scans are fused from all three again. Paced at 100 ms, both hosts
+/// with the same scan-0 time.
 #[test]
 fn a_cut_link_is_fused_around_and_rejoined() {
     let hosts = hosts_or_skip!(1);
     let dir = tempfile::tempdir().unwrap();
-    let net = split_network(dir.path(), &hosts, "scan_period_ms = 100\ndeadline_ms = 60\nscans = 40");
+    let net = split_network(
+        dir.path(),
+        &hosts,
+        "scan_period_ms = 100\ndeadline_ms = 60\nscans = 100",
+    );
     let epoch = SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_millis() as u64 + 2500;
     let epoch = epoch.to_string();
     let consensus = dir.path().join("outB/center.jsonl");
@@ -310,14 +316,14 @@ fn a_cut_link_is_fused_around_and_rejoined() {
             std::thread::sleep(Duration::from_millis(20));
         }
         hosts.link(false);
-        std::thread::sleep(Duration::from_millis(1000));
+        std::thread::sleep(Duration::from_millis(3000));
         hosts.link(true);
     });
     let (ta, tb) = (text(&a), text(&b));
     assert!(b.status.success(), "host B: {tb}");
     assert!(a.status.success(), "host A: {ta}");
     let lines = read_lines(&consensus);
-    assert_eq!(lines.len(), 40, "{tb}");
+    assert_eq!(lines.len(), 100, "{tb}");
     let alone: Vec<u64> = lines
         .iter()
         .filter(|l| contributors(l) == ["sensor/3"])
@@ -334,6 +340,11 @@ fn a_cut_link_is_fused_around_and_rejoined() {
     assert!(
         rejoined.len() >= 5,
         "scans fused from all three after the cut: {rejoined:?}\n{tb}"
+    );
+    let (lost, back) = (tb.find("host unreachable"), tb.find("host reachable again"));
+    assert!(
+        lost.is_some() && back > lost,
+        "the partition and its end are reported: {tb}"
     );
     for line in tb.lines().chain(ta.lines()).filter(|l| l.starts_with("bridge ")) {
         eprintln!("{line}");

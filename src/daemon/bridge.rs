@@ -105,6 +105,16 @@ pub fn zenoh_config(net: &Network, host: &HostConfig) -> Result<zenoh::Config, B
     // A peer that is not up yet is retried, not given up on.
     set(&mut config, "connect/timeout_ms", "-1")?;
     set(&mut config, "connect/exit_on_failure", "false")?;
+    if host.zenoh_config.is_none() {
+        // A lost host is noticed within 2 s (Zenoh's default lease is 10 s),
+        // and tried again every 0.25–1 s until it is back.
+        set(&mut config, "transport/link/tx/lease", "2000")?;
+        set(
+            &mut config,
+            "connect/retry",
+            "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2 }",
+        )?;
+    }
     Ok(config)
 }
 
@@ -150,6 +160,7 @@ pub fn run(net: &Network, host: &str) -> Result<BridgeReport, BridgeError> {
             .collect::<Vec<_>>()
             .join("; ")
     );
+    let _presence = announce(net, host, &session)?;
     let stop = Arc::new(AtomicBool::new(false));
     let out = {
         let (session, stop, net, host) = (session.clone(), stop.clone(), net.clone(), host.to_owned());
@@ -169,6 +180,50 @@ pub fn run(net: &Network, host: &str) -> Result<BridgeReport, BridgeError> {
     report.sent = sent;
     report.pickup_us = p50_p99_us(&pickup);
     Ok(report)
+}
+
+/// Declares this host's liveliness token, `labelfuse/<net>/bridge/<host>`,
+/// and logs every other host's bridge as it comes and goes: a partition is
+/// reported as it happens (after Zenoh's lease), and so is its end.
+fn announce(
+    net: &Network,
+    host: &str,
+    session: &zenoh::Session,
+) -> Result<(zenoh::liveliness::LivelinessToken, zenoh::pubsub::Subscriber<()>), BridgeError> {
+    let prefix = format!("labelfuse/{}/bridge/", net.config.name);
+    let token = session
+        .liveliness()
+        .declare_token(format!("{prefix}{host}"))
+        .wait()
+        .map_err(|e| zerr("liveliness token", e))?;
+    let seen = std::sync::Mutex::new(std::collections::BTreeSet::<String>::new());
+    let me = host.to_owned();
+    let watch = session
+        .liveliness()
+        .declare_subscriber(format!("{prefix}*"))
+        .history(true)
+        .callback(move |sample| {
+            let Some(other) = sample.key_expr().as_str().strip_prefix(&prefix) else {
+                return;
+            };
+            if other == me {
+                return;
+            }
+            let mut seen = seen.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            match sample.kind() {
+                zenoh::sample::SampleKind::Put if seen.insert(other.to_owned()) => {
+                    info!(host = other, "host reachable");
+                }
+                zenoh::sample::SampleKind::Put => warn!(host = other, "host reachable again"),
+                zenoh::sample::SampleKind::Delete => warn!(
+                    host = other,
+                    "host unreachable: what it publishes is fused without, until it is back"
+                ),
+            }
+        })
+        .wait()
+        .map_err(|e| zerr("liveliness subscriber", e))?;
+    Ok((token, watch))
 }
 
 /// One outgoing service: its Zenoh publisher, and the local subscriber

@@ -249,6 +249,10 @@ enum Command {
         /// Refresh the table every second until Ctrl-C.
         #[arg(long)]
         watch: bool,
+        /// On a network split over hosts: the host this runs on (the other
+        /// hosts' nodes are known by the statistics their bridge carries).
+        #[arg(long)]
+        host: Option<String>,
     },
     /// Subscribe to a fusion node's consensus (or a sensor's posterior) and
     /// print every message as a JSON line (the `estimates.jsonl` line, with
@@ -375,7 +379,7 @@ fn run(cli: Cli) -> Result<()> {
             epoch_ms,
         } => launch(&config, scans, out, quiet, host, epoch_ms),
         Command::Bridge { config, host } => bridge(&config, &host),
-        Command::Status { config, watch } => status(&config, watch),
+        Command::Status { config, watch, host } => status(&config, watch, host.as_deref()),
         Command::View {
             config,
             replay,
@@ -629,25 +633,7 @@ fn launch(
 ) -> Result<()> {
     let net = Network::load(config)?;
     net.scans_to_run(scans)?;
-    match (&host, net.config.hosts.is_empty()) {
-        (Some(h), _) if !net.config.hosts.iter().any(|x| &x.name == h) => {
-            let names: Vec<&str> = net.config.hosts.iter().map(|x| x.name.as_str()).collect();
-            bail!(
-                "{}: no host {h:?} (its hosts: {})",
-                config.display(),
-                if names.is_empty() {
-                    "none: it runs on one host".into()
-                } else {
-                    names.join(", ")
-                }
-            );
-        }
-        (None, false) => bail!(
-            "{}: the network is split over hosts: start each with `launch --host NAME` on that host",
-            config.display()
-        ),
-        _ => {}
-    }
+    check_host(&net, config, host.as_deref())?;
     let role = host.as_ref().map_or("launch".to_string(), |h| format!("launch-{h}"));
     let _claim = labelfuse::daemon::node::claim(&net.config.domain, &net.config.name, &role)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -775,9 +761,10 @@ fn replay(config: &Path, recording_file: &Path, speed: f64, connect_timeout_s: u
     Ok(())
 }
 
-fn status(config: &Path, watch: bool) -> Result<()> {
+fn status(config: &Path, watch: bool, host: Option<&str>) -> Result<()> {
     let net = Network::load(config)?;
-    let mut watcher = labelfuse::daemon::status::Watcher::open(&net)?;
+    check_host(&net, config, host)?;
+    let mut watcher = labelfuse::daemon::status::Watcher::open(&net, host)?;
     // Every node publishes once a second: a little more hears each.
     let mut window = std::time::Duration::from_millis(1200);
     loop {
@@ -868,6 +855,29 @@ fn scene_source(file: &Path) -> Result<(Scenario, u32)> {
         let net = Network::load(file)?;
         let scans = net.config.scans.unwrap_or(net.scenario.scans);
         Ok((net.scenario, scans))
+    }
+}
+
+/// `--host` names a host of the network, and is given when the network is
+/// split over hosts.
+fn check_host(net: &Network, config: &Path, host: Option<&str>) -> Result<()> {
+    let names: Vec<&str> = net.config.hosts.iter().map(|x| x.name.as_str()).collect();
+    match host {
+        Some(h) if !names.contains(&h) => bail!(
+            "{}: no host {h:?} (its hosts: {})",
+            config.display(),
+            if names.is_empty() {
+                "none: it runs on one host".into()
+            } else {
+                names.join(", ")
+            }
+        ),
+        None if !names.is_empty() => bail!(
+            "{}: the network is split over hosts ({}): give --host NAME, the host this runs on",
+            config.display(),
+            names.join(", ")
+        ),
+        _ => Ok(()),
     }
 }
 

@@ -207,13 +207,19 @@ fn contributors(line: &serde_json::Value) -> Vec<String> {
 }
 
 /// Starts both hosts' `launch` (B first: it connects to A) and waits for
-/// both; `during` runs while they do.
-fn run_split(hosts: &Hosts, dir: &Path, net: &Path, extra: &[&str], during: impl FnOnce()) -> (Output, Output) {
+/// both; `during` runs while they do, given host B's `launch` pid.
+fn run_split(hosts: &Hosts, dir: &Path, net: &Path, extra: &[&str], during: impl FnOnce(u32)) -> (Output, Output) {
     run_hosts(hosts, dir, [net, net], extra, during)
 }
 
 /// [`run_split`] with each host's own copy of the network file (A's, B's).
-fn run_hosts(hosts: &Hosts, dir: &Path, nets: [&Path; 2], extra: &[&str], during: impl FnOnce()) -> (Output, Output) {
+fn run_hosts(
+    hosts: &Hosts,
+    dir: &Path,
+    nets: [&Path; 2],
+    extra: &[&str],
+    during: impl FnOnce(u32),
+) -> (Output, Output) {
     let launch = |ns: &str, host: &str| {
         let out = dir.join(format!("out{host}"));
         let cfg = nets[usize::from(host == "B")].to_str().unwrap();
@@ -235,7 +241,7 @@ fn run_hosts(hosts: &Hosts, dir: &Path, nets: [&Path; 2], extra: &[&str], during
     };
     let b = launch(&hosts.b, "B");
     let a = launch(&hosts.a, "A");
-    during();
+    during(b.id());
     let a = finish(a, Duration::from_secs(60));
     let b = finish(b, Duration::from_secs(60));
     (a, b)
@@ -268,7 +274,7 @@ fn a_network_split_over_two_hosts_fuses_as_on_one() {
     let net = split_network(dir.path(), &hosts, keys);
     let network = Network::load(&net).unwrap();
     let t0 = Instant::now();
-    let (a, b) = run_split(&hosts, dir.path(), &net, &[], || {});
+    let (a, b) = run_split(&hosts, dir.path(), &net, &[], |_| {});
     eprintln!("split run: {:.2} s", t0.elapsed().as_secs_f64());
     assert!(a.status.success(), "host A: {}", text(&a));
     assert!(b.status.success(), "host B: {}", text(&b));
@@ -280,9 +286,24 @@ fn a_network_split_over_two_hosts_fuses_as_on_one() {
     assert_same_as_in_process(&lines, &expected.methods[&Method::GciLsm]);
     // Host A has no fusion node: it writes no consensus.
     assert!(!dir.path().join("outA/center.jsonl").exists());
+    // Every posterior crossed (and some statistics), none refused.
     let (ta, tb) = (text(&a), text(&b));
-    assert!(ta.contains("bridge A: 130 messages sent"), "{ta}");
-    assert!(tb.contains("130 received, 0 refused"), "{tb}");
+    let count = |t: &str, after: &str| -> u64 {
+        let at = t.find(after).unwrap_or_else(|| panic!("no {after:?} in {t}")) + after.len();
+        t[at..]
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .trim_end_matches(',')
+            .parse()
+            .unwrap()
+    };
+    assert!(count(&ta, "bridge A:") >= 130, "{ta}");
+    assert!(count(&tb, "messages sent,") >= 130, "{tb}");
+    assert!(
+        tb.contains("received, 0 refused") && ta.contains("received, 0 refused"),
+        "{ta}\n{tb}"
+    );
 }
 
 /// A cut link (host A's end down for 3 s, longer than the bridges' 2 s
@@ -303,7 +324,20 @@ fn a_cut_link_is_fused_around_and_rejoined() {
     let epoch = SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_millis() as u64 + 2500;
     let epoch = epoch.to_string();
     let consensus = dir.path().join("outB/center.jsonl");
-    let (a, b) = run_split(&hosts, dir.path(), &net, &["--epoch-ms", &epoch], || {
+    let tmp_b = dir.path().join("tmpB");
+    let mut status = (String::new(), String::new());
+    let (a, b) = run_split(&hosts, dir.path(), &net, &["--epoch-ms", &epoch], |pid_b| {
+        // `status` on host B, in its network and its shared memory.
+        let status_b = || {
+            let o = Command::new("nsenter")
+                .args(["-t", &pid_b.to_string(), "-m", "-n", LABELFUSE, "status", "--config"])
+                .arg(&net)
+                .args(["--host", "B"])
+                .env("TMPDIR", &tmp_b)
+                .output()
+                .unwrap();
+            text(&o)
+        };
         // Cut after scan 10 has been fused from every sensor.
         let end = Instant::now() + Duration::from_secs(20);
         while Instant::now() < end
@@ -315,8 +349,12 @@ fn a_cut_link_is_fused_around_and_rejoined() {
         {
             std::thread::sleep(Duration::from_millis(20));
         }
+        status.0 = status_b();
         hosts.link(false);
-        std::thread::sleep(Duration::from_millis(3000));
+        std::thread::sleep(Duration::from_millis(1500));
+        // `status` takes 1.2 s, so it ends past its 2.5 s staleness.
+        status.1 = status_b();
+        std::thread::sleep(Duration::from_millis(300));
         hosts.link(true);
     });
     let (ta, tb) = (text(&a), text(&b));
@@ -341,6 +379,18 @@ fn a_cut_link_is_fused_around_and_rejoined() {
         rejoined.len() >= 5,
         "scans fused from all three after the cut: {rejoined:?}\n{tb}"
     );
+    // `status` on B knows host A's sensors by the statistics the bridge
+    // carries: running before the cut, unreachable during it.
+    let state = |table: &str, node: &str| {
+        let row = table.lines().find(|l| l.trim_start().starts_with(node));
+        row.map(|r| r.split_whitespace().nth(2).unwrap_or("").to_string())
+    };
+    let (before, during) = &status;
+    for node in ["sensor/1", "sensor/2"] {
+        assert_eq!(state(before, node).as_deref(), Some("running"), "{before}");
+        assert_eq!(state(during, node).as_deref(), Some("unreachable"), "{during}");
+    }
+    assert_eq!(state(during, "fusion/center").as_deref(), Some("running"), "{during}");
     let (lost, back) = (tb.find("host unreachable"), tb.find("host reachable again"));
     assert!(
         lost.is_some() && back > lost,
@@ -364,12 +414,13 @@ fn a_host_with_another_key_is_refused_at_the_bridge() {
     let (na, nb) = (split_network(&da, &hosts, keys), split_network(&db, &hosts, keys));
     key_file(&da, 1);
     key_file(&db, 2);
-    let (a, b) = run_hosts(&hosts, dir.path(), [&na, &nb], &[], || {});
+    let (a, b) = run_hosts(&hosts, dir.path(), [&na, &nb], &[], |_| {});
     let (ta, tb) = (text(&a), text(&b));
     assert!(b.status.success(), "host B: {tb}");
     let lines = read_lines(&dir.path().join("outB/center.jsonl"));
     assert_eq!(lines.len(), 12, "{tb}");
     assert!(lines.iter().all(|l| contributors(l) == ["sensor/3"]), "{tb}");
     assert!(tb.contains("refused a message from another host"), "{tb}");
-    assert!(tb.contains("0 received, 24 refused"), "{tb}\n{ta}");
+    // Its posteriors (24) and its statistics, every one.
+    assert!(tb.contains(" 0 received, "), "{tb}\n{ta}");
 }

@@ -168,42 +168,49 @@ fn split(dir: &Path, top: &str, body: &str) -> Result<Network, Vec<labelfuse::io
 const TWO_HOSTS: &str = "[[hosts]]\nname = \"A\"\nlisten = [\"tcp/10.0.0.1:7447\"]\n\
                          [[hosts]]\nname = \"B\"\nconnect = [\"tcp/10.0.0.1:7447\"]\n";
 
+/// `(service, "from->to,…", to a fusion node)` of every crossing, the
+/// statistics apart.
+type Crossings = Vec<(String, String, bool)>;
+
+fn crossings_of(net: &Network) -> (Crossings, Crossings) {
+    labelfuse::daemon::hosts::crossings(&net.config)
+        .into_iter()
+        .map(|c| {
+            let to: Vec<String> = c.to.into_iter().collect();
+            (c.service, format!("{}->{}", c.from, to.join(",")), c.to_fusion)
+        })
+        .partition(|(service, _, _)| !service.ends_with("/stats"))
+}
+
+fn owned(v: &[(&str, &str, bool)]) -> Crossings {
+    v.iter().map(|(a, b, c)| (a.to_string(), b.to_string(), *c)).collect()
+}
+
 /// What crosses hosts follows the graph: a sensor's posterior to the host of
 /// a fusion node that fuses it, a consensus to the host of a fusion node
 /// that takes it, and (unpaced) to the hosts of the sensors that follow its
-/// progress, flagged as such; nothing within a host. Each publisher waits
-/// for its local readers and one bridge for all its remote ones.
+/// progress, flagged as such; every node's statistics to the linked hosts;
+/// nothing within a host. Each publisher waits for its local readers and
+/// one bridge for all its remote ones.
 #[test]
 fn only_what_crosses_a_host_boundary_goes_over_the_bridge() {
     let net = bundled("scenario2-hosts.toml");
-    let crossing = labelfuse::daemon::hosts::crossings(&net.config);
-    let got: Vec<(&str, &str, Vec<&str>, bool)> = crossing
-        .iter()
-        .map(|c| {
-            (
-                c.service.as_str(),
-                c.from.as_str(),
-                c.to.iter().map(String::as_str).collect(),
-                c.to_fusion,
-            )
-        })
-        .collect();
+    let (data, stats) = crossings_of(&net);
     assert_eq!(
-        got,
-        vec![
-            (
-                "labelfuse/scenario2-hosts/sensor/1/posterior",
-                "mast",
-                vec!["cabinet"],
-                true
-            ),
-            (
-                "labelfuse/scenario2-hosts/sensor/2/posterior",
-                "mast",
-                vec!["cabinet"],
-                true
-            ),
-        ]
+        data,
+        owned(&[
+            ("labelfuse/scenario2-hosts/sensor/1/posterior", "mast->cabinet", true),
+            ("labelfuse/scenario2-hosts/sensor/2/posterior", "mast->cabinet", true),
+        ])
+    );
+    assert_eq!(
+        stats,
+        owned(&[
+            ("labelfuse/scenario2-hosts/fusion/center/stats", "cabinet->mast", false),
+            ("labelfuse/scenario2-hosts/sensor/1/stats", "mast->cabinet", false),
+            ("labelfuse/scenario2-hosts/sensor/2/stats", "mast->cabinet", false),
+            ("labelfuse/scenario2-hosts/sensor/3/stats", "cabinet->mast", false),
+        ])
     );
     assert_eq!(
         (net.listeners_of_sensor(1), net.listeners_of_sensor(3)),
@@ -218,23 +225,13 @@ fn only_what_crosses_a_host_boundary_goes_over_the_bridge() {
                 [[fusion]]\nid = \"left\"\nsensors = [1, 2]\nhost = \"A\"\n\
                 [[fusion]]\nid = \"top\"\nsensors = [1, 3]\nfusion_inputs = [\"left\"]\nhost = \"B\"\n";
     let net = split(dir.path(), &format!("scan_period_ms = 0\n{TWO_HOSTS}"), body).unwrap();
-    let got: Vec<(String, String, bool)> = labelfuse::daemon::hosts::crossings(&net.config)
-        .into_iter()
-        .map(|c| {
-            (
-                c.service,
-                format!("{}->{}", c.from, c.to.into_iter().collect::<Vec<_>>().join(",")),
-                c.to_fusion,
-            )
-        })
-        .collect();
     assert_eq!(
-        got,
-        vec![
-            ("labelfuse/n/fusion/left/consensus".into(), "A->B".into(), true),
-            ("labelfuse/n/fusion/top/consensus".into(), "B->A".into(), false),
-            ("labelfuse/n/sensor/1/posterior".into(), "A->B".into(), true),
-        ]
+        crossings_of(&net).0,
+        owned(&[
+            ("labelfuse/n/fusion/left/consensus", "A->B", true),
+            ("labelfuse/n/fusion/top/consensus", "B->A", false),
+            ("labelfuse/n/sensor/1/posterior", "A->B", true),
+        ])
     );
     // Sensor 1: `left` here and the bridge for `top`; `left`: the bridge.
     assert_eq!(net.listeners_of_sensor(1), 2);

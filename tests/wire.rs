@@ -565,7 +565,7 @@ fn a_statistics_record_round_trips_and_is_checked() {
 fn a_header_crosses_hosts_unchanged() {
     use labelfuse::daemon::transport::MessageHeader;
     assert_eq!(std::mem::size_of::<MessageHeader>(), MessageHeader::WIRE_LEN);
-    use rand::{Rng, RngExt as _};
+    use rand::RngExt as _;
     let mut rng = rand::rng();
     for _ in 0..100 {
         let mut h = MessageHeader {

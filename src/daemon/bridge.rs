@@ -32,7 +32,7 @@ use tracing::{info, warn};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
-use super::hosts::{Crossing, HostConfig, crossings};
+use super::hosts::{Carries, Crossing, HostConfig, crossings};
 use super::network::Network;
 use super::node::NodeError;
 use super::stats::Histogram;
@@ -329,8 +329,9 @@ struct In {
     outlet: Outlet,
     subscriber: Option<zenoh::pubsub::Subscriber<()>>,
     /// Subscribed on Zenoh only while a local node subscribes; otherwise
-    /// (progress for unpaced sensors) from the start.
+    /// (progress for unpaced sensors, statistics) from the start.
     gated: bool,
+    carries: Carries,
 }
 
 /// Zenoh to local messages: every message is checked as a node checks it,
@@ -361,6 +362,7 @@ fn receive_loop(
                 outlet,
                 subscriber: None,
                 gated: c.to_fusion,
+                carries: c.carries,
             })
         })
         .collect::<Result<Vec<_>, BridgeError>>()?;
@@ -420,7 +422,12 @@ fn forward(net: &Network, x: &In, bytes: &[u8]) -> Result<u64, String> {
     let payload = &bytes[MessageHeader::WIRE_LEN..];
     let max = net.config.max_message_bytes;
     let key = net.auth_key.as_ref();
-    let check = |b: &[u8]| wire::view_authenticated(&header.to_header(), b, max, key).map(|_| ());
+    let h = header.to_header();
+    let stats_len = std::mem::size_of::<super::stats::NodeStats>() as u64;
+    let check = |b: &[u8]| match x.carries {
+        Carries::Tracks => wire::view_authenticated(&h, b, max, key).map(|_| ()),
+        Carries::Statistics => wire::view_stats(&h, b, stats_len, key).map(|_| ()),
+    };
     x.outlet.forward(header, payload, check).map_err(|e| match e {
         PublishError::Refused(why) => why.to_string(),
         PublishError::Ipc(e) => e.to_string(),

@@ -46,8 +46,20 @@ pub struct Crossing {
     pub from: String,
     pub to: BTreeSet<String>,
     /// Whether a fusion node reads it elsewhere. If not, its only remote
-    /// readers are unpaced sensors following the fusion node's progress.
+    /// readers are unpaced sensors following the fusion node's progress,
+    /// or `status`.
     pub to_fusion: bool,
+    /// What it carries, and so how a message is checked on arrival.
+    pub carries: Carries,
+}
+
+/// The messages of a crossing service.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Carries {
+    /// A sensor's posterior or a fusion node's consensus.
+    Tracks,
+    /// A node's statistics record.
+    Statistics,
 }
 
 /// Subscribers a publisher on `host` waits for, out of the fusion nodes
@@ -114,7 +126,9 @@ fn fusion_host<'a>(cfg: &'a NetworkConfig, id: &str) -> Option<&'a str> {
 /// - a sensor's posterior, to the hosts of the fusion nodes that fuse it;
 /// - a fusion node's consensus, to the hosts of the fusion nodes that take
 ///   it, and (unpaced networks) to the hosts of the sensors it fuses,
-///   which wait for its progress.
+///   which wait for its progress;
+/// - every node's statistics, to every host linked to its own (for
+///   `status` there), read from the start like that progress.
 pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
     if cfg.hosts.is_empty() {
         return Vec::new();
@@ -156,8 +170,30 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
             );
         }
     }
+    let stats = cfg
+        .sensors
+        .iter()
+        .map(|s| (ipc::stats_service(net, "sensor", &s.id.to_string()), &s.host))
+        .chain(
+            cfg.fusion
+                .iter()
+                .map(|f| (ipc::stats_service(net, "fusion", &f.id), &f.host)),
+        );
+    for (service, from) in stats {
+        let Some(own) = cfg.hosts.iter().find(|h| Some(&h.name) == from.as_ref()) else {
+            continue;
+        };
+        for h in cfg.hosts.iter().filter(|h| linked(own, h)) {
+            add(service.clone(), Some(&own.name), Some(&h.name), false);
+        }
+    }
     out.into_iter()
         .map(|((service, from), (to, to_fusion))| Crossing {
+            carries: if service.ends_with("/stats") {
+                Carries::Statistics
+            } else {
+                Carries::Tracks
+            },
             service,
             from,
             to,

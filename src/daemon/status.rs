@@ -5,7 +5,10 @@
 //! A node is *ended* when its last message said so, *dead* when no live
 //! iceoryx2 node has its name (killed, or not started), *running* when its
 //! statistics came within [`STALE`], and *silent* when its process is alive
-//! but has said nothing for that long (paused, or stuck).
+//! but has said nothing for that long (paused, or stuck). On a network
+//! split over hosts, a node of another host is known by its statistics
+//! alone (the bridge carries them): *unreachable* when none came for that
+//! long (dead, or its host cut off).
 
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
@@ -25,6 +28,8 @@ pub enum State {
     Ended,
     Silent,
     Dead,
+    /// On another host, and nothing heard from it within [`STALE`].
+    Unreachable,
 }
 
 impl State {
@@ -34,6 +39,7 @@ impl State {
             State::Ended => "ended",
             State::Silent => "silent",
             State::Dead => "dead",
+            State::Unreachable => "unreachable",
         }
     }
 }
@@ -41,17 +47,20 @@ impl State {
 /// Follows the statistics of every node of a network.
 pub struct Watcher {
     node: ipc::IpcNode,
-    /// `(display name, iceoryx2 node name, inlet)` per node, sensors first.
-    inlets: Vec<(String, String, Inlet)>,
+    /// `(display name, iceoryx2 node name, inlet, on this host)` per node,
+    /// sensors first.
+    inlets: Vec<(String, String, Inlet, bool)>,
     latest: Vec<Option<(Instant, NodeStats)>>,
     key: Option<super::wire::AuthKey>,
     refused: u64,
 }
 
 impl Watcher {
-    pub fn open(net: &Network) -> Result<Self, NodeError> {
+    /// Follows every node, seen from `host` (None: a network on one host).
+    pub fn open(net: &Network, host: Option<&str>) -> Result<Self, NodeError> {
         let cfg = &net.config;
         let node = ipc::create_node(&cfg.domain, &format!("status-{}", std::process::id()))?;
+        let here = |h: &Option<String>| host.is_none() || h.as_deref() == host;
         let mut inlets = Vec::new();
         for s in &cfg.sensors {
             let id = s.id.to_string();
@@ -60,6 +69,7 @@ impl Watcher {
                 format!("sensor/{id}"),
                 format!("sensor-{id}"),
                 Inlet::new(&node, &service)?,
+                here(&s.host),
             ));
         }
         for f in &cfg.fusion {
@@ -68,6 +78,7 @@ impl Watcher {
                 format!("fusion/{}", f.id),
                 format!("fusion-{}", f.id),
                 Inlet::new(&node, &service)?,
+                here(&f.host),
             ));
         }
         Ok(Self {
@@ -81,7 +92,7 @@ impl Watcher {
 
     /// Takes every statistics message waiting.
     pub fn poll(&mut self) -> Result<(), NodeError> {
-        for ((_, _, inlet), latest) in self.inlets.iter().zip(&mut self.latest) {
+        for ((_, _, inlet, _), latest) in self.inlets.iter().zip(&mut self.latest) {
             let refused = &mut self.refused;
             inlet.receive_stats(self.key.as_ref(), |_, stats| match stats {
                 Ok(s) => *latest = Some((Instant::now(), s)),
@@ -111,14 +122,18 @@ impl Watcher {
         self.inlets
             .iter()
             .zip(&self.latest)
-            .map(|((name, node_name, _), latest)| {
+            .map(|((name, node_name, _, local), latest)| {
                 let alive = live.iter().any(|n| n == node_name);
+                let fresh = latest.is_some_and(|(at, _)| at.elapsed() < STALE);
                 // The process list first: a killed node is dead at once,
-                // however fresh its last statistics.
+                // however fresh its last statistics. Another host's
+                // processes are not listed here.
                 let state = match latest {
                     Some((_, s)) if s.last == 1 => State::Ended,
+                    _ if !local && fresh => State::Running,
+                    _ if !local => State::Unreachable,
                     _ if !alive => State::Dead,
-                    Some((at, _)) if at.elapsed() < STALE => State::Running,
+                    _ if fresh => State::Running,
                     _ => State::Silent,
                 };
                 (name.clone(), state, latest.map(|(_, s)| s))

@@ -173,7 +173,7 @@ pub fn follow(net: &Network, hub: &Hub) -> Result<(), NodeError> {
     }
     let waiter = Waiter::new()?;
     let _guards = waiter.attach(&inlets.iter().map(|(_, i)| i).collect::<Vec<_>>())?;
-    let mut watcher = Watcher::open(net)?;
+    let mut watcher = Watcher::open(net, None)?;
     let threshold = net.scenario.filter.estimate_threshold;
     let (mut last_health, mut sent_health) = (Vec::new(), None::<Instant>);
     let mut next_health = Instant::now();

@@ -351,8 +351,8 @@ fn generate_writes_a_scenario_and_network_that_run() {
     assert_refused(&o, &["--sensors", "--scans"]);
 }
 
-const COMMANDS: [&str; 10] = [
-    "simulate", "export", "track", "generate", "check", "launch", "listen", "status", "replay", "view",
+const COMMANDS: [&str; 11] = [
+    "simulate", "export", "track", "generate", "check", "launch", "listen", "status", "replay", "view", "bridge",
 ];
 
 #[test]
@@ -566,4 +566,40 @@ fn the_unmatched_rule_and_its_floor_are_checked() {
     );
     let o = labelfuse(&["check", "--config", with("unmatched = \"keep\"").to_str().unwrap()]);
     assert_refused(&o, &["fusion.unmatched", "keep"]);
+}
+
+/// `--host` is checked before anything starts: a split network needs it
+/// (for `launch` and `status`), it must name one of the network's hosts,
+/// and a one-host network has none; `check` shows the placement.
+#[test]
+fn the_host_of_a_split_network_is_checked() {
+    let networks = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks");
+    let split = networks.join("scenario2-hosts.toml");
+    let split = split.to_str().unwrap();
+    let one = networks.join("scenario2.toml");
+    let one = one.to_str().unwrap();
+    for command in ["launch", "status"] {
+        let o = labelfuse(&[command, "--config", split]);
+        assert_refused(&o, &["split over hosts (mast, cabinet): give --host NAME"]);
+        let o = labelfuse(&[command, "--config", split, "--host", "nowhere"]);
+        assert_refused(&o, &["no host \"nowhere\" (its hosts: mast, cabinet)"]);
+        let o = labelfuse(&[command, "--config", one, "--host", "mast"]);
+        assert_refused(&o, &["no host \"mast\" (its hosts: none: it runs on one host)"]);
+    }
+    let o = labelfuse(&["check", "--config", split]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("on 2 hosts: mast: sensors 1, 2; cabinet: sensor 3, fusion center; 6 services cross hosts"),
+        "{}",
+        text(&o)
+    );
+}
+
+/// A build without the feature says how to get the bridge.
+#[cfg(not(feature = "hosts"))]
+#[test]
+fn the_bridge_needs_the_hosts_feature() {
+    let split = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks/scenario2-hosts.toml");
+    let o = labelfuse(&["bridge", "--config", split.to_str().unwrap(), "--host", "mast"]);
+    assert_refused(&o, &["built without the bridge", "--features hosts"]);
 }

@@ -634,6 +634,11 @@ fn launch(
     let net = Network::load(config)?;
     net.scans_to_run(scans)?;
     check_host(&net, config, host.as_deref())?;
+    if host.is_some() && !cfg!(feature = "hosts") {
+        bail!(
+            "launch --host starts this host's bridge, and this labelfuse was built without it: build it with `cargo build --release --features hosts`"
+        );
+    }
     let role = host.as_ref().map_or("launch".to_string(), |h| format!("launch-{h}"));
     let _claim = labelfuse::daemon::node::claim(&net.config.domain, &net.config.name, &role)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -892,9 +897,10 @@ fn bridge(config: &Path, host: &str) -> Result<()> {
         })
     };
     eprintln!(
-        "bridge {host}: {} messages sent, {} received, {} refused{}{}",
+        "bridge {host}: {} messages sent, {} received (largest {:.1} KiB), {} refused{}{}",
         report.sent,
         report.received,
+        report.largest as f64 / 1024.0,
         report.refused,
         quantiles("send to put", report.pickup_us),
         quantiles("send to arrival", report.latency_us),

@@ -602,4 +602,6 @@ fn the_bridge_needs_the_hosts_feature() {
     let split = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/networks/scenario2-hosts.toml");
     let o = labelfuse(&["bridge", "--config", split.to_str().unwrap(), "--host", "mast"]);
     assert_refused(&o, &["built without the bridge", "--features hosts"]);
+    let o = labelfuse(&["launch", "--config", split.to_str().unwrap(), "--host", "mast"]);
+    assert_refused(&o, &["built without it", "--features hosts"]);
 }

@@ -301,7 +301,7 @@ fn a_network_split_over_two_hosts_fuses_as_on_one() {
     assert!(count(&ta, "bridge A:") >= 130, "{ta}");
     assert!(count(&tb, "messages sent,") >= 130, "{tb}");
     assert!(
-        tb.contains("received, 0 refused") && ta.contains("received, 0 refused"),
+        tb.contains("KiB), 0 refused") && ta.contains("KiB), 0 refused"),
         "{ta}\n{tb}"
     );
 }
@@ -422,5 +422,5 @@ fn a_host_with_another_key_is_refused_at_the_bridge() {
     assert!(lines.iter().all(|l| contributors(l) == ["sensor/3"]), "{tb}");
     assert!(tb.contains("refused a message from another host"), "{tb}");
     // Its posteriors (24) and its statistics, every one.
-    assert!(tb.contains(" 0 received, "), "{tb}\n{ta}");
+    assert!(tb.contains(" 0 received (largest 0.0 KiB), "), "{tb}\n{ta}");
 }

@@ -64,6 +64,8 @@ fn zerr(context: &str, e: impl std::fmt::Display) -> BridgeError {
 pub struct BridgeReport {
     pub sent: u64,
     pub received: u64,
+    /// The largest message received (bytes, header included).
+    pub largest: usize,
     pub refused: u64,
     /// One-way latency of the received messages (send on the other host to
     /// published here), p50 and p99 in µs (meaningful when the hosts'
@@ -404,6 +406,7 @@ fn receive_loop(
         match forward(net, x, &bytes) {
             Ok(sent_ns) => {
                 report.received += 1;
+                report.largest = report.largest.max(bytes.len());
                 latency.record(ipc::unix_ns().saturating_sub(sent_ns));
             }
             Err(why) => {

@@ -12,8 +12,8 @@ use labelfuse::daemon::wire::Payload;
 mod support;
 
 use labelfuse::eval::{Method, run_methods, simulate_run};
-use support::assert_same_as_in_process;
 use support::rogue::Rogue;
+use support::{assert_same_as_in_process, contributors, read_lines};
 
 /// The tests that depend on real-time deadlines run one at a time, so that
 /// the others' CPU bursts on a 2-core machine cannot make a deadline pass.
@@ -219,23 +219,6 @@ fn run_launch(net: &TestNet, out: &Path) -> (bool, String) {
         String::from_utf8_lossy(&o.stderr)
     );
     (o.status.success(), text)
-}
-
-fn read_lines(path: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(path)
-        .unwrap_or_default()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
-
-fn contributors(line: &serde_json::Value) -> Vec<String> {
-    line["contributors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|c| c.as_str().unwrap().to_string())
-        .collect()
 }
 
 /// The in-process GCI-LSM estimates of run 0 of the network's scenario.

@@ -17,7 +17,7 @@ use labelfuse::daemon::network::Network;
 use labelfuse::eval::{Method, run_methods, simulate_run};
 
 mod support;
-use support::assert_same_as_in_process;
+use support::{assert_same_as_in_process, contributors, read_lines};
 
 const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
 
@@ -187,23 +187,6 @@ fn text(o: &Output) -> String {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     )
-}
-
-fn read_lines(path: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(path)
-        .unwrap_or_default()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
-
-fn contributors(line: &serde_json::Value) -> Vec<String> {
-    line["contributors"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|c| c.as_str().unwrap().to_string())
-        .collect()
 }
 
 /// Starts both hosts' `launch` (B first: it connects to A) and waits for
@@ -423,4 +406,105 @@ fn a_host_with_another_key_is_refused_at_the_bridge() {
     assert!(tb.contains("refused a message from another host"), "{tb}");
     // Its posteriors (24) and its statistics, every one.
     assert!(tb.contains(" 0 received (largest 0.0 KiB), "), "{tb}\n{ta}");
+}
+
+/// The bridges' link over TLS, from the Zenoh config file each host names
+/// (`zenoh_config`): host A listens with a certificate for its address,
+/// signed by a test CA that host B trusts. The consensus is the same as on
+/// one host. Needs `openssl` to make the certificates.
+#[test]
+fn the_link_between_hosts_can_be_tls() {
+    let hosts = hosts_or_skip!(3);
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let openssl = |args: &[&str]| {
+        let o = Command::new("openssl").args(args).current_dir(d).output();
+        o.is_ok_and(|o| o.status.success())
+    };
+    let san = format!("subjectAltName=IP:{}", hosts.addr_a);
+    let made = openssl(&[
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-days",
+        "1",
+        "-subj",
+        "/CN=test CA",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.crt",
+    ]) && openssl(&[
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-subj",
+        "/CN=host A",
+        "-keyout",
+        "a.key",
+        "-out",
+        "a.csr",
+    ]) && {
+        std::fs::write(d.join("a.ext"), &san).unwrap();
+        openssl(&[
+            "x509",
+            "-req",
+            "-in",
+            "a.csr",
+            "-CA",
+            "ca.crt",
+            "-CAkey",
+            "ca.key",
+            "-CAcreateserial",
+            "-days",
+            "1",
+            "-extfile",
+            "a.ext",
+            "-out",
+            "a.crt",
+        ])
+    };
+    if !made {
+        eprintln!("skipped: openssl could not make the test certificates");
+        return;
+    }
+    let path = |f: &str| d.join(f).display().to_string();
+    std::fs::write(
+        d.join("zenoh-a.json5"),
+        format!(
+            "{{ transport: {{ link: {{ tls: {{ listen_private_key: \"{}\", listen_certificate: \"{}\" }} }} }} }}",
+            path("a.key"),
+            path("a.crt")
+        ),
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("zenoh-b.json5"),
+        format!(
+            "{{ transport: {{ link: {{ tls: {{ root_ca_certificate: \"{}\" }} }} }} }}",
+            path("ca.crt")
+        ),
+    )
+    .unwrap();
+    let net = split_network(d, &hosts, "scan_period_ms = 0\ndeadline_ms = 2000\nscans = 20");
+    let text_tls = std::fs::read_to_string(&net)
+        .unwrap()
+        .replace("tcp/", "tls/")
+        .replace("name = \"A\"\n", "name = \"A\"\nzenoh_config = \"zenoh-a.json5\"\n")
+        .replace("name = \"B\"\n", "name = \"B\"\nzenoh_config = \"zenoh-b.json5\"\n");
+    std::fs::write(&net, text_tls).unwrap();
+    let network = Network::load(&net).unwrap();
+    let (a, b) = run_split(&hosts, d, &net, &[], |_| {});
+    assert!(a.status.success(), "host A: {}", text(&a));
+    assert!(b.status.success(), "host B: {}", text(&b));
+    let lines = read_lines(&d.join("outB/center.jsonl"));
+    assert_eq!(lines.len(), 20, "{}", text(&b));
+    assert!(lines.iter().all(|l| contributors(l).len() == 3), "{}", text(&b));
+    let data = simulate_run(&network.scenario, 0);
+    let mut expected = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
+    let expected = expected.methods.remove(&Method::GciLsm).unwrap();
+    assert_same_as_in_process(&lines, &expected[..20]);
 }

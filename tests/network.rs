@@ -289,7 +289,12 @@ fn placements_are_checked() {
     let twice = format!("{TWO_HOSTS}[[hosts]]\nname = \"A\"\n");
     refused(&twice, &ok, "hosts[2].name", "duplicate host \"A\"");
     let bad = TWO_HOSTS.replace("tcp/10.0.0.1:7447\"]\n[[hosts]]", "udp/10.0.0.1:7447\"]\n[[hosts]]");
-    refused(&bad, &ok, "hosts[0].listen[0]", "expected a Zenoh TCP endpoint");
+    refused(
+        &bad,
+        &ok,
+        "hosts[0].listen[0]",
+        "expected a Zenoh endpoint tcp/<address>:<port> or tls/<address>:<port>",
+    );
     let apart = "[[hosts]]\nname = \"A\"\nlisten = [\"tcp/10.0.0.1:7447\"]\n[[hosts]]\nname = \"B\"\nlisten = [\"tcp/10.0.0.2:7447\"]\n";
     refused(
         apart,

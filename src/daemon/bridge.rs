@@ -14,15 +14,17 @@
 //!   publishes it on the local service, then raises the event itself, so a
 //!   wake-up never precedes its sample.
 //!
-//! A fusion node's consensus that crosses only for unpaced sensors, which
-//! follow its progress without waiting for it to subscribe, is read from
-//! the start instead, by a reader that holds no publisher up (the sensors
-//! lose nothing by missing its last messages).
+//! What no fusion node reads elsewhere (a consensus that crosses only for
+//! unpaced sensors following its progress, and every node's statistics,
+//! for `status`) is read from the start instead, by a reader that holds no
+//! publisher up: missing its last messages costs nothing.
 //!
 //! Zenoh puts with congestion control Block (nothing is dropped under
 //! load) and express (no batching delay). Within a host nothing goes
 //! through Zenoh. A dead remote node raises no event here: the fusion
 //! nodes' deadlines fuse the scans without it, as for a dead local one.
+//! Each bridge holds a liveliness token, so the others log a host that
+//! becomes unreachable (once Zenoh's lease runs out) and its return.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, mpsc};
@@ -168,10 +170,15 @@ pub fn run(net: &Network, host: &str) -> Result<BridgeReport, BridgeError> {
         let (session, stop, net, host) = (session.clone(), stop.clone(), net.clone(), host.to_owned());
         std::thread::Builder::new()
             .name("bridge-out".into())
-            .spawn(move || send_loop(&net, &host, &session, &outgoing, &stop))
+            .spawn(move || {
+                let sent = send_loop(&net, &host, &session, &outgoing, &stop);
+                // A send side that failed stops the receive side too.
+                stop.store(true, Ordering::Relaxed);
+                sent
+            })
             .map_err(|e| BridgeError::Config(format!("cannot start a thread: {e}")))?
     };
-    let result = receive_loop(net, host, &session, &incoming);
+    let result = receive_loop(net, host, &session, &incoming, &stop);
     stop.store(true, Ordering::Relaxed);
     let sent = out
         .join()
@@ -343,6 +350,7 @@ fn receive_loop(
     host: &str,
     session: &zenoh::Session,
     crossings: &[Crossing],
+    stop: &AtomicBool,
 ) -> Result<BridgeReport, BridgeError> {
     let cfg = &net.config;
     let node = ipc::create_node(&cfg.domain, &format!("bridge-{host}-in"))?;
@@ -394,7 +402,7 @@ fn receive_loop(
                 }
             }
         }
-        if ipc::terminated() {
+        if ipc::terminated() || stop.load(Ordering::Relaxed) {
             break;
         }
         let wait = next_presence.saturating_duration_since(Instant::now());

@@ -21,7 +21,8 @@ use crate::io::config::Checker;
 pub struct HostConfig {
     /// Host name (letters, digits, `-`, `_`), as the nodes' `host` names it.
     pub name: String,
-    /// Endpoints this host's bridge listens on (`tcp/<address>:<port>`).
+    /// Endpoints this host's bridge listens on (`tcp/<address>:<port>`, or
+    /// `tls/…` with its certificates in `zenoh_config`).
     #[serde(default)]
     pub listen: Vec<String>,
     /// Endpoints of other hosts' bridges it connects to.
@@ -208,9 +209,11 @@ pub fn linked(a: &HostConfig, b: &HostConfig) -> bool {
     a.connect.iter().any(|e| b.listen.contains(e)) || b.connect.iter().any(|e| a.listen.contains(e))
 }
 
-/// A Zenoh TCP endpoint as labelfuse accepts it: `tcp/<host>:<port>`.
+/// A Zenoh endpoint as labelfuse accepts it: `tcp/<host>:<port>`, or
+/// `tls/<host>:<port>` (its certificates in the host's `zenoh_config`).
 fn valid_endpoint(e: &str) -> bool {
     e.strip_prefix("tcp/")
+        .or_else(|| e.strip_prefix("tls/"))
         .and_then(|a| a.rsplit_once(':'))
         .is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok_and(|p| p > 0))
 }
@@ -235,7 +238,7 @@ pub fn check(cfg: &NetworkConfig, c: &mut Checker) {
                 if !valid_endpoint(e) {
                     c.fail(
                         format!("{p}.{key}[{j}]"),
-                        format!("expected a Zenoh TCP endpoint tcp/<address>:<port>, found {e:?}"),
+                        format!("expected a Zenoh endpoint tcp/<address>:<port> or tls/<address>:<port>, found {e:?}"),
                     );
                 }
             }

@@ -1,5 +1,6 @@
-//! Helpers of the process tests: a network file, the check of a consensus
-//! file against the in-process estimates, and a rogue publisher.
+//! Helpers of the process tests: a network file, the reading of a consensus
+//! file and its check against the in-process estimates, and a rogue
+//! publisher.
 #![allow(dead_code)]
 
 pub mod rogue;
@@ -50,4 +51,23 @@ pub fn assert_same_as_in_process(lines: &[serde_json::Value], expected: &[Vec<la
             }
         }
     }
+}
+
+/// The JSON lines of a consensus file (none when it is not there yet).
+pub fn read_lines(path: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// A consensus line's contributors (`sensor/1`, `fusion/left`, …).
+pub fn contributors(line: &serde_json::Value) -> Vec<String> {
+    line["contributors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap().to_string())
+        .collect()
 }

@@ -53,13 +53,13 @@ pub fn assert_same_as_in_process(lines: &[serde_json::Value], expected: &[Vec<la
     }
 }
 
-/// The JSON lines of a consensus file (none when it is not there yet).
+/// The complete JSON lines of a consensus file (none when it is not there
+/// yet). A node may be writing it: a last line without its newline is not
+/// complete yet, and is left for the next read.
 pub fn read_lines(path: &std::path::Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(path)
-        .unwrap_or_default()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let complete = text.rfind('\n').map_or("", |end| &text[..end]);
+    complete.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
 }
 
 /// A consensus line's contributors (`sensor/1`, `fusion/left`, …).

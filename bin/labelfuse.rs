@@ -633,7 +633,7 @@ fn launch(
 ) -> Result<()> {
     let net = Network::load(config)?;
     net.scans_to_run(scans)?;
-    check_host(&net, config, host.as_deref())?;
+    net.check_host(host.as_deref()).map_err(anyhow::Error::msg)?;
     if host.is_some() && !cfg!(feature = "hosts") {
         bail!(
             "launch --host starts this host's bridge, and this labelfuse was built without it: build it with `cargo build --release --features hosts`"
@@ -768,7 +768,7 @@ fn replay(config: &Path, recording_file: &Path, speed: f64, connect_timeout_s: u
 
 fn status(config: &Path, watch: bool, host: Option<&str>) -> Result<()> {
     let net = Network::load(config)?;
-    check_host(&net, config, host)?;
+    net.check_host(host).map_err(anyhow::Error::msg)?;
     let mut watcher = labelfuse::daemon::status::Watcher::open(&net, host)?;
     // Every node publishes once a second: a little more hears each.
     let mut window = std::time::Duration::from_millis(1200);
@@ -860,29 +860,6 @@ fn scene_source(file: &Path) -> Result<(Scenario, u32)> {
         let net = Network::load(file)?;
         let scans = net.config.scans.unwrap_or(net.scenario.scans);
         Ok((net.scenario, scans))
-    }
-}
-
-/// `--host` names a host of the network, and is given when the network is
-/// split over hosts.
-fn check_host(net: &Network, config: &Path, host: Option<&str>) -> Result<()> {
-    let names: Vec<&str> = net.config.hosts.iter().map(|x| x.name.as_str()).collect();
-    match host {
-        Some(h) if !names.contains(&h) => bail!(
-            "{}: no host {h:?} (its hosts: {})",
-            config.display(),
-            if names.is_empty() {
-                "none: it runs on one host".into()
-            } else {
-                names.join(", ")
-            }
-        ),
-        None if !names.is_empty() => bail!(
-            "{}: the network is split over hosts ({}): give --host NAME, the host this runs on",
-            config.display(),
-            names.join(", ")
-        ),
-        _ => Ok(()),
     }
 }
 

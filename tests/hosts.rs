@@ -230,6 +230,26 @@ fn run_hosts(
     (a, b)
 }
 
+/// Around an outage of host A: the scans fused from sensor 3 alone, and
+/// the scans after the last of them fused from all three again.
+fn fused_around(lines: &[serde_json::Value]) -> (Vec<u64>, Vec<u64>) {
+    let scan = |l: &serde_json::Value| l["scan"].as_u64().unwrap();
+    let alone: Vec<u64> = lines
+        .iter()
+        .filter(|l| contributors(l) == ["sensor/3"])
+        .map(scan)
+        .collect();
+    let rejoined = match alone.last() {
+        Some(&last) => lines
+            .iter()
+            .filter(|l| scan(l) > last && contributors(l).len() == 3)
+            .map(scan)
+            .collect(),
+        None => Vec::new(),
+    };
+    (alone, rejoined)
+}
+
 macro_rules! hosts_or_skip {
     ($n:expr) => {
         match Hosts::new($n) {
@@ -345,19 +365,9 @@ fn a_cut_link_is_fused_around_and_rejoined() {
     assert!(a.status.success(), "host A: {ta}");
     let lines = read_lines(&consensus);
     assert_eq!(lines.len(), 100, "{tb}");
-    let alone: Vec<u64> = lines
-        .iter()
-        .filter(|l| contributors(l) == ["sensor/3"])
-        .map(|l| l["scan"].as_u64().unwrap())
-        .collect();
+    let (alone, rejoined) = fused_around(&lines);
     assert!(alone.len() >= 5, "scans fused from sensor 3 alone: {alone:?}\n{tb}");
     assert!(alone.iter().all(|&k| k > 10), "{alone:?}");
-    let last_alone = *alone.last().unwrap();
-    let rejoined: Vec<u64> = lines
-        .iter()
-        .filter(|l| l["scan"].as_u64().unwrap() > last_alone && contributors(l).len() == 3)
-        .map(|l| l["scan"].as_u64().unwrap())
-        .collect();
     assert!(
         rejoined.len() >= 5,
         "scans fused from all three after the cut: {rejoined:?}\n{tb}"
@@ -547,16 +557,8 @@ fn a_killed_bridge_is_restarted_and_rejoins() {
     );
     let lines = read_lines(&consensus);
     assert_eq!(lines.len(), 80, "{tb}");
-    let alone: Vec<u64> = lines
-        .iter()
-        .filter(|l| contributors(l) == ["sensor/3"])
-        .map(|l| l["scan"].as_u64().unwrap())
-        .collect();
+    let (alone, rejoined) = fused_around(&lines);
     assert!(!alone.is_empty() && alone.iter().all(|&k| k >= 10), "{alone:?}\n{tb}");
-    let last_alone = *alone.last().unwrap();
-    let rejoined = lines
-        .iter()
-        .filter(|l| l["scan"].as_u64().unwrap() > last_alone && contributors(l).len() == 3)
-        .count();
+    let rejoined = rejoined.len();
     assert!(rejoined >= 5, "{rejoined} scans from all three after the restart\n{tb}");
 }

@@ -168,18 +168,23 @@ fn split(dir: &Path, top: &str, body: &str) -> Result<Network, Vec<labelfuse::io
 const TWO_HOSTS: &str = "[[hosts]]\nname = \"A\"\nlisten = [\"tcp/10.0.0.1:7447\"]\n\
                          [[hosts]]\nname = \"B\"\nconnect = [\"tcp/10.0.0.1:7447\"]\n";
 
-/// `(service, "from->to,…", to a fusion node)` of every crossing, the
-/// statistics apart.
+/// `(service, "from->to,…", to a fusion node)` of every crossing, those
+/// that carry tracks apart from those that carry statistics.
 type Crossings = Vec<(String, String, bool)>;
 
 fn crossings_of(net: &Network) -> (Crossings, Crossings) {
-    labelfuse::daemon::hosts::crossings(&net.config)
+    use labelfuse::daemon::hosts::Carries;
+    let (tracks, stats): (Vec<_>, Vec<_>) = labelfuse::daemon::hosts::crossings(&net.config)
         .into_iter()
-        .map(|c| {
-            let to: Vec<String> = c.to.into_iter().collect();
-            (c.service, format!("{}->{}", c.from, to.join(",")), c.to_fusion)
-        })
-        .partition(|(service, _, _)| !service.ends_with("/stats"))
+        .partition(|c| c.carries == Carries::Tracks);
+    let row = |c: labelfuse::daemon::hosts::Crossing| {
+        let to: Vec<String> = c.to.into_iter().collect();
+        (c.service, format!("{}->{}", c.from, to.join(",")), c.to_fusion)
+    };
+    (
+        tracks.into_iter().map(row).collect(),
+        stats.into_iter().map(row).collect(),
+    )
 }
 
 fn owned(v: &[(&str, &str, bool)]) -> Crossings {

@@ -37,7 +37,7 @@ use zenoh::qos::CongestionControl;
 use super::hosts::{Carries, Crossing, HostConfig, crossings};
 use super::network::Network;
 use super::node::NodeError;
-use super::stats::Histogram;
+use super::stats::{Histogram, NodeStats};
 use super::transport::{self as ipc, Inlet, MessageHeader, Outlet, PublishError, Waiter};
 use super::wire::{self, SenderKind};
 
@@ -132,18 +132,8 @@ fn split(net: &Network, host: &str) -> (Vec<Crossing>, Vec<Crossing>) {
 
 /// Runs host `host`'s bridge until SIGINT/SIGTERM.
 pub fn run(net: &Network, host: &str) -> Result<BridgeReport, BridgeError> {
-    let Some(cfg) = net.config.hosts.iter().find(|h| h.name == host) else {
-        let names: Vec<&str> = net.config.hosts.iter().map(|h| h.name.as_str()).collect();
-        return Err(BridgeError::Config(format!(
-            "{}: no host {host:?} (its hosts: {})",
-            net.file.display(),
-            if names.is_empty() {
-                "none".into()
-            } else {
-                names.join(", ")
-            }
-        )));
-    };
+    net.check_host(Some(host)).map_err(BridgeError::Config)?;
+    let cfg = net.config.hosts.iter().find(|h| h.name == host).expect("checked above");
     let (outgoing, incoming) = split(net, host);
     let session = zenoh::open(zenoh_config(net, cfg)?)
         .wait()
@@ -304,7 +294,6 @@ fn send_loop(
             let _guards = waiter.attach(&active)?;
             waiter.wait(wait)?
         };
-        drop(active);
         if !go_on {
             break;
         }
@@ -364,7 +353,7 @@ fn receive_loop(
                 &cfg.name,
                 SenderKind::Fusion,
                 &sender,
-                (256 * 1024).min(cfg.max_message_bytes as usize),
+                cfg.initial_message_bytes(),
                 None,
             )?;
             Ok(In {
@@ -434,10 +423,9 @@ fn forward(net: &Network, x: &In, bytes: &[u8]) -> Result<u64, String> {
     let max = net.config.max_message_bytes;
     let key = net.auth_key.as_ref();
     let h = header.to_header();
-    let stats_len = std::mem::size_of::<super::stats::NodeStats>() as u64;
     let check = |b: &[u8]| match x.carries {
         Carries::Tracks => wire::view_authenticated(&h, b, max, key).map(|_| ()),
-        Carries::Statistics => wire::view_stats(&h, b, stats_len, key).map(|_| ()),
+        Carries::Statistics => wire::view_stats(&h, b, NodeStats::LEN, key).map(|_| ()),
     };
     x.outlet.forward(header, payload, check).map_err(|e| match e {
         PublishError::Refused(why) => why.to_string(),

@@ -386,7 +386,7 @@ impl LaggedConsensus {
             &cfg.name,
             SenderKind::Fusion,
             id,
-            (256 * 1024).min(cfg.max_message_bytes as usize),
+            cfg.initial_message_bytes(),
             net.auth_key,
         )?;
         let file = out
@@ -542,7 +542,7 @@ impl Ports {
                 Inlet::new(&node, &service)
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let initial = (256 * 1024).min(cfg.max_message_bytes as usize);
+        let initial = cfg.initial_message_bytes();
         let outlet = Outlet::new(
             &node,
             &ipc::fusion_service(&cfg.name, id),

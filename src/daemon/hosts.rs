@@ -63,6 +63,12 @@ pub enum Carries {
     Statistics,
 }
 
+/// Whether a node placed on `node_host` runs where `host` says: every node
+/// when `host` is None (one host, or all of them), else those placed there.
+pub fn runs_on(node_host: Option<&str>, host: Option<&str>) -> bool {
+    host.is_none() || node_host == host
+}
+
 /// Subscribers a publisher on `host` waits for, out of the fusion nodes
 /// that read it: those on its own host, and one bridge for all those
 /// elsewhere.
@@ -82,7 +88,7 @@ pub fn local_subscribers<'a>(host: Option<&str>, readers: impl Iterator<Item = &
 pub fn placement(cfg: &NetworkConfig) -> String {
     let mut parts = Vec::new();
     for h in &cfg.hosts {
-        let here = |host: &Option<String>| host.as_deref() == Some(h.name.as_str());
+        let here = |host: &Option<String>| runs_on(host.as_deref(), Some(&h.name));
         let sensors: Vec<String> = cfg
             .sensors
             .iter()
@@ -134,12 +140,14 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
     if cfg.hosts.is_empty() {
         return Vec::new();
     }
-    let mut out: BTreeMap<(String, String), (BTreeSet<String>, bool)> = BTreeMap::new();
-    let mut add = |service: String, from: Option<&str>, to: Option<&str>, to_fusion: bool| {
+    let mut out: BTreeMap<(String, String), (BTreeSet<String>, bool, Carries)> = BTreeMap::new();
+    let mut add = |service: String, from: Option<&str>, to: Option<&str>, to_fusion: bool, carries: Carries| {
         if let (Some(from), Some(to)) = (from, to)
             && from != to
         {
-            let entry = out.entry((service, from.to_owned())).or_default();
+            let entry = out
+                .entry((service, from.to_owned()))
+                .or_insert_with(|| (BTreeSet::new(), false, carries));
             entry.0.insert(to.to_owned());
             entry.1 |= to_fusion;
         }
@@ -152,6 +160,7 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
                 sensor_host(cfg, s),
                 f.host.as_deref(),
                 true,
+                Carries::Tracks,
             );
             if cfg.scan_period_ms == 0 {
                 add(
@@ -159,6 +168,7 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
                     f.host.as_deref(),
                     sensor_host(cfg, s),
                     false,
+                    Carries::Tracks,
                 );
             }
         }
@@ -168,6 +178,7 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
                 fusion_host(cfg, g),
                 f.host.as_deref(),
                 true,
+                Carries::Tracks,
             );
         }
     }
@@ -185,20 +196,22 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
             continue;
         };
         for h in cfg.hosts.iter().filter(|h| linked(own, h)) {
-            add(service.clone(), Some(&own.name), Some(&h.name), false);
+            add(
+                service.clone(),
+                Some(&own.name),
+                Some(&h.name),
+                false,
+                Carries::Statistics,
+            );
         }
     }
     out.into_iter()
-        .map(|((service, from), (to, to_fusion))| Crossing {
-            carries: if service.ends_with("/stats") {
-                Carries::Statistics
-            } else {
-                Carries::Tracks
-            },
+        .map(|((service, from), (to, to_fusion, carries))| Crossing {
             service,
             from,
             to,
             to_fusion,
+            carries,
         })
         .collect()
 }

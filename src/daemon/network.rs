@@ -196,6 +196,13 @@ pub(crate) fn valid_name(s: &str) -> bool {
 }
 
 impl NetworkConfig {
+    /// The first sample size of a consensus publisher (a fusion node's, its
+    /// lagged one, a bridge's): 256 KiB, or `max_message_bytes` if smaller.
+    /// A larger message grows the segment.
+    pub fn initial_message_bytes(&self) -> usize {
+        (256 * 1024).min(self.max_message_bytes as usize)
+    }
+
     /// Every problem of the values, given the scenario's sensor ids.
     pub fn check(&self, scenario_sensors: &[u32]) -> Vec<Problem> {
         let mut c = Checker::default();
@@ -450,7 +457,29 @@ impl Network {
         self.config
             .fusion
             .iter()
-            .filter(move |f| host.is_none() || f.host.as_deref() == host)
+            .filter(move |f| super::hosts::runs_on(f.host.as_deref(), host))
+    }
+
+    /// Checks the `--host` of a command: it names one of the network's
+    /// hosts, and is given when the network is split over hosts.
+    pub fn check_host(&self, host: Option<&str>) -> Result<(), String> {
+        let names: Vec<&str> = self.config.hosts.iter().map(|x| x.name.as_str()).collect();
+        let file = self.file.display();
+        match host {
+            Some(h) if !names.contains(&h) => Err(format!(
+                "{file}: no host {h:?} (its hosts: {})",
+                if names.is_empty() {
+                    "none: it runs on one host".into()
+                } else {
+                    names.join(", ")
+                }
+            )),
+            None if !names.is_empty() => Err(format!(
+                "{file}: the network is split over hosts ({}): give --host NAME, the host this runs on",
+                names.join(", ")
+            )),
+            _ => Ok(()),
+        }
     }
 
     pub fn fusion_node(&self, id: &str) -> Option<&FusionNodeConfig> {

@@ -116,6 +116,10 @@ pub struct NodeStats {
 const _: () = assert!(std::mem::size_of::<NodeStats>() == 152);
 
 impl NodeStats {
+    /// The record's size in bytes: the payload length of every statistics
+    /// message.
+    pub const LEN: u64 = std::mem::size_of::<NodeStats>() as u64;
+
     /// The record's bytes, as sent.
     pub fn as_bytes(&self) -> &[u8] {
         bytemuck::bytes_of(self)

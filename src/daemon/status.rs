@@ -60,7 +60,7 @@ impl Watcher {
     pub fn open(net: &Network, host: Option<&str>) -> Result<Self, NodeError> {
         let cfg = &net.config;
         let node = ipc::create_node(&cfg.domain, &format!("status-{}", std::process::id()))?;
-        let here = |h: &Option<String>| host.is_none() || h.as_deref() == host;
+        let here = |h: &Option<String>| super::hosts::runs_on(h.as_deref(), host);
         let mut inlets = Vec::new();
         for s in &cfg.sensors {
             let id = s.id.to_string();

@@ -186,7 +186,7 @@ fn plan(net: &Network, opts: &LaunchOptions) -> Vec<Managed> {
             .map_or(0, |d| d.as_millis() as u64)
             + 300
     });
-    let here = |host: &Option<String>| opts.host.is_none() || host == &opts.host;
+    let here = |host: &Option<String>| super::hosts::runs_on(host.as_deref(), opts.host.as_deref());
     let file = net.file.display().to_string();
     let mut common = vec!["--config".to_string(), file];
     if let Some(s) = opts.scans {
@@ -337,10 +337,7 @@ pub fn launch(
     let mut nodes = plan(net, opts);
     let mut report = LaunchReport::default();
     let mut tails: Vec<(&str, Tail)> = net
-        .config
-        .fusion
-        .iter()
-        .filter(|f| opts.host.is_none() || f.host == opts.host)
+        .fusion_on(opts.host.as_deref())
         .map(|f| (f.id.as_str(), Tail::new(opts.out.join(format!("{}.jsonl", f.id)))))
         .collect();
     let mut follow = |on_event: &mut dyn FnMut(&SupervisorEvent)| {

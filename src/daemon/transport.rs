@@ -637,7 +637,7 @@ impl Inlet {
         key: Option<&AuthKey>,
         mut f: impl FnMut(&Header, Result<super::stats::NodeStats, DecodeError>),
     ) -> Result<bool, IpcError> {
-        let len = std::mem::size_of::<super::stats::NodeStats>() as u64;
+        let len = super::stats::NodeStats::LEN;
         self.drain_with(|header, bytes| f(&header, wire::view_stats(&header, bytes, len, key)))
     }
 

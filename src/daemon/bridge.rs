@@ -398,12 +398,11 @@ fn receive_loop(
         let Ok((i, sample)) = rx.recv_timeout(wait) else {
             continue;
         };
-        let bytes = sample.payload().to_bytes();
         let x = &ins[i];
-        match forward(net, x, &bytes) {
+        match forward(x, net.config.max_message_bytes, net.auth_key.as_ref(), sample.payload()) {
             Ok(sent_ns) => {
                 report.received += 1;
-                report.largest = report.largest.max(bytes.len());
+                report.largest = report.largest.max(sample.payload().len());
                 latency.record(ipc::unix_ns().saturating_sub(sent_ns));
             }
             Err(why) => {
@@ -417,19 +416,140 @@ fn receive_loop(
 }
 
 /// Checks one message from Zenoh and publishes it locally; its send time.
-fn forward(net: &Network, x: &In, bytes: &[u8]) -> Result<u64, String> {
-    let header = MessageHeader::from_le_bytes(bytes).ok_or("shorter than a header")?;
-    let payload = &bytes[MessageHeader::WIRE_LEN..];
-    let max = net.config.max_message_bytes;
-    let key = net.auth_key.as_ref();
+/// The header is the first [`MessageHeader::WIRE_LEN`] bytes and the
+/// payload the rest, however Zenoh split them into pieces (a large message
+/// arrives in fragments): the pieces are copied once, into shared memory.
+fn forward(x: &In, max: u64, key: Option<&wire::AuthKey>, bytes: &zenoh::bytes::ZBytes) -> Result<u64, String> {
+    // A message over the bound is refused before any shared memory is loaned.
+    let bound = match x.carries {
+        Carries::Tracks => max,
+        Carries::Statistics => NodeStats::LEN,
+    };
+    let len = bytes.len().saturating_sub(MessageHeader::WIRE_LEN) as u64;
+    if len > bound {
+        return Err(wire::DecodeError::TooLong { len, max: bound }.to_string());
+    }
+    let mut head = [0u8; MessageHeader::WIRE_LEN];
+    let mut filled = 0;
+    let mut pieces = Vec::new();
+    for slice in bytes.slices() {
+        let take = (head.len() - filled).min(slice.len());
+        head[filled..filled + take].copy_from_slice(&slice[..take]);
+        filled += take;
+        if take < slice.len() {
+            pieces.push(&slice[take..]);
+        }
+    }
+    let header = MessageHeader::from_le_bytes(&head[..filled]).ok_or("shorter than a header")?;
     let h = header.to_header();
     let check = |b: &[u8]| match x.carries {
         Carries::Tracks => wire::view_authenticated(&h, b, max, key).map(|_| ()),
         Carries::Statistics => wire::view_stats(&h, b, NodeStats::LEN, key).map(|_| ()),
     };
-    x.outlet.forward(header, payload, check).map_err(|e| match e {
+    x.outlet.forward(header, &pieces, check).map_err(|e| match e {
         PublishError::Refused(why) => why.to_string(),
         PublishError::Ipc(e) => e.to_string(),
     })?;
     Ok(header.sent_ns)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::daemon::wire::Posterior;
+    use crate::numerics::gaussian::{Component, Mixture};
+    use crate::types::{Label, Track};
+    use nalgebra::{Matrix4, Vector4};
+
+    /// A bridge's incoming service on a fresh domain, and a local reader.
+    fn incoming(domain: &str) -> (ipc::IpcNode, In, Inlet) {
+        let node = ipc::create_node(domain, "bridge-test").unwrap();
+        let service = "labelfuse/t/sensor/1/posterior";
+        let outlet = Outlet::new(&node, service, "t", SenderKind::Fusion, "bridge-t", 4096, None).unwrap();
+        let inlet = Inlet::new(&node, service).unwrap();
+        let x = In {
+            service: service.into(),
+            outlet,
+            subscriber: None,
+            gated: true,
+            carries: Carries::Tracks,
+        };
+        (node, x, inlet)
+    }
+
+    /// A sensor's message as it crosses: header bytes ‖ payload.
+    fn message(domain: &str) -> (MessageHeader, Vec<u8>) {
+        let node = ipc::create_node(domain, "sensor-test").unwrap();
+        let service = "labelfuse/t/sensor/9/posterior";
+        let out = Outlet::new(&node, service, "t", SenderKind::Sensor, "9", 4096, None).unwrap();
+        let inlet = Inlet::new(&node, service).unwrap();
+        let tracks: Vec<Track> = (0..3)
+            .map(|i| Track {
+                label: Label::new(1, i),
+                existence: 0.7,
+                density: Mixture::new(vec![Component::new(
+                    1.0,
+                    Vector4::new(f64::from(i), 1.0, 0.5, -0.5),
+                    Matrix4::identity() * 2.0,
+                )]),
+            })
+            .collect();
+        out.publish(4, 0.4, &Posterior(&tracks), 1 << 20).unwrap();
+        let mut got = None;
+        inlet
+            .drain_raw(|h, p| got = Some((*h, [&h.to_le_bytes()[..], p].concat())))
+            .unwrap();
+        got.expect("the message")
+    }
+
+    fn pieces(bytes: &[u8], cuts: &[usize]) -> zenoh::bytes::ZBytes {
+        let mut w = zenoh::bytes::ZBytes::writer();
+        let mut at = 0;
+        for &c in cuts.iter().chain([&bytes.len()]) {
+            w.append(zenoh::bytes::ZBytes::from(bytes[at..c].to_vec()));
+            at = c;
+        }
+        w.finish()
+    }
+
+    #[test]
+    fn a_message_in_pieces_is_published_whole_and_a_bad_one_not_at_all() {
+        let domain = format!("lfbridge{}_", std::process::id());
+        let (_node, x, inlet) = incoming(&domain);
+        let (header, bytes) = message(&domain);
+        let wire = MessageHeader::WIRE_LEN;
+        // Cuts inside the header, at its end, and inside the payload.
+        for cuts in [
+            vec![],
+            vec![7, 100],
+            vec![wire],
+            vec![wire + 1, wire + 40, bytes.len() - 1],
+        ] {
+            let z = pieces(&bytes, &cuts);
+            assert_eq!(z.slices().count(), cuts.len() + 1);
+            assert_eq!(forward(&x, 1 << 20, None, &z), Ok(header.sent_ns), "cuts {cuts:?}");
+            let mut got = Vec::new();
+            inlet
+                .drain_raw(|h, p| got.push((h.to_le_bytes().to_vec(), p.to_vec())))
+                .unwrap();
+            assert_eq!(
+                got,
+                vec![(bytes[..wire].to_vec(), bytes[wire..].to_vec())],
+                "cuts {cuts:?}"
+            );
+        }
+        let payload = (bytes.len() - wire) as u64;
+        let refused = [
+            (bytes[..wire - 1].to_vec(), payload, "shorter than a header"),
+            (bytes.clone(), payload - 1, "exceeds the maximum"),
+            ([&bytes[..], &[0]].concat(), payload + 1, "header says"),
+        ];
+        for (b, max, why) in refused {
+            let e = forward(&x, max, None, &pieces(&b, &[3])).unwrap_err();
+            assert!(e.to_lowercase().contains(why), "{e:?} lacks {why:?}");
+        }
+        let mut n = 0;
+        inlet.drain_raw(|_, _| n += 1).unwrap();
+        assert_eq!(n, 0, "a refused message was published");
+    }
 }

@@ -529,23 +529,31 @@ impl Outlet {
     /// host that a bridge forwards unchanged (its MAC intact), or a fault
     /// injected by a test (a node always uses [`Outlet::publish`]).
     pub fn publish_raw(&self, header: MessageHeader, bytes: &[u8]) -> Result<(), PublishError> {
-        self.forward(header, bytes, |_| Ok(()))
+        self.forward(header, &[bytes], |_| Ok(()))
     }
 
-    /// [`Outlet::publish_raw`] after `check` accepts the bytes where they
-    /// lie in shared memory (aligned, as a node reads them): a bridge's
-    /// check of a message from another host costs no extra copy.
+    /// [`Outlet::publish_raw`] of a payload that arrived in `pieces` (as a
+    /// large Zenoh message does), copied once into the loaned sample, and
+    /// sent only after `check` accepts it there (aligned, as a node reads
+    /// it): a bridge's check of a message from another host costs no copy.
     pub fn forward(
         &self,
         header: MessageHeader,
-        bytes: &[u8],
+        pieces: &[&[u8]],
         check: impl FnOnce(&[u8]) -> Result<(), DecodeError>,
     ) -> Result<(), PublishError> {
-        let sample = self
-            .publisher
-            .loan_slice_uninit(bytes.len())
-            .map_err(|e| err("loan", e))?;
-        let mut sample = sample.write_from_slice(bytes);
+        let len = pieces.iter().map(|p| p.len()).sum();
+        let mut sample = self.publisher.loan_slice_uninit(len).map_err(|e| err("loan", e))?;
+        let mut at = 0;
+        for piece in pieces {
+            let dst = &mut sample.payload_mut()[at..at + piece.len()];
+            for (d, &b) in dst.iter_mut().zip(*piece) {
+                d.write(b);
+            }
+            at += piece.len();
+        }
+        // SAFETY: the pieces cover all `len` bytes, so every byte is written.
+        let mut sample = unsafe { sample.assume_init() };
         check(sample.payload()).map_err(PublishError::Refused)?;
         *sample.user_header_mut() = header;
         sample.send().map_err(|e| err("send", e))?;

@@ -14,7 +14,7 @@
 //! slower from an idle CPU than from a busy one.
 //!
 //! Needs root and `ip netns`; otherwise it says why and exits. Run with
-//! `cargo bench --features hosts --bench hosts`; `-- --quick` sends fewer
+//! `cargo bench --bench hosts`; `-- --quick` sends fewer
 //! messages, `-- --period-ms N` spaces the 4.7 KB messages N ms apart, and
 //! `LABELFUSE_BIN=path` measures another build's bridges.
 

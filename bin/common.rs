@@ -21,10 +21,11 @@ pub fn termination_signals() {
 
 /// Output piped into a reader that stops early (`labelfuse simulate | head
 /// -1`) ends the process quietly, as it does any Unix tool, instead of a
-/// panic in `println!`: Rust ignores SIGPIPE, this restores its default.
+/// panic in `println!`: Rust ignores SIGPIPE, this restores its default
+/// (not for a process that writes to sockets, such as `labelfuse bridge`).
 #[allow(dead_code)] // the nodes print nothing to a pipe
 pub fn default_sigpipe() {
-    // SAFETY: called first thing in main, before any thread starts;
+    // SAFETY: called at the start of main, before any thread starts;
     // setting a signal's disposition to its default has no other effect.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);

@@ -188,8 +188,8 @@ enum Command {
         epoch_ms: Option<u64>,
     },
     /// Carry the services that cross from this host to the others of a split
-    /// network over Zenoh (started by `launch --host`; needs a build with
-    /// `--features hosts`).
+    /// network over Zenoh (started by `launch --host`; needs the `hosts`
+    /// feature, on by default).
     Bridge {
         /// Network file (its `[[hosts]]` give the endpoints).
         #[arg(long)]
@@ -290,10 +290,14 @@ enum Command {
 mod common;
 
 fn main() -> ExitCode {
-    common::default_sigpipe();
+    let cli = Cli::parse();
+    // A bridge writes to sockets: a peer that closes its end must give it
+    // an error to handle (EPIPE), not kill it.
+    if !matches!(cli.command, Command::Bridge { .. }) {
+        common::default_sigpipe();
+    }
     common::init_logging();
     common::termination_signals();
-    let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -636,7 +640,7 @@ fn launch(
     net.check_host(host.as_deref()).map_err(anyhow::Error::msg)?;
     if host.is_some() && !cfg!(feature = "hosts") {
         bail!(
-            "launch --host starts this host's bridge, and this labelfuse was built without it: build it with `cargo build --release --features hosts`"
+            "launch --host starts this host's bridge, and this labelfuse was built without it (feature `hosts`, on by default): build it with `cargo build --release --features hosts`"
         );
     }
     let role = host.as_ref().map_or("launch".to_string(), |h| format!("launch-{h}"));
@@ -888,7 +892,10 @@ fn bridge(config: &Path, host: &str) -> Result<()> {
 #[cfg(not(feature = "hosts"))]
 fn bridge(config: &Path, _host: &str) -> Result<()> {
     Network::load(config)?;
-    bail!("this labelfuse was built without the bridge: build it with `cargo build --release --features hosts`")
+    bail!(
+        "this labelfuse was built without the bridge (feature `hosts`, on by default): \
+         build it with `cargo build --release --features hosts`"
+    )
 }
 
 /// Every node's exits and restarts, then every fusion node's consensus.

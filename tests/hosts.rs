@@ -89,7 +89,7 @@ impl Hosts {
             .arg(LABELFUSE)
             .args(args)
             .env("TMPDIR", tmp)
-            .env("RUST_LOG", "warn")
+            .env("RUST_LOG", std::env::var("LF_TEST_LOG").unwrap_or("warn".into()))
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
         c
@@ -284,9 +284,7 @@ fn a_network_split_over_two_hosts_fuses_as_on_one() {
     let lines = read_lines(&dir.path().join("outB/center.jsonl"));
     assert_eq!(lines.len(), 65, "{}", text(&b));
     assert!(lines.iter().all(|l| contributors(l).len() == 3), "{}", text(&b));
-    let data = simulate_run(&network.scenario, 0);
-    let expected = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
-    assert_same_as_in_process(&lines, &expected.methods[&Method::GciLsm]);
+    assert_same_as_in_process(&lines, &expected(&network));
     // Host A has no fusion node: it writes no consensus.
     assert!(!dir.path().join("outA/center.jsonl").exists());
     // Every posterior crossed (and some statistics), none refused.
@@ -418,16 +416,133 @@ fn a_host_with_another_key_is_refused_at_the_bridge() {
     assert!(tb.contains(" 0 received (largest 0.0 KiB), "), "{tb}\n{ta}");
 }
 
-/// The bridges' link over TLS, from the Zenoh config file each host names
-/// (`zenoh_config`): host A listens with a certificate for its address,
-/// signed by a test CA that host B trusts. The consensus is the same as on
-/// one host up to the first scan fused without an input: one message in a
-/// few runs stalls for about 2.5 s over TLS (not over TCP), still open, so
-/// the test asks for most scans from all three and equality before any
-/// that is not. Needs `openssl` to make the certificates.
+/// A chain split over the hosts: `left` on A fuses sensors 1 and 2, `top`
+/// on B fuses sensor 3 with `left`'s consensus, which crosses. `top` gives
+/// the same consensus, to 1e-9, as the same chain on one host.
+#[test]
+fn a_chain_split_over_two_hosts_fuses_as_on_one() {
+    let hosts = hosts_or_skip!(6);
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let net = split_network(d, &hosts, "scan_period_ms = 0\ndeadline_ms = 2000");
+    let split = std::fs::read_to_string(&net).unwrap().replace(
+        "[[fusion]]\nid = \"center\"\nsensors = [1, 2, 3]\nhost = \"B\"\n",
+        "[[fusion]]\nid = \"left\"\nsensors = [1, 2]\nhost = \"A\"\n\n\
+         [[fusion]]\nid = \"top\"\nsensors = [3]\nfusion_inputs = [\"left\"]\nhost = \"B\"\n",
+    );
+    assert!(split.contains("id = \"top\""));
+    std::fs::write(&net, &split).unwrap();
+    let (a, b) = run_split(&hosts, d, &net, &[], |_| {});
+    assert!(a.status.success(), "host A: {}", text(&a));
+    assert!(b.status.success(), "host B: {}", text(&b));
+    // The same network without its hosts, on host A alone.
+    let one: String = split
+        .split("\n\n")
+        .filter(|block| !block.starts_with("[[hosts]]"))
+        .flat_map(|block| block.lines().chain([""]))
+        .filter(|l| !l.starts_with("host = "))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let one_file = d.join("one.toml");
+    std::fs::write(&one_file, one).unwrap();
+    let out = d.join("outOne");
+    let args = [
+        "launch",
+        "--config",
+        one_file.to_str().unwrap(),
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let single = finish(
+        hosts.labelfuse(&hosts.a, &d.join("tmpOne"), &args).spawn().unwrap(),
+        Duration::from_secs(60),
+    );
+    assert!(single.status.success(), "one host: {}", text(&single));
+    let (split_top, one_top) = (
+        read_lines(&d.join("outB/top.jsonl")),
+        read_lines(&out.join("top.jsonl")),
+    );
+    assert_eq!(split_top.len(), 65, "{}", text(&b));
+    assert_eq!(one_top.len(), 65, "{}", text(&single));
+    // Everything but the wall-clock latency.
+    let fused = |line: &serde_json::Value| {
+        let mut line = line.clone();
+        line.as_object_mut().unwrap().remove("latency_us");
+        line
+    };
+    for (k, (x, y)) in split_top.iter().zip(&one_top).enumerate() {
+        assert_eq!(contributors(x), ["sensor/3", "fusion/left"], "scan {k}");
+        assert!(same_numbers(&fused(x), &fused(y), 1e-9), "scan {k}:\n{x}\n{y}");
+    }
+}
+
+/// `a` and `b` have the same shape and strings, and numbers within `tol`
+/// (relative to the larger, or absolute below 1).
+fn same_numbers(a: &serde_json::Value, b: &serde_json::Value, tol: f64) -> bool {
+    use serde_json::Value::*;
+    match (a, b) {
+        (Number(x), Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            (x - y).abs() <= tol * x.abs().max(y.abs()).max(1.0)
+        }
+        (Array(x), Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(x, y)| same_numbers(x, y, tol)),
+        (Object(x), Object(y)) => {
+            x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| same_numbers(v, w, tol)))
+        }
+        _ => a == b,
+    }
+}
+
+/// The bridges' link over QUIC: the same consensus as on one host.
+#[test]
+fn the_link_between_hosts_can_be_quic() {
+    let hosts = hosts_or_skip!(5);
+    let Some((lines, b, network)) = encrypted_link(&hosts, "quic/", false) else {
+        return;
+    };
+    assert_eq!(
+        lines.iter().filter(|l| contributors(l).len() == 3).count(),
+        20,
+        "{}",
+        text(&b)
+    );
+    assert_same_as_in_process(&lines, &expected(&network)[..lines.len()]);
+}
+
+/// The bridges' link over TLS. Zenoh 1.10's TLS link uses its stream from
+/// two threads without a lock (eclipse-zenoh/zenoh#2557): in a few runs in
+/// a hundred a write fails, the link drops and host B reconnects within
+/// milliseconds, and what was in flight is lost (unpaced, that was every
+/// later message of host A). Paced, that is a scan or two fused without
+/// host A, so the test asks for most scans from all three, equality before
+/// the first that is not, and both bridges alive.
 #[test]
 fn the_link_between_hosts_can_be_tls() {
     let hosts = hosts_or_skip!(3);
+    let Some((lines, b, network)) = encrypted_link(&hosts, "tls/", true) else {
+        return;
+    };
+    let whole = lines.iter().filter(|l| contributors(l).len() == 3).count();
+    assert!(whole >= 15, "{whole} of 20 scans from all three: {}", text(&b));
+    let agree = lines.iter().take_while(|l| contributors(l).len() == 3).count();
+    assert_same_as_in_process(&lines[..agree], &expected(&network)[..agree]);
+}
+
+/// The in-process GCI-LSM consensus of the network's scenario, run 0.
+fn expected(network: &Network) -> Vec<Vec<labelfuse::types::Estimate>> {
+    let data = simulate_run(&network.scenario, 0);
+    let mut all = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
+    all.methods.remove(&Method::GciLsm).unwrap()
+}
+
+/// The split network over `protocol` (`tls/` or `quic/`), 20 scans paced
+/// at 100 ms or unpaced, from the
+/// Zenoh config file each host names (`zenoh_config`): host A listens with
+/// a certificate for its address, signed by a test CA that host B trusts.
+/// Host B's consensus lines, its `launch` output, and the network. Needs
+/// `openssl` to make the certificates (skips otherwise).
+fn encrypted_link(hosts: &Hosts, protocol: &str, paced: bool) -> Option<(Vec<serde_json::Value>, Output, Network)> {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let openssl = |args: &[&str]| {
@@ -482,7 +597,7 @@ fn the_link_between_hosts_can_be_tls() {
     };
     if !made {
         eprintln!("skipped: openssl could not make the test certificates");
-        return;
+        return None;
     }
     let path = |f: &str| d.join(f).display().to_string();
     std::fs::write(
@@ -502,26 +617,38 @@ fn the_link_between_hosts_can_be_tls() {
         ),
     )
     .unwrap();
-    let net = split_network(d, &hosts, "scan_period_ms = 0\ndeadline_ms = 2000\nscans = 20");
+    let keys = if paced {
+        "scan_period_ms = 100\ndeadline_ms = 60\nscans = 20"
+    } else {
+        "scan_period_ms = 0\ndeadline_ms = 2000\nscans = 20"
+    };
+    let net = split_network(d, hosts, keys);
     let text_tls = std::fs::read_to_string(&net)
         .unwrap()
-        .replace("tcp/", "tls/")
+        .replace("tcp/", protocol)
         .replace("name = \"A\"\n", "name = \"A\"\nzenoh_config = \"zenoh-a.json5\"\n")
         .replace("name = \"B\"\n", "name = \"B\"\nzenoh_config = \"zenoh-b.json5\"\n");
     std::fs::write(&net, text_tls).unwrap();
     let network = Network::load(&net).unwrap();
-    let (a, b) = run_split(&hosts, d, &net, &[], |_| {});
+    let epoch = (SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_millis() as u64 + 2500).to_string();
+    let args: &[&str] = if paced { &["--epoch-ms", &epoch] } else { &[] };
+    let (a, b) = run_split(hosts, d, &net, args, |_| {});
     assert!(a.status.success(), "host A: {}", text(&a));
     assert!(b.status.success(), "host B: {}", text(&b));
+    let bridges_alive = |o: &Output, h: &str| {
+        text(o)
+            .lines()
+            .any(|l| l.trim_start().starts_with(&format!("bridge/{h}")) && l.contains("exit code 0 (restarts: 0)"))
+    };
+    assert!(
+        bridges_alive(&a, "A") && bridges_alive(&b, "B"),
+        "{}\n{}",
+        text(&a),
+        text(&b)
+    );
     let lines = read_lines(&d.join("outB/center.jsonl"));
     assert_eq!(lines.len(), 20, "{}", text(&b));
-    let whole = lines.iter().filter(|l| contributors(l).len() == 3).count();
-    assert!(whole >= 15, "{whole} of 20 scans from all three: {}", text(&b));
-    let agree = lines.iter().take_while(|l| contributors(l).len() == 3).count();
-    let data = simulate_run(&network.scenario, 0);
-    let mut expected = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
-    let expected = expected.methods.remove(&Method::GciLsm).unwrap();
-    assert_same_as_in_process(&lines[..agree], &expected[..agree]);
+    Some((lines, b, network))
 }
 
 /// Host A's bridge killed (SIGKILL) is restarted by `launch` (restart =
@@ -545,6 +672,15 @@ fn a_killed_bridge_is_restarted_and_rejoins() {
         while Instant::now() < end && read_lines(&consensus).len() <= 10 {
             std::thread::sleep(Duration::from_millis(20));
         }
+        // A bridge ignores SIGPIPE: a peer's closed socket is an error to
+        // handle, not its death (`labelfuse` restores SIGPIPE's default for
+        // its other commands).
+        let pids = Command::new("pgrep").args(["-f", &pattern]).output().unwrap();
+        let pid = String::from_utf8_lossy(&pids.stdout).lines().next().map(str::to_owned);
+        let status = std::fs::read_to_string(format!("/proc/{}/status", pid.expect("host A's bridge"))).unwrap();
+        let ignored = status.lines().find_map(|l| l.strip_prefix("SigIgn:")).unwrap();
+        let ignored = u64::from_str_radix(ignored.trim(), 16).unwrap();
+        assert!(ignored & (1 << (libc::SIGPIPE - 1)) != 0, "SigIgn {ignored:x}");
         let killed = Command::new("pkill").args(["-KILL", "-f", &pattern]).status().unwrap();
         assert!(killed.success(), "no bridge of host A to kill");
     });
@@ -554,6 +690,12 @@ fn a_killed_bridge_is_restarted_and_rejoins() {
     assert!(
         ta.contains("killed by signal 9") && ta.contains("(restarts: 1)"),
         "{ta}"
+    );
+    // Host B's bridge outlived its peer's death.
+    assert!(
+        tb.lines()
+            .any(|l| l.trim_start().starts_with("bridge/B") && l.contains("exit code 0 (restarts: 0)")),
+        "{tb}"
     );
     let lines = read_lines(&consensus);
     assert_eq!(lines.len(), 80, "{tb}");

@@ -298,7 +298,7 @@ fn placements_are_checked() {
         &bad,
         &ok,
         "hosts[0].listen[0]",
-        "expected a Zenoh endpoint tcp/<address>:<port> or tls/<address>:<port>",
+        "expected a Zenoh endpoint tcp/<address>:<port>, quic/<address>:<port> or tls/<address>:<port>",
     );
     let apart = "[[hosts]]\nname = \"A\"\nlisten = [\"tcp/10.0.0.1:7447\"]\n[[hosts]]\nname = \"B\"\nlisten = [\"tcp/10.0.0.2:7447\"]\n";
     refused(

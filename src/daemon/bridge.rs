@@ -83,14 +83,18 @@ fn p50_p99_us(h: &Histogram) -> Option<(f64, f64)> {
 }
 
 /// The Zenoh configuration of `host`: its file (if any), then the
-/// endpoints, peer mode and scouting of the network file on top.
+/// endpoints, peer mode and scouting of the network file on top, then
+/// labelfuse's defaults for what the file does not set ([`DEFAULTS`]).
 pub fn zenoh_config(net: &Network, host: &HostConfig) -> Result<zenoh::Config, BridgeError> {
-    let mut config = match &host.zenoh_config {
+    let (mut config, file) = match &host.zenoh_config {
         Some(p) => {
             let path = net.file.parent().unwrap_or(std::path::Path::new(".")).join(p);
-            zenoh::Config::from_file(&path).map_err(|e| BridgeError::Config(format!("{}: {e}", path.display())))?
+            let bad = |e: &dyn std::fmt::Display| BridgeError::Config(format!("{}: {e}", path.display()));
+            let text = std::fs::read_to_string(&path).map_err(|e| bad(&e))?;
+            let keys: serde_json::Value = json5::from_str(&text).map_err(|e| bad(&e))?;
+            (zenoh::Config::from_file(&path).map_err(|e| bad(&e))?, keys)
         }
-        None => zenoh::Config::default(),
+        None => (zenoh::Config::default(), serde_json::Value::Null),
     };
     let json = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
     let set = |config: &mut zenoh::Config, key: &str, value: &str| {
@@ -106,21 +110,41 @@ pub fn zenoh_config(net: &Network, host: &HostConfig) -> Result<zenoh::Config, B
         "scouting/multicast/enabled",
         if host.multicast_scouting { "true" } else { "false" },
     )?;
-    // A peer that is not up yet is retried, not given up on.
-    set(&mut config, "connect/timeout_ms", "-1")?;
-    set(&mut config, "connect/exit_on_failure", "false")?;
-    if host.zenoh_config.is_none() {
-        // A lost host is noticed within 2 s (Zenoh's default lease is 10 s),
-        // and tried again every 0.25–1 s until it is back.
-        set(&mut config, "transport/link/tx/lease", "2000")?;
-        set(
-            &mut config,
-            "connect/retry",
-            "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2 }",
-        )?;
+    let tls = uses_tls(host);
+    for &(key, value, only_tls) in DEFAULTS {
+        let given = key.split('/').try_fold(&file, |v, k| v.get(k)).is_some();
+        if !given && (tls || !only_tls) {
+            set(&mut config, key, value)?;
+        }
     }
     Ok(config)
 }
+
+fn uses_tls(host: &HostConfig) -> bool {
+    host.listen.iter().chain(&host.connect).any(|e| e.starts_with("tls/"))
+}
+
+/// labelfuse's Zenoh settings, each applied unless the host's Zenoh file
+/// sets it: (key, value, for TLS links only).
+///
+/// - A peer that is not up yet is retried, not given up on, every
+///   0.25–1 s until it is back.
+/// - A lost host is noticed within 2 s (Zenoh's default lease is 10 s).
+/// - On a TLS link, a keep-alive every 20 ms of silence: Zenoh 1.10 does not
+///   flush its TLS stream after a write, so when the socket is full the end
+///   of a message waits in the TLS buffer until the next write, which on a
+///   quiet link is the next keep-alive (2.5 s apart by default).
+const DEFAULTS: &[(&str, &str, bool)] = &[
+    ("connect/timeout_ms", "-1", false),
+    ("connect/exit_on_failure", "false", false),
+    (
+        "connect/retry",
+        "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2 }",
+        false,
+    ),
+    ("transport/link/tx/lease", "2000", false),
+    ("transport/link/tx/keep_alive", "100", true),
+];
 
 /// The crossings this host sends and receives.
 fn split(net: &Network, host: &str) -> (Vec<Crossing>, Vec<Crossing>) {
@@ -154,6 +178,14 @@ pub fn run(net: &Network, host: &str) -> Result<BridgeReport, BridgeError> {
             .collect::<Vec<_>>()
             .join("; ")
     );
+    if uses_tls(cfg) {
+        warn!(
+            host,
+            "a tls/ endpoint: Zenoh 1.10's TLS link reads and writes its stream from two threads \
+             without a lock (eclipse-zenoh/zenoh#2557), so a link can fail and reconnect, losing \
+             what was in flight; quic/ takes the same certificates without this fault"
+        );
+    }
     let _presence = announce(net, host, &session)?;
     let stop = Arc::new(AtomicBool::new(false));
     let out = {

@@ -22,15 +22,17 @@ pub struct HostConfig {
     /// Host name (letters, digits, `-`, `_`), as the nodes' `host` names it.
     pub name: String,
     /// Endpoints this host's bridge listens on (`tcp/<address>:<port>`, or
-    /// `tls/…` with its certificates in `zenoh_config`).
+    /// `quic/…` or `tls/…` with certificates in `zenoh_config`).
     #[serde(default)]
     pub listen: Vec<String>,
     /// Endpoints of other hosts' bridges it connects to.
     #[serde(default)]
     pub connect: Vec<String>,
     /// A Zenoh configuration file (JSON5, relative to the network file) for
-    /// what the keys here do not set: TLS, authentication, timeouts. The
-    /// endpoints and scouting above override its own.
+    /// what the keys here do not set: certificates, authentication,
+    /// timeouts. The endpoints and scouting above override its own; the
+    /// bridge's own settings (`bridge::DEFAULTS`) apply where it sets
+    /// nothing.
     #[serde(default)]
     pub zenoh_config: Option<PathBuf>,
     /// Zenoh's multicast scouting (224.0.0.224:7446). Off: the bridge
@@ -223,10 +225,12 @@ pub fn linked(a: &HostConfig, b: &HostConfig) -> bool {
 }
 
 /// A Zenoh endpoint as labelfuse accepts it: `tcp/<host>:<port>`, or
-/// `tls/<host>:<port>` (its certificates in the host's `zenoh_config`).
+/// `quic/<host>:<port>` or `tls/<host>:<port>` (encrypted, with the
+/// certificates in the host's `zenoh_config`).
 fn valid_endpoint(e: &str) -> bool {
-    e.strip_prefix("tcp/")
-        .or_else(|| e.strip_prefix("tls/"))
+    ["tcp/", "quic/", "tls/"]
+        .iter()
+        .find_map(|p| e.strip_prefix(p))
         .and_then(|a| a.rsplit_once(':'))
         .is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok_and(|p| p > 0))
 }
@@ -251,7 +255,10 @@ pub fn check(cfg: &NetworkConfig, c: &mut Checker) {
                 if !valid_endpoint(e) {
                     c.fail(
                         format!("{p}.{key}[{j}]"),
-                        format!("expected a Zenoh endpoint tcp/<address>:<port> or tls/<address>:<port>, found {e:?}"),
+                        format!(
+                            "expected a Zenoh endpoint tcp/<address>:<port>, quic/<address>:<port> \
+                             or tls/<address>:<port>, found {e:?}"
+                        ),
                     );
                 }
             }

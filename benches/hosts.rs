@@ -24,12 +24,13 @@ use std::time::{Duration, Instant};
 
 use labelfuse::daemon::transport::{self as ipc, Inlet, Outlet, unix_ns};
 use labelfuse::daemon::wire::{self, Posterior, SenderKind};
-use labelfuse::eval::simulate_run;
-use labelfuse::filter::Filter;
-use labelfuse::io::config::load_scenario;
-use labelfuse::numerics::gaussian::{Component, Mixture};
-use labelfuse::types::{Label, Track};
-use nalgebra::{Matrix4, Vector4};
+use labelfuse::types::Track;
+
+#[path = "../tests/support/netns.rs"]
+mod netns;
+#[path = "support/posteriors.rs"]
+mod posteriors;
+use posteriors::{scenario2_posterior, synthetic};
 
 /// The labelfuse whose bridges are measured: this build's, or another
 /// build's (`LABELFUSE_BIN=path`, to compare two builds on one machine).
@@ -40,36 +41,6 @@ const NET: &str = "hbench";
 const DOMAIN: &str = "lfhbench_";
 const SERVICE: &str = "labelfuse/hbench/sensor/1/posterior";
 const MAX: u64 = 4 << 20;
-
-fn scenario2_posterior() -> Vec<Track> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let s = load_scenario(&root.join("config/scenarios/scenario2.toml")).unwrap();
-    let data = simulate_run(&s, 0);
-    let mut f = s.lmb_filter(s.sensors[0].id).expect("a sensor of the scenario");
-    for (k, scan) in data.sensors[0].1.iter().enumerate().take(46) {
-        f.step(k as u32, &scan.measurements).unwrap();
-    }
-    f.posterior().to_vec()
-}
-
-/// `n` tracks of `per` components each, with full covariances.
-fn synthetic(n: u32, per: u32) -> Vec<Track> {
-    let b = Matrix4::new(
-        2.0, 0.0, 0.0, 0.0, 0.5, 3.0, 0.0, 0.0, 0.1, 0.2, 1.0, 0.0, 0.0, 0.3, 0.1, 1.5,
-    );
-    let cov = b * b.transpose();
-    (0..n)
-        .map(|i| Track {
-            label: Label::new(i / 7, i % 7),
-            existence: 0.5,
-            density: Mixture::new(
-                (0..per)
-                    .map(|c| Component::new(1.0 / per as f64, Vector4::new(i as f64, c as f64, 1.0, -1.0), cov))
-                    .collect(),
-            ),
-        })
-        .collect()
-}
 
 /// The bench's options: `--quick`, `--period-ms N`.
 struct Options {
@@ -190,49 +161,22 @@ fn subscriber(o: &Options) {
     }
 }
 
-fn ip(args: &[&str]) -> Result<(), String> {
-    let o = Command::new("ip").args(args).output().map_err(|e| format!("ip: {e}"))?;
-    if o.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "ip {}: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&o.stderr).trim()
-        ))
-    }
-}
-
 /// Two namespaces joined by a veth pair, deleted on drop.
 struct Namespaces([String; 2]);
 
 impl Namespaces {
     fn new() -> Result<Self, String> {
-        // SAFETY: geteuid has no preconditions.
-        if unsafe { libc::geteuid() } != 0 {
-            return Err("not root: network namespaces need root".into());
-        }
         let tag = format!("lfhb{}", std::process::id() % 100_000);
         let ns = Self([format!("{tag}a"), format!("{tag}b")]);
         let veth = [format!("{tag}a0"), format!("{tag}b0")];
-        ip(&["netns", "add", &ns.0[0]])?;
-        ip(&["netns", "add", &ns.0[1]])?;
-        ip(&["link", "add", &veth[0], "type", "veth", "peer", "name", &veth[1]])?;
-        for (i, addr) in ["10.96.1.1/24", "10.96.1.2/24"].iter().enumerate() {
-            ip(&["link", "set", &veth[i], "netns", &ns.0[i]])?;
-            ip(&["-n", &ns.0[i], "addr", "add", addr, "dev", &veth[i]])?;
-            ip(&["-n", &ns.0[i], "link", "set", &veth[i], "up"])?;
-            ip(&["-n", &ns.0[i], "link", "set", "lo", "up"])?;
-        }
+        netns::make_pair([&ns.0[0], &ns.0[1]], [&veth[0], &veth[1]], ["10.96.1.1", "10.96.1.2"])?;
         Ok(ns)
     }
 }
 
 impl Drop for Namespaces {
     fn drop(&mut self) {
-        for n in &self.0 {
-            let _ = ip(&["netns", "del", n]);
-        }
+        netns::delete([&self.0[0], &self.0[1]]);
     }
 }
 

@@ -17,7 +17,7 @@ use labelfuse::daemon::network::Network;
 use labelfuse::eval::{Method, run_methods, simulate_run};
 
 mod support;
-use support::{assert_same_as_in_process, contributors, read_lines};
+use support::{assert_same_as_in_process, contributors, netns, read_lines};
 
 const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
 
@@ -30,26 +30,9 @@ struct Hosts {
     addr_b: String,
 }
 
-fn ip(args: &[&str]) -> Result<(), String> {
-    let o = Command::new("ip").args(args).output().map_err(|e| format!("ip: {e}"))?;
-    if o.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "ip {}: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&o.stderr).trim()
-        ))
-    }
-}
-
 impl Hosts {
     /// The pair for test `n`, or why it cannot be made here.
     fn new(n: u32) -> Result<Self, String> {
-        // SAFETY: geteuid has no preconditions.
-        if unsafe { libc::geteuid() } != 0 {
-            return Err("not root: network namespaces need root".into());
-        }
         let tag = format!("lf{}{n}", std::process::id() % 100_000);
         let subnet = 10 + (std::process::id() % 200) as u8 + n as u8;
         let hosts = Self {
@@ -60,19 +43,11 @@ impl Hosts {
             addr_b: format!("10.97.{subnet}.2"),
         };
         let veth_b = format!("{tag}b0");
-        ip(&["netns", "add", &hosts.a])?;
-        ip(&["netns", "add", &hosts.b])?;
-        ip(&["link", "add", &hosts.veth_a, "type", "veth", "peer", "name", &veth_b])?;
-        ip(&["link", "set", &hosts.veth_a, "netns", &hosts.a])?;
-        ip(&["link", "set", &veth_b, "netns", &hosts.b])?;
-        for (ns, dev, addr) in [
-            (&hosts.a, &hosts.veth_a, &hosts.addr_a),
-            (&hosts.b, &veth_b, &hosts.addr_b),
-        ] {
-            ip(&["-n", ns, "addr", "add", &format!("{addr}/24"), "dev", dev])?;
-            ip(&["-n", ns, "link", "set", dev, "up"])?;
-            ip(&["-n", ns, "link", "set", "lo", "up"])?;
-        }
+        netns::make_pair(
+            [&hosts.a, &hosts.b],
+            [&hosts.veth_a, &veth_b],
+            [&hosts.addr_a, &hosts.addr_b],
+        )?;
         Ok(hosts)
     }
 
@@ -97,23 +72,14 @@ impl Hosts {
 
     /// Takes host A's end of the link down or up.
     fn link(&self, up: bool) {
-        ip(&[
-            "-n",
-            &self.a,
-            "link",
-            "set",
-            &self.veth_a,
-            if up { "up" } else { "down" },
-        ])
-        .unwrap();
+        let state = if up { "up" } else { "down" };
+        netns::ip(&["-n", &self.a, "link", "set", &self.veth_a, state]).unwrap();
     }
 }
 
 impl Drop for Hosts {
     fn drop(&mut self) {
-        // Deleting a namespace deletes its end of the veth pair, and so both.
-        let _ = ip(&["netns", "del", &self.a]);
-        let _ = ip(&["netns", "del", &self.b]);
+        netns::delete([&self.a, &self.b]);
     }
 }
 

@@ -1,8 +1,9 @@
 //! Helpers of the process tests: a network file, the reading of a consensus
-//! file and its check against the in-process estimates, and a rogue
-//! publisher.
+//! file and its check against the in-process estimates, a rogue
+//! publisher, and network namespaces for the two-host tests.
 #![allow(dead_code)]
 
+pub mod netns;
 pub mod rogue;
 
 /// The text of a network file of the bundled scenario 2: three sensors, one

@@ -290,14 +290,14 @@ enum Command {
 mod common;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
     // A bridge writes to sockets: a peer that closes its end must give it
     // an error to handle (EPIPE), not kill it.
-    if !matches!(cli.command, Command::Bridge { .. }) {
+    if std::env::args().nth(1).as_deref() != Some("bridge") {
         common::default_sigpipe();
     }
     common::init_logging();
     common::termination_signals();
+    let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

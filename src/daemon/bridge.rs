@@ -120,6 +120,7 @@ pub fn zenoh_config(net: &Network, host: &HostConfig) -> Result<zenoh::Config, B
     Ok(config)
 }
 
+/// Whether any of the host's endpoints is a TLS link.
 fn uses_tls(host: &HostConfig) -> bool {
     host.listen.iter().chain(&host.connect).any(|e| e.starts_with("tls/"))
 }
@@ -134,7 +135,7 @@ fn uses_tls(host: &HostConfig) -> bool {
 ///   flush its TLS stream after a write, so when the socket is full the end
 ///   of a message waits in the TLS buffer until the next write, which on a
 ///   quiet link is the next keep-alive (2.5 s apart by default).
-const DEFAULTS: &[(&str, &str, bool)] = &[
+pub const DEFAULTS: &[(&str, &str, bool)] = &[
     ("connect/timeout_ms", "-1", false),
     ("connect/exit_on_failure", "false", false),
     (

@@ -237,6 +237,12 @@ enum Command {
         /// every host that reaches it.
         #[arg(long)]
         allow_remote: bool,
+        /// On a network split over hosts: the host this runs on. It shows
+        /// what reaches that host (its own nodes' messages, and what the
+        /// bridges carry to its fusion nodes), and the other hosts' nodes'
+        /// health from the statistics their bridges carry.
+        #[arg(long)]
+        host: Option<String>,
     },
     /// Every node of a running network: pid, running / ended / silent /
     /// dead, scan rate, scans done, contributors, latency p50 / p99, refused,
@@ -389,7 +395,14 @@ fn run(cli: Cli) -> Result<()> {
             replay,
             listen,
             allow_remote,
-        } => view(config.as_deref(), replay.as_deref(), listen, allow_remote),
+            host,
+        } => view(
+            config.as_deref(),
+            replay.as_deref(),
+            listen,
+            allow_remote,
+            host.as_deref(),
+        ),
         Command::Replay {
             config,
             recording,
@@ -789,7 +802,13 @@ fn status(config: &Path, watch: bool, host: Option<&str>) -> Result<()> {
     }
 }
 
-fn view(config: Option<&Path>, replay: Option<&Path>, addr: std::net::SocketAddr, allow_remote: bool) -> Result<()> {
+fn view(
+    config: Option<&Path>,
+    replay: Option<&Path>,
+    addr: std::net::SocketAddr,
+    allow_remote: bool,
+    host: Option<&str>,
+) -> Result<()> {
     use labelfuse::view::{live, replay::Run, server};
     let flag = transport::termination_flag();
     let stopped = move || flag.load(std::sync::atomic::Ordering::SeqCst);
@@ -822,6 +841,7 @@ fn view(config: Option<&Path>, replay: Option<&Path>, addr: std::net::SocketAddr
     }
     let config = config.context("--config or --replay is required")?;
     let net = Network::load(config)?;
+    net.check_host(host).map_err(anyhow::Error::msg)?;
     let cfg = &net.config;
     let scene = live::scene(&net);
     let hub = Arc::new(live::Hub::default());
@@ -829,8 +849,9 @@ fn view(config: Option<&Path>, replay: Option<&Path>, addr: std::net::SocketAddr
     let follower_ended = Arc::new(AtomicBool::new(false));
     let follower = {
         let (net, hub, ended) = (net.clone(), Arc::clone(&hub), Arc::clone(&follower_ended));
+        let host = host.map(str::to_owned);
         std::thread::spawn(move || {
-            let r = live::follow(&net, &hub);
+            let r = live::follow(&net, &hub, host.as_deref());
             ended.store(true, std::sync::atomic::Ordering::SeqCst);
             r
         })

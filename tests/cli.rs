@@ -569,7 +569,7 @@ fn the_unmatched_rule_and_its_floor_are_checked() {
 }
 
 /// `--host` is checked before anything starts: a split network needs it
-/// (for `launch` and `status`), it must name one of the network's hosts,
+/// (for `launch`, `status` and `view`), it must name one of the network's hosts,
 /// and a one-host network has none; `check` shows the placement.
 #[test]
 fn the_host_of_a_split_network_is_checked() {
@@ -578,7 +578,7 @@ fn the_host_of_a_split_network_is_checked() {
     let split = split.to_str().unwrap();
     let one = networks.join("scenario2.toml");
     let one = one.to_str().unwrap();
-    for command in ["launch", "status"] {
+    for command in ["launch", "status", "view"] {
         let o = labelfuse(&[command, "--config", split]);
         assert_refused(&o, &["split over hosts (mast, cabinet): give --host NAME"]);
         let o = labelfuse(&[command, "--config", split, "--host", "nowhere"]);

@@ -154,8 +154,10 @@ pub fn health_rows(watcher: &Watcher) -> Vec<NodeHealth> {
         .collect()
 }
 
-/// Follows `net` until a termination request, passing everything to `hub`.
-pub fn follow(net: &Network, hub: &Hub) -> Result<(), NodeError> {
+/// Follows `net` until a termination request, passing everything to `hub`;
+/// on a split network, from `host` (what reaches it, and the other hosts'
+/// health from the statistics their bridges carry).
+pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeError> {
     let cfg = &net.config;
     let node = ipc::create_node(&cfg.domain, &format!("view-{}", std::process::id()))?;
     let mut inlets = Vec::new();
@@ -173,7 +175,7 @@ pub fn follow(net: &Network, hub: &Hub) -> Result<(), NodeError> {
     }
     let waiter = Waiter::new()?;
     let _guards = waiter.attach(&inlets.iter().map(|(_, i)| i).collect::<Vec<_>>())?;
-    let mut watcher = Watcher::open(net, None)?;
+    let mut watcher = Watcher::open(net, host)?;
     let threshold = net.scenario.filter.estimate_threshold;
     let (mut last_health, mut sent_health) = (Vec::new(), None::<Instant>);
     let mut next_health = Instant::now();

@@ -64,6 +64,8 @@ impl Hosts {
             .arg(LABELFUSE)
             .args(args)
             .env("TMPDIR", tmp)
+            // LF_TEST_LOG (say `info,zenoh_transport=debug`) puts more of the
+            // hosts' logs into a failing case's message.
             .env("RUST_LOG", std::env::var("LF_TEST_LOG").unwrap_or("warn".into()))
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());

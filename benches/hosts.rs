@@ -19,7 +19,7 @@
 //! `LABELFUSE_BIN=path` measures another build's bridges.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use labelfuse::daemon::transport::{self as ipc, Inlet, Outlet, unix_ns};
@@ -241,12 +241,7 @@ fn main() {
     let host = |i: usize, name: &str, script: &str| {
         let tmp = dir.join(format!("{name}{}", script.len()));
         std::fs::create_dir_all(&tmp).unwrap();
-        Command::new("ip")
-            .args(["netns", "exec", &ns.0[i], "sh", "-c"])
-            .arg(format!(
-                "mount -t tmpfs tmpfs /dev/shm && mkdir -p /tmp/iceoryx2 && \
-                 mount -t tmpfs tmpfs /tmp/iceoryx2 || exit 1; {script}"
-            ))
+        netns::host_shell(&ns.0[i], script)
             .args([
                 &labelfuse(),
                 net.to_str().unwrap(),

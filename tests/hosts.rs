@@ -55,13 +55,8 @@ impl Hosts {
     /// directory and temporary directory (`tmp`, for the nodes' claims).
     fn labelfuse(&self, ns: &str, tmp: &Path, args: &[&str]) -> Command {
         std::fs::create_dir_all(tmp).unwrap();
-        let mut c = Command::new("ip");
-        c.args(["netns", "exec", ns, "sh", "-c"])
-            .arg(
-                "mount -t tmpfs tmpfs /dev/shm && mkdir -p /tmp/iceoryx2 && \
-                 mount -t tmpfs tmpfs /tmp/iceoryx2 && exec \"$0\" \"$@\"",
-            )
-            .arg(LABELFUSE)
+        let mut c = netns::host_shell(ns, "exec \"$0\" \"$@\"");
+        c.arg(LABELFUSE)
             .args(args)
             .env("TMPDIR", tmp)
             // LF_TEST_LOG (say `info,zenoh_transport=debug`) puts more of the

@@ -90,9 +90,10 @@ pub fn zenoh_config(net: &Network, host: &HostConfig) -> Result<zenoh::Config, B
         Some(p) => {
             let path = net.file.parent().unwrap_or(std::path::Path::new(".")).join(p);
             let bad = |e: &dyn std::fmt::Display| BridgeError::Config(format!("{}: {e}", path.display()));
+            // Read once: Zenoh's configuration, and which keys the file sets.
             let text = std::fs::read_to_string(&path).map_err(|e| bad(&e))?;
             let keys: serde_json::Value = json5::from_str(&text).map_err(|e| bad(&e))?;
-            (zenoh::Config::from_file(&path).map_err(|e| bad(&e))?, keys)
+            (zenoh::Config::from_json5(&text).map_err(|e| bad(&e))?, keys)
         }
         None => (zenoh::Config::default(), serde_json::Value::Null),
     };
@@ -453,7 +454,8 @@ fn receive_loop(
 /// payload the rest, however Zenoh split them into pieces (a large message
 /// arrives in fragments): the pieces are copied once, into shared memory.
 fn forward(x: &In, max: u64, key: Option<&wire::AuthKey>, bytes: &zenoh::bytes::ZBytes) -> Result<u64, String> {
-    // A message over the bound is refused before any shared memory is loaned.
+    // The payload bound of what the service carries; a message over it is
+    // refused before any shared memory is loaned.
     let bound = match x.carries {
         Carries::Tracks => max,
         Carries::Statistics => NodeStats::LEN,
@@ -476,8 +478,8 @@ fn forward(x: &In, max: u64, key: Option<&wire::AuthKey>, bytes: &zenoh::bytes::
     let header = MessageHeader::from_le_bytes(&head[..filled]).ok_or("shorter than a header")?;
     let h = header.to_header();
     let check = |b: &[u8]| match x.carries {
-        Carries::Tracks => wire::view_authenticated(&h, b, max, key).map(|_| ()),
-        Carries::Statistics => wire::view_stats(&h, b, NodeStats::LEN, key).map(|_| ()),
+        Carries::Tracks => wire::view_authenticated(&h, b, bound, key).map(|_| ()),
+        Carries::Statistics => wire::view_stats(&h, b, bound, key).map(|_| ()),
     };
     x.outlet.forward(header, &pieces, check).map_err(|e| match e {
         PublishError::Refused(why) => why.to_string(),

@@ -42,3 +42,16 @@ pub fn delete(ns: [&str; 2]) {
         let _ = ip(&["netns", "del", n]);
     }
 }
+
+/// `sh -c script` in namespace `ns`, with its own /dev/shm and iceoryx2
+/// directory (tmpfs, in the mount namespace `ip netns exec` makes): one
+/// host's shared memory. Arguments added to the command are the script's
+/// `$0`, `$1`, ….
+pub fn host_shell(ns: &str, script: &str) -> Command {
+    let mut c = Command::new("ip");
+    c.args(["netns", "exec", ns, "sh", "-c"]).arg(format!(
+        "mount -t tmpfs tmpfs /dev/shm && mkdir -p /tmp/iceoryx2 && \
+         mount -t tmpfs tmpfs /tmp/iceoryx2 || exit 1; {script}"
+    ));
+    c
+}

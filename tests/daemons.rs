@@ -1226,14 +1226,21 @@ fn a_restarted_fusion_node_keeps_its_history() {
 /// their messages, and both exited 0.)
 #[test]
 fn a_network_runs_once_per_domain() {
-    // Paced, so that the network is still running while the second copies
-    // try; a deadline far past the period, so that only a disturbance (not
-    // a busy machine) could fuse a scan without all three sensors.
-    let net = TestNet::new("twice", 30, 2000);
+    // The first network is held up by its sensors, fed by their services
+    // and given nothing until the checks are done: it is still running
+    // however long they take. A replay then completes its run.
+    let net = TestNet::new("twice", 0, 2000);
+    let csv = export_run0(&net, "run0.csv");
+    sensors_with(&net, "source = \"service\"");
     let out = net.path("out");
     let first = start_launch(&net, &out, &[]);
     let file = net.file.to_str().unwrap().to_string();
     wait_until("the nodes", Duration::from_secs(10), || pids_with(&[&file]).len() == 4);
+    let sorted = |mut pids: Vec<i32>| {
+        pids.sort_unstable();
+        pids
+    };
+    let nodes = sorted(pids_with(&[&file]));
     let t0 = Instant::now();
     let (ok, text) = run_launch(&net, &net.path("out2"));
     assert!(!ok && t0.elapsed() < Duration::from_secs(5), "{text}");
@@ -1251,6 +1258,10 @@ fn a_network_runs_once_per_domain() {
         !o.status.success() && err.contains("sensor-2 of network `s2` is already running"),
         "{err}"
     );
+    // The refused copies left the first run's nodes as they were.
+    assert_eq!(sorted(pids_with(&[&file])), nodes);
+    let replay = replay_cmd(&net, &csv, &["--speed", "100"]).output().unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
     let o = first.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let lines = read_lines(&out.join("center.jsonl"));
@@ -1408,9 +1419,27 @@ fn another_user_cannot_publish_or_subscribe() {
         assert!(o.status.success(), "useradd: {}", String::from_utf8_lossy(&o.stderr));
     }
     let mut net = TestNet::new("peruser", 0, 2000);
-    // The other user may read the network file, not the shared memory.
-    std::fs::set_permissions(net.dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
-    std::fs::set_permissions(&net.file, std::fs::Permissions::from_mode(0o644)).unwrap();
+    // The other user may read the network file and run the binaries, not
+    // use the shared memory. The checkout may sit where that user cannot
+    // enter (a clone in a 0700 home): the scenario and the binaries it runs
+    // are copies in the test's own directory.
+    net.scenario_with("");
+    let bin = net.path("bin");
+    std::fs::create_dir(&bin).unwrap();
+    let copy = |program: &str| {
+        let to = bin.join(Path::new(program).file_name().unwrap());
+        std::fs::copy(program, &to).unwrap();
+        to.to_str().unwrap().to_string()
+    };
+    let (sensor, labelfuse) = (copy(SENSOR), copy(LABELFUSE));
+    for (path, mode) in [
+        (net.dir.path(), 0o755),
+        (bin.as_path(), 0o755),
+        (net.file.as_path(), 0o644),
+        (net.path("scenario.toml").as_path(), 0o644),
+    ] {
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).unwrap();
+    }
     let fusion = net.spawn(FUSION, &["--id", "center", "--scans", "5"]);
     wait_until("the fusion node", Duration::from_secs(10), || {
         ipc::node_counts(&net.domain).is_ok_and(|(alive, _)| alive == 1)
@@ -1424,9 +1453,9 @@ fn another_user_cannot_publish_or_subscribe() {
             .unwrap();
         (o.status.success(), String::from_utf8_lossy(&o.stderr).into_owned())
     };
-    let (ok, err) = as_other(SENSOR, &["--config", &config, "--id", "2", "--scans", "5"]);
+    let (ok, err) = as_other(&sensor, &["--config", &config, "--id", "2", "--scans", "5"]);
     assert!(!ok && err.contains("iceoryx2"), "the other user published: {err}");
-    let (ok, err) = as_other(LABELFUSE, &["listen", "--config", &config, "--count", "1"]);
+    let (ok, err) = as_other(&labelfuse, &["listen", "--config", &config, "--count", "1"]);
     assert!(!ok && err.contains("iceoryx2"), "the other user subscribed: {err}");
     let _ = net.children[fusion].kill();
 }

@@ -21,6 +21,19 @@ use support::{assert_same_as_in_process, contributors, netns, read_lines};
 
 const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
 
+/// The two-host tests run one at a time: each starts two networks and two
+/// Zenoh sessions that must link within their deadlines, and several at
+/// once on a loaded 2-core machine made a handshake time out.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Scan 0's time for a paced split network: far enough ahead that both
+/// hosts' bridges have linked (a second or so on a loaded machine) before
+/// the first scan is due.
+fn epoch_after_link() -> String {
+    let now = SystemTime::now().duration_since(UNIX_EPOCH).unwrap();
+    (now + Duration::from_secs(4)).as_millis().to_string()
+}
+
 /// Two network namespaces joined by a veth pair, removed on drop.
 struct Hosts {
     a: String,
@@ -28,11 +41,13 @@ struct Hosts {
     veth_a: String,
     addr_a: String,
     addr_b: String,
+    _one_at_a_time: std::sync::MutexGuard<'static, ()>,
 }
 
 impl Hosts {
     /// The pair for test `n`, or why it cannot be made here.
     fn new(n: u32) -> Result<Self, String> {
+        let guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         let tag = format!("lf{}{n}", std::process::id() % 100_000);
         let subnet = 10 + (std::process::id() % 200) as u8 + n as u8;
         let hosts = Self {
@@ -41,6 +56,7 @@ impl Hosts {
             veth_a: format!("{tag}a0"),
             addr_a: format!("10.97.{subnet}.1"),
             addr_b: format!("10.97.{subnet}.2"),
+            _one_at_a_time: guard,
         };
         let veth_b = format!("{tag}b0");
         netns::make_pair(
@@ -285,8 +301,7 @@ fn a_cut_link_is_fused_around_and_rejoined() {
         &hosts,
         "scan_period_ms = 100\ndeadline_ms = 60\nscans = 100",
     );
-    let epoch = SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_millis() as u64 + 2500;
-    let epoch = epoch.to_string();
+    let epoch = epoch_after_link();
     let consensus = dir.path().join("outB/center.jsonl");
     let tmp_b = dir.path().join("tmpB");
     let mut status = (String::new(), String::new());
@@ -593,7 +608,7 @@ fn encrypted_link(hosts: &Hosts, protocol: &str, paced: bool) -> Option<(Vec<ser
         .replace("name = \"B\"\n", "name = \"B\"\nzenoh_config = \"zenoh-b.json5\"\n");
     std::fs::write(&net, text_tls).unwrap();
     let network = Network::load(&net).unwrap();
-    let epoch = (SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_millis() as u64 + 2500).to_string();
+    let epoch = epoch_after_link();
     let args: &[&str] = if paced { &["--epoch-ms", &epoch] } else { &[] };
     let (a, b) = run_split(hosts, d, &net, args, |_| {});
     assert!(a.status.success(), "host A: {}", text(&a));
@@ -626,8 +641,7 @@ fn a_killed_bridge_is_restarted_and_rejoins() {
         .unwrap()
         .replace("restart = \"never\"", "restart = \"on-failure\"");
     std::fs::write(&net, file).unwrap();
-    let epoch = SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_millis() as u64 + 2500;
-    let epoch = epoch.to_string();
+    let epoch = epoch_after_link();
     let consensus = dir.path().join("outB/center.jsonl");
     let pattern = format!("bridge --config {} --host A", net.display());
     let (a, b) = run_split(&hosts, dir.path(), &net, &["--epoch-ms", &epoch], |_| {

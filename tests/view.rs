@@ -9,7 +9,7 @@
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use fantoccini::{Client, ClientBuilder};
 use serde_json::{Value, json};
@@ -407,13 +407,16 @@ fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
         ),
         "running"
     );
+    // Timed from the kill to the page drawing the row red (the page's own
+    // clock, the same as this one), not to when a poll here sees it.
+    let killed = SystemTime::now().duration_since(UNIX_EPOCH).unwrap();
     unsafe { libc::kill(pid, libc::SIGKILL) };
-    let killed = Instant::now();
     browser.wait_for(
         "return document.querySelector('tr[data-node=\"sensor/2\"]').dataset.state === 'dead'",
         Duration::from_secs(5),
     );
-    let red = killed.elapsed();
+    let shown = browser.eval("return labelfuseView.nodes['sensor/2'].since", Value::Null);
+    let red = Duration::from_millis(shown.as_u64().unwrap()).saturating_sub(killed);
     browser.screenshot(&shot.with_file_name("view-dead.png"));
     assert_eq!(
         browser.eval(

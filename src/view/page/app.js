@@ -169,7 +169,11 @@ function drawNodes(nodes) {
   body.replaceChildren();
   let refused = 0;
   for (const n of nodes) {
-    view.nodes[n.name] = { state: n.state, pid: n.pid };
+    // `since`: when this page first drew the node in its state (ms since
+    // the Unix epoch), so that a test can time a state change from its cause.
+    const was = view.nodes[n.name];
+    const since = was && was.state === n.state ? was.since : Date.now();
+    view.nodes[n.name] = { state: n.state, pid: n.pid, since };
     if (n.name.startsWith("sensor/")) {
       const mark = document.querySelector(`#sensors polygon[data-sensor="${n.name.slice(7)}"]`);
       if (mark) mark.classList.toggle("dead", n.state === "dead");

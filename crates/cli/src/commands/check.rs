@@ -1,0 +1,76 @@
+//! Validate a scenario or network file and print every problem with its
+//! key path.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, bail};
+use labelfuse::eval::Scenario;
+use labelfuse::io::config::{self as scenario_file, ConfigError};
+use labelfuse_daemon::network::{Network, hosts};
+use labelfuse_daemon::producer;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario or network file (which one is recognised from its keys).
+    #[arg(long)]
+    config: PathBuf,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    check(&args.config)
+}
+
+fn check(config: &Path) -> Result<()> {
+    let text = scenario_file::read_file(config)?;
+    let result =
+        if scenario_file::looks_like_network(&text) {
+            Network::from_toml(&text, config).map(|n| {
+            let fed = producer::fed_sensors(&n);
+            let pace = if fed.len() == n.config.sensors.len() {
+                "paced by their producers".to_string()
+            } else if n.config.scan_period_ms == 0 {
+                "as fast as the slowest node".to_string()
+            } else {
+                format!("every {} ms", n.config.scan_period_ms)
+            };
+            let mut line = format!(
+                "network `{}`: {} sensor nodes ({} fed by their measurement service), {} fusion nodes, {} scans {pace}",
+                n.config.name,
+                n.config.sensors.len(),
+                fed.len(),
+                n.config.fusion.len(),
+                n.scans(),
+            );
+            if !n.config.hosts.is_empty() {
+                let _ = write!(line, "; on {} hosts: {}", n.config.hosts.len(), hosts::placement(&n.config));
+                let crossing = hosts::crossings(&n.config);
+                let _ = write!(line, "; {} services cross hosts", crossing.len());
+            }
+            line
+        })
+        } else {
+            scenario_file::parse_scenario(&text, config).map(|s: Scenario| {
+                format!(
+                    "scenario `{}`, {} sensors, {} targets, {} scans",
+                    s.name,
+                    s.sensors.len(),
+                    s.targets.len(),
+                    s.scans
+                )
+            })
+        };
+    match result {
+        Ok(summary) => {
+            println!("{}: ok ({summary})", config.display());
+            Ok(())
+        }
+        Err(e @ ConfigError::Io { .. }) => Err(e.into()),
+        Err(e) => {
+            for p in e.problems() {
+                println!("{}: {p}", config.display());
+            }
+            bail!("{}: invalid", config.display())
+        }
+    }
+}

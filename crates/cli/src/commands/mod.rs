@@ -1,0 +1,120 @@
+//! One module per subcommand, each with its `Args` and its `run`; what
+//! several share (loading a scenario with the command line's overrides,
+//! the method list, the thread pool, an evaluation's outputs) is here.
+
+pub mod bridge;
+pub mod check;
+pub mod export;
+pub mod generate;
+pub mod launch;
+pub mod listen;
+pub mod replay;
+pub mod simulate;
+pub mod status;
+pub mod track;
+pub mod view;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use labelfuse::eval::{Evaluation, Method, Scenario};
+use labelfuse::io::config as scenario_file;
+use labelfuse::io::report;
+
+/// The methods `simulate` and `track` run unless told otherwise.
+pub const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
+
+/// Sizes the global thread pool of `--threads`.
+fn threads(n: Option<usize>) -> Result<()> {
+    let Some(n) = n else { return Ok(()) };
+    if n == 0 {
+        bail!("--threads must be at least 1");
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global()
+        .context("starting the thread pool")
+}
+
+fn load(config: &Path, seed: Option<u64>, lag: Option<usize>) -> Result<Scenario> {
+    let mut scenario = scenario_file::load_scenario(config)?;
+    if let Some(s) = seed {
+        scenario.seed = s;
+    }
+    if let Some(l) = lag {
+        let max = labelfuse::filter::lag::MAX_LAG;
+        if l > max {
+            bail!("--lag must be at most {max} scans, found {l}");
+        }
+        scenario.estimate.lag = l;
+    }
+    Ok(scenario)
+}
+
+fn parse_methods(text: &str) -> Result<Vec<Method>> {
+    Method::parse_list(text).map_err(|e| anyhow::anyhow!("--methods: {e}"))
+}
+
+/// A progress bar on stderr: `template` with `{bar:40}`, `{pos}`, `{len}`.
+fn progress(len: u64, template: &str) -> ProgressBar {
+    let style = ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar());
+    ProgressBar::new(len).with_style(style.progress_chars("=> "))
+}
+
+fn finish(
+    scenario: &Scenario,
+    data: report::DataSource,
+    evaluation: &Evaluation,
+    wall_s: f64,
+    out: &Path,
+) -> Result<()> {
+    let summary = report::Summary::new(scenario, data, wall_s, evaluation);
+    report::write_all(out, &summary, evaluation, scenario)?;
+    println!(
+        "{}: {} run(s) x {} scans in {:.2} s",
+        scenario.name, evaluation.runs, evaluation.scans, wall_s
+    );
+    println!(
+        "{:<12} {:>10} {:>10} {:>10}",
+        "method", "OSPA (m)", "|card err|", "OSPA2 (m)"
+    );
+    let fmt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
+    let rows = evaluation.methods.iter().map(|(m, s)| (m.name().to_string(), s));
+    let lag = evaluation.lag;
+    let lagged = evaluation.lagged.iter().map(|(m, s)| (format!("{m}@lag{lag}"), s));
+    for (name, s) in rows.chain(lagged) {
+        println!(
+            "{:<12} {:>10} {:>10} {:>10}",
+            name,
+            fmt(s.mean_ospa),
+            fmt(s.mean_abs_cardinality_error),
+            fmt(s.ospa2)
+        );
+    }
+    println!("outputs in {}", out.display());
+    Ok(())
+}
+
+/// The directory of this executable, where `launch` finds the binaries it
+/// starts (`sensor-node`, `fusion-node`, `labelfuse-bridge`).
+pub fn my_dir() -> Result<PathBuf> {
+    std::env::current_exe()
+        .context("locating this executable")?
+        .parent()
+        .map(Path::to_path_buf)
+        .context("locating the node executables")
+}
+
+/// Binary `exe` beside this one, or an error saying how to build it
+/// (`cargo build --release <package>`).
+pub fn beside_me(exe: &str, package: &str) -> Result<PathBuf> {
+    let path = my_dir()?.join(exe);
+    if !path.is_file() {
+        bail!(
+            "{exe} not found in {} (launch starts it as a process): build it with `cargo build --release {package}`",
+            path.parent().unwrap_or(Path::new(".")).display()
+        );
+    }
+    Ok(path)
+}

@@ -1,0 +1,71 @@
+//! Monte Carlo evaluation of a scenario: OSPA, cardinality and OSPA(2)
+//! per method, averaged over runs, with CSV tables and SVG figures.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Result, bail};
+use labelfuse::eval;
+use labelfuse::io::report;
+
+use super::{DEFAULT_METHODS, finish, load, parse_methods, progress, threads};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario file (e.g. config/scenarios/scenario2.toml).
+    #[arg(long)]
+    config: PathBuf,
+    /// Monte Carlo runs (default: the scenario's `runs`).
+    #[arg(long)]
+    runs: Option<usize>,
+    /// Scenario seed (default: the scenario's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Comma-separated methods: local (sensor 1's LMB), local-phd
+    /// (sensor 1's GM-PHD), gci-lsm (label-space matching, the paper's
+    /// method), gci-lmb (label-wise GCI), gci-gmb (K best fusion maps),
+    /// gci-phd (GCI of GM-PHDs).
+    #[arg(long, default_value = DEFAULT_METHODS)]
+    methods: String,
+    /// Output directory.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Also report every labeled method's fixed-lag estimates: scan k
+    /// reported after scan k + L (default: the scenario's
+    /// `estimate.lag`; 0: none). Figures of both are written.
+    #[arg(long)]
+    lag: Option<usize>,
+    /// Worker threads for the runs and methods (default: one per core).
+    /// Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    threads(args.threads)?;
+    simulate(&args.config, args.runs, args.seed, args.lag, &args.methods, &args.out)
+}
+
+fn simulate(
+    config: &Path,
+    runs: Option<usize>,
+    seed: Option<u64>,
+    lag: Option<usize>,
+    methods: &str,
+    out: &Path,
+) -> Result<()> {
+    let scenario = load(config, seed, lag)?;
+    let methods = parse_methods(methods)?;
+    let runs = runs.unwrap_or(scenario.runs);
+    if runs == 0 {
+        bail!("--runs must be at least 1");
+    }
+    let bar = progress(runs as u64, "{msg} [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})");
+    bar.set_message(scenario.name.clone());
+    let start = Instant::now();
+    let evaluation = eval::evaluate(&scenario, runs, &methods, &|| bar.inc(1))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    let data = report::DataSource::Simulated { seed: scenario.seed };
+    finish(&scenario, data, &evaluation, wall_s, out)
+}

@@ -1,0 +1,56 @@
+//! Run the methods on recorded measurements (CSV as written by
+//! `export`); truth rows, when present, are used for scoring.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use labelfuse::eval;
+use labelfuse::io::{recording, report};
+
+use super::{DEFAULT_METHODS, finish, load, parse_methods, threads};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario file giving the models and filter parameters (its
+    /// `[[targets]]` are not needed; its sensors must cover the
+    /// recording's).
+    #[arg(long)]
+    config: PathBuf,
+    /// Measurements CSV (docs/formats.md).
+    #[arg(long)]
+    measurements: PathBuf,
+    /// Comma-separated methods, as for `simulate`.
+    #[arg(long, default_value = DEFAULT_METHODS)]
+    methods: String,
+    /// Output directory.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Also report every labeled method's fixed-lag estimates: scan k
+    /// reported after scan k + L (default: the scenario's
+    /// `estimate.lag`; 0: none). Figures of both are written.
+    #[arg(long)]
+    lag: Option<usize>,
+    /// Worker threads for the runs and methods (default: one per core).
+    /// Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    threads(args.threads)?;
+    track(&args.config, &args.measurements, args.lag, &args.methods, &args.out)
+}
+
+fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: &str, out: &Path) -> Result<()> {
+    let scenario = load(config, None, lag)?;
+    let methods = parse_methods(methods)?;
+    let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
+    let data = recording::read_run(std::io::BufReader::new(file), measurements)?;
+    let start = Instant::now();
+    let evaluation = eval::evaluate_recorded(&scenario, data, &methods)
+        .with_context(|| format!("{} with {}", measurements.display(), config.display()))?;
+    let name = measurements.display().to_string();
+    let data = report::DataSource::Recorded { measurements: &name };
+    finish(&scenario, data, &evaluation, start.elapsed().as_secs_f64(), out)
+}

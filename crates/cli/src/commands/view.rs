@@ -1,0 +1,137 @@
+//! A map in the browser: a running network live (`--config`: the
+//! region, the sensors, the consensus tracks with their 2σ ellipses and
+//! tails, each sensor's local tracks, node health), or a finished run
+//! with a scan slider (`--replay`). Read-only; serves on loopback.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result};
+use labelfuse::eval::Scenario;
+use labelfuse::io::config as scenario_file;
+use labelfuse_daemon::network::Network;
+use labelfuse_daemon::transport;
+
+#[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("what").required(true).multiple(true).args(["config", "replay"])))]
+pub struct Args {
+    /// Network file to follow live; with --replay, a scenario or network
+    /// file that gives the region, the sensors and the truth.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// A finished run to show instead: estimates.jsonl (simulate,
+    /// track), a fusion node's consensus file, or a `listen --out` file.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    /// Address and port to serve on (port 0: any free port).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    listen: std::net::SocketAddr,
+    /// Allow an address other than loopback: the page is then open to
+    /// every host that reaches it.
+    #[arg(long)]
+    allow_remote: bool,
+    /// On a network split over hosts: the host this runs on. It shows
+    /// what reaches that host (its own nodes' messages, and what the
+    /// bridges carry to its fusion nodes), and the other hosts' nodes'
+    /// health from the statistics their bridges carry.
+    #[arg(long)]
+    host: Option<String>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    view(
+        args.config.as_deref(),
+        args.replay.as_deref(),
+        args.listen,
+        args.allow_remote,
+        args.host.as_deref(),
+    )
+}
+
+fn view(
+    config: Option<&Path>,
+    replay: Option<&Path>,
+    addr: std::net::SocketAddr,
+    allow_remote: bool,
+    host: Option<&str>,
+) -> Result<()> {
+    use labelfuse_view::{live, replay::Run, server};
+    let flag = transport::termination_flag();
+    let stopped = move || flag.load(std::sync::atomic::Ordering::SeqCst);
+    let announce = |what: String| {
+        move |bound: std::net::SocketAddr| {
+            println!("view: {what} on http://{bound}/ (Ctrl-C stops)");
+            let _ = std::io::stdout().flush();
+        }
+    };
+    if let Some(file) = replay {
+        let run = Run::read(file)?;
+        let name = file.display().to_string();
+        let scene = match config {
+            Some(c) => {
+                let (scenario, scans) = scene_source(c)?;
+                run.scene_of(&name, &scenario, scans)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", c.display()))?
+            }
+            None => run.bare_scene(&name),
+        };
+        let what = format!("{} ({} frames)", name, run.frames.len());
+        server::serve(
+            server::Content::Replay { scene, run },
+            addr,
+            allow_remote,
+            announce(what),
+            stopped,
+        )?;
+        return Ok(());
+    }
+    let config = config.context("--config or --replay is required")?;
+    let net = Network::load(config)?;
+    net.check_host(host).map_err(anyhow::Error::msg)?;
+    let cfg = &net.config;
+    let scene = live::scene(&net);
+    let hub = Arc::new(live::Hub::default());
+    // The server stops with the follower too, so that its error is seen.
+    let follower_ended = Arc::new(AtomicBool::new(false));
+    let follower = {
+        let (net, hub, ended) = (net.clone(), Arc::clone(&hub), Arc::clone(&follower_ended));
+        let host = host.map(str::to_owned);
+        std::thread::spawn(move || {
+            let r = live::follow(&net, &hub, host.as_deref());
+            ended.store(true, std::sync::atomic::Ordering::SeqCst);
+            r
+        })
+    };
+    let what = format!("network `{}` (domain `{}`)", cfg.name, cfg.domain);
+    let stop = move || stopped() || follower_ended.load(std::sync::atomic::Ordering::SeqCst);
+    let served = server::serve(
+        server::Content::Live { scene, hub },
+        addr,
+        allow_remote,
+        announce(what),
+        stop,
+    );
+    transport::termination_flag().store(true, std::sync::atomic::Ordering::SeqCst);
+    let followed = follower
+        .join()
+        .map_err(|_| anyhow::anyhow!("the network follower panicked"))?;
+    served?;
+    followed?;
+    Ok(())
+}
+
+/// The scenario (and its scan count) of a scenario or network file.
+fn scene_source(file: &Path) -> Result<(Scenario, u32)> {
+    let text = std::fs::read_to_string(file).with_context(|| format!("{}: cannot read", file.display()))?;
+    if scenario_file::looks_like_scenario(&text) {
+        let s = scenario_file::load_scenario(file)?;
+        let scans = s.scans;
+        Ok((s, scans))
+    } else {
+        let net = Network::load(file)?;
+        let scans = net.config.scans.unwrap_or(net.scenario.scans);
+        Ok((net.scenario, scans))
+    }
+}

@@ -1,0 +1,464 @@
+//! `labelfuse view` in a real browser: headless Chromium driven over
+//! WebDriver (chromedriver). What the page shows is read from its DOM and
+//! compared with the files the same run wrote; nothing is read off a
+//! screenshot.
+//!
+//! Needs Debian's `chromium` and `chromium-driver` (`.ci/run` installs
+//! them); without them the tests fail and say so.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use fantoccini::{Client, ClientBuilder};
+use serde_json::{Value, json};
+
+const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
+
+/// One browser at a time: the live test's latencies should not pay for
+/// another test's Chromium on a 2-core machine.
+static BROWSER: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn scenario2() -> PathBuf {
+    labelfuse_testkit::bundled("config/scenarios/scenario2.toml")
+}
+
+/// A child process, interrupted (then killed) and reaped on drop.
+struct Reaped(Child);
+
+impl Reaped {
+    fn pid(&self) -> i32 {
+        self.0.id() as i32
+    }
+
+    /// Sends SIGINT and waits up to `timeout` for the exit status.
+    fn interrupt(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        unsafe { libc::kill(self.pid(), libc::SIGINT) };
+        let end = Instant::now() + timeout;
+        while Instant::now() < end {
+            if let Some(s) = self.0.try_wait().unwrap() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+}
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() && self.interrupt(Duration::from_secs(3)).is_none() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A headless Chromium session.
+struct Browser {
+    client: Option<Client>,
+    rt: tokio::runtime::Runtime,
+    _driver: Reaped,
+}
+
+impl Browser {
+    fn start() -> Self {
+        let port = free_port();
+        let driver = Command::new("chromedriver")
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| {
+                panic!("cannot start chromedriver ({e}): install Debian's chromium and chromium-driver (.ci/run does)")
+            });
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let caps = json!({
+            "browserName": "chrome",
+            "goog:chromeOptions": {
+                "args": ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1400,900"]
+            }
+        });
+        let Value::Object(caps) = caps else { unreachable!() };
+        let url = format!("http://127.0.0.1:{port}");
+        let end = Instant::now() + Duration::from_secs(20);
+        let client = loop {
+            let connector = hyper_util::client::legacy::connect::HttpConnector::new();
+            match rt.block_on(ClientBuilder::new(connector).capabilities(caps.clone()).connect(&url)) {
+                Ok(c) => break c,
+                Err(e) if Instant::now() > end => panic!("no WebDriver session from chromedriver: {e}"),
+                Err(_) => std::thread::sleep(Duration::from_millis(100)),
+            }
+        };
+        Self {
+            client: Some(client),
+            rt,
+            _driver: Reaped(driver),
+        }
+    }
+
+    fn client(&self) -> &Client {
+        self.client.as_ref().unwrap()
+    }
+
+    fn goto(&self, url: &str) {
+        self.rt.block_on(self.client().goto(url)).unwrap();
+    }
+
+    /// Runs `script` (a function body; `arguments[0]` is `arg`) in the page.
+    fn eval(&self, script: &str, arg: Value) -> Value {
+        self.rt
+            .block_on(self.client().execute(script, vec![arg]))
+            .unwrap_or_else(|e| panic!("{script}: {e}"))
+    }
+
+    /// Evaluates `script` every 10 ms until it returns something other than
+    /// null or false; that value.
+    fn wait_for(&self, script: &str, timeout: Duration) -> Value {
+        let end = Instant::now() + timeout;
+        loop {
+            let v = self.eval(script, Value::Null);
+            if !(v.is_null() || v == Value::Bool(false)) {
+                return v;
+            }
+            assert!(Instant::now() < end, "timed out waiting for: {script}");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    fn screenshot(&self, path: &Path) {
+        let png = self.rt.block_on(self.client().screenshot()).unwrap();
+        std::fs::write(path, png).unwrap();
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        if let Some(c) = self.client.take() {
+            let _ = self.rt.block_on(c.close());
+        }
+    }
+}
+
+/// `labelfuse view <args> --listen 127.0.0.1:0`, and the URL it announced.
+fn serve(args: &[&str]) -> (Reaped, String) {
+    let mut child = Command::new(LABELFUSE)
+        .arg("view")
+        .args(args)
+        .args(["--listen", "127.0.0.1:0"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap_or_else(|| panic!("no URL in {line:?}"))
+        .to_string();
+    (Reaped(child), url)
+}
+
+/// The labels `k:i` of a line's tracks, sorted.
+fn labels_of(line: &Value) -> Vec<String> {
+    let mut v: Vec<String> = line["tracks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| format!("{}:{}", t["label"][0], t["label"][1]))
+        .collect();
+    v.sort();
+    v
+}
+
+fn read_lines(path: &Path) -> Vec<Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+const SHOWN: &str = "return { scan: labelfuseView.scan, \
+     labels: [...document.querySelectorAll('#tracks .track')].map(e => e.dataset.label).sort() }";
+
+/// Moves the slider to `scan` as a user would, and returns what is shown.
+const MOVE_SLIDER: &str = "const s = document.getElementById('scan'); s.value = arguments[0]; \
+     s.dispatchEvent(new Event('input')); \
+     return [...document.querySelectorAll('#tracks .track')].map(e => e.dataset.label).sort()";
+
+#[test]
+fn a_replay_shows_each_scan_as_the_file_has_it() {
+    let _one = BROWSER.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let ok = Command::new(LABELFUSE)
+        .args(["simulate", "--runs", "1", "--methods", "local,gci-lsm", "--out"])
+        .arg(&out)
+        .arg("--config")
+        .arg(scenario2())
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let estimates = out.join("estimates.jsonl");
+    let lines = read_lines(&estimates);
+    let expected = |method: &str, scan: u64| -> Vec<String> {
+        let line = lines
+            .iter()
+            .find(|l| l["method"] == method && l["scan"] == scan)
+            .unwrap();
+        labels_of(line)
+    };
+    let (_view, url) = serve(&[
+        "--replay",
+        estimates.to_str().unwrap(),
+        "--config",
+        scenario2().to_str().unwrap(),
+    ]);
+    let browser = Browser::start();
+
+    browser.goto(&format!("{url}?scan=30"));
+    browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
+    let shown = browser.eval(SHOWN, Value::Null);
+    assert_eq!(shown["scan"], 30);
+    let at30 = expected("gci-lsm", 30);
+    assert!(!at30.is_empty(), "scan 30 of scenario 2 has targets");
+    assert_eq!(shown["labels"], json!(at30), "the paper's method is shown first");
+    // The scenario's five targets as true paths, its three sensors.
+    assert_eq!(
+        browser.eval(
+            "return document.querySelectorAll('#truth polyline').length",
+            Value::Null
+        ),
+        5
+    );
+    assert_eq!(
+        browser.eval(
+            "return document.querySelectorAll('#sensors polygon').length",
+            Value::Null
+        ),
+        3
+    );
+
+    for scan in [0u64, 12, 47, 64] {
+        assert_eq!(
+            browser.eval(MOVE_SLIDER, json!(scan)),
+            json!(expected("gci-lsm", scan)),
+            "scan {scan}"
+        );
+    }
+
+    // Another method, from the menu.
+    let local = browser.eval(
+        "const m = document.getElementById('source'); m.value = 'local'; m.dispatchEvent(new Event('change')); \
+         return [...document.querySelectorAll('#tracks .track')].map(e => e.dataset.label).sort()",
+        Value::Null,
+    );
+    assert_eq!(local, json!(expected("local", 64)));
+
+    // Each sensor's local tracks behind the toggle: as many as the sensors' lines hold.
+    let sensors_at = |scan: u64| -> usize {
+        lines
+            .iter()
+            .filter(|l| l["method"] == "sensor" && l["scan"] == scan)
+            .map(|l| l["tracks"].as_array().unwrap().len())
+            .sum()
+    };
+    assert_eq!(
+        browser.eval("return document.querySelectorAll('#local circle').length", Value::Null),
+        0
+    );
+    let drawn = browser.eval(
+        "const c = document.getElementById('show-sensors'); c.checked = true; c.dispatchEvent(new Event('change')); \
+         return document.querySelectorAll('#local circle').length",
+        Value::Null,
+    );
+    assert!(sensors_at(64) > 0);
+    assert_eq!(drawn, json!(sensors_at(64)));
+}
+
+/// A network file of scenario 2 at 10 Hz in a domain of its own, `scans` long.
+fn live_network(dir: &Path, domain: &str, scans: u32) -> PathBuf {
+    let text = labelfuse_testkit::scenario2_network(domain, 100, 50, &format!("scans = {scans}"));
+    let file = dir.join("net.toml");
+    std::fs::write(&file, text).unwrap();
+    file
+}
+
+/// CPU time (user + system) of a process so far, from /proc.
+fn cpu_seconds(pid: i32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    // Fields after the command name, which is in parentheses.
+    let fields: Vec<&str> = stat.rsplit_once(')').unwrap().1.split_whitespace().collect();
+    let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
+    ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1]
+}
+
+#[test]
+fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
+    let _one = BROWSER.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let domain = format!("lfv{}_live", std::process::id());
+    let net = live_network(dir.path(), &domain, 400);
+    let out = dir.path().join("out");
+    let mut launch = Reaped(
+        Command::new(LABELFUSE)
+            .args(["launch", "--quiet", "--config"])
+            .arg(&net)
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let (mut view, url) = serve(&["--config", net.to_str().unwrap()]);
+    let browser = Browser::start();
+    browser.goto(&url);
+    // By scan 15 of scenario 2, two targets have been tracked for a while.
+    browser.wait_for(
+        "return labelfuseView.ready && labelfuseView.scan >= 15",
+        Duration::from_secs(20),
+    );
+
+    // What is drawn is the consensus the fusion node wrote for that scan,
+    // each track with its tail.
+    let shown = browser.eval(
+        "return { scan: labelfuseView.scan, \
+         labels: [...document.querySelectorAll('#tracks .track')].map(e => e.dataset.label).sort(), \
+         tails: document.querySelectorAll('#tails polyline').length }",
+        Value::Null,
+    );
+    let scan = shown["scan"].as_u64().unwrap();
+    let file = out.join("center.jsonl");
+    let end = Instant::now() + Duration::from_secs(5);
+    let line = loop {
+        if let Some(l) = file
+            .exists()
+            .then(|| read_lines(&file))
+            .and_then(|ls| ls.into_iter().find(|l| l["scan"] == scan))
+        {
+            break l;
+        }
+        assert!(Instant::now() < end, "scan {scan} never reached the consensus file");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(!labels_of(&line).is_empty(), "scan {scan} has tracks");
+    assert_eq!(shown["labels"], json!(labels_of(&line)), "scan {scan}");
+    assert_eq!(
+        shown["tails"],
+        json!(labels_of(&line).len()),
+        "scan {scan}: a tail per track"
+    );
+
+    // A look at the page while the targets are there.
+    browser.wait_for("return labelfuseView.scan >= 35", Duration::from_secs(10));
+    let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("view-live.png");
+    browser.screenshot(&shot);
+    eprintln!("screenshot: {}", shot.display());
+
+    // Map latency, and the view's CPU, over the next 200 scans at 10 Hz
+    // (not counting the frames the screenshot held up).
+    browser.eval("labelfuseView.latencies.length = 0", Value::Null);
+    let cpu0 = (cpu_seconds(view.pid()), Instant::now());
+    browser.wait_for("return labelfuseView.latencies.length >= 200", Duration::from_secs(40));
+    let cpu = (cpu_seconds(view.pid()) - cpu0.0) / cpu0.1.elapsed().as_secs_f64();
+    let mut latencies: Vec<f64> =
+        serde_json::from_value(browser.eval("return labelfuseView.latencies", Value::Null)).unwrap();
+    assert!(latencies.iter().all(|l| l.is_finite()));
+    latencies.sort_by(f64::total_cmp);
+    eprintln!(
+        "map latency over {} scans: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; view CPU {:.1} % of a core",
+        latencies.len(),
+        quantile(&latencies, 0.5),
+        quantile(&latencies, 0.99),
+        latencies[latencies.len() - 1],
+        100.0 * cpu
+    );
+    // Kill sensor 2: its row turns red within a second.
+    let pid = browser.wait_for("return labelfuseView.nodes['sensor/2']?.pid", Duration::from_secs(5));
+    let pid = pid.as_i64().unwrap() as i32;
+    assert_eq!(
+        browser.eval(
+            "return document.querySelector('tr[data-node=\"sensor/2\"]').dataset.state",
+            Value::Null
+        ),
+        "running"
+    );
+    // Timed from the kill to the page drawing the row red (the page's own
+    // clock, the same as this one), not to when a poll here sees it.
+    let killed = SystemTime::now().duration_since(UNIX_EPOCH).unwrap();
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    browser.wait_for(
+        "return document.querySelector('tr[data-node=\"sensor/2\"]').dataset.state === 'dead'",
+        Duration::from_secs(5),
+    );
+    let shown = browser.eval("return labelfuseView.nodes['sensor/2'].since", Value::Null);
+    let red = Duration::from_millis(shown.as_u64().unwrap()).saturating_sub(killed);
+    browser.screenshot(&shot.with_file_name("view-dead.png"));
+    assert_eq!(
+        browser.eval(
+            "return [...document.querySelectorAll('#sensors polygon.dead')].map(p => p.dataset.sensor)",
+            Value::Null
+        ),
+        json!(["2"]),
+        "its mark on the map turns red too"
+    );
+    eprintln!("sensor 2 shown dead {} ms after its kill", red.as_millis());
+    assert!(red < Duration::from_secs(1), "shown dead after {red:?}");
+    // The others carry on, and the consensus goes on without it.
+    browser.wait_for(
+        "const c = document.getElementById('f-contributors').textContent; \
+         return c.includes('sensor/1') && !c.includes('sensor/2')",
+        Duration::from_secs(5),
+    );
+    assert_eq!(
+        browser.eval(
+            "return document.querySelector('tr[data-node=\"sensor/1\"]').dataset.state",
+            Value::Null
+        ),
+        "running"
+    );
+
+    // Ctrl-C ends the view cleanly; launch is stopped the same way.
+    let status = view
+        .interrupt(Duration::from_secs(5))
+        .expect("view did not stop on SIGINT");
+    assert!(status.success(), "{status:?}");
+    drop(browser);
+    launch.interrupt(Duration::from_secs(10));
+
+    // The consensus file replays without a scenario: every scan as written.
+    let lines = read_lines(&file);
+    let (_replay, url) = serve(&["--replay", file.to_str().unwrap()]);
+    let browser = Browser::start();
+    let probe = lines.iter().rev().find(|l| !labels_of(l).is_empty()).unwrap();
+    let scan = probe["scan"].as_u64().unwrap();
+    browser.goto(&format!("{url}?scan={scan}"));
+    browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
+    assert_eq!(
+        browser.eval(SHOWN, Value::Null),
+        json!({"scan": scan, "labels": labels_of(probe)})
+    );
+    labelfuse_daemon::transport::remove_domain_leftovers(&domain);
+}

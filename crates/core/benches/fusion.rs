@@ -1,0 +1,61 @@
+//! One matching + fusion step of three scenario-2 posteriors (scan 45, all
+//! five targets present), per fusion method.
+
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use labelfuse::eval::Scenario;
+use labelfuse::eval::simulate_run;
+use labelfuse::filter::Filter;
+use labelfuse::fusion::{SensorPosterior, gci_gmb, gci_lmb, gci_lsm};
+use labelfuse::io::config::load_scenario;
+use labelfuse::types::{Source, Track};
+
+fn posteriors(name: &str) -> (Scenario, Vec<Vec<Track>>) {
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    let scenario = load_scenario(&root.join(format!("config/scenarios/{name}.toml"))).expect("bundled config");
+    let data = simulate_run(&scenario, 0);
+    let tracks = scenario
+        .sensors
+        .iter()
+        .zip(&data.sensors)
+        .map(|(s, (_, reports))| {
+            let mut f = scenario.lmb_filter(s.id).expect("a sensor of the scenario");
+            for (k, scan) in reports.iter().enumerate().take(46) {
+                f.step(k as u32, &scan.measurements).expect("filter step");
+            }
+            f.posterior().to_vec()
+        })
+        .collect();
+    (scenario, tracks)
+}
+
+fn fusion_step(c: &mut Criterion) {
+    for name in ["scenario2", "scenario2-pbp"] {
+        let (scenario, tracks) = posteriors(name);
+        let inputs: Vec<SensorPosterior> = tracks
+            .iter()
+            .enumerate()
+            .map(|(i, t)| SensorPosterior {
+                source: Source::Sensor(i as u32 + 1),
+                weight: 1.0 / 3.0,
+                tracks: t,
+            })
+            .collect();
+        let params = &scenario.fusion;
+        let sizes: Vec<usize> = tracks.iter().map(Vec::len).collect();
+        eprintln!("{name}: tracks per sensor {sizes:?}");
+        c.bench_function(&format!("gci-lsm/{name}"), |b| {
+            b.iter(|| gci_lsm(&inputs, params).expect("fusion"))
+        });
+        c.bench_function(&format!("gci-gmb/{name}"), |b| {
+            b.iter(|| gci_gmb(&inputs, params).expect("fusion"))
+        });
+        c.bench_function(&format!("gci-lmb/{name}"), |b| {
+            b.iter(|| gci_lmb(&inputs, params).expect("fusion"))
+        });
+    }
+}
+
+criterion_group!(benches, fusion_step);
+criterion_main!(benches);

@@ -1,0 +1,38 @@
+//! One LMB scan of scenario 2 (sensor 1), from a filter state mid-run.
+
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use labelfuse::eval::simulate_run;
+use labelfuse::filter::Filter;
+use labelfuse::io::config::load_scenario;
+
+fn lmb_scan(c: &mut Criterion) {
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    for name in ["scenario2", "scenario2-pbp"] {
+        let scenario = load_scenario(&root.join(format!("config/scenarios/{name}.toml"))).expect("bundled config");
+        let data = simulate_run(&scenario, 0);
+        let sensor = &scenario.sensors[0];
+        let mut filter = scenario.lmb_filter(sensor.id).expect("a sensor of the scenario");
+        let reports = &data.sensors[0].1;
+        // Warm up to scan 45, when all five targets are present.
+        let k0 = 45;
+        for (k, scan) in reports.iter().enumerate().take(k0) {
+            filter.step(k as u32, &scan.measurements).expect("filter step");
+        }
+        let z = reports[k0].measurements.clone();
+        c.bench_function(&format!("lmb_scan/{name}"), |b| {
+            b.iter_batched(
+                || filter.clone(),
+                |mut f| {
+                    f.step(k0 as u32, &z).expect("filter step");
+                    f
+                },
+                criterion::BatchSize::SmallInput,
+            )
+        });
+    }
+}
+
+criterion_group!(benches, lmb_scan);
+criterion_main!(benches);

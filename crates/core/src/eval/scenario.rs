@@ -1,0 +1,82 @@
+//! A scenario as the evaluation runs it: the models built, the parameters of
+//! every algorithm, the targets and the seed. Built in code, or from a file
+//! by [`crate::io::config`] (which owns the file format and its checks).
+
+use crate::filter::lag::{EstimateParams, FixedLag, ReportRule};
+use crate::filter::{LmbFilter, LmbParams, PhdFilter, PhdParams};
+use crate::fusion::FusionParams;
+use crate::models::{BirthKind, BirthModel, MotionModel, Region, SensorModel};
+use crate::types::TargetSpec;
+
+use super::metrics::MetricParams;
+
+/// A sensor of a scenario, with its model resolved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sensor {
+    /// Sensor id (from 1); also part of the sensor's random streams.
+    pub id: u32,
+    /// Position `[x, y]` (m), for plots only: the model is linear.
+    pub position: Option<[f64; 2]>,
+    pub model: SensorModel,
+}
+
+/// A scenario with its models built.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// Name used in outputs.
+    pub name: String,
+    /// Number of scans, one every `motion.period` seconds.
+    pub scans: u32,
+    /// Every random stream derives from it.
+    pub seed: u64,
+    /// Default number of Monte Carlo runs.
+    pub runs: usize,
+    pub region: Region,
+    pub motion: MotionModel,
+    pub sensors: Vec<Sensor>,
+    pub targets: Vec<TargetSpec>,
+    pub birth: BirthModel,
+    pub filter: LmbParams,
+    pub phd: PhdParams,
+    pub metrics: MetricParams,
+    pub fusion: FusionParams,
+    /// Fixed-lag reporting (docs/math.md section 14).
+    pub estimate: EstimateParams,
+}
+
+impl Scenario {
+    pub fn sensor(&self, id: u32) -> Option<&Sensor> {
+        self.sensors.iter().find(|s| s.id == id)
+    }
+
+    /// Sensor `id`'s LMB filter, before its first scan.
+    pub fn lmb_filter(&self, id: u32) -> Option<LmbFilter> {
+        let s = self.sensor(id)?;
+        Some(LmbFilter::new(
+            self.motion.clone(),
+            s.model.clone(),
+            self.filter.clone(),
+            self.birth.clone(),
+        ))
+    }
+
+    /// How the labeled methods' posteriors are reported.
+    pub fn report_rule(&self) -> ReportRule {
+        ReportRule {
+            threshold: self.filter.estimate_threshold,
+            one_report: self.estimate.one_report,
+        }
+    }
+
+    /// The fixed-lag reporter of one labeled method (`estimate.lag`).
+    pub fn fixed_lag(&self) -> FixedLag {
+        let adaptive = self.birth.kind == BirthKind::Adaptive;
+        FixedLag::new(self.estimate.lag, self.motion.clone(), self.report_rule(), adaptive)
+    }
+
+    /// Sensor `id`'s GM-PHD filter, before its first scan.
+    pub fn phd_filter(&self, id: u32) -> Option<PhdFilter> {
+        let s = self.sensor(id)?;
+        Some(PhdFilter::new(self.motion.clone(), s.model.clone(), self.phd.clone()))
+    }
+}

@@ -1,0 +1,112 @@
+//! Simulation: ground truth from a scenario's target list and each sensor's
+//! measurements (detections with noise, Poisson clutter).
+//!
+//! Every random stream is a ChaCha8 generator seeded from
+//! `(scenario seed, run, sensor, purpose)`, so a sensor's data is the same
+//! whether it is simulated in one process, in a thread pool of any size, or in
+//! its own sensor-node process.
+
+use rand::seq::SliceRandom;
+use rand::{Rng, RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, Poisson};
+
+use crate::models::{MotionModel, SensorModel};
+/// Where it was first defined; it is plain data, in [`crate::types`].
+pub use crate::types::TargetSpec;
+use crate::types::{Measurement, Origin, RunData, ScanReports, State, Truth, TruthPoint};
+
+use super::scenario::{Scenario, Sensor};
+
+/// What a random stream is used for; part of its seed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u64)]
+pub enum StreamPurpose {
+    Measurements = 1,
+}
+
+/// The random stream for `(seed, run, sensor, purpose)`. The four words fill
+/// ChaCha's 256-bit key, so distinct tuples give unrelated streams.
+pub fn stream(seed: u64, run: u64, sensor: u64, purpose: StreamPurpose) -> ChaCha8Rng {
+    let mut key = [0u8; 32];
+    for (chunk, word) in key.chunks_exact_mut(8).zip([seed, run, sensor, purpose as u64]) {
+        chunk.copy_from_slice(&word.to_le_bytes());
+    }
+    ChaCha8Rng::from_seed(key)
+}
+
+/// Ground truth of `scans` scans: straight-line motion (`x_{k+1} = F x_k`,
+/// no process noise) of each target from its birth state.
+pub fn generate_truth(targets: &[TargetSpec], scans: u32, motion: &MotionModel) -> Truth {
+    let mut out = vec![Vec::new(); scans as usize];
+    for (id, t) in targets.iter().enumerate() {
+        let mut x = State::from_column_slice(&t.state);
+        for k in t.born..t.dies.min(scans) {
+            out[k as usize].push(TruthPoint {
+                id: id as u32 + 1,
+                state: x,
+            });
+            x = motion.f * x;
+        }
+    }
+    Truth { scans: out }
+}
+
+/// Reports of one sensor at every scan of `truth`: each present target is
+/// detected with probability P_D and measured with noise `N(0, R)`; a
+/// Poisson(λc) number of clutter reports is spread uniformly over the region;
+/// the reports of a scan are shuffled, as a real sensor does not sort them by
+/// origin. `R` must be diagonal (the paper's `σε² I₂`).
+pub fn simulate_sensor(truth: &Truth, sensor: &SensorModel, rng: &mut impl Rng) -> Vec<ScanReports> {
+    let noise = [sensor.r[(0, 0)].sqrt(), sensor.r[(1, 1)].sqrt()]
+        .map(|s| Normal::new(0.0, s).expect("a standard deviation is finite and non-negative"));
+    let clutter =
+        (sensor.clutter_rate > 0.0).then(|| Poisson::new(sensor.clutter_rate).expect("a positive clutter rate"));
+    let region = sensor.region;
+    truth
+        .scans
+        .iter()
+        .map(|targets| {
+            let mut reports: Vec<(Measurement, Origin)> = Vec::new();
+            for t in targets {
+                if rng.random::<f64>() < sensor.detection_probability {
+                    let z = sensor.h * t.state + Measurement::new(noise[0].sample(rng), noise[1].sample(rng));
+                    reports.push((z, Origin::Target(t.id)));
+                }
+            }
+            let n_clutter = clutter.map_or(0, |c| c.sample(rng) as usize);
+            for _ in 0..n_clutter {
+                let z = Measurement::new(
+                    rng.random_range(region.x[0]..=region.x[1]),
+                    rng.random_range(region.y[0]..=region.y[1]),
+                );
+                reports.push((z, Origin::Clutter));
+            }
+            reports.shuffle(rng);
+            let (measurements, origins) = reports.into_iter().unzip();
+            ScanReports { measurements, origins }
+        })
+        .collect()
+}
+
+/// Simulates run `run` of a scenario: the truth and every sensor's reports.
+pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
+    let truth = generate_truth(&scenario.targets, scenario.scans, &scenario.motion);
+    let sensors = scenario
+        .sensors
+        .iter()
+        .map(|s| (s.id, simulate_sensor_run(scenario, s, &truth, run)))
+        .collect();
+    RunData {
+        scans: scenario.scans as usize,
+        truth: Some(truth),
+        sensors,
+        times: None,
+    }
+}
+
+/// One sensor's reports in run `run`, from its own random stream.
+pub fn simulate_sensor_run(scenario: &Scenario, sensor: &Sensor, truth: &Truth, run: u64) -> Vec<ScanReports> {
+    let mut rng = stream(scenario.seed, run, sensor.id as u64, StreamPurpose::Measurements);
+    simulate_sensor(truth, &sensor.model, &mut rng)
+}

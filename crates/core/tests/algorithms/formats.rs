@@ -1,0 +1,327 @@
+//! The file formats of docs/formats.md: scenario and network files reported
+//! in one go, recordings with and without times, and the output tables.
+
+use std::path::Path;
+
+use labelfuse::io::config::{ConfigError, parse_scenario};
+use labelfuse::io::recording::{RecordingError, RowProblem, read_run, write_run};
+
+fn bundled(name: &str) -> String {
+    std::fs::read_to_string(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join(name)).unwrap()
+}
+
+fn problems(text: &str) -> Vec<String> {
+    match parse_scenario(text, Path::new("s.toml")) {
+        Err(e @ ConfigError::Invalid { .. }) => e.problems().iter().map(|p| p.to_string()).collect(),
+        Err(e) => panic!("not a list of problems: {e}"),
+        Ok(_) => Vec::new(),
+    }
+}
+
+#[test]
+fn every_problem_of_a_scenario_is_reported_at_once() {
+    let text = bundled("config/scenarios/scenario2.toml")
+        .replacen("detection_probability =", "detection_probabilty =", 1)
+        .replacen("noise_std =", "noise_sdt =", 1)
+        .replacen("max_hypotheses = 100", "max_hypotheses = \"many\"", 1)
+        .replacen("scans = 65", "scans = 0", 1);
+    let found = problems(&text);
+    for key in [
+        "sensor.detection_probabilty: unknown field",
+        "sensor.noise_sdt: unknown field",
+        "filter.max_hypotheses: invalid type",
+        "scans: expected 1 to",
+    ] {
+        assert!(found.iter().any(|p| p.starts_with(key)), "no `{key}` in {found:#?}");
+    }
+    // Parse problems are located in the text, the later ones too.
+    for key in [
+        "sensor.detection_probabilty",
+        "sensor.noise_sdt",
+        "filter.max_hypotheses",
+    ] {
+        let p = found.iter().find(|p| p.starts_with(key)).unwrap();
+        assert!(p.contains("(line "), "{p}");
+    }
+    assert_eq!(found.len(), 4, "{found:#?}");
+}
+
+#[test]
+fn a_value_problem_under_a_dropped_key_is_not_reported_twice() {
+    // Dropping `birth` leaves the default prior birth, which has no
+    // locations: a consequence of the first problem, not a second one.
+    let found = problems("name = \"x\"\nbirth = 3\n[[sensors]]\nid = 1\n");
+    assert_eq!(found.len(), 1, "{found:#?}");
+    assert!(found[0].starts_with("birth: invalid type"), "{found:#?}");
+}
+
+#[test]
+fn a_scenario_without_targets_is_accepted_for_recorded_data() {
+    let text = "name = \"recorded\"\n[[sensors]]\nid = 1\n[birth]\nkind = \"adaptive\"\n";
+    let s = parse_scenario(text, Path::new("s.toml")).expect("no [[targets]] needed");
+    assert!(s.targets.is_empty());
+}
+
+#[test]
+fn a_network_file_given_as_a_scenario_is_named_as_such() {
+    let found = problems(&bundled("config/networks/scenario2.toml"));
+    assert_eq!(found.len(), 1, "{found:#?}");
+    assert!(found[0].contains("this is a network file"), "{found:#?}");
+    assert!(found[0].contains("launch"), "{found:#?}");
+}
+
+fn recording(rows: &str) -> Result<labelfuse::types::RunData, RecordingError> {
+    read_run(rows.as_bytes(), Path::new("r.csv"))
+}
+
+#[test]
+fn recorded_times_are_read_and_written_back() {
+    let text = "scan,sensor,kind,id,x,y,vx,vy,time\n\
+                0,1,measurement,,1,2,,,10.0\n\
+                0,2,measurement,,1,2,,,10.0\n\
+                3,1,measurement,,1,2,,,10.9\n";
+    let data = recording(text).unwrap();
+    // Scans 1 and 2 have no row: their times lie on the line through 0 and 3.
+    let times = data.times.clone().unwrap();
+    let expect = [10.0, 10.3, 10.6, 10.9];
+    for (t, e) in times.iter().zip(expect) {
+        assert!((t - e).abs() < 1e-12, "{times:?}");
+    }
+    let mut out = Vec::new();
+    write_run(&data, 1.0, &mut out, "w.csv").unwrap();
+    let again = recording(std::str::from_utf8(&out).unwrap()).unwrap();
+    assert_eq!(again, data);
+}
+
+#[test]
+fn without_a_time_column_scans_are_a_period_apart() {
+    let data = recording("scan,sensor,kind,id,x,y,vx,vy\n0,1,measurement,,1,2,,\n2,1,measurement,,1,2,,\n").unwrap();
+    assert!(data.times.is_none());
+    assert_eq!(data.time(2, 0.5), 1.0);
+}
+
+#[test]
+fn bad_times_are_refused_with_their_line() {
+    let head = "scan,sensor,kind,id,x,y,vx,vy,time\n";
+    type Expect = fn(&RowProblem) -> bool;
+    let cases: [(&str, Expect); 3] = [
+        ("0,1,measurement,,1,2,,,0\n0,2,measurement,,1,2,,,1\n", |p| {
+            matches!(p, RowProblem::TimeDiffers { .. })
+        }),
+        ("0,1,measurement,,1,2,,,0\n1,1,measurement,,1,2,,,\n", |p| {
+            matches!(p, RowProblem::TimeMissing)
+        }),
+        ("0,1,measurement,,1,2,,,inf\n", |p| {
+            matches!(p, RowProblem::TimeNotFinite(_))
+        }),
+    ];
+    for (rows, expected) in cases {
+        match recording(&format!("{head}{rows}")) {
+            Err(RecordingError::Row { line, problem, .. }) => {
+                assert!(expected(&problem), "{rows}: {problem}");
+                assert!(line >= 2, "{rows}: line {line}");
+            }
+            other => panic!("{rows}: {other:?}"),
+        }
+    }
+    let backwards = "0,1,measurement,,1,2,,,5\n1,1,measurement,,1,2,,,4\n";
+    assert!(matches!(
+        recording(&format!("{head}{backwards}")),
+        Err(RecordingError::TimeOrder {
+            earlier: 0,
+            later: 1,
+            ..
+        })
+    ));
+}
+
+fn scenario2() -> labelfuse::eval::Scenario {
+    labelfuse::io::config::load_scenario(
+        &Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join("config/scenarios/scenario2.toml"),
+    )
+    .unwrap()
+}
+
+#[test]
+fn tracks_csv_holds_every_estimate_of_run_0_with_its_covariance() {
+    use labelfuse::eval::{Method, evaluate};
+    let scenario = scenario2();
+    let methods = [Method::Local, Method::GciLsm, Method::GciPhd];
+    let eval = evaluate(&scenario, 1, &methods, &|| ()).unwrap();
+    let mut out = Vec::new();
+    labelfuse::io::report::write_tracks_csv(&mut out, &eval, scenario.motion.period).unwrap();
+    let mut reader = csv::Reader::from_reader(out.as_slice());
+    assert_eq!(
+        reader.headers().unwrap(),
+        &csv::StringRecord::from(labelfuse::io::report::TRACKS_HEADER.to_vec())
+    );
+    let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    let expected: usize = eval
+        .first_output
+        .methods
+        .values()
+        .chain(eval.first_output.sensors.values())
+        .flatten()
+        .map(Vec::len)
+        .sum();
+    assert_eq!(rows.len(), expected);
+    assert!(
+        !eval.first_output.sensors.is_empty(),
+        "the fusion methods keep each sensor's estimates"
+    );
+    let f = |r: &csv::StringRecord, i: usize| r[i].parse::<f64>().unwrap();
+    // Every row is found among the estimates of its method (or sensor) and scan.
+    for r in &rows {
+        let scan: usize = r[3].parse().unwrap();
+        let scans = match &r[0] {
+            "sensor" => &eval.first_output.sensors[&r[1].parse::<u32>().unwrap()],
+            m => &eval.first_output.methods[&Method::parse_list(m).unwrap()[0]],
+        };
+        assert_eq!(f(r, 4), scan as f64 * scenario.motion.period);
+        let found = scans[scan].iter().any(|e| {
+            let label = e
+                .label
+                .map_or(String::new(), |l| format!("{}:{}", l.birth_scan, l.index));
+            label == r[5]
+                && e.state[0] == f(r, 8)
+                && e.state[3] == f(r, 11)
+                && e.covariance[(0, 0)] == f(r, 12)
+                && e.covariance[(0, 1)] == f(r, 13)
+                && e.covariance[(1, 1)] == f(r, 14)
+        });
+        assert!(found, "{r:?}");
+        // A PHD row has a weight and no label or r; an LMB row the reverse.
+        let phd = &r[0] == "gci-phd";
+        assert_eq!(
+            (r[5].is_empty(), r[6].is_empty(), r[7].is_empty()),
+            (phd, phd, !phd),
+            "{r:?}"
+        );
+    }
+}
+
+#[test]
+fn the_spread_over_runs_matches_a_direct_computation() {
+    use labelfuse::eval::Spread;
+    // 11 values: the quantiles at 10/50/90 % fall on order statistics 1, 5, 9.
+    let values = [7.0, 1.0, 3.0, 10.0, 2.0, 8.0, 4.0, 6.0, 5.0, 9.0, 0.0];
+    let s = Spread::of(&values);
+    assert_eq!((s.q10, s.q50, s.q90), (1.0, 5.0, 9.0));
+    // Sample standard deviation of 0..=10: sqrt(110 / 10).
+    assert!((s.std - 11f64.sqrt()).abs() < 1e-12);
+    // Between order statistics: 4 values, q = 0.5 sits halfway between the 2nd and 3rd.
+    assert_eq!(Spread::of(&[4.0, 1.0, 2.0, 3.0]).q50, 2.5);
+    assert_eq!(Spread::of(&[3.0]).std, 0.0);
+}
+
+#[test]
+fn summary_lists_methods_in_run_order_with_parameters_and_spreads() {
+    use labelfuse::eval::{Method, evaluate};
+    use labelfuse::io::report::{DataSource, Summary};
+    let scenario = scenario2();
+    let methods = [Method::GciPhd, Method::Local, Method::GciLsm];
+    let eval = evaluate(&scenario, 3, &methods, &|| ()).unwrap();
+    let summary = Summary::new(&scenario, DataSource::Simulated { seed: scenario.seed }, 1.0, &eval);
+    let text = serde_json::to_string(&summary).unwrap();
+    let names: Vec<&str> = eval.methods.keys().map(|m| m.name()).collect();
+    let at: Vec<usize> = names.iter().map(|n| text.find(&format!("\"{n}\":")).unwrap()).collect();
+    assert!(at.windows(2).all(|w| w[0] < w[1]), "{names:?} out of order in the JSON");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["ospa"]["c"], scenario.metrics.ospa_cutoff);
+    assert_eq!(v["seed"], scenario.seed);
+    assert!(v["revision"].as_str().is_some_and(|r| !r.is_empty()));
+    let local = &v["methods"]["local"];
+    assert!(local["ospa_spread"]["q10"].as_f64().unwrap() <= local["ospa_spread"]["q90"].as_f64().unwrap());
+    assert_eq!(local["ospa_q10"].as_array().unwrap().len(), eval.scans);
+    // Recorded data has no seed.
+    let recorded = Summary::new(&scenario, DataSource::Recorded { measurements: "r.csv" }, 1.0, &eval);
+    let v: serde_json::Value = serde_json::to_value(&recorded).unwrap();
+    assert!(v.get("seed").is_none());
+    assert_eq!(v["data"]["recorded"]["measurements"], "r.csv");
+}
+
+/// The texts an SVG draws, trimmed.
+#[cfg(feature = "plots")]
+fn svg_texts(svg: &str) -> Vec<String> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| Some(t.split_once('>')?.1.split_once("</text>")?.0.trim().to_string()))
+        .collect()
+}
+
+/// The outputs of a recorded run without truth: every file is written, the
+/// figures say that no truth is known and mark an empty panel, and the
+/// report is one page with no external resource.
+#[cfg(feature = "plots")]
+#[test]
+fn outputs_of_a_truthless_run_say_so_and_the_report_stands_alone() {
+    use labelfuse::eval::{Method, evaluate_recorded, simulate_run};
+    use labelfuse::io::report::{DataSource, Summary, write_all};
+    let scenario = scenario2();
+    let mut data = simulate_run(&scenario, 0);
+    data.truth = None;
+    // gci-lmb has no estimates on scenario 2 (its labels do not match).
+    let eval = evaluate_recorded(&scenario, data, &[Method::Local, Method::GciLsm, Method::GciLmb]).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let summary = Summary::new(&scenario, DataSource::Recorded { measurements: "r.csv" }, 0.5, &eval);
+    write_all(dir.path(), &summary, &eval, &scenario).unwrap();
+    let read = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap();
+    assert!(!dir.path().join("ospa.svg").exists(), "an OSPA figure without truth");
+    let tracks = read("tracks.svg");
+    assert!(tracks.contains("no truth in the data") && !tracks.contains("over the truth"));
+    assert!(tracks.contains("no estimates"), "the empty gci-lmb panel has no note");
+    // Sensors with positions are drawn and named.
+    let texts = svg_texts(&tracks);
+    assert!(
+        texts.iter().any(|t| t == "S1") && texts.iter().any(|t| t == "S3"),
+        "{texts:?}"
+    );
+    assert!(!svg_texts(&read("cardinality.svg")).iter().any(|t| t == "truth"));
+    let page = read("report.html");
+    assert_eq!(page.matches("<svg").count(), 2, "cardinality and tracks inline");
+    for m in ["local", "gci-lsm", "gci-lmb"] {
+        assert!(page.contains(&format!("<td>{m}</td>")), "{m} not in the table");
+    }
+    assert!(page.contains("not in the data: no OSPA"));
+    for external in ["src=", "<link", "<script", "href=\"http", "url("] {
+        assert!(!page.contains(external), "the page loads `{external}`");
+    }
+}
+
+/// With truth, the figures draw the truth dashed (the cardinality's legend
+/// names it) and the OSPA band over runs.
+#[cfg(feature = "plots")]
+#[test]
+fn the_ospa_figure_has_a_band_over_runs_and_a_log_axis() {
+    use labelfuse::eval::{Method, evaluate};
+    use labelfuse::io::report::{DataSource, Summary, write_all};
+    let scenario = scenario2();
+    let eval = evaluate(&scenario, 3, &[Method::Local], &|| ()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let summary = Summary::new(&scenario, DataSource::Simulated { seed: 1 }, 0.5, &eval);
+    write_all(dir.path(), &summary, &eval, &scenario).unwrap();
+    let ospa = std::fs::read_to_string(dir.path().join("ospa.svg")).unwrap();
+    assert!(ospa.contains("log scale") && ospa.contains("10-90 %"));
+    assert!(ospa.contains("<polygon"), "no band");
+    let cardinality = std::fs::read_to_string(dir.path().join("cardinality.svg")).unwrap();
+    assert!(svg_texts(&cardinality).iter().any(|t| t == "truth"));
+    let page = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
+    assert_eq!(page.matches("<svg").count(), 3);
+}
+
+#[test]
+fn value_problems_are_located_too() {
+    let text = bundled("config/scenarios/scenario2.toml").replacen(
+        "detection_probability = 0.99",
+        "detection_probability = 1.5",
+        1,
+    );
+    let line = text
+        .lines()
+        .position(|l| l.starts_with("detection_probability = 1.5"))
+        .unwrap()
+        + 1;
+    let found = problems(&text);
+    assert_eq!(found.len(), 1, "{found:#?}");
+    assert!(found[0].ends_with(&format!("(line {line}, column 1)")), "{found:#?}");
+}

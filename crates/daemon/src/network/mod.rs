@@ -1,0 +1,307 @@
+//! Network files: which sensor and fusion processes run, who listens to
+//! whom, the pacing, deadlines and message bounds ([`config`]), their
+//! checks ([`check`]), and placement over several hosts ([`hosts`]).
+//! [`Network`] is a file read, checked and with its scenario and key loaded.
+
+mod check;
+pub mod config;
+pub mod hosts;
+
+pub use config::{
+    FusionNodeConfig, HostConfig, MeasurementSource, NetworkConfig, RestartPolicy, SensorNodeConfig, valid_name,
+};
+
+use std::path::{Path, PathBuf};
+
+use labelfuse::eval::Scenario;
+use labelfuse::fusion::WeightRule;
+use labelfuse::io::config::{
+    Checker, ConfigError, Problem, load_scenario, located, looks_like_scenario, parse_toml_lenient, read_file,
+    with_value_problems, wrong_kind,
+};
+use labelfuse::types::Source;
+
+use crate::wire::AuthKey;
+
+/// A validated network with its scenario (and key) loaded.
+#[derive(Clone, Debug)]
+pub struct Network {
+    pub config: NetworkConfig,
+    pub file: PathBuf,
+    pub scenario: Scenario,
+    /// The key of `auth_key_file`, when the network has one.
+    pub auth_key: Option<AuthKey>,
+}
+
+/// Reads a network key: exactly 32 bytes, readable by its owner alone.
+fn read_key(path: &Path) -> Result<AuthKey, String> {
+    use std::os::unix::fs::PermissionsExt;
+    let shown = path.display();
+    let meta = std::fs::metadata(path).map_err(|e| format!("{shown}: {e}"))?;
+    let mode = meta.permissions().mode() & 0o777;
+    if mode & 0o077 != 0 {
+        return Err(format!("{shown}: mode {mode:o} lets others read the key; expected 600"));
+    }
+    let bytes = std::fs::read(path).map_err(|e| format!("{shown}: {e}"))?;
+    bytes
+        .try_into()
+        .map_err(|b: Vec<u8>| format!("{shown}: expected a 32-byte key, found {} bytes", b.len()))
+}
+
+/// Displays an error with its causes, `a: b: c`.
+struct ErrorChain<'a>(&'a dyn std::error::Error);
+
+impl std::fmt::Display for ErrorChain<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)?;
+        let mut cause = self.0.source();
+        while let Some(c) = cause {
+            write!(f, ": {c}")?;
+            cause = c.source();
+        }
+        Ok(())
+    }
+}
+
+impl Network {
+    /// Reads and validates a network file and the scenario it names.
+    pub fn load(file: &Path) -> Result<Self, ConfigError> {
+        Self::from_toml(&read_file(file)?, file)
+    }
+
+    pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        if looks_like_scenario(text) {
+            return Err(wrong_kind(
+                file,
+                "this is a scenario file (it lists [[sensors]] and names no scenario), not a network: \
+                 give it to `simulate`, `track`, `export` or `check`, or give `launch` and `listen` \
+                 a network file (config/networks/) that names it",
+            ));
+        }
+        let config: NetworkConfig = match parse_toml_lenient::<NetworkConfig>(text, file)? {
+            (Some(config), problems) if problems.is_empty() => config,
+            (config, problems) => {
+                // The values can be checked against the sensors of the
+                // scenario when it loads.
+                let values = config.and_then(|c| {
+                    let path = file.parent().unwrap_or(Path::new(".")).join(&c.scenario);
+                    let ids: Vec<u32> = load_scenario(&path).ok()?.sensors.iter().map(|s| s.id).collect();
+                    Some(c.check(&ids))
+                });
+                return Err(ConfigError::Invalid {
+                    file: file.to_path_buf(),
+                    problems: located(text, with_value_problems(problems, values)),
+                });
+            }
+        };
+        let scenario_path = file.parent().unwrap_or(Path::new(".")).join(&config.scenario);
+        let scenario = load_scenario(&scenario_path)?;
+        let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
+        let mut problems = config.check(&ids);
+        let mut net = Self {
+            config,
+            file: file.to_path_buf(),
+            scenario,
+            auth_key: None,
+        };
+        if problems.is_empty() {
+            problems.extend(net.check_recordings());
+        }
+        if let Some(key_file) = &net.config.auth_key_file {
+            match read_key(&net.file.parent().unwrap_or(Path::new(".")).join(key_file)) {
+                Ok(key) => net.auth_key = Some(key),
+                Err(message) => problems.push(Problem {
+                    path: "auth_key_file".into(),
+                    message,
+                }),
+            }
+        }
+        if !problems.is_empty() {
+            return Err(ConfigError::Invalid {
+                file: file.to_path_buf(),
+                problems: located(text, problems),
+            });
+        }
+        Ok(net)
+    }
+
+    /// Every recording a sensor replays exists, parses, has rows for that
+    /// sensor and covers the network's scans (a sensor that ran out of data
+    /// would leave its fusion nodes waiting).
+    fn check_recordings(&self) -> Vec<Problem> {
+        let mut c = Checker::default();
+        for (i, s) in self.config.sensors.iter().enumerate() {
+            let Some(path) = self.recording(s.id) else {
+                continue;
+            };
+            let key = format!("sensors[{i}].measurements");
+            let data = std::fs::File::open(&path)
+                .map_err(|e| format!("{}: cannot open: {e}", path.display()))
+                .and_then(|f| {
+                    labelfuse::io::recording::read_run(std::io::BufReader::new(f), &path)
+                        .map_err(|e| ErrorChain(&e).to_string())
+                });
+            match data {
+                Err(message) => c.fail(key, message),
+                Ok(d) if d.reports(s.id).is_none() => {
+                    c.fail(key, format!("{}: no rows for sensor {}", path.display(), s.id));
+                }
+                Ok(d) if d.scans < self.scans() as usize => c.fail(
+                    key,
+                    format!(
+                        "{}: {} scans, fewer than the network's {}",
+                        path.display(),
+                        d.scans,
+                        self.scans()
+                    ),
+                ),
+                Ok(_) => {}
+            }
+        }
+        c.problems
+    }
+
+    /// The scans a node or launch runs: `requested` if given (it may not
+    /// exceed the network's, for no sensor has data past them), else the
+    /// network's.
+    pub fn scans_to_run(&self, requested: Option<u32>) -> Result<u32, ConfigError> {
+        match requested {
+            Some(n) if n == 0 || n > self.scans() => Err(ConfigError::Invalid {
+                file: self.file.clone(),
+                problems: vec![Problem {
+                    path: "--scans".into(),
+                    message: format!("expected 1 to {} (the network's scans), found {n}", self.scans()),
+                }],
+            }),
+            Some(n) => Ok(n),
+            None => Ok(self.scans()),
+        }
+    }
+
+    pub fn scans(&self) -> u32 {
+        self.config.scans.unwrap_or(self.scenario.scans)
+    }
+
+    pub fn sensor_node(&self, id: u32) -> Option<&SensorNodeConfig> {
+        self.config.sensors.iter().find(|s| s.id == id)
+    }
+
+    /// The fusion nodes that run on `host` (all of them when None).
+    pub fn fusion_on<'a>(&'a self, host: Option<&'a str>) -> impl Iterator<Item = &'a FusionNodeConfig> + 'a {
+        self.config
+            .fusion
+            .iter()
+            .filter(move |f| hosts::runs_on(f.host.as_deref(), host))
+    }
+
+    /// Checks the `--host` of a command: it names one of the network's
+    /// hosts, and is given when the network is split over hosts.
+    pub fn check_host(&self, host: Option<&str>) -> Result<(), String> {
+        let names: Vec<&str> = self.config.hosts.iter().map(|x| x.name.as_str()).collect();
+        let file = self.file.display();
+        match host {
+            Some(h) if !names.contains(&h) => Err(format!(
+                "{file}: no host {h:?} (its hosts: {})",
+                if names.is_empty() {
+                    "none: it runs on one host".into()
+                } else {
+                    names.join(", ")
+                }
+            )),
+            None if !names.is_empty() => Err(format!(
+                "{file}: the network is split over hosts ({}): give --host NAME, the host this runs on",
+                names.join(", ")
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    pub fn fusion_node(&self, id: &str) -> Option<&FusionNodeConfig> {
+        self.config.fusion.iter().find(|f| f.id == id)
+    }
+
+    /// Fusion node `id` as a source of other fusion nodes: its index in
+    /// `[[fusion]]`.
+    pub fn fusion_source(&self, id: &str) -> Option<Source> {
+        self.config
+            .fusion
+            .iter()
+            .position(|f| f.id == id)
+            .map(|i| Source::Fusion(i as u32))
+    }
+
+    /// Subscribers sensor `id` waits for: the fusion nodes of its host that
+    /// fuse it, and its host's bridge if any on another host do.
+    pub fn listeners_of_sensor(&self, id: u32) -> usize {
+        let host = self.sensor_node(id).and_then(|s| s.host.as_deref());
+        let listeners = self.config.fusion.iter().filter(|f| f.sensors.contains(&id));
+        hosts::local_subscribers(host, listeners)
+    }
+
+    /// Subscribers fusion node `id` waits for: the fusion nodes of its host
+    /// that fuse its consensus, and its host's bridge if any on another
+    /// host do.
+    pub fn listeners_of_fusion(&self, id: &str) -> usize {
+        let host = self.fusion_node(id).and_then(|f| f.host.as_deref());
+        let listeners = self
+            .config
+            .fusion
+            .iter()
+            .filter(|f| f.fusion_inputs.iter().any(|g| g == id));
+        hosts::local_subscribers(host, listeners)
+    }
+
+    /// Recording path of a sensor, resolved against the network file.
+    pub fn recording(&self, sensor: u32) -> Option<PathBuf> {
+        let s = self.config.sensors.iter().find(|s| s.id == sensor)?;
+        s.measurements
+            .as_ref()
+            .map(|m| self.file.parent().unwrap_or(Path::new(".")).join(m))
+    }
+
+    /// Fusion weights of node `id`'s inputs (in input order): equal, or the
+    /// node's Metropolis row over the network graph (edges from every fusion
+    /// node to its inputs), renormalised over its inputs since a fusion node
+    /// has no posterior of its own.
+    pub fn input_weights(&self, id: &str) -> Vec<f64> {
+        let Some(f) = self.fusion_node(id) else {
+            return Vec::new();
+        };
+        let n_inputs = f.sensors.len() + f.fusion_inputs.len();
+        match f.weights {
+            WeightRule::Equal => vec![1.0 / n_inputs as f64; n_inputs],
+            WeightRule::Metropolis => {
+                // Graph nodes: sensors, then fusion nodes.
+                let ns = self.config.sensors.len();
+                let sensor_index = |s: u32| self.config.sensors.iter().position(|x| x.id == s);
+                let fusion_index = |g: &str| self.config.fusion.iter().position(|x| x.id == g).map(|i| ns + i);
+                let mut edges = Vec::new();
+                for (i, node) in self.config.fusion.iter().enumerate() {
+                    edges.extend(
+                        node.sensors
+                            .iter()
+                            .filter_map(|&s| sensor_index(s))
+                            .map(|s| (ns + i, s)),
+                    );
+                    edges.extend(
+                        node.fusion_inputs
+                            .iter()
+                            .filter_map(|g| fusion_index(g))
+                            .map(|g| (ns + i, g)),
+                    );
+                }
+                let w = labelfuse::fusion::metropolis_weights(ns + self.config.fusion.len(), &edges);
+                let me = fusion_index(id).expect("node exists");
+                let row: Vec<f64> = f
+                    .sensors
+                    .iter()
+                    .filter_map(|&s| sensor_index(s))
+                    .chain(f.fusion_inputs.iter().filter_map(|g| fusion_index(g)))
+                    .map(|j| w[me][j])
+                    .collect();
+                let total: f64 = row.iter().sum();
+                row.iter().map(|x| x / total).collect()
+            }
+        }
+    }
+}

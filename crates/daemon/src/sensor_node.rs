@@ -1,0 +1,429 @@
+//! `sensor-node`: one sensor's LMB filter, publishing its posterior every
+//! scan, paced by the network's scan period, or by the producer that feeds
+//! it measurements on its measurement service (`source = "service"`).
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use tracing::{debug, info, warn};
+
+use labelfuse::eval::{generate_truth, simulate_sensor_run};
+use labelfuse::filter::{Filter, FilterError};
+use labelfuse::types::{Measurement, ScanReports};
+
+use crate::network::{MeasurementSource, Network};
+use crate::node::{Ending, NodeError, StatsPublisher, claim, linger, unix_ms_now, wait_for_subscribers};
+use crate::transport::{self as ipc, Inlet, Outlet, PublishError, Waiter};
+use crate::wire::NodeStats;
+use crate::wire::{Posterior, SenderKind};
+
+/// Options of a sensor node.
+#[derive(Clone, Debug, Default)]
+pub struct SensorOptions {
+    /// Scans to run (default: the network's).
+    pub scans: Option<u32>,
+    /// Wall-clock time of scan 0 (ms since the Unix epoch), shared by all
+    /// nodes of a launch so a restarted sensor knows which scan is due.
+    pub epoch_ms: Option<u64>,
+    /// Fault injection for tests: extra delay (ms) before publishing a scan.
+    pub delays: Vec<(u32, u64)>,
+    /// How long to wait for the fusion nodes to subscribe.
+    pub connect_timeout: Option<Duration>,
+}
+
+/// What a sensor node did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SensorReport {
+    pub published: u32,
+    /// Scans computed but not sent because they were already overdue
+    /// (catching up after a restart).
+    pub skipped: u32,
+    /// Measurement messages refused by their checks (`source = "service"`).
+    pub refused_measurements: u32,
+    /// Measurement messages dropped as stale or repeated.
+    pub stale_measurements: u32,
+    /// Scans the producer skipped, stepped with no measurements.
+    pub missing_scans: u32,
+    /// The last scan stepped, plus one.
+    pub scans_done: u32,
+    pub ending: Option<Ending>,
+}
+
+impl SensorReport {
+    /// The statistics record of the report so far (`last`: the node ends).
+    pub fn stats(&self, last: bool) -> NodeStats {
+        NodeStats {
+            published: u64::from(self.published),
+            refused: u64::from(self.refused_measurements),
+            not_forward: u64::from(self.stale_measurements),
+            gaps: u64::from(self.missing_scans + self.skipped),
+            scans_done: u64::from(self.scans_done),
+            last: u64::from(last),
+            ..NodeStats::default()
+        }
+    }
+}
+
+/// A sensor's reports per scan, with the scan times when a recording gives
+/// them (else scan k is at k·Δ).
+pub struct SensorData {
+    pub reports: Vec<ScanReports>,
+    pub times: Option<Vec<f64>>,
+}
+
+/// The sensor's reports per scan: simulated from its own seeded stream, or
+/// read from the recording the network names.
+pub fn sensor_reports(net: &Network, id: u32) -> Result<SensorData, NodeError> {
+    let scenario = &net.scenario;
+    let sensor = scenario.sensor(id).ok_or_else(|| NodeError::Unknown {
+        kind: "sensor",
+        id: id.to_string(),
+        file: net.file.clone(),
+    })?;
+    match net.recording(id) {
+        Some(path) => {
+            let file = std::fs::File::open(&path).map_err(|cause| NodeError::Open {
+                file: path.clone(),
+                cause,
+            })?;
+            let data = labelfuse::io::recording::read_run(std::io::BufReader::new(file), &path)?;
+            let times = data.times;
+            data.sensors
+                .into_iter()
+                .find(|(s, _)| *s == id)
+                .map(|(_, reports)| SensorData { reports, times })
+                .ok_or(NodeError::NoRows { file: path, sensor: id })
+        }
+        None => {
+            let truth = generate_truth(&scenario.targets, scenario.scans.max(net.scans()), &scenario.motion);
+            Ok(SensorData {
+                reports: simulate_sensor_run(scenario, sensor, &truth, net.config.run),
+                times: None,
+            })
+        }
+    }
+}
+
+/// Runs sensor `id`: its LMB filter over its measurements, publishing the
+/// posterior after every scan. Scenario measurements are paced by the
+/// network's scan period; service measurements are processed as they
+/// arrive (their producer sets the pace).
+pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<SensorReport, NodeError> {
+    let cfg = &net.config;
+    let requested = net.scans_to_run(opts.scans)?;
+    let source = net.sensor_node(id).map(|s| s.source).unwrap_or_default();
+    let reports = match source {
+        MeasurementSource::Scenario => Some(sensor_reports(net, id)?),
+        MeasurementSource::Service => None,
+    };
+    let mut filter = net.scenario.lmb_filter(id).ok_or_else(|| NodeError::Unknown {
+        kind: "sensor",
+        id: id.to_string(),
+        file: net.file.clone(),
+    })?;
+    let scans = reports
+        .as_ref()
+        .map_or(requested, |r| requested.min(r.reports.len() as u32));
+    let scheduled = reports.is_some();
+
+    crate::node::warn_if_unauthenticated(net);
+    let _claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
+    let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
+    ipc::cleanup_dead_nodes(&node);
+    // Subscribed before anything else, so that a producer waiting for this
+    // node can start as soon as it sees it.
+    let mut scans_from = match reports {
+        Some(data) => Scans::Scheduled(data),
+        None => Scans::Fed(Box::new(Feed::new(net, id, &node)?)),
+    };
+    let service = ipc::sensor_service(&cfg.name, id);
+    let initial = (64 * 1024).min(cfg.max_message_bytes as usize);
+    let outlet = Outlet::new(
+        &node,
+        &service,
+        &cfg.name,
+        SenderKind::Sensor,
+        &id.to_string(),
+        initial,
+        net.auth_key,
+    )?;
+    let mut stats = StatsPublisher::open(&node, net, "sensor", &id.to_string(), SenderKind::Sensor)?;
+    let mut report = SensorReport::default();
+    let interrupted = |mut report: SensorReport, stats: &mut StatsPublisher| {
+        report.ending = Some(Ending::Interrupted);
+        stats.publish(report.stats(true));
+        Ok(report)
+    };
+
+    if !connect(net, id, &node, &outlet, opts) {
+        return interrupted(report, &mut stats);
+    }
+
+    let period = Duration::from_millis(cfg.scan_period_ms);
+    let epoch_ms = opts.epoch_ms.unwrap_or_else(unix_ms_now);
+    // Unpaced, a sensor would outrun its fusion nodes' scan windows.
+    let mut credit = (period.is_zero() && scheduled)
+        .then(|| Credit::new(net, id, &node))
+        .transpose()?;
+    for k in 0..scans {
+        let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
+        let (time, measurements) = match &mut scans_from {
+            Scans::Fed(feed) => match feed.next(k, net, &mut report)? {
+                Some(scan) => scan,
+                None => return interrupted(report, &mut stats),
+            },
+            Scans::Scheduled(data) => {
+                let now_ms = unix_ms_now();
+                if now_ms < due_ms && !ipc::sleep(&node, Duration::from_millis(due_ms - now_ms)) {
+                    return interrupted(report, &mut stats);
+                }
+                let recorded = data.times.as_ref().and_then(|t| t.get(k as usize).copied());
+                let time = recorded.unwrap_or(k as f64 * net.scenario.motion.period);
+                (time, data.reports[k as usize].measurements.clone())
+            }
+        };
+        filter
+            .step(k, &measurements)
+            .map_err(|cause: FilterError| NodeError::Filter { sensor: id, cause })?;
+        report.scans_done = k + 1;
+        if stats.due() {
+            stats.publish(report.stats(false));
+        }
+        // More than a period late: a restarted sensor catching up. The scan
+        // is processed (the filter needs it) but not sent.
+        if scheduled && !period.is_zero() && unix_ms_now() > due_ms + 2 * cfg.scan_period_ms {
+            report.skipped += 1;
+            continue;
+        }
+        if let Some(&(_, ms)) = opts.delays.iter().find(|(s, _)| *s == k) {
+            debug!(sensor = id, scan = k, ms, "injected delay");
+            if !ipc::sleep(&node, Duration::from_millis(ms)) {
+                return interrupted(report, &mut stats);
+            }
+        }
+        if let Some(c) = credit.as_mut()
+            && !c.wait_for(k, net)?
+        {
+            return interrupted(report, &mut stats);
+        }
+        match outlet.publish(k, time, &Posterior(filter.posterior()), cfg.max_message_bytes) {
+            Ok(()) => report.published += 1,
+            // Never published: what receivers would refuse. The next scan may be fine.
+            Err(PublishError::Refused(e)) => warn!(sensor = id, scan = k, error = %e, "posterior not published"),
+            Err(PublishError::Ipc(e)) => return Err(e.into()),
+        }
+    }
+    info!(
+        sensor = id,
+        published = report.published,
+        skipped = report.skipped,
+        refused = report.refused_measurements,
+        missing = report.missing_scans,
+        "all scans done"
+    );
+    // Stop listening first: a fusion node lingers until its subscribers go.
+    drop(credit);
+    drop(scans_from);
+    linger(&node, &outlet, Duration::from_secs(60));
+    report.ending = Some(Ending::Completed);
+    stats.publish(report.stats(true));
+    Ok(report)
+}
+
+/// Where a sensor node's scans come from.
+enum Scans {
+    /// Simulated or recorded, each due at the epoch plus k periods.
+    Scheduled(SensorData),
+    /// From the measurement service, as the producer sends them (boxed:
+    /// its ports are large, and there is one per node).
+    Fed(Box<Feed>),
+}
+
+/// The measurements of a sensor with `source = "service"`, taken from its
+/// measurement service in scan order.
+///
+/// What the producer does, and what the node does about it:
+/// - refused messages (bad values, wrong kind or network, forged, too long)
+///   are counted and logged, and the scan waits for a valid one;
+/// - a scan that arrives after a later one, or twice (a restarted or
+///   duplicated producer), is stale and dropped, counted;
+/// - a scan the producer skipped (a later scan arrived first) is stepped
+///   with no measurements, counted and logged: the filter still predicts;
+/// - a scan more than `scan_window` ahead is refused (it would be stored
+///   unboundedly);
+/// - a dead or paused producer leaves the node waiting (its fusion nodes
+///   fuse without it at their deadline) until it resumes or the node is
+///   stopped.
+struct Feed {
+    inlet: Inlet,
+    waiter: Waiter,
+    /// Scans received ahead of the one being waited for.
+    pending: BTreeMap<u32, (f64, Vec<Measurement>)>,
+    sensor: u32,
+}
+
+impl Feed {
+    fn new(net: &Network, id: u32, node: &ipc::IpcNode) -> Result<Self, NodeError> {
+        let inlet = Inlet::new(node, &ipc::measurement_service(&net.config.name, id))?;
+        Ok(Self {
+            inlet,
+            waiter: Waiter::new()?,
+            pending: BTreeMap::new(),
+            sensor: id,
+        })
+    }
+
+    /// Scan `k`'s time and measurements; None on a termination request.
+    fn next(
+        &mut self,
+        k: u32,
+        net: &Network,
+        report: &mut SensorReport,
+    ) -> Result<Option<(f64, Vec<Measurement>)>, NodeError> {
+        let _guards = self.waiter.attach(&[&self.inlet])?;
+        let window = net.config.scan_window;
+        let sensor = self.sensor;
+        loop {
+            let pending = &mut self.pending;
+            self.inlet.receive_measurements(
+                net.config.max_message_bytes,
+                net.auth_key.as_ref(),
+                |header, checked| match checked {
+                    Err(e) => {
+                        report.refused_measurements += 1;
+                        warn!(sensor, scan = header.scan, from = %header.sender, error = %e, "measurements refused");
+                    }
+                    Ok(_) if header.network != net.config.name => {
+                        report.refused_measurements += 1;
+                        warn!(sensor, scan = header.scan, network = %header.network, "measurements of another network refused");
+                    }
+                    Ok(_) if header.scan < k || pending.contains_key(&header.scan) => {
+                        report.stale_measurements += 1;
+                        debug!(sensor, scan = header.scan, expected = k, "stale or repeated measurements dropped");
+                    }
+                    Ok(_) if header.scan >= k.saturating_add(window) => {
+                        report.refused_measurements += 1;
+                        warn!(sensor, scan = header.scan, expected = k, window, "measurements too far ahead refused");
+                    }
+                    Ok(reports) => {
+                        let z = reports.iter().map(|r| Measurement::new(r.x, r.y)).collect();
+                        pending.insert(header.scan, (header.scan_time, z));
+                    }
+                },
+            )?;
+            if let Some(entry) = self.pending.first_entry() {
+                if *entry.key() == k {
+                    return Ok(Some(entry.remove()));
+                }
+                // A later scan came first: the producer skipped scan k.
+                report.missing_scans += 1;
+                warn!(
+                    sensor,
+                    scan = k,
+                    next = *entry.key(),
+                    "the producer skipped this scan: stepped with no measurements"
+                );
+                return Ok(Some((k as f64 * net.scenario.motion.period, Vec::new())));
+            }
+            if !self.waiter.wait(Duration::from_millis(500))? {
+                return Ok(None);
+            }
+        }
+    }
+}
+
+/// Waits for every fusion node that listens to this sensor to subscribe (at
+/// most the connect timeout; starting earlier only warns); false on
+/// termination.
+fn connect(net: &Network, id: u32, node: &ipc::IpcNode, outlet: &Outlet, opts: &SensorOptions) -> bool {
+    let expected = net.listeners_of_sensor(id);
+    let bound = opts.connect_timeout.unwrap_or(Duration::from_secs(10));
+    if !wait_for_subscribers(node, outlet, expected, bound) {
+        return false;
+    }
+    if outlet.subscribers() < expected {
+        warn!(
+            sensor = id,
+            connected = outlet.subscribers(),
+            expected,
+            "starting before every fusion node subscribed"
+        );
+    }
+    true
+}
+
+/// Flow control of an unpaced network (`scan_period_ms = 0`): a sensor
+/// publishes scan k only once every fusion node that fuses it has published
+/// its consensus of scan `k − scan_window / 2`, so that no scan it sends
+/// falls outside their windows. It hears their progress on their consensus
+/// services. A fusion node that keeps the sensor waiting for `CREDIT_WAIT`
+/// (dead, or restarting) no longer holds it back until it speaks again.
+struct Credit {
+    inlets: Vec<Inlet>,
+    waiter: Waiter,
+    /// The last consensus scan heard from each fusion node.
+    progress: Vec<Option<u32>>,
+    /// Fusion nodes given up on: silent past `CREDIT_WAIT`.
+    silent: Vec<bool>,
+}
+
+/// How long a sensor waits for a silent fusion node before going on.
+const CREDIT_WAIT: Duration = Duration::from_secs(10);
+
+impl Credit {
+    fn new(net: &Network, id: u32, node: &ipc::IpcNode) -> Result<Self, NodeError> {
+        let inlets = net
+            .config
+            .fusion
+            .iter()
+            .filter(|f| f.sensors.contains(&id))
+            .map(|f| Inlet::new(node, &ipc::fusion_service(&net.config.name, &f.id)))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self {
+            progress: vec![None; inlets.len()],
+            silent: vec![false; inlets.len()],
+            inlets,
+            waiter: Waiter::new()?,
+        })
+    }
+
+    /// Waits until scan `k` may be published; false on termination.
+    fn wait_for(&mut self, k: u32, net: &Network) -> Result<bool, NodeError> {
+        let ahead = (net.config.scan_window / 2).max(1);
+        let Some(needed) = k.checked_sub(ahead) else {
+            return Ok(true);
+        };
+        let inlets: Vec<&Inlet> = self.inlets.iter().collect();
+        let _guards = self.waiter.attach(&inlets)?;
+        let give_up = std::time::Instant::now() + CREDIT_WAIT;
+        loop {
+            for (f, inlet) in self.inlets.iter().enumerate() {
+                let (progress, silent) = (&mut self.progress[f], &mut self.silent[f]);
+                inlet.receive(
+                    net.config.max_message_bytes,
+                    net.auth_key.as_ref(),
+                    |header, checked| {
+                        if checked.is_ok() && header.sender_is_fusion() {
+                            *progress = Some(progress.map_or(header.scan, |p| p.max(header.scan)));
+                            *silent = false;
+                        }
+                    },
+                )?;
+            }
+            let behind: Vec<usize> = (0..self.inlets.len())
+                .filter(|&f| !self.silent[f] && self.progress[f].is_none_or(|p| p < needed))
+                .collect();
+            if behind.is_empty() {
+                return Ok(true);
+            }
+            if std::time::Instant::now() >= give_up {
+                warn!(scan = k, "a fusion node is silent: publishing without its credit");
+                behind.iter().for_each(|&f| self.silent[f] = true);
+                return Ok(true);
+            }
+            if !self.waiter.wait(Duration::from_millis(100))? {
+                return Ok(false);
+            }
+        }
+    }
+}

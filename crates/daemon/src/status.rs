@@ -1,0 +1,197 @@
+//! `labelfuse status`: every node of a network with its state and figures,
+//! from the statistics each node publishes once a second
+//! ([`NodeStats`]) and iceoryx2's list of live nodes.
+//!
+//! A node is *ended* when its last message said so, *dead* when no live
+//! iceoryx2 node has its name (killed, or not started), *running* when its
+//! statistics came within [`STALE`], and *silent* when its process is alive
+//! but has said nothing for that long (paused, or stuck). On a network
+//! split over hosts, a node of another host is known by its statistics
+//! alone (the bridge carries them): *unreachable* when none came for that
+//! long (dead, or its host cut off).
+
+use std::fmt::Write as _;
+use std::time::{Duration, Instant};
+
+use crate::network::Network;
+use crate::node::NodeError;
+use crate::transport::{self as ipc, Inlet};
+use crate::wire::NodeStats;
+
+/// Statistics older than this mark a node as no longer running.
+pub const STALE: Duration = Duration::from_millis(2500);
+
+/// What is known of one node.
+#[derive(Clone, Debug, PartialEq)]
+pub enum State {
+    Running,
+    Ended,
+    Silent,
+    Dead,
+    /// On another host, and nothing heard from it within [`STALE`].
+    Unreachable,
+}
+
+impl State {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            State::Running => "running",
+            State::Ended => "ended",
+            State::Silent => "silent",
+            State::Dead => "dead",
+            State::Unreachable => "unreachable",
+        }
+    }
+}
+
+/// Follows the statistics of every node of a network.
+pub struct Watcher {
+    node: ipc::IpcNode,
+    /// `(display name, iceoryx2 node name, inlet, on this host)` per node,
+    /// sensors first.
+    inlets: Vec<(String, String, Inlet, bool)>,
+    latest: Vec<Option<(Instant, NodeStats)>>,
+    key: Option<crate::wire::AuthKey>,
+    refused: u64,
+}
+
+impl Watcher {
+    /// Follows every node, seen from `host` (None: a network on one host).
+    pub fn open(net: &Network, host: Option<&str>) -> Result<Self, NodeError> {
+        let cfg = &net.config;
+        let node = ipc::create_node(&cfg.domain, &format!("status-{}", std::process::id()))?;
+        let here = |h: &Option<String>| crate::network::hosts::runs_on(h.as_deref(), host);
+        let mut inlets = Vec::new();
+        for s in &cfg.sensors {
+            let id = s.id.to_string();
+            let service = ipc::stats_service(&cfg.name, "sensor", &id);
+            inlets.push((
+                format!("sensor/{id}"),
+                format!("sensor-{id}"),
+                Inlet::new(&node, &service)?,
+                here(&s.host),
+            ));
+        }
+        for f in &cfg.fusion {
+            let service = ipc::stats_service(&cfg.name, "fusion", &f.id);
+            inlets.push((
+                format!("fusion/{}", f.id),
+                format!("fusion-{}", f.id),
+                Inlet::new(&node, &service)?,
+                here(&f.host),
+            ));
+        }
+        Ok(Self {
+            node,
+            latest: vec![None; inlets.len()],
+            inlets,
+            key: net.auth_key,
+            refused: 0,
+        })
+    }
+
+    /// Takes every statistics message waiting.
+    pub fn poll(&mut self) -> Result<(), NodeError> {
+        for ((_, _, inlet, _), latest) in self.inlets.iter().zip(&mut self.latest) {
+            let refused = &mut self.refused;
+            inlet.receive_stats(self.key.as_ref(), |_, stats| match stats {
+                Ok(s) => *latest = Some((Instant::now(), s)),
+                Err(_) => *refused += 1,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Polls for `d`, sleeping between polls; false on a termination request.
+    pub fn gather(&mut self, d: Duration) -> Result<bool, NodeError> {
+        let end = Instant::now() + d;
+        loop {
+            self.poll()?;
+            if Instant::now() >= end {
+                return Ok(true);
+            }
+            if !ipc::sleep(&self.node, Duration::from_millis(50).min(end - Instant::now())) {
+                return Ok(false);
+            }
+        }
+    }
+
+    /// Every node's display name, state and latest statistics.
+    pub fn nodes(&self) -> Vec<(String, State, Option<NodeStats>)> {
+        let live = ipc::live_node_names(&self.node);
+        self.inlets
+            .iter()
+            .zip(&self.latest)
+            .map(|((name, node_name, _, local), latest)| {
+                let alive = live.iter().any(|n| n == node_name);
+                let fresh = latest.is_some_and(|(at, _)| at.elapsed() < STALE);
+                // The process list first: a killed node is dead at once,
+                // however fresh its last statistics. Another host's
+                // processes are not listed here.
+                let state = match latest {
+                    Some((_, s)) if s.last == 1 => State::Ended,
+                    _ if !local && fresh => State::Running,
+                    _ if !local => State::Unreachable,
+                    _ if !alive => State::Dead,
+                    _ if fresh => State::Running,
+                    _ => State::Silent,
+                };
+                (name.clone(), state, latest.map(|(_, s)| s))
+            })
+            .collect()
+    }
+
+    /// The table `labelfuse status` prints.
+    pub fn table(&self, net: &Network) -> String {
+        let mut out = format!(
+            "network `{}` (domain `{}`)\n{:<16} {:>8} {:<8} {:>8} {:>6} {:>7} {:>10} {:>10} {:>8} {:>6} {:>6} {:>8}\n",
+            net.config.name,
+            net.config.domain,
+            "node",
+            "pid",
+            "state",
+            "scans/s",
+            "scans",
+            "inputs",
+            "p50",
+            "p99",
+            "refused",
+            "late",
+            "early",
+            "RSS MiB"
+        );
+        for (name, state, stats) in self.nodes() {
+            let Some(s) = stats else {
+                let _ = writeln!(out, "{name:<16} {:>8} {:<8}", "-", state.as_str());
+                continue;
+            };
+            let fusion = name.starts_with("fusion/");
+            let latency = |ns: f64| {
+                if fusion && ns > 0.0 {
+                    format!("{:.0} µs", ns / 1e3)
+                } else {
+                    "-".to_string()
+                }
+            };
+            let _ = writeln!(
+                out,
+                "{name:<16} {:>8} {:<8} {:>8.1} {:>6} {:>7} {:>10} {:>10} {:>8} {:>6} {:>6} {:>8.1}",
+                s.pid,
+                state.as_str(),
+                s.scan_rate_hz,
+                s.scans_done,
+                if fusion { s.contributors.to_string() } else { "-".into() },
+                latency(s.latency_p50_ns),
+                latency(s.latency_p99_ns),
+                s.refused,
+                s.late,
+                s.early,
+                s.rss_kib as f64 / 1024.0
+            );
+        }
+        if self.refused > 0 {
+            let _ = writeln!(out, "({} statistics messages refused by their checks)", self.refused);
+        }
+        out
+    }
+}

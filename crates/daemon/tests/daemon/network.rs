@@ -1,0 +1,336 @@
+//! Network files: fusion weights from the graph, and the checks.
+
+use std::path::Path;
+
+use approx::assert_relative_eq;
+use labelfuse::types::Source;
+use labelfuse_daemon::network::Network;
+
+fn bundled(name: &str) -> Network {
+    Network::load(&labelfuse_testkit::bundled("config/networks").join(name)).unwrap()
+}
+
+/// The chain `top ← {sensor 3, left}`, `left ← {sensor 1, sensor 2}`:
+/// degrees s3 = 1, left = 3, top = 2, so Metropolis gives top the row
+/// w(top, s3) = 1/(1 + 2) and w(top, left) = 1/(1 + 3); renormalised over
+/// its inputs (a fusion node has no posterior of its own): 4/7 and 3/7.
+#[test]
+fn metropolis_weights_of_the_chain() {
+    let net = bundled("scenario2-chain.toml");
+    let w = net.input_weights("top");
+    assert_eq!(w.len(), 2);
+    assert_relative_eq!(w[0], 4.0 / 7.0, max_relative = 1e-12);
+    assert_relative_eq!(w[1], 3.0 / 7.0, max_relative = 1e-12);
+    assert_eq!(net.input_weights("left"), vec![0.5, 0.5]);
+    assert_eq!(net.fusion_source("left"), Some(Source::Fusion(0)));
+    assert_eq!(net.listeners_of_fusion("left"), 1);
+    assert_eq!(net.listeners_of_sensor(3), 1);
+}
+
+#[test]
+fn every_bundled_network_loads() {
+    for name in [
+        "scenario1-abp.toml",
+        "scenario1-pbp.toml",
+        "scenario2.toml",
+        "scenario2-pbp.toml",
+        "scenario2-chain.toml",
+        "scenario2-hosts.toml",
+    ] {
+        let net = bundled(name);
+        assert!(net.scans() > 0, "{name}");
+        for f in &net.config.fusion {
+            let w = net.input_weights(&f.id);
+            assert_relative_eq!(w.iter().sum::<f64>(), 1.0, max_relative = 1e-12);
+        }
+    }
+}
+
+/// A cycle of fusion inputs would make each node wait for the other.
+#[test]
+fn cycles_are_refused() {
+    let base = std::fs::read_to_string(labelfuse_testkit::bundled("config/networks/scenario2-chain.toml")).unwrap();
+    let text = base.replace(
+        "id = \"left\"\nsensors = [1, 2]",
+        "id = \"left\"\nsensors = [1, 2]\nfusion_inputs = [\"top\"]",
+    );
+    assert_ne!(text, base);
+    let file = labelfuse_testkit::bundled("config/networks/cycle-test.toml");
+    let err = Network::from_toml(&text, &file).unwrap_err();
+    let problems = err.problems();
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.path == "fusion" && p.message.contains("cycle")),
+        "{problems:?}"
+    );
+}
+
+/// A network is refused up front, with the key named, when a sensor's
+/// recording is missing, malformed, has no rows for it or is too short;
+/// and a node or launch may not run more scans than the network has.
+#[test]
+fn recordings_and_scans_are_checked_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
+    let load = |measurements: &str| {
+        let text = format!(
+            "name = \"n\"\nscenario = \"{}\"\n[[sensors]]\nid = 1\nmeasurements = \"{measurements}\"\n\
+             [[fusion]]\nid = \"c\"\nsensors = [1]\n",
+            scenario.display()
+        );
+        let file = dir.path().join("net.toml");
+        std::fs::write(&file, text).unwrap();
+        Network::load(&file).map_err(|e| e.problems())
+    };
+    let refused = |measurements: &str, needle: &str| {
+        let problems = load(measurements).expect_err(measurements);
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(problems[0].path, "sensors[0].measurements");
+        assert!(problems[0].message.contains(needle), "{problems:?}");
+    };
+    refused("missing.csv", "cannot open");
+    let header = "scan,sensor,kind,id,x,y,vx,vy\n";
+    std::fs::write(dir.path().join("bad.csv"), format!("{header}0,1,radar,,1,2,,\n")).unwrap();
+    refused("bad.csv", "unknown kind `radar`");
+    std::fs::write(
+        dir.path().join("other.csv"),
+        format!("{header}64,2,measurement,,1,2,,\n"),
+    )
+    .unwrap();
+    refused("other.csv", "no rows for sensor 1");
+    std::fs::write(
+        dir.path().join("short.csv"),
+        format!("{header}9,1,measurement,,1,2,,\n"),
+    )
+    .unwrap();
+    refused("short.csv", "10 scans, fewer than the network's 65");
+    std::fs::write(dir.path().join("ok.csv"), format!("{header}64,1,measurement,,1,2,,\n")).unwrap();
+    let net = load("ok.csv").unwrap();
+    assert_eq!(net.scans_to_run(None).unwrap(), 65);
+    assert_eq!(net.scans_to_run(Some(10)).unwrap(), 10);
+    for bad in [0, 66, 2000] {
+        let problems = net.scans_to_run(Some(bad)).unwrap_err().problems();
+        assert_eq!(problems[0].path, "--scans", "{problems:?}");
+    }
+}
+
+/// `auth_key_file` must hold exactly 32 bytes readable by its owner alone.
+#[test]
+fn the_key_file_is_checked() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
+    let file = dir.path().join("net.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "name = \"n\"\nscenario = \"{}\"\nauth_key_file = \"key\"\n[[sensors]]\nid = 1\n[[fusion]]\nid = \"c\"\nsensors = [1]\n",
+            scenario.display()
+        ),
+    )
+    .unwrap();
+    let key = dir.path().join("key");
+    let write = |bytes: &[u8], mode: u32| {
+        std::fs::write(&key, bytes).unwrap();
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(mode)).unwrap();
+    };
+    let refused = |needle: &str| {
+        let problems = Network::load(&file).unwrap_err().problems();
+        assert_eq!(problems[0].path, "auth_key_file", "{problems:?}");
+        assert!(problems[0].message.contains(needle), "{problems:?}");
+    };
+    write(&[1; 32], 0o644);
+    refused("mode 644 lets others read the key");
+    write(&[1; 31], 0o600);
+    refused("expected a 32-byte key, found 31 bytes");
+    write(&[1; 32], 0o600);
+    assert_eq!(Network::load(&file).unwrap().auth_key, Some([1; 32]));
+    std::fs::remove_file(&key).unwrap();
+    refused("No such file");
+}
+
+/// A network file with hosts, from its `[[hosts]]` and node lines (the
+/// scenario-2 scenario, given by its absolute path).
+fn split(dir: &Path, top: &str, body: &str) -> Result<Network, Vec<labelfuse::io::config::Problem>> {
+    let scenario = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
+    let file = dir.join("net.toml");
+    std::fs::write(
+        &file,
+        format!("name = \"n\"\nscenario = \"{}\"\n{top}\n{body}", scenario.display()),
+    )
+    .unwrap();
+    Network::load(&file).map_err(|e| e.problems())
+}
+
+const TWO_HOSTS: &str = "[[hosts]]\nname = \"A\"\nlisten = [\"tcp/10.0.0.1:7447\"]\n\
+                         [[hosts]]\nname = \"B\"\nconnect = [\"tcp/10.0.0.1:7447\"]\n";
+
+/// `(service, "from->to,…", to a fusion node)` of every crossing, those
+/// that carry tracks apart from those that carry statistics.
+type Crossings = Vec<(String, String, bool)>;
+
+fn crossings_of(net: &Network) -> (Crossings, Crossings) {
+    use labelfuse_daemon::network::hosts::Carries;
+    let (tracks, stats): (Vec<_>, Vec<_>) = labelfuse_daemon::network::hosts::crossings(&net.config)
+        .into_iter()
+        .partition(|c| c.carries == Carries::Tracks);
+    let row = |c: labelfuse_daemon::network::hosts::Crossing| {
+        let to: Vec<String> = c.to.into_iter().collect();
+        (c.service, format!("{}->{}", c.from, to.join(",")), c.to_fusion)
+    };
+    (
+        tracks.into_iter().map(row).collect(),
+        stats.into_iter().map(row).collect(),
+    )
+}
+
+fn owned(v: &[(&str, &str, bool)]) -> Crossings {
+    v.iter().map(|(a, b, c)| (a.to_string(), b.to_string(), *c)).collect()
+}
+
+/// What crosses hosts follows the graph: a sensor's posterior to the host of
+/// a fusion node that fuses it, a consensus to the host of a fusion node
+/// that takes it, and (unpaced) to the hosts of the sensors that follow its
+/// progress, flagged as such; every node's statistics to the linked hosts;
+/// nothing within a host. Each publisher waits for its local readers and
+/// one bridge for all its remote ones.
+#[test]
+fn only_what_crosses_a_host_boundary_goes_over_the_bridge() {
+    let net = bundled("scenario2-hosts.toml");
+    let (data, stats) = crossings_of(&net);
+    assert_eq!(
+        data,
+        owned(&[
+            ("labelfuse/scenario2-hosts/sensor/1/posterior", "mast->cabinet", true),
+            ("labelfuse/scenario2-hosts/sensor/2/posterior", "mast->cabinet", true),
+        ])
+    );
+    assert_eq!(
+        stats,
+        owned(&[
+            ("labelfuse/scenario2-hosts/fusion/center/stats", "cabinet->mast", false),
+            ("labelfuse/scenario2-hosts/sensor/1/stats", "mast->cabinet", false),
+            ("labelfuse/scenario2-hosts/sensor/2/stats", "mast->cabinet", false),
+            ("labelfuse/scenario2-hosts/sensor/3/stats", "cabinet->mast", false),
+        ])
+    );
+    assert_eq!(
+        (net.listeners_of_sensor(1), net.listeners_of_sensor(3)),
+        (1, 1),
+        "the bridge, and the local fusion node"
+    );
+
+    // The chain split: left (sensors 1, 2) on A, top (sensor 3 and left) on B,
+    // unpaced, with sensor 1 read by both fusion nodes.
+    let dir = tempfile::tempdir().unwrap();
+    let body = "[[sensors]]\nid = 1\nhost = \"A\"\n[[sensors]]\nid = 2\nhost = \"A\"\n[[sensors]]\nid = 3\nhost = \"B\"\n\
+                [[fusion]]\nid = \"left\"\nsensors = [1, 2]\nhost = \"A\"\n\
+                [[fusion]]\nid = \"top\"\nsensors = [1, 3]\nfusion_inputs = [\"left\"]\nhost = \"B\"\n";
+    let net = split(dir.path(), &format!("scan_period_ms = 0\n{TWO_HOSTS}"), body).unwrap();
+    assert_eq!(
+        crossings_of(&net).0,
+        owned(&[
+            ("labelfuse/n/fusion/left/consensus", "A->B", true),
+            ("labelfuse/n/fusion/top/consensus", "B->A", false),
+            ("labelfuse/n/sensor/1/posterior", "A->B", true),
+        ])
+    );
+    // Sensor 1: `left` here and the bridge for `top`; `left`: the bridge.
+    assert_eq!(net.listeners_of_sensor(1), 2);
+    assert_eq!(net.listeners_of_sensor(3), 1);
+    assert_eq!(net.listeners_of_fusion("left"), 1);
+    assert_eq!(net.listeners_of_fusion("top"), 0);
+    assert_eq!(
+        net.fusion_on(Some("B")).map(|f| f.id.as_str()).collect::<Vec<_>>(),
+        ["top"]
+    );
+    assert_eq!(net.fusion_on(None).count(), 2);
+}
+
+/// Every placement mistake is named with its key: a node without a host
+/// once there are hosts, a host key without `[[hosts]]`, an unknown or
+/// duplicate host, an endpoint that is not `tcp/<address>:<port>`, and a
+/// crossing between two hosts neither of which connects to the other.
+#[test]
+fn placements_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let nodes = |h1: &str, h3: &str| {
+        format!(
+            "[[sensors]]\nid = 1\n{h1}\n[[sensors]]\nid = 3\nhost = \"B\"\n[[fusion]]\nid = \"c\"\nsensors = [1, 3]\n{h3}\n"
+        )
+    };
+    let refused = |top: &str, body: &str, path: &str, needle: &str| {
+        let problems = split(dir.path(), top, body)
+            .err()
+            .unwrap_or_else(|| panic!("accepted: {top}\n{body}"));
+        assert!(
+            problems.iter().any(|p| p.path == path && p.message.contains(needle)),
+            "{path}: {needle}\n{problems:?}"
+        );
+    };
+    let ok = nodes("host = \"A\"", "host = \"B\"");
+    assert!(split(dir.path(), TWO_HOSTS, &ok).is_ok());
+    refused(
+        TWO_HOSTS,
+        &nodes("", "host = \"B\""),
+        "sensors[0].host",
+        "sensor 1 names no host",
+    );
+    refused(
+        TWO_HOSTS,
+        &nodes("host = \"C\"", "host = \"B\""),
+        "sensors[0].host",
+        "unknown host \"C\"",
+    );
+    refused(
+        "",
+        &nodes("host = \"A\"", "host = \"B\""),
+        "sensors[0].host",
+        "the network has no [[hosts]]",
+    );
+    let twice = format!("{TWO_HOSTS}[[hosts]]\nname = \"A\"\n");
+    refused(&twice, &ok, "hosts[2].name", "duplicate host \"A\"");
+    let bad = TWO_HOSTS.replace("tcp/10.0.0.1:7447\"]\n[[hosts]]", "udp/10.0.0.1:7447\"]\n[[hosts]]");
+    refused(
+        &bad,
+        &ok,
+        "hosts[0].listen[0]",
+        "expected a Zenoh endpoint tcp/<address>:<port>, quic/<address>:<port> or tls/<address>:<port>",
+    );
+    let apart = "[[hosts]]\nname = \"A\"\nlisten = [\"tcp/10.0.0.1:7447\"]\n[[hosts]]\nname = \"B\"\nlisten = [\"tcp/10.0.0.2:7447\"]\n";
+    refused(
+        apart,
+        &ok,
+        "hosts",
+        "crosses between hosts \"A\" and \"B\", but neither connects to an endpoint the other listens on",
+    );
+    // On one host, nothing needs a link.
+    assert!(split(dir.path(), apart, &nodes("host = \"B\"", "host = \"B\"")).is_ok());
+}
+
+/// A bundled file's text.
+fn read(path: &str) -> String {
+    std::fs::read_to_string(labelfuse_testkit::bundled(path)).unwrap()
+}
+
+#[test]
+fn every_problem_of_a_network_file_is_reported_at_once() {
+    let dir = labelfuse_testkit::bundled("config/networks");
+    let text = read("config/networks/scenario2.toml")
+        .replacen("deadline_ms =", "dedline_ms =", 1)
+        .replacen("scan_window = 256", "scan_window = \"wide\"", 1)
+        .replacen("id = \"center\"", "id = \"a b\"", 1);
+    let e = Network::from_toml(&text, &dir.join("edited.toml")).unwrap_err();
+    let found: Vec<String> = e.problems().iter().map(|p| p.to_string()).collect();
+    for key in [
+        "dedline_ms: unknown field",
+        "scan_window: invalid type",
+        "fusion[0].id: expected 1-32 letters",
+    ] {
+        assert!(found.iter().any(|p| p.starts_with(key)), "no `{key}` in {found:#?}");
+    }
+    // A scenario file where a network is expected is named as such.
+    let e = Network::from_toml(&read("config/scenarios/scenario2.toml"), &dir.join("s.toml")).unwrap_err();
+    assert!(e.problems()[0].message.contains("this is a scenario file"));
+}

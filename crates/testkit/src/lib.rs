@@ -1,0 +1,90 @@
+//! What labelfuse's tests and benchmarks share: the repository's bundled
+//! files, a network file of scenario 2, the reading of a consensus file and
+//! its check against the in-process estimates, network namespaces for the
+//! two-host tests and bench, and the posteriors the IPC benchmarks send.
+//! Test code: it panics on what a test would fail on.
+#![allow(clippy::unwrap_used, clippy::missing_panics_doc)]
+
+pub mod netns;
+pub mod posteriors;
+
+use std::path::{Path, PathBuf};
+
+/// The repository's root (where `config/` is).
+pub fn repo_root() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+}
+
+/// A file of the repository, by its path from the root
+/// (`config/scenarios/scenario2.toml`), made absolute.
+pub fn bundled(path: &str) -> PathBuf {
+    let p = repo_root().join(path);
+    p.canonicalize().unwrap_or(p)
+}
+
+/// The text of a network file of the bundled scenario 2: three sensors, one
+/// fusion node `center`, no restarts, in the iceoryx2 domain `domain`;
+/// `extra` lines go at the top (`scans = 400`, a key file).
+pub fn scenario2_network(domain: &str, period_ms: u64, deadline_ms: u64, extra: &str) -> String {
+    let scenario = bundled("config/scenarios/scenario2.toml");
+    format!(
+        r#"name = "s2"
+scenario = "{}"
+scan_period_ms = {period_ms}
+deadline_ms = {deadline_ms}
+domain = "{domain}"
+restart = "never"
+{extra}
+
+[[sensors]]
+id = 1
+[[sensors]]
+id = 2
+[[sensors]]
+id = 3
+
+[[fusion]]
+id = "center"
+sensors = [1, 2, 3]
+"#,
+        scenario.display()
+    )
+}
+
+/// A consensus file's lines equal the in-process estimates, scan by scan:
+/// the same labels in the same order, states to 1e-9.
+pub fn assert_same_as_in_process(lines: &[serde_json::Value], expected: &[Vec<labelfuse::types::Estimate>]) {
+    assert_eq!(lines.len(), expected.len());
+    for (line, want) in lines.iter().zip(expected) {
+        let scan = line["scan"].as_u64().unwrap();
+        let got = line["tracks"].as_array().unwrap();
+        assert_eq!(got.len(), want.len(), "scan {scan}");
+        for (g, w) in got.iter().zip(want) {
+            let l = w.label.unwrap();
+            assert_eq!(g["label"], serde_json::json!([l.birth_scan, l.index]), "scan {scan}");
+            for d in 0..4 {
+                let x = g["x"][d].as_f64().unwrap();
+                assert!((x - w.state[d]).abs() <= 1e-9, "scan {scan}: {x} vs {}", w.state[d]);
+            }
+        }
+    }
+}
+
+/// The complete JSON lines of a consensus file (none when it is not there
+/// yet). A node may be writing it: a last line without its newline is not
+/// complete yet, and is left for the next read.
+pub fn read_lines(path: &std::path::Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let complete = text.rfind('\n').map_or("", |end| &text[..end]);
+    complete.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+/// A consensus line's contributors (`sensor/1`, `fusion/left`, …).
+pub fn contributors(line: &serde_json::Value) -> Vec<String> {
+    line["contributors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap().to_string())
+        .collect()
+}

@@ -1,0 +1,220 @@
+//! A running network as events: a thread subscribes to every fusion node's
+//! consensus, every sensor's posterior and every node's statistics, and
+//! hands frames and node health to a [`Hub`], which keeps the latest of
+//! each (for a page that connects late) and passes them on to every
+//! connected page.
+//!
+//! The viewer's iceoryx2 node is not one of the network's (see
+//! [`labelfuse_daemon::node::is_network_node`]), so the nodes never wait for
+//! it to leave. When it is slow, its subscriber buffers fill and the
+//! publishers overwrite the oldest samples: a viewer can never hold up a
+//! network.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::sync::broadcast;
+use tracing::warn;
+
+use labelfuse::types::extract_estimates;
+use labelfuse_daemon::NodeError;
+use labelfuse_daemon::network::Network;
+use labelfuse_daemon::status::Watcher;
+use labelfuse_daemon::transport::{self as ipc, Inlet, Waiter};
+
+use crate::scene::{DrawnTrack, Frame, NodeHealth, Scene};
+
+/// How often node health is looked at: a node killed is shown dead within
+/// this plus the page's drawing.
+pub const HEALTH_PERIOD: Duration = Duration::from_millis(200);
+/// Health is sent at least this often even when nothing changed, so that
+/// the rates and counters on the page move.
+const HEALTH_REFRESH: Duration = Duration::from_secs(1);
+/// Events a page may fall behind by before it misses some (it is then told
+/// how many, and catches up from the next ones).
+const PAGE_BACKLOG: usize = 1024;
+
+/// An event for the page: its SSE event name and JSON data.
+#[derive(Debug)]
+pub struct Event {
+    pub kind: &'static str,
+    pub json: String,
+}
+
+impl Event {
+    fn new(kind: &'static str, value: &impl serde::Serialize) -> Arc<Self> {
+        // The values hold only finite numbers and strings: serialising them
+        // cannot fail.
+        let json = serde_json::to_string(value).unwrap_or_else(|_| "null".into());
+        Arc::new(Self { kind, json })
+    }
+}
+
+#[derive(Default)]
+struct Latest {
+    frames: BTreeMap<String, Arc<Event>>,
+    health: Option<Arc<Event>>,
+}
+
+/// The latest frame of every source and the latest health, and the channel
+/// to every connected page.
+pub struct Hub {
+    latest: Mutex<Latest>,
+    tx: broadcast::Sender<Arc<Event>>,
+}
+
+impl Default for Hub {
+    fn default() -> Self {
+        Self {
+            latest: Mutex::default(),
+            tx: broadcast::channel(PAGE_BACKLOG).0,
+        }
+    }
+}
+
+impl Hub {
+    /// Passes a frame on (its non-finite tracks dropped, and counted in the
+    /// return value).
+    pub fn frame(&self, frame: Frame) -> usize {
+        let (frame, dropped) = frame.finite_only();
+        let event = Event::new("frame", &frame);
+        let mut latest = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+        latest.frames.insert(frame.source, Arc::clone(&event));
+        let _ = self.tx.send(event);
+        dropped
+    }
+
+    pub fn health(&self, nodes: &[NodeHealth]) {
+        let event = Event::new("health", &nodes);
+        let mut latest = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+        latest.health = Some(Arc::clone(&event));
+        let _ = self.tx.send(event);
+    }
+
+    /// The latest events, then a receiver of every later one: taken under
+    /// the lock the senders hold, so that no event is missed or repeated.
+    pub fn subscribe(&self) -> (Vec<Arc<Event>>, broadcast::Receiver<Arc<Event>>) {
+        let latest = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+        let rx = self.tx.subscribe();
+        let mut now: Vec<_> = latest.frames.values().cloned().collect();
+        now.extend(latest.health.clone());
+        (now, rx)
+    }
+}
+
+/// The scene of a running network: its scenario's region, sensors and
+/// truth over the scans it runs, and its fusion nodes, those no other one
+/// takes as input (the top of a chain) first.
+pub fn scene(net: &Network) -> Scene {
+    let cfg = &net.config;
+    let mut sources: Vec<(bool, String)> = cfg
+        .fusion
+        .iter()
+        .map(|f| {
+            let consumed = cfg.fusion.iter().any(|g| g.fusion_inputs.contains(&f.id));
+            (consumed, format!("fusion/{}", f.id))
+        })
+        .collect();
+    sources.sort_by_key(|(consumed, _)| *consumed);
+    let scans = cfg.scans.unwrap_or(net.scenario.scans);
+    Scene::of_scenario(
+        &cfg.name,
+        "live",
+        &net.scenario,
+        scans,
+        sources.into_iter().map(|(_, s)| s).collect(),
+    )
+}
+
+/// The health rows of a watcher's nodes.
+pub fn health_rows(watcher: &Watcher) -> Vec<NodeHealth> {
+    watcher
+        .nodes()
+        .into_iter()
+        .map(|(name, state, stats)| {
+            let s = stats.unwrap_or_default();
+            let fusion = name.starts_with("fusion/") && s.latency_p50_ns > 0.0;
+            NodeHealth {
+                state: state.as_str(),
+                pid: stats.map(|s| s.pid),
+                scans: s.scans_done,
+                rate_hz: s.scan_rate_hz,
+                p50_us: fusion.then_some(s.latency_p50_ns / 1e3),
+                p99_us: fusion.then_some(s.latency_p99_ns / 1e3),
+                refused: s.refused,
+                late: s.late,
+                early: s.early,
+                deadline_misses: s.deadline_misses,
+                gaps: s.gaps,
+                restarts_seen: s.restarts_seen,
+                name,
+            }
+        })
+        .collect()
+}
+
+/// Follows `net` until a termination request, passing everything to `hub`;
+/// on a split network, from `host` (what reaches it, and the other hosts'
+/// health from the statistics their bridges carry).
+pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeError> {
+    let cfg = &net.config;
+    let node = ipc::create_node(&cfg.domain, &format!("view-{}", std::process::id()))?;
+    let mut inlets = Vec::new();
+    for f in &cfg.fusion {
+        inlets.push((
+            format!("fusion/{}", f.id),
+            Inlet::new(&node, &ipc::fusion_service(&cfg.name, &f.id))?,
+        ));
+    }
+    for s in &cfg.sensors {
+        inlets.push((
+            format!("sensor/{}", s.id),
+            Inlet::new(&node, &ipc::sensor_service(&cfg.name, s.id))?,
+        ));
+    }
+    let waiter = Waiter::new()?;
+    let _guards = waiter.attach(&inlets.iter().map(|(_, i)| i).collect::<Vec<_>>())?;
+    let mut watcher = Watcher::open(net, host)?;
+    let threshold = net.scenario.filter.estimate_threshold;
+    let (mut last_health, mut sent_health) = (Vec::new(), None::<Instant>);
+    let mut next_health = Instant::now();
+    loop {
+        if !waiter.wait(next_health.saturating_duration_since(Instant::now()))? {
+            return Ok(());
+        }
+        for (source, inlet) in &inlets {
+            inlet.receive(
+                cfg.max_message_bytes,
+                net.auth_key.as_ref(),
+                |header, checked| match checked {
+                    Ok(p) => {
+                        let estimates = extract_estimates(&p.to_tracks(), threshold);
+                        let dropped = hub.frame(Frame {
+                            source: source.clone(),
+                            scan: header.scan,
+                            time: header.scan_time,
+                            tracks: estimates.iter().map(DrawnTrack::of_estimate).collect(),
+                            contributors: p.contributor_names(),
+                            gap: false,
+                            sent_ns: header.sent_ns,
+                        });
+                        if dropped > 0 {
+                            warn!(%source, scan = header.scan, dropped, "tracks with non-finite numbers not drawn");
+                        }
+                    }
+                    Err(e) => warn!(%source, scan = header.scan, error = %e, "message refused"),
+                },
+            )?;
+        }
+        if Instant::now() >= next_health {
+            watcher.poll()?;
+            let rows = health_rows(&watcher);
+            if rows != last_health || sent_health.is_none_or(|t| t.elapsed() >= HEALTH_REFRESH) {
+                hub.health(&rows);
+                (last_health, sent_health) = (rows, Some(Instant::now()));
+            }
+            next_health = Instant::now() + HEALTH_PERIOD;
+        }
+    }
+}

@@ -1,0 +1,204 @@
+//! A finished run as frames: `estimates.jsonl` of `simulate` and `track`, a
+//! fusion node's consensus file, or what `listen --out` wrote. The three
+//! share one line format (docs/formats.md), so one reader takes them all.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use labelfuse::eval::Scenario;
+
+use crate::scene::{DrawnTrack, Frame, Scene, SceneSensor};
+
+#[derive(Deserialize)]
+struct Line {
+    method: String,
+    #[serde(default)]
+    sensor: Option<u32>,
+    /// `fusion/<id>` or `sensor/<id>`, in `listen --out` files.
+    #[serde(default)]
+    sender: Option<String>,
+    scan: u32,
+    #[serde(default)]
+    time: f64,
+    tracks: Vec<LineTrack>,
+    #[serde(default)]
+    contributors: Vec<String>,
+    #[serde(default)]
+    gap: bool,
+}
+
+#[derive(Deserialize)]
+struct LineTrack {
+    #[serde(default)]
+    label: Option<[u32; 2]>,
+    #[serde(default)]
+    r: Option<f64>,
+    #[serde(default)]
+    weight: Option<f64>,
+    x: [f64; 4],
+    #[serde(default)]
+    cov: Option<[[f64; 4]; 4]>,
+}
+
+/// Every frame of a file.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Run {
+    /// Methods or fusion nodes, in the order of their first line but
+    /// `gci-lsm` first; the sensors when the file has nothing else.
+    pub sources: Vec<String>,
+    /// Sensors with local estimates in the file.
+    pub sensors: Vec<u32>,
+    /// First and last scan.
+    pub scans: [u32; 2],
+    pub frames: Vec<Frame>,
+}
+
+/// Why a file could not be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("{file}: {cause}")]
+    Read { file: String, cause: std::io::Error },
+    #[error(
+        "{file}:{line}: expected a line of estimates.jsonl, a consensus file or `listen --out` (see docs/formats.md): {cause}"
+    )]
+    Line {
+        file: String,
+        line: usize,
+        cause: serde_json::Error,
+    },
+    #[error("{file}: no estimates in the file")]
+    Empty { file: String },
+}
+
+impl Run {
+    /// Reads `path`.
+    pub fn read(path: &Path) -> Result<Self, ReplayError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|cause| ReplayError::Read {
+            file: file.clone(),
+            cause,
+        })?;
+        Self::parse(&text).map_err(|e| match e {
+            ParseError::Line(line, cause) => ReplayError::Line { file, line, cause },
+            ParseError::Empty => ReplayError::Empty { file },
+        })
+    }
+
+    /// Reads the text of a file.
+    pub fn parse(text: &str) -> Result<Self, ParseError> {
+        let mut run = Run {
+            sources: Vec::new(),
+            sensors: Vec::new(),
+            scans: [u32::MAX, 0],
+            frames: Vec::new(),
+        };
+        for (n, raw) in text.lines().enumerate() {
+            if raw.trim().is_empty() {
+                continue;
+            }
+            let line: Line = serde_json::from_str(raw).map_err(|e| ParseError::Line(n + 1, e))?;
+            let sensor = line.sensor.or_else(|| {
+                line.sender
+                    .as_deref()
+                    .and_then(|s| s.strip_prefix("sensor/"))
+                    .and_then(|id| id.parse().ok())
+            });
+            let source = match (sensor, &line.sender) {
+                (Some(id), _) => {
+                    if !run.sensors.contains(&id) {
+                        run.sensors.push(id);
+                    }
+                    format!("sensor/{id}")
+                }
+                (None, Some(sender)) => sender.clone(),
+                (None, None) => line.method.clone(),
+            };
+            if sensor.is_none() && !run.sources.contains(&source) {
+                run.sources.push(source.clone());
+            }
+            run.scans = [run.scans[0].min(line.scan), run.scans[1].max(line.scan)];
+            let tracks = line
+                .tracks
+                .iter()
+                .map(|t| DrawnTrack::new(t.label, t.r.or(t.weight).unwrap_or(1.0), t.x, t.cov.as_ref()))
+                .collect();
+            run.frames.push(Frame {
+                source,
+                scan: line.scan,
+                time: line.time,
+                tracks,
+                contributors: line.contributors,
+                gap: line.gap,
+                sent_ns: 0,
+            });
+        }
+        if run.frames.is_empty() {
+            return Err(ParseError::Empty);
+        }
+        run.sensors.sort_unstable();
+        // A file of sensor posteriors alone (`listen --sensor`): those are
+        // the tracks to show.
+        if run.sources.is_empty() {
+            run.sources = run.sensors.iter().map(|id| format!("sensor/{id}")).collect();
+        }
+        // The paper's method is the one to see first.
+        if let Some(i) = run.sources.iter().position(|s| s == "gci-lsm") {
+            run.sources[..=i].rotate_right(1);
+        }
+        Ok(run)
+    }
+
+    /// The run's scene from `scenario` over `scans` scans; every sensor of
+    /// the run must be one of the scenario's.
+    pub fn scene_of(&self, name: &str, scenario: &Scenario, scans: u32) -> Result<Scene, String> {
+        if let Some(id) = self.sensors.iter().find(|&&id| scenario.sensor(id).is_none()) {
+            return Err(format!("sensor {id} of {name} is not in this scenario"));
+        }
+        Ok(Scene::of_scenario(
+            name,
+            "replay",
+            scenario,
+            scans,
+            self.sources.clone(),
+        ))
+    }
+
+    /// A scene for the run when no scenario is given: the tracks' bounding
+    /// box with a margin, and its sensors without positions.
+    pub fn bare_scene(&self, name: &str) -> Scene {
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for t in self.frames.iter().flat_map(|f| &f.tracks) {
+            for d in 0..2 {
+                lo[d] = lo[d].min(t.x[d]);
+                hi[d] = hi[d].max(t.x[d]);
+            }
+        }
+        if !lo[0].is_finite() {
+            (lo, hi) = ([-1.0; 2], [1.0; 2]);
+        }
+        let margin = |d: usize| (0.1 * (hi[d] - lo[d])).max(10.0);
+        let (mx, my) = (margin(0), margin(1));
+        Scene {
+            name: name.to_string(),
+            mode: "replay",
+            region: [lo[0] - mx, hi[0] + mx, lo[1] - my, hi[1] + my],
+            sensors: self
+                .sensors
+                .iter()
+                .map(|&id| SceneSensor { id, position: None })
+                .collect(),
+            truth: Vec::new(),
+            sources: self.sources.clone(),
+            period_s: 1.0,
+        }
+    }
+}
+
+/// Why a text is not a run: the line (from 1) that is not a line of the
+/// format, or no line at all.
+#[derive(Debug)]
+pub enum ParseError {
+    Line(usize, serde_json::Error),
+    Empty,
+}

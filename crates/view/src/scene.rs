@@ -1,0 +1,198 @@
+//! What the page draws, as plain data: the scene (region, sensors, truth,
+//! nodes) once, then frames (one source's tracks at one scan) and node
+//! health as they come. Serialised to JSON for the page; no I/O here.
+
+use serde::{Deserialize, Serialize};
+
+use labelfuse::eval::Scenario;
+use labelfuse::eval::sim::generate_truth;
+use labelfuse::types::{Estimate, StateCov};
+
+/// The fixed part of the picture.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Scene {
+    /// Network or file name, for the title.
+    pub name: String,
+    /// `live` or `replay`.
+    pub mode: &'static str,
+    /// `[x_min, x_max, y_min, y_max]` (m).
+    pub region: [f64; 4],
+    pub sensors: Vec<SceneSensor>,
+    /// Each target's positions `[x, y]` over its life, when the truth is known.
+    pub truth: Vec<Vec<[f64; 2]>>,
+    /// Fusion nodes (live) or methods (replay), the one drawn first first.
+    pub sources: Vec<String>,
+    /// Scan period (s).
+    pub period_s: f64,
+}
+
+/// A sensor and where it stands (if the scenario says).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SceneSensor {
+    pub id: u32,
+    pub position: Option<[f64; 2]>,
+}
+
+impl Scene {
+    /// The scene of `scenario` over `scans` scans.
+    pub fn of_scenario(name: &str, mode: &'static str, scenario: &Scenario, scans: u32, sources: Vec<String>) -> Self {
+        let r = &scenario.region;
+        let truth = generate_truth(&scenario.targets, scans, &scenario.motion);
+        let mut paths: Vec<Vec<[f64; 2]>> = vec![Vec::new(); scenario.targets.len()];
+        for scan in &truth.scans {
+            for p in scan {
+                if let Some(path) = paths.get_mut(p.id as usize - 1) {
+                    path.push([p.state[0], p.state[1]]);
+                }
+            }
+        }
+        paths.retain(|p| !p.is_empty());
+        Self {
+            name: name.to_string(),
+            mode,
+            region: [r.x[0], r.x[1], r.y[0], r.y[1]],
+            sensors: scenario
+                .sensors
+                .iter()
+                .map(|s| SceneSensor {
+                    id: s.id,
+                    position: s.position,
+                })
+                .collect(),
+            truth: paths,
+            sources,
+            period_s: scenario.motion.period,
+        }
+    }
+}
+
+/// The 2σ ellipse of a track's position: semi-axes `a ≥ b` (m) and the
+/// angle of the major axis from +x, counter-clockwise (rad).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Ellipse {
+    pub a: f64,
+    pub b: f64,
+    pub angle: f64,
+}
+
+impl Ellipse {
+    /// The ellipse `{d : dᵀ P⁻¹ d = 4}` of the position block
+    /// `P = [[p, q], [q, s]]`: its axes lie along P's eigenvectors, with
+    /// semi-axes 2√λ. The eigenvalues of a symmetric 2 × 2 matrix in
+    /// closed form are `(p + s)/2 ± √(((p − s)/2)² + q²)`, and the major axis
+    /// makes the angle `½ atan2(2q, p − s)` with +x. None unless P is
+    /// positive definite and finite.
+    pub fn two_sigma(p: f64, q: f64, s: f64) -> Option<Self> {
+        let mid = 0.5 * (p + s);
+        let half = (0.25 * (p - s) * (p - s) + q * q).sqrt();
+        let (l1, l2) = (mid + half, mid - half);
+        if !(l1.is_finite() && l2 > 0.0) {
+            return None;
+        }
+        Some(Self {
+            a: 2.0 * l1.sqrt(),
+            b: 2.0 * l2.sqrt(),
+            angle: 0.5 * (2.0 * q).atan2(p - s),
+        })
+    }
+
+    /// The ellipse of a 4 × 4 state covariance `[px, py, vx, vy]`.
+    pub fn of_state_cov(cov: &StateCov) -> Option<Self> {
+        Self::two_sigma(cov[(0, 0)], 0.5 * (cov[(0, 1)] + cov[(1, 0)]), cov[(1, 1)])
+    }
+}
+
+/// One drawn track.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DrawnTrack {
+    /// `k:i`; None for an unlabeled (PHD) estimate.
+    pub label: Option<String>,
+    /// Existence probability, or a PHD weight.
+    pub r: f64,
+    /// `[px, py, vx, vy]`.
+    pub x: [f64; 4],
+    /// None when the covariance is unknown or not positive definite.
+    pub ellipse: Option<Ellipse>,
+}
+
+impl DrawnTrack {
+    pub fn new(label: Option<[u32; 2]>, r: f64, x: [f64; 4], cov: Option<&[[f64; 4]; 4]>) -> Self {
+        Self {
+            label: label.map(|[k, i]| format!("{k}:{i}")),
+            r,
+            x,
+            ellipse: cov.and_then(|c| Ellipse::two_sigma(c[0][0], 0.5 * (c[0][1] + c[1][0]), c[1][1])),
+        }
+    }
+
+    pub fn of_estimate(e: &Estimate) -> Self {
+        Self {
+            label: e.label.map(|l| format!("{}:{}", l.birth_scan, l.index)),
+            r: e.existence,
+            x: [e.state[0], e.state[1], e.state[2], e.state[3]],
+            ellipse: Ellipse::of_state_cov(&e.covariance),
+        }
+    }
+
+    fn finite(&self) -> bool {
+        self.r.is_finite()
+            && self.x.iter().all(|v| v.is_finite())
+            && self
+                .ellipse
+                .is_none_or(|e| e.a.is_finite() && e.b.is_finite() && e.angle.is_finite())
+    }
+}
+
+/// One source's tracks at one scan: a fusion node's consensus or a method's
+/// estimates (`fusion/<id>`, or the method name in a replay), or a sensor's
+/// local estimates (`sensor/<id>`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    pub source: String,
+    pub scan: u32,
+    /// Scan time (s).
+    pub time: f64,
+    pub tracks: Vec<DrawnTrack>,
+    /// Inputs of a consensus.
+    #[serde(default)]
+    pub contributors: Vec<String>,
+    /// The scan was not fused.
+    #[serde(default)]
+    pub gap: bool,
+    /// When the sender published it (ns since the Unix epoch); 0 in a replay.
+    #[serde(default)]
+    pub sent_ns: u64,
+}
+
+impl Frame {
+    /// The frame with every track that has a non-finite number dropped; the
+    /// count dropped is returned so that the caller can say so. JSON has
+    /// no NaN, and a page must never draw one.
+    pub fn finite_only(mut self) -> (Self, usize) {
+        let before = self.tracks.len();
+        self.tracks.retain(DrawnTrack::finite);
+        let dropped = before - self.tracks.len();
+        (self, dropped)
+    }
+}
+
+/// One node as the side panel shows it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct NodeHealth {
+    /// `sensor/<id>` or `fusion/<id>`.
+    pub name: String,
+    /// `running`, `ended`, `silent` or `dead`.
+    pub state: &'static str,
+    pub pid: Option<u64>,
+    pub scans: u64,
+    pub rate_hz: f64,
+    /// Consensus latency quantiles (µs), fusion nodes only.
+    pub p50_us: Option<f64>,
+    pub p99_us: Option<f64>,
+    pub refused: u64,
+    pub late: u64,
+    pub early: u64,
+    pub deadline_misses: u64,
+    pub gaps: u64,
+    pub restarts_seen: u64,
+}

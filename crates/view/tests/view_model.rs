@@ -1,0 +1,156 @@
+//! The view's model without a browser: the 2σ ellipse against its
+//! definition, the replay reader on every line format, and the hub that
+//! feeds the pages.
+
+use labelfuse_view::live::Hub;
+use labelfuse_view::replay::{ParseError, Run};
+use labelfuse_view::scene::{DrawnTrack, Ellipse, Frame};
+
+/// Points of the ellipse lie at Mahalanobis distance 2, by the inverse
+/// computed independently, and its area is π·4·√det P.
+#[test]
+fn the_ellipse_is_the_two_sigma_contour() {
+    for &(p, q, s) in &[
+        (4.0, 0.0, 1.0),
+        (1.0, 0.0, 9.0),
+        (2.0, 1.5, 3.0),
+        (5.0, -2.0, 1.0),
+        (3.0, 0.0, 3.0),
+    ] {
+        let e = Ellipse::two_sigma(p, q, s).unwrap();
+        assert!(e.a >= e.b);
+        let det: f64 = p * s - q * q;
+        let inv = [[s / det, -q / det], [-q / det, p / det]];
+        for k in 0..16 {
+            let t = k as f64 * std::f64::consts::PI / 8.0;
+            let (u, v) = (e.a * t.cos(), e.b * t.sin());
+            let (c, sn) = (e.angle.cos(), e.angle.sin());
+            let d = [c * u - sn * v, sn * u + c * v];
+            let m = d[0] * (inv[0][0] * d[0] + inv[0][1] * d[1]) + d[1] * (inv[1][0] * d[0] + inv[1][1] * d[1]);
+            assert!((m - 4.0).abs() < 1e-9, "{p} {q} {s}: distance² {m}");
+        }
+        let area = std::f64::consts::PI * e.a * e.b;
+        assert!((area - 4.0 * std::f64::consts::PI * det.sqrt()).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn a_singular_or_broken_covariance_has_no_ellipse() {
+    assert!(Ellipse::two_sigma(1.0, 1.0, 1.0).is_none());
+    assert!(Ellipse::two_sigma(1.0, 0.0, -1.0).is_none());
+    assert!(Ellipse::two_sigma(f64::NAN, 0.0, 1.0).is_none());
+    assert!(Ellipse::two_sigma(f64::INFINITY, 0.0, 1.0).is_none());
+}
+
+#[test]
+fn non_finite_tracks_never_reach_the_page() {
+    let good = DrawnTrack::new(Some([1, 0]), 0.9, [1.0, 2.0, 0.0, 0.0], None);
+    let bad = DrawnTrack::new(Some([1, 1]), 0.9, [f64::NAN, 2.0, 0.0, 0.0], None);
+    let frame = Frame {
+        source: "fusion/a".into(),
+        scan: 3,
+        time: 3.0,
+        tracks: vec![good.clone(), bad],
+        contributors: vec![],
+        gap: false,
+        sent_ns: 0,
+    };
+    let (f, dropped) = frame.finite_only();
+    assert_eq!((f.tracks, dropped), (vec![good], 1));
+}
+
+#[test]
+fn the_three_line_formats_read_as_frames() {
+    let text = concat!(
+        r#"{"method":"gci-lsm","scan":0,"time":0.0,"tracks":[{"label":[0,1],"r":0.9,"x":[1,2,3,4]}]}"#,
+        "\n",
+        r#"{"method":"gm-phd","scan":0,"time":0.0,"tracks":[{"weight":0.7,"x":[1,2,3,4]}]}"#,
+        "\n",
+        r#"{"method":"sensor","sensor":2,"scan":0,"time":0.0,"tracks":[]}"#,
+        "\n\n",
+        r#"{"method":"gci-lsm","scan":1,"tracks":[],"contributors":[],"gap":true}"#,
+        "\n",
+        r#"{"method":"sensor","sender":"sensor/3","sensor":3,"scan":4,"time":4.0,"tracks":[]}"#,
+        "\n",
+        r#"{"method":"gci-lsm","sender":"fusion/c","scan":4,"time":4.0,"tracks":[],"contributors":["sensor/3"]}"#,
+    );
+    let run = Run::parse(text).unwrap();
+    assert_eq!(run.sources, ["gci-lsm", "gm-phd", "fusion/c"]);
+    let later = Run::parse(
+        "{\"method\":\"local\",\"scan\":0,\"tracks\":[]}\n{\"method\":\"gci-lsm\",\"scan\":0,\"tracks\":[]}",
+    )
+    .unwrap();
+    assert_eq!(later.sources, ["gci-lsm", "local"]);
+    assert_eq!(run.sensors, [2, 3]);
+    assert_eq!(run.scans, [0, 4]);
+    assert_eq!(run.frames.len(), 6);
+    assert_eq!(run.frames[0].tracks[0].label.as_deref(), Some("0:1"));
+    assert_eq!(
+        (run.frames[1].tracks[0].label.clone(), run.frames[1].tracks[0].r),
+        (None, 0.7)
+    );
+    assert!(run.frames[3].gap);
+    assert_eq!(run.frames[4].source, "sensor/3");
+}
+
+#[test]
+fn a_file_of_one_sensor_shows_that_sensor() {
+    let run = Run::parse(r#"{"method":"sensor","sender":"sensor/2","sensor":2,"scan":0,"tracks":[]}"#).unwrap();
+    assert_eq!(run.sources, ["sensor/2"]);
+}
+
+#[test]
+fn a_bad_line_is_named_by_its_number() {
+    let text = "{\"method\":\"a\",\"scan\":0,\"tracks\":[]}\n{\"method\":\"a\",\"scan\":\"x\"}\n";
+    assert!(matches!(Run::parse(text), Err(ParseError::Line(2, _))));
+    assert!(matches!(Run::parse("\n \n"), Err(ParseError::Empty)));
+}
+
+#[test]
+fn a_bare_scene_holds_every_track() {
+    let text = r#"{"method":"a","scan":0,"tracks":[{"x":[100,-50,0,0]},{"x":[300,50,0,0]}]}"#;
+    let run = Run::parse(text).unwrap();
+    let [x0, x1, y0, y1] = run.bare_scene("f").region;
+    assert!(x0 < 100.0 && x1 > 300.0 && y0 < -50.0 && y1 > 50.0);
+}
+
+fn frame(source: &str, scan: u32) -> Frame {
+    Frame {
+        source: source.into(),
+        scan,
+        time: scan as f64,
+        tracks: vec![],
+        contributors: vec![],
+        gap: false,
+        sent_ns: 0,
+    }
+}
+
+/// A page that connects late gets the latest frame of every source and
+/// the latest health, then every later event, none twice.
+#[test]
+fn a_late_page_starts_from_the_latest_events() {
+    let hub = Hub::default();
+    hub.frame(frame("fusion/a", 1));
+    hub.frame(frame("fusion/a", 2));
+    hub.frame(frame("sensor/1", 2));
+    hub.health(&[]);
+    let (now, mut rx) = hub.subscribe();
+    let kinds: Vec<_> = now.iter().map(|e| (e.kind, e.json.contains("\"scan\":2"))).collect();
+    assert_eq!(kinds, [("frame", true), ("frame", true), ("health", false)]);
+    hub.frame(frame("fusion/a", 3));
+    assert!(rx.try_recv().unwrap().json.contains("\"scan\":3"));
+    assert!(rx.try_recv().is_err());
+}
+
+#[test]
+fn a_chain_is_drawn_from_its_top() {
+    let file = labelfuse_testkit::bundled("config/networks/scenario2-chain.toml");
+    let net = labelfuse_daemon::network::Network::load(&file).unwrap();
+    let scene = labelfuse_view::live::scene(&net);
+    // `left` feeds `top`: the consensus of the whole chain is top's.
+    assert_eq!(scene.sources, ["fusion/top", "fusion/left"]);
+    assert_eq!(scene.mode, "live");
+    assert_eq!(scene.sensors.len(), 3);
+    assert_eq!(scene.truth.len(), 5, "scenario 2's five targets");
+}

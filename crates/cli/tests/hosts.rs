@@ -46,6 +46,18 @@ impl Hosts {
     /// The pair for test `n`, or why it cannot be made here.
     fn new(n: u32) -> Result<Self, String> {
         let guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+        // `launch --host` runs the bridge beside `labelfuse`: its own package,
+        // which `cargo test` builds with `--workspace` or after
+        // `cargo build --release -p labelfuse-bridge`. CI must not skip.
+        let bridge = Path::new(LABELFUSE).with_file_name("labelfuse-bridge");
+        if !bridge.is_file() {
+            let why = format!(
+                "{} is not built (cargo build --release -p labelfuse-bridge)",
+                bridge.display()
+            );
+            assert!(std::env::var_os("CI").is_none(), "{why}");
+            return Err(why);
+        }
         let tag = format!("lf{}{n}", std::process::id() % 100_000);
         let subnet = 10 + (std::process::id() % 200) as u8 + n as u8;
         let hosts = Self {

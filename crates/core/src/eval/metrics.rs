@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::numerics::assignment::{CostMatrix, best_assignment};
-use crate::numerics::groups::bipartite_components;
+use crate::numerics::assignment::best_assignment;
+use crate::numerics::partial::miss_groups;
 use crate::numerics::spatial::{Aabb, BoxIndex};
 
 /// A position `[x, y]` (m).
@@ -105,24 +105,10 @@ fn best_matching((n1, n2): (usize, usize), close: &[(usize, usize, f64)], cp: f6
         e.1 = right.binary_search(&e.1).expect("listed");
     }
     shared.sort_unstable_by_key(|e| (e.0, e.1));
-    let groups = bipartite_components(left.len(), right.len(), shared.iter().map(|&(i, j, _)| (i, j)));
-    for g in groups.iter().filter(|g| !g.right.is_empty()) {
-        let (rows, cols) = (g.left.len(), g.right.len());
-        let mut m = CostMatrix::forbidden(rows, cols + rows).expect("rows never exceed columns");
-        for (r, &i) in g.left.iter().enumerate() {
-            let from = shared.partition_point(|e| e.0 < i);
-            for &(_, j, v) in shared[from..].iter().take_while(|e| e.0 == i) {
-                let col = g
-                    .right
-                    .binary_search(&j)
-                    .expect("a close pair's column is in its group");
-                m.set(r, col, v).expect("finite");
-            }
-            m.set(r, cols + r, 0.0).expect("finite");
-        }
-        let best = best_assignment(&m).expect("every row has its own free column");
+    for g in miss_groups(left.len(), right.len(), &shared, |_| 0.0) {
+        let best = best_assignment(&g.costs).expect("every row has its own free column");
         gain += best.cost;
-        matched += best.cols.iter().filter(|&&col| col < cols).count();
+        matched += g.matched(&best).count();
     }
     (gain, matched)
 }

@@ -6,9 +6,8 @@
 //! have one, and they are found through a spatial index. The assignment
 //! splits into the connected groups of those pairs, each solved on its own.
 
-use crate::numerics::assignment::{CostMatrix, best_assignment};
 use crate::numerics::gaussian::NumericError;
-use crate::numerics::groups::bipartite_components;
+use crate::numerics::partial::best_partial;
 use crate::types::Track;
 
 use super::gci::{Prepared, gated_pairs, renyi_from_log_k};
@@ -116,40 +115,14 @@ pub fn matching_costs<'a>(
 /// the connected groups of those pairs: solving each group alone gives the
 /// optimum of the whole matrix.
 pub fn match_sparse(costs: &SparseCosts, threshold: f64) -> Vec<(usize, usize)> {
-    let n1 = costs.rows.len();
-    let edges = costs
+    // A cost at or above Γm can never beat leaving both unmatched.
+    let pairs: Vec<(usize, usize, f64)> = costs
         .rows
         .iter()
         .enumerate()
-        .flat_map(|(i, row)| row.iter().filter(|e| e.1 < threshold).map(move |e| (i, e.0)));
-    let mut out = Vec::new();
-    for group in bipartite_components(n1, costs.cols, edges) {
-        let (rows, cols) = (&group.left, &group.right);
-        if cols.is_empty() {
-            continue;
-        }
-        let mut m = CostMatrix::forbidden(rows.len(), cols.len() + rows.len()).expect("rows never exceed columns");
-        for (r, &i) in rows.iter().enumerate() {
-            for &(j, c) in &costs.rows[i] {
-                // A cost at or above Γm can never beat leaving both unmatched.
-                if c < threshold {
-                    let col = cols.binary_search(&j).expect("a pair's column is in its group");
-                    m.set(r, col, c).expect("costs are finite");
-                }
-            }
-            m.set(r, cols.len() + r, threshold).expect("a finite threshold");
-        }
-        let best = best_assignment(&m).expect("every row has its unmatched column");
-        out.extend(
-            best.cols
-                .iter()
-                .enumerate()
-                .filter(|&(_, &c)| c < cols.len())
-                .map(|(r, &c)| (rows[r], cols[c])),
-        );
-    }
-    out.sort_unstable();
-    out
+        .flat_map(|(i, row)| row.iter().filter(|e| e.1 < threshold).map(move |&(j, c)| (i, j, c)))
+        .collect();
+    best_partial(costs.rows.len(), costs.cols, &pairs, |_| threshold).pairs
 }
 
 /// [`match_sparse`] on a dense cost matrix with `n2` columns (`+∞` for

@@ -5,9 +5,9 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::numerics::assignment::{Assignment, CostMatrix, k_best_sums, murty};
+use crate::numerics::assignment::{Assignment, k_best_sums, murty};
 use crate::numerics::gaussian::{GmParams, Mixture, NumericError, log_sum_exp};
-use crate::numerics::groups::{Component, bipartite_components};
+use crate::numerics::partial::miss_groups;
 use crate::types::{FusedTrack, Label, Source, Track};
 
 use super::gci::{self, Prepared, fuse_tracks, fuse_tracks_prepared};
@@ -394,30 +394,14 @@ fn gmb_costs(
 /// dense matrix's would be.
 pub fn gmb_maps(costs: &SparseCosts, k: usize) -> Vec<Assignment> {
     let (n1, n2) = (costs.rows.len(), costs.cols);
-    let edges = costs
+    let pairs: Vec<(usize, usize, f64)> = costs
         .rows
         .iter()
         .enumerate()
-        .flat_map(|(i, row)| row.iter().map(move |e| (i, e.0)));
-    let groups: Vec<Component> = bipartite_components(n1, n2, edges)
-        .into_iter()
-        .filter(|g| !g.right.is_empty())
+        .flat_map(|(i, row)| row.iter().map(move |&(j, c)| (i, j, c)))
         .collect();
-    let best_of_group: Vec<Vec<Assignment>> = groups
-        .iter()
-        .map(|g| {
-            let (rows, cols) = (&g.left, &g.right);
-            let mut m = CostMatrix::forbidden(rows.len(), cols.len() + rows.len()).expect("rows never exceed columns");
-            for (r, &i) in rows.iter().enumerate() {
-                for &(j, c) in &costs.rows[i] {
-                    let col = cols.binary_search(&j).expect("a pair's column is in its group");
-                    m.set(r, col, c).expect("finite");
-                }
-                m.set(r, cols.len() + r, 0.0).expect("finite");
-            }
-            murty(&m, k)
-        })
-        .collect();
+    let groups = miss_groups(n1, n2, &pairs, |_| 0.0);
+    let best_of_group: Vec<Vec<Assignment>> = groups.iter().map(|g| murty(&g.costs, k)).collect();
     let lists: Vec<Vec<f64>> = best_of_group
         .iter()
         .map(|list| list.iter().map(|a| a.cost).collect())
@@ -428,10 +412,8 @@ pub fn gmb_maps(costs: &SparseCosts, k: usize) -> Vec<Assignment> {
         .map(|(_, picks)| {
             let mut cols: Vec<usize> = (0..n1).map(|i| n2 + i).collect();
             for ((g, group), &p) in groups.iter().enumerate().zip(&picks) {
-                for (r, &c) in best_of_group[g][p].cols.iter().enumerate() {
-                    if c < group.right.len() {
-                        cols[group.left[r]] = group.right[c];
-                    }
+                for (i, j) in group.matched(&best_of_group[g][p]) {
+                    cols[i] = j;
                 }
             }
             let cost = (0..n1)

@@ -58,6 +58,29 @@ impl CostMatrix {
         Self::new(rows, cols, vec![f64::INFINITY; rows * cols])
     }
 
+    /// A `rows × (cols + rows)` matrix of `+∞`: room for `cols` columns and
+    /// a private column per row (the shape of [`super::partial`]'s groups,
+    /// never more rows than columns).
+    pub fn forbidden_padded(rows: usize, cols: usize) -> Self {
+        let cols = cols + rows;
+        Self {
+            rows,
+            cols,
+            data: vec![f64::INFINITY; rows * cols],
+        }
+    }
+
+    /// Sets one entry, or forbids it (`+∞`) if `value` is not a cost (NaN,
+    /// `−∞`).
+    pub fn set_or_forbid(&mut self, row: usize, col: usize, value: f64) {
+        let value = if value.is_nan() || value == f64::NEG_INFINITY {
+            f64::INFINITY
+        } else {
+            value
+        };
+        self.data[row * self.cols + col] = value;
+    }
+
     pub fn rows(&self) -> usize {
         self.rows
     }

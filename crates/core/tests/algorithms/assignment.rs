@@ -230,3 +230,83 @@ fn k_best_sums_match_brute_force() {
     assert!(k_best_sums(&[&[1.0], &[]], 3).is_empty());
     assert!(k_best_sums(&[&[1.0]], 0).is_empty());
 }
+
+/// The best partial assignment by enumeration: every row takes one of its
+/// pairs' columns (each column once) or misses; the cheapest total.
+fn brute_partial(n_rows: usize, pairs: &[(usize, usize, f64)], miss: &[f64]) -> f64 {
+    fn rec(i: usize, n: usize, pairs: &[(usize, usize, f64)], miss: &[f64], used: &mut Vec<usize>) -> f64 {
+        if i == n {
+            return 0.0;
+        }
+        let mut best = miss[i] + rec(i + 1, n, pairs, miss, used);
+        for &(_, j, c) in pairs.iter().filter(|p| p.0 == i) {
+            if !used.contains(&j) {
+                used.push(j);
+                best = best.min(c + rec(i + 1, n, pairs, miss, used));
+                used.pop();
+            }
+        }
+        best
+    }
+    rec(0, n_rows, pairs, miss, &mut Vec::new())
+}
+
+/// Random sparse problems with a miss per row, split into groups and solved
+/// group by group, against enumeration of the whole problem: the same
+/// optimum, the pairs it reports are pairs of the problem (each row and
+/// column once), and its cost is theirs plus the grouped rows' misses.
+#[test]
+fn partial_assignment_by_groups_matches_brute_force() {
+    use labelfuse::numerics::partial::{best_partial, miss_groups};
+    let mut r = rng(21);
+    for case in 0..1500 {
+        let (n_rows, n_cols) = (r.random_range(0..7), r.random_range(0..7));
+        let mut pairs = Vec::new();
+        for i in 0..n_rows {
+            for j in 0..n_cols {
+                if r.random::<f64>() < 0.3 {
+                    pairs.push((i, j, r.random_range(-5.0..10.0)));
+                }
+            }
+        }
+        let miss: Vec<f64> = (0..n_rows).map(|_| r.random_range(0.0..6.0)).collect();
+        let best = best_partial(n_rows, n_cols, &pairs, |i| miss[i]);
+        let groups = miss_groups(n_rows, n_cols, &pairs, |i| miss[i]);
+        let grouped: Vec<usize> = groups.iter().flat_map(|g| g.rows.clone()).collect();
+        let ungrouped_misses: f64 = (0..n_rows).filter(|i| !grouped.contains(i)).map(|i| miss[i]).sum();
+        assert_relative_eq!(
+            best.cost + ungrouped_misses,
+            brute_partial(n_rows, &pairs, &miss),
+            epsilon = 1e-9
+        );
+        // The cost is that of the pairs reported, plus the grouped misses.
+        let matched_rows: Vec<usize> = best.pairs.iter().map(|p| p.0).collect();
+        let mut cols: Vec<usize> = best.pairs.iter().map(|p| p.1).collect();
+        cols.sort_unstable();
+        cols.dedup();
+        assert_eq!(cols.len(), best.pairs.len(), "case {case}: a column taken twice");
+        let pair_cost: f64 = best
+            .pairs
+            .iter()
+            .map(|&(i, j)| pairs.iter().find(|p| p.0 == i && p.1 == j).expect("a pair of the problem").2)
+            .sum();
+        let missed: f64 = grouped.iter().filter(|i| !matched_rows.contains(i)).map(|&i| miss[i]).sum();
+        assert_relative_eq!(best.cost, pair_cost + missed, epsilon = 1e-9);
+    }
+}
+
+/// A forbidden pair (NaN or −∞ given as its cost) is never taken, and the
+/// group's matrix has the shape `rows × (cols + rows)` with the misses on
+/// its private columns.
+#[test]
+fn partial_assignment_forbids_what_is_not_a_cost() {
+    use labelfuse::numerics::partial::{best_partial, miss_matrix};
+    let pairs = [(0, 0, f64::NAN), (0, 1, 2.0), (1, 0, f64::NEG_INFINITY)];
+    let best = best_partial(2, 2, &pairs, |_| 1.0);
+    assert_eq!(best.pairs, Vec::<(usize, usize)>::new());
+    assert_eq!(best.cost, 2.0);
+    let m = miss_matrix(&[0, 1], &[0, 1], |i| pairs.iter().filter(move |p| p.0 == i).map(|p| (p.1, p.2)), |i| 1.0 + i as f64);
+    assert_eq!((m.rows(), m.cols()), (2, 4));
+    assert_eq!((m.get(0, 0), m.get(0, 1), m.get(0, 2), m.get(0, 3)), (f64::INFINITY, 2.0, 1.0, f64::INFINITY));
+    assert_eq!((m.get(1, 0), m.get(1, 3)), (f64::INFINITY, 2.0));
+}

@@ -14,7 +14,8 @@
 use std::ops::Range;
 
 use crate::models::SensorModel;
-use crate::numerics::assignment::{CostMatrix, murty_within};
+use crate::numerics::assignment::murty_within;
+use crate::numerics::partial::miss_matrix;
 use crate::numerics::gaussian::{Component, Mixture, NumericError, log_sum_exp};
 use crate::numerics::groups::bipartite_components;
 use crate::numerics::kalman::{Innovation, UpdateTerms};
@@ -260,18 +261,19 @@ fn group_marginals(
     }
     let pd = sensor.detection_probability;
     let ln_kappa = sensor.clutter_intensity().ln();
-    let rows = tracks.len();
-    let mut costs = CostMatrix::forbidden(rows, meas.len() + rows).expect("rows never exceed columns");
-    let col_of_meas = |j: usize| meas.binary_search(&j).expect("a gated measurement is in its group");
-    for (row, &i) in tracks.iter().enumerate() {
-        let r = predicted[i].existence.min(MAX_EXISTENCE);
-        let ln_detect = r.ln() + pd.ln() - ln_kappa;
-        for p in gated.pairs_of_track[i].clone() {
-            let pair = &gated.pairs[p];
-            set_cost(&mut costs, row, col_of_meas(pair.meas), -(ln_detect + pair.log_q));
-        }
-        set_cost(&mut costs, row, meas.len() + row, -(1.0 - r * pd).ln());
-    }
+    // Row i: detection of measurement j at −ln(r P_D q_ij / κ), or no
+    // measurement at −ln(1 − r P_D) (absent or missed, docs/math.md §2).
+    let ln_detect = |i: usize| predicted[i].existence.min(MAX_EXISTENCE).ln() + pd.ln() - ln_kappa;
+    let costs = miss_matrix(
+        tracks,
+        meas,
+        |i| {
+            gated.pairs_of_track[i]
+                .clone()
+                .map(move |p| (gated.pairs[p].meas, -(ln_detect(i) + gated.pairs[p].log_q)))
+        },
+        |i| -(1.0 - predicted[i].existence.min(MAX_EXISTENCE) * pd).ln(),
+    );
     let max_excess = -params.min_hypothesis_weight.ln();
     let hypotheses = murty_within(&costs, params.max_hypotheses, max_excess);
     let Some(best) = hypotheses.first().map(|h| h.cost) else {
@@ -372,12 +374,6 @@ fn propagated_marginals(predicted: &[Track], gated: &Gated, group: &Group, senso
             out.assigned[gated.pairs[pair_ids[e]].meas] += w;
         }
     }
-}
-
-fn set_cost(costs: &mut CostMatrix, row: usize, col: usize, value: f64) {
-    // Costs built from finite logs of positive numbers; +∞ is a forbidden pair.
-    let value = if value.is_nan() { f64::INFINITY } else { value };
-    costs.set(row, col, value).expect("NaN mapped to +inf");
 }
 
 /// Phase 4: the posterior tracks, `r'_i = Σ_θ w_θ ([θ(i) = j] + [θ(i) = ∅] ρ_i)`

@@ -17,6 +17,7 @@
 //! `cargo bench --bench hosts`; `-- --quick` sends fewer
 //! messages, `-- --period-ms N` spaces the 4.7 KB messages N ms apart, and
 //! `LABELFUSE_BRIDGE=path` measures another build's `labelfuse-bridge`.
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::path::{Path, PathBuf};
 use std::process::Stdio;

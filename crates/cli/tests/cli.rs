@@ -1,5 +1,6 @@
 //! The `labelfuse` binary: bad configurations, determinism across thread
 //! counts, and the export → track round trip.
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

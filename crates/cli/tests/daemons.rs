@@ -1,6 +1,7 @@
 //! Process tests of the daemons: the real `sensor-node`, `fusion-node` and
 //! `labelfuse` binaries, each test in its own iceoryx2 domain, with its
 //! shared memory removed afterwards.
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -854,11 +855,10 @@ fn a_fed_sensor_refuses_lies_drops_repeats_and_steps_over_a_skipped_scan() {
 }
 
 /// `listen` names what it waits on, refuses a node the network does not
-/// have, gives up on silence, labels a sensor's posterior as such with its
-/// sender and covariances; and a `listen` left open no longer holds up the
-/// fusion node's exit (it used to wait up to 10 s for readers to leave).
+/// have (or a lagged consensus it does not publish), and gives up on
+/// silence.
 #[test]
-fn listen_is_checked_timed_and_never_holds_up_the_network() {
+fn listen_is_checked_and_timed() {
     let net = TestNet::new("listen", 0, 2000);
     let cfg = net.file.to_str().unwrap();
     let o = Command::new(LABELFUSE)
@@ -894,7 +894,15 @@ fn listen_is_checked_timed_and_never_holds_up_the_network() {
         !o.status.success() && err.contains("publishes no lagged consensus: its scenario's estimate.lag is 0"),
         "{err}"
     );
+}
 
+/// `listen` labels a sensor's posterior as such with its sender and
+/// covariances; and a `listen` left open no longer holds up the fusion
+/// node's exit (it used to wait up to 10 s for readers to leave).
+#[test]
+fn a_listen_left_open_never_holds_up_the_network() {
+    let net = TestNet::new("listenopen", 0, 2000);
+    let cfg = net.file.to_str().unwrap();
     let spawn_listen = |args: &[&str]| {
         Command::new(LABELFUSE)
             .args(["listen", "--config", cfg, "--timeout", "60"])

@@ -7,6 +7,7 @@
 //! Needs root and `ip netns` (CI runs as root); otherwise each test says it
 //! is skipped and why. Every wait is bounded, and the namespaces are
 //! deleted at the end even when a test fails.
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -524,21 +525,16 @@ fn expected(network: &Network) -> Vec<Vec<labelfuse::types::Estimate>> {
     all.methods.remove(&Method::GciLsm).unwrap()
 }
 
-/// The split network over `protocol` (`tls/` or `quic/`), 20 scans paced
-/// at 100 ms or unpaced, from the
-/// Zenoh config file each host names (`zenoh_config`): host A listens with
-/// a certificate for its address, signed by a test CA that host B trusts.
-/// Host B's consensus lines, its `launch` output, and the network. Needs
-/// `openssl` to make the certificates (skips otherwise).
-fn encrypted_link(hosts: &Hosts, protocol: &str, paced: bool) -> Option<(Vec<serde_json::Value>, Output, Network)> {
-    let dir = tempfile::tempdir().unwrap();
-    let d = dir.path();
+/// A test CA (`ca.crt`, `ca.key`) and host A's key and certificate for
+/// `addr`, signed by it (`a.key`, `a.crt`), made in `d` by `openssl`; false
+/// where it cannot.
+fn test_certificates(d: &Path, addr: &str) -> bool {
     let openssl = |args: &[&str]| {
         let o = Command::new("openssl").args(args).current_dir(d).output();
         o.is_ok_and(|o| o.status.success())
     };
-    let san = format!("subjectAltName=IP:{}", hosts.addr_a);
-    let made = openssl(&[
+    let san = format!("subjectAltName=IP:{}", addr);
+    openssl(&[
         "req",
         "-x509",
         "-newkey",
@@ -582,8 +578,19 @@ fn encrypted_link(hosts: &Hosts, protocol: &str, paced: bool) -> Option<(Vec<ser
             "-out",
             "a.crt",
         ])
-    };
-    if !made {
+    }
+}
+
+/// The split network over `protocol` (`tls/` or `quic/`), 20 scans paced
+/// at 100 ms or unpaced, from the
+/// Zenoh config file each host names (`zenoh_config`): host A listens with
+/// a certificate for its address, signed by a test CA that host B trusts.
+/// Host B's consensus lines, its `launch` output, and the network. Needs
+/// `openssl` to make the certificates (skips otherwise).
+fn encrypted_link(hosts: &Hosts, protocol: &str, paced: bool) -> Option<(Vec<serde_json::Value>, Output, Network)> {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    if !test_certificates(d, &hosts.addr_a) {
         eprintln!("skipped: openssl could not make the test certificates");
         return None;
     }

@@ -5,6 +5,7 @@
 //!
 //! Needs Debian's `chromium` and `chromium-driver` (`.ci/run` installs
 //! them); without them the tests fail and say so.
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -314,35 +315,9 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1]
 }
 
-#[test]
-fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
-    let _one = BROWSER.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = tempfile::tempdir().unwrap();
-    let domain = format!("lfv{}_live", std::process::id());
-    let net = live_network(dir.path(), &domain, 400);
-    let out = dir.path().join("out");
-    let mut launch = Reaped(
-        Command::new(LABELFUSE)
-            .args(["launch", "--quiet", "--config"])
-            .arg(&net)
-            .arg("--out")
-            .arg(&out)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let (mut view, url) = serve(&["--config", net.to_str().unwrap()]);
-    let browser = Browser::start();
-    browser.goto(&url);
-    // By scan 15 of scenario 2, two targets have been tracked for a while.
-    browser.wait_for(
-        "return labelfuseView.ready && labelfuseView.scan >= 15",
-        Duration::from_secs(20),
-    );
-
-    // What is drawn is the consensus the fusion node wrote for that scan,
-    // each track with its tail.
+/// What the page draws is the consensus the fusion node wrote (in `out`)
+/// for the scan it shows, each track with its tail.
+fn assert_drawn_as_written(browser: &Browser, out: &Path) {
     let shown = browser.eval(
         "return { scan: labelfuseView.scan, \
          labels: [...document.querySelectorAll('#tracks .track')].map(e => e.dataset.label).sort(), \
@@ -370,19 +345,16 @@ fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
         json!(labels_of(&line).len()),
         "scan {scan}: a tail per track"
     );
+}
 
-    // A look at the page while the targets are there.
-    browser.wait_for("return labelfuseView.scan >= 35", Duration::from_secs(10));
-    let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("view-live.png");
-    browser.screenshot(&shot);
-    eprintln!("screenshot: {}", shot.display());
-
-    // Map latency, and the view's CPU, over the next 200 scans at 10 Hz
-    // (not counting the frames the screenshot held up).
+/// The map's latency (send of the consensus to drawn on the page) and the
+/// view's CPU, over the next 200 scans at 10 Hz (not counting the frames
+/// a screenshot held up), printed.
+fn measure_the_map(browser: &Browser, view_pid: i32) {
     browser.eval("labelfuseView.latencies.length = 0", Value::Null);
-    let cpu0 = (cpu_seconds(view.pid()), Instant::now());
+    let cpu0 = (cpu_seconds(view_pid), Instant::now());
     browser.wait_for("return labelfuseView.latencies.length >= 200", Duration::from_secs(40));
-    let cpu = (cpu_seconds(view.pid()) - cpu0.0) / cpu0.1.elapsed().as_secs_f64();
+    let cpu = (cpu_seconds(view_pid) - cpu0.0) / cpu0.1.elapsed().as_secs_f64();
     let mut latencies: Vec<f64> =
         serde_json::from_value(browser.eval("return labelfuseView.latencies", Value::Null)).unwrap();
     assert!(latencies.iter().all(|l| l.is_finite()));
@@ -395,7 +367,11 @@ fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
         latencies[latencies.len() - 1],
         100.0 * cpu
     );
-    // Kill sensor 2: its row turns red within a second.
+}
+
+/// Kill sensor 2: its row and its mark turn red within a second of the
+/// kill, and the others carry on, the consensus without it.
+fn a_killed_sensor_turns_red(browser: &Browser, shot: &Path) {
     let pid = browser.wait_for("return labelfuseView.nodes['sensor/2']?.pid", Duration::from_secs(5));
     let pid = pid.as_i64().unwrap() as i32;
     assert_eq!(
@@ -439,6 +415,45 @@ fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
         ),
         "running"
     );
+}
+
+#[test]
+fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
+    let _one = BROWSER.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let domain = format!("lfv{}_live", std::process::id());
+    let net = live_network(dir.path(), &domain, 400);
+    let out = dir.path().join("out");
+    let mut launch = Reaped(
+        Command::new(LABELFUSE)
+            .args(["launch", "--quiet", "--config"])
+            .arg(&net)
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let (mut view, url) = serve(&["--config", net.to_str().unwrap()]);
+    let browser = Browser::start();
+    browser.goto(&url);
+    // By scan 15 of scenario 2, two targets have been tracked for a while.
+    browser.wait_for(
+        "return labelfuseView.ready && labelfuseView.scan >= 15",
+        Duration::from_secs(20),
+    );
+
+    assert_drawn_as_written(&browser, &out);
+
+    // A look at the page while the targets are there.
+    browser.wait_for("return labelfuseView.scan >= 35", Duration::from_secs(10));
+    let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("view-live.png");
+    browser.screenshot(&shot);
+    eprintln!("screenshot: {}", shot.display());
+
+    measure_the_map(&browser, view.pid());
+    a_killed_sensor_turns_red(&browser, &shot);
 
     // Ctrl-C ends the view cleanly; launch is stopped the same way.
     let status = view
@@ -449,6 +464,7 @@ fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
     launch.interrupt(Duration::from_secs(10));
 
     // The consensus file replays without a scenario: every scan as written.
+    let file = out.join("center.jsonl");
     let lines = read_lines(&file);
     let (_replay, url) = serve(&["--replay", file.to_str().unwrap()]);
     let browser = Browser::start();

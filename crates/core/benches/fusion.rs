@@ -1,5 +1,6 @@
 //! One matching + fusion step of three scenario-2 posteriors (scan 45, all
 //! five targets present), per fusion method.
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::path::Path;
 

@@ -1,4 +1,5 @@
 //! One LMB scan of scenario 2 (sensor 1), from a filter state mid-run.
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::path::Path;
 

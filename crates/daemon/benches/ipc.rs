@@ -27,6 +27,7 @@
 //!
 //! Run with `cargo bench --bench ipc`; `-- --quick` runs fewer messages,
 //! `-- --parts` only the costs of the parts.
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::io::{Read, Write};
 use std::mem::MaybeUninit;

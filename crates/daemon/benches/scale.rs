@@ -8,6 +8,7 @@
 //! "fusion MB" is the largest extra heap a fusion step allocated, read from a
 //! counting allocator. Methods whose step took over half a second at one size
 //! are not run at larger ones ("–").
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::Path;

@@ -8,27 +8,72 @@ use std::time::Duration;
 use tracing::{debug, info, warn};
 
 use labelfuse::eval::{generate_truth, simulate_sensor_run};
-use labelfuse::filter::{Filter, FilterError};
+use labelfuse::filter::{Filter, FilterError, LmbFilter};
 use labelfuse::types::{Measurement, ScanReports};
 
 use crate::network::{MeasurementSource, Network};
-use crate::node::{Ending, NodeError, StatsPublisher, claim, linger, unix_ms_now, wait_for_subscribers};
+use crate::node::{Claim, Ending, NodeError, StatsPublisher, claim, linger, unix_ms_now, wait_for_subscribers};
 use crate::transport::{self as ipc, Inlet, Outlet, PublishError, Waiter};
 use crate::wire::NodeStats;
 use crate::wire::{Posterior, SenderKind};
 
+/// A test's hook into a sensor node's loop, called with the scan and the
+/// node's iceoryx2 node just before scan k is published (after the
+/// pacing): a test delays or disturbs a scan with it (`sensor-node
+/// --delay`). It returns false to end the node as interrupted. A production
+/// node has none.
+pub type BeforePublish = Box<dyn FnMut(u32, &ipc::IpcNode) -> bool + Send>;
+
 /// Options of a sensor node.
-#[derive(Clone, Debug, Default)]
+#[derive(Default)]
 pub struct SensorOptions {
     /// Scans to run (default: the network's).
     pub scans: Option<u32>,
     /// Wall-clock time of scan 0 (ms since the Unix epoch), shared by all
     /// nodes of a launch so a restarted sensor knows which scan is due.
     pub epoch_ms: Option<u64>,
-    /// Fault injection for tests: extra delay (ms) before publishing a scan.
-    pub delays: Vec<(u32, u64)>,
     /// How long to wait for the fusion nodes to subscribe.
     pub connect_timeout: Option<Duration>,
+    /// Fault injection, for tests only.
+    pub before_publish: Option<BeforePublish>,
+}
+
+/// When a sensor node's scans are due, from the network's period and the
+/// launch's scan-0 time; pure, the clock passed in. Scans fed by a
+/// producer, and every scan of an unpaced network, are never waited for
+/// nor late.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Pacing {
+    /// Scan 0's time (ms since the Unix epoch).
+    pub epoch_ms: u64,
+    /// The network's scan period (ms); 0 is unpaced.
+    pub period_ms: u64,
+    /// Whether the scans are the node's own (simulated or recorded), due on
+    /// the network's clock, rather than fed by a producer that sets the pace.
+    pub scheduled: bool,
+}
+
+impl Pacing {
+    /// Scan `k`'s due time (ms since the Unix epoch).
+    pub fn due_ms(&self, k: u32) -> u64 {
+        self.epoch_ms
+            .saturating_add(u64::from(k).saturating_mul(self.period_ms))
+    }
+
+    /// How long to wait at `now_ms` before stepping scan `k` (zero: now).
+    pub fn wait(&self, k: u32, now_ms: u64) -> Duration {
+        if !self.scheduled {
+            return Duration::ZERO;
+        }
+        Duration::from_millis(self.due_ms(k).saturating_sub(now_ms))
+    }
+
+    /// Whether scan `k`, stepped at `now_ms`, is more than two periods late:
+    /// a restarted sensor catching up steps it (its filter needs it) but
+    /// does not send it.
+    pub fn overdue(&self, k: u32, now_ms: u64) -> bool {
+        self.scheduled && self.period_ms > 0 && now_ms > self.due_ms(k).saturating_add(2 * self.period_ms)
+    }
 }
 
 /// What a sensor node did.
@@ -106,128 +151,198 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<SensorData, NodeError> {
 
 /// Runs sensor `id`: its LMB filter over its measurements, publishing the
 /// posterior after every scan. Scenario measurements are paced by the
-/// network's scan period; service measurements are processed as they
-/// arrive (their producer sets the pace).
-pub fn run_sensor(net: &Network, id: u32, opts: &SensorOptions) -> Result<SensorReport, NodeError> {
-    let cfg = &net.config;
-    let requested = net.scans_to_run(opts.scans)?;
-    let source = net.sensor_node(id).map(|s| s.source).unwrap_or_default();
-    let reports = match source {
-        MeasurementSource::Scenario => Some(sensor_reports(net, id)?),
-        MeasurementSource::Service => None,
-    };
-    let mut filter = net.scenario.lmb_filter(id).ok_or_else(|| NodeError::Unknown {
-        kind: "sensor",
-        id: id.to_string(),
-        file: net.file.clone(),
-    })?;
-    let scans = reports
-        .as_ref()
-        .map_or(requested, |r| requested.min(r.reports.len() as u32));
-    let scheduled = reports.is_some();
-
-    crate::node::warn_if_unauthenticated(net);
-    let _claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
-    let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
-    ipc::cleanup_dead_nodes(&node);
-    // Subscribed before anything else, so that a producer waiting for this
-    // node can start as soon as it sees it.
-    let mut scans_from = match reports {
-        Some(data) => Scans::Scheduled(data),
-        None => Scans::Fed(Box::new(Feed::new(net, id, &node)?)),
-    };
-    let service = ipc::sensor_service(&cfg.name, id);
-    let initial = (64 * 1024).min(cfg.max_message_bytes as usize);
-    let outlet = Outlet::new(
-        &node,
-        &service,
-        &cfg.name,
-        SenderKind::Sensor,
-        &id.to_string(),
-        initial,
-        net.auth_key,
-    )?;
-    let mut stats = StatsPublisher::open(&node, net, "sensor", &id.to_string(), SenderKind::Sensor)?;
-    let mut report = SensorReport::default();
-    let interrupted = |mut report: SensorReport, stats: &mut StatsPublisher| {
-        report.ending = Some(Ending::Interrupted);
-        stats.publish(report.stats(true));
-        Ok(report)
-    };
-
-    if !connect(net, id, &node, &outlet, opts) {
-        return interrupted(report, &mut stats);
+/// network's scan period ([`Pacing`]); service measurements are processed
+/// as they arrive (their producer sets the pace).
+pub fn run_sensor(net: &Network, id: u32, mut opts: SensorOptions) -> Result<SensorReport, NodeError> {
+    let mut node = SensorNode::open(net, id, &opts)?;
+    if !connect(net, id, &node.node, &node.outlet, &opts) {
+        return Ok(node.interrupted());
     }
-
-    let period = Duration::from_millis(cfg.scan_period_ms);
-    let epoch_ms = opts.epoch_ms.unwrap_or_else(unix_ms_now);
+    let pacing = Pacing {
+        epoch_ms: opts.epoch_ms.unwrap_or_else(unix_ms_now),
+        period_ms: net.config.scan_period_ms,
+        scheduled: matches!(node.scans_from, Scans::Scheduled(_)),
+    };
     // Unpaced, a sensor would outrun its fusion nodes' scan windows.
-    let mut credit = (period.is_zero() && scheduled)
-        .then(|| Credit::new(net, id, &node))
+    let mut credit = (pacing.period_ms == 0 && pacing.scheduled)
+        .then(|| Credit::new(net, id, &node.node))
         .transpose()?;
-    for k in 0..scans {
-        let due_ms = epoch_ms + k as u64 * cfg.scan_period_ms;
-        let (time, measurements) = match &mut scans_from {
-            Scans::Fed(feed) => match feed.next(k, net, &mut report)? {
-                Some(scan) => scan,
-                None => return interrupted(report, &mut stats),
-            },
-            Scans::Scheduled(data) => {
-                let now_ms = unix_ms_now();
-                if now_ms < due_ms && !ipc::sleep(&node, Duration::from_millis(due_ms - now_ms)) {
-                    return interrupted(report, &mut stats);
-                }
-                let recorded = data.times.as_ref().and_then(|t| t.get(k as usize).copied());
-                let time = recorded.unwrap_or(k as f64 * net.scenario.motion.period);
-                (time, data.reports[k as usize].measurements.clone())
-            }
-        };
-        filter
-            .step(k, &measurements)
-            .map_err(|cause: FilterError| NodeError::Filter { sensor: id, cause })?;
-        report.scans_done = k + 1;
-        if stats.due() {
-            stats.publish(report.stats(false));
-        }
-        // More than a period late: a restarted sensor catching up. The scan
-        // is processed (the filter needs it) but not sent.
-        if scheduled && !period.is_zero() && unix_ms_now() > due_ms + 2 * cfg.scan_period_ms {
-            report.skipped += 1;
-            continue;
-        }
-        if let Some(&(_, ms)) = opts.delays.iter().find(|(s, _)| *s == k) {
-            debug!(sensor = id, scan = k, ms, "injected delay");
-            if !ipc::sleep(&node, Duration::from_millis(ms)) {
-                return interrupted(report, &mut stats);
-            }
-        }
-        if let Some(c) = credit.as_mut()
-            && !c.wait_for(k, net)?
-        {
-            return interrupted(report, &mut stats);
-        }
-        match outlet.publish(k, time, &Posterior(filter.posterior()), cfg.max_message_bytes) {
-            Ok(()) => report.published += 1,
-            // Never published: what receivers would refuse. The next scan may be fine.
-            Err(PublishError::Refused(e)) => warn!(sensor = id, scan = k, error = %e, "posterior not published"),
-            Err(PublishError::Ipc(e)) => return Err(e.into()),
+    for k in 0..node.scans {
+        if !node.scan(k, &pacing, credit.as_mut(), opts.before_publish.as_mut())? {
+            return Ok(node.interrupted());
         }
     }
+    let r = &node.report;
     info!(
         sensor = id,
-        published = report.published,
-        skipped = report.skipped,
-        refused = report.refused_measurements,
-        missing = report.missing_scans,
+        published = r.published,
+        skipped = r.skipped,
+        refused = r.refused_measurements,
+        missing = r.missing_scans,
         "all scans done"
     );
     // Stop listening first: a fusion node lingers until its subscribers go.
     drop(credit);
-    drop(scans_from);
-    linger(&node, &outlet, Duration::from_secs(60));
-    report.ending = Some(Ending::Completed);
-    stats.publish(report.stats(true));
-    Ok(report)
+    Ok(node.completed())
+}
+
+/// A running sensor node: its filter, its ports and what it did so far.
+struct SensorNode<'a> {
+    net: &'a Network,
+    id: u32,
+    filter: LmbFilter,
+    /// Scans to run.
+    scans: u32,
+    report: SensorReport,
+    // Dropped in this order: the ports, then their node, then the claim.
+    stats: StatsPublisher,
+    outlet: Outlet,
+    scans_from: Scans,
+    node: ipc::IpcNode,
+    _claim: Claim,
+}
+
+impl<'a> SensorNode<'a> {
+    /// The filter, the claim of the node's name, its iceoryx2 node and ports.
+    fn open(net: &'a Network, id: u32, opts: &SensorOptions) -> Result<Self, NodeError> {
+        let cfg = &net.config;
+        let requested = net.scans_to_run(opts.scans)?;
+        let source = net.sensor_node(id).map(|s| s.source).unwrap_or_default();
+        let reports = match source {
+            MeasurementSource::Scenario => Some(sensor_reports(net, id)?),
+            MeasurementSource::Service => None,
+        };
+        let filter = net.scenario.lmb_filter(id).ok_or_else(|| NodeError::Unknown {
+            kind: "sensor",
+            id: id.to_string(),
+            file: net.file.clone(),
+        })?;
+        let scans = reports
+            .as_ref()
+            .map_or(requested, |r| requested.min(r.reports.len() as u32));
+        crate::node::warn_if_unauthenticated(net);
+        let claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
+        let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
+        ipc::cleanup_dead_nodes(&node);
+        // Subscribed before anything else, so that a producer waiting for
+        // this node can start as soon as it sees it.
+        let scans_from = match reports {
+            Some(data) => Scans::Scheduled(data),
+            None => Scans::Fed(Box::new(Feed::new(net, id, &node)?)),
+        };
+        let service = ipc::sensor_service(&cfg.name, id);
+        let initial = (64 * 1024).min(cfg.max_message_bytes as usize);
+        let outlet = Outlet::new(
+            &node,
+            &service,
+            &cfg.name,
+            SenderKind::Sensor,
+            &id.to_string(),
+            initial,
+            net.auth_key,
+        )?;
+        let stats = StatsPublisher::open(&node, net, "sensor", &id.to_string(), SenderKind::Sensor)?;
+        Ok(Self {
+            net,
+            id,
+            filter,
+            scans,
+            report: SensorReport::default(),
+            stats,
+            outlet,
+            scans_from,
+            node,
+            _claim: claim,
+        })
+    }
+
+    /// Scan `k`: its measurements, the filter's step, and the posterior
+    /// published unless it is overdue; false on a termination request.
+    fn scan(
+        &mut self,
+        k: u32,
+        pacing: &Pacing,
+        credit: Option<&mut Credit>,
+        before_publish: Option<&mut BeforePublish>,
+    ) -> Result<bool, NodeError> {
+        let Some((time, measurements)) = self.measurements(k, pacing)? else {
+            return Ok(false);
+        };
+        let sensor = self.id;
+        self.filter
+            .step(k, &measurements)
+            .map_err(|cause: FilterError| NodeError::Filter { sensor, cause })?;
+        self.report.scans_done = k + 1;
+        if self.stats.due() {
+            self.stats.publish(self.report.stats(false));
+        }
+        if pacing.overdue(k, unix_ms_now()) {
+            self.report.skipped += 1;
+            return Ok(true);
+        }
+        if let Some(hook) = before_publish
+            && !hook(k, &self.node)
+        {
+            return Ok(false);
+        }
+        if let Some(c) = credit
+            && !c.wait_for(k, self.net)?
+        {
+            return Ok(false);
+        }
+        let max = self.net.config.max_message_bytes;
+        match self.outlet.publish(k, time, &Posterior(self.filter.posterior()), max) {
+            Ok(()) => self.report.published += 1,
+            // Never published: what receivers would refuse. The next scan may be fine.
+            Err(PublishError::Refused(e)) => warn!(sensor, scan = k, error = %e, "posterior not published"),
+            Err(PublishError::Ipc(e)) => return Err(e.into()),
+        }
+        Ok(true)
+    }
+
+    /// Scan `k`'s time and measurements: at its due time for the node's own
+    /// scans, as its producer sends them for a fed node; None on a
+    /// termination request.
+    fn measurements(&mut self, k: u32, pacing: &Pacing) -> Result<Option<(f64, Vec<Measurement>)>, NodeError> {
+        match &mut self.scans_from {
+            Scans::Fed(feed) => feed.next(k, self.net, &mut self.report),
+            Scans::Scheduled(data) => {
+                let wait = pacing.wait(k, unix_ms_now());
+                if !wait.is_zero() && !ipc::sleep(&self.node, wait) {
+                    return Ok(None);
+                }
+                let recorded = data.times.as_ref().and_then(|t| t.get(k as usize).copied());
+                let time = recorded.unwrap_or(k as f64 * self.net.scenario.motion.period);
+                Ok(Some((time, data.reports[k as usize].measurements.clone())))
+            }
+        }
+    }
+
+    /// The report of a node stopped by a termination request.
+    fn interrupted(mut self) -> SensorReport {
+        self.report.ending = Some(Ending::Interrupted);
+        self.stats.publish(self.report.stats(true));
+        self.report.clone()
+    }
+
+    /// The report of a node that ran every scan, once its subscribers are
+    /// gone (at most a minute).
+    fn completed(self) -> SensorReport {
+        let Self {
+            mut report,
+            mut stats,
+            outlet,
+            scans_from,
+            node,
+            _claim,
+            ..
+        } = self;
+        drop(scans_from);
+        linger(&node, &outlet, Duration::from_secs(60));
+        report.ending = Some(Ending::Completed);
+        stats.publish(report.stats(true));
+        report
+    }
 }
 
 /// Where a sensor node's scans come from.

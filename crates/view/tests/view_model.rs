@@ -1,6 +1,7 @@
 //! The view's model without a browser: the 2σ ellipse against its
 //! definition, the replay reader on every line format, and the hub that
 //! feeds the pages.
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use labelfuse_view::live::Hub;
 use labelfuse_view::replay::{ParseError, Run};

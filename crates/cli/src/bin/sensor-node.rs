@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use labelfuse_daemon::Ending;
-use labelfuse_daemon::sensor_node::{SensorOptions, run_sensor};
+use labelfuse_daemon::sensor_node::{BeforePublish, SensorOptions, run_sensor};
 
 #[derive(Parser)]
 #[command(
@@ -45,6 +45,22 @@ fn parse_delay(s: &str) -> Result<(u32, u64), String> {
     ))
 }
 
+/// `--delay SCAN=MS`: scan SCAN waits MS more before it is published (a
+/// slow or stalled sensor, for the tests); a termination request still ends
+/// the wait.
+fn injected_delays(delays: Vec<(u32, u64)>) -> Option<BeforePublish> {
+    if delays.is_empty() {
+        return None;
+    }
+    Some(Box::new(move |k, node| match delays.iter().find(|(s, _)| *s == k) {
+        Some(&(_, ms)) => {
+            tracing::debug!(scan = k, ms, "injected delay");
+            labelfuse_daemon::transport::sleep(node, Duration::from_millis(ms))
+        }
+        None => true,
+    }))
+}
+
 fn main() -> ExitCode {
     labelfuse_daemon::process::init_logging();
     labelfuse_daemon::process::termination_signals();
@@ -52,10 +68,10 @@ fn main() -> ExitCode {
     let opts = SensorOptions {
         scans: args.scans,
         epoch_ms: args.epoch_ms,
-        delays: args.delay.clone(),
         connect_timeout: Some(Duration::from_secs(args.connect_timeout_s)),
+        before_publish: injected_delays(args.delay.clone()),
     };
-    let result = labelfuse_cli::with_network(&args.config, |net| run_sensor(net, args.id, &opts));
+    let result = labelfuse_cli::with_network(&args.config, |net| run_sensor(net, args.id, opts));
     match result {
         Ok(r) if r.ending == Some(Ending::Interrupted) => ExitCode::from(130),
         Ok(_) => ExitCode::SUCCESS,

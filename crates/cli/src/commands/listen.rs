@@ -61,38 +61,7 @@ struct Heard {
 
 fn listen(config: &Path, heard: Heard, out: Option<PathBuf>, count: Option<u32>, timeout: Option<f64>) -> Result<()> {
     let net = Network::load(config)?;
-    let name = &net.config.name;
-    let service = match heard {
-        Heard { service: Some(s), .. } => s,
-        Heard { sensor: Some(id), .. } => {
-            if net.sensor_node(id).is_none() {
-                let ids: Vec<String> = net.config.sensors.iter().map(|s| s.id.to_string()).collect();
-                bail!("{}: no sensor {id} (its sensors: {})", config.display(), ids.join(", "));
-            }
-            transport::sensor_service(name, id)
-        }
-        Heard { id, lagged, .. } => {
-            let id = id.unwrap_or_else(|| net.config.fusion[0].id.clone());
-            if net.fusion_node(&id).is_none() {
-                let ids: Vec<&str> = net.config.fusion.iter().map(|f| f.id.as_str()).collect();
-                bail!(
-                    "{}: no fusion node `{id}` (its fusion nodes: {})",
-                    config.display(),
-                    ids.join(", ")
-                );
-            }
-            if !lagged {
-                transport::fusion_service(name, &id)
-            } else if net.scenario.estimate.lag == 0 {
-                bail!(
-                    "{}: fusion node `{id}` publishes no lagged consensus: its scenario's estimate.lag is 0",
-                    config.display()
-                );
-            } else {
-                transport::fusion_lag_service(name, &id)
-            }
-        }
-    };
+    let service = service_of(&net, config, heard)?;
     let timeout = match timeout {
         Some(t) if !(t.is_finite() && t > 0.0) => bail!("--timeout must be a positive number of seconds, found {t}"),
         t => t.map(std::time::Duration::from_secs_f64),
@@ -149,4 +118,41 @@ fn listen(config: &Path, heard: Heard, out: Option<PathBuf>, count: Option<u32>,
         }
         consensus::ListenEnd::Done | consensus::ListenEnd::Interrupted => Ok(()),
     }
+}
+
+/// The service `heard` names in network `net` (read from `config`), or why
+/// it names none.
+fn service_of(net: &Network, config: &Path, heard: Heard) -> Result<String> {
+    let name = &net.config.name;
+    Ok(match heard {
+        Heard { service: Some(s), .. } => s,
+        Heard { sensor: Some(id), .. } => {
+            if net.sensor_node(id).is_none() {
+                let ids: Vec<String> = net.config.sensors.iter().map(|s| s.id.to_string()).collect();
+                bail!("{}: no sensor {id} (its sensors: {})", config.display(), ids.join(", "));
+            }
+            transport::sensor_service(name, id)
+        }
+        Heard { id, lagged, .. } => {
+            let id = id.unwrap_or_else(|| net.config.fusion[0].id.clone());
+            if net.fusion_node(&id).is_none() {
+                let ids: Vec<&str> = net.config.fusion.iter().map(|f| f.id.as_str()).collect();
+                bail!(
+                    "{}: no fusion node `{id}` (its fusion nodes: {})",
+                    config.display(),
+                    ids.join(", ")
+                );
+            }
+            if !lagged {
+                transport::fusion_service(name, &id)
+            } else if net.scenario.estimate.lag == 0 {
+                bail!(
+                    "{}: fusion node `{id}` publishes no lagged consensus: its scenario's estimate.lag is 0",
+                    config.display()
+                );
+            } else {
+                transport::fusion_lag_service(name, &id)
+            }
+        }
+    })
 }

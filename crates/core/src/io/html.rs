@@ -45,6 +45,15 @@ pub fn report_page(dir: &Path, summary: &Summary, eval: &Evaluation) -> std::io:
         escape(&title),
         escape(&title)
     );
+    run_table(&mut page, summary, eval);
+    methods_table(&mut page, summary);
+    figures(&mut page, dir)?;
+    page.push_str("</body></html>\n");
+    Ok(page)
+}
+
+/// What ran: the data, its size, the OSPA's parameters, the build.
+fn run_table(page: &mut String, summary: &Summary, eval: &Evaluation) {
     let data = match &summary.data {
         DataSource::Simulated { seed } => format!("simulated, seed {seed}"),
         DataSource::Recorded { measurements } => format!("recorded: {}", escape(measurements)),
@@ -76,6 +85,11 @@ pub fn report_page(dir: &Path, summary: &Summary, eval: &Evaluation) -> std::io:
     for (k, v) in params {
         let _ = writeln!(page, "<tr><th>{k}</th><td>{v}</td></tr>");
     }
+}
+
+/// One row per method (and per lagged method): the mean OSPA, its split and
+/// spread, the cardinality error and OSPA(2).
+fn methods_table(page: &mut String, summary: &Summary) {
     page.push_str(
         "</table>\n<h2>Methods</h2>\n<table>\n<tr><th>method</th><th>mean OSPA (m)</th>\
 <th>localisation</th><th>missed</th><th>false</th>\
@@ -111,6 +125,10 @@ pub fn report_page(dir: &Path, summary: &Summary, eval: &Evaluation) -> std::io:
 The spread columns are over the runs' mean OSPA (10, 50 and 90 % quantiles). \
 Rows <em>lag L</em> report scan k after scan k + L (fixed-lag estimates); the figures are of lag 0.</p>\n",
     );
+}
+
+/// The figures written in `dir`, inlined.
+fn figures(page: &mut String, dir: &Path) -> std::io::Result<()> {
     let figures = [
         (
             "ospa.svg",
@@ -144,6 +162,5 @@ Rows <em>lag L</em> report scan k after scan k + L (fixed-lag estimates); the fi
             escape(caption)
         );
     }
-    page.push_str("</body></html>\n");
-    Ok(page)
+    Ok(())
 }

@@ -13,7 +13,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::eval::Evaluation;
-use crate::types::{Estimate, Label};
+use crate::types::{Estimate, Label, RunData};
 
 /// A drawing failure, with its cause.
 pub type PlotError = Box<dyn std::error::Error + Send + Sync>;
@@ -296,25 +296,7 @@ pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[(u32, [f64; 2])]) -
                 .map(|(m, est)| (m.name().to_string(), est.as_slice())),
         )
         .collect();
-    let points = data
-        .truth
-        .iter()
-        .flat_map(|t| t.scans.iter().flatten().map(|p| (p.state[0], p.state[1])))
-        .chain(
-            layers
-                .iter()
-                .flat_map(|(_, e)| e.iter().flatten().map(|e| (e.state[0], e.state[1]))),
-        )
-        .chain(sensors.iter().map(|(_, p)| (p[0], p[1])));
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for (x, y) in points {
-        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-    }
-    if !x0.is_finite() {
-        (x0, x1, y0, y1) = (-1000.0, 1000.0, -1000.0, 1000.0);
-    }
-    let pad = 0.05 * (x1 - x0).max(y1 - y0).max(100.0);
-    let (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
+    let (x0, x1, y0, y1) = frame(data, &layers, sensors);
     let mut truth_lines: BTreeMap<u32, Vec<(f64, f64)>> = BTreeMap::new();
     if let Some(t) = &data.truth {
         for p in t.scans.iter().flatten() {
@@ -340,57 +322,117 @@ pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[(u32, [f64; 2])]) -
     let root = SVGBackend::new(path, (440 * cols as u32, 440 * rows as u32 + 36)).into_drawing_area();
     root.fill(&WHITE)?;
     let root = root.titled(&title, (FONT, 16))?;
+    let plane = Plane {
+        xs: x0..x1,
+        ys: y0..y1,
+        truth_lines: &truth_lines,
+        colors: &colors,
+        sensors,
+    };
     for (panel, (name, est)) in root.split_evenly((rows, cols)).iter().zip(&layers) {
-        let mut chart = ChartBuilder::on(panel)
-            .caption(name.as_str(), (FONT, 16))
-            .margin(8)
-            .x_label_area_size(30)
-            .y_label_area_size(48)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
-        chart
-            .configure_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .x_labels(5)
-            .y_labels(7)
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .light_line_style(WHITE)
-            .draw()?;
-        let grey = RGBColor(170, 170, 170);
-        for line in truth_lines.values() {
-            chart.draw_series(LineSeries::new(line.iter().copied(), grey.stroke_width(1)))?;
-        }
-        // Each label's estimates joined in scan order, then its dots.
-        let mut by_label: BTreeMap<Label, Vec<(f64, f64)>> = BTreeMap::new();
-        for e in est.iter().flatten() {
-            if let Some(l) = e.label {
-                by_label.entry(l).or_default().push((e.state[0], e.state[1]));
-            }
-        }
-        for (label, track) in &by_label {
-            let color = colors[label];
-            chart.draw_series(LineSeries::new(track.iter().copied(), color.mix(0.6).stroke_width(1)))?;
-            chart.draw_series(track.iter().map(|&p| Circle::new(p, 2, color.filled())))?;
-        }
-        let unlabeled = est.iter().flatten().filter(|e| e.label.is_none());
-        chart
-            .draw_series(unlabeled.map(|e| Circle::new((e.state[0], e.state[1]), 2, RGBColor(90, 90, 90).filled())))?;
-        for (id, p) in sensors {
-            chart.draw_series(std::iter::once(TriangleMarker::new((p[0], p[1]), 7, BLACK.filled())))?;
-            chart.draw_series(std::iter::once(
-                EmptyElement::at((p[0], p[1])) + Text::new(format!("S{id}"), (9, -6), (FONT, 13).into_font()),
-            ))?;
-        }
-        if est.iter().all(Vec::is_empty) {
-            let (w, h) = panel.dim_in_pixel();
-            panel.draw(&Text::new(
-                "no estimates",
-                (w as i32 / 2 - 40, h as i32 / 2),
-                (FONT, 18).into_font().color(&RED),
-            ))?;
-        }
+        track_panel(panel, name, est, &plane)?;
     }
     root.present()?;
+    Ok(())
+}
+
+/// The plane the panels show: every truth point, estimate and sensor, with
+/// a margin (a default square when there is none).
+fn frame(data: &RunData, layers: &[Layer], sensors: &[(u32, [f64; 2])]) -> (f64, f64, f64, f64) {
+    let points = data
+        .truth
+        .iter()
+        .flat_map(|t| t.scans.iter().flatten().map(|p| (p.state[0], p.state[1])))
+        .chain(
+            layers
+                .iter()
+                .flat_map(|(_, e)| e.iter().flatten().map(|e| (e.state[0], e.state[1]))),
+        )
+        .chain(sensors.iter().map(|(_, p)| (p[0], p[1])));
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for (x, y) in points {
+        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (-1000.0, 1000.0, -1000.0, 1000.0);
+    }
+    let pad = 0.05 * (x1 - x0).max(y1 - y0).max(100.0);
+    (x0 - pad, x1 + pad, y0 - pad, y1 + pad)
+}
+
+/// What every panel of the track plot shares: the plane's extent, the
+/// truth's paths, the labels' colours and the sensors.
+struct Plane<'a> {
+    xs: std::ops::Range<f64>,
+    ys: std::ops::Range<f64>,
+    truth_lines: &'a BTreeMap<u32, Vec<(f64, f64)>>,
+    colors: &'a BTreeMap<Label, RGBColor>,
+    sensors: &'a [(u32, [f64; 2])],
+}
+
+/// One panel of the track plot: the truth in grey, each label's estimates
+/// in its colour, unlabeled ones in dark grey, the sensors, or a note when
+/// the layer has no estimates.
+fn track_panel(
+    panel: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    name: &str,
+    est: &[Vec<Estimate>],
+    plane: &Plane,
+) -> Result<(), PlotError> {
+    let Plane {
+        xs,
+        ys,
+        truth_lines,
+        colors,
+        sensors,
+    } = plane;
+    let mut chart = ChartBuilder::on(panel)
+        .caption(name, (FONT, 16))
+        .margin(8)
+        .x_label_area_size(30)
+        .y_label_area_size(48)
+        .build_cartesian_2d(xs.clone(), ys.clone())?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .x_labels(5)
+        .y_labels(7)
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .light_line_style(WHITE)
+        .draw()?;
+    let grey = RGBColor(170, 170, 170);
+    for line in truth_lines.values() {
+        chart.draw_series(LineSeries::new(line.iter().copied(), grey.stroke_width(1)))?;
+    }
+    // Each label's estimates joined in scan order, then its dots.
+    let mut by_label: BTreeMap<Label, Vec<(f64, f64)>> = BTreeMap::new();
+    for e in est.iter().flatten() {
+        if let Some(l) = e.label {
+            by_label.entry(l).or_default().push((e.state[0], e.state[1]));
+        }
+    }
+    for (label, track) in &by_label {
+        let color = colors[label];
+        chart.draw_series(LineSeries::new(track.iter().copied(), color.mix(0.6).stroke_width(1)))?;
+        chart.draw_series(track.iter().map(|&p| Circle::new(p, 2, color.filled())))?;
+    }
+    let unlabeled = est.iter().flatten().filter(|e| e.label.is_none());
+    chart.draw_series(unlabeled.map(|e| Circle::new((e.state[0], e.state[1]), 2, RGBColor(90, 90, 90).filled())))?;
+    for (id, p) in sensors.iter() {
+        chart.draw_series(std::iter::once(TriangleMarker::new((p[0], p[1]), 7, BLACK.filled())))?;
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((p[0], p[1])) + Text::new(format!("S{id}"), (9, -6), (FONT, 13).into_font()),
+        ))?;
+    }
+    if est.iter().all(Vec::is_empty) {
+        let (w, h) = panel.dim_in_pixel();
+        panel.draw(&Text::new(
+            "no estimates",
+            (w as i32 / 2 - 40, h as i32 / 2),
+            (FONT, 18).into_font().color(&RED),
+        ))?;
+    }
     Ok(())
 }

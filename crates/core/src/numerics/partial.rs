@@ -77,7 +77,10 @@ pub fn miss_groups(
     debug_assert!(pairs.windows(2).all(|w| w[0].0 <= w[1].0), "pairs by ascending row");
     let of_row = |i: usize| {
         let from = pairs.partition_point(|p| p.0 < i);
-        pairs[from..].iter().take_while(move |p| p.0 == i).map(|&(_, j, c)| (j, c))
+        pairs[from..]
+            .iter()
+            .take_while(move |p| p.0 == i)
+            .map(|&(_, j, c)| (j, c))
     };
     bipartite_components(n_rows, n_cols, pairs.iter().map(|&(i, j, _)| (i, j)))
         .into_iter()

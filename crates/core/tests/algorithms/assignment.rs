@@ -288,9 +288,19 @@ fn partial_assignment_by_groups_matches_brute_force() {
         let pair_cost: f64 = best
             .pairs
             .iter()
-            .map(|&(i, j)| pairs.iter().find(|p| p.0 == i && p.1 == j).expect("a pair of the problem").2)
+            .map(|&(i, j)| {
+                pairs
+                    .iter()
+                    .find(|p| p.0 == i && p.1 == j)
+                    .expect("a pair of the problem")
+                    .2
+            })
             .sum();
-        let missed: f64 = grouped.iter().filter(|i| !matched_rows.contains(i)).map(|&i| miss[i]).sum();
+        let missed: f64 = grouped
+            .iter()
+            .filter(|i| !matched_rows.contains(i))
+            .map(|&i| miss[i])
+            .sum();
         assert_relative_eq!(best.cost, pair_cost + missed, epsilon = 1e-9);
     }
 }
@@ -305,8 +315,16 @@ fn partial_assignment_forbids_what_is_not_a_cost() {
     let best = best_partial(2, 2, &pairs, |_| 1.0);
     assert_eq!(best.pairs, Vec::<(usize, usize)>::new());
     assert_eq!(best.cost, 2.0);
-    let m = miss_matrix(&[0, 1], &[0, 1], |i| pairs.iter().filter(move |p| p.0 == i).map(|p| (p.1, p.2)), |i| 1.0 + i as f64);
+    let m = miss_matrix(
+        &[0, 1],
+        &[0, 1],
+        |i| pairs.iter().filter(move |p| p.0 == i).map(|p| (p.1, p.2)),
+        |i| 1.0 + i as f64,
+    );
     assert_eq!((m.rows(), m.cols()), (2, 4));
-    assert_eq!((m.get(0, 0), m.get(0, 1), m.get(0, 2), m.get(0, 3)), (f64::INFINITY, 2.0, 1.0, f64::INFINITY));
+    assert_eq!(
+        (m.get(0, 0), m.get(0, 1), m.get(0, 2), m.get(0, 3)),
+        (f64::INFINITY, 2.0, 1.0, f64::INFINITY)
+    );
     assert_eq!((m.get(1, 0), m.get(1, 3)), (f64::INFINITY, 2.0));
 }

@@ -7,5 +7,6 @@
 
 mod fuzz;
 mod network;
+mod pacing;
 mod scheduler;
 mod wire;

@@ -15,10 +15,10 @@ use std::ops::Range;
 
 use crate::models::SensorModel;
 use crate::numerics::assignment::murty_within;
-use crate::numerics::partial::miss_matrix;
 use crate::numerics::gaussian::{Component, Mixture, NumericError, log_sum_exp};
 use crate::numerics::groups::bipartite_components;
 use crate::numerics::kalman::{Innovation, UpdateTerms};
+use crate::numerics::partial::miss_matrix;
 use crate::numerics::spatial::{Aabb, BoxIndex};
 use crate::types::{Measurement, Track};
 

@@ -1,0 +1,63 @@
+//! A sensor node's pacing: scan k due at the epoch plus k periods, no wait
+//! once it is due, overdue past two periods late, and neither for scans a
+//! producer feeds or an unpaced network.
+
+use std::time::Duration;
+
+use labelfuse_daemon::sensor_node::Pacing;
+
+const PACED: Pacing = Pacing {
+    epoch_ms: 10_000,
+    period_ms: 100,
+    scheduled: true,
+};
+
+#[test]
+fn scans_are_due_on_the_networks_clock() {
+    for k in [0u32, 1, 7, 65, 1000] {
+        let due = 10_000 + 100 * u64::from(k);
+        assert_eq!(PACED.due_ms(k), due);
+        // Before its time the wait is what remains; from its time on, none.
+        assert_eq!(PACED.wait(k, due - 37), Duration::from_millis(37));
+        assert_eq!(PACED.wait(k, due), Duration::ZERO);
+        assert_eq!(PACED.wait(k, due + 500), Duration::ZERO);
+    }
+}
+
+#[test]
+fn a_scan_more_than_two_periods_late_is_overdue() {
+    let due = PACED.due_ms(12);
+    assert!(!PACED.overdue(12, due));
+    assert!(!PACED.overdue(12, due + 200), "exactly two periods late is still sent");
+    assert!(PACED.overdue(12, due + 201));
+    // A restarted sensor at scan 3 while scan 40 is due skips 3 … 37.
+    let now = PACED.due_ms(40);
+    let skipped: Vec<u32> = (0..40).filter(|&k| PACED.overdue(k, now)).collect();
+    assert_eq!(skipped, (0..38).collect::<Vec<_>>());
+}
+
+#[test]
+fn fed_and_unpaced_scans_are_never_waited_for_nor_late() {
+    let fed = Pacing {
+        scheduled: false,
+        ..PACED
+    };
+    let unpaced = Pacing { period_ms: 0, ..PACED };
+    for k in [0u32, 5, 500] {
+        assert_eq!(fed.wait(k, 0), Duration::ZERO);
+        assert!(!fed.overdue(k, u64::MAX / 2));
+        assert!(!unpaced.overdue(k, u64::MAX / 2));
+        assert_eq!(unpaced.due_ms(k), 10_000);
+    }
+}
+
+#[test]
+fn far_scans_saturate_instead_of_overflowing() {
+    let p = Pacing {
+        epoch_ms: u64::MAX - 10,
+        period_ms: u64::MAX / 2,
+        scheduled: true,
+    };
+    assert_eq!(p.due_ms(u32::MAX), u64::MAX);
+    assert!(!p.overdue(u32::MAX, u64::MAX));
+}

@@ -209,3 +209,149 @@ fn valid_payload_cached() -> &'static Vec<u8> {
     static PAYLOAD: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
     PAYLOAD.get_or_init(valid_payload)
 }
+
+/// Values a mutation puts in place of a key's value: out of range, of the
+/// wrong type, not finite, huge, empty.
+const MUTANT_VALUES: &[&str] = &[
+    "0",
+    "-1",
+    "1.5",
+    "-0.5",
+    "1e308",
+    "-1e308",
+    "nan",
+    "inf",
+    "-inf",
+    "18446744073709551615",
+    "9223372036854775807",
+    "\"x\"",
+    "\"\"",
+    "true",
+    "[]",
+    "[1.0]",
+    "[1.0, 2.0, 3.0]",
+    "{}",
+    "0.0",
+    "2",
+];
+
+/// The bundled file at `path` with one of its `key = value` lines given a
+/// mutant value, or removed, by `choice`; and the key it touched.
+fn mutate(text: &str, choice: (usize, usize, bool)) -> (String, String) {
+    let lines: Vec<&str> = text.lines().collect();
+    let assignments: Vec<usize> = (0..lines.len())
+        .filter(|&i| {
+            let l = lines[i].trim_start();
+            !l.starts_with('#') && !l.starts_with('[') && l.contains(" = ")
+        })
+        .collect();
+    let at = assignments[choice.0 % assignments.len()];
+    let key = lines[at].split(" = ").next().unwrap().trim().to_string();
+    let mut out: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+    if choice.2 {
+        out.remove(at);
+    } else {
+        out[at] = format!("{key} = {}", MUTANT_VALUES[choice.1 % MUTANT_VALUES.len()]);
+    }
+    (out.join("\n") + "\n", key)
+}
+
+/// Whatever a file's reader says of it: accepted, or refused with every
+/// problem located by a key path; never a panic.
+fn refusal_is_located(result: Result<(), labelfuse::io::config::ConfigError>, key: &str, text: &str) -> bool {
+    match result {
+        Ok(()) => false,
+        // A key naming a file (`scenario`, `measurements`) that cannot be
+        // read: the error names the file.
+        Err(labelfuse::io::config::ConfigError::Io { file, .. }) => {
+            assert!(
+                ["scenario", "measurements", "zenoh_config"].contains(&key),
+                "{} unreadable after mutating `{key}`",
+                file.display()
+            );
+            true
+        }
+        Err(e) => {
+            let problems = e.problems();
+            assert!(!problems.is_empty(), "refused with no problem: {e}\n{text}");
+            assert!(
+                problems.iter().all(|p| !p.path.is_empty() && !p.message.is_empty()),
+                "a problem without its key: {problems:?}"
+            );
+            problems.iter().any(|p| p.path.contains(key))
+        }
+    }
+}
+
+/// Mutations of the bundled scenario files, one value at a time: every
+/// refusal names its key path, most name the key mutated (so the fuzzing
+/// reaches the value checks rather than stopping at the parser), and none
+/// panics.
+#[test]
+fn mutated_scenario_files_are_refused_at_their_key() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (mut refused, mut at_key) = (0, 0);
+    for file in ["scenario2.toml", "scenario1-pbp.toml", "vo-benchmark.toml"] {
+        let text = std::fs::read_to_string(labelfuse_testkit::bundled(&format!("config/scenarios/{file}"))).unwrap();
+        for _ in 0..cases() {
+            let choice = (
+                rng.random::<u32>() as usize,
+                rng.random::<u32>() as usize,
+                rng.random_bool(0.1),
+            );
+            let (mutant, key) = mutate(&text, choice);
+            let result = parse_scenario(&mutant, Path::new("fuzz.toml")).map(|_| ());
+            let refusal = result.is_err();
+            at_key += usize::from(refusal_is_located(result, &key, &mutant));
+            refused += usize::from(refusal);
+        }
+    }
+    eprintln!(
+        "{refused} of {} mutants refused, {at_key} at the mutated key",
+        3 * cases()
+    );
+    assert!(refused > 0);
+    assert!(
+        at_key * 10 >= refused * 8,
+        "{at_key} of {refused} refusals name the mutated key"
+    );
+}
+
+/// The same for the bundled network files.
+#[test]
+fn mutated_network_files_are_refused_at_their_key() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+    let (mut refused, mut at_key) = (0, 0);
+    for file in [
+        "scenario2.toml",
+        "scenario2-chain.toml",
+        "scenario2-hosts.toml",
+        "scenario2-service.toml",
+    ] {
+        let path = labelfuse_testkit::bundled(&format!("config/networks/{file}"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        for _ in 0..cases() {
+            let choice = (
+                rng.random::<u32>() as usize,
+                rng.random::<u32>() as usize,
+                rng.random_bool(0.1),
+            );
+            let (mutant, key) = mutate(&text, choice);
+            let result = Network::from_toml(&mutant, &path).map(|_| ());
+            let refusal = result.is_err();
+            at_key += usize::from(refusal_is_located(result, &key, &mutant));
+            refused += usize::from(refusal);
+        }
+    }
+    eprintln!(
+        "{refused} of {} mutants refused, {at_key} at the mutated key",
+        4 * cases()
+    );
+    assert!(refused > 0);
+    assert!(
+        at_key * 10 >= refused * 8,
+        "{at_key} of {refused} refusals name the mutated key"
+    );
+}

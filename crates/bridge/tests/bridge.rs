@@ -1,0 +1,54 @@
+//! The `labelfuse-bridge` binary's front end: it names what is wrong with
+//! its arguments and network file before it opens anything. (Its work
+//! between two hosts is tested in `labelfuse-cli`'s `tests/hosts.rs`, which
+//! runs it through `labelfuse launch --host` in network namespaces.)
+#![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
+
+use std::process::{Command, Output};
+
+fn bridge(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_labelfuse-bridge"))
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap()
+}
+
+fn refused(o: &Output, needles: &[&str]) {
+    let text = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "accepted: {text}");
+    assert!(!text.contains("panicked"), "{text}");
+    for n in needles {
+        assert!(text.contains(n), "no `{n}` in: {text}");
+    }
+}
+
+#[test]
+fn its_help_says_what_it_carries() {
+    let o = bridge(&["--help"]);
+    assert!(o.status.success());
+    let help = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        help.contains("--config") && help.contains("--host") && help.contains("Zenoh"),
+        "{help}"
+    );
+}
+
+#[test]
+fn a_missing_file_or_an_unknown_host_is_named() {
+    refused(
+        &bridge(&["--config", "no/such/net.toml", "--host", "A"]),
+        &["no/such/net.toml"],
+    );
+    let split = labelfuse_testkit::bundled("config/networks/scenario2-hosts.toml");
+    refused(
+        &bridge(&["--config", split.to_str().unwrap(), "--host", "nowhere"]),
+        &["no host \"nowhere\"", "mast", "cabinet"],
+    );
+    // A network on one host has nothing to bridge.
+    let single = labelfuse_testkit::bundled("config/networks/scenario2.toml");
+    refused(
+        &bridge(&["--config", single.to_str().unwrap(), "--host", "A"]),
+        &["no host \"A\"", "it runs on one host"],
+    );
+}

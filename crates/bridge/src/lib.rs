@@ -55,6 +55,8 @@ pub enum BridgeError {
     #[error("zenoh: {0}")]
     Zenoh(String),
     #[error(transparent)]
+    Host(#[from] labelfuse_daemon::network::HostError),
+    #[error(transparent)]
     Node(#[from] NodeError),
     #[error(transparent)]
     Ipc(#[from] ipc::IpcError),
@@ -182,7 +184,7 @@ fn split(net: &Network, host: &str) -> (Vec<Crossing>, Vec<Crossing>) {
 
 /// Runs host `host`'s bridge until SIGINT/SIGTERM.
 pub fn run(net: &Network, host: &str) -> Result<BridgeReport, BridgeError> {
-    net.check_host(Some(host)).map_err(BridgeError::Config)?;
+    net.check_host(Some(host))?;
     let cfg = net.config.hosts.iter().find(|h| h.name == host).expect("checked above");
     let (outgoing, incoming) = split(net, host);
     let session = zenoh::open(zenoh_config(net, cfg)?)

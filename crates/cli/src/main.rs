@@ -1,6 +1,8 @@
 //! `labelfuse`: the command line. `main` parses, dispatches to one
-//! subcommand's `run` (a module each, in `commands/`) and maps an error to
-//! the exit status, once, here.
+//! subcommand's `run` (a module each, in `commands/`, with its `Args`) and
+//! maps an error to the exit status, once, here. The top of the workspace:
+//! it uses `labelfuse-view`, `labelfuse-daemon` and `labelfuse`, and runs
+//! `labelfuse-bridge` (a binary of its own) without linking it.
 
 use std::process::ExitCode;
 

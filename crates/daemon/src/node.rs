@@ -155,16 +155,21 @@ pub fn claim(domain: &str, network: &str, role: &str) -> Result<Claim, NodeError
         .mode(0o600)
         .open(&path)
         .map_err(io_err)?;
-    // SAFETY: flock on a descriptor we own; LOCK_NB makes it return at once.
-    if unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&file), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-        let mut holder = String::new();
-        let _ = file.read_to_string(&mut holder);
-        return Err(NodeError::AlreadyRunning {
-            role: role.to_string(),
-            network: network.to_string(),
-            domain: domain.to_string(),
-            pid: holder.trim().to_string(),
-        });
+    // An exclusive lock that does not wait; the kernel drops it with the
+    // process, however it ends.
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let mut holder = String::new();
+            let _ = file.read_to_string(&mut holder);
+            return Err(NodeError::AlreadyRunning {
+                role: role.to_string(),
+                network: network.to_string(),
+                domain: domain.to_string(),
+                pid: holder.trim().to_string(),
+            });
+        }
+        Err(std::fs::TryLockError::Error(cause)) => return Err(io_err(cause)),
     }
     file.set_len(0).map_err(io_err)?;
     file.rewind().map_err(io_err)?;

@@ -69,6 +69,8 @@ pub enum ReplayError {
     },
     #[error("{file}: no estimates in the file")]
     Empty { file: String },
+    #[error("sensor {sensor} of {file} is not in this scenario")]
+    UnknownSensor { file: String, sensor: u32 },
 }
 
 impl Run {
@@ -151,9 +153,12 @@ impl Run {
 
     /// The run's scene from `scenario` over `scans` scans; every sensor of
     /// the run must be one of the scenario's.
-    pub fn scene_of(&self, name: &str, scenario: &Scenario, scans: u32) -> Result<Scene, String> {
-        if let Some(id) = self.sensors.iter().find(|&&id| scenario.sensor(id).is_none()) {
-            return Err(format!("sensor {id} of {name} is not in this scenario"));
+    pub fn scene_of(&self, name: &str, scenario: &Scenario, scans: u32) -> Result<Scene, ReplayError> {
+        if let Some(&sensor) = self.sensors.iter().find(|&&id| scenario.sensor(id).is_none()) {
+            return Err(ReplayError::UnknownSensor {
+                file: name.to_string(),
+                sensor,
+            });
         }
         Ok(Scene::of_scenario(
             name,

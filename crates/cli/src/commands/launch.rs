@@ -54,7 +54,7 @@ fn launch(
 ) -> Result<()> {
     let net = Network::load(config)?;
     net.scans_to_run(scans)?;
-    net.check_host(host.as_deref()).map_err(anyhow::Error::msg)?;
+    net.check_host(host.as_deref())?;
     let role = host.as_ref().map_or("launch".to_string(), |h| format!("launch-{h}"));
     let _claim = labelfuse_daemon::node::claim(&net.config.domain, &net.config.name, &role)?;
     let stop = Arc::new(AtomicBool::new(false));

@@ -28,7 +28,7 @@ pub fn run(args: Args) -> Result<()> {
 
 fn status(config: &Path, watch: bool, host: Option<&str>) -> Result<()> {
     let net = Network::load(config)?;
-    net.check_host(host).map_err(anyhow::Error::msg)?;
+    net.check_host(host)?;
     let mut watcher = labelfuse_daemon::status::Watcher::open(&net, host)?;
     // Every node publishes once a second: a little more hears each.
     let mut window = std::time::Duration::from_millis(1200);

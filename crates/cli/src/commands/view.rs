@@ -89,7 +89,7 @@ fn view(
     }
     let config = config.context("--config or --replay is required")?;
     let net = Network::load(config)?;
-    net.check_host(host).map_err(anyhow::Error::msg)?;
+    net.check_host(host)?;
     let cfg = &net.config;
     let scene = live::scene(&net);
     let hub = Arc::new(live::Hub::default());

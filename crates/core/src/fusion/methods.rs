@@ -62,7 +62,7 @@ pub enum Unmatched {
     Drop,
     /// Fused with the other side's counterpart: a Bernoulli at the existence
     /// floor with the track's own density. The default: with it, an added
-    /// sensor never makes the fusion worse (README, "More sensors never
+    /// sensor never makes the fusion worse (docs/results.md, "More sensors never
     /// hurt").
     #[default]
     Floor,

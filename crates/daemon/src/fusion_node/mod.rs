@@ -1,8 +1,9 @@
-//! `fusion-node`: the loop around the pure [`Scheduler`]. Its [`ports`]
-//! receive and check messages, the loop hands them to the scheduler with
-//! the time, [`fold`] fuses every scan the scheduler says is due
-//! ([`fuse_ready`]), the ports publish the consensus, and the [`sinks`]
-//! report it (the JSONL file of `--out`, the lagged consensus).
+//! `fusion-node`: the loop around the pure [`Scheduler`]. Its ports
+//! (`ports.rs`) receive and check messages, the loop hands them to the
+//! scheduler with the time, the fold (`fold.rs`) fuses every scan the
+//! scheduler says is due ([`fuse_ready`]), the ports publish the
+//! consensus, and the sinks (`sinks.rs`: [`JsonlWriter`],
+//! [`LaggedConsensus`]) report it.
 
 mod fold;
 mod inputs;

@@ -13,7 +13,7 @@ pub struct FusionOptions {
     pub scans: Option<u32>,
     /// Write every consensus as a JSON line (the `estimates.jsonl` format,
     /// method `gci-lsm`, plus contributors and sources; see
-    /// [`consensus_log`]).
+    /// [`labelfuse::io::consensus_log`]).
     pub out: Option<PathBuf>,
     /// A restart: append to `out` and resume after its last scan, with its
     /// consensus labels (instead of truncating it and starting at scan 0).

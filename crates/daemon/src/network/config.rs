@@ -1,6 +1,6 @@
 //! A network file as written: the nodes, who listens to whom, the pacing,
 //! deadlines, message bounds and hosts. Plain data with its defaults; the
-//! checks are in [`super::check`].
+//! checks are in `network/check.rs`.
 
 use std::path::PathBuf;
 

@@ -35,6 +35,14 @@ pub enum Carries {
     Statistics,
 }
 
+/// Where one service published on one host goes: the hosts that read it,
+/// whether a fusion node among them does, and what it carries.
+struct Route {
+    to: BTreeSet<String>,
+    to_fusion: bool,
+    carries: Carries,
+}
+
 /// Whether a node placed on `node_host` runs where `host` says: every node
 /// when `host` is None (one host, or all of them), else those placed there.
 pub fn runs_on(node_host: Option<&str>, host: Option<&str>) -> bool {
@@ -112,16 +120,19 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
     if cfg.hosts.is_empty() {
         return Vec::new();
     }
-    let mut out: BTreeMap<(String, String), (BTreeSet<String>, bool, Carries)> = BTreeMap::new();
+    // Per (service, host it is published on): where it goes.
+    let mut out: BTreeMap<(String, String), Route> = BTreeMap::new();
     let mut add = |service: String, from: Option<&str>, to: Option<&str>, to_fusion: bool, carries: Carries| {
         if let (Some(from), Some(to)) = (from, to)
             && from != to
         {
-            let entry = out
-                .entry((service, from.to_owned()))
-                .or_insert_with(|| (BTreeSet::new(), false, carries));
-            entry.0.insert(to.to_owned());
-            entry.1 |= to_fusion;
+            let route = out.entry((service, from.to_owned())).or_insert_with(|| Route {
+                to: BTreeSet::new(),
+                to_fusion: false,
+                carries,
+            });
+            route.to.insert(to.to_owned());
+            route.to_fusion |= to_fusion;
         }
     };
     let net = &cfg.name;
@@ -178,7 +189,7 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
         }
     }
     out.into_iter()
-        .map(|((service, from), (to, to_fusion, carries))| Crossing {
+        .map(|((service, from), Route { to, to_fusion, carries })| Crossing {
             service,
             from,
             to,

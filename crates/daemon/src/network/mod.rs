@@ -1,6 +1,6 @@
 //! Network files: which sensor and fusion processes run, who listens to
 //! whom, the pacing, deadlines and message bounds ([`config`]), their
-//! checks ([`check`]), and placement over several hosts ([`hosts`]).
+//! checks (`check.rs`), and placement over several hosts ([`hosts`]).
 //! [`Network`] is a file read, checked and with its scenario and key loaded.
 
 mod check;
@@ -22,6 +22,27 @@ use labelfuse::io::config::{
 use labelfuse::types::Source;
 
 use crate::wire::AuthKey;
+
+/// A command's `--host` that does not fit the network.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HostError {
+    #[error("{}: no host {host:?} (its hosts: {})", .file.display(), list_or_none(.hosts))]
+    Unknown {
+        file: PathBuf,
+        host: String,
+        hosts: Vec<String>,
+    },
+    #[error("{}: the network is split over hosts ({}): give --host NAME, the host this runs on", .file.display(), .hosts.join(", "))]
+    Missing { file: PathBuf, hosts: Vec<String> },
+}
+
+fn list_or_none(hosts: &[String]) -> String {
+    if hosts.is_empty() {
+        "none: it runs on one host".into()
+    } else {
+        hosts.join(", ")
+    }
+}
 
 /// A validated network with its scenario (and key) loaded.
 #[derive(Clone, Debug)]
@@ -196,22 +217,16 @@ impl Network {
 
     /// Checks the `--host` of a command: it names one of the network's
     /// hosts, and is given when the network is split over hosts.
-    pub fn check_host(&self, host: Option<&str>) -> Result<(), String> {
-        let names: Vec<&str> = self.config.hosts.iter().map(|x| x.name.as_str()).collect();
-        let file = self.file.display();
+    pub fn check_host(&self, host: Option<&str>) -> Result<(), HostError> {
+        let hosts: Vec<String> = self.config.hosts.iter().map(|x| x.name.clone()).collect();
+        let file = self.file.clone();
         match host {
-            Some(h) if !names.contains(&h) => Err(format!(
-                "{file}: no host {h:?} (its hosts: {})",
-                if names.is_empty() {
-                    "none: it runs on one host".into()
-                } else {
-                    names.join(", ")
-                }
-            )),
-            None if !names.is_empty() => Err(format!(
-                "{file}: the network is split over hosts ({}): give --host NAME, the host this runs on",
-                names.join(", ")
-            )),
+            Some(h) if !hosts.iter().any(|n| n == h) => Err(HostError::Unknown {
+                file,
+                host: h.to_string(),
+                hosts,
+            }),
+            None if !hosts.is_empty() => Err(HostError::Missing { file, hosts }),
             _ => Ok(()),
         }
     }

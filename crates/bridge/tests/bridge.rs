@@ -6,21 +6,14 @@
 
 use std::process::{Command, Output};
 
+use labelfuse_testkit::assert_refused;
+
 fn bridge(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_labelfuse-bridge"))
         .args(args)
         .env("RUST_LOG", "warn")
         .output()
         .unwrap()
-}
-
-fn refused(o: &Output, needles: &[&str]) {
-    let text = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "accepted: {text}");
-    assert!(!text.contains("panicked"), "{text}");
-    for n in needles {
-        assert!(text.contains(n), "no `{n}` in: {text}");
-    }
 }
 
 #[test]
@@ -36,18 +29,18 @@ fn its_help_says_what_it_carries() {
 
 #[test]
 fn a_missing_file_or_an_unknown_host_is_named() {
-    refused(
+    assert_refused(
         &bridge(&["--config", "no/such/net.toml", "--host", "A"]),
         &["no/such/net.toml"],
     );
     let split = labelfuse_testkit::bundled("config/networks/scenario2-hosts.toml");
-    refused(
+    assert_refused(
         &bridge(&["--config", split.to_str().unwrap(), "--host", "nowhere"]),
         &["no host \"nowhere\"", "mast", "cabinet"],
     );
     // A network on one host has nothing to bridge.
     let single = labelfuse_testkit::bundled("config/networks/scenario2.toml");
-    refused(
+    assert_refused(
         &bridge(&["--config", single.to_str().unwrap(), "--host", "A"]),
         &["no host \"A\"", "it runs on one host"],
     );

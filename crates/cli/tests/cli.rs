@@ -5,6 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use labelfuse_testkit::{assert_refused, output_text as text};
+
 const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
 
 fn labelfuse(args: &[&str]) -> Output {
@@ -19,29 +21,12 @@ fn bundled(name: &str) -> PathBuf {
     labelfuse_testkit::bundled("config/scenarios").join(name)
 }
 
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
 /// Writes the bundled scenario 2 with `edit` applied to its text.
 fn edited_config(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
     let base = std::fs::read_to_string(bundled("scenario2.toml")).unwrap();
     let path = dir.join("edited.toml");
     std::fs::write(&path, edit(base)).unwrap();
     path
-}
-
-fn assert_refused(o: &Output, needles: &[&str]) {
-    let t = text(o);
-    assert!(!o.status.success(), "accepted: {t}");
-    assert!(!t.contains("panicked"), "panicked: {t}");
-    for n in needles {
-        assert!(t.contains(n), "missing `{n}` in: {t}");
-    }
 }
 
 #[test]

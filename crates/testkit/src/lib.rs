@@ -9,6 +9,7 @@ pub mod netns;
 pub mod posteriors;
 
 use std::path::{Path, PathBuf};
+use std::process::Output;
 
 /// The repository's root (where `config/` is).
 pub fn repo_root() -> &'static Path {
@@ -87,4 +88,24 @@ pub fn contributors(line: &serde_json::Value) -> Vec<String> {
         .iter()
         .map(|c| c.as_str().unwrap().to_string())
         .collect()
+}
+
+/// A process's stdout then stderr, as text.
+pub fn output_text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// A command refused what it was given: it failed, without a panic, and
+/// its output names every one of `needles`.
+pub fn assert_refused(o: &Output, needles: &[&str]) {
+    let t = output_text(o);
+    assert!(!o.status.success(), "accepted: {t}");
+    assert!(!t.contains("panicked"), "panicked: {t}");
+    for n in needles {
+        assert!(t.contains(n), "missing `{n}` in: {t}");
+    }
 }

@@ -25,6 +25,30 @@ use labelfuse::io::report;
 /// The methods `simulate` and `track` run unless told otherwise.
 pub const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
 
+/// What `simulate` and `track` share: the methods, where the outputs go,
+/// the lag and the threads.
+#[derive(clap::Args)]
+pub struct EvaluationArgs {
+    /// Comma-separated methods: local (sensor 1's LMB), local-phd
+    /// (sensor 1's GM-PHD), gci-lsm (label-space matching, the paper's
+    /// method), gci-lmb (label-wise GCI), gci-gmb (K best fusion maps),
+    /// gci-phd (GCI of GM-PHDs).
+    #[arg(long, default_value = DEFAULT_METHODS)]
+    methods: String,
+    /// Output directory.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Also report every labeled method's fixed-lag estimates: scan k
+    /// reported after scan k + L (default: the scenario's
+    /// `estimate.lag`; 0: none). Figures of both are written.
+    #[arg(long)]
+    lag: Option<usize>,
+    /// Worker threads for the runs and methods (default: one per core).
+    /// Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
 /// Sizes the global thread pool of `--threads`.
 fn threads(n: Option<usize>) -> Result<()> {
     let Some(n) = n else { return Ok(()) };

@@ -8,7 +8,7 @@ use anyhow::{Result, bail};
 use labelfuse::eval;
 use labelfuse::io::report;
 
-use super::{DEFAULT_METHODS, finish, load, parse_methods, progress, threads};
+use super::{EvaluationArgs, finish, load, parse_methods, progress, threads};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -21,29 +21,14 @@ pub struct Args {
     /// Scenario seed (default: the scenario's `seed`).
     #[arg(long)]
     seed: Option<u64>,
-    /// Comma-separated methods: local (sensor 1's LMB), local-phd
-    /// (sensor 1's GM-PHD), gci-lsm (label-space matching, the paper's
-    /// method), gci-lmb (label-wise GCI), gci-gmb (K best fusion maps),
-    /// gci-phd (GCI of GM-PHDs).
-    #[arg(long, default_value = DEFAULT_METHODS)]
-    methods: String,
-    /// Output directory.
-    #[arg(long, default_value = "out")]
-    out: PathBuf,
-    /// Also report every labeled method's fixed-lag estimates: scan k
-    /// reported after scan k + L (default: the scenario's
-    /// `estimate.lag`; 0: none). Figures of both are written.
-    #[arg(long)]
-    lag: Option<usize>,
-    /// Worker threads for the runs and methods (default: one per core).
-    /// Results do not depend on it.
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    evaluation: EvaluationArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    threads(args.threads)?;
-    simulate(&args.config, args.runs, args.seed, args.lag, &args.methods, &args.out)
+    let e = &args.evaluation;
+    threads(e.threads)?;
+    simulate(&args.config, args.runs, args.seed, e.lag, &e.methods, &e.out)
 }
 
 fn simulate(

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use labelfuse::eval;
 use labelfuse::io::{recording, report};
 
-use super::{DEFAULT_METHODS, finish, load, parse_methods, threads};
+use super::{EvaluationArgs, finish, load, parse_methods, threads};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -20,26 +20,14 @@ pub struct Args {
     /// Measurements CSV (docs/formats.md).
     #[arg(long)]
     measurements: PathBuf,
-    /// Comma-separated methods, as for `simulate`.
-    #[arg(long, default_value = DEFAULT_METHODS)]
-    methods: String,
-    /// Output directory.
-    #[arg(long, default_value = "out")]
-    out: PathBuf,
-    /// Also report every labeled method's fixed-lag estimates: scan k
-    /// reported after scan k + L (default: the scenario's
-    /// `estimate.lag`; 0: none). Figures of both are written.
-    #[arg(long)]
-    lag: Option<usize>,
-    /// Worker threads for the runs and methods (default: one per core).
-    /// Results do not depend on it.
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    evaluation: EvaluationArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    threads(args.threads)?;
-    track(&args.config, &args.measurements, args.lag, &args.methods, &args.out)
+    let e = &args.evaluation;
+    threads(e.threads)?;
+    track(&args.config, &args.measurements, e.lag, &e.methods, &e.out)
 }
 
 fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: &str, out: &Path) -> Result<()> {

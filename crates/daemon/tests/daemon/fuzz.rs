@@ -283,17 +283,21 @@ fn refusal_is_located(result: Result<(), labelfuse::io::config::ConfigError>, ke
     }
 }
 
-/// Mutations of the bundled scenario files, one value at a time: every
-/// refusal names its key path, most name the key mutated (so the fuzzing
-/// reaches the value checks rather than stopping at the parser), and none
-/// panics.
-#[test]
-fn mutated_scenario_files_are_refused_at_their_key() {
+/// Every bundled file of `dir` in `files` mutated `cases()` times (seeded
+/// by `seed`) and given to `read`: how many mutants were refused, and how
+/// many of those refusals name the key mutated.
+fn mutants_refused(
+    dir: &str,
+    files: &[&str],
+    seed: u64,
+    read: impl Fn(&str, &Path) -> Result<(), labelfuse::io::config::ConfigError>,
+) -> (usize, usize) {
     use rand::{RngExt, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let (mut refused, mut at_key) = (0, 0);
-    for file in ["scenario2.toml", "scenario1-pbp.toml", "vo-benchmark.toml"] {
-        let text = std::fs::read_to_string(labelfuse_testkit::bundled(&format!("config/scenarios/{file}"))).unwrap();
+    for file in files {
+        let path = labelfuse_testkit::bundled(&format!("{dir}/{file}"));
+        let text = std::fs::read_to_string(&path).unwrap();
         for _ in 0..cases() {
             let choice = (
                 rng.random::<u32>() as usize,
@@ -301,16 +305,28 @@ fn mutated_scenario_files_are_refused_at_their_key() {
                 rng.random_bool(0.1),
             );
             let (mutant, key) = mutate(&text, choice);
-            let result = parse_scenario(&mutant, Path::new("fuzz.toml")).map(|_| ());
-            let refusal = result.is_err();
+            let result = read(&mutant, &path);
+            refused += usize::from(result.is_err());
             at_key += usize::from(refusal_is_located(result, &key, &mutant));
-            refused += usize::from(refusal);
         }
     }
     eprintln!(
-        "{refused} of {} mutants refused, {at_key} at the mutated key",
-        3 * cases()
+        "{dir}: {refused} of {} mutants refused, {at_key} at the mutated key",
+        files.len() * cases() as usize
     );
+    (refused, at_key)
+}
+
+/// Mutations of the bundled scenario files, one value at a time: every
+/// refusal names its key path, most name the key mutated (so the fuzzing
+/// reaches the value checks rather than stopping at the parser), and none
+/// panics.
+#[test]
+fn mutated_scenario_files_are_refused_at_their_key() {
+    let files = ["scenario2.toml", "scenario1-pbp.toml", "vo-benchmark.toml"];
+    let (refused, at_key) = mutants_refused("config/scenarios", &files, 7, |text, _| {
+        parse_scenario(text, Path::new("fuzz.toml")).map(|_| ())
+    });
     assert!(refused > 0);
     assert!(
         at_key * 10 >= refused * 8,
@@ -321,34 +337,15 @@ fn mutated_scenario_files_are_refused_at_their_key() {
 /// The same for the bundled network files.
 #[test]
 fn mutated_network_files_are_refused_at_their_key() {
-    use rand::{RngExt, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
-    let (mut refused, mut at_key) = (0, 0);
-    for file in [
+    let files = [
         "scenario2.toml",
         "scenario2-chain.toml",
         "scenario2-hosts.toml",
         "scenario2-service.toml",
-    ] {
-        let path = labelfuse_testkit::bundled(&format!("config/networks/{file}"));
-        let text = std::fs::read_to_string(&path).unwrap();
-        for _ in 0..cases() {
-            let choice = (
-                rng.random::<u32>() as usize,
-                rng.random::<u32>() as usize,
-                rng.random_bool(0.1),
-            );
-            let (mutant, key) = mutate(&text, choice);
-            let result = Network::from_toml(&mutant, &path).map(|_| ());
-            let refusal = result.is_err();
-            at_key += usize::from(refusal_is_located(result, &key, &mutant));
-            refused += usize::from(refusal);
-        }
-    }
-    eprintln!(
-        "{refused} of {} mutants refused, {at_key} at the mutated key",
-        4 * cases()
-    );
+    ];
+    let (refused, at_key) = mutants_refused("config/networks", &files, 8, |text, path| {
+        Network::from_toml(text, path).map(|_| ())
+    });
     assert!(refused > 0);
     assert!(
         at_key * 10 >= refused * 8,

@@ -328,13 +328,15 @@ impl<'a> SensorNode<'a> {
     /// The report of a node that ran every scan, once its subscribers are
     /// gone (at most a minute).
     fn completed(self) -> SensorReport {
+        // Bound in this order, dropped in the reverse: the ports, then
+        // their node, then the claim.
         let Self {
-            mut report,
-            mut stats,
-            outlet,
-            scans_from,
-            node,
             _claim,
+            node,
+            scans_from,
+            outlet,
+            mut stats,
+            mut report,
             ..
         } = self;
         drop(scans_from);

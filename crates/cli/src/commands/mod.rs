@@ -136,7 +136,7 @@ pub fn beside_me(exe: &str, package: &str) -> Result<PathBuf> {
     let path = my_dir()?.join(exe);
     if !path.is_file() {
         bail!(
-            "{exe} not found in {} (launch starts it as a process): build it with `cargo build --release {package}`",
+            "{exe} not found in {} (it runs as a process of its own, found beside labelfuse): build it with `cargo build --release {package}`",
             path.parent().unwrap_or(Path::new(".")).display()
         );
     }

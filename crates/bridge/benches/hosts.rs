@@ -1,8 +1,8 @@
-//! One-way latency of a posterior between two hosts (feature `hosts`):
+//! One-way latency of a posterior between two hosts (`labelfuse-bridge`):
 //! from the sensor's send on host A to the message checked in a
 //! subscriber's hands on host B, through both hosts' bridges and Zenoh
 //! over TCP. The hosts are two network namespaces joined by a veth pair,
-//! each with its own /dev/shm and iceoryx2 directory, as in `tests/hosts.rs`.
+//! each with its own /dev/shm and iceoryx2 directory, as in `crates/cli/tests/hosts.rs`.
 //!
 //! Two sizes: scenario 2's posterior (4.7 KB) and a synthetic one of about
 //! 1 MB. One message every 20 ms (4.7 KB) or 50 ms (1 MB), far longer than
@@ -14,7 +14,7 @@
 //! slower from an idle CPU than from a busy one.
 //!
 //! Needs root and `ip netns`; otherwise it says why and exits. Run with
-//! `cargo bench --bench hosts`; `-- --quick` sends fewer
+//! `cargo bench -p labelfuse-bridge --bench hosts`; `-- --quick` sends fewer
 //! messages, `-- --period-ms N` spaces the 4.7 KB messages N ms apart, and
 //! `LABELFUSE_BRIDGE=path` measures another build's `labelfuse-bridge`.
 #![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion

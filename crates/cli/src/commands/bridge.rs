@@ -1,9 +1,9 @@
 //! Carry the services that cross from this host to the others of a split
-//! network over Zenoh (started by `launch --host`; needs the `hosts`
-//! feature, on by default).
+//! network over Zenoh (`launch --host` starts it).
 //!
 //! The bridge is its own binary, `labelfuse-bridge`, so that `labelfuse`
-//! does not link Zenoh: this command runs the one beside it.
+//! does not link Zenoh: this command replaces itself with the one beside
+//! it (which ignores SIGPIPE, as a process writing to sockets must).
 
 use std::os::unix::process::CommandExt;
 use std::path::PathBuf;

@@ -33,6 +33,12 @@ fn epoch_after_link() -> String {
     (now + Duration::from_secs(4)).as_millis().to_string()
 }
 
+/// An unpaced split network: its first scan starts as soon as the local
+/// sensors publish, and a remote input's first message comes only once the
+/// bridges have linked (which took over 2 s once on a loaded machine). The
+/// deadline covers that; every later scan is in long before it.
+const UNPACED: &str = "scan_period_ms = 0\ndeadline_ms = 10000";
+
 /// Two network namespaces joined by a veth pair, removed on drop.
 struct Hosts {
     a: String,
@@ -263,7 +269,8 @@ fn a_network_split_over_two_hosts_fuses_as_on_one() {
     let hosts = hosts_or_skip!(0);
     let dir = tempfile::tempdir().unwrap();
     key_file(dir.path(), 7);
-    let keys = "scan_period_ms = 0\ndeadline_ms = 2000\nscan_window = 16\nauth_key_file = \"network.key\"";
+    let keys = format!("{UNPACED}\nscan_window = 16\nauth_key_file = \"network.key\"");
+    let keys = keys.as_str();
     let net = split_network(dir.path(), &hosts, keys);
     let network = Network::load(&net).unwrap();
     let t0 = Instant::now();
@@ -413,7 +420,7 @@ fn a_chain_split_over_two_hosts_fuses_as_on_one() {
     let hosts = hosts_or_skip!(6);
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let net = split_network(d, &hosts, "scan_period_ms = 0\ndeadline_ms = 2000");
+    let net = split_network(d, &hosts, UNPACED);
     let split = std::fs::read_to_string(&net).unwrap().replace(
         "[[fusion]]\nid = \"center\"\nsensors = [1, 2, 3]\nhost = \"B\"\n",
         "[[fusion]]\nid = \"left\"\nsensors = [1, 2]\nhost = \"A\"\n\n\
@@ -613,11 +620,11 @@ fn encrypted_link(hosts: &Hosts, protocol: &str, paced: bool) -> Option<(Vec<ser
     )
     .unwrap();
     let keys = if paced {
-        "scan_period_ms = 100\ndeadline_ms = 60\nscans = 20"
+        "scan_period_ms = 100\ndeadline_ms = 60\nscans = 20".to_string()
     } else {
-        "scan_period_ms = 0\ndeadline_ms = 2000\nscans = 20"
+        format!("{UNPACED}\nscans = 20")
     };
-    let net = split_network(d, hosts, keys);
+    let net = split_network(d, hosts, &keys);
     let text_tls = std::fs::read_to_string(&net)
         .unwrap()
         .replace("tcp/", protocol)

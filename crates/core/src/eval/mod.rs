@@ -12,4 +12,4 @@ pub mod sim;
 pub use methods::{EvalError, Method, MethodListError, RunOutput, fusion_weights, run_methods};
 pub use montecarlo::{Evaluation, MethodSummary, Scores, Spread, evaluate, evaluate_recorded, quantile, score};
 pub use scenario::{Scenario, Sensor};
-pub use sim::{generate_truth, simulate_run, simulate_sensor_run};
+pub use sim::{generate_truth, simulate_run, simulate_sensor, simulate_sensor_run};

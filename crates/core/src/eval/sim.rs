@@ -11,7 +11,10 @@ use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Poisson};
 
-use crate::models::{MotionModel, SensorModel};
+use std::f64::consts::PI;
+
+use crate::models::{FieldOfView, MeasurementKind, MotionModel, SensorModel};
+use crate::numerics::kalman::wrap_angle;
 /// Where it was first defined; it is plain data, in [`crate::types`].
 pub use crate::types::TargetSpec;
 use crate::types::{Measurement, Origin, RunData, ScanReports, State, Truth, TruthPoint};
@@ -53,11 +56,16 @@ pub fn generate_truth(targets: &[TargetSpec], scans: u32, motion: &MotionModel) 
 }
 
 /// Reports of one sensor at every scan of `truth`: each present target is
-/// detected with probability P_D and measured with noise `N(0, R)`; a
-/// Poisson(λc) number of clutter reports is spread uniformly over the region;
-/// the reports of a scan are shuffled, as a real sensor does not sort them by
-/// origin. `R` must be diagonal (the paper's `σε² I₂`).
+/// detected with probability P_D(x) and measured with noise `N(0, R)`; a
+/// Poisson(λc) number of clutter reports is spread uniformly over the region
+/// (or as [`SensorModel::clutter_density`] says under a field of view or
+/// for a range–bearing sensor); the reports of a scan are shuffled, as a
+/// real sensor does not sort them by origin. `R` must be diagonal (the
+/// paper's `σε² I₂`, or `diag(σr², σθ²)`).
 pub fn simulate_sensor(truth: &Truth, sensor: &SensorModel, rng: &mut impl Rng) -> Vec<ScanReports> {
+    if sensor.kind != MeasurementKind::Position || sensor.field_of_view.is_some() {
+        return simulate_general(truth, sensor, rng);
+    }
     let noise = [sensor.r[(0, 0)].sqrt(), sensor.r[(1, 1)].sqrt()]
         .map(|s| Normal::new(0.0, s).expect("a standard deviation is finite and non-negative"));
     let clutter =
@@ -87,6 +95,80 @@ pub fn simulate_sensor(truth: &Truth, sensor: &SensorModel, rng: &mut impl Rng) 
             ScanReports { measurements, origins }
         })
         .collect()
+}
+
+/// [`simulate_sensor`] for every sensor but the paper's: a range and bearing
+/// (bearing wrapped to (−π, π]) or a position, detected only inside the
+/// field of view, clutter drawn from κ(z).
+fn simulate_general(truth: &Truth, sensor: &SensorModel, rng: &mut impl Rng) -> Vec<ScanReports> {
+    let noise = [sensor.r[(0, 0)].sqrt(), sensor.r[(1, 1)].sqrt()]
+        .map(|s| Normal::new(0.0, s).expect("a standard deviation is finite and non-negative"));
+    let clutter =
+        (sensor.clutter_rate > 0.0).then(|| Poisson::new(sensor.clutter_rate).expect("a positive clutter rate"));
+    let bearing = sensor.kind == MeasurementKind::RangeBearing;
+    truth
+        .scans
+        .iter()
+        .map(|targets| {
+            let mut reports: Vec<(Measurement, Origin)> = Vec::new();
+            for t in targets {
+                if rng.random::<f64>() < sensor.detection_probability_at(&t.state) {
+                    let mut z = sensor.measure(&t.state) + Measurement::new(noise[0].sample(rng), noise[1].sample(rng));
+                    if bearing {
+                        z.y = wrap_angle(z.y);
+                    }
+                    reports.push((z, Origin::Target(t.id)));
+                }
+            }
+            let n_clutter = clutter.map_or(0, |c| c.sample(rng) as usize);
+            for _ in 0..n_clutter {
+                reports.push((draw_clutter(sensor, rng), Origin::Clutter));
+            }
+            reports.shuffle(rng);
+            let (measurements, origins) = reports.into_iter().unzip();
+            ScanReports { measurements, origins }
+        })
+        .collect()
+}
+
+/// One clutter report from κ(z): uniform in range and bearing over a field of
+/// view (range–bearing), uniform in area over it (position: the range's
+/// density ∝ ρ), or uniform over the region in the plane.
+fn draw_clutter(sensor: &SensorModel, rng: &mut impl Rng) -> Measurement {
+    match (sensor.kind, sensor.field_of_view) {
+        (MeasurementKind::RangeBearing, Some(f)) => {
+            let range = rng.random_range(f.min_range..=f.max_range);
+            Measurement::new(range, draw_bearing(&f, rng))
+        }
+        (MeasurementKind::Position, Some(f)) => {
+            let (lo, hi) = (f.min_range.powi(2), f.max_range.powi(2));
+            let range = rng.random_range(lo..=hi).sqrt();
+            let bearing = draw_bearing(&f, rng);
+            Measurement::new(sensor.origin[0] + range * bearing.cos(), sensor.origin[1] + range * bearing.sin())
+        }
+        (_, None) => {
+            let region = sensor.region;
+            let p = Measurement::new(
+                rng.random_range(region.x[0]..=region.x[1]),
+                rng.random_range(region.y[0]..=region.y[1]),
+            );
+            match sensor.kind {
+                MeasurementKind::Position => p,
+                MeasurementKind::RangeBearing => {
+                    let (dx, dy) = (p.x - sensor.origin[0], p.y - sensor.origin[1]);
+                    Measurement::new(dx.hypot(dy), dy.atan2(dx))
+                }
+            }
+        }
+    }
+}
+
+/// A bearing uniform over a field of view, wrapped to (−π, π].
+fn draw_bearing(f: &FieldOfView, rng: &mut impl Rng) -> f64 {
+    if f.half_angle >= PI {
+        return wrap_angle(rng.random_range(-PI..=PI));
+    }
+    wrap_angle(f.orientation + rng.random_range(-f.half_angle..=f.half_angle))
 }
 
 /// Simulates run `run` of a scenario: the truth and every sensor's reports.

@@ -68,18 +68,24 @@ impl PhdFilter {
         predicted.components.iter_mut().for_each(|c| c.weight *= ps);
         predicted.components.append(&mut self.proposed_births);
 
-        let pd = self.sensor.detection_probability;
-        let kappa = self.sensor.clutter_intensity();
+        let sensor = &self.sensor;
+        // P_D(m_c) per component: the scalar P_D without a field of view.
+        let pd: Vec<f64> = predicted
+            .components
+            .iter()
+            .map(|c| sensor.detection_probability_at(&c.mean))
+            .collect();
         let terms: Vec<UpdateTerms<4, 2>> = predicted
             .components
             .iter()
-            .map(|c| UpdateTerms::new(&c.mean, &c.cov, &self.sensor.h, &self.sensor.r))
-            .collect::<Result<_, _>>()?;
+            .map(|c| Ok(sensor.complete(sensor.innovation(&c.mean, &c.cov)?, &c.mean, &c.cov)))
+            .collect::<Result<_, NumericError>>()?;
 
         let mut updated: Vec<Component<4>> = predicted
             .components
             .iter()
-            .map(|c| Component::new((1.0 - pd) * c.weight, c.mean, c.cov))
+            .zip(&pd)
+            .map(|(c, pd)| Component::new((1.0 - pd) * c.weight, c.mean, c.cov))
             .collect();
         let mut assigned = Vec::with_capacity(measurements.len());
         for z in measurements {
@@ -87,13 +93,14 @@ impl PhdFilter {
                 .components
                 .iter()
                 .zip(&terms)
-                .map(|(c, t)| {
+                .zip(&pd)
+                .map(|((c, t), pd)| {
                     let (ll, _) = t.log_likelihood(z);
                     Component::new(pd * c.weight * ll.exp(), t.updated_mean(z), t.cov)
                 })
                 .collect();
             let explained: f64 = detections.iter().map(|c| c.weight).sum();
-            let norm = kappa + explained;
+            let norm = sensor.clutter_density(z) + explained;
             assigned.push((explained / norm).min(1.0));
             updated.extend(detections.into_iter().map(|mut c| {
                 c.weight /= norm;
@@ -110,7 +117,7 @@ impl PhdFilter {
             .zip(birth.existence(&assigned))
             .filter(|(_, w)| *w > 0.0)
             .map(|(z, w)| {
-                let (mean, cov) = birth.density(z);
+                let (mean, cov) = self.sensor.birth_density(birth, z);
                 let (mean, cov) = predict(&mean, &cov, &self.motion.f, &self.motion.q);
                 Component::new(w, mean, cov)
             })

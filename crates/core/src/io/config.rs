@@ -16,7 +16,7 @@ use crate::eval::{Scenario, Sensor};
 use crate::filter::lag::EstimateParams;
 use crate::filter::{LmbParams, PhdParams};
 use crate::fusion::{FusionParams, WeightRule};
-use crate::models::{AdaptiveBirth, BirthKind, BirthModel, MotionModel, Region, SensorModel};
+use crate::models::{AdaptiveBirth, BirthKind, BirthModel, FieldOfView, MeasurementKind, MotionModel, Region, SensorModel};
 use crate::numerics::gaussian::GmParams;
 use crate::types::TargetSpec;
 
@@ -50,8 +50,15 @@ pub struct SensorParams {
     pub detection_probability: f64,
     /// σε, the measurement noise standard deviation per axis (m).
     pub noise_std: f64,
-    /// λc, the mean number of clutter reports per scan.
+    /// λc, the mean number of clutter reports per scan (over the field of
+    /// view, when the sensor has one).
     pub clutter_rate: f64,
+    /// What the sensors measure: `position` (the paper's) or `range_bearing`.
+    pub model: MeasurementKind,
+    /// σr, a range–bearing sensor's range noise standard deviation (m).
+    pub range_std: f64,
+    /// σθ, its bearing noise standard deviation (rad).
+    pub bearing_std: f64,
 }
 
 impl Default for SensorParams {
@@ -60,6 +67,9 @@ impl Default for SensorParams {
             detection_probability: 0.99,
             noise_std: 1.4,
             clutter_rate: 10.0,
+            model: MeasurementKind::Position,
+            range_std: 10.0,
+            bearing_std: 0.01,
         }
     }
 }
@@ -70,12 +80,19 @@ impl Default for SensorParams {
 pub struct SensorEntry {
     /// Sensor id (from 1); also part of the sensor's random stream.
     pub id: u32,
-    /// Sensor position `[x, y]` (m), for plots only: the model is linear.
+    /// Sensor position `[x, y]` (m): the origin of a range–bearing
+    /// sensor's reports and of a field of view (required by both); drawn on
+    /// plots.
     #[serde(default)]
     pub position: Option<[f64; 2]>,
     pub detection_probability: Option<f64>,
     pub noise_std: Option<f64>,
     pub clutter_rate: Option<f64>,
+    pub model: Option<MeasurementKind>,
+    pub range_std: Option<f64>,
+    pub bearing_std: Option<f64>,
+    /// Where the sensor detects; none: the whole region.
+    pub field_of_view: Option<FieldOfView>,
 }
 
 /// A scenario file, as written.
@@ -561,6 +578,44 @@ impl ScenarioConfig {
             if let Some(pos) = s.position {
                 c.finite(&format!("{p}.position"), &pos);
             }
+            self.check_sensor_model(c, &p, s);
+        }
+    }
+
+    /// The keys of a range–bearing sensor and of a field of view.
+    fn check_sensor_model(&self, c: &mut Checker, p: &str, s: &SensorEntry) {
+        let kind = s.model.unwrap_or(self.sensor.model);
+        if let Some(v) = s.range_std {
+            c.positive(&format!("{p}.range_std"), v);
+        }
+        if let Some(v) = s.bearing_std {
+            c.positive(&format!("{p}.bearing_std"), v);
+        }
+        let needs_position = kind == MeasurementKind::RangeBearing || s.field_of_view.is_some();
+        if needs_position && s.position.is_none() {
+            let why = if kind == MeasurementKind::RangeBearing {
+                "a range_bearing sensor"
+            } else {
+                "a sensor with a field_of_view"
+            };
+            c.fail(format!("{p}.position"), format!("{why} needs its position [x, y] (m)"));
+        }
+        if let Some(f) = &s.field_of_view {
+            let fp = format!("{p}.field_of_view");
+            c.non_negative(&format!("{fp}.min_range"), f.min_range);
+            if !(f.max_range.is_finite() && f.max_range > f.min_range) {
+                c.fail(
+                    format!("{fp}.max_range"),
+                    format!("expected a range above min_range ({}), found {}", f.min_range, f.max_range),
+                );
+            }
+            c.finite(&format!("{fp}.orientation"), &[f.orientation]);
+            if !(f.half_angle > 0.0 && f.half_angle <= std::f64::consts::PI) {
+                c.fail(
+                    format!("{fp}.half_angle"),
+                    format!("expected an angle in (0, π] rad (π: all around), found {}", f.half_angle),
+                );
+            }
         }
     }
 
@@ -642,6 +697,35 @@ fn check_mixture(c: &mut Checker, path: &str, m: &GmParams) {
 }
 
 impl ScenarioConfig {
+    /// A sensor's model: its keys, else `[sensor]`'s (checked already).
+    fn sensor_model(&self, s: &SensorEntry) -> Sensor {
+        let d = &self.sensor;
+        let pd = s.detection_probability.unwrap_or(d.detection_probability);
+        let clutter = s.clutter_rate.unwrap_or(d.clutter_rate);
+        let mut model = match s.model.unwrap_or(d.model) {
+            MeasurementKind::Position => {
+                SensorModel::position(s.noise_std.unwrap_or(d.noise_std), pd, clutter, self.region)
+            }
+            MeasurementKind::RangeBearing => SensorModel::range_bearing(
+                s.position.unwrap_or_default(),
+                (s.range_std.unwrap_or(d.range_std), s.bearing_std.unwrap_or(d.bearing_std)),
+                pd,
+                clutter,
+                self.region,
+            ),
+        };
+        if let Some(p) = s.position {
+            model.origin = p;
+        }
+        model.field_of_view = s.field_of_view;
+        model.nonlinear = self.filter.nonlinear;
+        Sensor {
+            id: s.id,
+            position: s.position,
+            model,
+        }
+    }
+
     /// Validates the values and builds the models (`file` names it in errors).
     pub fn build(self, file: &Path) -> Result<Scenario, ConfigError> {
         let problems = self.check();
@@ -653,21 +737,7 @@ impl ScenarioConfig {
         }
         let m = &self.motion;
         let motion = MotionModel::constant_velocity(m.period, m.acceleration_std, m.survival_probability);
-        let d = &self.sensor;
-        let sensors = self
-            .sensors
-            .iter()
-            .map(|s| Sensor {
-                id: s.id,
-                position: s.position,
-                model: SensorModel::position(
-                    s.noise_std.unwrap_or(d.noise_std),
-                    s.detection_probability.unwrap_or(d.detection_probability),
-                    s.clutter_rate.unwrap_or(d.clutter_rate),
-                    self.region,
-                ),
-            })
-            .collect();
+        let sensors = self.sensors.iter().map(|s| self.sensor_model(s)).collect();
         Ok(Scenario {
             name: self.name,
             scans: self.scans,

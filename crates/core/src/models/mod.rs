@@ -1,5 +1,6 @@
 //! The models of the world the filters assume: constant-velocity motion
-//! with survival, the position sensor with clutter over a region, and the
+//! with survival, the position and range–bearing sensors with their fields
+//! of view and clutter, and the
 //! birth models. Uses [`crate::numerics`] and [`crate::types`].
 
 pub mod birth;
@@ -8,4 +9,4 @@ pub mod sensor;
 
 pub use birth::{AdaptiveBirth, BirthKind, BirthLocation, BirthModel};
 pub use motion::MotionModel;
-pub use sensor::{Region, SensorModel};
+pub use sensor::{FieldOfView, MeasurementKind, Nonlinear, Region, SensorModel};

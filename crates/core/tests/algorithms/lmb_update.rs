@@ -436,7 +436,7 @@ fn marginals_match_brute_force() {
         let (tracks, z, sensor) = random_case(seed);
         let gated = gate(&tracks, &z, &sensor, &params).unwrap();
         let groups = groups(tracks.len(), z.len(), &gated.pairs);
-        let got = marginals(&tracks, z.len(), &gated, &groups, &sensor, &params);
+        let got = marginals(&tracks, z.len(), &gated, &groups, &params);
 
         let (pd, kappa) = (sensor.detection_probability, sensor.clutter_intensity());
         let refs: Vec<Vec<_>> = tracks

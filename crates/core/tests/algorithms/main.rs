@@ -15,5 +15,6 @@ mod kalman;
 mod lag;
 mod lmb_update;
 mod metrics;
+mod sensors;
 mod spatial;
 mod tracking;

@@ -12,7 +12,7 @@ mod update;
 
 pub use update::{Gated, Group, Marginals, Pair, UpdateOutput, gate, groups, marginals, posterior, update};
 
-use crate::models::{BirthKind, BirthModel, MotionModel, SensorModel};
+use crate::models::{BirthKind, BirthModel, MotionModel, Nonlinear, SensorModel};
 use crate::numerics::gaussian::{GmParams, Mixture};
 use crate::numerics::kalman::predict;
 use crate::types::{Estimate, Label, Measurement, Track, extract_estimates};
@@ -44,6 +44,9 @@ pub struct LmbParams {
     /// of tracks into one group, whose K best are neither affordable nor a
     /// good summary of its mass.
     pub exact_group_limit: usize,
+    /// How a range–bearing report updates a component: `ukf` or `ekf`
+    /// (docs/math.md section 15). Position sensors are linear and ignore it.
+    pub nonlinear: Nonlinear,
 }
 
 impl Default for LmbParams {
@@ -56,6 +59,7 @@ impl Default for LmbParams {
             min_hypothesis_weight: 1e-9,
             gate_probability: 0.9999,
             exact_group_limit: 24,
+            nonlinear: Nonlinear::Ukf,
         }
     }
 }
@@ -139,7 +143,7 @@ impl LmbFilter {
             .filter(|(_, r)| *r >= self.params.truncation_threshold)
             .enumerate()
             .map(|(index, (z, r))| {
-                let (mean, cov) = abp.density(z);
+                let (mean, cov) = self.sensor.birth_density(abp, z);
                 let (mean, cov) = predict(&mean, &cov, &self.motion.f, &self.motion.q);
                 Track {
                     label: Label::new(next_scan, index as u32),

@@ -11,13 +11,15 @@
 //! apart, so merging them into one column is exact and halves the matrix, and
 //! within it the track exists with probability `ρ_i = r_i (1 − P_D) / (1 − r_i P_D)`.
 
+use std::f64::consts::{PI, TAU};
 use std::ops::Range;
 
-use crate::models::SensorModel;
+use crate::models::{MeasurementKind, SensorModel};
 use crate::numerics::assignment::murty_within;
 use crate::numerics::gaussian::{Component, Mixture, NumericError, log_sum_exp};
 use crate::numerics::groups::bipartite_components;
 use crate::numerics::kalman::{Innovation, UpdateTerms};
+
 use crate::numerics::partial::miss_matrix;
 use crate::numerics::spatial::{Aabb, BoxIndex};
 use crate::types::{Measurement, Track};
@@ -63,6 +65,73 @@ pub struct Gated {
     pub pairs_of_track: Vec<Range<usize>>,
     /// Every pair's per-component log likelihoods, one flat array.
     component_ll: Vec<f64>,
+    /// Detection per track: uniform (the scalar P_D), or per component
+    /// under a field of view.
+    pub detection: Detection,
+    /// `ln κ(z_j)` of every measurement.
+    pub ln_clutter: Vec<f64>,
+}
+
+/// P_D as the update uses it (docs/math.md section 15). Without a field of
+/// view it is the sensor's scalar and every formula is the paper's; with
+/// one, a component's P_D is that of its mean, a track's is the
+/// mixture's average `P̄_i = Σ_c w_c P_D(m_c)`, and `q_ij` carries the
+/// components' P_D: `q_ij = Σ_c w_c P_D(m_c) N(z_j; ẑ_c, S_c) / P̄_i`,
+/// stored (as `log_q`) multiplied by `P̄_i`.
+#[derive(Clone, Debug)]
+pub enum Detection {
+    Uniform(f64),
+    /// `(P̄_i, [P_D(m_c)])` per track.
+    PerComponent(Vec<(f64, Vec<f64>)>),
+}
+
+impl Detection {
+    fn of(predicted: &[Track], sensor: &SensorModel) -> Self {
+        if sensor.uniform_detection() {
+            return Self::Uniform(sensor.detection_probability);
+        }
+        Self::PerComponent(
+            predicted
+                .iter()
+                .map(|t| {
+                    let pd: Vec<f64> = t
+                        .density
+                        .components
+                        .iter()
+                        .map(|c| sensor.detection_probability_at(&c.mean))
+                        .collect();
+                    let total: f64 = t.density.components.iter().map(|c| c.weight).sum();
+                    let mean = t.density.components.iter().zip(&pd).map(|(c, p)| c.weight * p).sum::<f64>() / total;
+                    (if mean.is_finite() { mean.clamp(0.0, 1.0) } else { 0.0 }, pd)
+                })
+                .collect(),
+        )
+    }
+
+    /// `P̄_i`, the probability that track i is detected if it exists.
+    pub fn track(&self, i: usize) -> f64 {
+        match self {
+            Self::Uniform(pd) => *pd,
+            Self::PerComponent(v) => v[i].0,
+        }
+    }
+
+    /// The term `ln P_D` of the detection cost: `ln P_D` when uniform, 0
+    /// when `log_q` already carries the components' P_D.
+    fn ln_factor(&self) -> f64 {
+        match self {
+            Self::Uniform(pd) => pd.ln(),
+            Self::PerComponent(_) => 0.0,
+        }
+    }
+
+    /// `ln P_D(m_c)` of the components of track i, when per component.
+    fn ln_components(&self, i: usize) -> Option<impl Iterator<Item = f64> + '_> {
+        match self {
+            Self::Uniform(_) => None,
+            Self::PerComponent(v) => Some(v[i].1.iter().map(|p| p.ln())),
+        }
+    }
 }
 
 impl Gated {
@@ -75,7 +144,10 @@ impl Gated {
 
 /// Phase 1: the pairs whose innovation lies inside the ellipsoidal gate for
 /// at least one component, with their predicted likelihoods
-/// `q_ij = Σ_c w_c N(z_j; H m_c, H P_c Hᵀ + R)`.
+/// `q_ij = Σ_c w_c N(z_j; H m_c, H P_c Hᵀ + R)` (for a nonlinear sensor,
+/// `ẑ_c` and `S_c` from [`SensorModel::innovation`]; gating is in
+/// measurement space, a bearing's box searched across ±π). A track that
+/// lies wholly outside the field of view (`P̄_i = 0`) is gated with nothing.
 ///
 /// The gate `νᵀ S⁻¹ ν ≤ γ` implies `ν_x² ≤ γ S_xx` and `ν_y² ≤ γ S_yy`
 /// (a marginal of the quadratic form), so every gated measurement lies in
@@ -97,10 +169,12 @@ pub fn gate(
             t.density
                 .components
                 .iter()
-                .map(|c| Innovation::new(&c.mean, &c.cov, &sensor.h, &sensor.r))
+                .map(|c| sensor.innovation(&c.mean, &c.cov))
                 .collect::<Result<Vec<_>, _>>()
         })
         .collect::<Result<_, _>>()?;
+    let detection = Detection::of(predicted, sensor);
+    let bearing = sensor.kind == MeasurementKind::RangeBearing;
     let mut pairs = Vec::new();
     let mut pairs_of_track = vec![0..0; predicted.len()];
     let mut scratch: Vec<f64> = Vec::new();
@@ -109,11 +183,13 @@ pub fn gate(
     let mut candidates = Vec::new();
     for (i, track) in predicted.iter().enumerate() {
         let first = pairs.len();
-        let Some(reach) = gate_box(&innovations[i], threshold) else {
+        let reach = gate_box(&innovations[i], threshold).filter(|_| detection.track(i) > 0.0);
+        let Some(reach) = reach else {
             pairs_of_track[i] = first..first;
             continue;
         };
-        index.intersecting(&reach.padded(), &mut candidates);
+        search(&index, &reach.padded(), bearing, &mut candidates);
+        let ln_pd: Option<Vec<f64>> = detection.ln_components(i).map(Iterator::collect);
         for &j in &candidates {
             let z = &measurements[j];
             let mut inside = false;
@@ -124,14 +200,11 @@ pub fn gate(
                 ll
             }));
             if inside {
-                let log_q = log_sum_exp(
-                    track
-                        .density
-                        .components
-                        .iter()
-                        .zip(&scratch)
-                        .map(|(c, ll)| c.weight.ln() + ll),
-                );
+                let weighted = track.density.components.iter().zip(&scratch);
+                let log_q = match &ln_pd {
+                    None => log_sum_exp(weighted.map(|(c, ll)| c.weight.ln() + ll)),
+                    Some(ln_pd) => log_sum_exp(weighted.zip(ln_pd).map(|((c, ll), p)| c.weight.ln() + p + ll)),
+                };
                 pairs.push(Pair {
                     track: i,
                     meas: j,
@@ -156,7 +229,7 @@ pub fn gate(
                 .components
                 .iter()
                 .zip(inn)
-                .map(|(c, inn)| inn.complete(&c.mean, &c.cov, &sensor.h, &sensor.r))
+                .map(|(c, inn)| sensor.complete(inn, &c.mean, &c.cov))
                 .collect()
         })
         .collect();
@@ -165,7 +238,30 @@ pub fn gate(
         pairs,
         pairs_of_track,
         component_ll,
+        detection,
+        ln_clutter: measurements.iter().map(|z| sensor.clutter_density(z).ln()).collect(),
     })
+}
+
+/// The measurements in `query`; for bearings (the second coordinate) also
+/// those in its copies shifted by ±2π, so a box across ±π finds reports on
+/// both sides. Ascending, each once.
+fn search(index: &BoxIndex, query: &Aabb, bearing: bool, out: &mut Vec<usize>) {
+    index.intersecting(query, out);
+    if !bearing || (query.lo[1] >= -PI && query.hi[1] <= PI) {
+        return;
+    }
+    let mut more = Vec::new();
+    for shift in [-TAU, TAU] {
+        let moved = Aabb {
+            lo: [query.lo[0], query.lo[1] + shift],
+            hi: [query.hi[0], query.hi[1] + shift],
+        };
+        index.intersecting(&moved, &mut more);
+        out.extend_from_slice(&more);
+    }
+    out.sort_unstable();
+    out.dedup();
 }
 
 /// The union over a track's components of their gate boxes
@@ -227,7 +323,6 @@ pub fn marginals(
     m: usize,
     gated: &Gated,
     groups: &[Group],
-    sensor: &SensorModel,
     params: &LmbParams,
 ) -> Marginals {
     let mut out = Marginals {
@@ -236,7 +331,7 @@ pub fn marginals(
         assigned: vec![0.0; m],
     };
     for group in groups {
-        group_marginals(predicted, gated, group, sensor, params, &mut out);
+        group_marginals(predicted, gated, group, params, &mut out);
     }
     out
 }
@@ -245,7 +340,6 @@ fn group_marginals(
     predicted: &[Track],
     gated: &Gated,
     group: &Group,
-    sensor: &SensorModel,
     params: &LmbParams,
     out: &mut Marginals,
 ) {
@@ -256,23 +350,23 @@ fn group_marginals(
         return;
     }
     if tracks.len() > params.exact_group_limit {
-        propagated_marginals(predicted, gated, group, sensor, out);
+        propagated_marginals(predicted, gated, group, out);
         return;
     }
-    let pd = sensor.detection_probability;
-    let ln_kappa = sensor.clutter_intensity().ln();
-    // Row i: detection of measurement j at −ln(r P_D q_ij / κ), or no
+    let ln_pd = gated.detection.ln_factor();
+    // Row i: detection of measurement j at −ln(r P_D q_ij / κ_j), or no
     // measurement at −ln(1 − r P_D) (absent or missed, docs/math.md §2).
-    let ln_detect = |i: usize| predicted[i].existence.min(MAX_EXISTENCE).ln() + pd.ln() - ln_kappa;
+    let ln_detect = |i: usize, j: usize| predicted[i].existence.min(MAX_EXISTENCE).ln() + ln_pd - gated.ln_clutter[j];
     let costs = miss_matrix(
         tracks,
         meas,
         |i| {
-            gated.pairs_of_track[i]
-                .clone()
-                .map(move |p| (gated.pairs[p].meas, -(ln_detect(i) + gated.pairs[p].log_q)))
+            gated.pairs_of_track[i].clone().map(move |p| {
+                let pair = &gated.pairs[p];
+                (pair.meas, -(ln_detect(i, pair.meas) + pair.log_q))
+            })
         },
-        |i| -(1.0 - predicted[i].existence.min(MAX_EXISTENCE) * pd).ln(),
+        |i| -(1.0 - predicted[i].existence.min(MAX_EXISTENCE) * gated.detection.track(i)).ln(),
     );
     let max_excess = -params.min_hypothesis_weight.ln();
     let hypotheses = murty_within(&costs, params.max_hypotheses, max_excess);
@@ -320,9 +414,8 @@ const SWEEP_TOLERANCE: f64 = 1e-10;
 /// this graph (Williams & Lau prove it), is exact when the graph is a forest,
 /// and costs `O(pairs)` a sweep however large the group: deterministic, with
 /// no sampling and no truncation to K associations.
-fn propagated_marginals(predicted: &[Track], gated: &Gated, group: &Group, sensor: &SensorModel, out: &mut Marginals) {
-    let pd = sensor.detection_probability;
-    let ln_kappa = sensor.clutter_intensity().ln();
+fn propagated_marginals(predicted: &[Track], gated: &Gated, group: &Group, out: &mut Marginals) {
+    let ln_pd = gated.detection.ln_factor();
     // Pairs by track (row); ψ in the log domain, capped so sums stay finite.
     let mut pair_ids: Vec<usize> = Vec::new();
     let mut row_start = vec![0];
@@ -330,10 +423,10 @@ fn propagated_marginals(predicted: &[Track], gated: &Gated, group: &Group, senso
     let mut col: Vec<usize> = Vec::new();
     for &i in &group.tracks {
         let r = predicted[i].existence.min(MAX_EXISTENCE);
-        let ln_ratio = r.ln() + pd.ln() - ln_kappa - (1.0 - r * pd).ln();
+        let ln_none = (1.0 - r * gated.detection.track(i)).ln();
         for p in gated.pairs_of_track[i].clone() {
             let pair = &gated.pairs[p];
-            let ln_psi = ln_ratio + pair.log_q;
+            let ln_psi = r.ln() + ln_pd - gated.ln_clutter[pair.meas] - ln_none + pair.log_q;
             psi.push(if ln_psi.is_nan() { 0.0 } else { ln_psi.min(600.0).exp() });
             col.push(
                 group
@@ -385,26 +478,29 @@ pub fn posterior(
     measurements: &[Measurement],
     gated: &Gated,
     marginals: &Marginals,
-    sensor: &SensorModel,
 ) -> Vec<Track> {
-    let pd = sensor.detection_probability;
     predicted
         .iter()
         .enumerate()
         .map(|(i, track)| {
+            let pd = gated.detection.track(i);
             let r = track.existence.min(MAX_EXISTENCE);
             let rho = r * (1.0 - pd) / (1.0 - r * pd);
             let missed = marginals.none[i] * rho;
             let mut existence = missed;
             let mut components: Vec<Component<4>> = Vec::new();
             if missed > 0.0 {
-                components.extend(
-                    track
-                        .density
-                        .components
-                        .iter()
-                        .map(|c| Component::new(missed * c.weight, c.mean, c.cov)),
-                );
+                let cs = track.density.components.iter();
+                match &gated.detection {
+                    Detection::Uniform(_) => {
+                        components.extend(cs.map(|c| Component::new(missed * c.weight, c.mean, c.cov)));
+                    }
+                    // The missed density ∝ Σ_c w_c (1 − P_D(m_c)) N_c.
+                    Detection::PerComponent(v) => components.extend(
+                        cs.zip(&v[i].1)
+                            .map(|(c, p)| Component::new(missed * c.weight * (1.0 - p) / (1.0 - pd), c.mean, c.cov)),
+                    ),
+                }
             }
             for p in gated.pairs_of_track[i].clone() {
                 let w = marginals.detection[p];
@@ -414,6 +510,7 @@ pub fn posterior(
                 existence += w;
                 let pair = &gated.pairs[p];
                 let z = &measurements[pair.meas];
+                let mut ln_pd = gated.detection.ln_components(i);
                 for ((c, t), ll) in track
                     .density
                     .components
@@ -421,7 +518,11 @@ pub fn posterior(
                     .zip(&gated.terms[i])
                     .zip(gated.component_ll(pair))
                 {
-                    let wc = w * (c.weight.ln() + ll - pair.log_q).exp();
+                    let ln_w = match ln_pd.as_mut().and_then(Iterator::next) {
+                        None => c.weight.ln() + ll,
+                        Some(p) => c.weight.ln() + p + ll,
+                    };
+                    let wc = w * (ln_w - pair.log_q).exp();
                     components.push(Component::new(wc, t.updated_mean(z), t.cov));
                 }
             }
@@ -446,8 +547,8 @@ pub fn update(
 ) -> Result<UpdateOutput, NumericError> {
     let gated = gate(predicted, measurements, sensor, params)?;
     let groups = groups(predicted.len(), measurements.len(), &gated.pairs);
-    let marginals = marginals(predicted, measurements.len(), &gated, &groups, sensor, params);
-    let tracks = posterior(predicted, measurements, &gated, &marginals, sensor);
+    let marginals = marginals(predicted, measurements.len(), &gated, &groups, params);
+    let tracks = posterior(predicted, measurements, &gated, &marginals);
     Ok(UpdateOutput {
         tracks,
         assigned: marginals.assigned,

@@ -37,11 +37,7 @@ fn fusion_step(c: &mut Criterion) {
         let inputs: Vec<SensorPosterior> = tracks
             .iter()
             .enumerate()
-            .map(|(i, t)| SensorPosterior {
-                source: Source::Sensor(i as u32 + 1),
-                weight: 1.0 / 3.0,
-                tracks: t,
-            })
+            .map(|(i, t)| SensorPosterior::new(Source::Sensor(i as u32 + 1), 1.0 / 3.0, t))
             .collect();
         let params = &scenario.fusion;
         let sizes: Vec<usize> = tracks.iter().map(Vec::len).collect();

@@ -37,11 +37,7 @@ fn main() {
         let inputs: Vec<SensorPosterior> = filters
             .iter()
             .zip(1..)
-            .map(|(f, id)| SensorPosterior {
-                source: Source::Sensor(id),
-                weight: 0.5,
-                tracks: f.posterior(),
-            })
+            .map(|(f, id)| SensorPosterior::new(Source::Sensor(id), 0.5, f.posterior()))
             .collect();
         let fused = gci_lsm(&inputs, &params).expect("valid weights");
         let tracks: Vec<_> = fused.into_iter().map(|f| f.track).collect();

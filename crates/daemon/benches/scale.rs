@@ -114,11 +114,7 @@ fn sensor_inputs<'a>(filters: &'a [LmbFilter], sc: &Scenario) -> Vec<SensorPoste
     filters
         .iter()
         .zip(&sc.sensors)
-        .map(|(f, s)| SensorPosterior {
-            source: Source::Sensor(s.id),
-            weight,
-            tracks: f.posterior(),
-        })
+        .map(|(f, s)| SensorPosterior::new(Source::Sensor(s.id), weight, f.posterior()))
         .collect()
 }
 

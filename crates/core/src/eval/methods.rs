@@ -300,7 +300,9 @@ impl Runner for LmbFusion<'_> {
         let inputs: Vec<SensorPosterior> = bank
             .inputs(&self.weights)
             .into_iter()
-            .map(|(source, weight, tracks)| SensorPosterior { source, weight, tracks })
+            .map(|(source, weight, tracks)| {
+                SensorPosterior::new(source, weight, tracks).seeing(self.scenario.coverage(source))
+            })
             .collect();
         let mut fused = (self.fuse)(&inputs, &self.scenario.fusion).map_err(|cause| EvalError::Fusion {
             run,
@@ -333,6 +335,7 @@ impl Runner for PhdFusion<'_> {
                 source,
                 weight,
                 intensity,
+                coverage: self.scenario.coverage(source),
             })
             .collect();
         let fused = gci_phd(&inputs, &self.scenario.fusion.phd_mixture).map_err(|cause| EvalError::Fusion {

@@ -4,9 +4,9 @@
 
 use crate::filter::lag::{EstimateParams, FixedLag, ReportRule};
 use crate::filter::{LmbFilter, LmbParams, PhdFilter, PhdParams};
-use crate::fusion::FusionParams;
+use crate::fusion::{Coverage, FusionParams};
 use crate::models::{BirthKind, BirthModel, MotionModel, Region, SensorModel};
-use crate::types::TargetSpec;
+use crate::types::{Source, TargetSpec};
 
 use super::metrics::MetricParams;
 
@@ -15,7 +15,8 @@ use super::metrics::MetricParams;
 pub struct Sensor {
     /// Sensor id (from 1); also part of the sensor's random streams.
     pub id: u32,
-    /// Position `[x, y]` (m), for plots only: the model is linear.
+    /// Position `[x, y]` (m), as the scenario gives it: the model's origin
+    /// (range–bearing, field of view), drawn on plots.
     pub position: Option<[f64; 2]>,
     pub model: SensorModel,
 }
@@ -47,6 +48,15 @@ pub struct Scenario {
 impl Scenario {
     pub fn sensor(&self, id: u32) -> Option<&Sensor> {
         self.sensors.iter().find(|s| s.id == id)
+    }
+
+    /// Where an input could see: its sensor's field of view (another fusion
+    /// node's consensus, or a sensor without one: everywhere).
+    pub fn coverage(&self, source: Source) -> Coverage {
+        match source {
+            Source::Sensor(id) => self.sensor(id).map(|s| Coverage::of(&s.model)).unwrap_or_default(),
+            Source::Fusion(_) => Coverage::Everywhere,
+        }
     }
 
     /// Sensor `id`'s LMB filter, before its first scan.

@@ -144,7 +144,10 @@ fn draw_clutter(sensor: &SensorModel, rng: &mut impl Rng) -> Measurement {
             let (lo, hi) = (f.min_range.powi(2), f.max_range.powi(2));
             let range = rng.random_range(lo..=hi).sqrt();
             let bearing = draw_bearing(&f, rng);
-            Measurement::new(sensor.origin[0] + range * bearing.cos(), sensor.origin[1] + range * bearing.sin())
+            Measurement::new(
+                sensor.origin[0] + range * bearing.cos(),
+                sensor.origin[1] + range * bearing.sin(),
+            )
         }
         (_, None) => {
             let region = sensor.region;

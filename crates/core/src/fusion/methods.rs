@@ -6,10 +6,11 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::numerics::assignment::{Assignment, k_best_sums, murty};
-use crate::numerics::gaussian::{GmParams, Mixture, NumericError, log_sum_exp};
+use crate::numerics::gaussian::{Component, GmParams, Mixture, NumericError, log_sum_exp};
 use crate::numerics::partial::miss_groups;
 use crate::types::{FusedTrack, Label, Source, Track};
 
+use super::coverage::{Coverage, Step, Weighed};
 use super::gci::{self, Prepared, fuse_tracks, fuse_tracks_prepared};
 use super::matching::{SparseCosts, match_sparse, prepare, prepared_matching_costs};
 use super::weights::{WeightRule, fold_weights};
@@ -96,6 +97,26 @@ pub struct SensorPosterior<'a> {
     /// Fusion weight (the weights of all inputs sum to one).
     pub weight: f64,
     pub tracks: &'a [Track],
+    /// Where the sensor could see: it is left out of the fusion of the
+    /// tracks it does not cover (docs/math.md section 16).
+    pub coverage: Coverage,
+}
+
+impl<'a> SensorPosterior<'a> {
+    /// An input that could see everywhere (the paper's sensors).
+    pub fn new(source: Source, weight: f64, tracks: &'a [Track]) -> Self {
+        Self {
+            source,
+            weight,
+            tracks,
+            coverage: Coverage::Everywhere,
+        }
+    }
+
+    /// The same input seeing only where `coverage` says.
+    pub fn seeing(self, coverage: Coverage) -> Self {
+        Self { coverage, ..self }
+    }
 }
 
 /// Failure of a fusion step.
@@ -129,21 +150,22 @@ fn check_weights(inputs: &[SensorPosterior]) -> Result<(), FusionError> {
     }
 }
 
-/// GCI fusion of the given pairs of `fused` and `next` tracks; unpaired
-/// tracks vanish (they fuse with an empty Bernoulli). `prepared` holds both
-/// sides' densities when the caller prepared them already (for matching);
-/// otherwise only the paired tracks are prepared.
+/// GCI fusion of the given pairs of `fused` and `next` tracks, each with
+/// its fused track's weights; unpaired tracks vanish (they fuse with an
+/// empty Bernoulli). `prepared` holds both sides' densities when the caller
+/// prepared them already (for matching); otherwise only the paired tracks
+/// are prepared.
 fn fuse_pairs(
-    fused: &[FusedTrack],
-    next: &SensorPosterior,
+    step: &Step,
     prepared: Option<(&[Prepared<4>], &[Prepared<4>])>,
     pairs: &[(usize, usize)],
-    (w1, w2): (f64, f64),
     mixture: &GmParams,
-) -> Result<Vec<FusedTrack>, FusionError> {
+) -> Result<Vec<Weighed>, FusionError> {
+    let (fused, next) = (step.fused, step.next);
     pairs
         .iter()
         .map(|&(i, j)| {
+            let (w1, w2) = step.weights[i];
             let (t1, t2) = (&fused[i].track, &next.tracks[j]);
             let (mut track, _) = match prepared {
                 Some((p1, p2)) => fuse_tracks_prepared((t1, &p1[i]), (t2, &p2[j]), w1, w2),
@@ -156,48 +178,55 @@ fn fuse_pairs(
             track.density.manage_density(mixture);
             let mut sources = fused[i].sources.clone();
             sources.push((next.source, next.tracks[j].label));
-            Ok(FusedTrack { track, sources })
+            Ok((FusedTrack { track, sources }, step.share_after(i)))
         })
         .collect()
 }
 
-/// Algorithm 1's loop as a value: the result so far and the total weight
-/// of the sensors folded into it. Start from sensor 1, then fold the others
-/// in one at a time and in order with `step(result so far, next sensor,
-/// (ω1, ω2))`, the weights keeping every sensor's overall share equal to its
+/// Algorithm 1's loop as a value: the result so far, each track with the
+/// total weight of the inputs that could see it (its fusing set,
+/// [`super::coverage`]). Start from sensor 1, then fold the others in one
+/// at a time and in order with a step on the result so far and the next
+/// sensor, the weights keeping every sensor's overall share equal to its
 /// input weight. A caller that receives the sensors one by one (a fusion
 /// node) folds each in as it comes, with the same arithmetic as one call
 /// with all of them.
 #[derive(Clone, Debug)]
 pub struct Fold {
     fused: Vec<FusedTrack>,
-    acc: f64,
+    /// `W_i` of every fused track.
+    shares: Vec<f64>,
+    /// The weight and coverage of every input so far, in order.
+    inputs: Vec<(f64, Coverage)>,
 }
 
 impl Fold {
     /// The fold of the first sensor alone.
     pub fn start(first: &SensorPosterior) -> Result<Self, FusionError> {
         check_weights(std::slice::from_ref(first))?;
+        let fused = start(first);
         Ok(Self {
-            fused: start(first),
-            acc: first.weight,
+            shares: vec![first.weight; fused.len()],
+            fused,
+            inputs: vec![(first.weight, first.coverage)],
         })
     }
 
     fn push(
         &mut self,
         next: &SensorPosterior,
-        step: impl FnOnce(&[FusedTrack], &SensorPosterior, (f64, f64)) -> Result<Vec<FusedTrack>, FusionError>,
+        step: impl FnOnce(&Step) -> Result<Vec<Weighed>, FusionError>,
     ) -> Result<(), FusionError> {
         check_weights(std::slice::from_ref(next))?;
-        self.fused = step(&self.fused, next, fold_weights(self.acc, next.weight))?;
-        self.acc += next.weight;
+        let out = step(&Step::new(&self.fused, &self.shares, &self.inputs, next))?;
+        (self.fused, self.shares) = out.into_iter().unzip();
+        self.inputs.push((next.weight, next.coverage));
         Ok(())
     }
 
     /// Folds `next` in with GCI-LSM's step (see [`gci_lsm`]).
     pub fn push_lsm(&mut self, next: &SensorPosterior, params: &FusionParams) -> Result<(), FusionError> {
-        self.push(next, |fused, next, weights| lsm_step(fused, next, weights, params))
+        self.push(next, |step| lsm_step(step, params))
     }
 
     /// The fused tracks.
@@ -210,7 +239,7 @@ impl Fold {
 /// (their weights checked first, so a bad one costs no work).
 fn fold_sensors(
     inputs: &[SensorPosterior],
-    mut step: impl FnMut(&[FusedTrack], &SensorPosterior, (f64, f64)) -> Result<Vec<FusedTrack>, FusionError>,
+    mut step: impl FnMut(&Step) -> Result<Vec<Weighed>, FusionError>,
 ) -> Result<Vec<FusedTrack>, FusionError> {
     check_weights(inputs)?;
     let Some((first, rest)) = inputs.split_first() else {
@@ -231,16 +260,13 @@ fn fold_sensors(
 /// π_ω and π_s by the assignment on the Rényi cost; (2) GCI-fuse π_ω and π_s
 /// on it. Return π_ω.
 pub fn gci_lsm(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
-    fold_sensors(inputs, |fused, next, weights| lsm_step(fused, next, weights, params))
+    fold_sensors(inputs, |step| lsm_step(step, params))
 }
 
-/// One step of Algorithm 1's loop: π_ω ← π_ω fused with π_s.
-fn lsm_step(
-    fused: &[FusedTrack],
-    next: &SensorPosterior,
-    weights: (f64, f64),
-    params: &FusionParams,
-) -> Result<Vec<FusedTrack>, FusionError> {
+/// One step of Algorithm 1's loop: π_ω ← π_ω fused with π_s, on the tracks
+/// that each side could have seen (all of them, in the paper).
+fn lsm_step(step: &Step, params: &FusionParams) -> Result<Vec<Weighed>, FusionError> {
+    let (fused, next) = (step.fused, step.next);
     let numeric = |cause| FusionError::Numeric {
         input: next.source,
         cause,
@@ -253,12 +279,24 @@ fn lsm_step(
     // 1) The consensual label space.
     let costs = prepared_matching_costs((&tracks, &p1), (next.tracks, &p2), params.alpha, params.spatial_gate)
         .map_err(numeric)?;
-    let consensual = match_sparse(&costs, params.match_threshold);
+    let consensual = match_sparse(&step.restrict(costs), params.match_threshold);
     // 2) GCI fusion on it.
-    let mut out = fuse_pairs(fused, next, Some((&p1, &p2)), &consensual, weights, &params.mixture)?;
+    let mut out = fuse_pairs(step, Some((&p1, &p2)), &consensual, &params.mixture)?;
     if params.unmatched == Unmatched::Floor {
-        keep_unmatched(&mut out, fused, next, &consensual, weights, params.unmatched_floor);
+        keep_unmatched(&mut out, step, &consensual, params.unmatched_floor);
     }
+    let mut free = out
+        .iter()
+        .map(|(f, _)| &f.track)
+        .chain(fused.iter().map(|f| &f.track))
+        .filter(|t| t.label.birth_scan == u32::MAX)
+        .map(|t| t.label.index + 1)
+        .max()
+        .unwrap_or(0);
+    step.pass_through(&mut out, |_, _| {
+        free += 1;
+        Label::new(u32::MAX, free - 1)
+    });
     Ok(out)
 }
 
@@ -275,27 +313,21 @@ pub fn fused_with_floor(r: f64, floor: f64, w_own: f64, w_other: f64) -> f64 {
 /// the floor (which an LMB would not keep either). Tracks of `next` get
 /// labels of their own, `(u32::MAX, i)`, distinct from every other in the
 /// fold (consensus labels are assigned from the sources afterwards).
-fn keep_unmatched(
-    out: &mut Vec<FusedTrack>,
-    fused: &[FusedTrack],
-    next: &SensorPosterior,
-    pairs: &[(usize, usize)],
-    (w1, w2): (f64, f64),
-    floor: f64,
-) {
+fn keep_unmatched(out: &mut Vec<Weighed>, step: &Step, pairs: &[(usize, usize)], floor: f64) {
+    let (fused, next) = (step.fused, step.next);
     let (mut in1, mut in2) = (vec![false; fused.len()], vec![false; next.tracks.len()]);
     for &(i, j) in pairs {
         (in1[i], in2[j]) = (true, true);
     }
-    for (f, _) in fused.iter().zip(&in1).filter(|(_, m)| !**m) {
+    // Only the tracks each side could have seen: the others pass through.
+    for (i, f) in fused.iter().enumerate().filter(|&(i, _)| !in1[i] && step.seen[i]) {
+        let (w1, w2) = step.weights[i];
         let r = fused_with_floor(f.track.existence, floor, w1, w2);
         if r >= floor {
             let mut track = f.track.clone();
             track.existence = r;
-            out.push(FusedTrack {
-                track,
-                sources: f.sources.clone(),
-            });
+            let sources = f.sources.clone();
+            out.push((FusedTrack { track, sources }, step.share_after(i)));
         }
     }
     let mut index = fused
@@ -304,17 +336,22 @@ fn keep_unmatched(
         .map(|f| f.track.label.index + 1)
         .max()
         .unwrap_or(0);
-    for (t, _) in next.tracks.iter().zip(&in2).filter(|(_, m)| !**m) {
-        let r = fused_with_floor(t.existence, floor, w2, w1);
+    for (j, t) in next
+        .tracks
+        .iter()
+        .enumerate()
+        .filter(|&(j, _)| !in2[j] && step.before[j] > 0.0)
+    {
+        let (w_next, w_before) = step.next_weights(j);
+        let r = fused_with_floor(t.existence, floor, w_next, w_before);
         if r >= floor {
-            out.push(FusedTrack {
-                track: Track {
-                    label: Label::new(u32::MAX, index),
-                    existence: r,
-                    density: t.density.clone(),
-                },
-                sources: vec![(next.source, t.label)],
-            });
+            let track = Track {
+                label: Label::new(u32::MAX, index),
+                existence: r,
+                density: t.density.clone(),
+            };
+            let sources = vec![(next.source, t.label)];
+            out.push((FusedTrack { track, sources }, step.next_share_after(j)));
             index += 1;
         }
     }
@@ -324,7 +361,8 @@ fn keep_unmatched(
 /// same label on both sides, with no matching. Labels on one side only
 /// vanish; under label-space mismatch this loses targets.
 pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
-    fold_sensors(inputs, |fused, next, weights| {
+    fold_sensors(inputs, |step| {
+        let (fused, next) = (step.fused, step.next);
         // `next`'s labels sorted (stably, so the first track of a label
         // comes first): a lookup is a binary search, not a scan.
         let mut by_label: Vec<(Label, usize)> = next.tracks.iter().enumerate().map(|(j, t)| (t.label, j)).collect();
@@ -336,8 +374,11 @@ pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
                 let k = by_label.partition_point(|e| e.0 < f.track.label);
                 by_label.get(k).filter(|e| e.0 == f.track.label).map(|e| (i, e.1))
             })
+            .filter(|&(i, j)| step.may_pair(i, j))
             .collect();
-        fuse_pairs(fused, next, None, &pairs, weights, &params.mixture)
+        let mut out = fuse_pairs(step, None, &pairs, &params.mixture)?;
+        step.pass_through(&mut out, |t, _| t.label);
+        Ok(out)
     })
 }
 
@@ -350,7 +391,11 @@ pub fn gci_lmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
 /// sensor-1 track is then the W-weighted mixture of its fused Bernoulli over
 /// the maps (an unpaired track has r = 0).
 pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<FusedTrack>, FusionError> {
-    fold_sensors(inputs, |fused, next, weights| gmb_fold(fused, next, weights, params))
+    fold_sensors(inputs, |step| {
+        let mut out = gmb_fold(step, params)?;
+        step.pass_through(&mut out, |t, _| t.label);
+        Ok(out)
+    })
 }
 
 /// The Murty costs of GCI-GMB: `−ln((a + b)/b)` of every pair within the
@@ -359,16 +404,38 @@ pub fn gci_gmb(inputs: &[SensorPosterior], params: &FusionParams) -> Result<Vec<
 /// a map's weight by less than that, yet each would add a near-tied map to
 /// the K best.
 fn gmb_costs(
-    (fused, p1): (&[FusedTrack], &[Prepared<4>]),
-    (next, p2): (&SensorPosterior, &[Prepared<4>]),
-    (w1, w2): (f64, f64),
+    step: &Step,
+    (p1, p2): (&[Prepared<4>], &[Prepared<4>]),
     params: &FusionParams,
 ) -> Result<SparseCosts, NumericError> {
-    let rows = gci::gated_pairs(p1, p2, w1, w2, params.spatial_gate)?
-        .into_iter()
-        .zip(fused)
-        .map(|(row, f)| {
-            row.into_iter()
+    let (fused, next) = (step.fused, step.next);
+    // K(ω1, ω2) depends on the weights: the gated pairs once per distinct
+    // pair of weights among the rows (one, with full coverage).
+    let mut distinct: Vec<(f64, f64)> = Vec::new();
+    for w in &step.weights {
+        if !distinct
+            .iter()
+            .any(|d| d.0.to_bits() == w.0.to_bits() && d.1.to_bits() == w.1.to_bits())
+        {
+            distinct.push(*w);
+        }
+    }
+    let mut gated: Vec<Vec<Vec<(usize, f64)>>> = distinct
+        .iter()
+        .map(|&(w1, w2)| gci::gated_pairs(p1, p2, w1, w2, params.spatial_gate))
+        .collect::<Result<_, _>>()?;
+    let rows = fused
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let (w1, w2) = step.weights[i];
+            let d = distinct
+                .iter()
+                .position(|d| d.0.to_bits() == w1.to_bits() && d.1.to_bits() == w2.to_bits())
+                .unwrap_or(0);
+            std::mem::take(&mut gated[d][i])
+                .into_iter()
+                .filter(|&(j, _)| step.may_pair(i, j))
                 .filter_map(|(j, log_k)| {
                     let (la, lb) = gci::bernoulli_terms(f.track.existence, next.tracks[j].existence, log_k, w1, w2);
                     // −ln(1 + a/b), never positive.
@@ -426,12 +493,8 @@ pub fn gmb_maps(costs: &SparseCosts, k: usize) -> Vec<Assignment> {
     maps
 }
 
-fn gmb_fold(
-    fused: &[FusedTrack],
-    next: &SensorPosterior,
-    (w1, w2): (f64, f64),
-    params: &FusionParams,
-) -> Result<Vec<FusedTrack>, FusionError> {
+fn gmb_fold(step: &Step, params: &FusionParams) -> Result<Vec<Weighed>, FusionError> {
+    let (fused, next) = (step.fused, step.next);
     let (n1, n2) = (fused.len(), next.tracks.len());
     if n1 == 0 || n2 == 0 {
         return Ok(Vec::new());
@@ -442,13 +505,14 @@ fn gmb_fold(
     };
     let p1 = prepare(fused.iter().map(|f| &f.track)).map_err(numeric)?;
     let p2 = prepare(next.tracks).map_err(numeric)?;
-    let costs = gmb_costs((fused, &p1), (next, &p2), (w1, w2), params).map_err(numeric)?;
+    let costs = gmb_costs(step, (&p1, &p2), params).map_err(numeric)?;
     let maps = gmb_maps(&costs, params.gmb_hypotheses);
     let best = maps.first().map_or(0.0, |m| m.cost);
     let weights: Vec<f64> = maps.iter().map(|m| (best - m.cost).exp()).collect();
     let total: f64 = weights.iter().sum();
     let mut out = Vec::new();
-    for (i, current) in fused.iter().enumerate() {
+    for (i, current) in fused.iter().enumerate().filter(|&(i, _)| step.seen[i]) {
+        let (w1, w2) = step.weights[i];
         // Marginalise over maps: r_i = Σ_τ W(τ) r_iτ(i), p_i ∝ Σ_τ W(τ) r_iτ(i) p_iτ(i).
         let mut partners: BTreeMap<usize, f64> = BTreeMap::new();
         for (m, w) in maps.iter().zip(&weights) {
@@ -491,14 +555,12 @@ fn gmb_fold(
         if let Some((&j, _)) = partners.iter().max_by(|a, b| a.1.total_cmp(b.1)) {
             sources.push((next.source, next.tracks[j].label));
         }
-        out.push(FusedTrack {
-            track: Track {
-                label: current.track.label,
-                existence: existence.min(1.0),
-                density,
-            },
-            sources,
-        });
+        let track = Track {
+            label: current.track.label,
+            existence: existence.min(1.0),
+            density,
+        };
+        out.push((FusedTrack { track, sources }, step.share_after(i)));
     }
     Ok(out)
 }
@@ -509,28 +571,50 @@ pub struct SensorIntensity<'a> {
     pub source: Source,
     pub weight: f64,
     pub intensity: &'a Mixture<4>,
+    pub coverage: Coverage,
 }
 
 /// GCI-PHD: the fused intensity `D1^ω1 · D2^ω2` (the GCI of Poisson
 /// densities is Poisson with that intensity, no normalisation), folded over
 /// the sensors like Algorithm 1 and managed as an intensity.
+///
+/// Under fields of view (docs/math.md section 16) the product is taken over
+/// the components each side could have seen (the fused intensity's
+/// components inside the next sensor's field of view, the next sensor's
+/// inside some earlier one's), with the running weights; the others pass
+/// through unchanged. A component carries no record of the sensors fused
+/// into it, so unlike the labeled methods the shared part uses the total of
+/// the earlier weights.
 pub fn gci_phd(inputs: &[SensorIntensity], mixture: &GmParams) -> Result<Mixture<4>, FusionError> {
     let Some((first, rest)) = inputs.split_first() else {
         return Ok(Mixture::default());
     };
     let mut fused = first.intensity.clone();
     let mut acc = first.weight;
+    let mut earlier = vec![first.coverage];
     for next in rest {
         if !(next.weight.is_finite() && next.weight > 0.0) {
             return Err(FusionError::BadWeight(next.weight));
         }
         let (w1, w2) = fold_weights(acc, next.weight);
-        fused = gci::product(&fused, next.intensity, w1, w2).map_err(|cause| FusionError::Numeric {
+        let at = |c: &Component<4>| [c.mean[0], c.mean[1]];
+        let (in1, out1) = split(&fused, |c| next.coverage.covers(at(c)));
+        let (in2, out2) = split(next.intensity, |c| earlier.iter().any(|e| e.covers(at(c))));
+        let mut product = gci::product(&in1, &in2, w1, w2).map_err(|cause| FusionError::Numeric {
             input: next.source,
             cause,
         })?;
+        product.components.extend(out1.into_iter().chain(out2));
+        fused = product;
         fused.manage_intensity(mixture);
         acc += next.weight;
+        earlier.push(next.coverage);
     }
     Ok(fused)
+}
+
+/// The components of `m` for which `inside` holds, as a mixture, and the others.
+fn split(m: &Mixture<4>, inside: impl Fn(&Component<4>) -> bool) -> (Mixture<4>, Vec<Component<4>>) {
+    let (a, b): (Vec<_>, Vec<_>) = m.components.iter().cloned().partition(|c| inside(c));
+    (Mixture::new(a), b)
 }

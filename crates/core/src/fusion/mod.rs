@@ -6,12 +6,14 @@
 //! [`crate::types`]; knows nothing of filters, files or processes.
 
 pub mod consensus;
+pub mod coverage;
 pub mod gci;
 pub mod matching;
 pub mod methods;
 pub mod weights;
 
 pub use consensus::ConsensusLabels;
+pub use coverage::Coverage;
 pub use matching::{SparseCosts, match_label_spaces, match_sparse, matching_costs, sparse_matching_costs};
 pub use methods::{
     Fold, FusionError, FusionParams, SensorIntensity, SensorPosterior, Unmatched, fused_with_floor, gci_gmb, gci_lmb,

@@ -16,7 +16,9 @@ use crate::eval::{Scenario, Sensor};
 use crate::filter::lag::EstimateParams;
 use crate::filter::{LmbParams, PhdParams};
 use crate::fusion::{FusionParams, WeightRule};
-use crate::models::{AdaptiveBirth, BirthKind, BirthModel, FieldOfView, MeasurementKind, MotionModel, Region, SensorModel};
+use crate::models::{
+    AdaptiveBirth, BirthKind, BirthModel, FieldOfView, MeasurementKind, MotionModel, Region, SensorModel,
+};
 use crate::numerics::gaussian::GmParams;
 use crate::types::TargetSpec;
 
@@ -606,14 +608,20 @@ impl ScenarioConfig {
             if !(f.max_range.is_finite() && f.max_range > f.min_range) {
                 c.fail(
                     format!("{fp}.max_range"),
-                    format!("expected a range above min_range ({}), found {}", f.min_range, f.max_range),
+                    format!(
+                        "expected a range above min_range ({}), found {}",
+                        f.min_range, f.max_range
+                    ),
                 );
             }
             c.finite(&format!("{fp}.orientation"), &[f.orientation]);
             if !(f.half_angle > 0.0 && f.half_angle <= std::f64::consts::PI) {
                 c.fail(
                     format!("{fp}.half_angle"),
-                    format!("expected an angle in (0, π] rad (π: all around), found {}", f.half_angle),
+                    format!(
+                        "expected an angle in (0, π] rad (π: all around), found {}",
+                        f.half_angle
+                    ),
                 );
             }
         }
@@ -708,7 +716,10 @@ impl ScenarioConfig {
             }
             MeasurementKind::RangeBearing => SensorModel::range_bearing(
                 s.position.unwrap_or_default(),
-                (s.range_std.unwrap_or(d.range_std), s.bearing_std.unwrap_or(d.bearing_std)),
+                (
+                    s.range_std.unwrap_or(d.range_std),
+                    s.bearing_std.unwrap_or(d.bearing_std),
+                ),
                 pd,
                 clutter,
                 self.region,

@@ -8,7 +8,7 @@ use approx::assert_relative_eq;
 use common::{normal_pdf, random_spd, random_vector, rng};
 use labelfuse::fusion::gci::{fuse_densities, fuse_tracks, log_normaliser, power, renyi_cost};
 use labelfuse::fusion::{
-    ConsensusLabels, FusionParams, SensorPosterior, Unmatched, gci_gmb, gci_lmb, gci_lsm, match_label_spaces,
+    ConsensusLabels, Coverage, FusionParams, SensorPosterior, Unmatched, gci_gmb, gci_lmb, gci_lsm, match_label_spaces,
     matching_costs, metropolis_weights,
 };
 use labelfuse::numerics::gaussian::{Component, Mixture};
@@ -159,16 +159,8 @@ fn single_gaussian_gci_is_covariance_intersection() {
 /// Two sensors' posteriors with equal weights.
 fn equal_pair<'a>(s1: &'a [Track], s2: &'a [Track]) -> [SensorPosterior<'a>; 2] {
     [
-        SensorPosterior {
-            source: Source::Sensor(1),
-            weight: 0.5,
-            tracks: s1,
-        },
-        SensorPosterior {
-            source: Source::Sensor(2),
-            weight: 0.5,
-            tracks: s2,
-        },
+        SensorPosterior::new(Source::Sensor(1), 0.5, s1),
+        SensorPosterior::new(Source::Sensor(2), 0.5, s2),
     ]
 }
 
@@ -481,11 +473,7 @@ fn three_sensor_fusion_is_independent_of_order() {
         let fuse = |order: [usize; 3]| -> Vec<FusedTrack> {
             let inputs: Vec<SensorPosterior> = order
                 .iter()
-                .map(|&s| SensorPosterior {
-                    source: Source::Sensor(s as u32),
-                    weight: 1.0 / 3.0,
-                    tracks: &sensors[s],
-                })
+                .map(|&s| SensorPosterior::new(Source::Sensor(s as u32), 1.0 / 3.0, &sensors[s]))
                 .collect();
             let mut f = gci_lsm(&inputs, &params).unwrap();
             f.sort_by(|a, b| a.track.density.components[0].mean[0].total_cmp(&b.track.density.components[0].mean[0]));
@@ -676,11 +664,13 @@ fn phd_fusion_mass_matches_the_bhattacharyya_coefficient() {
                 source: Source::Sensor(1),
                 weight: 0.5,
                 intensity: &d1,
+                coverage: Coverage::Everywhere,
             },
             SensorIntensity {
                 source: Source::Sensor(2),
                 weight: 0.5,
                 intensity: &d2,
+                coverage: Coverage::Everywhere,
             },
         ];
         let fused = gci_phd(&inputs, &params.phd_mixture).unwrap();
@@ -692,6 +682,7 @@ fn phd_fusion_mass_matches_the_bhattacharyya_coefficient() {
                 source: Source::Sensor(2),
                 weight: 0.5,
                 intensity: &d1,
+                coverage: Coverage::Everywhere,
             },
         ];
         assert_relative_eq!(
@@ -885,11 +876,7 @@ fn unmatched_tracks_are_fused_with_a_floor_counterpart_as_the_joint_gci_says() {
         let inputs: Vec<SensorPosterior> = sensors
             .iter()
             .enumerate()
-            .map(|(s, tracks)| SensorPosterior {
-                source: Source::Sensor(s as u32 + 1),
-                weight: 1.0 / 3.0,
-                tracks,
-            })
+            .map(|(s, tracks)| SensorPosterior::new(Source::Sensor(s as u32 + 1), 1.0 / 3.0, tracks))
             .collect();
         let floor_params = FusionParams {
             unmatched: Unmatched::Floor,

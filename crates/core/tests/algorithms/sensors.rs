@@ -36,7 +36,13 @@ fn library_update(sensor: &SensorModel, m: &State, p: &StateCov, z: &Measurement
 /// The posterior mean and covariance of `N(m, P)` given `z` by importance
 /// sampling from the prior (weights the exact likelihood, bearing wrapped),
 /// and the evidence `p(z) = E[N(z; h(x), R)]`.
-fn sampled_posterior(sensor: &SensorModel, m: &State, p: &StateCov, z: &Measurement, n: usize) -> (State, StateCov, f64) {
+fn sampled_posterior(
+    sensor: &SensorModel,
+    m: &State,
+    p: &StateCov,
+    z: &Measurement,
+    n: usize,
+) -> (State, StateCov, f64) {
     let l = p.cholesky().unwrap().unpack();
     let mut r = rng(41);
     let (sr, st) = (sensor.r[(0, 0)].sqrt(), sensor.r[(1, 1)].sqrt());
@@ -105,7 +111,11 @@ fn the_unscented_and_linearised_updates_match_sampled_posterior_moments() {
             }
         }
         // The predicted likelihood is the evidence p(z).
-        assert!((ll - evidence.ln()).abs() < 0.05, "{nonlinear:?} ln p(z) {ll} vs {}", evidence.ln());
+        assert!(
+            (ll - evidence.ln()).abs() < 0.05,
+            "{nonlinear:?} ln p(z) {ll} vs {}",
+            evidence.ln()
+        );
         assert!(cov.cholesky().is_some() && cov == cov.transpose());
     }
 }
@@ -130,18 +140,35 @@ fn the_unscented_moments_of_a_report_are_those_of_sampled_reports() {
         })
         .collect();
     let mean = offsets.iter().sum::<Vector2<f64>>() / n as f64;
-    let cov = offsets.iter().map(|d| (d - mean) * (d - mean).transpose()).sum::<nalgebra::Matrix2<f64>>()
+    let cov = offsets
+        .iter()
+        .map(|d| (d - mean) * (d - mean).transpose())
+        .sum::<nalgebra::Matrix2<f64>>()
         / n as f64
         + sensor.r;
     let inn = sensor.innovation(&m, &p).unwrap();
     let ukf = Vector2::new(inn.predicted.x - centre.x, wrap_angle(inn.predicted.y - centre.y));
     // The curvature: about σ²/2ρ of range; the UT within 1 m of it.
     assert!(mean.x > 3.0, "sampled range offset {}", mean.x);
-    assert!((ukf.x - mean.x).abs() < 1.0, "UT range offset {} vs sampled {}", ukf.x, mean.x);
-    assert!((ukf.y - mean.y).abs() < 2e-3, "UT bearing offset {} vs sampled {}", ukf.y, mean.y);
+    assert!(
+        (ukf.x - mean.x).abs() < 1.0,
+        "UT range offset {} vs sampled {}",
+        ukf.x,
+        mean.x
+    );
+    assert!(
+        (ukf.y - mean.y).abs() < 2e-3,
+        "UT bearing offset {} vs sampled {}",
+        ukf.y,
+        mean.y
+    );
     for i in 0..2 {
         let got = inn.innovation_var[i];
-        assert!((got - cov[(i, i)]).abs() < 0.1 * cov[(i, i)], "S[{i},{i}] {got} vs sampled {}", cov[(i, i)]);
+        assert!(
+            (got - cov[(i, i)]).abs() < 0.1 * cov[(i, i)],
+            "S[{i},{i}] {got} vs sampled {}",
+            cov[(i, i)]
+        );
     }
 }
 
@@ -187,11 +214,18 @@ fn a_target_due_west_is_updated_across_the_bearing_wrap() {
         let z = Measurement::new(1000.0, -PI + 0.002);
         let inn = sensor.innovation(&m, &p).unwrap();
         let nu = inn.residual(&z);
-        assert!((nu.y - 0.004).abs() < 1e-3, "{nonlinear:?}: bearing innovation {}", nu.y);
+        assert!(
+            (nu.y - 0.004).abs() < 1e-3,
+            "{nonlinear:?}: bearing innovation {}",
+            nu.y
+        );
         let (_, maha2) = inn.log_likelihood(&z);
         assert!(maha2 < 1.0, "{nonlinear:?}: νᵀS⁻¹ν = {maha2}");
         let (mean, _, _) = library_update(&sensor, &m, &p, &z);
-        assert!(mean.x < -990.0 && mean.y < 2.0 && mean.y > -4.0, "{nonlinear:?}: {mean:?}");
+        assert!(
+            mean.x < -990.0 && mean.y < 2.0 && mean.y > -4.0,
+            "{nonlinear:?}: {mean:?}"
+        );
     }
     assert_eq!(wrap_angle(PI), PI);
     assert_eq!(wrap_angle(-PI), PI);
@@ -213,7 +247,12 @@ fn detection_and_clutter_are_the_field_of_views_inside_outside_and_on_its_edge()
     let origin = [50.0, -20.0];
     let sensor = radar(origin, Nonlinear::Ukf).with_field_of_view(sector());
     let at = |range: f64, bearing: f64| {
-        Vector4::new(origin[0] + range * bearing.cos(), origin[1] + range * bearing.sin(), 0.0, 0.0)
+        Vector4::new(
+            origin[0] + range * bearing.cos(),
+            origin[1] + range * bearing.sin(),
+            0.0,
+            0.0,
+        )
     };
     let pd = |x: State| sensor.detection_probability_at(&x);
     assert_eq!(pd(at(500.0, FRAC_PI_2)), 0.95);
@@ -299,5 +338,8 @@ fn simulated_reports_follow_the_field_of_view_and_the_clutter_density() {
     // Uniform in range: the mean is the midpoint, the spread (max − min)/√12.
     let mean = ranges.iter().sum::<f64>() / ranges.len() as f64;
     let sd = (ranges.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / ranges.len() as f64).sqrt();
-    assert!((mean - 550.0).abs() < 5.0 && (sd - 900.0 / 12f64.sqrt()).abs() < 5.0, "{mean} {sd}");
+    assert!(
+        (mean - 550.0).abs() < 5.0 && (sd - 900.0 / 12f64.sqrt()).abs() < 5.0,
+        "{mean} {sd}"
+    );
 }

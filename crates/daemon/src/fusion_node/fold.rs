@@ -34,11 +34,7 @@ pub fn fuse_ready(
 
 /// An arrival as the fusion's input: its weight out of `total`.
 fn posterior<'a>(input: &FusionInput, total: f64, a: &'a Arrival) -> SensorPosterior<'a> {
-    SensorPosterior {
-        source: input.source,
-        weight: input.weight / total,
-        tracks: &a.tracks,
-    }
+    SensorPosterior::new(input.source, input.weight / total, &a.tracks)
 }
 
 /// The consensus of a fused scan: its tracks with their consensus labels.

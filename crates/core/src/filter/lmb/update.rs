@@ -101,7 +101,14 @@ impl Detection {
                         .map(|c| sensor.detection_probability_at(&c.mean))
                         .collect();
                     let total: f64 = t.density.components.iter().map(|c| c.weight).sum();
-                    let mean = t.density.components.iter().zip(&pd).map(|(c, p)| c.weight * p).sum::<f64>() / total;
+                    let mean = t
+                        .density
+                        .components
+                        .iter()
+                        .zip(&pd)
+                        .map(|(c, p)| c.weight * p)
+                        .sum::<f64>()
+                        / total;
                     (if mean.is_finite() { mean.clamp(0.0, 1.0) } else { 0.0 }, pd)
                 })
                 .collect(),
@@ -318,13 +325,7 @@ pub struct Marginals {
 /// of each group (Murty on the cost `−ln η`, one row per track, columns the
 /// group's measurements and then one private "no measurement" column per
 /// track), with their weights normalised over the associations kept.
-pub fn marginals(
-    predicted: &[Track],
-    m: usize,
-    gated: &Gated,
-    groups: &[Group],
-    params: &LmbParams,
-) -> Marginals {
+pub fn marginals(predicted: &[Track], m: usize, gated: &Gated, groups: &[Group], params: &LmbParams) -> Marginals {
     let mut out = Marginals {
         detection: vec![0.0; gated.pairs.len()],
         none: vec![0.0; predicted.len()],
@@ -336,13 +337,7 @@ pub fn marginals(
     out
 }
 
-fn group_marginals(
-    predicted: &[Track],
-    gated: &Gated,
-    group: &Group,
-    params: &LmbParams,
-    out: &mut Marginals,
-) {
+fn group_marginals(predicted: &[Track], gated: &Gated, group: &Group, params: &LmbParams, out: &mut Marginals) {
     let (tracks, meas) = (&group.tracks, &group.measurements);
     if meas.is_empty() {
         // A lone track with no gated measurement: "no measurement" for sure.

@@ -29,8 +29,8 @@ pub const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
 /// the lag and the threads.
 #[derive(clap::Args)]
 pub struct EvaluationArgs {
-    /// Comma-separated methods: local (sensor 1's LMB), local-phd
-    /// (sensor 1's GM-PHD), gci-lsm (label-space matching, the paper's
+    /// Comma-separated methods: local (sensor 1's LMB), local:N (sensor
+    /// N's LMB, to score each sensor), local-phd (sensor 1's GM-PHD), gci-lsm (label-space matching, the paper's
     /// method), gci-lmb (label-wise GCI), gci-gmb (K best fusion maps),
     /// gci-phd (GCI of GM-PHDs).
     #[arg(long, default_value = DEFAULT_METHODS)]

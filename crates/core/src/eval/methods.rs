@@ -24,8 +24,10 @@ use super::scenario::Scenario;
 /// A tracking or fusion method, by its command-line name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
 pub enum Method {
-    /// Sensor 1's own LMB filter.
+    /// Sensor 1's own LMB filter (the first sensor's, `local`).
     Local,
+    /// Sensor N's own LMB filter (`local:N`), to score each sensor.
+    LocalOf(u32),
     /// Sensor 1's own GM-PHD filter.
     LocalPhd,
     /// GCI with label-space matching (the paper's method).
@@ -58,15 +60,16 @@ impl Method {
         Method::GciPhd,
     ];
 
-    pub fn name(self) -> &'static str {
-        match self {
+    pub fn name(self) -> Cow<'static, str> {
+        Cow::Borrowed(match self {
+            Method::LocalOf(id) => return Cow::Owned(format!("local:{id}")),
             Method::Local => "local",
             Method::LocalPhd => "local-phd",
             Method::GciLsm => "gci-lsm",
             Method::GciLmb => "gci-lmb",
             Method::GciGmb => "gci-gmb",
             Method::GciPhd => "gci-phd",
-        }
+        })
     }
 
     /// Whether the method's estimates carry labels (OSPA(2) needs them).
@@ -79,14 +82,22 @@ impl Method {
         matches!(self, Method::GciLsm | Method::GciLmb | Method::GciGmb)
     }
 
-    /// Parses a comma-separated list such as `local,local-phd`.
+    /// Parses a comma-separated list such as `local,local:2,local-phd`
+    /// (`local:1` is `local`).
     pub fn parse_list(text: &str) -> Result<Vec<Method>, MethodListError> {
         let mut out = Vec::new();
         for name in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let m = Method::ALL
-                .into_iter()
-                .find(|m| m.name() == name)
-                .ok_or_else(|| MethodListError::Unknown(name.to_string()))?;
+            let m = match name.strip_prefix("local:") {
+                Some(id) => match id.parse::<u32>() {
+                    Ok(1) => Method::Local,
+                    Ok(id) if id > 1 => Method::LocalOf(id),
+                    _ => return Err(MethodListError::BadSensor(name.to_string())),
+                },
+                None => Method::ALL
+                    .into_iter()
+                    .find(|m| m.name() == name)
+                    .ok_or_else(|| MethodListError::Unknown(name.to_string()))?,
+            };
             if !out.contains(&m) {
                 out.push(m);
             }
@@ -100,15 +111,17 @@ impl Method {
 
 impl fmt::Display for Method {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+        f.write_str(&self.name())
     }
 }
 
 /// Why a method list was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum MethodListError {
-    #[error("unknown method `{0}` (known: local, local-phd, gci-lsm, gci-lmb, gci-gmb, gci-phd)")]
+    #[error("unknown method `{0}` (known: local, local:N, local-phd, gci-lsm, gci-lmb, gci-gmb, gci-phd)")]
     Unknown(String),
+    #[error("`{0}`: expected local:N with N a sensor id (1, 2, ...)")]
+    BadSensor(String),
     #[error("no method given")]
     Empty,
 }
@@ -132,6 +145,8 @@ pub enum EvalError {
     },
     #[error("sensor {0} of the data is not in the scenario")]
     UnknownSensor(u32),
+    #[error("local:{0}: the data has no sensor {0}")]
+    NoLocalSensor(u32),
     #[error("the data has no sensor")]
     NoSensor,
 }
@@ -223,10 +238,25 @@ impl Shared {
                 Vec::new()
             }
         };
-        let lmb_ids = pick(
+        let mut lmb_ids = pick(
             all_sensors || (methods.iter().any(|m| m.fuses_lmb()) && !feedback),
             methods.contains(&Method::Local),
         );
+        // `local:N`: sensor N's filter too, in the data's sensor order.
+        let wanted: Vec<u32> = methods
+            .iter()
+            .filter_map(|m| if let Method::LocalOf(id) = m { Some(*id) } else { None })
+            .collect();
+        if let Some(id) = wanted.iter().find(|id| !ids.contains(id)) {
+            return Err(EvalError::NoLocalSensor(*id));
+        }
+        if !wanted.is_empty() {
+            lmb_ids = ids
+                .iter()
+                .copied()
+                .filter(|id| lmb_ids.contains(id) || wanted.contains(id))
+                .collect();
+        }
         let phd_ids = pick(
             methods.contains(&Method::GciPhd) && !feedback,
             methods.contains(&Method::LocalPhd),
@@ -370,6 +400,11 @@ fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn 
     Ok(match m {
         Method::Local => Box::new(Local::<LmbFilter> {
             sensor: ids[0],
+            bank: |s| &s.lmb,
+            report: |f| Posterior::Labeled(Cow::Borrowed(f.posterior())),
+        }),
+        Method::LocalOf(id) => Box::new(Local::<LmbFilter> {
+            sensor: id,
             bank: |s| &s.lmb,
             report: |f| Posterior::Labeled(Cow::Borrowed(f.posterior())),
         }),

@@ -146,7 +146,11 @@ pub fn write_tracks_csv(out: impl Write, eval: &Evaluation, period: f64) -> Resu
     w.write_record(TRACKS_HEADER)?;
     let data = &eval.first_data;
     let methods = eval.first_output.methods.iter().map(|(m, e)| (m.name(), None, e));
-    let sensors = eval.first_output.sensors.iter().map(|(id, e)| ("sensor", Some(*id), e));
+    let sensors = eval
+        .first_output
+        .sensors
+        .iter()
+        .map(|(id, e)| ("sensor".into(), Some(*id), e));
     let num = |v: f64| format!("{v}");
     for (method, sensor, scans) in methods.chain(sensors) {
         for (k, estimates) in scans.iter().enumerate() {
@@ -187,7 +191,8 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
     let text = serde_json::to_string_pretty(summary).map_err(|e| write_err(&path, e))?;
     std::fs::write(&path, text + "\n").map_err(|e| write_err(&path, e))?;
 
-    let names: Vec<&str> = eval.methods.keys().map(|m| m.name()).collect();
+    let owned: Vec<_> = eval.methods.keys().map(|m| m.name()).collect();
+    let names: Vec<&str> = owned.iter().map(|n| n.as_ref()).collect();
     let ospa: Vec<&[f64]> = eval.methods.values().map(|s| s.ospa.as_slice()).collect();
     let card: Vec<&[f64]> = eval.methods.values().map(|s| s.cardinality.as_slice()).collect();
     if eval.truth_cardinality.is_some() {
@@ -239,7 +244,7 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
     let mut out = BufWriter::new(File::create(&path).map_err(|e| write_err(&path, e))?);
     let period = scenario.motion.period;
     for (m, scans) in &eval.first_output.methods {
-        write_estimate_lines(&mut out, m.name(), None, scans, |k| eval.first_data.time(k, period))
+        write_estimate_lines(&mut out, &m.name(), None, scans, |k| eval.first_data.time(k, period))
             .map_err(|e| write_err(&path, e))?;
     }
     for (&sensor, scans) in &eval.first_output.sensors {

@@ -2,6 +2,8 @@
 //! docs/formats.md documents it. Read by [`super::report`], which writes it,
 //! and by `report.html`.
 
+use std::borrow::Cow;
+
 use serde::Serialize;
 
 use crate::eval::{Evaluation, MethodSummary, Scenario};
@@ -47,19 +49,20 @@ pub struct Summary<'a> {
     pub truth_cardinality: Option<&'a [usize]>,
     /// Per method, in the order the methods ran (that of the CSV columns).
     #[serde(serialize_with = "in_order")]
-    pub methods: Vec<(&'static str, &'a MethodSummary)>,
+    pub methods: Vec<(Cow<'static, str>, &'a MethodSummary)>,
     /// `estimate.lag`: scans each lagged estimate waited for (0: none).
     pub lag: usize,
     /// With a lag, the labeled methods' figures from their fixed-lag
     /// estimates (docs/math.md section 14), in the same form.
     #[serde(serialize_with = "in_order", skip_serializing_if = "Vec::is_empty")]
-    pub lagged: Vec<(&'static str, &'a MethodSummary)>,
+    pub lagged: Vec<(Cow<'static, str>, &'a MethodSummary)>,
 }
 
 /// A JSON object whose keys keep the given order.
 #[allow(clippy::ptr_arg)] // serde's `skip_serializing_if` above takes the Vec
-fn in_order<S: serde::Serializer>(methods: &Vec<(&'static str, &MethodSummary)>, s: S) -> Result<S::Ok, S::Error> {
-    s.collect_map(methods.iter().map(|(k, v)| (*k, *v)))
+#[allow(clippy::ptr_arg)] // serde's `serialize_with` passes the field itself
+fn in_order<S: serde::Serializer>(methods: &Vec<(Cow<'static, str>, &MethodSummary)>, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_map(methods.iter().map(|(k, v)| (k.as_ref(), *v)))
 }
 
 impl<'a> Summary<'a> {

@@ -223,7 +223,7 @@ fn summary_lists_methods_in_run_order_with_parameters_and_spreads() {
     let eval = evaluate(&scenario, 3, &methods, &|| ()).unwrap();
     let summary = Summary::new(&scenario, DataSource::Simulated { seed: scenario.seed }, 1.0, &eval);
     let text = serde_json::to_string(&summary).unwrap();
-    let names: Vec<&str> = eval.methods.keys().map(|m| m.name()).collect();
+    let names: Vec<String> = eval.methods.keys().map(|m| m.name().into_owned()).collect();
     let at: Vec<usize> = names.iter().map(|n| text.find(&format!("\"{n}\":")).unwrap()).collect();
     assert!(at.windows(2).all(|w| w[0] < w[1]), "{names:?} out of order in the JSON");
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();

@@ -34,7 +34,7 @@ pub fn fuse_ready(
 
 /// An arrival as the fusion's input: its weight out of `total`.
 fn posterior<'a>(input: &FusionInput, total: f64, a: &'a Arrival) -> SensorPosterior<'a> {
-    SensorPosterior::new(input.source, input.weight / total, &a.tracks)
+    SensorPosterior::new(input.source, input.weight / total, &a.tracks).seeing(input.coverage)
 }
 
 /// The consensus of a fused scan: its tracks with their consensus labels.

@@ -1,6 +1,7 @@
 //! A fusion node's inputs, what each sent for a scan, and the consensus
 //! of a scan: the plain data its fold, sinks and ports pass around.
 
+use labelfuse::fusion::Coverage;
 use labelfuse::types::{FusedTrack, Source, Track};
 
 use crate::network::Network;
@@ -18,6 +19,9 @@ pub struct FusionInput {
     /// The sender id and kind its messages must carry.
     pub sender: String,
     pub kind: SenderKind,
+    /// Where the input could see (its sensor's field of view): it is left
+    /// out of the fusion of the tracks it does not cover.
+    pub coverage: Coverage,
 }
 
 /// What one input sent for one scan.
@@ -69,6 +73,7 @@ pub fn fusion_inputs(net: &Network, id: &str) -> Result<Vec<FusionInput>, NodeEr
         weight: 0.0,
         sender: s.to_string(),
         kind: SenderKind::Sensor,
+        coverage: net.scenario.coverage(Source::Sensor(s)),
     });
     let fusion = me.fusion_inputs.iter().map(|g| FusionInput {
         name: format!("fusion/{g}"),
@@ -76,6 +81,7 @@ pub fn fusion_inputs(net: &Network, id: &str) -> Result<Vec<FusionInput>, NodeEr
         weight: 0.0,
         sender: g.clone(),
         kind: SenderKind::Fusion,
+        coverage: Coverage::Everywhere,
     });
     Ok(sensors
         .chain(fusion)

@@ -239,6 +239,7 @@ fn input(name: &str, source: Source, weight: f64) -> FusionInput {
         weight,
         sender: name.into(),
         kind: SenderKind::Sensor,
+        coverage: labelfuse::fusion::Coverage::Everywhere,
     }
 }
 

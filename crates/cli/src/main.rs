@@ -28,7 +28,8 @@ enum Command {
     /// per method, averaged over runs, with CSV tables and SVG figures.
     Simulate(commands::simulate::Args),
     /// Write the truth and every sensor's measurements of one simulated run
-    /// as CSV (scan,sensor,kind,id,x,y,vx,vy).
+    /// as CSV (scan,sensor,kind,id,x,y,vx,vy,time; range,bearing for a
+    /// range–bearing sensor).
     Export(commands::export::Args),
     /// Run the methods on recorded measurements (CSV as written by
     /// `export`); truth rows, when present, are used for scoring.

@@ -131,7 +131,9 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<SensorData, NodeError> {
                 file: path.clone(),
                 cause,
             })?;
-            let data = labelfuse::io::recording::read_run(std::io::BufReader::new(file), &path)?;
+            let data = labelfuse::io::recording::read_run_for(std::io::BufReader::new(file), &path, &|s| {
+                net.scenario.measurement_kind(s)
+            })?;
             let times = data.times;
             data.sensors
                 .into_iter()

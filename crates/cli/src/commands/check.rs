@@ -47,22 +47,26 @@ fn check(config: &Path) -> Result<()> {
                 let crossing = hosts::crossings(&n.config);
                 let _ = write!(line, "; {} services cross hosts", crossing.len());
             }
-            line
+            (line, n.scenario)
         })
         } else {
             scenario_file::parse_scenario(&text, config).map(|s: Scenario| {
-                format!(
+                let line = format!(
                     "scenario `{}`, {} sensors, {} targets, {} scans",
                     s.name,
                     s.sensors.len(),
                     s.targets.len(),
                     s.scans
-                )
+                );
+                (line, s)
             })
         };
     match result {
-        Ok(summary) => {
+        Ok((summary, scenario)) => {
             println!("{}: ok ({summary})", config.display());
+            for s in &scenario.sensors {
+                println!("  sensor {}: {}", s.id, s.model.describe());
+            }
             Ok(())
         }
         Err(e @ ConfigError::Io { .. }) => Err(e.into()),

@@ -1,5 +1,5 @@
 //! Write the truth and every sensor's measurements of one simulated run
-//! as CSV (scan,sensor,kind,id,x,y,vx,vy).
+//! as CSV (scan,sensor,kind,id,x,y,vx,vy,time; range,bearing for a range–bearing sensor).
 
 use std::path::{Path, PathBuf};
 
@@ -41,6 +41,7 @@ fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> 
         scenario.motion.period,
         std::io::BufWriter::new(file),
         &out.display().to_string(),
+        &|id| scenario.measurement_kind(id).unwrap_or_default(),
     )?;
     println!("run {run} of {} written to {}", scenario.name, out.display());
     Ok(())

@@ -34,7 +34,9 @@ fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: &str, 
     let scenario = load(config, None, lag)?;
     let methods = parse_methods(methods)?;
     let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
-    let data = recording::read_run(std::io::BufReader::new(file), measurements)?;
+    let data = recording::read_run_for(std::io::BufReader::new(file), measurements, &|id| {
+        scenario.measurement_kind(id)
+    })?;
     let start = Instant::now();
     let evaluation = eval::evaluate_recorded(&scenario, data, &methods)
         .with_context(|| format!("{} with {}", measurements.display(), config.display()))?;

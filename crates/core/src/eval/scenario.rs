@@ -5,7 +5,7 @@
 use crate::filter::lag::{EstimateParams, FixedLag, ReportRule};
 use crate::filter::{LmbFilter, LmbParams, PhdFilter, PhdParams};
 use crate::fusion::{Coverage, FusionParams};
-use crate::models::{BirthKind, BirthModel, MotionModel, Region, SensorModel};
+use crate::models::{BirthKind, BirthModel, MeasurementKind, MotionModel, Region, SensorModel};
 use crate::types::{Source, TargetSpec};
 
 use super::metrics::MetricParams;
@@ -48,6 +48,11 @@ pub struct Scenario {
 impl Scenario {
     pub fn sensor(&self, id: u32) -> Option<&Sensor> {
         self.sensors.iter().find(|s| s.id == id)
+    }
+
+    /// What sensor `id` measures.
+    pub fn measurement_kind(&self, id: u32) -> Option<MeasurementKind> {
+        self.sensor(id).map(|s| s.model.kind)
     }
 
     /// Where an input could see: its sensor's field of view (another fusion

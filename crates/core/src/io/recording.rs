@@ -1,5 +1,8 @@
 //! The measurement recording format of `labelfuse export` and `track`:
-//! CSV with header `scan,sensor,kind,id,x,y,vx,vy,time` (docs/formats.md).
+//! CSV with header `scan,sensor,kind,id,x,y,vx,vy,time`, and
+//! `...,time,range,bearing` when some sensor measures range and bearing
+//! (docs/formats.md): its report rows leave `x,y` empty and give `range`
+//! (m) and `bearing` (rad, in (−π, π]).
 //!
 //! Kinds: `truth` (sensor empty, id = target id, full state), `target` (a
 //! detection, id = target id), `clutter` (id empty) and `measurement` (a report
@@ -13,9 +16,11 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::models::MeasurementKind;
 use crate::types::{Measurement, Origin, RunData, ScanReports, State, Truth, TruthPoint};
 
-#[derive(Debug, Serialize, Deserialize)]
+/// A row as written when every sensor measures positions.
+#[derive(Debug, Serialize)]
 struct Row {
     scan: u32,
     sensor: Option<u32>,
@@ -25,8 +30,26 @@ struct Row {
     y: f64,
     vx: Option<f64>,
     vy: Option<f64>,
+    time: Option<f64>,
+}
+
+/// A row as read, and as written when some sensor measures range and bearing.
+#[derive(Debug, Serialize, Deserialize)]
+struct FullRow {
+    scan: u32,
+    sensor: Option<u32>,
+    kind: String,
+    id: Option<u32>,
+    x: Option<f64>,
+    y: Option<f64>,
+    vx: Option<f64>,
+    vy: Option<f64>,
     #[serde(default)]
     time: Option<f64>,
+    #[serde(default)]
+    range: Option<f64>,
+    #[serde(default)]
+    bearing: Option<f64>,
 }
 
 /// Why a recording could not be read or written.
@@ -64,6 +87,20 @@ pub enum RowProblem {
     Fields(#[source] csv::Error),
     #[error("x, y must be finite, found {0}, {1}")]
     NotFinite(f64, f64),
+    #[error("a {0} row needs x and y")]
+    Position(String),
+    #[error("a report row needs x and y, or range and bearing (not both)")]
+    Coordinates,
+    #[error("range must be finite and non-negative, found {0}")]
+    Range(f64),
+    #[error("bearing must be in (−π, π] rad, found {0}")]
+    Bearing(f64),
+    #[error("sensor {sensor} measures {model}: its rows give {expected}")]
+    Model {
+        sensor: u32,
+        model: &'static str,
+        expected: &'static str,
+    },
     #[error("a truth row needs id, vx and vy")]
     TruthFields,
     #[error("vx, vy must be finite")]
@@ -87,8 +124,78 @@ pub enum RowProblem {
 }
 
 /// Writes a run's truth and every sensor's reports, with each scan's time
-/// (`period` Δ apart unless the run has recorded times).
-pub fn write_run(data: &RunData, period: f64, out: impl Write, file: &str) -> Result<(), RecordingError> {
+/// (`period` Δ apart unless the run has recorded times). `models` names
+/// the sensors that measure range and bearing (their reports go to the
+/// `range` and `bearing` columns, which exist only when some sensor does).
+pub fn write_run(
+    data: &RunData,
+    period: f64,
+    out: impl Write,
+    file: &str,
+    models: &dyn Fn(u32) -> MeasurementKind,
+) -> Result<(), RecordingError> {
+    if data
+        .sensors
+        .iter()
+        .all(|(id, _)| models(*id) == MeasurementKind::Position)
+    {
+        return write_positions(data, period, out, file);
+    }
+    let csv_err = |cause| RecordingError::Csv {
+        file: file.to_string(),
+        cause,
+    };
+    let mut w = csv::Writer::from_writer(out);
+    for k in 0..data.scans {
+        let time = Some(data.time(k, period));
+        let row = |sensor, kind: &str, id, p: Option<[f64; 4]>, rb: Option<[f64; 2]>| FullRow {
+            scan: k as u32,
+            sensor,
+            kind: kind.into(),
+            id,
+            x: p.map(|p| p[0]),
+            y: p.map(|p| p[1]),
+            vx: p.map(|p| p[2]).filter(|_| sensor.is_none()),
+            vy: p.map(|p| p[3]).filter(|_| sensor.is_none()),
+            time,
+            range: rb.map(|z| z[0]),
+            bearing: rb.map(|z| z[1]),
+        };
+        if let Some(truth) = &data.truth {
+            for t in &truth.scans[k] {
+                let s = t.state;
+                w.serialize(row(None, "truth", Some(t.id), Some([s[0], s[1], s[2], s[3]]), None))
+                    .map_err(csv_err)?;
+            }
+        }
+        for (sensor, scans) in &data.sensors {
+            let scan = &scans[k];
+            let bearing = models(*sensor) == MeasurementKind::RangeBearing;
+            for (z, origin) in scan.measurements.iter().zip(&scan.origins) {
+                let (kind, id) = kind_of(origin);
+                let (p, rb) = if bearing {
+                    (None, Some([z.x, z.y]))
+                } else {
+                    (Some([z.x, z.y, 0.0, 0.0]), None)
+                };
+                w.serialize(row(Some(*sensor), kind, id, p, rb)).map_err(csv_err)?;
+            }
+        }
+    }
+    w.flush().map_err(|e| csv_err(e.into()))
+}
+
+fn kind_of(origin: &Origin) -> (&'static str, Option<u32>) {
+    match origin {
+        Origin::Target(id) => ("target", Some(*id)),
+        Origin::Clutter => ("clutter", None),
+        Origin::Unknown => ("measurement", None),
+    }
+}
+
+/// [`write_run`] when every sensor measures positions: the columns of the
+/// paper's recordings, without `range` and `bearing`.
+fn write_positions(data: &RunData, period: f64, out: impl Write, file: &str) -> Result<(), RecordingError> {
     let csv_err = |cause| RecordingError::Csv {
         file: file.to_string(),
         cause,
@@ -115,11 +222,7 @@ pub fn write_run(data: &RunData, period: f64, out: impl Write, file: &str) -> Re
         for (sensor, scans) in &data.sensors {
             let scan = &scans[k];
             for (z, origin) in scan.measurements.iter().zip(&scan.origins) {
-                let (kind, id) = match origin {
-                    Origin::Target(id) => ("target", Some(*id)),
-                    Origin::Clutter => ("clutter", None),
-                    Origin::Unknown => ("measurement", None),
-                };
+                let (kind, id) = kind_of(origin);
                 w.serialize(Row {
                     scan: k as u32,
                     sensor: Some(*sensor),
@@ -144,27 +247,54 @@ enum Parsed {
     Report(u32, u32, Measurement, Origin),
 }
 
-/// Checks one row: finite values, the fields its kind needs, a known kind.
-fn parse_row(row: Row) -> Result<Parsed, RowProblem> {
+/// A report's coordinates: `x, y` or `range, bearing`, checked.
+fn coordinates(row: &FullRow) -> Result<(Measurement, MeasurementKind), RowProblem> {
+    match (row.x, row.y, row.range, row.bearing) {
+        (Some(x), Some(y), None, None) => {
+            if !(x.is_finite() && y.is_finite()) {
+                return Err(RowProblem::NotFinite(x, y));
+            }
+            Ok((Measurement::new(x, y), MeasurementKind::Position))
+        }
+        (None, None, Some(range), Some(bearing)) => {
+            if !(range.is_finite() && range >= 0.0) {
+                return Err(RowProblem::Range(range));
+            }
+            if !(bearing > -std::f64::consts::PI && bearing <= std::f64::consts::PI) {
+                return Err(RowProblem::Bearing(bearing));
+            }
+            Ok((Measurement::new(range, bearing), MeasurementKind::RangeBearing))
+        }
+        _ => Err(RowProblem::Coordinates),
+    }
+}
+
+/// Checks one row: finite values, the fields its kind needs, a known kind,
+/// and a report's coordinates those of its sensor's model (`models`; a
+/// sensor it does not know is not checked).
+fn parse_row(row: FullRow, models: &dyn Fn(u32) -> Option<MeasurementKind>) -> Result<Parsed, RowProblem> {
     // Every scan up to the largest is a filter step and a slot in memory.
     if row.scan as usize >= crate::io::config::ceilings::SCANS {
         return Err(RowProblem::ScanCeiling(row.scan));
-    }
-    if !(row.x.is_finite() && row.y.is_finite()) {
-        return Err(RowProblem::NotFinite(row.x, row.y));
     }
     if let Some(t) = row.time.filter(|t| !t.is_finite()) {
         return Err(RowProblem::TimeNotFinite(t));
     }
     match row.kind.as_str() {
         "truth" => {
+            let (Some(x), Some(y)) = (row.x, row.y) else {
+                return Err(RowProblem::Position("truth".into()));
+            };
+            if !(x.is_finite() && y.is_finite()) {
+                return Err(RowProblem::NotFinite(x, y));
+            }
             let (Some(id), Some(vx), Some(vy)) = (row.id, row.vx, row.vy) else {
                 return Err(RowProblem::TruthFields);
             };
             if !(vx.is_finite() && vy.is_finite()) {
                 return Err(RowProblem::VelocityNotFinite);
             }
-            let state = State::new(row.x, row.y, vx, vy);
+            let state = State::new(x, y, vx, vy);
             Ok(Parsed::Truth(row.scan, TruthPoint { id, state }))
         }
         kind @ ("target" | "clutter" | "measurement") => {
@@ -174,21 +304,45 @@ fn parse_row(row: Row) -> Result<Parsed, RowProblem> {
             if sensor == 0 {
                 return Err(RowProblem::SensorZero);
             }
+            let (z, found) = coordinates(&row)?;
+            if let Some(model) = models(sensor).filter(|m| *m != found) {
+                let (model, expected) = match model {
+                    MeasurementKind::Position => ("positions", "x and y"),
+                    MeasurementKind::RangeBearing => ("range and bearing", "range and bearing, not x and y"),
+                };
+                return Err(RowProblem::Model {
+                    sensor,
+                    model,
+                    expected,
+                });
+            }
             let origin = match (kind, row.id) {
                 ("target", Some(id)) => Origin::Target(id),
                 ("target", None) => return Err(RowProblem::TargetId),
                 ("clutter", _) => Origin::Clutter,
                 _ => Origin::Unknown,
             };
-            Ok(Parsed::Report(row.scan, sensor, Measurement::new(row.x, row.y), origin))
+            Ok(Parsed::Report(row.scan, sensor, z, origin))
         }
         other => Err(RowProblem::Kind(other.to_string())),
     }
 }
 
 /// Reads a recording. Sensors come out in increasing id order; a scan with
-/// no row for a sensor is an empty scan for it.
+/// no row for a sensor is an empty scan for it. A report's coordinates are
+/// not checked against a model (see [`read_run_for`]).
 pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError> {
+    read_run_for(input, file, &|_| None)
+}
+
+/// [`read_run`], every report row checked against its sensor's model
+/// (`models(id)`; `None`: not checked), so that a `range` row of a position
+/// sensor is named with its line.
+pub fn read_run_for(
+    input: impl Read,
+    file: &Path,
+    models: &dyn Fn(u32) -> Option<MeasurementKind>,
+) -> Result<RunData, RecordingError> {
     let name = file.display().to_string();
     let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(input);
     let mut truth_rows: Vec<(u32, TruthPoint)> = Vec::new();
@@ -209,11 +363,11 @@ pub fn read_run(input: impl Read, file: &Path) -> Result<RunData, RecordingError
             line,
             problem,
         };
-        let row: Row = record
+        let row: FullRow = record
             .deserialize(Some(&headers))
             .map_err(|e| bad(RowProblem::Fields(e)))?;
         let (scan, time) = (row.scan, row.time);
-        let parsed = parse_row(row).map_err(bad)?;
+        let parsed = parse_row(row, models).map_err(bad)?;
         if *timed.get_or_insert(time.is_some()) != time.is_some() {
             return Err(bad(RowProblem::TimeMissing));
         }

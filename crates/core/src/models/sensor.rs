@@ -359,6 +359,40 @@ impl SensorModel {
         Ok((predicted, symmetrise(&s), cross))
     }
 
+    /// One line for `check`: the model, its noise, P_D, λc and the field of view.
+    pub fn describe(&self) -> String {
+        let model = match self.kind {
+            MeasurementKind::Position => format!("position, σε {} m", self.r[(0, 0)].sqrt()),
+            MeasurementKind::RangeBearing => format!(
+                "range_bearing from [{}, {}] ({}), σr {} m, σθ {} rad",
+                self.origin[0],
+                self.origin[1],
+                match self.nonlinear {
+                    Nonlinear::Ukf => "ukf",
+                    Nonlinear::Ekf => "ekf",
+                },
+                self.r[(0, 0)].sqrt(),
+                self.r[(1, 1)].sqrt()
+            ),
+        };
+        let view = match &self.field_of_view {
+            None => "field of view: the whole region".to_string(),
+            Some(f) => format!(
+                "field of view: {}–{} m from [{}, {}], facing {:.1}° ± {:.1}°",
+                f.min_range,
+                f.max_range,
+                self.origin[0],
+                self.origin[1],
+                f.orientation.to_degrees(),
+                f.half_angle.to_degrees()
+            ),
+        };
+        format!(
+            "{model}, P_D {}, λc {} per scan; {view}",
+            self.detection_probability, self.clutter_rate
+        )
+    }
+
     /// The adaptive birth density from the report `z`: its Cartesian
     /// position with the transformed covariance (`J R Jᵀ` for a range and
     /// bearing, `σp² I` for a position, as the paper), the velocity prior

@@ -4,7 +4,8 @@
 use std::path::Path;
 
 use labelfuse::io::config::{ConfigError, parse_scenario};
-use labelfuse::io::recording::{RecordingError, RowProblem, read_run, write_run};
+use labelfuse::io::recording::{RecordingError, RowProblem, read_run, read_run_for, write_run};
+use labelfuse::models::MeasurementKind;
 
 fn bundled(name: &str) -> String {
     std::fs::read_to_string(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join(name)).unwrap()
@@ -88,7 +89,7 @@ fn recorded_times_are_read_and_written_back() {
         assert!((t - e).abs() < 1e-12, "{times:?}");
     }
     let mut out = Vec::new();
-    write_run(&data, 1.0, &mut out, "w.csv").unwrap();
+    write_run(&data, 1.0, &mut out, "w.csv", &|_| MeasurementKind::Position).unwrap();
     let again = recording(std::str::from_utf8(&out).unwrap()).unwrap();
     assert_eq!(again, data);
 }
@@ -324,4 +325,114 @@ fn value_problems_are_located_too() {
     let found = problems(&text);
     assert_eq!(found.len(), 1, "{found:#?}");
     assert!(found[0].ends_with(&format!("(line {line}, column 1)")), "{found:#?}");
+}
+
+/// The radars scenario: four range–bearing sensors.
+fn radars() -> labelfuse::eval::Scenario {
+    parse_scenario(&bundled("config/scenarios/radars.toml"), Path::new("radars.toml")).unwrap()
+}
+
+#[test]
+fn a_range_bearing_recording_round_trips_through_its_own_columns() {
+    let scenario = radars();
+    let data = labelfuse::eval::simulate_run(&scenario, 3);
+    let mut out = Vec::new();
+    let kind = |id| scenario.measurement_kind(id).unwrap_or_default();
+    write_run(&data, 1.0, &mut out, "w.csv", &kind).unwrap();
+    let text = std::str::from_utf8(&out).unwrap();
+    assert!(
+        text.starts_with("scan,sensor,kind,id,x,y,vx,vy,time,range,bearing\n"),
+        "{}",
+        &text[..80]
+    );
+    // A report row leaves x and y empty.
+    let report = text.lines().find(|l| l.contains(",clutter,")).unwrap();
+    assert!(report.contains(",clutter,,,,,,"), "{report}");
+    let again = read_run_for(text.as_bytes(), Path::new("w.csv"), &|id| scenario.measurement_kind(id)).unwrap();
+    assert_eq!(again.sensors, data.sensors);
+    assert_eq!(again.truth, data.truth);
+    // Paper scenarios keep the columns they always had.
+    let paper = parse_scenario(&bundled("config/scenarios/scenario2.toml"), Path::new("s2.toml")).unwrap();
+    let mut out = Vec::new();
+    let data = labelfuse::eval::simulate_run(&paper, 0);
+    write_run(&data, 1.0, &mut out, "w.csv", &|_| MeasurementKind::Position).unwrap();
+    assert!(out.starts_with(b"scan,sensor,kind,id,x,y,vx,vy,time\n"));
+}
+
+#[test]
+fn bad_range_bearing_rows_are_named_with_their_line() {
+    let head = "scan,sensor,kind,id,x,y,vx,vy,time,range,bearing\n";
+    let model = |id: u32| {
+        Some(if id == 1 {
+            MeasurementKind::RangeBearing
+        } else {
+            MeasurementKind::Position
+        })
+    };
+    type Expect = fn(&RowProblem) -> bool;
+    let cases: [(&str, Expect); 5] = [
+        // A range row for a position sensor, and x, y for a radar.
+        ("0,2,measurement,,,,,,0,100,0.5\n", |p| {
+            matches!(p, RowProblem::Model { sensor: 2, .. })
+        }),
+        ("0,1,measurement,,10,20,,,0,,\n", |p| {
+            matches!(p, RowProblem::Model { sensor: 1, .. })
+        }),
+        ("0,1,measurement,,,,,,0,100,3.2\n", |p| {
+            matches!(p, RowProblem::Bearing(_))
+        }),
+        ("0,1,measurement,,,,,,0,-5,0.1\n", |p| matches!(p, RowProblem::Range(_))),
+        ("0,1,measurement,,1,2,,,0,100,0.1\n", |p| {
+            matches!(p, RowProblem::Coordinates)
+        }),
+    ];
+    for (rows, expected) in cases {
+        let text = format!("{head}0,1,measurement,,,,,,0,50,0.1\n{rows}");
+        match read_run_for(text.as_bytes(), Path::new("r.csv"), &model) {
+            Err(RecordingError::Row { line, problem, .. }) => {
+                assert_eq!(line, 3, "{rows}: {problem}");
+                assert!(expected(&problem), "{rows}: {problem}");
+            }
+            other => panic!("{rows}: {other:?}"),
+        }
+    }
+    // −π itself is outside (−π, π]; π is inside.
+    let at = |b: &str| format!("{head}0,1,measurement,,,,,,0,50,{b}\n");
+    assert!(read_run_for(at("3.141592653589793").as_bytes(), Path::new("r.csv"), &model).is_ok());
+    assert!(read_run_for(at("-3.141592653589793").as_bytes(), Path::new("r.csv"), &model).is_err());
+}
+
+#[test]
+fn bad_sensor_models_and_fields_of_view_are_named_with_their_key() {
+    let base = "name = \"x\"\n[birth]\nkind = \"adaptive\"\n[[sensors]]\nid = 1\n";
+    for (extra, key) in [
+        (
+            "model = \"range_bearing\"\nposition = [0.0, 0.0]\nrange_std = -1.0\n",
+            "sensors[0].range_std",
+        ),
+        (
+            "model = \"range_bearing\"\nposition = [0.0, 0.0]\nbearing_std = 0.0\n",
+            "sensors[0].bearing_std",
+        ),
+        ("model = \"range_bearing\"\n", "sensors[0].position"),
+        (
+            "position = [0.0, 0.0]\nfield_of_view = { max_range = 100.0, half_angle = 3.5 }\n",
+            "sensors[0].field_of_view.half_angle",
+        ),
+        (
+            "position = [0.0, 0.0]\nfield_of_view = { min_range = 200.0, max_range = 100.0 }\n",
+            "sensors[0].field_of_view.max_range",
+        ),
+        ("field_of_view = { max_range = 100.0 }\n", "sensors[0].position"),
+        ("model = \"radar\"\n", "sensors[0].model"),
+    ] {
+        let found = problems(&format!("{base}{extra}"));
+        assert!(found.iter().any(|p| p.starts_with(key)), "no `{key}` in {found:#?}");
+    }
+    assert!(
+        problems(&format!(
+            "{base}position = [1.0, 2.0]\nfield_of_view = {{ max_range = 100.0 }}\n"
+        ))
+        .is_empty()
+    );
 }

@@ -159,8 +159,10 @@ impl Network {
             let data = std::fs::File::open(&path)
                 .map_err(|e| format!("{}: cannot open: {e}", path.display()))
                 .and_then(|f| {
-                    labelfuse::io::recording::read_run(std::io::BufReader::new(f), &path)
-                        .map_err(|e| ErrorChain(&e).to_string())
+                    labelfuse::io::recording::read_run_for(std::io::BufReader::new(f), &path, &|id| {
+                        self.scenario.measurement_kind(id)
+                    })
+                    .map_err(|e| ErrorChain(&e).to_string())
                 });
             match data {
                 Err(message) => c.fail(key, message),

@@ -139,6 +139,7 @@ fn case(targets: usize, sensors: usize, clutter_rate: f64, birth: BirthKind, sca
         birth,
         scans,
         seed: 1,
+        sensor_view: Default::default(),
     };
     let scenario = parse_scenario(&scenario_toml(&spec), Path::new("generated")).expect("a generated scenario loads");
     let data = simulate_run(&scenario, 0);

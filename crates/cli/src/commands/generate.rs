@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use labelfuse::io::config as scenario_file;
 use labelfuse::io::generate;
-use labelfuse::models::BirthKind;
+use labelfuse::models::{BirthKind, MeasurementKind};
 use labelfuse_daemon::network::Network;
 
 /// The filters' birth model, as `--birth` names it.
@@ -17,6 +17,13 @@ use labelfuse_daemon::network::Network;
 pub enum GenerateBirth {
     Prior,
     Adaptive,
+}
+
+/// The sensors' model, as `--sensor-model` names it.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum GenerateModel {
+    Position,
+    RangeBearing,
 }
 
 #[derive(clap::Args)]
@@ -47,6 +54,18 @@ pub struct Args {
     /// sensor node per sensor, one fusion node), for `launch`.
     #[arg(long)]
     network: Option<PathBuf>,
+    /// What the sensors measure: `position` (the paper's sensor) or
+    /// `range-bearing` (σr 10 m, σθ 0.01 rad, from the sensor's position).
+    #[arg(long, value_enum, default_value_t = GenerateModel::Position)]
+    sensor_model: GenerateModel,
+    /// Each sensor's field of view, full angle in degrees, facing the
+    /// region's centre (default: the whole region).
+    #[arg(long)]
+    fov_deg: Option<f64>,
+    /// Each sensor's field of view's range, m (default with --fov-deg: the
+    /// region's diagonal).
+    #[arg(long)]
+    max_range: Option<f64>,
     /// The network's real-time period per scan (ms).
     #[arg(long, default_value_t = 100, requires = "network")]
     period_ms: u64,
@@ -63,6 +82,14 @@ pub fn run(args: Args) -> Result<()> {
         },
         scans: args.scans,
         seed: args.seed,
+        sensor_view: generate::SensorView {
+            model: match args.sensor_model {
+                GenerateModel::Position => MeasurementKind::Position,
+                GenerateModel::RangeBearing => MeasurementKind::RangeBearing,
+            },
+            fov_deg: args.fov_deg,
+            max_range: args.max_range,
+        },
     };
     generate_scenario(&spec, &args.out)?;
     match args.network {

@@ -18,6 +18,7 @@ fn spec(targets: usize, birth: BirthKind, seed: u64) -> GenerateSpec {
         birth,
         scans: 40,
         seed,
+        sensor_view: Default::default(),
     }
 }
 
@@ -84,10 +85,53 @@ fn impossible_options_are_named() {
         birth: BirthKind::Prior,
         scans: 0,
         seed: 1,
+        sensor_view: labelfuse::io::generate::SensorView {
+            fov_deg: Some(400.0),
+            max_range: Some(-1.0),
+            ..Default::default()
+        },
     };
     let problems = bad.problems().join("\n");
-    for option in ["--targets", "--sensors", "--clutter", "--scans"] {
+    for option in [
+        "--targets",
+        "--sensors",
+        "--clutter",
+        "--scans",
+        "--fov-deg",
+        "--max-range",
+    ] {
         assert!(problems.contains(option), "{option} not named in:\n{problems}");
     }
     assert!(spec(10, BirthKind::Adaptive, 1).problems().is_empty());
+}
+
+#[test]
+fn generated_radars_face_the_centre_and_see_what_they_face() {
+    let mut s = spec(20, BirthKind::Adaptive, 3);
+    s.sensors = 4;
+    s.sensor_view = labelfuse::io::generate::SensorView {
+        model: labelfuse::models::MeasurementKind::RangeBearing,
+        fov_deg: Some(90.0),
+        max_range: Some(5000.0),
+    };
+    let text = scenario_toml(&s);
+    assert!(text.contains("--sensor-model range-bearing --fov-deg 90 --max-range 5000"));
+    let scenario = labelfuse::io::config::parse_scenario(&text, std::path::Path::new("g.toml")).unwrap();
+    let centre = nalgebra::Vector4::new(0.0, 0.0, 0.0, 0.0);
+    for sensor in &scenario.sensors {
+        let m = &sensor.model;
+        assert_eq!(m.kind, labelfuse::models::MeasurementKind::RangeBearing);
+        let f = m.field_of_view.unwrap();
+        assert!((f.half_angle - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        // The centre is straight ahead; the point behind the sensor is not seen.
+        assert!(
+            m.detection_probability_at(&centre) > 0.0,
+            "sensor {} at {:?}",
+            sensor.id,
+            m.origin
+        );
+        let behind = nalgebra::Vector4::new(2.0 * m.origin[0], 2.0 * m.origin[1], 0.0, 0.0);
+        assert_eq!(m.detection_probability_at(&behind), 0.0);
+        assert!((m.measure(&centre).y - f.orientation).abs() < 1e-9);
+    }
 }

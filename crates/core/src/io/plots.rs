@@ -13,6 +13,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::eval::Evaluation;
+use crate::models::FieldOfView;
 use crate::types::{Estimate, Label, RunData};
 
 /// A drawing failure, with its cause.
@@ -282,7 +283,7 @@ type Layer<'a> = (String, &'a [Vec<Estimate>]);
 /// local estimates and per method's estimates, tracks coloured by label
 /// (consensus labels for the fusion methods, PHD estimates in grey), over
 /// the truth when it is known, with the sensors' positions.
-pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[(u32, [f64; 2])]) -> Result<(), PlotError> {
+pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[SensorMark]) -> Result<(), PlotError> {
     let data = &eval.first_data;
     let layers: Vec<Layer> = eval
         .first_output
@@ -314,7 +315,11 @@ pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[(u32, [f64; 2])]) -
         if sensors.is_empty() {
             ""
         } else {
-            "; sensors as triangles"
+            if sensors.iter().any(|s| s.2.is_some()) {
+                "; sensors as triangles, fields of view outlined"
+            } else {
+                "; sensors as triangles"
+            }
         }
     );
     let cols = layers.len().clamp(1, 3);
@@ -336,9 +341,30 @@ pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[(u32, [f64; 2])]) -
     Ok(())
 }
 
+/// A sensor on the track plot: its id, position and field of view.
+pub type SensorMark = (u32, [f64; 2], Option<FieldOfView>);
+
+/// The outline of a field of view: the arc at its range from one edge to
+/// the other, closed through the inner arc (or the sensor).
+fn sector_outline(origin: [f64; 2], f: &FieldOfView) -> Vec<(f64, f64)> {
+    let steps = 48;
+    let at = |range: f64, k: usize| {
+        let a = f.orientation - f.half_angle + 2.0 * f.half_angle * k as f64 / steps as f64;
+        (origin[0] + range * a.cos(), origin[1] + range * a.sin())
+    };
+    let mut out: Vec<(f64, f64)> = (0..=steps).map(|k| at(f.max_range, k)).collect();
+    if f.min_range > 0.0 {
+        out.extend((0..=steps).rev().map(|k| at(f.min_range, k)));
+    } else if f.half_angle < std::f64::consts::PI {
+        out.push((origin[0], origin[1]));
+    }
+    out.push(out[0]);
+    out
+}
+
 /// The plane the panels show: every truth point, estimate and sensor, with
 /// a margin (a default square when there is none).
-fn frame(data: &RunData, layers: &[Layer], sensors: &[(u32, [f64; 2])]) -> (f64, f64, f64, f64) {
+fn frame(data: &RunData, layers: &[Layer], sensors: &[SensorMark]) -> (f64, f64, f64, f64) {
     let points = data
         .truth
         .iter()
@@ -348,7 +374,7 @@ fn frame(data: &RunData, layers: &[Layer], sensors: &[(u32, [f64; 2])]) -> (f64,
                 .iter()
                 .flat_map(|(_, e)| e.iter().flatten().map(|e| (e.state[0], e.state[1]))),
         )
-        .chain(sensors.iter().map(|(_, p)| (p[0], p[1])));
+        .chain(sensors.iter().map(|(_, p, _)| (p[0], p[1])));
     let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for (x, y) in points {
         (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
@@ -367,7 +393,7 @@ struct Plane<'a> {
     ys: std::ops::Range<f64>,
     truth_lines: &'a BTreeMap<u32, Vec<(f64, f64)>>,
     colors: &'a BTreeMap<Label, RGBColor>,
-    sensors: &'a [(u32, [f64; 2])],
+    sensors: &'a [SensorMark],
 }
 
 /// One panel of the track plot: the truth in grey, each label's estimates
@@ -420,7 +446,15 @@ fn track_panel(
     }
     let unlabeled = est.iter().flatten().filter(|e| e.label.is_none());
     chart.draw_series(unlabeled.map(|e| Circle::new((e.state[0], e.state[1]), 2, RGBColor(90, 90, 90).filled())))?;
-    for (id, p) in sensors.iter() {
+    for (_, p, fov) in sensors.iter() {
+        if let Some(f) = fov {
+            chart.draw_series(std::iter::once(PathElement::new(
+                sector_outline(*p, f),
+                grey.stroke_width(1),
+            )))?;
+        }
+    }
+    for (id, p, _) in sensors.iter() {
         chart.draw_series(std::iter::once(TriangleMarker::new((p[0], p[1]), 7, BLACK.filled())))?;
         chart.draw_series(std::iter::once(
             EmptyElement::at((p[0], p[1])) + Text::new(format!("S{id}"), (9, -6), (FONT, 13).into_font()),

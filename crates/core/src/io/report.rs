@@ -229,10 +229,10 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
         super::plots::cardinality_plot(&path, &title, &names, &card, truth.as_deref())
             .map_err(|e| write_err(&path, e))?;
         let path = dir.join("tracks.svg");
-        let sensors: Vec<(u32, [f64; 2])> = scenario
+        let sensors: Vec<super::plots::SensorMark> = scenario
             .sensors
             .iter()
-            .filter_map(|s| Some((s.id, s.position?)))
+            .filter_map(|s| Some((s.id, s.position?, s.model.field_of_view)))
             .collect();
         super::plots::track_plot(&path, eval, &sensors).map_err(|e| write_err(&path, e))?;
         let path = dir.join("report.html");

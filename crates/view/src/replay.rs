@@ -191,7 +191,11 @@ impl Run {
             sensors: self
                 .sensors
                 .iter()
-                .map(|&id| SceneSensor { id, position: None })
+                .map(|&id| SceneSensor {
+                    id,
+                    position: None,
+                    field_of_view: None,
+                })
                 .collect(),
             truth: Vec::new(),
             sources: self.sources.clone(),

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use labelfuse::eval::Scenario;
 use labelfuse::eval::sim::generate_truth;
+use labelfuse::models::FieldOfView;
 use labelfuse::types::{Estimate, StateCov};
 
 /// The fixed part of the picture.
@@ -26,11 +27,13 @@ pub struct Scene {
     pub period_s: f64,
 }
 
-/// A sensor and where it stands (if the scenario says).
+/// A sensor, where it stands (if the scenario says) and what it sees.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SceneSensor {
     pub id: u32,
     pub position: Option<[f64; 2]>,
+    /// Drawn as a sector from `position`; none: the whole region.
+    pub field_of_view: Option<FieldOfView>,
 }
 
 impl Scene {
@@ -57,6 +60,7 @@ impl Scene {
                 .map(|s| SceneSensor {
                     id: s.id,
                     position: s.position,
+                    field_of_view: s.model.field_of_view,
                 })
                 .collect(),
             truth: paths,

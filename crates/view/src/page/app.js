@@ -80,6 +80,13 @@ function drawScene() {
   for (const path of scene.truth) {
     el("polyline", { class: "truth", points: path.map(([x, y]) => `${sx(x)},${sy(y)}`).join(" ") }, truth);
   }
+  // Fields of view as sectors, clipped to the region.
+  const clip = el("clipPath", { id: "region-clip" }, el("defs", {}, map));
+  el("rect", { x: sx(x0), y: sy(y1), width: w, height: h }, clip);
+  const views = el("g", { id: "fields-of-view", "clip-path": "url(#region-clip)" }, map);
+  for (const s of scene.sensors) {
+    if (s.position && s.field_of_view) el("path", { class: "fov", "data-sensor": s.id, d: sectorPath(s.position, s.field_of_view) }, views);
+  }
   const sensors = el("g", { id: "sensors" }, map);
   for (const s of scene.sensors) {
     if (!s.position) continue;
@@ -356,3 +363,20 @@ main().catch((e) => {
   $("note").textContent = `cannot start: ${e}`;
   view.error = String(e);
 });
+
+// The SVG path of a field of view seen from `[px, py]`: the outer arc from
+// one edge to the other, back along the inner arc (or through the sensor).
+function sectorPath([px, py], f) {
+  const at = (range, a) => `${sx(px + range * Math.cos(a))},${sy(py + range * Math.sin(a))}`;
+  if (f.half_angle >= Math.PI) {
+    const ring = (r) => r > 0 ? `M ${at(r, 0)} A ${r} ${r} 0 1 0 ${at(r, Math.PI)} A ${r} ${r} 0 1 0 ${at(r, 0)} Z` : "";
+    return `${ring(f.max_range)} ${ring(f.min_range)}`;
+  }
+  const a0 = f.orientation - f.half_angle, a1 = f.orientation + f.half_angle;
+  const large = 2 * f.half_angle > Math.PI ? 1 : 0;
+  // y is flipped on the page: counter-clockwise in the plane stays
+  // counter-clockwise on screen, which is SVG's sweep 0.
+  let d = `M ${at(f.min_range, a0)} L ${at(f.max_range, a0)} A ${f.max_range} ${f.max_range} 0 ${large} 0 ${at(f.max_range, a1)}`;
+  d += f.min_range > 0 ? ` L ${at(f.min_range, a1)} A ${f.min_range} ${f.min_range} 0 ${large} 1 ${at(f.min_range, a0)} Z` : " Z";
+  return d;
+}

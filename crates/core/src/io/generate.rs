@@ -208,37 +208,7 @@ pub fn scenario_toml(spec: &GenerateSpec) -> String {
         "[region]\nx = [{:?}, {:?}]\ny = [{:?}, {:?}]\n",
         -half, half, -half, half
     );
-    let view = &spec.sensor_view;
-    let _ = write!(w, "[sensor]\nclutter_rate = {:?}\n", spec.clutter_rate);
-    if view.model == MeasurementKind::RangeBearing {
-        let _ = write!(w, "model = \"range_bearing\"\nrange_std = 10.0\nbearing_std = 0.01\n");
-    }
-    let _ = writeln!(w);
-    let fov = (view.fov_deg.is_some() || view.max_range.is_some()).then(|| {
-        let half_angle = view.fov_deg.map_or(std::f64::consts::PI, |d| (d / 2.0).to_radians());
-        (
-            half_angle,
-            view.max_range.unwrap_or(2.0 * half * std::f64::consts::SQRT_2),
-        )
-    });
-    for id in 1..=spec.sensors {
-        // Sensors evenly around the region's border, facing its centre.
-        let angle = std::f64::consts::TAU * (id - 1) as f64 / spec.sensors as f64;
-        let _ = write!(
-            w,
-            "[[sensors]]\nid = {id}\nposition = [{:.1}, {:.1}]\n",
-            half * angle.cos(),
-            half * angle.sin()
-        );
-        if let Some((half_angle, max_range)) = fov {
-            let facing = crate::numerics::kalman::wrap_angle(angle + std::f64::consts::PI);
-            let _ = write!(
-                w,
-                "field_of_view = {{ max_range = {max_range:?}, orientation = {facing:?}, half_angle = {half_angle:?} }}\n"
-            );
-        }
-        let _ = writeln!(w);
-    }
+    sensors_toml(w, spec, half);
     for t in &targets {
         let [px, py, vx, vy] = t.state;
         let _ = writeln!(
@@ -263,6 +233,42 @@ pub fn scenario_toml(spec: &GenerateSpec) -> String {
         }
     }
     s
+}
+
+/// `[sensor]` and the `[[sensors]]`: evenly around the region's border
+/// (half side `half`), facing its centre.
+fn sensors_toml(w: &mut String, spec: &GenerateSpec, half: f64) {
+    let view = &spec.sensor_view;
+    let _ = write!(w, "[sensor]\nclutter_rate = {:?}\n", spec.clutter_rate);
+    if view.model == MeasurementKind::RangeBearing {
+        let _ = write!(w, "model = \"range_bearing\"\nrange_std = 10.0\nbearing_std = 0.01\n");
+    }
+    let _ = writeln!(w);
+    let fov = (view.fov_deg.is_some() || view.max_range.is_some()).then(|| {
+        let half_angle = view.fov_deg.map_or(std::f64::consts::PI, |d| (d / 2.0).to_radians());
+        (
+            half_angle,
+            view.max_range.unwrap_or(2.0 * half * std::f64::consts::SQRT_2),
+        )
+    });
+    for id in 1..=spec.sensors {
+        // Sensors evenly around the region's border, facing its centre.
+        let angle = std::f64::consts::TAU * (id - 1) as f64 / spec.sensors as f64;
+        let _ = write!(
+            w,
+            "[[sensors]]\nid = {id}\nposition = [{:.1}, {:.1}]\n",
+            half * angle.cos(),
+            half * angle.sin()
+        );
+        if let Some((half_angle, max_range)) = fov {
+            let facing = crate::numerics::kalman::wrap_angle(angle + std::f64::consts::PI);
+            let _ = writeln!(
+                w,
+                "field_of_view = {{ max_range = {max_range:?}, orientation = {facing:?}, half_angle = {half_angle:?} }}"
+            );
+        }
+        let _ = writeln!(w);
+    }
 }
 
 /// The command-line flags of a sensor view that is not the default.

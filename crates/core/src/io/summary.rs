@@ -60,7 +60,6 @@ pub struct Summary<'a> {
 
 /// A JSON object whose keys keep the given order.
 #[allow(clippy::ptr_arg)] // serde's `skip_serializing_if` above takes the Vec
-#[allow(clippy::ptr_arg)] // serde's `serialize_with` passes the field itself
 fn in_order<S: serde::Serializer>(methods: &Vec<(Cow<'static, str>, &MethodSummary)>, s: S) -> Result<S::Ok, S::Error> {
     s.collect_map(methods.iter().map(|(k, v)| (k.as_ref(), *v)))
 }

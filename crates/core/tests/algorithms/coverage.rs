@@ -136,7 +136,7 @@ fn inputs<'a>(case: &Case, tracks: &'a [Vec<Track>], weights: &[f64]) -> Vec<Sen
 }
 
 /// The fused track nearest to target `p`.
-fn nearest<'a>(fused: &'a [FusedTrack], p: [f64; 2]) -> Option<&'a FusedTrack> {
+fn nearest(fused: &[FusedTrack], p: [f64; 2]) -> Option<&FusedTrack> {
     fused.iter().min_by(|a, b| {
         let d = |f: &FusedTrack| {
             let m = f.track.density.components[0].mean;

@@ -1,5 +1,5 @@
-//! Who could see a track (docs/math.md section 16): an input's coverage, and
-//! one step of a fold with each track's fusing set.
+//! Who could see a track (docs/math.md section 16): an input and its
+//! coverage, and one step of a fold with each track's fusing set.
 //!
 //! GCI is a geometric mean, so a sensor whose field of view does not cover
 //! a track would vote "absent" with its silence. Instead a sensor is left
@@ -12,10 +12,9 @@
 //! everything, `W_i` is the running total and the fold is the paper's.
 
 use crate::models::{FieldOfView, SensorModel};
-use crate::types::{FusedTrack, Label, Track};
+use crate::types::{FusedTrack, Label, Source, Track};
 
 use super::matching::SparseCosts;
-use super::methods::SensorPosterior;
 use super::weights::fold_weights;
 
 /// Where an input could have seen a target.
@@ -58,6 +57,35 @@ impl Coverage {
                 self.covers([mean[0], mean[1]])
             }
         }
+    }
+}
+
+/// One sensor's posterior as the fusion sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct SensorPosterior<'a> {
+    pub source: Source,
+    /// Fusion weight (the weights of all inputs sum to one).
+    pub weight: f64,
+    pub tracks: &'a [Track],
+    /// Where the sensor could see: it is left out of the fusion of the
+    /// tracks it does not cover (docs/math.md section 16).
+    pub coverage: Coverage,
+}
+
+impl<'a> SensorPosterior<'a> {
+    /// An input that could see everywhere (the paper's sensors).
+    pub fn new(source: Source, weight: f64, tracks: &'a [Track]) -> Self {
+        Self {
+            source,
+            weight,
+            tracks,
+            coverage: Coverage::Everywhere,
+        }
+    }
+
+    /// The same input seeing only where `coverage` says.
+    pub fn seeing(self, coverage: Coverage) -> Self {
+        Self { coverage, ..self }
     }
 }
 

@@ -10,6 +10,7 @@ use crate::numerics::gaussian::{Component, GmParams, Mixture, NumericError, log_
 use crate::numerics::partial::miss_groups;
 use crate::types::{FusedTrack, Label, Source, Track};
 
+pub use super::coverage::SensorPosterior;
 use super::coverage::{Coverage, Step, Weighed};
 use super::gci::{self, Prepared, fuse_tracks, fuse_tracks_prepared};
 use super::matching::{SparseCosts, match_sparse, prepare, prepared_matching_costs};
@@ -87,35 +88,6 @@ impl Default for FusionParams {
             unmatched: Unmatched::Floor,
             unmatched_floor: 1e-4,
         }
-    }
-}
-
-/// One sensor's posterior as the fusion sees it.
-#[derive(Clone, Copy, Debug)]
-pub struct SensorPosterior<'a> {
-    pub source: Source,
-    /// Fusion weight (the weights of all inputs sum to one).
-    pub weight: f64,
-    pub tracks: &'a [Track],
-    /// Where the sensor could see: it is left out of the fusion of the
-    /// tracks it does not cover (docs/math.md section 16).
-    pub coverage: Coverage,
-}
-
-impl<'a> SensorPosterior<'a> {
-    /// An input that could see everywhere (the paper's sensors).
-    pub fn new(source: Source, weight: f64, tracks: &'a [Track]) -> Self {
-        Self {
-            source,
-            weight,
-            tracks,
-            coverage: Coverage::Everywhere,
-        }
-    }
-
-    /// The same input seeing only where `coverage` says.
-    pub fn seeing(self, coverage: Coverage) -> Self {
-        Self { coverage, ..self }
     }
 }
 

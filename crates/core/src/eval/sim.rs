@@ -61,46 +61,11 @@ pub fn generate_truth(targets: &[TargetSpec], scans: u32, motion: &MotionModel) 
 /// (or as [`SensorModel::clutter_density`] says under a field of view or
 /// for a range–bearing sensor); the reports of a scan are shuffled, as a
 /// real sensor does not sort them by origin. `R` must be diagonal (the
-/// paper's `σε² I₂`, or `diag(σr², σθ²)`).
+/// paper's `σε² I₂`, or `diag(σr², σθ²)`). For the paper's sensor (a
+/// position, no field of view) the random numbers are drawn in the order
+/// they always were: P_D(x) is the scalar P_D, h(x) = H x, and clutter is
+/// x then y uniform over the region.
 pub fn simulate_sensor(truth: &Truth, sensor: &SensorModel, rng: &mut impl Rng) -> Vec<ScanReports> {
-    if sensor.kind != MeasurementKind::Position || sensor.field_of_view.is_some() {
-        return simulate_general(truth, sensor, rng);
-    }
-    let noise = [sensor.r[(0, 0)].sqrt(), sensor.r[(1, 1)].sqrt()]
-        .map(|s| Normal::new(0.0, s).expect("a standard deviation is finite and non-negative"));
-    let clutter =
-        (sensor.clutter_rate > 0.0).then(|| Poisson::new(sensor.clutter_rate).expect("a positive clutter rate"));
-    let region = sensor.region;
-    truth
-        .scans
-        .iter()
-        .map(|targets| {
-            let mut reports: Vec<(Measurement, Origin)> = Vec::new();
-            for t in targets {
-                if rng.random::<f64>() < sensor.detection_probability {
-                    let z = sensor.h * t.state + Measurement::new(noise[0].sample(rng), noise[1].sample(rng));
-                    reports.push((z, Origin::Target(t.id)));
-                }
-            }
-            let n_clutter = clutter.map_or(0, |c| c.sample(rng) as usize);
-            for _ in 0..n_clutter {
-                let z = Measurement::new(
-                    rng.random_range(region.x[0]..=region.x[1]),
-                    rng.random_range(region.y[0]..=region.y[1]),
-                );
-                reports.push((z, Origin::Clutter));
-            }
-            reports.shuffle(rng);
-            let (measurements, origins) = reports.into_iter().unzip();
-            ScanReports { measurements, origins }
-        })
-        .collect()
-}
-
-/// [`simulate_sensor`] for every sensor but the paper's: a range and bearing
-/// (bearing wrapped to (−π, π]) or a position, detected only inside the
-/// field of view, clutter drawn from κ(z).
-fn simulate_general(truth: &Truth, sensor: &SensorModel, rng: &mut impl Rng) -> Vec<ScanReports> {
     let noise = [sensor.r[(0, 0)].sqrt(), sensor.r[(1, 1)].sqrt()]
         .map(|s| Normal::new(0.0, s).expect("a standard deviation is finite and non-negative"));
     let clutter =

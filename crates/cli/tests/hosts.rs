@@ -430,7 +430,7 @@ fn a_chain_split_over_two_hosts_fuses_as_on_one() {
     std::fs::write(&net, &split).unwrap();
     let (a, b) = run_split(&hosts, d, &net, &[], |_| {});
     assert!(a.status.success(), "host A: {}", text(&a));
-    assert!(b.status.success(), "host B: {}", text(&b));
+    assert!(b.status.success(), "host B: {}\nhost A: {}", text(&b), text(&a));
     // The same network without its hosts, on host A alone.
     let one: String = split
         .split("\n\n")

@@ -165,7 +165,8 @@ pub fn run_sensor(net: &Network, id: u32, mut opts: SensorOptions) -> Result<Sen
         period_ms: net.config.scan_period_ms,
         scheduled: matches!(node.scans_from, Scans::Scheduled(_)),
     };
-    // Unpaced, a sensor would outrun its fusion nodes' scan windows.
+    // Unpaced, a sensor would outrun its fusion nodes' scan windows
+    // (`NetworkConfig::follows_progress`, for a sensor of `[[sensors]]`).
     let mut credit = (pacing.period_ms == 0 && pacing.scheduled)
         .then(|| Credit::new(net, id, &node.node))
         .transpose()?;
@@ -473,10 +474,12 @@ fn connect(net: &Network, id: u32, node: &ipc::IpcNode, outlet: &Outlet, opts: &
 
 /// Flow control of an unpaced network (`scan_period_ms = 0`): a sensor
 /// publishes scan k only once every fusion node that fuses it has published
-/// its consensus of scan `k − scan_window / 2`, so that no scan it sends
-/// falls outside their windows. It hears their progress on their consensus
-/// services. A fusion node that keeps the sensor waiting for `CREDIT_WAIT`
-/// (dead, or restarting) no longer holds it back until it speaks again.
+/// its consensus of scan `k − scan_window / 2`, and so has every fusion
+/// node downstream of those, so that no scan it sends (or a node of the
+/// chain sends on) falls outside a window or a subscriber's buffer. It
+/// hears their progress on their consensus services. A fusion node that
+/// keeps the sensor waiting for `CREDIT_WAIT` (dead, or restarting) no
+/// longer holds it back until it speaks again.
 struct Credit {
     inlets: Vec<Inlet>,
     waiter: Waiter,
@@ -493,9 +496,8 @@ impl Credit {
     fn new(net: &Network, id: u32, node: &ipc::IpcNode) -> Result<Self, NodeError> {
         let inlets = net
             .config
-            .fusion
-            .iter()
-            .filter(|f| f.sensors.contains(&id))
+            .downstream_of_sensor(id)
+            .into_iter()
             .map(|f| Inlet::new(node, &ipc::fusion_service(&net.config.name, &f.id)))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Self {

@@ -183,4 +183,30 @@ impl NetworkConfig {
     pub fn initial_message_bytes(&self) -> usize {
         (256 * 1024).min(self.max_message_bytes as usize)
     }
+
+    /// Whether sensor `s` follows its fusion nodes' progress (flow control
+    /// of an unpaced network): unpaced, and running its own scans (a sensor
+    /// fed by a measurement service goes at its producer's pace).
+    pub fn follows_progress(&self, s: &SensorNodeConfig) -> bool {
+        self.scan_period_ms == 0 && s.source == MeasurementSource::Scenario
+    }
+
+    /// The fusion nodes downstream of sensor `id`: those that fuse it, and
+    /// those that take any of theirs' consensus, at any depth. An unpaced
+    /// sensor follows all of their progress, so that no node of a chain
+    /// falls a subscriber buffer behind the one before it.
+    pub fn downstream_of_sensor(&self, id: u32) -> Vec<&FusionNodeConfig> {
+        let mut found: Vec<&FusionNodeConfig> = self.fusion.iter().filter(|f| f.sensors.contains(&id)).collect();
+        let mut next = 0;
+        while next < found.len() {
+            let up = found[next].id.as_str();
+            for f in &self.fusion {
+                if f.fusion_inputs.iter().any(|g| g == up) && !found.iter().any(|h| h.id == f.id) {
+                    found.push(f);
+                }
+            }
+            next += 1;
+        }
+        found
+    }
 }

@@ -7,7 +7,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use super::config::{FusionNodeConfig, HostConfig, NetworkConfig};
+use super::config::{HostConfig, NetworkConfig};
 use crate::transport as ipc;
 use labelfuse::io::config::Checker;
 
@@ -49,13 +49,13 @@ pub fn runs_on(node_host: Option<&str>, host: Option<&str>) -> bool {
     host.is_none() || node_host == host
 }
 
-/// Subscribers a publisher on `host` waits for, out of the fusion nodes
-/// that read it: those on its own host, and one bridge for all those
-/// elsewhere.
-pub fn local_subscribers<'a>(host: Option<&str>, readers: impl Iterator<Item = &'a FusionNodeConfig>) -> usize {
+/// Subscribers a publisher on `host` waits for, out of readers placed on
+/// `readers` (each a node's host): those on its own host, and one bridge
+/// for all those elsewhere.
+pub fn local_subscribers<'a>(host: Option<&str>, readers: impl Iterator<Item = Option<&'a str>>) -> usize {
     let (mut here, mut away) = (0, false);
-    for f in readers {
-        if f.host.as_deref() == host {
+    for r in readers {
+        if r == host {
             here += 1;
         } else {
             away = true;
@@ -112,8 +112,8 @@ fn fusion_host<'a>(cfg: &'a NetworkConfig, id: &str) -> Option<&'a str> {
 /// Every service that crosses a host boundary, from the graph:
 /// - a sensor's posterior, to the hosts of the fusion nodes that fuse it;
 /// - a fusion node's consensus, to the hosts of the fusion nodes that take
-///   it, and (unpaced networks) to the hosts of the sensors it fuses,
-///   which wait for its progress;
+///   it, and to the hosts of the sensors upstream of it at any depth that
+///   follow its progress (unpaced, running their own scans);
 /// - every node's statistics, to every host linked to its own (for
 ///   `status` there), read from the start like that progress.
 pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
@@ -145,15 +145,6 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
                 true,
                 Carries::Tracks,
             );
-            if cfg.scan_period_ms == 0 {
-                add(
-                    ipc::fusion_service(net, &f.id),
-                    f.host.as_deref(),
-                    sensor_host(cfg, s),
-                    false,
-                    Carries::Tracks,
-                );
-            }
         }
         for g in &f.fusion_inputs {
             add(
@@ -161,6 +152,17 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
                 fusion_host(cfg, g),
                 f.host.as_deref(),
                 true,
+                Carries::Tracks,
+            );
+        }
+    }
+    for s in cfg.sensors.iter().filter(|s| cfg.follows_progress(s)) {
+        for f in cfg.downstream_of_sensor(s.id) {
+            add(
+                ipc::fusion_service(net, &f.id),
+                f.host.as_deref(),
+                s.host.as_deref(),
+                false,
                 Carries::Tracks,
             );
         }

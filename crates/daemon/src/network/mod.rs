@@ -252,20 +252,29 @@ impl Network {
     pub fn listeners_of_sensor(&self, id: u32) -> usize {
         let host = self.sensor_node(id).and_then(|s| s.host.as_deref());
         let listeners = self.config.fusion.iter().filter(|f| f.sensors.contains(&id));
-        hosts::local_subscribers(host, listeners)
+        hosts::local_subscribers(host, listeners.map(|f| f.host.as_deref()))
     }
 
-    /// Subscribers fusion node `id` waits for: the fusion nodes of its host
-    /// that fuse its consensus, and its host's bridge if any on another
-    /// host do.
+    /// Subscribers fusion node `id` waits for: the fusion nodes that fuse
+    /// its consensus and, unpaced, the sensors that follow its progress
+    /// (upstream of it at any depth), those of its host and its host's
+    /// bridge for those elsewhere. Counting the sensors matters: they
+    /// subscribe too, and a count of the fusion readers alone would be
+    /// met by them before the bridge is there.
     pub fn listeners_of_fusion(&self, id: &str) -> usize {
         let host = self.fusion_node(id).and_then(|f| f.host.as_deref());
-        let listeners = self
-            .config
+        let cfg = &self.config;
+        let fusion = cfg
             .fusion
             .iter()
-            .filter(|f| f.fusion_inputs.iter().any(|g| g == id));
-        hosts::local_subscribers(host, listeners)
+            .filter(|f| f.fusion_inputs.iter().any(|g| g == id))
+            .map(|f| f.host.as_deref());
+        let followers = cfg
+            .sensors
+            .iter()
+            .filter(|s| cfg.follows_progress(s) && cfg.downstream_of_sensor(s.id).iter().any(|f| f.id == id))
+            .map(|s| s.host.as_deref());
+        hosts::local_subscribers(host, fusion.chain(followers))
     }
 
     /// Recording path of a sensor, resolved against the network file.

@@ -236,16 +236,57 @@ fn only_what_crosses_a_host_boundary_goes_over_the_bridge() {
             ("labelfuse/n/sensor/1/posterior", "A->B", true),
         ])
     );
-    // Sensor 1: `left` here and the bridge for `top`; `left`: the bridge.
+    // Sensor 1: `left` here and the bridge for `top`. `left`: sensors 1 and
+    // 2 following its progress, and the bridge for `top`; `top`: sensor 3
+    // here, and the bridge for sensors 1 and 2, which follow it too.
     assert_eq!(net.listeners_of_sensor(1), 2);
     assert_eq!(net.listeners_of_sensor(3), 1);
-    assert_eq!(net.listeners_of_fusion("left"), 1);
-    assert_eq!(net.listeners_of_fusion("top"), 0);
+    assert_eq!(net.listeners_of_fusion("left"), 3);
+    assert_eq!(net.listeners_of_fusion("top"), 2);
     assert_eq!(
         net.fusion_on(Some("B")).map(|f| f.id.as_str()).collect::<Vec<_>>(),
         ["top"]
     );
     assert_eq!(net.fusion_on(None).count(), 2);
+
+    // The chain with `top` fusing sensor 3 only: sensors 1 and 2 still
+    // follow `top`'s progress (downstream of `left`), so its consensus
+    // crosses back to A though `top` fuses nothing of A's directly.
+    let body = body.replace("sensors = [1, 3]", "sensors = [3]");
+    let net = split(dir.path(), &format!("scan_period_ms = 0\n{TWO_HOSTS}"), &body).unwrap();
+    let ids = |s: u32| -> Vec<&str> {
+        net.config
+            .downstream_of_sensor(s)
+            .iter()
+            .map(|f| f.id.as_str())
+            .collect()
+    };
+    assert_eq!(
+        (ids(1), ids(2), ids(3)),
+        (vec!["left", "top"], vec!["left", "top"], vec!["top"])
+    );
+    assert_eq!(
+        crossings_of(&net).0,
+        owned(&[
+            ("labelfuse/n/fusion/left/consensus", "A->B", true),
+            ("labelfuse/n/fusion/top/consensus", "B->A", false),
+        ])
+    );
+    assert_eq!(
+        (net.listeners_of_fusion("left"), net.listeners_of_fusion("top")),
+        (3, 2)
+    );
+    // Paced, nobody follows progress: only what a fusion node reads crosses,
+    // and only fusion nodes are waited for.
+    let net = split(dir.path(), &format!("scan_period_ms = 100\n{TWO_HOSTS}"), &body).unwrap();
+    assert_eq!(
+        crossings_of(&net).0,
+        owned(&[("labelfuse/n/fusion/left/consensus", "A->B", true)])
+    );
+    assert_eq!(
+        (net.listeners_of_fusion("left"), net.listeners_of_fusion("top")),
+        (1, 0)
+    );
 }
 
 /// Every placement mistake is named with its key: a node without a host

@@ -120,37 +120,24 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
     if cfg.hosts.is_empty() {
         return Vec::new();
     }
-    // Per (service, host it is published on): where it goes.
-    let mut out: BTreeMap<(String, String), Route> = BTreeMap::new();
-    let mut add = |service: String, from: Option<&str>, to: Option<&str>, to_fusion: bool, carries: Carries| {
-        if let (Some(from), Some(to)) = (from, to)
-            && from != to
-        {
-            let route = out.entry((service, from.to_owned())).or_insert_with(|| Route {
-                to: BTreeSet::new(),
-                to_fusion: false,
-                carries,
-            });
-            route.to.insert(to.to_owned());
-            route.to_fusion |= to_fusion;
-        }
-    };
+    let mut routes = Routes::default();
     let net = &cfg.name;
     for f in &cfg.fusion {
+        let to = f.host.as_deref();
         for &s in &f.sensors {
-            add(
+            routes.add(
                 ipc::sensor_service(net, s),
                 sensor_host(cfg, s),
-                f.host.as_deref(),
+                to,
                 true,
                 Carries::Tracks,
             );
         }
         for g in &f.fusion_inputs {
-            add(
+            routes.add(
                 ipc::fusion_service(net, g),
                 fusion_host(cfg, g),
-                f.host.as_deref(),
+                to,
                 true,
                 Carries::Tracks,
             );
@@ -158,13 +145,8 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
     }
     for s in cfg.sensors.iter().filter(|s| cfg.follows_progress(s)) {
         for f in cfg.downstream_of_sensor(s.id) {
-            add(
-                ipc::fusion_service(net, &f.id),
-                f.host.as_deref(),
-                s.host.as_deref(),
-                false,
-                Carries::Tracks,
-            );
+            let service = ipc::fusion_service(net, &f.id);
+            routes.add(service, f.host.as_deref(), s.host.as_deref(), false, Carries::Tracks);
         }
     }
     let stats = cfg
@@ -181,7 +163,7 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
             continue;
         };
         for h in cfg.hosts.iter().filter(|h| linked(own, h)) {
-            add(
+            routes.add(
                 service.clone(),
                 Some(&own.name),
                 Some(&h.name),
@@ -190,7 +172,9 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
             );
         }
     }
-    out.into_iter()
+    routes
+        .0
+        .into_iter()
         .map(|((service, from), Route { to, to_fusion, carries })| Crossing {
             service,
             from,
@@ -199,6 +183,28 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
             carries,
         })
         .collect()
+}
+
+/// Per (service, host it is published on): where it goes.
+#[derive(Default)]
+struct Routes(BTreeMap<(String, String), Route>);
+
+impl Routes {
+    /// `service`, published on `from`, is read on `to` (nothing when both
+    /// are the same host, or either is not placed).
+    fn add(&mut self, service: String, from: Option<&str>, to: Option<&str>, to_fusion: bool, carries: Carries) {
+        if let (Some(from), Some(to)) = (from, to)
+            && from != to
+        {
+            let route = self.0.entry((service, from.to_owned())).or_insert_with(|| Route {
+                to: BTreeSet::new(),
+                to_fusion: false,
+                carries,
+            });
+            route.to.insert(to.to_owned());
+            route.to_fusion |= to_fusion;
+        }
+    }
 }
 
 /// Whether host `a`'s bridge reaches host `b`'s: one connects to an

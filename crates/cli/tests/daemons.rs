@@ -246,6 +246,42 @@ fn launch_matches_the_in_process_evaluation() {
     assert_eq!(net.shm_files(), Vec::<String>::new(), "left in /dev/shm");
 }
 
+/// The bundled radars network (four range–bearing radars, each over its
+/// own sector), unpaced: `launch` gives exactly the in-process consensus,
+/// each track fused over the radars whose field of view covers it, every
+/// scan from all four.
+#[test]
+fn the_radars_network_matches_the_in_process_evaluation() {
+    let net = TestNet::new("radars", 0, 2000);
+    let bundled = labelfuse_testkit::bundled("config/networks/radars.toml");
+    let scenario = labelfuse_testkit::bundled("config/scenarios/radars.toml");
+    let text = std::fs::read_to_string(&bundled)
+        .unwrap()
+        .replace(
+            "\"../scenarios/radars.toml\"",
+            &format!("{:?}", scenario.display().to_string()),
+        )
+        .replace("scan_period_ms = 100", "scan_period_ms = 0")
+        .replace(
+            "deadline_ms = 50",
+            &format!("deadline_ms = 2000\ndomain = \"{}\"\nrestart = \"never\"", net.domain),
+        );
+    assert!(
+        text.contains("scan_period_ms = 0") && text.contains(&net.domain),
+        "{text}"
+    );
+    std::fs::write(&net.file, text).unwrap();
+    let network = Network::load(&net.file).unwrap();
+    assert!(network.scenario.sensors.iter().all(|s| s.model.field_of_view.is_some()));
+    let out = net.path("out");
+    let (ok, text) = run_launch(&net, &out);
+    assert!(ok, "{text}");
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(lines.len(), network.scenario.scans as usize, "{text}");
+    assert!(lines.iter().all(|l| contributors(l).len() == 4), "{text}");
+    assert_same_as_in_process(&lines, &in_process(&net));
+}
+
 /// With `estimate.lag = 1` a fusion node also writes (and publishes) the
 /// lagged consensus: equal to the in-process lagged GCI-LSM estimates, scan
 /// by scan, while its live consensus stays that of lag 0.

@@ -1,6 +1,8 @@
 //! How cost grows with targets, sensors and clutter, with accuracy beside
 //! every cost: `cargo bench --bench scale -- [--quick] [--scans K]
-//! [--targets N,N,..] [--clutter λ,λ,..] [--only=targets|sensors|clutter|messages|scoring]`.
+//! [--targets N,N,..] [--clutter λ,λ,..] [--only=targets|sensors|clutter|messages|scoring]
+//! [--sensor-model range-bearing] [--fov-deg F]` (the last two: the targets
+//! table's sensors, as `labelfuse generate` takes them).
 //!
 //! Every case is a `labelfuse generate` scenario (run 0 of its seed), so a
 //! row can be reproduced with `labelfuse generate` + `simulate`. Times are
@@ -19,8 +21,8 @@ use labelfuse::eval::{Scenario, score, simulate_run};
 use labelfuse::filter::{Filter, LmbFilter};
 use labelfuse::fusion::{FusionParams, SensorPosterior, gci_gmb, gci_lsm};
 use labelfuse::io::config::parse_scenario;
-use labelfuse::io::generate::{GenerateSpec, scenario_toml};
-use labelfuse::models::BirthKind;
+use labelfuse::io::generate::{GenerateSpec, SensorView, scenario_toml};
+use labelfuse::models::{BirthKind, MeasurementKind};
 use labelfuse::types::{Estimate, FusedTrack, Source, Track, extract_estimates};
 
 struct Counting;
@@ -114,7 +116,10 @@ fn sensor_inputs<'a>(filters: &'a [LmbFilter], sc: &Scenario) -> Vec<SensorPoste
     filters
         .iter()
         .zip(&sc.sensors)
-        .map(|(f, s)| SensorPosterior::new(Source::Sensor(s.id), weight, f.posterior()))
+        .map(|(f, s)| {
+            let source = Source::Sensor(s.id);
+            SensorPosterior::new(source, weight, f.posterior()).seeing(sc.coverage(source))
+        })
         .collect()
 }
 
@@ -132,6 +137,17 @@ struct Case {
 }
 
 fn case(targets: usize, sensors: usize, clutter_rate: f64, birth: BirthKind, scans: u32) -> Case {
+    case_seen(targets, sensors, clutter_rate, birth, scans, SensorView::default())
+}
+
+fn case_seen(
+    targets: usize,
+    sensors: usize,
+    clutter_rate: f64,
+    birth: BirthKind,
+    scans: u32,
+    sensor_view: SensorView,
+) -> Case {
     let spec = GenerateSpec {
         targets,
         sensors,
@@ -139,7 +155,7 @@ fn case(targets: usize, sensors: usize, clutter_rate: f64, birth: BirthKind, sca
         birth,
         scans,
         seed: 1,
-        sensor_view: Default::default(),
+        sensor_view,
     };
     let scenario = parse_scenario(&scenario_toml(&spec), Path::new("generated")).expect("a generated scenario loads");
     let data = simulate_run(&scenario, 0);
@@ -224,14 +240,20 @@ fn cell(f: Option<Figure>) -> String {
 
 const SLOW_MS: f64 = 500.0;
 
-fn targets_table(sizes: &[usize], scans: u32) {
-    println!("\n## Targets: 3 sensors, λ = 10, prior birth, {scans} scans (ms per scan, mean OSPA)\n");
+fn targets_table(sizes: &[usize], scans: u32, view: SensorView) {
+    let how = match (view.model, view.fov_deg) {
+        (MeasurementKind::Position, None) => String::new(),
+        (MeasurementKind::Position, Some(f)) => format!(", position sensors over {f}°"),
+        (MeasurementKind::RangeBearing, None) => ", range–bearing sensors".into(),
+        (MeasurementKind::RangeBearing, Some(f)) => format!(", range–bearing sensors over {f}°"),
+    };
+    println!("\n## Targets: 3 sensors{how}, λ = 10, prior birth, {scans} scans (ms per scan, mean OSPA)\n");
     println!("| targets N | LMB step (1 sensor) | GCI-LSM step | GCI-GMB step | fusion MB (LSM / GMB) |");
     println!("|---|---|---|---|---|");
     let mut slow = [false, false];
     let mut series: [Vec<(f64, f64)>; 3] = Default::default();
     for &n in sizes {
-        let c = case(n, 3, 10.0, BirthKind::Prior, scans);
+        let c = case_seen(n, 3, 10.0, BirthKind::Prior, scans, view);
         let methods: [(&str, Option<FuseFn>); 2] = [
             ("gci-lsm", (!slow[0]).then_some(gci_lsm as FuseFn)),
             ("gci-gmb", (!slow[1]).then_some(gci_gmb as FuseFn)),
@@ -355,9 +377,18 @@ fn main() {
         None if quick => &[10, 100, 300],
         None => &[10, 20, 50, 100, 200, 500, 1000],
     };
+    let after = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1));
+    let view = SensorView {
+        model: match after("--sensor-model").map(String::as_str) {
+            Some("range-bearing") => MeasurementKind::RangeBearing,
+            _ => MeasurementKind::Position,
+        },
+        fov_deg: after("--fov-deg").and_then(|s| s.parse().ok()),
+        max_range: None,
+    };
     println!("# labelfuse scale benchmark ({scans} scans per case)");
     if only("targets") {
-        targets_table(sizes, scans);
+        targets_table(sizes, scans, view);
     }
     if only("sensors") {
         sensors_table(if quick { &[2, 4] } else { &[2, 3, 4, 8, 16] }, scans);

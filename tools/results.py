@@ -8,7 +8,7 @@ the tables there, leaving the prose around them as it is. The runs are
 seeded, so the same build writes the same tables on any machine.
 
     cargo build --release
-    python3 tools/results.py            # the paper's experiments (about a minute)
+    python3 tools/results.py            # the paper's experiments and the radars (a few minutes)
     python3 tools/results.py --sweep    # and the sensor sweep (a few minutes more)
     python3 tools/results.py --check    # exit 1 if docs/results.md differs from the runs
 
@@ -32,6 +32,7 @@ EXPERIMENTS = [
     ("scenario 2, ABP", "scenario2", None),
     ("scenario 2, PBP", "scenario2-pbp", None),
     ("Vo benchmark", "vo-benchmark", "local"),
+    ("radars", "radars", "local,local:2,local:3,local:4,gci-lsm,gci-lmb,gci-gmb,gci-phd"),
 ]
 # The rows of the accuracy table: the four paper scenarios, the local
 # filter and the fusion methods (GCI-PHD has no lag). GCI-PHD's local
@@ -115,6 +116,24 @@ def split_table(summaries):
     return "\n".join(rows)
 
 
+def radars_table(summary):
+    """Each radar alone and the four fusion methods on the radars scenario
+    (range–bearing, fields of view); the lowest OSPA in bold."""
+    rows = ["| method | mean OSPA (m) | abs. card. error | OSPA(2) (m) | OSPA, lag 1 (m) |", "|---|---|---|---|---|"]
+    methods, lagged = summary["methods"], summary.get("lagged", {})
+    best = min(m["mean_ospa"] for m in methods.values())
+    for name, m in methods.items():
+        text = num(m["mean_ospa"], 2)
+        if f"{m['mean_ospa']:.2f}" == f"{best:.2f}":
+            text = f"**{text}**"
+        shown_name = "local:1" if name == "local" else name
+        later = lagged.get(name)
+        cells = [shown_name, text, num(m["mean_abs_cardinality_error"], 3), num(m["ospa2"], 1),
+                 num(later["mean_ospa"], 2) if later else "–"]
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
 def sweep_table(bin_, work):
     """GCI-LSM (`drop` and `floor`) and GCI-GMB on a generated case with
     2 … 16 sensors, 200 runs each."""
@@ -169,6 +188,7 @@ def main():
     doc = DOC.read_text()
     new = replace(doc, "accuracy", accuracy_table(summaries))
     new = replace(new, "split", split_table(summaries))
+    new = replace(new, "radars", radars_table(summaries["radars"]))
     if args.sweep:
         new = replace(new, "sweep", sweep_table(args.bin, work))
     if args.check:

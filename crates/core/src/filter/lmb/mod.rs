@@ -106,7 +106,8 @@ impl LmbFilter {
     }
 
     /// Prediction to scan `scan`: surviving tracks (`r⁺ = P_S r`, Kalman
-    /// prediction of every component) followed by the births of that scan.
+    /// prediction of every component) followed by the births of that scan
+    /// (prior birth: the locations inside the sensor's field of view).
     pub fn predict(&self, scan: u32) -> Vec<Track> {
         let ps = self.motion.survival_probability;
         let mut tracks: Vec<Track> = self
@@ -120,13 +121,16 @@ impl LmbFilter {
             .collect();
         match self.birth.kind {
             BirthKind::Adaptive => tracks.extend(self.proposed_births.iter().cloned()),
-            BirthKind::Prior => tracks.extend(self.birth.locations.iter().enumerate().map(|(i, loc)| {
+            // Only where the sensor can see: a birth at a mean outside its
+            // field of view could never be detected, only coast (math.md
+            // section 15). The label keeps the location's index.
+            BirthKind::Prior => tracks.extend(self.birth.locations.iter().enumerate().filter_map(|(i, loc)| {
                 let (mean, cov) = loc.density();
-                Track {
+                self.sensor.covers([mean[0], mean[1]]).then(|| Track {
                     label: Label::new(scan, i as u32),
                     existence: loc.existence,
                     density: Mixture::single(mean, cov),
-                }
+                })
             })),
         }
         tracks

@@ -343,3 +343,32 @@ fn simulated_reports_follow_the_field_of_view_and_the_clutter_density() {
         "{mean} {sd}"
     );
 }
+
+/// Prior birth adds only the locations the sensor covers: one inside the
+/// sector (north of the radar, in range) and one outside (south of it).
+/// With no report the inside birth is a missed detection (its existence
+/// falls to r_B(1 − P_D)/(1 − r_B P_D)); the outside one is not there at all,
+/// where before it coasted at r_B.
+#[test]
+fn prior_birth_is_made_only_inside_the_field_of_view() {
+    use labelfuse::filter::{Filter, LmbFilter, LmbParams};
+    use labelfuse::models::{BirthLocation, BirthModel, MotionModel};
+    let sensor = radar([0.0, 0.0], Nonlinear::Ukf).with_field_of_view(sector());
+    let at = |position: [f64; 2]| BirthLocation {
+        position,
+        velocity: [0.0, 0.0],
+        position_std: 10.0,
+        velocity_std: 1.0,
+        existence: 0.1,
+    };
+    let births = BirthModel::prior(vec![at([0.0, -500.0]), at([0.0, 500.0])]);
+    assert!(!sensor.covers([0.0, -500.0]) && sensor.covers([0.0, 500.0]));
+    let motion = MotionModel::constant_velocity(1.0, 1.0, 0.99);
+    let mut filter = LmbFilter::new(motion, sensor.clone(), LmbParams::default(), births);
+    let posterior = filter.step(0, &[]).unwrap();
+    let indices: Vec<u32> = posterior.iter().map(|t| t.label.index).collect();
+    assert_eq!(indices, [1], "only the covered location's birth");
+    let pd = sensor.detection_probability;
+    let missed = 0.1 * (1.0 - pd) / (1.0 - 0.1 * pd);
+    assert!((posterior[0].existence - missed).abs() < 1e-12);
+}

@@ -23,7 +23,8 @@ fn posteriors(name: &str) -> (Scenario, Vec<Vec<Track>>) {
         .map(|(s, (_, reports))| {
             let mut f = scenario.lmb_filter(s.id).expect("a sensor of the scenario");
             for (k, scan) in reports.iter().enumerate().take(46) {
-                f.step(k as u32, &scan.measurements).expect("filter step");
+                let time = data.time(k, scenario.motion.period);
+                f.step(k as u32, time, &scan.measurements).expect("filter step");
             }
             f.posterior().to_vec()
         })

@@ -37,14 +37,16 @@ fn lmb_scan(c: &mut Criterion) {
         // Warm up to scan 45, when all five targets are present.
         let k0 = 45;
         for (k, scan) in reports.iter().enumerate().take(k0) {
-            filter.step(k as u32, &scan.measurements).expect("filter step");
+            let time = data.time(k, scenario.motion.period);
+            filter.step(k as u32, time, &scan.measurements).expect("filter step");
         }
         let z = reports[k0].measurements.clone();
+        let t0 = data.time(k0, scenario.motion.period);
         c.bench_function(&format!("lmb_scan/{name}"), |b| {
             b.iter_batched(
                 || filter.clone(),
                 |mut f| {
-                    f.step(k0 as u32, &z).expect("filter step");
+                    f.step(k0 as u32, t0, &z).expect("filter step");
                     f
                 },
                 criterion::BatchSize::SmallInput,

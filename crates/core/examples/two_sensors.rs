@@ -31,7 +31,7 @@ fn main() {
     for k in 0..30 {
         for (filter, reports) in filters.iter_mut().zip(&reports) {
             filter
-                .step(k, &reports[k as usize].measurements)
+                .step(k, f64::from(k), &reports[k as usize].measurements)
                 .expect("a finite scan");
         }
         let inputs: Vec<SensorPosterior> = filters

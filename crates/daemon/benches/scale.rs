@@ -82,7 +82,8 @@ fn sizes_table(targets: &[usize], sensors: usize, scans: u32) {
         let mut filters = lmb_filters(sc);
         for k in 0..c.data.scans {
             for (f, (_, reports)) in filters.iter_mut().zip(&c.data.sensors) {
-                f.step(k as u32, &reports[k].measurements).expect("filter step");
+                f.step(k as u32, c.data.time(k, sc.motion.period), &reports[k].measurements)
+                    .expect("filter step");
             }
         }
         let inputs = sensor_inputs(&filters, sc);
@@ -179,7 +180,8 @@ fn run_case(case: &Case, methods: &[(&str, Option<FuseFn>)]) -> (Figure, Vec<Opt
     for k in 0..scans {
         for (i, (f, (_, reports))) in filters.iter_mut().zip(&case.data.sensors).enumerate() {
             let (_, ms, _) = measured(|| {
-                f.step(k as u32, &reports[k].measurements).expect("filter step");
+                f.step(k as u32, case.data.time(k, sc.motion.period), &reports[k].measurements)
+                    .expect("filter step");
             });
             if i == 0 {
                 local.0 += ms / scans as f64;
@@ -340,7 +342,8 @@ fn scoring_table(sizes: &[usize], scans: u32) {
                 .iter()
                 .enumerate()
                 .map(|(k, r)| {
-                    f.step(k as u32, &r.measurements).expect("filter step");
+                    f.step(k as u32, c.data.time(k, c.scenario.motion.period), &r.measurements)
+                        .expect("filter step");
                     f.estimates()
                 })
                 .collect::<Vec<_>>()

@@ -273,7 +273,7 @@ impl<'a> SensorNode<'a> {
         };
         let sensor = self.id;
         self.filter
-            .step(k, &measurements)
+            .step(k, time, &measurements)
             .map_err(|cause: FilterError| NodeError::Filter { sensor, cause })?;
         self.report.scans_done = k + 1;
         if self.stats.due() {
@@ -379,6 +379,8 @@ struct Feed {
     waiter: Waiter,
     /// Scans received ahead of the one being waited for.
     pending: BTreeMap<u32, (f64, Vec<Measurement>)>,
+    /// The scan and time last handed to the filter.
+    last: Option<(u32, f64)>,
     sensor: u32,
 }
 
@@ -389,6 +391,7 @@ impl Feed {
             inlet,
             waiter: Waiter::new()?,
             pending: BTreeMap::new(),
+            last: None,
             sensor: id,
         })
     }
@@ -431,24 +434,61 @@ impl Feed {
                     }
                 },
             )?;
-            if let Some(entry) = self.pending.first_entry() {
-                if *entry.key() == k {
-                    return Ok(Some(entry.remove()));
-                }
-                // A later scan came first: the producer skipped scan k.
-                report.missing_scans += 1;
-                warn!(
-                    sensor,
-                    scan = k,
-                    next = *entry.key(),
-                    "the producer skipped this scan: stepped with no measurements"
-                );
-                return Ok(Some((k as f64 * net.scenario.motion.period, Vec::new())));
+            let period = net.scenario.motion.period;
+            if let Some(next) = take_pending(&mut self.pending, self.last, sensor, (k, period), report) {
+                self.last = Some((k, next.0));
+                return Ok(Some(next));
             }
             if !self.waiter.wait(Duration::from_millis(500))? {
                 return Ok(None);
             }
         }
+    }
+}
+
+/// Scan `k` from a feed's `pending` scans, if it can be taken: its own
+/// message, or (when a later scan came first: the producer skipped k) no
+/// measurements at a time between the `last` scan's and the next's. A
+/// message whose time is not after the last scan's is refused: the filter
+/// cannot go back in time.
+fn take_pending(
+    pending: &mut BTreeMap<u32, (f64, Vec<Measurement>)>,
+    last: Option<(u32, f64)>,
+    sensor: u32,
+    (k, period): (u32, f64),
+    report: &mut SensorReport,
+) -> Option<(f64, Vec<Measurement>)> {
+    loop {
+        let entry = pending.first_entry()?;
+        let (scan, time) = (*entry.key(), entry.get().0);
+        if let Some((_, previous)) = last
+            && time.partial_cmp(&previous) != Some(std::cmp::Ordering::Greater)
+        {
+            entry.remove();
+            report.refused_measurements += 1;
+            warn!(
+                sensor,
+                scan, time, previous, "measurements not after the previous scan's time refused"
+            );
+            continue;
+        }
+        if scan == k {
+            return Some(entry.remove());
+        }
+        report.missing_scans += 1;
+        warn!(
+            sensor,
+            scan = k,
+            next = scan,
+            "the producer skipped this scan: stepped with no measurements"
+        );
+        let at = match last {
+            Some((last_scan, previous)) => {
+                previous + (time - previous) * f64::from(k - last_scan) / f64::from(scan - last_scan)
+            }
+            None => time - f64::from(scan - k) * period,
+        };
+        return Some((at, Vec::new()));
     }
 }
 

@@ -13,7 +13,8 @@ pub fn scenario2_posterior() -> Vec<Track> {
     let data = simulate_run(&s, 0);
     let mut f = s.lmb_filter(s.sensors[0].id).expect("a sensor of the scenario");
     for (k, scan) in data.sensors[0].1.iter().enumerate().take(46) {
-        f.step(k as u32, &scan.measurements).unwrap();
+        f.step(k as u32, k as f64 * s.motion.period, &scan.measurements)
+            .unwrap();
     }
     f.posterior().to_vec()
 }

@@ -170,27 +170,36 @@ enum Posterior<'a> {
     Unlabeled(Vec<Estimate>),
 }
 
-/// One filter per sensor, by sensor id.
+/// One filter per sensor, by sensor id, and the scenario's period (the
+/// time of a scan the data does not time).
 #[derive(Clone)]
-struct Bank<F>(Vec<(u32, F)>);
+struct Bank<F> {
+    filters: Vec<(u32, F)>,
+    period: f64,
+}
 
 impl<F: Filter> Bank<F> {
-    fn new(ids: &[u32], make: impl Fn(u32) -> Option<F>) -> Result<Self, EvalError> {
-        ids.iter()
+    fn new(scenario: &Scenario, ids: &[u32], make: impl Fn(u32) -> Option<F>) -> Result<Self, EvalError> {
+        let filters = ids
+            .iter()
             .map(|&id| Ok((id, make(id).ok_or(EvalError::UnknownSensor(id))?)))
-            .collect::<Result<_, _>>()
-            .map(Self)
+            .collect::<Result<_, _>>()?;
+        Ok(Self {
+            filters,
+            period: scenario.motion.period,
+        })
     }
 
     fn get(&self, id: u32) -> Option<&F> {
-        self.0.iter().find(|(s, _)| *s == id).map(|(_, f)| f)
+        self.filters.iter().find(|(s, _)| *s == id).map(|(_, f)| f)
     }
 
     /// Every filter's step on scan `k` of the data.
     fn step(&mut self, data: &RunData, k: usize, run: u64) -> Result<(), EvalError> {
-        for (id, f) in &mut self.0 {
+        let time = data.time(k, self.period);
+        for (id, f) in &mut self.filters {
             let reports = data.reports(*id).ok_or(EvalError::UnknownSensor(*id))?;
-            f.step(k as u32, &reports[k].measurements)
+            f.step(k as u32, time, &reports[k].measurements)
                 .map_err(|cause| EvalError::Filter {
                     run,
                     sensor: *id,
@@ -213,7 +222,9 @@ impl<F: Filter> Bank<F> {
     where
         <F::Posterior as ToOwned>::Owned: Clone,
     {
-        self.0.iter_mut().for_each(|(_, f)| f.set_posterior(fused.clone()));
+        self.filters
+            .iter_mut()
+            .for_each(|(_, f)| f.set_posterior(fused.clone()));
     }
 }
 
@@ -262,8 +273,8 @@ impl Shared {
             methods.contains(&Method::LocalPhd),
         );
         Ok(Self {
-            lmb: Bank::new(&lmb_ids, |id| scenario.lmb_filter(id))?,
-            phd: Bank::new(&phd_ids, |id| scenario.phd_filter(id))?,
+            lmb: Bank::new(scenario, &lmb_ids, |id| scenario.lmb_filter(id))?,
+            phd: Bank::new(scenario, &phd_ids, |id| scenario.phd_filter(id))?,
         })
     }
 
@@ -392,7 +403,7 @@ fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn 
             scenario,
             weights: weights.clone(),
             own: feedback
-                .then(|| Bank::new(ids, |id| scenario.lmb_filter(id)))
+                .then(|| Bank::new(scenario, ids, |id| scenario.lmb_filter(id)))
                 .transpose()?,
             labels: ConsensusLabels::new(),
         }))
@@ -420,7 +431,7 @@ fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn 
             scenario,
             weights,
             own: feedback
-                .then(|| Bank::new(ids, |id| scenario.phd_filter(id)))
+                .then(|| Bank::new(scenario, ids, |id| scenario.phd_filter(id)))
                 .transpose()?,
         }),
     })
@@ -480,7 +491,7 @@ pub fn run_methods(
     for k in 0..data.scans {
         shared.step(data, k, run)?;
         if all_sensors {
-            for (id, f) in &shared.lmb.0 {
+            for (id, f) in &shared.lmb.filters {
                 out.sensors.entry(*id).or_default().push(f.estimates());
             }
         }
@@ -491,7 +502,7 @@ pub fn run_methods(
                     let estimates = rule.estimates(&tracks);
                     if lag > 0 {
                         let reporter = lagged.entry(*m).or_insert_with(|| scenario.fixed_lag());
-                        if let Some(e) = reporter.push(tracks.into_owned()) {
+                        if let Some(e) = reporter.push(data.time(k, scenario.motion.period), tracks.into_owned()) {
                             out.lagged.entry(*m).or_default().push(e);
                         }
                     }

@@ -20,7 +20,7 @@
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
-use crate::models::MotionModel;
+use crate::models::{MotionModel, Transition};
 use crate::numerics::gaussian::{inverse_spd, symmetrise};
 use crate::types::{Estimate, Label, State, StateCov, Track, extract_estimates};
 
@@ -166,15 +166,17 @@ struct Filtered {
 }
 
 /// The estimate of label ℓ at the first scan of `history` (one entry per
-/// scan, None once ℓ is gone): smoothed existence, mean and covariance.
-fn smooth(history: &[Option<Filtered>], motion: &MotionModel) -> Option<(f64, State, StateCov)> {
+/// scan, None once ℓ is gone; `steps[j]` the motion from entry j to j + 1):
+/// smoothed existence, mean and covariance.
+fn smooth(history: &[Option<Filtered>], steps: &[Transition]) -> Option<(f64, State, StateCov)> {
     let last = history.iter().rposition(Option::is_some)?;
     let f0 = history[last]?;
     let (mut s, mut mean, mut cov) = (f0.r, f0.mean, f0.cov);
     for j in (0..last).rev() {
         let fj = history[j]?;
+        let motion = &steps[j];
         let s_next = s;
-        s = existence_back(s_next, fj.r, motion.survival_probability);
+        s = existence_back(s_next, fj.r, motion.survival);
         // Given e_{j+1}: one RTS step back from (mean, cov) at j + 1.
         let pred_cov = symmetrise(&(motion.f * fj.cov * motion.f.transpose() + motion.q));
         // A prediction that cannot be inverted carries nothing back.
@@ -213,6 +215,14 @@ pub fn lagged_estimates(
 /// scan `window[0]` (and, with `adaptive_births`, every birth of the next
 /// scan) at its smoothed existence and state.
 pub fn lagged_candidates(window: &[&[Track]], motion: &MotionModel, adaptive_births: bool) -> Vec<Estimate> {
+    let steps = vec![motion.over(motion.period); window.len().saturating_sub(1)];
+    lagged_candidates_over(window, &steps, adaptive_births)
+}
+
+/// [`lagged_candidates`] of scans at any times: `steps[j]` is the motion
+/// from `window[j]` to `window[j + 1]` (docs/math.md section 17).
+pub fn lagged_candidates_over(window: &[&[Track]], steps: &[Transition], adaptive_births: bool) -> Vec<Estimate> {
+    debug_assert_eq!(steps.len() + 1, window.len().max(1));
     let Some((first, later)) = window.split_first() else {
         return Vec::new();
     };
@@ -242,13 +252,13 @@ pub fn lagged_candidates(window: &[&[Track]], motion: &MotionModel, adaptive_bir
     };
     let mut out: Vec<Estimate> = first
         .iter()
-        .filter_map(|t| Some(estimate(t.label, smooth(&history(t, 0), motion)?)))
+        .filter_map(|t| Some(estimate(t.label, smooth(&history(t, 0), steps)?)))
         .collect();
-    if adaptive_births && let Some(back) = motion.f.try_inverse() {
+    if adaptive_births && let Some(back) = steps[0].f.try_inverse() {
         let here: BTreeSet<Label> = first.iter().map(|t| t.label).collect();
         for t in later[0].iter().filter(|t| !here.contains(&t.label)) {
-            if let Some((r, m, p)) = smooth(&history(t, 1), motion) {
-                let cov = symmetrise(&(back * (p + motion.q) * back.transpose()));
+            if let Some((r, m, p)) = smooth(&history(t, 1), &steps[1..]) {
+                let cov = symmetrise(&(back * (p + steps[0].q) * back.transpose()));
                 out.push(estimate(t.label, (r, back * m, cov)));
             }
         }
@@ -298,7 +308,8 @@ pub struct FixedLag {
     motion: MotionModel,
     rule: ReportRule,
     adaptive_births: bool,
-    window: VecDeque<Vec<Track>>,
+    /// Each held scan's time and tracks.
+    window: VecDeque<(f64, Vec<Track>)>,
 }
 
 impl FixedLag {
@@ -314,10 +325,10 @@ impl FixedLag {
         }
     }
 
-    /// Takes the tracks of the next scan; the estimates of the scan `lag`
-    /// scans back, once there is one.
-    pub fn push(&mut self, tracks: Vec<Track>) -> Option<Vec<Estimate>> {
-        self.window.push_back(tracks);
+    /// Takes the tracks of the next scan, at `time` (s); the estimates of
+    /// the scan `lag` scans back, once there is one.
+    pub fn push(&mut self, time: f64, tracks: Vec<Track>) -> Option<Vec<Estimate>> {
+        self.window.push_back((time, tracks));
         if self.window.len() <= self.lag {
             return None;
         }
@@ -343,8 +354,11 @@ impl FixedLag {
     }
 
     fn report(&self) -> Vec<Estimate> {
-        let window: Vec<&[Track]> = self.window.iter().map(Vec::as_slice).collect();
+        let window: Vec<&[Track]> = self.window.iter().map(|(_, t)| t.as_slice()).collect();
+        let steps: Vec<Transition> = (1..self.window.len())
+            .map(|j| self.motion.over(self.window[j].0 - self.window[j - 1].0))
+            .collect();
         self.rule
-            .select(lagged_candidates(&window, &self.motion, self.adaptive_births))
+            .select(lagged_candidates_over(&window, &steps, self.adaptive_births))
     }
 }

@@ -12,6 +12,7 @@ pub mod phd;
 pub use lmb::{LmbFilter, LmbParams};
 pub use phd::{PhdFilter, PhdParams};
 
+use crate::models::{MotionModel, Transition};
 use crate::numerics::gaussian::NumericError;
 use crate::types::{Estimate, Measurement};
 
@@ -20,8 +21,11 @@ pub trait Filter {
     /// What the filter believes after a step: tracks, or an intensity.
     type Posterior: ?Sized + ToOwned;
 
-    /// Processes the measurements of scan `scan` and returns the posterior.
-    fn step(&mut self, scan: u32, measurements: &[Measurement]) -> Result<&Self::Posterior, FilterError>;
+    /// Processes the measurements of scan `scan`, taken at `time` (s), and
+    /// returns the posterior. The filter predicts over the time since its
+    /// last scan (docs/math.md section 17); a time that is not after it is
+    /// refused.
+    fn step(&mut self, scan: u32, time: f64, measurements: &[Measurement]) -> Result<&Self::Posterior, FilterError>;
 
     /// The posterior after the last step (empty before the first).
     fn posterior(&self) -> &Self::Posterior;
@@ -43,4 +47,28 @@ pub enum FilterError {
         #[source]
         cause: NumericError,
     },
+    /// A scan's time is not after the last one's, or not finite.
+    #[error("scan {scan} at t = {time} s is not after the previous scan (t = {})", previous.map_or("none".into(), |p| format!("{p} s")))]
+    Time {
+        scan: u32,
+        previous: Option<f64>,
+        time: f64,
+    },
+}
+
+/// The motion from the last scan's time `previous` to scan `scan` at
+/// `time`, or why `time` cannot follow it. Before the first scan there is
+/// nothing to predict but births: they are taken as over one period.
+pub(crate) fn interval(
+    motion: &MotionModel,
+    previous: Option<f64>,
+    scan: u32,
+    time: f64,
+) -> Result<Transition, FilterError> {
+    match previous {
+        _ if !time.is_finite() => Err(FilterError::Time { scan, previous, time }),
+        Some(p) if time <= p => Err(FilterError::Time { scan, previous, time }),
+        Some(p) => Ok(motion.over(time - p)),
+        None => Ok(motion.over(motion.period)),
+    }
 }

@@ -9,12 +9,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::models::{AdaptiveBirth, MotionModel, SensorModel};
+use crate::models::{AdaptiveBirth, MotionModel, SensorModel, Transition};
 use crate::numerics::gaussian::{Component, GmParams, Mixture, NumericError};
-use crate::numerics::kalman::{UpdateTerms, predict};
+use crate::numerics::kalman::UpdateTerms;
 use crate::types::{Estimate, Measurement};
 
-use super::{Filter, FilterError};
+use super::{Filter, FilterError, interval};
 
 /// Parameters of the GM-PHD filter.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -45,6 +45,9 @@ pub struct PhdFilter {
     sensor: SensorModel,
     params: PhdParams,
     intensity: Mixture<4>,
+    /// The time of the last scan (s); None before the first.
+    time: Option<f64>,
+    /// Births proposed by the last scan's reports, at that scan's time.
     proposed_births: Vec<Component<4>>,
 }
 
@@ -55,18 +58,25 @@ impl PhdFilter {
             sensor,
             params,
             intensity: Mixture::default(),
+            time: None,
             proposed_births: Vec::new(),
         }
     }
 
-    /// One scan: predict (`w⁺ = P_S w` plus the proposed births), update
+    /// One scan over the interval `motion`: predict (`w⁺ = P_S^(Δt/Δ) w`,
+    /// plus the proposed births predicted, their expected number scaled by
+    /// Δt/Δ: births arrive at a constant rate), update
     /// `D'(x) = (1 − P_D) D⁺(x) + Σ_z P_D g(z|x) D⁺(x) / (κ + P_D ∫ g(z|·) D⁺)`,
     /// manage the mixture, and propose the births of the next scan.
-    fn advance(&mut self, measurements: &[Measurement]) -> Result<(), NumericError> {
-        let ps = self.motion.survival_probability;
-        let mut predicted = self.motion.predict_mixture(&self.intensity);
+    fn advance(&mut self, motion: &Transition, measurements: &[Measurement]) -> Result<(), NumericError> {
+        let ps = motion.survival;
+        let mut predicted = motion.predict_mixture(&self.intensity);
         predicted.components.iter_mut().for_each(|c| c.weight *= ps);
-        predicted.components.append(&mut self.proposed_births);
+        let births = motion.predict_mixture(&Mixture::new(std::mem::take(&mut self.proposed_births)));
+        predicted.components.extend(births.components.into_iter().map(|mut c| {
+            c.weight *= motion.periods;
+            c
+        }));
 
         let sensor = &self.sensor;
         // P_D(m_c) per component: the scalar P_D without a field of view.
@@ -118,7 +128,6 @@ impl PhdFilter {
             .filter(|(_, w)| *w > 0.0)
             .map(|(z, w)| {
                 let (mean, cov) = self.sensor.birth_density(birth, z);
-                let (mean, cov) = predict(&mean, &cov, &self.motion.f, &self.motion.q);
                 Component::new(w, mean, cov)
             })
             .collect();
@@ -129,9 +138,11 @@ impl PhdFilter {
 impl Filter for PhdFilter {
     type Posterior = Mixture<4>;
 
-    fn step(&mut self, scan: u32, measurements: &[Measurement]) -> Result<&Mixture<4>, FilterError> {
-        self.advance(measurements)
+    fn step(&mut self, scan: u32, time: f64, measurements: &[Measurement]) -> Result<&Mixture<4>, FilterError> {
+        let motion = interval(&self.motion, self.time, scan, time)?;
+        self.advance(&motion, measurements)
             .map_err(|cause| FilterError::Numeric { scan, cause })?;
+        self.time = Some(time);
         Ok(&self.intensity)
     }
 

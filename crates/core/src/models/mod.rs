@@ -8,5 +8,5 @@ pub mod motion;
 pub mod sensor;
 
 pub use birth::{AdaptiveBirth, BirthKind, BirthLocation, BirthModel};
-pub use motion::MotionModel;
+pub use motion::{MotionModel, Transition};
 pub use sensor::{FieldOfView, MeasurementKind, Nonlinear, Region, SensorModel};

@@ -16,35 +16,24 @@ pub struct MotionModel {
     pub q: Matrix4<f64>,
     /// P_S, the probability that a target survives one scan.
     pub survival_probability: f64,
+    /// σv, the acceleration standard deviation (m/s²) that Q is made of.
+    pub sigma_v: f64,
 }
 
-impl MotionModel {
-    /// The discretised white-noise-acceleration model with period `dt` (s)
-    /// and acceleration standard deviation `sigma_v` (m/s²).
-    pub fn constant_velocity(dt: f64, sigma_v: f64, survival_probability: f64) -> Self {
-        let mut f = Matrix4::identity();
-        f[(0, 2)] = dt;
-        f[(1, 3)] = dt;
-        let (a, b, c) = (dt.powi(4) / 4.0, dt.powi(3) / 2.0, dt * dt);
-        let s2 = sigma_v * sigma_v;
-        #[rustfmt::skip]
-        let q = Matrix4::new(
-            a, 0.0, b, 0.0,
-            0.0, a, 0.0, b,
-            b, 0.0, c, 0.0,
-            0.0, b, 0.0, c,
-        ) * s2;
-        Self {
-            period: dt,
-            f,
-            q,
-            survival_probability,
-        }
-    }
+/// The motion over one interval Δt ([`MotionModel::over`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Transition {
+    /// Δt / Δ, the interval in reference periods.
+    pub periods: f64,
+    pub f: Matrix4<f64>,
+    pub q: Matrix4<f64>,
+    /// P_S^(Δt/Δ): survival over Δt.
+    pub survival: f64,
 }
 
-impl MotionModel {
-    /// Kalman prediction of every component of a mixture (weights unchanged).
+impl Transition {
+    /// Kalman prediction of every component of a mixture over this interval
+    /// (weights unchanged).
     pub fn predict_mixture(&self, density: &Mixture<4>) -> Mixture<4> {
         Mixture::new(
             density
@@ -57,4 +46,76 @@ impl MotionModel {
                 .collect(),
         )
     }
+
+    /// A per-scan probability p of the reference period as a probability
+    /// over this interval, for events that arrive at a constant rate
+    /// (births): `1 − (1 − p)^(Δt/Δ)`. Exactly p at the reference period.
+    pub fn per_interval(&self, p: f64) -> f64 {
+        if self.periods == 1.0 {
+            p
+        } else {
+            -(self.periods * (-p).ln_1p()).exp_m1()
+        }
+    }
+}
+
+impl MotionModel {
+    /// The discretised white-noise-acceleration model with period `dt` (s)
+    /// and acceleration standard deviation `sigma_v` (m/s²).
+    pub fn constant_velocity(dt: f64, sigma_v: f64, survival_probability: f64) -> Self {
+        let (f, q) = cv_matrices(dt, sigma_v);
+        Self {
+            period: dt,
+            f,
+            q,
+            survival_probability,
+            sigma_v,
+        }
+    }
+
+    /// The motion over `dt` seconds (docs/math.md section 17): F(Δt), Q(Δt)
+    /// and P_S^(Δt/Δ). Within 10⁻⁹ Δ of the reference period Δ it is the
+    /// model's own F, Q and P_S, bit for bit, so that a sensor at the
+    /// reference rate filters exactly as a scan-driven one (its times
+    /// k·Δ differ from Δ in the last bits).
+    ///
+    /// Q(Δt) is σv² times the white-noise-acceleration matrix of Δt, the
+    /// acceleration constant over the interval: two steps of Δt/2 give a
+    /// smaller Q than one of Δt (their accelerations are independent),
+    /// while F and P_S compose exactly.
+    pub fn over(&self, dt: f64) -> Transition {
+        if (dt - self.period).abs() <= 1e-9 * self.period {
+            return Transition {
+                periods: 1.0,
+                f: self.f,
+                q: self.q,
+                survival: self.survival_probability,
+            };
+        }
+        let (f, q) = cv_matrices(dt, self.sigma_v);
+        let periods = dt / self.period;
+        Transition {
+            periods,
+            f,
+            q,
+            survival: self.survival_probability.powf(periods),
+        }
+    }
+}
+
+/// F and Q of the white-noise-acceleration model over `dt`.
+fn cv_matrices(dt: f64, sigma_v: f64) -> (Matrix4<f64>, Matrix4<f64>) {
+    let mut f = Matrix4::identity();
+    f[(0, 2)] = dt;
+    f[(1, 3)] = dt;
+    let (a, b, c) = (dt.powi(4) / 4.0, dt.powi(3) / 2.0, dt * dt);
+    let s2 = sigma_v * sigma_v;
+    #[rustfmt::skip]
+    let q = Matrix4::new(
+        a, 0.0, b, 0.0,
+        0.0, a, 0.0, b,
+        b, 0.0, c, 0.0,
+        0.0, b, 0.0, c,
+    ) * s2;
+    (f, q)
 }

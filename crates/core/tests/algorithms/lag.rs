@@ -271,14 +271,21 @@ fn lag_zero_is_the_filtering_estimate_and_every_scan_is_reported_once() {
         one_report: false,
     };
     let mut zero = FixedLag::new(0, m.clone(), rule, true);
-    for tracks in &scans {
-        assert_eq!(zero.push(tracks.clone()), Some(extract_estimates(tracks, 0.5)));
+    for (k, tracks) in scans.iter().enumerate() {
+        assert_eq!(
+            zero.push(k as f64, tracks.clone()),
+            Some(extract_estimates(tracks, 0.5))
+        );
     }
     assert!(zero.finish().is_empty());
 
     for lag in 1..4 {
         let mut fl = FixedLag::new(lag, m.clone(), rule, false);
-        let mut out: Vec<_> = scans.iter().filter_map(|t| fl.push(t.clone())).collect();
+        let mut out: Vec<_> = scans
+            .iter()
+            .enumerate()
+            .filter_map(|(k, t)| fl.push(k as f64, t.clone()))
+            .collect();
         assert_eq!(out.len(), scans.len() - lag);
         out.extend(fl.finish());
         assert_eq!(out.len(), scans.len());
@@ -433,6 +440,38 @@ fn a_split_target_is_reported_once() {
         for (g, e) in got.iter().zip(&expected) {
             assert_eq!(g.0, e.0);
             assert!((g.1 - e.1).abs() < 1e-12);
+        }
+    }
+}
+
+/// Scans 0.5 s apart under a model of period 1 s are smoothed as under a
+/// model of period 0.5 s with P_S^½: the smoother takes each step's own
+/// motion (docs/math.md section 17).
+#[test]
+fn scans_at_half_the_period_are_smoothed_with_the_motion_over_half_a_period() {
+    let mut rng = common::rng(11);
+    let scans = random_scans(&mut rng, 6);
+    let (whole, half) = (
+        MotionModel::constant_velocity(1.0, 2.0, 0.9),
+        MotionModel::constant_velocity(0.5, 2.0, 0.9f64.sqrt()),
+    );
+    let rule = ReportRule {
+        threshold: 0.0,
+        one_report: false,
+    };
+    let mut timed = FixedLag::new(2, whole, rule, true);
+    for (k, tracks) in scans.iter().enumerate() {
+        let Some(est) = timed.push(0.5 * k as f64, tracks.clone()) else {
+            continue;
+        };
+        let window: Vec<&[Track]> = scans[k - 2..=k].iter().map(Vec::as_slice).collect();
+        let want = lagged_estimates(&window, &half, 0.0, true);
+        assert_eq!(est.len(), want.len());
+        for (a, b) in est.iter().zip(&want) {
+            assert_eq!(a.label, b.label);
+            assert!((a.existence - b.existence).abs() < 1e-12);
+            assert!((a.state - b.state).abs().max() < 1e-9 * (1.0 + b.state.abs().max()));
+            assert!((a.covariance - b.covariance).abs().max() < 1e-9 * (1.0 + b.covariance.abs().max()));
         }
     }
 }

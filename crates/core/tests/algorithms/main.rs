@@ -18,4 +18,5 @@ mod lmb_update;
 mod metrics;
 mod sensors;
 mod spatial;
+mod time;
 mod tracking;

@@ -365,7 +365,7 @@ fn prior_birth_is_made_only_inside_the_field_of_view() {
     assert!(!sensor.covers([0.0, -500.0]) && sensor.covers([0.0, 500.0]));
     let motion = MotionModel::constant_velocity(1.0, 1.0, 0.99);
     let mut filter = LmbFilter::new(motion, sensor.clone(), LmbParams::default(), births);
-    let posterior = filter.step(0, &[]).unwrap();
+    let posterior = filter.step(0, 0.0, &[]).unwrap();
     let indices: Vec<u32> = posterior.iter().map(|t| t.label.index).collect();
     assert_eq!(indices, [1], "only the covered location's birth");
     let pd = sensor.detection_probability;

@@ -186,9 +186,9 @@ impl ConsensusObserver for LaggedConsensus {
         if c.contributors.is_empty() {
             return self.on_gap(c.scan);
         }
-        self.held
-            .push_back((c.scan, c.time_or(self.period), c.contributors.clone()));
-        match self.lag.push(c.tracks.iter().map(|f| f.track.clone()).collect()) {
+        let time = c.time_or(self.period);
+        self.held.push_back((c.scan, time, c.contributors.clone()));
+        match self.lag.push(time, c.tracks.iter().map(|f| f.track.clone()).collect()) {
             Some(estimates) => self.emit(estimates),
             None => Ok(()),
         }

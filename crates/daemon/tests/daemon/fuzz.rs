@@ -36,7 +36,7 @@ fn valid_payload() -> Vec<u8> {
     let data = labelfuse::eval::simulate_run(&scenario(), 0);
     let mut f = scenario().lmb_filter(1).unwrap();
     for (k, scan) in data.sensors[0].1.iter().enumerate().take(12) {
-        labelfuse::filter::Filter::step(&mut f, k as u32, &scan.measurements).unwrap();
+        labelfuse::filter::Filter::step(&mut f, k as u32, k as f64, &scan.measurements).unwrap();
     }
     wire::encode_to_vec(&wire::Posterior(labelfuse::filter::Filter::posterior(&f))).0
 }

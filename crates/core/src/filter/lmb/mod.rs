@@ -12,12 +12,11 @@ mod update;
 
 pub use update::{Gated, Group, Marginals, Pair, UpdateOutput, gate, groups, marginals, posterior, update};
 
-use crate::models::{BirthKind, BirthModel, MotionModel, Nonlinear, SensorModel};
+use crate::models::{BirthKind, BirthModel, MotionModel, Nonlinear, SensorModel, Transition};
 use crate::numerics::gaussian::{GmParams, Mixture};
-use crate::numerics::kalman::predict;
 use crate::types::{Estimate, Label, Measurement, Track, extract_estimates};
 
-use super::{Filter, FilterError};
+use super::{Filter, FilterError, interval};
 
 /// Parameters of the LMB filter.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -84,8 +83,11 @@ pub struct LmbFilter {
     params: LmbParams,
     birth: BirthModel,
     posterior: Vec<Track>,
-    /// Adaptive births proposed by the last scan's measurements, already
-    /// predicted to the next scan.
+    /// The time of the last scan (s); None before the first.
+    time: Option<f64>,
+    /// Adaptive births proposed by the last scan's measurements, at that
+    /// scan's time: predicted with the survivors once the next scan's time
+    /// is known.
     proposed_births: Vec<Track>,
 }
 
@@ -97,6 +99,7 @@ impl LmbFilter {
             params,
             birth,
             posterior: Vec::new(),
+            time: None,
             proposed_births: Vec::new(),
         }
     }
@@ -105,22 +108,28 @@ impl LmbFilter {
         &self.params
     }
 
-    /// Prediction to scan `scan`: surviving tracks (`r⁺ = P_S r`, Kalman
-    /// prediction of every component) followed by the births of that scan
-    /// (prior birth: the locations inside the sensor's field of view).
-    pub fn predict(&self, scan: u32) -> Vec<Track> {
-        let ps = self.motion.survival_probability;
+    /// Prediction to scan `scan` over the interval `motion` since the last
+    /// one: surviving tracks (`r⁺ = P_S^(Δt/Δ) r`, Kalman prediction of every
+    /// component with F(Δt), Q(Δt)) followed by the births of that scan
+    /// (prior birth: the locations inside the sensor's field of view, each
+    /// with r_B over Δt; adaptive: the last scan's proposals, predicted).
+    pub fn predict(&self, scan: u32, motion: &Transition) -> Vec<Track> {
+        let ps = motion.survival;
         let mut tracks: Vec<Track> = self
             .posterior
             .iter()
             .map(|t| Track {
                 label: t.label,
                 existence: ps * t.existence,
-                density: self.motion.predict_mixture(&t.density),
+                density: motion.predict_mixture(&t.density),
             })
             .collect();
         match self.birth.kind {
-            BirthKind::Adaptive => tracks.extend(self.proposed_births.iter().cloned()),
+            BirthKind::Adaptive => tracks.extend(self.proposed_births.iter().map(|t| Track {
+                label: t.label,
+                existence: motion.per_interval(t.existence),
+                density: motion.predict_mixture(&t.density),
+            })),
             // Only where the sensor can see: a birth at a mean outside its
             // field of view could never be detected, only coast (math.md
             // section 15). The label keeps the location's index.
@@ -128,7 +137,7 @@ impl LmbFilter {
                 let (mean, cov) = loc.density();
                 self.sensor.covers([mean[0], mean[1]]).then(|| Track {
                     label: Label::new(scan, i as u32),
-                    existence: loc.existence,
+                    existence: motion.per_interval(loc.existence),
                     density: Mixture::single(mean, cov),
                 })
             })),
@@ -137,7 +146,7 @@ impl LmbFilter {
     }
 
     /// Adaptive births for scan `next_scan` from this scan's measurements,
-    /// predicted one scan; proposals with `r_B < γt` are not created.
+    /// at this scan's time; proposals with `r_B < γt` are not created.
     fn propose_births(&self, next_scan: u32, measurements: &[Measurement], assigned: &[f64]) -> Vec<Track> {
         let abp = &self.birth.adaptive;
         let existence = abp.existence(assigned);
@@ -148,7 +157,6 @@ impl LmbFilter {
             .enumerate()
             .map(|(index, (z, r))| {
                 let (mean, cov) = self.sensor.birth_density(abp, z);
-                let (mean, cov) = predict(&mean, &cov, &self.motion.f, &self.motion.q);
                 Track {
                     label: Label::new(next_scan, index as u32),
                     existence: r,
@@ -162,11 +170,14 @@ impl LmbFilter {
 impl Filter for LmbFilter {
     type Posterior = [Track];
 
-    /// One scan (the tracker step of Stone Soup's shape): predict, update
-    /// with `measurements`, manage the mixtures and truncate, and (adaptive
-    /// birth) propose the births of scan `scan + 1`.
-    fn step(&mut self, scan: u32, measurements: &[Measurement]) -> Result<&[Track], FilterError> {
-        let predicted = self.predict(scan);
+    /// One scan at `time` (s; the tracker step of Stone Soup's shape):
+    /// predict over the interval since the last scan, update with
+    /// `measurements`, manage the mixtures and truncate, and (adaptive
+    /// birth) propose the births of scan `scan + 1`. A time not after the
+    /// last scan's is refused ([`FilterError::Time`]).
+    fn step(&mut self, scan: u32, time: f64, measurements: &[Measurement]) -> Result<&[Track], FilterError> {
+        let motion = interval(&self.motion, self.time, scan, time)?;
+        let predicted = self.predict(scan, &motion);
         let out = update(&predicted, measurements, &self.sensor, &self.params)
             .map_err(|cause| FilterError::Numeric { scan, cause })?;
         let gamma_t = self.params.truncation_threshold;
@@ -183,6 +194,7 @@ impl Filter for LmbFilter {
             BirthKind::Adaptive => self.propose_births(scan + 1, measurements, &out.assigned),
             BirthKind::Prior => Vec::new(),
         };
+        self.time = Some(time);
         Ok(&self.posterior)
     }
 

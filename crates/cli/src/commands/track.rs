@@ -37,6 +37,9 @@ fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: &str, 
     let data = recording::read_run_for(std::io::BufReader::new(file), measurements, &|id| {
         scenario.measurement_kind(id)
     })?;
+    if let Some(note) = recording::renumbered_note(&data, measurements) {
+        eprintln!("{note}");
+    }
     let start = Instant::now();
     let evaluation = eval::evaluate_recorded(&scenario, data, &methods)
         .with_context(|| format!("{} with {}", measurements.display(), config.display()))?;

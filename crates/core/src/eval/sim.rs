@@ -152,6 +152,7 @@ pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
         truth: Some(truth),
         sensors,
         times: None,
+        first_scan: 0,
     }
 }
 

@@ -14,7 +14,7 @@
 use std::io::{Read, Write};
 use std::path::Path;
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::models::MeasurementKind;
 use crate::types::{Measurement, Origin, RunData, ScanReports, State, Truth, TruthPoint};
@@ -34,7 +34,7 @@ struct Row {
 }
 
 /// A row as read, and as written when some sensor measures range and bearing.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Debug, Serialize)]
 struct FullRow {
     scan: u32,
     sensor: Option<u32>,
@@ -44,12 +44,186 @@ struct FullRow {
     y: Option<f64>,
     vx: Option<f64>,
     vy: Option<f64>,
-    #[serde(default)]
     time: Option<f64>,
-    #[serde(default)]
     range: Option<f64>,
-    #[serde(default)]
     bearing: Option<f64>,
+}
+
+/// Where each column of a recording is, by its header.
+struct Columns {
+    index: Vec<(&'static str, Option<usize>)>,
+}
+
+/// The columns a recording may have; `scan` and `kind` it must.
+const COLUMNS: [&str; 11] = [
+    "scan", "sensor", "kind", "id", "x", "y", "vx", "vy", "time", "range", "bearing",
+];
+
+impl Columns {
+    fn of(headers: &csv::StringRecord) -> Result<Self, String> {
+        let index: Vec<(&'static str, Option<usize>)> = COLUMNS
+            .iter()
+            .map(|&c| (c, headers.iter().position(|h| h == c)))
+            .collect();
+        for required in ["scan", "kind"] {
+            if index.iter().any(|&(c, i)| c == required && i.is_none()) {
+                let found: Vec<&str> = headers.iter().collect();
+                return Err(format!(
+                    "no `{required}` column (the header is `{}`; expected `scan,sensor,kind,id,x,y,vx,vy` with optional `time`, `range`, `bearing`)",
+                    found.join(",")
+                ));
+            }
+        }
+        Ok(Self { index })
+    }
+
+    /// The text of `column` in `record`, None when the column is absent or
+    /// the cell empty.
+    fn text<'r>(&self, record: &'r csv::StringRecord, column: &str) -> Option<&'r str> {
+        let (_, i) = self.index.iter().find(|(c, _)| *c == column)?;
+        record.get((*i)?).filter(|t| !t.is_empty())
+    }
+
+    /// One row, each cell parsed with the column it is in named on error.
+    fn row(&self, record: &csv::StringRecord) -> Result<FullRow, RowProblem> {
+        let int = |c: &'static str| self.text(record, c).map(|t| integer(c, t)).transpose();
+        let real = |c: &'static str| self.text(record, c).map(|t| number(c, t)).transpose();
+        Ok(FullRow {
+            scan: int("scan")?.ok_or(RowProblem::Missing("scan"))?,
+            sensor: int("sensor")?,
+            kind: self
+                .text(record, "kind")
+                .ok_or(RowProblem::Missing("kind"))?
+                .to_string(),
+            id: int("id")?,
+            x: real("x")?,
+            y: real("y")?,
+            vx: real("vx")?,
+            vy: real("vy")?,
+            time: self.text(record, "time").map(time_seconds).transpose()?,
+            range: real("range")?,
+            bearing: real("bearing")?,
+        })
+    }
+}
+
+/// A whole number: `12`, or `12.0` as pandas writes an integer column that
+/// has empty cells.
+fn integer(column: &'static str, text: &str) -> Result<u32, RowProblem> {
+    let bad = || RowProblem::Field {
+        column,
+        value: text.to_string(),
+        expected: "a whole number ≥ 0",
+    };
+    if let Ok(n) = text.parse::<u32>() {
+        return Ok(n);
+    }
+    match text.parse::<f64>() {
+        Ok(v) if v.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&v) => Ok(v as u32),
+        _ => Err(bad()),
+    }
+}
+
+fn number(column: &'static str, text: &str) -> Result<f64, RowProblem> {
+    text.parse::<f64>().map_err(|_| RowProblem::Field {
+        column,
+        value: text.to_string(),
+        expected: "a number",
+    })
+}
+
+/// A `time` cell: seconds, or an ISO 8601 date and time (UTC unless it
+/// gives an offset) as seconds since 1970-01-01T00:00:00Z.
+fn time_seconds(text: &str) -> Result<f64, RowProblem> {
+    text.parse::<f64>()
+        .ok()
+        .or_else(|| iso8601_seconds(text))
+        .ok_or_else(|| RowProblem::Field {
+            column: "time",
+            value: text.to_string(),
+            expected: "seconds, or an ISO 8601 time such as 2026-12-18T10:00:00.25Z",
+        })
+}
+
+/// `YYYY-MM-DD[T| ]hh:mm:ss[.fff][Z|±hh:mm|±hhmm]` as seconds since the Unix
+/// epoch (no offset: UTC).
+pub fn iso8601_seconds(text: &str) -> Option<f64> {
+    let b = text.as_bytes();
+    let digits = |r: std::ops::Range<usize>| -> Option<i64> {
+        let s = text.get(r)?;
+        s.bytes().all(|c| c.is_ascii_digit()).then(|| s.parse().ok())?
+    };
+    if b.len() < 19
+        || b[4] != b'-'
+        || b[7] != b'-'
+        || !matches!(b[10], b'T' | b't' | b' ')
+        || b[13] != b':'
+        || b[16] != b':'
+    {
+        return None;
+    }
+    let (year, month, day) = (digits(0..4)?, digits(5..7)?, digits(8..10)?);
+    let (hour, minute, second) = (digits(11..13)?, digits(14..16)?, digits(17..19)?);
+    if !(1..=12).contains(&month)
+        || day < 1
+        || day > days_in_month(year, month)
+        || hour > 23
+        || minute > 59
+        || second > 60
+    {
+        return None;
+    }
+    let mut rest = &text[19..];
+    let mut fraction = 0.0;
+    if let Some(f) = rest.strip_prefix('.') {
+        let n = f.bytes().take_while(u8::is_ascii_digit).count();
+        if n == 0 {
+            return None;
+        }
+        fraction = format!("0.{}", &f[..n]).parse().ok()?;
+        rest = &f[n..];
+    }
+    let offset = match rest {
+        "" | "Z" | "z" => 0,
+        _ => {
+            let sign = match rest.as_bytes()[0] {
+                b'+' => 1,
+                b'-' => -1,
+                _ => return None,
+            };
+            let hm = rest[1..].replace(':', "");
+            if hm.len() != 4 || !hm.bytes().all(|c| c.is_ascii_digit()) {
+                return None;
+            }
+            let (h, m): (i64, i64) = (hm[..2].parse().ok()?, hm[2..].parse().ok()?);
+            if h > 23 || m > 59 {
+                return None;
+            }
+            sign * (h * 3600 + m * 60)
+        }
+    };
+    let days = days_from_civil(year, month, day);
+    let whole = days * 86_400 + hour * 3600 + minute * 60 + second - offset;
+    Some(whole as f64 + fraction)
+}
+
+fn days_in_month(year: i64, month: i64) -> i64 {
+    let leap = (year % 4 == 0 && year % 100 != 0) || year % 400 == 0;
+    match month {
+        2 if leap => 29,
+        2 => 28,
+        4 | 6 | 9 | 11 => 30,
+        _ => 31,
+    }
+}
+
+/// Days from 1970-01-01 to a date of the proleptic Gregorian calendar:
+/// 365 a year, plus the leap days of the years before, plus the months
+/// before in this year.
+fn days_from_civil(year: i64, month: i64, day: i64) -> i64 {
+    let leaps_before = |y: i64| (y - 1).div_euclid(4) - (y - 1).div_euclid(100) + (y - 1).div_euclid(400);
+    let months: i64 = (1..month).map(|m| days_in_month(year, m)).sum();
+    365 * (year - 1970) + leaps_before(year) - leaps_before(1970) + months + day - 1
 }
 
 /// Why a recording could not be read or written.
@@ -70,6 +244,8 @@ pub enum RecordingError {
     },
     #[error("{file}: no measurement rows")]
     Empty { file: String },
+    #[error("{file}: {why}")]
+    Header { file: String, why: String },
     #[error("{file}: scan {later} has time {later_time} s, not after scan {earlier} at {earlier_time} s")]
     TimeOrder {
         file: String,
@@ -83,8 +259,14 @@ pub enum RecordingError {
 /// What is wrong with one row.
 #[derive(Debug, thiserror::Error)]
 pub enum RowProblem {
-    #[error("a field does not parse")]
-    Fields(#[source] csv::Error),
+    #[error("column `{column}`: `{value}` is not {expected}")]
+    Field {
+        column: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+    #[error("no `{0}` given")]
+    Missing(&'static str),
     #[error("x, y must be finite, found {0}, {1}")]
     NotFinite(f64, f64),
     #[error("a {0} row needs x and y")]
@@ -352,6 +534,10 @@ pub fn read_run_for(
         cause,
     };
     let headers = reader.headers().map_err(csv_err)?.clone();
+    let columns = Columns::of(&headers).map_err(|why| RecordingError::Header {
+        file: name.clone(),
+        why,
+    })?;
     let mut record = csv::StringRecord::new();
     // Each scan's time, and whether rows have times at all.
     let mut times: Vec<Option<f64>> = Vec::new();
@@ -363,9 +549,7 @@ pub fn read_run_for(
             line,
             problem,
         };
-        let row: FullRow = record
-            .deserialize(Some(&headers))
-            .map_err(|e| bad(RowProblem::Fields(e)))?;
+        let row = columns.row(&record).map_err(bad)?;
         let (scan, time) = (row.scan, row.time);
         let parsed = parse_row(row, models).map_err(bad)?;
         if *timed.get_or_insert(time.is_some()) != time.is_some() {
@@ -389,11 +573,37 @@ pub fn read_run_for(
     if reports.is_empty() {
         return Err(RecordingError::Empty { file: name });
     }
+    // Scans numbered from where the recording starts: one starting at
+    // scan 1000 is 1000 scans shorter than one padded from 0 with empty scans
+    // (which would be tracked, and scored, as scans with nothing in them).
+    let first = reports
+        .iter()
+        .map(|r| r.0)
+        .chain(truth_rows.iter().map(|t| t.0))
+        .min()
+        .unwrap_or(0);
+    reports.iter_mut().for_each(|r| r.0 -= first);
+    truth_rows.iter_mut().for_each(|t| t.0 -= first);
     let mut data = assemble(truth_rows, reports);
+    data.first_scan = first;
     if timed == Some(true) {
-        data.times = Some(scan_times(&times, data.scans, &name)?);
+        let from = (first as usize).min(times.len());
+        data.times = Some(scan_times(&times[from..], data.scans, &name)?);
     }
     Ok(data)
+}
+
+/// What a reader of `file` should be told about `data`: that its scans
+/// were renumbered from its first one (None when it starts at scan 0).
+pub fn renumbered_note(data: &RunData, file: &Path) -> Option<String> {
+    (data.first_scan > 0).then(|| {
+        format!(
+            "note: {} starts at scan {}: its scans are numbered from there (scan {} is scan 0 here, and so on)",
+            file.display(),
+            data.first_scan,
+            data.first_scan
+        )
+    })
 }
 
 /// Every scan's time from the scans that have rows. A scan with no row at
@@ -472,5 +682,6 @@ fn assemble(truth_rows: Vec<(u32, TruthPoint)>, reports: Vec<(u32, u32, Measurem
         truth,
         sensors,
         times: None,
+        first_scan: 0,
     }
 }

@@ -51,6 +51,9 @@ pub struct RunData {
     /// Each scan's time (s) when a recording gives it; otherwise scan k is
     /// at k·Δ.
     pub times: Option<Vec<f64>>,
+    /// The recording's own number of scan 0: a recording is read from its
+    /// first scan on, renumbered from 0 (0 for a simulated run).
+    pub first_scan: u32,
 }
 
 impl RunData {

@@ -436,3 +436,113 @@ fn bad_sensor_models_and_fields_of_view_are_named_with_their_key() {
         .is_empty()
     );
 }
+
+/// A recording written by pandas: integer columns as `1.0` (a column with
+/// empty cells is float), ISO 8601 times, an index column of its own, and
+/// scans counted from 1000: read as the same run as the plain recording,
+/// its scans renumbered from 0 with a note rather than padded with 1000
+/// empty scans.
+#[test]
+fn a_recording_written_by_pandas_is_read_as_the_plain_one() {
+    let plain = "scan,sensor,kind,id,x,y,vx,vy,time\n\
+                 0,1,target,4,1,2,,,1766052000.0\n\
+                 0,1,clutter,,5,6,,,1766052000.0\n\
+                 1,2,measurement,,1.5,2.5,,,1766052000.5\n";
+    let pandas = ",scan,sensor,kind,id,x,y,vx,vy,time\n\
+                  0,1000.0,1.0,target,4.0,1.0,2.0,,,2025-12-18T10:00:00Z\n\
+                  1,1000.0,1.0,clutter,,5.0,6.0,,,2025-12-18T11:00:00+01:00\n\
+                  2,1001.0,2.0,measurement,,1.5,2.5,,,2025-12-18 10:00:00.5\n";
+    let (a, b) = (recording(plain).unwrap(), recording(pandas).unwrap());
+    assert_eq!(b.first_scan, 1000);
+    assert_eq!((a.scans, &a.sensors, &a.times), (b.scans, &b.sensors, &b.times));
+    let note = labelfuse::io::recording::renumbered_note(&b, Path::new("r.csv")).unwrap();
+    assert!(note.contains("starts at scan 1000"), "{note}");
+    assert!(labelfuse::io::recording::renumbered_note(&a, Path::new("r.csv")).is_none());
+}
+
+/// ISO 8601 times against a day count made by walking the calendar one day
+/// at a time from 1970-01-01.
+#[test]
+fn iso_8601_times_are_seconds_since_the_epoch() {
+    use labelfuse::io::recording::iso8601_seconds;
+    let walk = |y: i64, m: i64, d: i64| -> i64 {
+        let month_days = |y: i64, m: i64| match m {
+            2 if (y % 4 == 0 && y % 100 != 0) || y % 400 == 0 => 29,
+            2 => 28,
+            4 | 6 | 9 | 11 => 30,
+            _ => 31,
+        };
+        let (mut cy, mut cm, mut cd, mut n) = (1970, 1, 1, 0);
+        while (cy, cm, cd) != (y, m, d) {
+            n += 1;
+            cd += 1;
+            if cd > month_days(cy, cm) {
+                (cd, cm) = (1, cm + 1);
+                if cm > 12 {
+                    (cm, cy) = (1, cy + 1);
+                }
+            }
+        }
+        n
+    };
+    for (y, m, d) in [(1970, 1, 1), (2000, 2, 29), (2024, 3, 1), (2026, 12, 18), (2100, 3, 1)] {
+        let text = format!("{y:04}-{m:02}-{d:02}T06:30:15.25Z");
+        let want = (walk(y, m, d) * 86_400 + 6 * 3600 + 30 * 60 + 15) as f64 + 0.25;
+        assert_eq!(iso8601_seconds(&text), Some(want), "{text}");
+    }
+    assert_eq!(
+        iso8601_seconds("2026-12-18T12:00:00+02:00"),
+        iso8601_seconds("2026-12-18T10:00:00Z")
+    );
+    assert_eq!(
+        iso8601_seconds("2026-12-18t05:00:00-0500"),
+        iso8601_seconds("2026-12-18 10:00:00")
+    );
+    for bad in [
+        "2026-02-29T00:00:00Z",
+        "2026-13-01T00:00:00Z",
+        "2026-12-18T24:00:00Z",
+        "2026-12-18",
+        "12:00:00",
+        "2026-12-18T10:00:00+2",
+    ] {
+        assert_eq!(iso8601_seconds(bad), None, "{bad}");
+    }
+}
+
+/// A cell that does not parse is named by its column, with its value and
+/// what was expected, on its line; a missing column is named with the
+/// header found.
+#[test]
+fn a_bad_cell_is_named_by_its_column() {
+    let head = "scan,sensor,kind,id,x,y,vx,vy,time\n";
+    let cases = [
+        ("0,1,measurement,,1,abc,,,0\n", "column `y`: `abc` is not a number"),
+        (
+            "0,1.5,measurement,,1,2,,,0\n",
+            "column `sensor`: `1.5` is not a whole number",
+        ),
+        ("x,1,measurement,,1,2,,,0\n", "column `scan`: `x` is not a whole number"),
+        (
+            "0,1,measurement,,1,2,,,yesterday\n",
+            "column `time`: `yesterday` is not seconds, or an ISO 8601",
+        ),
+        (",1,measurement,,1,2,,,0\n", "no `scan` given"),
+    ];
+    for (rows, expected) in cases {
+        let e = recording(&format!("{head}{rows}")).unwrap_err();
+        let text = format!(
+            "{e}: {}",
+            std::error::Error::source(&e)
+                .map(ToString::to_string)
+                .unwrap_or_default()
+        );
+        assert!(text.contains(expected) && text.contains("line 2"), "{rows}: {text}");
+    }
+    let e = recording("sensor,kind,x,y\n1,measurement,1,2\n").unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("no `scan` column (the header is `sensor,kind,x,y`"),
+        "{e}"
+    );
+}

@@ -134,9 +134,6 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<SensorData, NodeError> {
             let data = labelfuse::io::recording::read_run_for(std::io::BufReader::new(file), &path, &|s| {
                 net.scenario.measurement_kind(s)
             })?;
-            if let Some(note) = labelfuse::io::recording::renumbered_note(&data, &path) {
-                info!(sensor = id, "{note}");
-            }
             let times = data.times;
             data.sensors
                 .into_iter()

@@ -39,9 +39,7 @@ fn replay(config: &Path, recording_file: &Path, speed: f64, connect_timeout_s: u
     let file =
         std::fs::File::open(recording_file).with_context(|| format!("{}: cannot open", recording_file.display()))?;
     let data = recording::read_run(std::io::BufReader::new(file), recording_file)?;
-    if let Some(note) = recording::renumbered_note(&data, recording_file) {
-        eprintln!("{note}");
-    }
+
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handler")?;

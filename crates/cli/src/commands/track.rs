@@ -37,7 +37,8 @@ fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: &str, 
     let data = recording::read_run_for(std::io::BufReader::new(file), measurements, &|id| {
         scenario.measurement_kind(id)
     })?;
-    if let Some(note) = recording::renumbered_note(&data, measurements) {
+    let (data, note) = recording::from_first_scan(data, measurements);
+    if let Some(note) = note {
         eprintln!("{note}");
     }
     let start = Instant::now();

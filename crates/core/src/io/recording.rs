@@ -573,37 +573,50 @@ pub fn read_run_for(
     if reports.is_empty() {
         return Err(RecordingError::Empty { file: name });
     }
-    // Scans numbered from where the recording starts: one starting at
-    // scan 1000 is 1000 scans shorter than one padded from 0 with empty scans
-    // (which would be tracked, and scored, as scans with nothing in them).
     let first = reports
         .iter()
         .map(|r| r.0)
         .chain(truth_rows.iter().map(|t| t.0))
         .min()
         .unwrap_or(0);
-    reports.iter_mut().for_each(|r| r.0 -= first);
-    truth_rows.iter_mut().for_each(|t| t.0 -= first);
     let mut data = assemble(truth_rows, reports);
     data.first_scan = first;
     if timed == Some(true) {
-        let from = (first as usize).min(times.len());
-        data.times = Some(scan_times(&times[from..], data.scans, &name)?);
+        data.times = Some(scan_times(&times, data.scans, &name)?);
     }
     Ok(data)
 }
 
-/// What a reader of `file` should be told about `data`: that its scans
-/// were renumbered from its first one (None when it starts at scan 0).
-pub fn renumbered_note(data: &RunData, file: &Path) -> Option<String> {
-    (data.first_scan > 0).then(|| {
-        format!(
-            "note: {} starts at scan {}: its scans are numbered from there (scan {} is scan 0 here, and so on)",
-            file.display(),
-            data.first_scan,
-            data.first_scan
-        )
-    })
+/// A recording read for a standalone evaluation (`track`): from its first
+/// scan with a row on, renumbered from 0, and the note that says so (None
+/// when it starts at scan 0). A recording whose scans start at 1000 would
+/// otherwise be tracked, and scored, with 1000 empty scans before it.
+/// Within a network the numbering stays: scan k must be scan k of every
+/// sensor.
+pub fn from_first_scan(data: RunData, file: &Path) -> (RunData, Option<String>) {
+    let first = data.first_scan;
+    if first == 0 {
+        return (data, None);
+    }
+    let note = format!(
+        "note: {} starts at scan {first}: read from there, as scan 0 (scans {first}… are 0…)",
+        file.display()
+    );
+    let skip = first as usize;
+    let data = RunData {
+        scans: data.scans - skip,
+        truth: data.truth.map(|t| Truth {
+            scans: t.scans.into_iter().skip(skip).collect(),
+        }),
+        sensors: data
+            .sensors
+            .into_iter()
+            .map(|(id, r)| (id, r.into_iter().skip(skip).collect()))
+            .collect(),
+        times: data.times.map(|t| t.into_iter().skip(skip).collect()),
+        first_scan: 0,
+    };
+    (data, Some(note))
 }
 
 /// Every scan's time from the scans that have rows. A scan with no row at

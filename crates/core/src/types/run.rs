@@ -51,8 +51,8 @@ pub struct RunData {
     /// Each scan's time (s) when a recording gives it; otherwise scan k is
     /// at k·Δ.
     pub times: Option<Vec<f64>>,
-    /// The recording's own number of scan 0: a recording is read from its
-    /// first scan on, renumbered from 0 (0 for a simulated run).
+    /// The first scan with a row, in a recording (0 for a simulated run);
+    /// the scans before it are empty ([`crate::io::recording::from_first_scan`]).
     pub first_scan: u32,
 }
 

@@ -439,9 +439,9 @@ fn bad_sensor_models_and_fields_of_view_are_named_with_their_key() {
 
 /// A recording written by pandas: integer columns as `1.0` (a column with
 /// empty cells is float), ISO 8601 times, an index column of its own, and
-/// scans counted from 1000: read as the same run as the plain recording,
-/// its scans renumbered from 0 with a note rather than padded with 1000
-/// empty scans.
+/// scans counted from 1000: read as the same run as the plain recording
+/// once `track` takes it from its first scan (with a note), rather than
+/// with 1000 empty scans before it.
 #[test]
 fn a_recording_written_by_pandas_is_read_as_the_plain_one() {
     let plain = "scan,sensor,kind,id,x,y,vx,vy,time\n\
@@ -452,12 +452,13 @@ fn a_recording_written_by_pandas_is_read_as_the_plain_one() {
                   0,1000.0,1.0,target,4.0,1.0,2.0,,,2025-12-18T10:00:00Z\n\
                   1,1000.0,1.0,clutter,,5.0,6.0,,,2025-12-18T11:00:00+01:00\n\
                   2,1001.0,2.0,measurement,,1.5,2.5,,,2025-12-18 10:00:00.5\n";
+    use labelfuse::io::recording::from_first_scan;
     let (a, b) = (recording(plain).unwrap(), recording(pandas).unwrap());
-    assert_eq!(b.first_scan, 1000);
+    assert_eq!((b.first_scan, b.scans), (1000, 1002), "read as numbered");
+    let (b, note) = from_first_scan(b, Path::new("r.csv"));
     assert_eq!((a.scans, &a.sensors, &a.times), (b.scans, &b.sensors, &b.times));
-    let note = labelfuse::io::recording::renumbered_note(&b, Path::new("r.csv")).unwrap();
-    assert!(note.contains("starts at scan 1000"), "{note}");
-    assert!(labelfuse::io::recording::renumbered_note(&a, Path::new("r.csv")).is_none());
+    assert!(note.unwrap().contains("starts at scan 1000"));
+    assert_eq!(from_first_scan(a.clone(), Path::new("r.csv")), (a, None));
 }
 
 /// ISO 8601 times against a day count made by walking the calendar one day

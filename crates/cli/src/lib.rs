@@ -25,3 +25,16 @@ pub fn with_network<R, E: Into<anyhow::Error>>(
     labelfuse_daemon::transport::remove_domain_leftovers(&net.config.domain);
     result
 }
+
+/// A command stopped by SIGINT or SIGTERM: not a fault. The binaries exit
+/// with 130, as a shell reports an interrupted command.
+#[derive(Debug)]
+pub struct Interrupted(pub String);
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "interrupted: {}", self.0)
+    }
+}
+
+impl std::error::Error for Interrupted {}

@@ -537,8 +537,9 @@ fn wait_until(what: &str, timeout: Duration, mut cond: impl FnMut() -> bool) {
 }
 
 /// Under `launch` with `restart = "on-failure"`, a sensor killed with
-/// SIGKILL is restarted and the run still completes; `listen` meanwhile
-/// prints the consensus as JSON lines.
+/// SIGKILL is restarted and the run still completes, `launch` exiting
+/// non-zero with the kill named; `listen` meanwhile prints the consensus
+/// as JSON lines.
 #[test]
 fn launch_restarts_a_killed_sensor_and_listen_prints_the_consensus() {
     let _serial = real_time();
@@ -565,7 +566,14 @@ fn launch_restarts_a_killed_sensor_and_listen_prints_the_consensus() {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(o.status.success(), "{text}");
+    // Restarted and rejoined, but a failure all the same.
+    assert!(!o.status.success(), "{text}");
+    assert!(
+        text.contains(
+            "nodes that failed during the run: sensor/2 (killed by signal 9; restarted 1 time(s), then completed)"
+        ),
+        "{text}"
+    );
     assert!(text.contains("restarting sensor/2"), "{text}");
     assert!(
         text.lines()
@@ -602,6 +610,36 @@ fn no_node_outlives_a_killed_launch() {
     wait_until("the nodes", Duration::from_secs(10), || pids_with(&[&file]).len() == 4);
     launch.kill().unwrap();
     launch.wait().unwrap();
+    wait_until("every node to exit", Duration::from_secs(10), || {
+        pids_with(&[&file]).is_empty()
+    });
+}
+
+/// Ctrl-C (SIGINT) of `launch` stops every node and is reported as an
+/// interruption, exit status 130: not as "every sensor failed" and 1, as
+/// it was.
+#[test]
+fn a_ctrl_c_of_launch_is_an_interruption() {
+    let net = TestNet::new("ctrlc", 100, 50);
+    let out = net.path("out");
+    let launch = start_launch(&net, &out, &[]);
+    let file = net.file.to_str().unwrap().to_string();
+    wait_until("the nodes", Duration::from_secs(10), || pids_with(&[&file]).len() == 4);
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(launch.id() as i32, libc::SIGINT) };
+    let o = launch.wait_with_output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(o.status.code(), Some(130), "{text}");
+    assert!(
+        text.contains("interrupted: every node of the network was stopped"),
+        "{text}"
+    );
+    assert!(!text.contains("every sensor failed"), "{text}");
+    assert!(!text.contains("nodes that failed"), "{text}");
     wait_until("every node to exit", Duration::from_secs(10), || {
         pids_with(&[&file]).is_empty()
     });
@@ -1524,4 +1562,37 @@ fn two_publishers_for_one_input_fail_the_fusion_node() {
     for s in sensors {
         net.wait(s, Duration::from_secs(30));
     }
+}
+
+/// The same impostor under `launch` with `restart = "on-failure"`: the
+/// fusion node exits 3 at the end of the run, its restart has nothing left
+/// to fuse and exits 0, and `launch` still exits non-zero, naming the
+/// failure (it used to exit 0). The advice fits an unkeyed network.
+#[test]
+fn a_failure_stays_a_failure_after_its_restart() {
+    let _serial = real_time();
+    let net = TestNet::new("failrestart", 50, 40);
+    net.restart_on_failure();
+    let impostor = Rogue::on_sensor(&net.domain, "impostor", "s2", 2, 1, None);
+    let out = net.path("out");
+    let launch = start_launch(&net, &out, &[]);
+    impostor.wait_for_listeners(1);
+    for k in 0..65 {
+        impostor.send(k, &Payload::from_tracks(&[]));
+    }
+    let o = launch.wait_with_output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!o.status.success(), "{text}");
+    assert!(text.contains("restarting fusion/center"), "{text}");
+    assert!(
+        text.contains(
+            "nodes that failed during the run: fusion/center (exit code 3; restarted 1 time(s), then completed)"
+        ),
+        "{text}"
+    );
+    assert!(text.contains("give the network an auth_key_file"), "{text}");
 }

@@ -687,7 +687,14 @@ fn a_killed_bridge_is_restarted_and_rejoins() {
     });
     let (ta, tb) = (text(&a), text(&b));
     assert!(b.status.success(), "host B: {tb}");
-    assert!(a.status.success(), "host A: {ta}");
+    // Host A's run completed, and its launch names the kill all the same.
+    assert!(!a.status.success(), "host A: {ta}");
+    assert!(
+        ta.contains(
+            "nodes that failed during the run: bridge/A (killed by signal 9; restarted 1 time(s), then completed)"
+        ),
+        "{ta}"
+    );
     assert!(
         ta.contains("killed by signal 9") && ta.contains("(restarts: 1)"),
         "{ta}"

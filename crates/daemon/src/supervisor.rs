@@ -39,6 +39,10 @@ pub struct NodeRecord {
     pub exits: Vec<String>,
     pub restarts: u32,
     pub succeeded: bool,
+    /// Every exit that was a failure (not asked for by the supervisor or an
+    /// interruption), restarted or not: what a failed node did before it
+    /// failed may be in the consensus, so a restart does not undo it.
+    pub failures: Vec<String>,
 }
 
 /// The outcome of a launch.
@@ -58,6 +62,23 @@ impl LaunchReport {
             .iter()
             .filter(|n| n.name.starts_with("fusion/") && !n.succeeded)
             .map(|n| n.name.as_str())
+            .collect()
+    }
+
+    /// Every node that failed at some time in the run, with each failure and
+    /// what followed.
+    pub fn failures(&self) -> Vec<String> {
+        self.nodes
+            .iter()
+            .filter(|n| !n.failures.is_empty())
+            .map(|n| {
+                let then = match (n.restarts, n.succeeded) {
+                    (0, _) => String::new(),
+                    (r, true) => format!("; restarted {r} time(s), then completed"),
+                    (r, false) => format!("; restarted {r} time(s)"),
+                };
+                format!("{} ({}{then})", n.name, n.failures.join(", then "))
+            })
             .collect()
     }
 
@@ -275,6 +296,9 @@ fn reap(
         node: &n.record.name,
         status: &text,
     });
+    if !status.success() && !interrupted {
+        n.record.failures.push(text.clone());
+    }
     n.record.exits.push(text);
     n.record.succeeded = status.success();
     if !status.success()
@@ -373,6 +397,7 @@ pub fn launch(
         // On a split network the fusion nodes have sensors elsewhere; a host
         // without fusion nodes is done when its sensors are.
         let sensors_gone = opts.host.is_none()
+            && !report.interrupted
             && sensors().all(|n| n.child.is_none() && n.restart_at.is_none() && !n.record.succeeded);
         let has_fusion = nodes.iter().any(|n| n.is_fusion);
         let done = if has_fusion {

@@ -46,7 +46,11 @@ fn main() -> ExitCode {
         resume: args.resume,
         epoch_ms: args.epoch_ms,
     };
-    let result = labelfuse_cli::with_network(&args.config, |net| run_fusion(net, &args.id, &opts));
+    let mut keyed = false;
+    let result = labelfuse_cli::with_network(&args.config, |net| {
+        keyed = net.auth_key.is_some();
+        run_fusion(net, &args.id, &opts)
+    });
     match result {
         Ok(r) => {
             let pct = |q: f64| r.latency.quantile(q).map_or(0.0, |ns| ns / 1e3);
@@ -70,9 +74,15 @@ fn main() -> ExitCode {
             } else if r.not_forward > 0 {
                 // An input's scans repeated or went back: a second publisher
                 // speaks for it, and what it said may be in the consensus.
+                let advice = if keyed {
+                    "a node of the network runs twice, or a process outside it holds the network's key"
+                } else {
+                    "a node of the network runs twice, or another process publishes on its service: \
+                     give the network an auth_key_file"
+                };
                 eprintln!(
                     "fusion-node {}: error: {} messages repeated or went back in an input's scans: \
-                     two publishers speak for one input (give the network an auth_key_file)",
+                     two publishers speak for one input ({advice})",
                     args.id, r.not_forward
                 );
                 ExitCode::from(3)

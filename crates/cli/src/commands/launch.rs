@@ -106,7 +106,7 @@ fn launch(
     }
     let failed = report.failed_fusion_nodes();
     if report.interrupted {
-        bail!("interrupted");
+        return Err(labelfuse_cli::Interrupted("every node of the network was stopped".into()).into());
     }
     if report.sensors_gone {
         bail!(
@@ -126,6 +126,12 @@ fn launch(
             "sensors that failed for good, so every scan was fused without them: {}",
             failed_sensors.join(", ")
         );
+    }
+    // A restart does not undo a failure: what the node published before it
+    // (or why it exited) may be in the consensus.
+    let failures = report.failures();
+    if !failures.is_empty() {
+        bail!("nodes that failed during the run: {}", failures.join("; "));
     }
     Ok(())
 }

@@ -386,6 +386,8 @@ struct In {
     service: String,
     outlet: Outlet,
     subscriber: Option<zenoh::pubsub::Subscriber<()>>,
+    /// When the Zenoh subscriber was declared (ns since the Unix epoch).
+    subscribed_ns: u64,
     /// Subscribed on Zenoh only while a local node subscribes; otherwise
     /// (progress for unpaced sensors, statistics) from the start.
     gated: bool,
@@ -420,6 +422,7 @@ fn receive_loop(
                 service: c.service.clone(),
                 outlet,
                 subscriber: None,
+                subscribed_ns: 0,
                 gated: c.to_fusion,
                 carries: c.carries,
             })
@@ -444,6 +447,7 @@ fn receive_loop(
                         .wait()
                         .map_err(|e| zerr(&format!("subscriber {}", x.service), e))?;
                     x.subscriber = Some(sub);
+                    x.subscribed_ns = ipc::unix_ns();
                     info!(service = x.service, "a local reader: receiving");
                 } else if !local && let Some(sub) = x.subscriber.take() {
                     let _ = sub.undeclare().wait();
@@ -503,8 +507,17 @@ fn forward(x: &In, max: u64, key: Option<&wire::AuthKey>, bytes: &zenoh::bytes::
     }
     let header = MessageHeader::from_le_bytes(&head[..filled]).ok_or("shorter than a header")?;
     let h = header.to_header();
+    // Zenoh keeps no history either: a keyed message sent before this
+    // bridge subscribed is a replay (a rogue peer's captured traffic). Its
+    // MAC, checked below, vouches for the send time.
+    let fresh = || match (key, x.carries) {
+        (Some(_), Carries::Tracks) => ipc::fresh(header.sent_ns, x.subscribed_ns),
+        _ => Ok(()),
+    };
     let check = |b: &[u8]| match x.carries {
-        Carries::Tracks => wire::view_authenticated(&h, b, bound, key).map(|_| ()),
+        Carries::Tracks => wire::view_authenticated(&h, b, bound, key)
+            .map(|_| ())
+            .and_then(|()| fresh()),
         Carries::Statistics => wire::view_stats(&h, b, bound, key).map(|_| ()),
     };
     x.outlet.forward(header, &pieces, check).map_err(|e| match e {
@@ -532,6 +545,7 @@ mod tests {
             service: service.into(),
             outlet,
             subscriber: None,
+            subscribed_ns: ipc::unix_ns(),
             gated: true,
             carries: Carries::Tracks,
         };
@@ -540,9 +554,13 @@ mod tests {
 
     /// A sensor's message as it crosses: header bytes ‖ payload.
     fn message(domain: &str) -> (MessageHeader, Vec<u8>) {
+        message_signed(domain, None)
+    }
+
+    fn message_signed(domain: &str, key: Option<wire::AuthKey>) -> (MessageHeader, Vec<u8>) {
         let node = ipc::create_node(domain, "sensor-test").unwrap();
         let service = "labelfuse/t/sensor/9/posterior";
-        let out = Outlet::new(&node, service, "t", SenderKind::Sensor, "9", 4096, None).unwrap();
+        let out = Outlet::new(&node, service, "t", SenderKind::Sensor, "9", 4096, key).unwrap();
         let inlet = Inlet::new(&node, service).unwrap();
         let tracks: Vec<Track> = (0..3)
             .map(|i| Track {
@@ -612,5 +630,34 @@ mod tests {
         let mut n = 0;
         inlet.drain_raw(|_, _| n += 1).unwrap();
         assert_eq!(n, 0, "a refused message was published");
+    }
+
+    /// On a keyed network a message sent before the bridge subscribed is a
+    /// replay (Zenoh keeps no history): refused. One sent within the clock
+    /// skew of it, or on an unkeyed network, is forwarded.
+    #[test]
+    fn a_keyed_message_sent_before_the_bridge_subscribed_is_refused_as_a_replay() {
+        let domain = format!("lfbridgefresh{}_", std::process::id());
+        let key = [5u8; 32];
+        let (_node, mut x, inlet) = incoming(&domain);
+        let (header, bytes) = message_signed(&domain, Some(key));
+        let z = pieces(&bytes, &[]);
+        x.subscribed_ns = header.sent_ns + 5_000_000_000;
+        let e = forward(&x, 1 << 20, Some(&key), &z).unwrap_err();
+        assert!(e.contains("replayed"), "{e}");
+        assert_eq!(
+            forward(&x, 1 << 20, None, &z),
+            Ok(header.sent_ns),
+            "unkeyed: not checked"
+        );
+        x.subscribed_ns = header.sent_ns + 500_000_000;
+        assert_eq!(
+            forward(&x, 1 << 20, Some(&key), &z),
+            Ok(header.sent_ns),
+            "within the skew"
+        );
+        let mut n = 0;
+        inlet.drain_raw(|_, _| n += 1).unwrap();
+        assert_eq!(n, 2);
     }
 }

@@ -1376,6 +1376,28 @@ fn forged_messages_are_refused_on_an_authenticated_network() {
     assert!(err.contains("rejected 130 messages"), "{err}");
 }
 
+/// An earlier run's messages of sensor 2, signed with the network's key
+/// and published again unchanged into a new run (a confident phantom each
+/// scan, sent a minute ago): each verifies, but was sent before the fusion
+/// node subscribed, which no live message can be, so each is refused as
+/// replayed and the consensus is the clean one. (They used to verify, read
+/// as a restart of sensor 2, and put the phantom in the consensus.)
+#[test]
+fn an_earlier_runs_messages_replayed_are_refused_on_an_authenticated_network() {
+    let mut net = TestNet::new("replayrun", 0, 2000);
+    let key = [42u8; 32];
+    net.authenticate(key);
+    let jsonl = net.path("center.jsonl");
+    let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
+    let replay = Rogue::on_sensor(&net.domain, "replay", "s2", 2, 1, Some(key));
+    replay.wait_for_listeners(1);
+    for k in 0..65 {
+        replay.phantom_of_an_earlier_run(k, Duration::from_secs(60), &key);
+    }
+    let err = run_sensors_to_the_clean_consensus(&mut net, fusion, &jsonl);
+    assert!(err.contains("65 replayed)"), "{err}");
+}
+
 /// Unpaced (`scan_period_ms = 0`) over many more scans than the fusion
 /// node's window: the sensors wait for its consensus (credit), so every scan
 /// is fused with every input. (Without it the sensors outran the window and

@@ -597,6 +597,29 @@ pub enum PublishError {
 pub struct Inlet {
     subscriber: Subscriber<Ipc, [u8], MessageHeader>,
     pub listener: Listener<Ipc>,
+    /// When it subscribed (ns since the Unix epoch): no message sent
+    /// before can reach it (services keep no history).
+    subscribed_ns: u64,
+}
+
+/// How far a sender's clock may be behind a receiver's (across hosts) for
+/// a message sent after the receiver subscribed still to read as sent
+/// after it ([`fresh`]).
+pub const CLOCK_SKEW: Duration = Duration::from_secs(1);
+
+/// On an authenticated network, whether a message sent at `sent_ns` (its
+/// MAC covers it) can be a live one for a reader that subscribed at
+/// `subscribed_ns`: services keep no history, so a message sent before the
+/// reader subscribed (less [`CLOCK_SKEW`]) is a replay, such as an earlier
+/// run's messages published again.
+pub fn fresh(sent_ns: u64, subscribed_ns: u64) -> Result<(), DecodeError> {
+    let skew = CLOCK_SKEW.as_nanos() as u64;
+    if sent_ns.saturating_add(skew) < subscribed_ns {
+        return Err(DecodeError::Stale {
+            age_s: (subscribed_ns - sent_ns) as f64 / 1e9,
+        });
+    }
+    Ok(())
 }
 
 impl Inlet {
@@ -610,7 +633,11 @@ impl Inlet {
             .listener_builder()
             .create()
             .map_err(|e| err("listener", e))?;
-        Ok(Self { subscriber, listener })
+        Ok(Self {
+            subscriber,
+            listener,
+            subscribed_ns: unix_ns(),
+        })
     }
 
     /// Whether a sample is waiting (a check of shared memory, no system call).
@@ -629,7 +656,14 @@ impl Inlet {
         key: Option<&AuthKey>,
         mut f: impl FnMut(&Header, Result<PayloadView<'_>, DecodeError>),
     ) -> Result<bool, IpcError> {
-        self.drain_with(|header, bytes| f(&header, wire::view_authenticated(&header, bytes, max_len, key)))
+        let since = self.subscribed_ns;
+        self.drain_with(|header, bytes| {
+            let checked = wire::view_authenticated(&header, bytes, max_len, key);
+            match key.map(|_| fresh(header.sent_ns, since)) {
+                Some(Err(stale)) if checked.is_ok() => f(&header, Err(stale)),
+                _ => f(&header, checked),
+            }
+        })
     }
 
     /// [`Inlet::receive`] for a measurement service: `f(header, the scan's
@@ -640,7 +674,14 @@ impl Inlet {
         key: Option<&AuthKey>,
         mut f: impl FnMut(&Header, Result<&[wire::MeasurementRecord], DecodeError>),
     ) -> Result<bool, IpcError> {
-        self.drain_with(|header, bytes| f(&header, wire::view_measurements(&header, bytes, max_len, key)))
+        let since = self.subscribed_ns;
+        self.drain_with(|header, bytes| {
+            let checked = wire::view_measurements(&header, bytes, max_len, key);
+            match key.map(|_| fresh(header.sent_ns, since)) {
+                Some(Err(stale)) if checked.is_ok() => f(&header, Err(stale)),
+                _ => f(&header, checked),
+            }
+        })
     }
 
     /// Every statistics record waiting: `f(header, the record or why it was

@@ -110,6 +110,23 @@ impl Rogue {
         self.send(scan, &one_track([500.0, 500.0, 0.0, 0.0], cov, 0.99));
     }
 
+    /// The phantom of [`Rogue::phantom`] as an earlier run sent it: sent
+    /// `ago` before now and signed with `key` (the network's, as a recording
+    /// of that run would be), published again unchanged.
+    pub fn phantom_of_an_earlier_run(&self, scan: u32, ago: Duration, key: &AuthKey) {
+        let cov = std::array::from_fn(|k| if k % 5 == 0 { 4.0 } else { 0.0 });
+        let (bytes, _) = wire::encode_to_vec(&one_track([500.0, 500.0, 0.0, 0.0], cov, 0.99));
+        let mut h = self.outlet().header_template();
+        h.scan = scan;
+        h.scan_time = f64::from(scan);
+        h.payload_len = bytes.len() as u64;
+        h.checksum = crc32fast::hash(&bytes);
+        h.sent_ns = ipc::unix_ns() - ago.as_nanos() as u64;
+        h.sequence = u64::from(scan) + 1;
+        h.mac = wire::mac(key, &h.to_header(), &bytes);
+        self.outlet().publish_raw(h, &bytes).unwrap();
+    }
+
     /// `n` empty but valid messages for scans spread over `0..range`.
     pub fn flood(&self, n: u32, range: u32) {
         let empty = Payload::from_tracks(&[]);

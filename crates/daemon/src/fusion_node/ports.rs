@@ -105,6 +105,13 @@ impl Ports {
                     || header.sender != input.sender
                     || header.kind != Some(input.kind);
                 let payload = match checked {
+                    Err(e @ crate::wire::DecodeError::Stale { .. }) => {
+                        report.replayed += 1;
+                        if worth_logging(report.replayed) {
+                            warn!(input = %input.name, scan = header.scan, error = %e, total = report.replayed, "replayed message rejected");
+                        }
+                        return;
+                    }
                     Err(e) => {
                         report.rejected += 1;
                         if worth_logging(report.rejected) {

@@ -222,6 +222,8 @@ pub enum DecodeError {
     SenderKind,
     #[error("the message authentication code does not match (wrong key, or forged)")]
     Forged,
+    #[error("sent {age_s:.1} s before this reader subscribed: a replayed message (of an earlier run?)")]
+    Stale { age_s: f64 },
     #[error("scan time {0} is not finite")]
     BadScanTime(f64),
     #[error("report {index} is not finite: ({x}, {y})")]

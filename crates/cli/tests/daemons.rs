@@ -1618,3 +1618,36 @@ fn a_failure_stays_a_failure_after_its_restart() {
     );
     assert!(text.contains("give the network an auth_key_file"), "{text}");
 }
+
+/// Without a key, one valid posterior for scan 60 sent as sensor 2 at about
+/// scan 15 of a paced run: the fusion node keeps the network's pace (every
+/// scan fused once, none a gap, scans 15–59 from sensors 1 and 3 at their
+/// deadline), and since the real sensor 2 then repeats an input that has
+/// passed, the node ends with the two-publishers error, not 0. (It used to
+/// fuse scans 15–59 as empty gaps one deadline apart, restart the labels
+/// at scan 61, and report the gaps as "the node was down".)
+#[test]
+fn one_early_message_does_not_make_the_fusion_node_race_ahead() {
+    let _serial = real_time();
+    let mut net = TestNet::new("early", 50, 25);
+    let jsonl = net.path("center.jsonl");
+    let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
+    let rogue = Rogue::on_sensor(&net.domain, "early", "s2", 2, 1, None);
+    let sensors = net.spawn_sensors(&[]);
+    wait_until("scan 15", Duration::from_secs(30), || read_lines(&jsonl).len() >= 15);
+    rogue.send(60, &Payload::from_tracks(&[]));
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    for s in sensors {
+        net.wait(s, Duration::from_secs(30));
+    }
+    assert!(!ok && err.contains("two publishers speak for one input"), "{err}");
+    let lines = read_lines(&jsonl);
+    let scans: Vec<u64> = lines.iter().map(|l| l["scan"].as_u64().unwrap()).collect();
+    assert_eq!(scans, (0..65).collect::<Vec<u64>>(), "{err}");
+    assert!(lines.iter().all(|l| l["gap"].as_bool() != Some(true)), "{err}");
+    for l in &lines[20..58] {
+        let c = contributors(l);
+        assert!(c.contains(&"sensor/1".to_string()) && c.contains(&"sensor/3".to_string()), "{l}");
+    }
+}
+

@@ -4,10 +4,19 @@
 //!
 //! Scans are fused in order. Scan k is *due* when every input has sent it,
 //! or when the deadline has passed since the wait for it started. The wait
-//! starts at the first message of any scan at or after k (so that a scan
-//! nobody sent cannot stall the node), but never before scan k − 1 was fused
-//! (so that a burst of early scans from one input cannot use up the
-//! deadlines of the scans behind it).
+//! never starts before scan k − 1 was fused (so that a burst of early scans
+//! from one input cannot use up the deadlines of the scans behind it), and
+//! no single input's message for a later scan can start it early:
+//!
+//! - unpaced, it starts at the first message for scan k itself, or once
+//!   two inputs (the input, for a one-input node) have gone past k: so a
+//!   scan nobody sent cannot stall the node, but one early or forged
+//!   message for scan 60 does not make the node fuse scans 15–59 as empty
+//!   one deadline after another;
+//! - paced ([`Scheduler::paced`]), at the first message of any scan at or
+//!   after k (a live input may skip a scan), but never before scan k is due
+//!   on the network's own clock (scan 0's time plus k periods), so no
+//!   message can move the schedule ahead of it.
 //!
 //! What is stored is bounded: an input's scans must increase (a repeat or an
 //! older scan is refused, so a replay or a second publisher under the same
@@ -59,11 +68,14 @@ pub struct Scheduler<M> {
     turned_at: Duration,
     pending: BTreeMap<u32, BTreeMap<usize, M>>,
     first_arrival: BTreeMap<u32, Duration>,
-    /// When a message of this run was first refused as beyond the window
-    /// since the node turned to `next`: its input has moved past, so the
-    /// wait for `next` must not last longer than a deadline from then (or
-    /// a node whose inputs outran it would idle for ever).
-    refused_since: Option<Duration>,
+    /// Per input, when it was first seen past `next` since the node turned
+    /// to it: a message for a later scan, stored or refused as beyond the
+    /// window (an input that outran the node must not make it idle for
+    /// ever).
+    past: Vec<Option<Duration>>,
+    /// Paced: scan 0's due time (ms after the origin, negative if before)
+    /// and the period (ms).
+    clock: Option<(i64, u64)>,
 }
 
 impl<M> Scheduler<M> {
@@ -81,7 +93,33 @@ impl<M> Scheduler<M> {
             turned_at: now,
             pending: BTreeMap::new(),
             first_arrival: BTreeMap::new(),
-            refused_since: None,
+            past: vec![None; inputs],
+            clock: None,
+        }
+    }
+
+    /// A paced network's clock: scan k is due `scan0_ms + k · period_ms`
+    /// after the origin (scan0_ms negative: before it), and no wait starts
+    /// before its scan is due.
+    #[must_use]
+    pub fn paced(mut self, scan0_ms: i64, period_ms: u64) -> Self {
+        self.clock = Some((scan0_ms, period_ms));
+        self
+    }
+
+    /// When scan k is due on the network's clock (paced only).
+    fn due_on_clock(&self, k: u32) -> Option<Duration> {
+        let (scan0, period) = self.clock?;
+        let at = i128::from(scan0) + i128::from(k) * i128::from(period);
+        Some(Duration::from_millis(u64::try_from(at.max(0)).unwrap_or(u64::MAX)))
+    }
+
+    /// Turned to `next` at `now`: who is already past it.
+    fn turned(&mut self, now: Duration) {
+        self.turned_at = now;
+        let next = self.next;
+        for (past, last) in self.past.iter_mut().zip(&self.last) {
+            *past = last.filter(|&l| l > next).map(|_| now);
         }
     }
 
@@ -114,10 +152,9 @@ impl<M> Scheduler<M> {
     pub fn skip_to(&mut self, scan: u32, now: Duration) {
         if scan > self.next {
             self.next = scan;
-            self.turned_at = now;
             self.pending = self.pending.split_off(&scan);
             self.first_arrival = self.first_arrival.split_off(&scan);
-            self.refused_since = None;
+            self.turned(now);
         }
     }
 
@@ -134,8 +171,10 @@ impl<M> Scheduler<M> {
         if scan >= self.scans {
             return Accepted::OutOfWindow;
         }
+        if scan > self.next {
+            self.past[input].get_or_insert(now);
+        }
         if scan - self.next >= self.window {
-            self.refused_since.get_or_insert(now);
             return Accepted::OutOfWindow;
         }
         self.last[input] = Some(scan);
@@ -144,14 +183,29 @@ impl<M> Scheduler<M> {
         Accepted::Stored
     }
 
-    /// When the wait for the next scan started, if anything is pending.
+    /// When the wait for the next scan started, if it has (module doc).
     fn wait_start(&self) -> Option<Duration> {
-        self.first_arrival
-            .range(self.next..)
-            .map(|(_, t)| *t)
-            .chain(self.refused_since)
-            .min()
-            .map(|t| t.max(self.turned_at))
+        let started = match self.due_on_clock(self.next) {
+            Some(due) => self
+                .first_arrival
+                .range(self.next..)
+                .map(|(_, t)| *t)
+                .chain(self.past.iter().flatten().copied())
+                .min()
+                .map(|t| t.max(due)),
+            None => {
+                let mut past: Vec<Duration> = self.past.iter().flatten().copied().collect();
+                past.sort_unstable();
+                let crowd = past.get(self.inputs.min(2) - 1).copied();
+                self.first_arrival
+                    .get(&self.next)
+                    .copied()
+                    .into_iter()
+                    .chain(crowd)
+                    .min()
+            }
+        };
+        started.map(|t| t.max(self.turned_at))
     }
 
     /// How long the caller may block before [`due`](Self::due) can change
@@ -179,9 +233,8 @@ impl<M> Scheduler<M> {
         let scan = self.next;
         let arrived = self.pending.remove(&scan).unwrap_or_default().into_iter().collect();
         self.first_arrival.remove(&scan);
-        self.refused_since = None;
         self.next += 1;
-        self.turned_at = now;
+        self.turned(now);
         Some(ReadyScan {
             scan,
             arrived,

@@ -37,6 +37,8 @@ struct Start {
     labels: ConsensusLabels,
     /// The scans between the last one published and `scan`, never fused.
     gaps: std::ops::Range<u32>,
+    /// Scan 0's wall-clock time (ms since the Unix epoch), when given.
+    epoch_ms: Option<u64>,
 }
 
 /// A fresh node starts at scan 0. A resuming one starts after the last scan
@@ -47,6 +49,7 @@ fn start_point(net: &Network, opts: &FusionOptions, scans: u32) -> Result<Start,
         scan: 0,
         labels: ConsensusLabels::new(),
         gaps: 0..0,
+        epoch_ms: opts.epoch_ms,
     };
     let Some(path) = opts.out.as_ref().filter(|p| opts.resume && p.exists()) else {
         return Ok(fresh);
@@ -66,6 +69,7 @@ fn start_point(net: &Network, opts: &FusionOptions, scans: u32) -> Result<Start,
         scan,
         labels,
         gaps: after..scan,
+        epoch_ms: opts.epoch_ms,
     })
 }
 
@@ -136,6 +140,13 @@ fn fusion_loop(
     let now = || clock.elapsed();
     let deadline = Duration::from_millis(net.config.deadline_ms);
     let mut scheduler = Scheduler::new(inputs.len(), scans, deadline, net.config.scan_window, now());
+    // Paced with a known scan-0 time: no message can move the schedule
+    // ahead of the network's clock.
+    let period = net.config.scan_period_ms;
+    if let Some(epoch) = start.epoch_ms.filter(|_| period > 0) {
+        let scan0 = i64::try_from(epoch).unwrap_or(i64::MAX) - i64::try_from(unix_ms_now()).unwrap_or(i64::MAX);
+        scheduler = scheduler.paced(scan0, period);
+    }
     scheduler.skip_to(start.scan, now());
     let mut labels = start.labels;
     let mut report = FusionReport::default();

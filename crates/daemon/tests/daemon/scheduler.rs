@@ -169,13 +169,19 @@ fn a_scan_nobody_sent_is_fused_empty_at_the_deadline_of_a_later_one() {
     send(&mut s, 0, 0, 0);
     send(&mut s, 1, 0, 0);
     assert!(s.due(ms(0)).is_some_and(|r| r.complete));
-    // Scan 1 never comes; scan 2 does.
+    // Scan 1 never comes; scan 2 does. The wait for scan 1 starts once both
+    // inputs have gone past it (the second at 60 ms).
     send(&mut s, 0, 2, 50);
+    assert_eq!(
+        s.wait_time(ms(55)),
+        None,
+        "one input past scan 1 does not start its wait"
+    );
     send(&mut s, 1, 2, 60);
-    assert_eq!(s.due(ms(149)), None);
-    let empty = s.due(ms(150)).expect("scan 1 expired");
+    assert_eq!(s.due(ms(159)), None);
+    let empty = s.due(ms(160)).expect("scan 1 expired");
     assert_eq!((empty.scan, empty.complete, empty.arrived.len()), (1, false, 0));
-    assert!(s.due(ms(150)).is_some_and(|r| r.scan == 2 && r.complete));
+    assert!(s.due(ms(160)).is_some_and(|r| r.scan == 2 && r.complete));
 }
 
 #[test]
@@ -204,15 +210,72 @@ fn scans_outside_the_window_are_refused() {
 #[test]
 fn inputs_that_outran_the_window_cannot_stall_the_node() {
     // Both inputs are 20 scans ahead and nothing is stored: each scan still
-    // ends at one deadline from the refusal (or from the previous scan).
+    // ends at one deadline from when both had gone past it (or from the
+    // previous scan).
     let mut s = scheduler(2, 100, 100);
     assert_eq!(send(&mut s, 0, 20, 0), Accepted::OutOfWindow);
+    assert_eq!(s.wait_time(ms(1)), None, "one input alone does not start the wait");
     assert_eq!(send(&mut s, 1, 20, 5), Accepted::OutOfWindow);
-    assert_eq!(s.wait_time(ms(10)), Some(ms(90)));
-    assert!(s.due(ms(100)).is_some_and(|r| r.scan == 0 && r.arrived.is_empty()));
+    assert_eq!(s.wait_time(ms(10)), Some(ms(95)));
+    assert!(s.due(ms(105)).is_some_and(|r| r.scan == 0 && r.arrived.is_empty()));
     assert!(s.due(ms(150)).is_none(), "scan 1 waits its own deadline");
     assert_eq!(send(&mut s, 0, 21, 150), Accepted::OutOfWindow);
-    assert!(s.due(ms(250)).is_some_and(|r| r.scan == 1));
+    assert_eq!(send(&mut s, 1, 21, 152), Accepted::OutOfWindow);
+    assert!(s.due(ms(251)).is_none());
+    assert!(s.due(ms(252)).is_some_and(|r| r.scan == 1));
+}
+
+/// One early (or forged) message for scan 60 from one input, unpaced: it
+/// starts no wait, so the node does not fuse scan after scan as empty one
+/// deadline apart (it used to, from scan 15 to 59); the next scan is fused
+/// when the other inputs send it, one deadline after (the early input is
+/// left out).
+#[test]
+fn one_early_message_does_not_make_the_node_race_ahead() {
+    let mut s = scheduler(3, 65, 200);
+    for k in 0..3u32 {
+        for i in 0..3 {
+            send(&mut s, i, k, 100 * u64::from(k));
+        }
+        assert!(s.due(ms(100 * u64::from(k))).is_some_and(|r| r.complete));
+    }
+    assert_eq!(send(&mut s, 1, 60, 250), Accepted::OutOfWindow);
+    assert_eq!(s.wait_time(ms(260)), None, "no wait started");
+    assert_eq!(s.due(ms(10_000)), None, "nothing fused by the early message alone");
+    send(&mut s, 0, 3, 10_100);
+    send(&mut s, 2, 3, 10_101);
+    assert_eq!(s.due(ms(10_299)), None);
+    let ready = s.due(ms(10_300)).expect("scan 3 at its deadline");
+    assert_eq!((ready.scan, inputs_of(&ready)), (3, vec![0, 2]));
+    // A one-input node: its input alone going past a scan starts the wait.
+    let mut one = scheduler(1, 10, 100);
+    send(&mut one, 0, 2, 0);
+    assert_eq!(one.wait_time(ms(0)), Some(ms(100)));
+}
+
+/// Paced (scan k due at 100 k ms), an early message for a later scan from
+/// one input cannot move the schedule: each scan's wait starts no earlier
+/// than the scan is due, so scan 1 is fused at 100 + 50 ms, not one
+/// deadline after scan 0 (at 100 ms, as the message alone used to make it),
+/// and scan 2 at 250 ms.
+#[test]
+fn a_paced_schedule_is_anchored_to_the_networks_clock() {
+    let mut s = scheduler(3, 20, 50).paced(0, 100);
+    send(&mut s, 1, 10, 5);
+    send(&mut s, 0, 0, 2);
+    send(&mut s, 2, 0, 3);
+    let first = s.due(ms(52)).expect("scan 0 at its deadline");
+    assert_eq!((first.scan, inputs_of(&first)), (0, vec![0, 2]));
+    assert_eq!(s.due(ms(149)), None);
+    assert_eq!(s.due(ms(150)).map(|r| r.scan), Some(1));
+    assert_eq!(s.due(ms(249)), None);
+    assert_eq!(s.due(ms(250)).map(|r| r.scan), Some(2));
+    // A restarted node whose scan 0 was long ago: the scans that are due
+    // are not held back by the clock.
+    let mut late = scheduler(2, 100, 50).paced(-10_000, 100);
+    late.skip_to(100 - 1, ms(0));
+    send(&mut late, 0, 99, 1);
+    assert_eq!(late.due(ms(51)).map(|r| r.scan), Some(99));
 }
 
 #[test]

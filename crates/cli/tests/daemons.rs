@@ -858,10 +858,10 @@ fn replay_without_a_running_network_names_the_services() {
 }
 
 /// A sensor fed by its service, faced with a producer that lies (a report
-/// that is not finite, from a second publisher), repeats a scan and skips
-/// one: the lie is refused and counted, the repeat dropped, the skipped
-/// scan stepped with no measurements, and every scan is still fused with
-/// every sensor.
+/// that is not finite, from a second publisher), sends a scan past the run,
+/// repeats a scan and skips one: the lie and the scan past the run are
+/// refused and counted, the repeat dropped, the skipped scan stepped with no
+/// measurements, and every scan is still fused with every sensor.
 #[test]
 fn a_fed_sensor_refuses_lies_drops_repeats_and_steps_over_a_skipped_scan() {
     use labelfuse_daemon::producer::MeasurementFeed;
@@ -898,6 +898,9 @@ fn a_fed_sensor_refuses_lies_drops_repeats_and_steps_over_a_skipped_scan() {
         ..liar.header_template()
     };
     liar.publish_raw(header, &payload).unwrap();
+    // A valid message for a scan past the 65-scan run (within the window):
+    // refused, where it used to read as every scan up to it skipped.
+    feed.publish(2, 227, 227.0, &[[1.0, 2.0]]).unwrap();
 
     for k in 0..65u32 {
         for (id, scans) in &data.sensors {
@@ -920,6 +923,7 @@ fn a_fed_sensor_refuses_lies_drops_repeats_and_steps_over_a_skipped_scan() {
         "{err}"
     );
     assert!(err.contains("the producer skipped this scan"), "{err}");
+    assert!(err.contains("measurements for a scan past the run refused"), "{err}");
     let lines = read_lines(&out.join("center.jsonl"));
     assert_eq!(lines.len(), 65);
     assert!(
@@ -1647,7 +1651,9 @@ fn one_early_message_does_not_make_the_fusion_node_race_ahead() {
     assert!(lines.iter().all(|l| l["gap"].as_bool() != Some(true)), "{err}");
     for l in &lines[20..58] {
         let c = contributors(l);
-        assert!(c.contains(&"sensor/1".to_string()) && c.contains(&"sensor/3".to_string()), "{l}");
+        assert!(
+            c.contains(&"sensor/1".to_string()) && c.contains(&"sensor/3".to_string()),
+            "{l}"
+        );
     }
 }
-

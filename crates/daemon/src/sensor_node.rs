@@ -308,7 +308,7 @@ impl<'a> SensorNode<'a> {
     /// termination request.
     fn measurements(&mut self, k: u32, pacing: &Pacing) -> Result<Option<(f64, Vec<Measurement>)>, NodeError> {
         match &mut self.scans_from {
-            Scans::Fed(feed) => feed.next(k, self.net, &mut self.report),
+            Scans::Fed(feed) => feed.next((k, self.scans), self.net, &mut self.report),
             Scans::Scheduled(data) => {
                 let wait = pacing.wait(k, unix_ms_now());
                 if !wait.is_zero() && !ipc::sleep(&self.node, wait) {
@@ -399,7 +399,7 @@ impl Feed {
     /// Scan `k`'s time and measurements; None on a termination request.
     fn next(
         &mut self,
-        k: u32,
+        (k, scans): (u32, u32),
         net: &Network,
         report: &mut SensorReport,
     ) -> Result<Option<(f64, Vec<Measurement>)>, NodeError> {
@@ -427,6 +427,13 @@ impl Feed {
                     Ok(_) if header.scan >= k.saturating_add(window) => {
                         report.refused_measurements += 1;
                         warn!(sensor, scan = header.scan, expected = k, window, "measurements too far ahead refused");
+                    }
+                    // Taken, it would read as a producer that skipped every
+                    // scan up to it: the node would step through the rest of
+                    // the run with no reports.
+                    Ok(_) if header.scan >= scans => {
+                        report.refused_measurements += 1;
+                        warn!(sensor, scan = header.scan, scans, "measurements for a scan past the run refused");
                     }
                     Ok(reports) => {
                         let z = reports.iter().map(|r| Measurement::new(r.x, r.y)).collect();

@@ -231,7 +231,8 @@ fn in_process(net: &TestNet) -> Vec<Vec<labelfuse::types::Estimate>> {
 }
 
 /// `launch` on the scenario-2 network, all 65 scans, gives exactly the
-/// consensus of the in-process evaluation for the same seed.
+/// consensus of the in-process evaluation for the same seed, and warns
+/// once that the network has no key (it used to warn four times).
 #[test]
 fn launch_matches_the_in_process_evaluation() {
     let net = TestNet::new("equiv", 0, 2000);
@@ -239,6 +240,8 @@ fn launch_matches_the_in_process_evaluation() {
     let (ok, text) = run_launch(&net, &out);
     assert!(ok, "{text}");
     assert!(text.contains("mean OSPA over 65 scans"), "{text}");
+    // The network has no key: said once by `launch`, not once per node.
+    assert_eq!(text.matches("no auth_key_file").count(), 1, "{text}");
     let lines = read_lines(&out.join("center.jsonl"));
     assert!(lines.iter().all(|l| contributors(l).len() == 3));
     assert_same_as_in_process(&lines, &in_process(&net));

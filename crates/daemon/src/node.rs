@@ -77,6 +77,10 @@ pub enum Ending {
 /// Says, once at start, that an unauthenticated network trusts every
 /// process of its user.
 pub(crate) fn warn_if_unauthenticated(net: &crate::network::Network) {
+    // Under `launch`, which warns once for the whole network.
+    if std::env::var_os(crate::supervisor::LAUNCHED).is_some() {
+        return;
+    }
     if net.auth_key.is_none() {
         warn!(
             network = %net.config.name,

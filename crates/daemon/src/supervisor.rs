@@ -129,9 +129,13 @@ impl Managed {
     }
 }
 
+/// Set in the environment of every node `launch` starts: `launch` has
+/// given the network-wide warnings once, so the nodes do not repeat them.
+pub const LAUNCHED: &str = "LABELFUSE_LAUNCHED";
+
 fn spawn(program: &Path, args: &[String]) -> std::io::Result<Child> {
     let mut cmd = Command::new(program);
-    cmd.args(args);
+    cmd.args(args).env(LAUNCHED, "1");
     #[cfg(target_os = "linux")]
     {
         use std::os::unix::process::CommandExt;
@@ -357,6 +361,7 @@ pub fn launch(
     on_event: &mut dyn FnMut(&SupervisorEvent),
 ) -> std::io::Result<LaunchReport> {
     std::fs::create_dir_all(&opts.out)?;
+    crate::node::warn_if_unauthenticated(net);
     let mut nodes = plan(net, opts);
     let mut report = LaunchReport::default();
     let mut tails: Vec<(&str, Tail)> = net

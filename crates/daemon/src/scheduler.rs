@@ -12,7 +12,12 @@
 //!   two inputs (the input, for a one-input node) have gone past k: so a
 //!   scan nobody sent cannot stall the node, but one early or forged
 //!   message for scan 60 does not make the node fuse scans 15–59 as empty
-//!   one deadline after another;
+//!   one deadline after another (nor a forged one before scan 0). Unpaced
+//!   sensors never skip a scan, so a live input always sends scan k. A
+//!   paced node started without its network's scan-0 time (by hand,
+//!   without `--epoch-ms`; `launch` always gives it) follows this rule too:
+//!   there, one live input of two that skips a scan, beside one that never
+//!   spoke, holds that scan until another input passes it;
 //! - paced ([`Scheduler::paced`]), at the first message of any scan at or
 //!   after k (a live input may skip a scan), but never before scan k is due
 //!   on the network's own clock (scan 0's time plus k periods), so no

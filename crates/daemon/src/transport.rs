@@ -593,6 +593,20 @@ pub enum PublishError {
     Ipc(#[from] IpcError),
 }
 
+/// A message that passed its checks, unless the network is keyed and it
+/// was sent before its reader subscribed at `since` ([`fresh`]).
+fn fresh_if_keyed<T>(
+    checked: Result<T, DecodeError>,
+    key: Option<&AuthKey>,
+    header: &Header,
+    since: u64,
+) -> Result<T, DecodeError> {
+    match checked {
+        Ok(v) if key.is_some() => fresh(header.sent_ns, since).map(|()| v),
+        other => other,
+    }
+}
+
 /// The receiving side of a service: subscriber plus listener.
 pub struct Inlet {
     subscriber: Subscriber<Ipc, [u8], MessageHeader>,
@@ -659,10 +673,7 @@ impl Inlet {
         let since = self.subscribed_ns;
         self.drain_with(|header, bytes| {
             let checked = wire::view_authenticated(&header, bytes, max_len, key);
-            match key.map(|_| fresh(header.sent_ns, since)) {
-                Some(Err(stale)) if checked.is_ok() => f(&header, Err(stale)),
-                _ => f(&header, checked),
-            }
+            f(&header, fresh_if_keyed(checked, key, &header, since));
         })
     }
 
@@ -677,10 +688,7 @@ impl Inlet {
         let since = self.subscribed_ns;
         self.drain_with(|header, bytes| {
             let checked = wire::view_measurements(&header, bytes, max_len, key);
-            match key.map(|_| fresh(header.sent_ns, since)) {
-                Some(Err(stale)) if checked.is_ok() => f(&header, Err(stale)),
-                _ => f(&header, checked),
-            }
+            f(&header, fresh_if_keyed(checked, key, &header, since));
         })
     }
 

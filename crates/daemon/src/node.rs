@@ -74,11 +74,15 @@ pub enum Ending {
     Interrupted,
 }
 
+/// Set in the environment of every node `launch` starts: `launch` has
+/// given the network-wide warnings once, so the nodes do not repeat them.
+pub const LAUNCHED: &str = "LABELFUSE_LAUNCHED";
+
 /// Says, once at start, that an unauthenticated network trusts every
 /// process of its user.
 pub(crate) fn warn_if_unauthenticated(net: &crate::network::Network) {
     // Under `launch`, which warns once for the whole network.
-    if std::env::var_os(crate::supervisor::LAUNCHED).is_some() {
+    if std::env::var_os(LAUNCHED).is_some() {
         return;
     }
     if net.auth_key.is_none() {

@@ -129,13 +129,9 @@ impl Managed {
     }
 }
 
-/// Set in the environment of every node `launch` starts: `launch` has
-/// given the network-wide warnings once, so the nodes do not repeat them.
-pub const LAUNCHED: &str = "LABELFUSE_LAUNCHED";
-
 fn spawn(program: &Path, args: &[String]) -> std::io::Result<Child> {
     let mut cmd = Command::new(program);
-    cmd.args(args).env(LAUNCHED, "1");
+    cmd.args(args).env(crate::node::LAUNCHED, "1");
     #[cfg(target_os = "linux")]
     {
         use std::os::unix::process::CommandExt;

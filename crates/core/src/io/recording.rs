@@ -19,18 +19,35 @@ use serde::Serialize;
 use crate::models::MeasurementKind;
 use crate::types::{Measurement, Origin, RunData, ScanReports, State, Truth, TruthPoint};
 
-/// A row as written when every sensor measures positions.
+/// A row as written when every sensor measures positions: the full row
+/// without `range` and `bearing`.
 #[derive(Debug, Serialize)]
 struct Row {
     scan: u32,
     sensor: Option<u32>,
     kind: String,
     id: Option<u32>,
-    x: f64,
-    y: f64,
+    x: Option<f64>,
+    y: Option<f64>,
     vx: Option<f64>,
     vy: Option<f64>,
     time: Option<f64>,
+}
+
+impl From<FullRow> for Row {
+    fn from(r: FullRow) -> Self {
+        Self {
+            scan: r.scan,
+            sensor: r.sensor,
+            kind: r.kind,
+            id: r.id,
+            x: r.x,
+            y: r.y,
+            vx: r.vx,
+            vy: r.vy,
+            time: r.time,
+        }
+    }
 }
 
 /// A row as read, and as written when some sensor measures range and bearing.
@@ -316,18 +333,25 @@ pub fn write_run(
     file: &str,
     models: &dyn Fn(u32) -> MeasurementKind,
 ) -> Result<(), RecordingError> {
-    if data
+    // The paper's recordings keep their columns: `range` and `bearing` only
+    // when some sensor measures them.
+    let positions_only = data
         .sensors
         .iter()
-        .all(|(id, _)| models(*id) == MeasurementKind::Position)
-    {
-        return write_positions(data, period, out, file);
-    }
+        .all(|(id, _)| models(*id) == MeasurementKind::Position);
     let csv_err = |cause| RecordingError::Csv {
         file: file.to_string(),
         cause,
     };
     let mut w = csv::Writer::from_writer(out);
+    let mut write = |row: FullRow| {
+        if positions_only {
+            w.serialize(Row::from(row))
+        } else {
+            w.serialize(row)
+        }
+        .map_err(csv_err)
+    };
     for k in 0..data.scans {
         let time = Some(data.time(k, period));
         let row = |sensor, kind: &str, id, p: Option<[f64; 4]>, rb: Option<[f64; 2]>| FullRow {
@@ -346,8 +370,7 @@ pub fn write_run(
         if let Some(truth) = &data.truth {
             for t in &truth.scans[k] {
                 let s = t.state;
-                w.serialize(row(None, "truth", Some(t.id), Some([s[0], s[1], s[2], s[3]]), None))
-                    .map_err(csv_err)?;
+                write(row(None, "truth", Some(t.id), Some([s[0], s[1], s[2], s[3]]), None))?;
             }
         }
         for (sensor, scans) in &data.sensors {
@@ -360,7 +383,7 @@ pub fn write_run(
                 } else {
                     (Some([z.x, z.y, 0.0, 0.0]), None)
                 };
-                w.serialize(row(Some(*sensor), kind, id, p, rb)).map_err(csv_err)?;
+                write(row(Some(*sensor), kind, id, p, rb))?;
             }
         }
     }
@@ -373,54 +396,6 @@ fn kind_of(origin: &Origin) -> (&'static str, Option<u32>) {
         Origin::Clutter => ("clutter", None),
         Origin::Unknown => ("measurement", None),
     }
-}
-
-/// [`write_run`] when every sensor measures positions: the columns of the
-/// paper's recordings, without `range` and `bearing`.
-fn write_positions(data: &RunData, period: f64, out: impl Write, file: &str) -> Result<(), RecordingError> {
-    let csv_err = |cause| RecordingError::Csv {
-        file: file.to_string(),
-        cause,
-    };
-    let mut w = csv::Writer::from_writer(out);
-    for k in 0..data.scans {
-        let time = Some(data.time(k, period));
-        if let Some(truth) = &data.truth {
-            for t in &truth.scans[k] {
-                w.serialize(Row {
-                    scan: k as u32,
-                    sensor: None,
-                    kind: "truth".into(),
-                    id: Some(t.id),
-                    x: t.state[0],
-                    y: t.state[1],
-                    vx: Some(t.state[2]),
-                    vy: Some(t.state[3]),
-                    time,
-                })
-                .map_err(csv_err)?;
-            }
-        }
-        for (sensor, scans) in &data.sensors {
-            let scan = &scans[k];
-            for (z, origin) in scan.measurements.iter().zip(&scan.origins) {
-                let (kind, id) = kind_of(origin);
-                w.serialize(Row {
-                    scan: k as u32,
-                    sensor: Some(*sensor),
-                    kind: kind.into(),
-                    id,
-                    x: z.x,
-                    y: z.y,
-                    vx: None,
-                    vy: None,
-                    time,
-                })
-                .map_err(csv_err)?;
-            }
-        }
-    }
-    w.flush().map_err(|e| csv_err(e.into()))
 }
 
 /// One row, checked.

@@ -155,14 +155,33 @@ impl Drop for Browser {
 
 /// `labelfuse view <args> --listen 127.0.0.1:0`, and the URL it announced.
 fn serve(args: &[&str]) -> (Reaped, String) {
-    let mut child = Command::new(LABELFUSE)
+    serve_with_files(args, None)
+}
+
+/// [`serve`] with at most `files` open file descriptors in the view.
+fn serve_with_files(args: &[&str], files: Option<u64>) -> (Reaped, String) {
+    use std::os::unix::process::CommandExt;
+    let mut command = Command::new(LABELFUSE);
+    command
         .arg("view")
         .args(args)
         .args(["--listen", "127.0.0.1:0"])
         .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
+        .stderr(Stdio::inherit());
+    if let Some(n) = files {
+        let limit = libc::rlimit {
+            rlim_cur: n,
+            rlim_max: n,
+        };
+        // Safety: setrlimit is async-signal-safe and touches only the child.
+        unsafe {
+            command.pre_exec(move || match libc::setrlimit(libc::RLIMIT_NOFILE, &limit) {
+                0 => Ok(()),
+                _ => Err(std::io::Error::last_os_error()),
+            });
+        }
+    }
+    let mut child = command.spawn().unwrap();
     let mut line = String::new();
     BufReader::new(child.stdout.take().unwrap())
         .read_line(&mut line)
@@ -477,4 +496,101 @@ fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
         json!({"scan": scan, "labels": labels_of(probe)})
     );
     labelfuse_daemon::transport::remove_domain_leftovers(&domain);
+}
+
+/// Sends `request` on a new connection to `addr` and returns the first line
+/// of the answer (within `timeout`), keeping the connection open.
+fn ask(addr: &str, request: &str, timeout: Duration) -> (std::net::TcpStream, String) {
+    use std::io::Write;
+    let mut stream = std::net::TcpStream::connect(addr).unwrap();
+    stream.set_read_timeout(Some(timeout)).unwrap();
+    stream.write_all(request.as_bytes()).unwrap();
+    let mut reader = BufReader::new(stream.try_clone().unwrap());
+    let mut status = String::new();
+    reader.read_line(&mut status).unwrap();
+    (stream, status.trim_end().to_string())
+}
+
+/// Found by a slow HTTP client: with 200 file descriptors, 248 connections
+/// that never finished their request made the view unreachable until they
+/// were released. Now a new connection takes the place of the oldest
+/// waiting one, and each has the head timeout to send its request.
+#[test]
+fn half_open_connections_do_not_starve_the_view() {
+    use std::io::{Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let net = live_network(dir.path(), &format!("lfv{}_starve", std::process::id()), 50);
+    let (_view, url) = serve_with_files(&["--config", net.to_str().unwrap()], Some(200));
+    let addr = url.trim_start_matches("http://").trim_end_matches('/').to_string();
+    let target: std::net::SocketAddr = addr.parse().unwrap();
+
+    let held: Vec<std::net::TcpStream> = (0..300)
+        .map(|i| {
+            let mut s = std::net::TcpStream::connect_timeout(&target, Duration::from_secs(2))
+                .unwrap_or_else(|e| panic!("half-open connection {i}: {e} (the view stopped accepting)"));
+            s.write_all(b"GET / HTTP/1.1\r\nHost: view\r\n").unwrap();
+            s
+        })
+        .collect();
+    let (_, status) = ask(&addr, "GET / HTTP/1.1\r\nHost: view\r\n\r\n", Duration::from_secs(5));
+    assert_eq!(
+        status, "HTTP/1.1 200 OK",
+        "a whole request beside 300 half-open connections"
+    );
+
+    // Every half-open connection is closed by the view: the older ones as
+    // newer ones took their places, the rest at the head timeout (5 s).
+    for (i, mut s) in held.into_iter().enumerate() {
+        s.set_read_timeout(Some(Duration::from_secs(15))).unwrap();
+        let mut buf = [0u8; 256];
+        match s.read(&mut buf) {
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionReset => {}
+            Err(e) => panic!("half-open connection {i} is still open after 15 s: {e}"),
+        }
+    }
+}
+
+/// Event streams are capped (32 at once): the next is answered 503, and a
+/// place is free again when a stream's client goes.
+#[test]
+fn event_streams_past_the_cap_are_answered_503() {
+    let dir = tempfile::tempdir().unwrap();
+    let net = live_network(dir.path(), &format!("lfv{}_streams", std::process::id()), 50);
+    let (_view, url) = serve(&["--config", net.to_str().unwrap()]);
+    let addr = url.trim_start_matches("http://").trim_end_matches('/').to_string();
+    let events = "GET /events HTTP/1.1\r\nHost: view\r\nAccept: text/event-stream\r\n\r\n";
+    let mut open: Vec<_> = (0..32)
+        .map(|_| {
+            let (s, status) = ask(&addr, events, Duration::from_secs(5));
+            assert_eq!(status, "HTTP/1.1 200 OK");
+            s
+        })
+        .collect();
+    let (_, status) = ask(&addr, events, Duration::from_secs(5));
+    assert_eq!(status, "HTTP/1.1 503 Service Unavailable", "the 33rd event stream");
+    let (_, status) = ask(
+        &addr,
+        "GET /scene.json HTTP/1.1\r\nHost: view\r\n\r\n",
+        Duration::from_secs(5),
+    );
+    assert_eq!(
+        status, "HTTP/1.1 200 OK",
+        "other requests are served beside the streams"
+    );
+
+    drop(open.pop());
+    let end = Instant::now() + Duration::from_secs(40);
+    loop {
+        let (s, status) = ask(&addr, events, Duration::from_secs(5));
+        if status == "HTTP/1.1 200 OK" {
+            open.push(s);
+            break;
+        }
+        assert!(
+            Instant::now() < end,
+            "the closed stream's place was not freed: {status}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
 }

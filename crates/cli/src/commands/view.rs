@@ -82,6 +82,7 @@ fn view(
             server::Content::Replay { scene, run },
             addr,
             allow_remote,
+            server::Limits::default(),
             announce(what),
             stopped,
         )?;
@@ -110,6 +111,7 @@ fn view(
         server::Content::Live { scene, hub },
         addr,
         allow_remote,
+        server::Limits::default(),
         announce(what),
         stop,
     );

@@ -620,3 +620,62 @@ fn without_the_bridge_binary_it_says_how_to_build_it() {
         ],
     );
 }
+
+/// Found from outside: `scan_period_ms = 9223372036854775807` passed `check`
+/// and `launch` hung; `18446744073709551615` was refused by `check` ("u64
+/// value was too large", it read the file as a scenario) but taken by
+/// `launch`. Every time of a network file has a ceiling, and `check` and
+/// the loader every command uses (`Network::load`) agree on every value.
+#[test]
+fn check_and_launch_take_the_same_network_values_within_their_ceilings() {
+    use labelfuse_daemon::network::Network;
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(labelfuse_testkit::bundled("config/networks/scenario2.toml"))
+        .unwrap()
+        .replace(
+            "\"../scenarios/scenario2.toml\"",
+            &format!("{:?}", bundled("scenario2.toml").to_str().unwrap()),
+        );
+    let values = [
+        "0",
+        "1",
+        "3600000",
+        "3600001",
+        "9223372036854775807",
+        "18446744073709551615",
+        "18446744073709551616",
+        "-1",
+        "1.5",
+        "\"100\"",
+    ];
+    for key in ["scan_period_ms", "deadline_ms", "restart_backoff_ms"] {
+        for v in values {
+            // The key goes before the first table, so that it is top-level.
+            let mut lines: Vec<String> = base.lines().filter(|l| !l.starts_with(key)).map(String::from).collect();
+            let at = lines.iter().position(|l| l.starts_with('[')).unwrap();
+            lines.insert(at, format!("{key} = {v}"));
+            let file = dir.path().join("net.toml");
+            std::fs::write(&file, lines.join("\n")).unwrap();
+            let checked = labelfuse(&["check", "--config", file.to_str().unwrap()]);
+            let loaded = Network::load(&file);
+            assert_eq!(
+                checked.status.success(),
+                loaded.is_ok(),
+                "{key} = {v}: check says {}, the loader {:?}",
+                text(&checked),
+                loaded.err().map(|e| e.to_string())
+            );
+            let within = v
+                .parse::<u64>()
+                .is_ok_and(|n| n <= 3_600_000 && (n > 0 || key != "deadline_ms"));
+            assert_eq!(checked.status.success(), within, "{key} = {v}: {}", text(&checked));
+            if v.parse::<u64>().is_ok() && !within {
+                assert!(
+                    text(&checked).contains(&format!("{key}: expected")),
+                    "{key} = {v}: {}",
+                    text(&checked)
+                );
+            }
+        }
+    }
+}

@@ -367,10 +367,12 @@ fn run_sensors_to_the_clean_consensus(net: &mut TestNet, fusion: usize, jsonl: &
 }
 
 /// A rogue publisher on sensor 2's service sends garbage, a wrong version, an
-/// over-long length and a NaN covariance, and two valid messages for scans
-/// from the far future (u32::MAX, and 1000 of a 65-scan run): the fusion
-/// node rejects all six, and its consensus equals the clean in-process
-/// result (a future scan used to start the deadline of every later scan).
+/// over-long length, a NaN covariance, a track 10³⁰ m away, a covariance of
+/// 10³⁰⁰ I (both once written to the consensus), and two valid messages for
+/// scans from the far future (u32::MAX, and 1000 of a 65-scan run): the
+/// fusion node rejects all eight, and its consensus equals the clean
+/// in-process result (a future scan used to start the deadline of every
+/// later scan).
 #[test]
 fn fusion_node_rejects_bad_messages() {
     let mut net = TestNet::new("rogue", 0, 2000);
@@ -382,13 +384,15 @@ fn fusion_node_rejects_bad_messages() {
     rogue.wrong_version();
     rogue.over_long();
     rogue.nan_covariance();
+    rogue.far_away();
+    rogue.huge_covariance();
     // Valid messages for scans from the far future.
     rogue.send(u32::MAX, &Payload::from_tracks(&[]));
     rogue.send(1000, &Payload::from_tracks(&[]));
 
     let err = run_sensors_to_the_clean_consensus(&mut net, fusion, &jsonl);
     assert!(
-        err.contains("rejected 6 messages (0 not forward, 2 outside the window, 0 replayed)"),
+        err.contains("rejected 8 messages (0 not forward, 2 outside the window, 0 replayed)"),
         "{err}"
     );
 }

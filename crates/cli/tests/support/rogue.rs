@@ -104,6 +104,20 @@ impl Rogue {
         self.send_raw(&bytes, |_| {});
     }
 
+    /// A well-formed track 10³⁰ m away (past the region's bounds).
+    pub fn far_away(&self) {
+        let cov = std::array::from_fn(|k| if k % 5 == 0 { 1.0 } else { 0.0 });
+        let (bytes, _) = wire::encode_to_vec(&one_track([1e30, 0.0, 0.0, 0.0], cov, 0.9));
+        self.send_raw(&bytes, |_| {});
+    }
+
+    /// A track at the origin whose (positive definite) covariance is 10³⁰⁰ I.
+    pub fn huge_covariance(&self) {
+        let cov = std::array::from_fn(|k| if k % 5 == 0 { 1e300 } else { 0.0 });
+        let (bytes, _) = wire::encode_to_vec(&one_track([0.0; 4], cov, 0.9));
+        self.send_raw(&bytes, |_| {});
+    }
+
     /// A confident phantom target at (500, 500), for `scan`.
     pub fn phantom(&self, scan: u32) {
         let cov = std::array::from_fn(|k| if k % 5 == 0 { 4.0 } else { 0.0 });

@@ -383,8 +383,15 @@ fn one_line(e: &toml::de::Error, text: &str) -> String {
 /// Whether a TOML text is a network file (it names a scenario) rather than a
 /// scenario file.
 pub fn looks_like_network(text: &str) -> bool {
-    text.parse::<toml::Table>()
-        .is_ok_and(|t| t.contains_key("scenario") && t.contains_key("fusion"))
+    top_keys(text).is_some_and(|k| k.contains(&"scenario".into()) && k.contains(&"fusion".into()))
+}
+
+/// The top-level keys of a TOML text, read as the typed parsers read it
+/// (`toml::Table` holds integers as i64 and would refuse one that a `u64`
+/// key takes, so `check` and the commands could disagree on the file's kind).
+fn top_keys(text: &str) -> Option<Vec<String>> {
+    let table = toml::de::DeTable::parse(text).ok()?;
+    Some(table.get_ref().keys().map(|k| k.get_ref().to_string()).collect())
 }
 
 /// Collects problems with their key paths.
@@ -471,6 +478,9 @@ pub mod ceilings {
     pub const GROUP_TRACKS: usize = 1_000;
     /// Birth locations of prior-knowledge birth.
     pub const BIRTH_LOCATIONS: usize = 100_000;
+    /// Every period of a scenario (s): an hour. A constant-velocity target
+    /// is not a model over longer, and its `Q(Δ)` grows with `Δ³`.
+    pub const PERIOD_S: f64 = 3600.0;
 }
 
 impl ScenarioConfig {
@@ -495,6 +505,16 @@ impl ScenarioConfig {
             }
         }
         c.positive("motion.period", self.motion.period);
+        if self.motion.period > ceilings::PERIOD_S {
+            c.fail(
+                "motion.period",
+                format!(
+                    "expected at most {} s (an hour), found {}",
+                    ceilings::PERIOD_S,
+                    self.motion.period
+                ),
+            );
+        }
         c.non_negative("motion.acceleration_std", self.motion.acceleration_std);
         c.probability("motion.survival_probability", self.motion.survival_probability, false);
         c.probability("sensor.detection_probability", self.sensor.detection_probability, false);
@@ -822,8 +842,7 @@ pub fn wrong_kind(file: &Path, message: &str) -> ConfigError {
 /// Whether a TOML text is a scenario file: it lists sensors and names no
 /// scenario.
 pub fn looks_like_scenario(text: &str) -> bool {
-    text.parse::<toml::Table>()
-        .is_ok_and(|t| t.contains_key("sensors") && !t.contains_key("scenario"))
+    top_keys(text).is_some_and(|k| k.contains(&"sensors".into()) && !k.contains(&"scenario".into()))
 }
 
 /// Reads, parses and validates a scenario file.

@@ -97,10 +97,12 @@ impl Ports {
         report: &mut FusionReport,
     ) -> Result<bool, NodeError> {
         let mut peer_died = false;
+        let bounds = crate::wire::Bounds::around(&net.scenario.region);
         for (idx, (input, inlet)) in inputs.iter().zip(&self.inlets).enumerate() {
             let max_len = net.config.max_message_bytes;
             peer_died |= inlet.receive(max_len, net.auth_key.as_ref(), |header, checked| {
                 report.received += 1;
+                let checked = checked.and_then(|p| bounds.check(&p).map(|()| p));
                 let wrong_sender = header.network != net.config.name
                     || header.sender != input.sender
                     || header.kind != Some(input.kind);

@@ -5,6 +5,15 @@ use labelfuse::io::config::{Checker, Problem};
 
 use super::config::{MeasurementSource, NetworkConfig, valid_name};
 
+/// Ceiling of every time of a network file (ms): an hour. A longer scan
+/// period, deadline or restart wait is a typo, and values near `u64::MAX`
+/// overflow the schedule's arithmetic (a node would wait for ever).
+pub const TIME_CEILING_MS: usize = 3_600_000;
+
+/// Ceiling of `max_message_bytes`: 256 MiB, past the largest posterior of
+/// the scenario ceilings' size that is worth sending as one message.
+pub const MESSAGE_BYTES_CEILING: usize = 1 << 28;
+
 impl NetworkConfig {
     /// Every problem of the values, given the scenario's sensor ids.
     pub fn check(&self, scenario_sensors: &[u32]) -> Vec<Problem> {
@@ -30,9 +39,22 @@ impl NetworkConfig {
         if let Some(s) = self.scans {
             c.count("scans", s as usize, 1, labelfuse::io::config::ceilings::SCANS);
         }
-        c.at_least("deadline_ms", self.deadline_ms as usize, 1);
-        c.at_least("max_message_bytes", self.max_message_bytes as usize, 1024);
-        c.at_least("scan_window", self.scan_window as usize, 1);
+        let ms = |v: u64| usize::try_from(v).unwrap_or(usize::MAX);
+        c.count("scan_period_ms", ms(self.scan_period_ms), 0, TIME_CEILING_MS);
+        c.count("deadline_ms", ms(self.deadline_ms), 1, TIME_CEILING_MS);
+        c.count("restart_backoff_ms", ms(self.restart_backoff_ms), 0, TIME_CEILING_MS);
+        c.count(
+            "max_message_bytes",
+            ms(self.max_message_bytes),
+            1024,
+            MESSAGE_BYTES_CEILING,
+        );
+        c.count(
+            "scan_window",
+            self.scan_window as usize,
+            1,
+            labelfuse::io::config::ceilings::SCANS,
+        );
         if self.sensors.is_empty() {
             c.fail("sensors", "expected at least one [[sensors]] entry");
         }

@@ -107,6 +107,65 @@ fn check_structure(v: &PayloadView<'_>) -> Result<(), DecodeError> {
     Ok(())
 }
 
+/// How far from the scenario's region a track may lie, and how uncertain
+/// it may be, for a fusion node to take it.
+///
+/// With `L` the region's larger side: every component's position within the
+/// region grown by [`Bounds::REGION_MULTIPLE`]` · L` on every side, and every
+/// variance on the covariance's diagonal at most `(REGION_MULTIPLE · L)²`
+/// (m² for positions, m²/s² for velocities). A target that far out, or
+/// that uncertain, has left any sensor's reach many scans ago: such a track
+/// is a fault or a lie, refused with its message like a NaN.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
+    x: [f64; 2],
+    y: [f64; 2],
+    variance: f64,
+}
+
+impl Bounds {
+    /// How many of the region's larger side a track may be outside it.
+    pub const REGION_MULTIPLE: f64 = 10.0;
+
+    pub fn around(region: &labelfuse::models::Region) -> Self {
+        let side = (region.x[1] - region.x[0]).max(region.y[1] - region.y[0]);
+        let reach = Self::REGION_MULTIPLE * side;
+        Self {
+            x: [region.x[0] - reach, region.x[1] + reach],
+            y: [region.y[0] - reach, region.y[1] + reach],
+            variance: reach * reach,
+        }
+    }
+
+    /// Every component of `v` within the bounds, or the first track that is not.
+    pub fn check(&self, v: &PayloadView<'_>) -> Result<(), DecodeError> {
+        for t in v.tracks {
+            for (k, c) in v.components_of(t).iter().enumerate() {
+                let [px, py, ..] = c.mean;
+                let bad = |what: String| DecodeError::BadTrack { label: t.label, what };
+                if !((self.x[0]..=self.x[1]).contains(&px) && (self.y[0]..=self.y[1]).contains(&py)) {
+                    return Err(bad(format!(
+                        "component {k}: position ({px:e}, {py:e}) m is more than {} region sides outside the region",
+                        Self::REGION_MULTIPLE
+                    )));
+                }
+                if let Some(d) = [0, 5, 10, 15]
+                    .into_iter()
+                    .map(|i| c.cov[i])
+                    .find(|&d| d.is_nan() || d > self.variance)
+                {
+                    return Err(bad(format!(
+                        "component {k}: variance {d:e} above the ceiling {:e} ({}² region sides²)",
+                        self.variance,
+                        Self::REGION_MULTIPLE
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Labels strictly increase along the order: distinct labels, no allocation.
 fn check_label_order(v: &PayloadView<'_>) -> Result<(), DecodeError> {
     let n = v.tracks.len();

@@ -39,7 +39,7 @@ mod stats;
 
 use std::mem::MaybeUninit;
 
-pub use check::{check_payload, is_spd};
+pub use check::{Bounds, check_payload, is_spd};
 pub use measurements::{
     MeasurementHead, MeasurementRecord, check_measurements, encode_measurements, measurements_len, view_measurements,
 };

@@ -597,3 +597,60 @@ fn a_header_crosses_hosts_unchanged() {
         assert!(MessageHeader::from_le_bytes(&bytes[..MessageHeader::WIRE_LEN - 1]).is_none());
     }
 }
+
+/// The bounds of a track for a fusion node: positions up to ten of the
+/// region's larger side outside it, variances up to that reach squared;
+/// just inside passes, just outside (or NaN) fails, whichever component.
+#[test]
+fn tracks_past_the_regions_bounds_are_refused() {
+    use labelfuse::models::Region;
+    let region = Region {
+        x: [0.0, 2000.0],
+        y: [-500.0, 500.0],
+    };
+    let bounds = wire::Bounds::around(&region);
+    // Larger side 2000 m: reach 20 000 m, variance ceiling 4e8.
+    let (reach, ceiling) = (10.0 * 2000.0, (10.0f64 * 2000.0).powi(2));
+    let check = |edit: &dyn Fn(&mut Payload)| {
+        let mut p = Payload::from_tracks(&tracks());
+        edit(&mut p);
+        let (b, c) = wire::encode_to_vec(&p);
+        let aligned = AlignedBytes::copy_from(&b);
+        wire::view(&header(&b, c), &aligned, 1 << 20).and_then(|v| bounds.check(&v))
+    };
+    assert!(check(&|_| {}).is_ok());
+    let edges: [(usize, f64); 4] = [
+        (0, -reach),
+        (0, 2000.0 + reach),
+        (1, -500.0 - reach),
+        (1, 500.0 + reach),
+    ];
+    for (axis, edge) in edges {
+        let outward = edge.signum() * (1.0 + 1e-12 * edge.abs());
+        assert!(
+            check(&|p| p.tracks[2].components[1].mean[axis] = edge).is_ok(),
+            "{axis} at {edge}"
+        );
+        assert!(
+            matches!(
+                check(&|p| p.tracks[2].components[1].mean[axis] = edge + outward),
+                Err(DecodeError::BadTrack { label: [2, 4], .. })
+            ),
+            "{axis} past {edge}"
+        );
+    }
+    for d in [0, 5, 10, 15] {
+        assert!(
+            check(&|p| p.tracks[4].components[0].cov[d] = ceiling).is_ok(),
+            "entry {d} at the ceiling"
+        );
+        for v in [ceiling * (1.0 + 1e-12), 1e300, f64::NAN] {
+            assert!(
+                check(&|p| p.tracks[4].components[0].cov[d] = v).is_err(),
+                "entry {d} = {v}"
+            );
+        }
+    }
+    // Velocities are not bounded by position: a fast track far inside passes.
+    assert!(check(&|p| p.tracks[0].components[0].mean[2] = 1e6).is_ok());
+}

@@ -47,6 +47,12 @@ use labelfuse_daemon::wire::{self, SenderKind};
 /// How often the bridge looks at who subscribes, on either side.
 const PRESENCE_PERIOD: Duration = Duration::from_millis(20);
 
+/// Messages from other hosts waiting to be checked and published, however
+/// hard a peer floods (a full queue drops, counted in
+/// [`BridgeReport::dropped`]); a network's own traffic is a few messages
+/// per scan, checked in microseconds each.
+pub const RECEIVE_QUEUE: usize = 1024;
+
 /// Why the bridge could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum BridgeError {
@@ -74,6 +80,9 @@ pub struct BridgeReport {
     /// The largest message received (bytes, header included).
     pub largest: usize,
     pub refused: u64,
+    /// Messages from other hosts dropped because the receive queue
+    /// ([`RECEIVE_QUEUE`]) was full.
+    pub dropped: u64,
     /// One-way latency of the received messages (send on the other host to
     /// published here), p50 and p99 in µs (meaningful when the hosts'
     /// clocks agree).
@@ -88,11 +97,12 @@ impl std::fmt::Display for BridgeReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} messages sent, {} received (largest {:.1} KiB), {} refused",
+            "{} messages sent, {} received (largest {:.1} KiB), {} refused, {} dropped (queue full)",
             self.sent,
             self.received,
             self.largest as f64 / 1024.0,
-            self.refused
+            self.refused,
+            self.dropped
         )?;
         for (what, q) in [("send to put", self.pickup_us), ("send to arrival", self.latency_us)] {
             if let Some((p50, p99)) = q {
@@ -394,6 +404,39 @@ struct In {
     carries: Carries,
 }
 
+/// The sending end of the bridge's receive queue, and its count of drops.
+type Queue = (
+    mpsc::SyncSender<(usize, zenoh::sample::Sample)>,
+    std::sync::Arc<std::sync::atomic::AtomicU64>,
+);
+
+/// Receives a crossing on Zenoh while a local node reads it (always, for
+/// an ungated one), and stops when none does.
+fn follow_readers(session: &zenoh::Session, ins: &mut [In], queue: &Queue) -> Result<(), BridgeError> {
+    for (i, x) in ins.iter_mut().enumerate() {
+        let local = !x.gated || x.outlet.subscribers() > 0;
+        if local && x.subscriber.is_none() {
+            let (tx, dropped) = (queue.0.clone(), std::sync::Arc::clone(&queue.1));
+            let sub = session
+                .declare_subscriber(x.service.clone())
+                .callback(move |sample| {
+                    if let Err(mpsc::TrySendError::Full(_)) = tx.try_send((i, sample)) {
+                        dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                })
+                .wait()
+                .map_err(|e| zerr(&format!("subscriber {}", x.service), e))?;
+            x.subscriber = Some(sub);
+            x.subscribed_ns = ipc::unix_ns();
+            info!(service = x.service, "a local reader: receiving");
+        } else if !local && let Some(sub) = x.subscriber.take() {
+            let _ = sub.undeclare().wait();
+            info!(service = x.service, "no local reader: stopped receiving");
+        }
+    }
+    Ok(())
+}
+
 /// Zenoh to local messages: every message is checked as a node checks it,
 /// then published with its header unchanged.
 fn receive_loop(
@@ -428,32 +471,18 @@ fn receive_loop(
             })
         })
         .collect::<Result<Vec<_>, BridgeError>>()?;
-    let (tx, rx) = mpsc::channel::<(usize, zenoh::sample::Sample)>();
+    // Bounded: a peer that floods cannot grow the bridge; what does not fit
+    // is dropped and counted (Zenoh's callback must not block).
+    let (tx, rx) = mpsc::sync_channel::<(usize, zenoh::sample::Sample)>(RECEIVE_QUEUE);
+    let dropped = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let queue = (tx, std::sync::Arc::clone(&dropped));
     let mut report = BridgeReport::default();
     let mut latency = Histogram::default();
     let mut next_presence = Instant::now();
     loop {
         if Instant::now() >= next_presence {
             next_presence = Instant::now() + PRESENCE_PERIOD;
-            for (i, x) in ins.iter_mut().enumerate() {
-                let local = !x.gated || x.outlet.subscribers() > 0;
-                if local && x.subscriber.is_none() {
-                    let tx = tx.clone();
-                    let sub = session
-                        .declare_subscriber(x.service.clone())
-                        .callback(move |sample| {
-                            let _ = tx.send((i, sample));
-                        })
-                        .wait()
-                        .map_err(|e| zerr(&format!("subscriber {}", x.service), e))?;
-                    x.subscriber = Some(sub);
-                    x.subscribed_ns = ipc::unix_ns();
-                    info!(service = x.service, "a local reader: receiving");
-                } else if !local && let Some(sub) = x.subscriber.take() {
-                    let _ = sub.undeclare().wait();
-                    info!(service = x.service, "no local reader: stopped receiving");
-                }
-            }
+            follow_readers(session, &mut ins, &queue)?;
         }
         if ipc::terminated() || stop.load(Ordering::Relaxed) {
             break;
@@ -471,9 +500,22 @@ fn receive_loop(
             }
             Err(why) => {
                 report.refused += 1;
-                warn!(service = x.service, "refused a message from another host: {why}");
+                if labelfuse_daemon::process::worth_logging(report.refused) {
+                    warn!(
+                        service = x.service,
+                        total = report.refused,
+                        "refused a message from another host: {why}"
+                    );
+                }
             }
         }
+    }
+    report.dropped = dropped.load(Ordering::Relaxed);
+    if report.dropped > 0 {
+        warn!(
+            dropped = report.dropped,
+            "messages from other hosts dropped: the receive queue was full"
+        );
     }
     report.latency_us = p50_p99_us(&latency);
     Ok(report)

@@ -34,7 +34,9 @@ fn main() -> ExitCode {
         let net = Network::load(&args.config)?;
         Ok(labelfuse_bridge::run(&net, &args.host)?)
     };
-    match run() {
+    let result = run();
+    labelfuse_daemon::transport::remove_leftovers();
+    match result {
         Ok(report) => {
             eprintln!("bridge {}: {report}", args.host);
             ExitCode::SUCCESS

@@ -22,7 +22,7 @@ pub fn with_network<R, E: Into<anyhow::Error>>(
     let net = labelfuse_daemon::network::Network::load(config)?;
     let result = node(&net).map_err(Into::into);
     // The node is gone: if it was the domain's last, leave nothing behind.
-    labelfuse_daemon::transport::remove_domain_leftovers(&net.config.domain);
+    labelfuse_daemon::transport::remove_leftovers();
     result
 }
 

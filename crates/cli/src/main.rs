@@ -61,7 +61,7 @@ enum Command {
     /// with a scan slider (`--replay`). Read-only; serves on loopback.
     View(commands::view::Args),
     /// Every node of a running network: pid, running / ended / silent /
-    /// dead, scan rate, scans done, contributors, latency p50 / p99, refused,
+    /// dead / not started, scan rate, scans done, contributors, latency p50 / p99, refused,
     /// late and early messages, RSS; from the statistics each node
     /// publishes once a second.
     Status(commands::status::Args),
@@ -76,7 +76,10 @@ fn main() -> ExitCode {
     labelfuse_daemon::process::init_logging();
     labelfuse_daemon::process::termination_signals();
     let cli = Cli::parse();
-    match run(cli) {
+    let result = run(cli);
+    // Its nodes are gone: if it was the last of a domain, leave nothing.
+    labelfuse_daemon::transport::remove_leftovers();
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.downcast_ref::<labelfuse_cli::Interrupted>().is_some() => {
             eprintln!("{e:#}");

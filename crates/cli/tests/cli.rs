@@ -311,6 +311,30 @@ fn generate_writes_a_scenario_and_network_that_run() {
     assert!(o.status.success(), "{}", text(&o));
     let o = labelfuse(&["check", "--config", network.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
+    // A domain of its own by default, or the one asked for.
+    let written = std::fs::read_to_string(&network).unwrap();
+    assert!(written.contains("domain = \"lf_gen_n12_s2_\""), "{written}");
+    let args = |domain: &str| {
+        labelfuse(&[
+            "generate",
+            "--targets",
+            "12",
+            "--out",
+            scenario.to_str().unwrap(),
+            "--network",
+            network.to_str().unwrap(),
+            "--domain",
+            domain,
+        ])
+    };
+    let o = args("site_7");
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        std::fs::read_to_string(&network)
+            .unwrap()
+            .contains("domain = \"site_7\"")
+    );
+    assert_refused(&args("no/slash"), &["--domain", "expected 1-32 letters"]);
     let out = dir.path().join("out");
     let o = labelfuse(&[
         "simulate",

@@ -427,6 +427,36 @@ fn slow_sensor_is_fused_without_on_late_scans() {
     assert!((0..30).all(|k| contributors(&lines[k]).len() >= 2));
 }
 
+/// Unpaced, a slow sensor that delivers every scan is waited for: sensor 3
+/// takes 300 ms (six deadlines) over three of its scans, and every scan is
+/// still fused with all three, as in process. (Found from outside: such a
+/// sensor was dropped at the deadline in 34 of 65 scans, and `launch`
+/// exited 0.)
+#[test]
+fn unpaced_a_slow_sensor_is_waited_for() {
+    let _serial = real_time();
+    let mut net = TestNet::new("slowunpaced", 0, 50);
+    let jsonl = net.path("center.jsonl");
+    let fusion = net.spawn(FUSION, &["--id", "center", "--out", jsonl.to_str().unwrap()]);
+    net.spawn(
+        SENSOR,
+        &["--id", "3", "--delay", "5=300", "--delay", "6=300", "--delay", "30=300"],
+    );
+    // The fast ones hold their last scan, so that all three are up together
+    // (the fusion node waits for that) before they have sent the rest.
+    for s in ["1", "2"] {
+        net.spawn(SENSOR, &["--id", s, "--delay", "64=1000"]);
+    }
+    let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+    assert!(ok, "{err}");
+    let lines = read_lines(&jsonl);
+    assert!(
+        lines.iter().all(|l| contributors(l).len() == 3),
+        "a scan was fused without the slow sensor: {err}"
+    );
+    assert_same_as_in_process(&lines, &in_process(&net));
+}
+
 /// kill -9 one sensor at scan 20: the fusion node keeps publishing every
 /// scan with the others; the restarted sensor rejoins within a few scans;
 /// the dead sensor's shared memory is cleaned up.
@@ -1666,4 +1696,54 @@ fn one_early_message_does_not_make_the_fusion_node_race_ahead() {
             "{l}"
         );
     }
+}
+
+/// Found from outside: `view` (and other readers) left the 0666
+/// `global_mgmt` file in /dev/shm when they were the last of their domain,
+/// and `status` on a network that was never started listed every node as
+/// "dead". Each reader, run alone on an idle domain, leaves nothing; status
+/// says "not started".
+#[test]
+fn readers_of_an_idle_network_leave_nothing_and_status_says_not_started() {
+    let net = TestNet::new("readers", 0, 2000);
+    let cfg = net.file.to_str().unwrap().to_string();
+    let o = Command::new(LABELFUSE)
+        .args(["status", "--config", &cfg])
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for node in ["sensor/1", "sensor/2", "sensor/3", "fusion/center"] {
+        let line = table
+            .lines()
+            .find(|l| l.starts_with(node))
+            .unwrap_or_else(|| panic!("{table}"));
+        assert!(line.contains("not started"), "{table}");
+    }
+    assert_eq!(net.shm_files(), Vec::<String>::new(), "left by status");
+
+    let o = Command::new(LABELFUSE)
+        .args(["listen", "--config", &cfg, "--timeout", "1"])
+        .output()
+        .unwrap();
+    assert!(
+        !o.status.success(),
+        "nothing came: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(net.shm_files(), Vec::<String>::new(), "left by listen");
+
+    let mut view = Command::new(LABELFUSE)
+        .args(["view", "--config", &cfg, "--listen", "127.0.0.1:0"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(view.stdout.take().unwrap()), &mut line).unwrap();
+    assert!(line.contains("http://"), "{line}");
+    std::thread::sleep(Duration::from_millis(500));
+    signal(&view, libc::SIGINT);
+    assert!(view.wait().unwrap().success());
+    assert_eq!(net.shm_files(), Vec::<String>::new(), "left by view");
 }

@@ -410,6 +410,20 @@ fn a_host_with_another_key_is_refused_at_the_bridge() {
     assert!(tb.contains("refused a message from another host"), "{tb}");
     // Its posteriors (24) and its statistics, every one.
     assert!(tb.contains(" 0 received (largest 0.0 KiB), "), "{tb}\n{ta}");
+    // Logged the first ten times, then at powers of two, with the total.
+    let refused: u64 = tb
+        .lines()
+        .find_map(|l| l.strip_prefix("bridge B: "))
+        .and_then(|l| l.split(" refused, ").next())
+        .and_then(|t| t.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no refusal count in {tb}"));
+    let logged = tb.matches("refused a message from another host").count() as u64;
+    assert!(refused >= 24, "{tb}");
+    assert!(
+        logged <= 10 + u64::from(refused.ilog2()),
+        "{logged} lines for {refused} refusals: {tb}"
+    );
 }
 
 /// A chain split over the hosts: `left` on A fuses sensors 1 and 2, `top`

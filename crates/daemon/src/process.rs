@@ -19,6 +19,14 @@ pub fn init_logging() {
     crate::transport::set_log_level_from_env();
 }
 
+/// Whether the `n`-th refusal of a kind is logged: the first ten, then
+/// powers of two, so that a flood of 10⁵ costs 27 lines (each with its
+/// running total), not 10⁵.
+pub fn worth_logging(n: impl Into<u64>) -> bool {
+    let n = n.into();
+    n <= 10 || n.is_power_of_two()
+}
+
 /// SIGINT, SIGTERM and SIGHUP end a node cleanly, and no other signal does
 /// (SIGCONT after SIGSTOP only wakes its waits). iceoryx2's own capture is
 /// installed first, so that ours chains to it rather than being replaced.

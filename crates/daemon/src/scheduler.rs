@@ -8,6 +8,13 @@
 //! from one input cannot use up the deadlines of the scans behind it), and
 //! no single input's message for a later scan can start it early:
 //!
+//! Unpaced, the deadline is for inputs that are gone, not for slow ones: a
+//! scan is not fused without an input that is alive (the caller says so,
+//! [`Scheduler::set_alive`]), delivered scan k − 1 and has not gone past k,
+//! so an unpaced network runs as fast as its slowest live node. An input
+//! that never sent a scan, stopped at an earlier one, skipped k, or whose
+//! process is gone is waited for only up to the deadline.
+//!
 //! - unpaced, it starts at the first message for scan k itself, or once
 //!   two inputs (the input, for a one-input node) have gone past k: so a
 //!   scan nobody sent cannot stall the node, but one early or forged
@@ -81,6 +88,8 @@ pub struct Scheduler<M> {
     /// Paced: scan 0's due time (ms after the origin, negative if before)
     /// and the period (ms).
     clock: Option<(i64, u64)>,
+    /// Per input, whether its sender is alive (unpaced only: see the module doc).
+    alive: Vec<bool>,
 }
 
 impl<M> Scheduler<M> {
@@ -100,6 +109,7 @@ impl<M> Scheduler<M> {
             first_arrival: BTreeMap::new(),
             past: vec![None; inputs],
             clock: None,
+            alive: vec![false; inputs],
         }
     }
 
@@ -110,6 +120,25 @@ impl<M> Scheduler<M> {
     pub fn paced(mut self, scan0_ms: i64, period_ms: u64) -> Self {
         self.clock = Some((scan0_ms, period_ms));
         self
+    }
+
+    /// Whether input `input`'s sender is alive now (unpaced: a live input
+    /// that is delivering every scan holds a scan past its deadline).
+    pub fn set_alive(&mut self, input: usize, alive: bool) {
+        if let Some(a) = self.alive.get_mut(input) {
+            *a = alive;
+        }
+    }
+
+    /// Unpaced: whether the next scan waits past its deadline for a live
+    /// input that delivered the scan before it and has not gone past it.
+    pub fn held(&self) -> bool {
+        let Some(previous) = self.next.checked_sub(1).filter(|_| self.clock.is_none()) else {
+            return false;
+        };
+        let sent = self.pending.get(&self.next);
+        (0..self.inputs)
+            .any(|i| self.alive[i] && self.last[i] == Some(previous) && !sent.is_some_and(|m| m.contains_key(&i)))
     }
 
     /// When scan k is due on the network's clock (paced only).
@@ -217,8 +246,11 @@ impl<M> Scheduler<M> {
     /// without a new message: the rest of the next scan's deadline, or None
     /// when no message is pending (wait for one).
     pub fn wait_time(&self, now: Duration) -> Option<Duration> {
-        self.wait_start()
-            .map(|t0| self.deadline.saturating_sub(now.saturating_sub(t0)))
+        let left = self
+            .wait_start()
+            .map(|t0| self.deadline.saturating_sub(now.saturating_sub(t0)));
+        // Held for a live input: only its message (or its death) moves on.
+        left.filter(|left| !(left.is_zero() && self.held()))
     }
 
     /// The next scan, removed from the store, if it is complete or its
@@ -231,7 +263,8 @@ impl<M> Scheduler<M> {
         let complete = self.pending.get(&self.next).is_some_and(|m| m.len() == self.inputs);
         let expired = self
             .wait_start()
-            .is_some_and(|t0| now.saturating_sub(t0) >= self.deadline);
+            .is_some_and(|t0| now.saturating_sub(t0) >= self.deadline)
+            && !self.held();
         if !(complete || expired) {
             return None;
         }

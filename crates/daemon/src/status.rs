@@ -3,7 +3,9 @@
 //! ([`NodeStats`]) and iceoryx2's list of live nodes.
 //!
 //! A node is *ended* when its last message said so, *dead* when no live
-//! iceoryx2 node has its name (killed, or not started), *running* when its
+//! iceoryx2 node has its name (killed) while others of the network live,
+//! *not started* when no node of the network lives and none has said
+//! anything (a network never launched, or long over), *running* when its
 //! statistics came within [`STALE`], and *silent* when its process is alive
 //! but has said nothing for that long (paused, or stuck). On a network
 //! split over hosts, a node of another host is known by its statistics
@@ -28,6 +30,8 @@ pub enum State {
     Ended,
     Silent,
     Dead,
+    /// No node of the network alive, and nothing heard from any.
+    NotStarted,
     /// On another host, and nothing heard from it within [`STALE`].
     Unreachable,
 }
@@ -39,6 +43,7 @@ impl State {
             State::Ended => "ended",
             State::Silent => "silent",
             State::Dead => "dead",
+            State::NotStarted => "not started",
             State::Unreachable => "unreachable",
         }
     }
@@ -119,6 +124,11 @@ impl Watcher {
     /// Every node's display name, state and latest statistics.
     pub fn nodes(&self) -> Vec<(String, State, Option<NodeStats>)> {
         let live = ipc::live_node_names(&self.node);
+        let started = self.latest.iter().any(Option::is_some)
+            || self
+                .inlets
+                .iter()
+                .any(|(_, node_name, _, _)| live.iter().any(|n| n == node_name));
         self.inlets
             .iter()
             .zip(&self.latest)
@@ -132,6 +142,7 @@ impl Watcher {
                     Some((_, s)) if s.last == 1 => State::Ended,
                     _ if !local && fresh => State::Running,
                     _ if !local => State::Unreachable,
+                    _ if !started => State::NotStarted,
                     _ if !alive => State::Dead,
                     _ if fresh => State::Running,
                     _ => State::Silent,
@@ -144,7 +155,7 @@ impl Watcher {
     /// The table `labelfuse status` prints.
     pub fn table(&self, net: &Network) -> String {
         let mut out = format!(
-            "network `{}` (domain `{}`)\n{:<16} {:>8} {:<8} {:>8} {:>6} {:>7} {:>10} {:>10} {:>8} {:>6} {:>6} {:>8}\n",
+            "network `{}` (domain `{}`)\n{:<16} {:>8} {:<11} {:>8} {:>6} {:>7} {:>10} {:>10} {:>8} {:>6} {:>6} {:>8}\n",
             net.config.name,
             net.config.domain,
             "node",
@@ -162,7 +173,7 @@ impl Watcher {
         );
         for (name, state, stats) in self.nodes() {
             let Some(s) = stats else {
-                let _ = writeln!(out, "{name:<16} {:>8} {:<8}", "-", state.as_str());
+                let _ = writeln!(out, "{name:<16} {:>8} {:<11}", "-", state.as_str());
                 continue;
             };
             let fusion = name.starts_with("fusion/");
@@ -175,7 +186,7 @@ impl Watcher {
             };
             let _ = writeln!(
                 out,
-                "{name:<16} {:>8} {:<8} {:>8.1} {:>6} {:>7} {:>10} {:>10} {:>8} {:>6} {:>6} {:>8.1}",
+                "{name:<16} {:>8} {:<11} {:>8.1} {:>6} {:>7} {:>10} {:>10} {:>8} {:>6} {:>6} {:>8.1}",
                 s.pid,
                 state.as_str(),
                 s.scan_rate_hz,

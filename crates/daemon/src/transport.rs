@@ -237,7 +237,16 @@ pub fn create_node(domain: &str, name: &str) -> Result<Node<Ipc>, IpcError> {
         .map_err(|e| err("node", e))
 }
 
+/// Every domain this process has opened, so that it can leave nothing
+/// behind in any of them ([`remove_leftovers`]).
+static DOMAINS: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+
 fn domain_config(domain: &str) -> Result<Config, IpcError> {
+    let mut opened = DOMAINS.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    if !opened.iter().any(|d| d == domain) {
+        opened.push(domain.to_string());
+    }
+    drop(opened);
     let mut config = Config::default();
     config.global.prefix = FileName::new(domain.as_bytes()).map_err(|e| err("domain", e))?;
     Ok(config)
@@ -279,6 +288,17 @@ pub fn remove_domain_leftovers(domain: &str) -> usize {
         })
         .filter(|e| std::fs::remove_file(e.path()).is_ok())
         .count()
+}
+
+/// [`remove_domain_leftovers`] of every domain this process opened: for
+/// every binary to call once its nodes are dropped (a reader such as `view`
+/// or `status` may be the last of its domain, as a node may).
+pub fn remove_leftovers() -> usize {
+    let opened = DOMAINS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .clone();
+    opened.iter().map(|d| remove_domain_leftovers(d)).sum()
 }
 
 /// Removes what dead nodes of this domain left behind; returns how many
@@ -609,6 +629,7 @@ fn fresh_if_keyed<T>(
 
 /// The receiving side of a service: subscriber plus listener.
 pub struct Inlet {
+    service: PubSubFactory<Ipc, [u8], MessageHeader>,
     subscriber: Subscriber<Ipc, [u8], MessageHeader>,
     pub listener: Listener<Ipc>,
     /// When it subscribed (ns since the Unix epoch): no message sent
@@ -638,7 +659,8 @@ pub fn fresh(sent_ns: u64, subscribed_ns: u64) -> Result<(), DecodeError> {
 
 impl Inlet {
     pub fn new(node: &Node<Ipc>, service: &str) -> Result<Self, IpcError> {
-        let subscriber = pubsub(node, service)?
+        let factory = pubsub(node, service)?;
+        let subscriber = factory
             .subscriber_builder()
             .buffer_size(SUBSCRIBER_BUFFER)
             .create()
@@ -648,10 +670,17 @@ impl Inlet {
             .create()
             .map_err(|e| err("listener", e))?;
         Ok(Self {
+            service: factory,
             subscriber,
             listener,
             subscribed_ns: unix_ns(),
         })
+    }
+
+    /// Publishers on the service: a sender's process holds one while it
+    /// lives (a killed one's stays until dead nodes are cleaned up).
+    pub fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
     }
 
     /// Whether a sample is waiting (a check of shared memory, no system call).

@@ -69,6 +69,19 @@ pub struct Args {
     /// The network's real-time period per scan (ms).
     #[arg(long, default_value_t = 100, requires = "network")]
     period_ms: u64,
+    /// The network's iceoryx2 domain, the prefix of its shared memory (1–32
+    /// letters, digits, '-' or '_'; default: one of its own,
+    /// `lf_gen_n<N>_s<S>_`, so that it shares nothing with other networks).
+    #[arg(long, requires = "network", value_parser = domain)]
+    domain: Option<String>,
+}
+
+fn domain(s: &str) -> Result<String, String> {
+    if labelfuse_daemon::network::valid_name(s) {
+        Ok(s.to_string())
+    } else {
+        Err(format!("expected 1-32 letters, digits, '-' or '_', found {s:?}"))
+    }
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -93,7 +106,12 @@ pub fn run(args: Args) -> Result<()> {
     };
     generate_scenario(&spec, &args.out)?;
     match args.network {
-        Some(net) => generate_network(&spec, &args.out, &net, args.period_ms),
+        Some(net) => {
+            let domain = args
+                .domain
+                .unwrap_or_else(|| format!("lf_gen_n{}_s{}_", spec.targets, spec.sensors));
+            generate_network(&spec, &args.out, &net, args.period_ms, &domain)
+        }
         None => Ok(()),
     }
 }
@@ -121,7 +139,13 @@ fn generate_scenario(spec: &generate::GenerateSpec, out: &Path) -> Result<()> {
     Ok(())
 }
 
-fn generate_network(spec: &generate::GenerateSpec, scenario: &Path, out: &Path, period_ms: u64) -> Result<()> {
+fn generate_network(
+    spec: &generate::GenerateSpec,
+    scenario: &Path,
+    out: &Path,
+    period_ms: u64,
+    domain: &str,
+) -> Result<()> {
     let dir = out
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -131,7 +155,7 @@ fn generate_network(spec: &generate::GenerateSpec, scenario: &Path, out: &Path, 
     let dir_abs = std::path::absolute(dir).with_context(|| format!("{}: cannot resolve", dir.display()))?;
     // Relative when the scenario is under the network's folder, else absolute.
     let path = scenario_abs.strip_prefix(&dir_abs).unwrap_or(&scenario_abs);
-    let text = generate::network_toml(spec, &path.display().to_string(), period_ms);
+    let text = generate::network_toml(spec, &path.display().to_string(), period_ms, domain);
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     std::fs::write(out, text).with_context(|| format!("{}: cannot write", out.display()))?;
     // What was written must load as `launch` will load it.

@@ -1,5 +1,5 @@
 //! Every node of a running network: pid, running / ended / silent /
-//! dead, scan rate, scans done, contributors, latency p50 / p99, refused,
+//! dead / not started, scan rate, scans done, contributors, latency p50 / p99, refused,
 //! late and early messages, RSS; from the statistics each node
 //! publishes once a second.
 

@@ -288,8 +288,9 @@ fn view_flags(view: &SensorView) -> String {
 
 /// A network file running the generated scenario as processes: one sensor
 /// node per sensor and one fusion node fusing them all, at `period_ms` per
-/// scan. `scenario` is the scenario file's path relative to the network file.
-pub fn network_toml(spec: &GenerateSpec, scenario: &str, period_ms: u64) -> String {
+/// scan, in iceoryx2 domain `domain`. `scenario` is the scenario file's path
+/// relative to the network file.
+pub fn network_toml(spec: &GenerateSpec, scenario: &str, period_ms: u64, domain: &str) -> String {
     let ids: Vec<String> = (1..=spec.sensors).map(|i| i.to_string()).collect();
     let mut s = String::new();
     let w = &mut s;
@@ -301,6 +302,7 @@ pub fn network_toml(spec: &GenerateSpec, scenario: &str, period_ms: u64) -> Stri
     // Node names are part of service names: short, from the sizes.
     let _ = writeln!(w, "name = \"gen-n{}-s{}\"", spec.targets, spec.sensors);
     let _ = writeln!(w, "scenario = \"{scenario}\"");
+    let _ = writeln!(w, "domain = \"{domain}\"");
     let _ = writeln!(w, "scan_period_ms = {period_ms}");
     // Many sensor nodes share the host's cores, so one scan's messages
     // spread over most of a period: wait for them up to 80 % of it.

@@ -172,6 +172,11 @@ fn fusion_loop(
             return Ok(report);
         }
         let peer_died = ports.receive(net, inputs, &mut scheduler, now(), &mut sequences, &mut report)?;
+        if period == 0 {
+            for (i, inlet) in ports.inlets.iter().enumerate() {
+                scheduler.set_alive(i, inlet.publishers() > 0);
+            }
+        }
         prefold.advance(&scheduler, inputs, &net.scenario.fusion);
         let mut missed = false;
         while let Some(ready) = scheduler.due(now()) {

@@ -15,13 +15,6 @@ use crate::wire::{self, SenderKind};
 use super::inputs::{Arrival, Consensus, FusionInput};
 use super::report::FusionReport;
 
-/// Whether the n-th refusal of a kind is logged: the first ten, then every
-/// power of two. A flood must not become a flood of log lines (a full
-/// stderr pipe would block the node), and the totals are in the report.
-fn worth_logging(n: u32) -> bool {
-    n <= 10 || n.is_power_of_two()
-}
-
 /// Removes what dead peers left behind, logging how many.
 pub(super) fn clean_up(node: &IpcNode, id: &str) {
     let cleaned = ipc::cleanup_dead_nodes(node);
@@ -109,21 +102,21 @@ impl Ports {
                 let payload = match checked {
                     Err(e @ crate::wire::DecodeError::Stale { .. }) => {
                         report.replayed += 1;
-                        if worth_logging(report.replayed) {
+                        if crate::process::worth_logging(report.replayed) {
                             warn!(input = %input.name, scan = header.scan, error = %e, total = report.replayed, "replayed message rejected");
                         }
                         return;
                     }
                     Err(e) => {
                         report.rejected += 1;
-                        if worth_logging(report.rejected) {
+                        if crate::process::worth_logging(report.rejected) {
                             warn!(input = %input.name, scan = header.scan, error = %e, total = report.rejected, "message rejected");
                         }
                         return;
                     }
                     Ok(_) if wrong_sender => {
                         report.rejected += 1;
-                        if worth_logging(report.rejected) {
+                        if crate::process::worth_logging(report.rejected) {
                             warn!(input = %input.name, network = %header.network, sender = %header.sender, total = report.rejected, "message from an unexpected sender rejected");
                         }
                         return;
@@ -139,7 +132,7 @@ impl Ports {
                 } else {
                     if last.is_some_and(|(nonce, seq)| nonce == header.nonce && header.sequence <= seq) {
                         report.replayed += 1;
-                        if worth_logging(report.replayed) {
+                        if crate::process::worth_logging(report.replayed) {
                             warn!(input = %input.name, scan = header.scan, sequence = header.sequence, total = report.replayed, "replayed message rejected");
                         }
                         return;
@@ -162,13 +155,13 @@ impl Ports {
                     }
                     Accepted::NotForward => {
                         report.not_forward += 1;
-                        if worth_logging(report.not_forward) {
+                        if crate::process::worth_logging(report.not_forward) {
                             warn!(input = %input.name, scan = header.scan, total = report.not_forward, "message for a scan this input already passed rejected");
                         }
                     }
                     Accepted::OutOfWindow => {
                         report.out_of_window += 1;
-                        if worth_logging(report.out_of_window) {
+                        if crate::process::worth_logging(report.out_of_window) {
                             warn!(input = %input.name, scan = header.scan, next = scheduler.next_scan(), total = report.out_of_window, "message for a scan outside the window rejected");
                         }
                     }

@@ -24,13 +24,7 @@ impl NetworkConfig {
                 format!("expected 1-32 letters, digits, '-' or '_', found {:?}", self.name),
             );
         }
-        if !(self.domain.len() <= 32
-            && self
-                .domain
-                .chars()
-                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
-            && !self.domain.is_empty())
-        {
+        if !valid_name(&self.domain) {
             c.fail(
                 "domain",
                 format!("expected 1-32 letters, digits, '-' or '_', found {:?}", self.domain),

@@ -278,6 +278,75 @@ fn a_paced_schedule_is_anchored_to_the_networks_clock() {
     assert_eq!(late.due(ms(51)).map(|r| r.scan), Some(99));
 }
 
+/// Unpaced, a live input that delivers every scan is waited for however
+/// slow it is (found from outside: a slow sensor was dropped at the
+/// deadline in 34 of 65 scans); the deadline is for inputs that are gone,
+/// never came, or skipped the scan.
+#[test]
+fn unpaced_a_live_slow_input_is_waited_for_and_a_dead_one_is_not() {
+    let mut s = scheduler(3, 6, 50);
+    for i in 0..3 {
+        s.set_alive(i, true);
+    }
+    for i in 0..3 {
+        send(&mut s, i, 0, 0);
+    }
+    assert!(s.due(ms(0)).expect("scan 0").complete);
+    // Input 2 takes 400 ms per scan, eight deadlines.
+    send(&mut s, 0, 1, 10);
+    send(&mut s, 1, 1, 10);
+    assert!(s.held());
+    assert_eq!(s.due(ms(300)), None, "held for the live slow input");
+    assert_eq!(s.wait_time(ms(300)), None, "only its message moves the node on");
+    send(&mut s, 2, 1, 400);
+    let ready = s.due(ms(400)).expect("scan 1");
+    assert!(ready.complete, "{ready:?}");
+
+    // Its process dies after scan 1: held until the caller sees it gone,
+    // then the deadline (long passed) applies.
+    send(&mut s, 0, 2, 410);
+    send(&mut s, 1, 2, 410);
+    assert_eq!(s.due(ms(900)), None);
+    s.set_alive(2, false);
+    let ready = s.due(ms(901)).expect("scan 2 once input 2 is gone");
+    assert_eq!((ready.complete, inputs_of(&ready)), (false, vec![0, 1]));
+
+    // Back, but it did not deliver scan 2: scan 3 waits one deadline only.
+    s.set_alive(2, true);
+    send(&mut s, 0, 3, 910);
+    send(&mut s, 1, 3, 910);
+    assert!(!s.held(), "input 2 did not deliver scan 2");
+    assert!(s.due(ms(959)).is_none());
+    assert_eq!(inputs_of(&s.due(ms(960)).expect("scan 3 at the deadline")), vec![0, 1]);
+
+    // A live input that went past a scan cannot send it: not held.
+    send(&mut s, 2, 4, 970);
+    send(&mut s, 0, 4, 970);
+    send(&mut s, 1, 4, 970);
+    assert!(s.due(ms(970)).expect("scan 4").complete);
+    send(&mut s, 0, 5, 980);
+    send(&mut s, 1, 5, 980);
+    send(&mut s, 2, 5, 980);
+    assert!(s.due(ms(980)).expect("scan 5").complete);
+    assert!(s.finished());
+}
+
+/// Paced, the deadline holds for live inputs too: the network's clock
+/// runs on, and a slow sensor's scans are fused without it.
+#[test]
+fn paced_a_live_slow_input_is_left_out_at_the_deadline() {
+    let mut s = scheduler(2, 3, 50).paced(0, 100);
+    s.set_alive(0, true);
+    s.set_alive(1, true);
+    send(&mut s, 0, 0, 0);
+    send(&mut s, 1, 0, 0);
+    assert!(s.due(ms(0)).expect("scan 0").complete);
+    send(&mut s, 0, 1, 100);
+    assert!(!s.held());
+    let ready = s.due(ms(150)).expect("scan 1 at its deadline");
+    assert_eq!(inputs_of(&ready), vec![0]);
+}
+
 #[test]
 fn a_flood_keeps_at_most_a_window_of_messages_per_input() {
     let mut s = scheduler(2, 100_000, 100);

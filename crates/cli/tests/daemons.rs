@@ -455,6 +455,8 @@ fn unpaced_a_slow_sensor_is_waited_for() {
         "a scan was fused without the slow sensor: {err}"
     );
     assert_same_as_in_process(&lines, &in_process(&net));
+    // Its log went to a pipe: plain text, no colour codes.
+    assert!(err.contains("WARN") && !err.contains('\x1b'), "{err:?}");
 }
 
 /// kill -9 one sensor at scan 20: the fusion node keeps publishing every

@@ -426,6 +426,139 @@ fn a_host_with_another_key_is_refused_at_the_bridge() {
     );
 }
 
+/// Environment of [`rogue_zenoh_peer`], the test binary run again inside a
+/// namespace: the endpoint it listens on, the network's name and key file.
+const ROGUE: [&str; 3] = ["LF_ROGUE_LISTEN", "LF_ROGUE_NETWORK", "LF_ROGUE_KEY"];
+
+/// Not a test of its own: with [`ROGUE`] set, a Zenoh peer listening where
+/// host A's bridge would, that replays sensor 1's messages "of an earlier
+/// run" (signed with the network's key, sent a minute ago, a confident
+/// phantom at (500, 500)) for 12 s, as captured `tcp/` traffic would be.
+#[test]
+fn rogue_zenoh_peer() {
+    use labelfuse_daemon::transport::{self as ipc, MessageHeader};
+    use labelfuse_daemon::wire::{self, FORMAT_VERSION, Payload, SenderKind, WireComponent, WireTrack};
+    use zenoh::Wait;
+    let [Ok(listen), Ok(network), Ok(key)] = ROGUE.map(std::env::var) else {
+        return;
+    };
+    let key: wire::AuthKey = std::fs::read(key).unwrap().try_into().unwrap();
+    let mut config = zenoh::Config::default();
+    for (k, v) in [
+        ("mode", "\"peer\"".to_string()),
+        ("listen/endpoints", format!("[\"{listen}\"]")),
+        ("scouting/multicast/enabled", "false".to_string()),
+    ] {
+        config.insert_json5(k, &v).unwrap();
+    }
+    let session = zenoh::open(config).wait().unwrap();
+    let publisher = session
+        .declare_publisher(ipc::sensor_service(&network, 1))
+        .wait()
+        .unwrap();
+    let name = |s: &str| {
+        let mut b = [0u8; wire::NAME_LEN];
+        b[..s.len()].copy_from_slice(s.as_bytes());
+        b
+    };
+    let cov = std::array::from_fn(|k| if k % 5 == 0 { 4.0 } else { 0.0 });
+    let phantom = Payload {
+        tracks: vec![WireTrack {
+            label: [0, 0],
+            existence: 0.99,
+            components: vec![WireComponent {
+                weight: 1.0,
+                mean: [500.0, 500.0, 0.0, 0.0],
+                cov,
+            }],
+            sources: vec![],
+        }],
+        ..Payload::default()
+    };
+    let (bytes, checksum) = wire::encode_to_vec(&phantom);
+    let end = Instant::now() + Duration::from_secs(12);
+    let mut sent = 0u64;
+    while Instant::now() < end {
+        for scan in 2..65u32 {
+            let mut h = MessageHeader {
+                version: FORMAT_VERSION,
+                kind: SenderKind::Sensor as u32,
+                network: name(&network),
+                sender: name("1"),
+                scan,
+                checksum,
+                scan_time: f64::from(scan),
+                payload_len: bytes.len() as u64,
+                sent_ns: ipc::unix_ns() - 60_000_000_000,
+                nonce: 7,
+                sequence: u64::from(scan) + 1,
+                mac: [0; 32],
+            };
+            h.mac = wire::mac(&key, &h.to_header(), &bytes);
+            publisher.put([&h.to_le_bytes()[..], &bytes].concat()).wait().unwrap();
+            sent += 1;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    eprintln!("rogue: {sent} replayed messages put");
+}
+
+/// Found from outside: a Zenoh peer without the key, replaying captured
+/// `tcp/` traffic of an earlier run of the same keyed network, had all 65
+/// scans fused from the replay, and `launch` exited 0. Here a rogue peer
+/// takes host A's place and replays sensor 1's signed messages of a minute
+/// ago: host B's bridge refuses every one that reaches it as sent before it
+/// subscribed, and B's consensus is its sensor 3 alone.
+#[test]
+fn an_earlier_runs_traffic_replayed_by_a_zenoh_peer_is_refused() {
+    let hosts = hosts_or_skip!(7);
+    let dir = tempfile::tempdir().unwrap();
+    let keys = "scan_period_ms = 100\ndeadline_ms = 50\nscans = 40\nauth_key_file = \"network.key\"";
+    let net = split_network(dir.path(), &hosts, keys);
+    key_file(dir.path(), 5);
+    let mut rogue = netns::host_shell(&hosts.a, "exec \"$0\" \"$@\"");
+    rogue
+        .arg(std::env::current_exe().unwrap())
+        .args(["--exact", "rogue_zenoh_peer", "--nocapture"])
+        .env(ROGUE[0], format!("tcp/{}:7447", hosts.addr_a))
+        .env(ROGUE[1], "s2split")
+        .env(ROGUE[2], dir.path().join("network.key"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let rogue = rogue.spawn().unwrap();
+    let epoch = epoch_after_link();
+    let out = dir.path().join("outB");
+    let b = hosts
+        .labelfuse(
+            &hosts.b,
+            &dir.path().join("tmpB"),
+            &[
+                "launch",
+                "--config",
+                net.to_str().unwrap(),
+                "--host",
+                "B",
+                "--quiet",
+                "--out",
+                out.to_str().unwrap(),
+                "--epoch-ms",
+                &epoch,
+            ],
+        )
+        .spawn()
+        .unwrap();
+    let b = finish(b, Duration::from_secs(60));
+    let r = finish(rogue, Duration::from_secs(30));
+    let (tb, tr) = (text(&b), text(&r));
+    assert!(tr.contains("replayed messages put"), "the rogue did not run: {tr}");
+    assert!(b.status.success(), "host B: {tb}");
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(lines.len(), 40, "{tb}");
+    assert!(lines.iter().all(|l| contributors(l) == ["sensor/3"]), "{tb}");
+    assert!(tb.contains("a replayed message (of an earlier run?)"), "{tb}");
+    assert!(tb.contains(" 0 received (largest 0.0 KiB), "), "{tb}");
+}
+
 /// A chain split over the hosts: `left` on A fuses sensors 1 and 2, `top`
 /// on B fuses sensor 3 with `left`'s consensus, which crosses. `top` gives
 /// the same consensus, to 1e-9, as the same chain on one host.

@@ -36,6 +36,8 @@ fn bundled_configs_pass_check() {
         "scenario1-pbp.toml",
         "scenario2.toml",
         "scenario2-pbp.toml",
+        "radars.toml",
+        "async.toml",
     ] {
         let o = labelfuse(&["check", "--config", bundled(name).to_str().unwrap()]);
         assert!(o.status.success(), "{name}: {}", text(&o));

@@ -28,7 +28,7 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let e = &args.evaluation;
     threads(e.threads)?;
-    simulate(&args.config, args.runs, args.seed, e.lag, &e.methods, &e.out)
+    simulate(&args.config, args.runs, args.seed, e.lag, e.methods.as_deref(), &e.out)
 }
 
 fn simulate(
@@ -36,11 +36,11 @@ fn simulate(
     runs: Option<usize>,
     seed: Option<u64>,
     lag: Option<usize>,
-    methods: &str,
+    methods: Option<&str>,
     out: &Path,
 ) -> Result<()> {
     let scenario = load(config, seed, lag)?;
-    let methods = parse_methods(methods)?;
+    let methods = parse_methods(methods, &scenario)?;
     let runs = runs.unwrap_or(scenario.runs);
     if runs == 0 {
         bail!("--runs must be at least 1");

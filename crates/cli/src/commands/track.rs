@@ -27,12 +27,12 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let e = &args.evaluation;
     threads(e.threads)?;
-    track(&args.config, &args.measurements, e.lag, &e.methods, &e.out)
+    track(&args.config, &args.measurements, e.lag, e.methods.as_deref(), &e.out)
 }
 
-fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: &str, out: &Path) -> Result<()> {
+fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: Option<&str>, out: &Path) -> Result<()> {
     let scenario = load(config, None, lag)?;
-    let methods = parse_methods(methods)?;
+    let methods = parse_methods(methods, &scenario)?;
     let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
     let data = recording::read_run_for(std::io::BufReader::new(file), measurements, &|id| {
         scenario.measurement_kind(id)

@@ -149,6 +149,10 @@ pub enum EvalError {
     NoLocalSensor(u32),
     #[error("the data has no sensor")]
     NoSensor,
+    #[error(
+        "sensors on their own clocks (a sensor's period, offset or jitter_std, or fusion.period): {0} is not run at fusion instants yet; use gci-lsm, gci-lmb, gci-gmb, local or local:N without it"
+    )]
+    NotAtInstants(String),
 }
 
 /// What one run produced: per method and per scan, the estimates; and each
@@ -160,6 +164,24 @@ pub struct RunOutput {
     /// With `estimate.lag` L > 0, the labeled methods' fixed-lag estimates
     /// (docs/math.md section 14): scan k reported after scan k + L.
     pub lagged: BTreeMap<Method, Vec<Vec<Estimate>>>,
+    /// With sensors on their own clocks, each method's estimate times (s):
+    /// its sensor's scans for a local method, the fusion instants for a
+    /// fusion. Empty otherwise (estimate k is at scan k's time).
+    pub times: BTreeMap<Method, Vec<f64>>,
+    /// Inputs left out of a fusion instant as older than `fusion.max_age`
+    /// (or not yet heard), summed over the instants.
+    pub left_out: u64,
+}
+
+impl RunOutput {
+    /// The time of method `m`'s estimate k (s): its own times, when the
+    /// sensors keep their own clocks, else scan k's.
+    pub fn time(&self, m: Method, k: usize, data: &RunData, period: f64) -> f64 {
+        self.times
+            .get(&m)
+            .and_then(|t| t.get(k).copied())
+            .unwrap_or_else(|| data.time(k, period))
+    }
 }
 
 /// What a method has after a scan: a labeled posterior, from which the
@@ -305,7 +327,7 @@ impl<F: Filter + 'static> Runner for Local<F> {
     }
 }
 
-type LmbFusionFn = fn(&[SensorPosterior], &FusionParams) -> Result<Vec<FusedTrack>, FusionError>;
+pub(super) type LmbFusionFn = fn(&[SensorPosterior], &FusionParams) -> Result<Vec<FusedTrack>, FusionError>;
 
 /// The local filters a fusion reads at scan `k`: its own, stepped to `k`
 /// (feedback mode), or the shared ones.
@@ -468,7 +490,7 @@ pub fn fusion_weights(scenario: &Scenario, ids: &[u32]) -> Vec<(u32, f64)> {
 /// Runs `methods` on one run's data, scan by scan. With `all_sensors`, every
 /// sensor's local LMB is run and its estimates kept (for plots); otherwise
 /// only what the methods need.
-pub fn run_methods(
+pub fn run_methods_by_scan(
     scenario: &Scenario,
     data: &RunData,
     methods: &[Method],

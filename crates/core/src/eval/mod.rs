@@ -3,13 +3,16 @@
 //! as runners ([`methods`]) and the Monte Carlo driver ([`montecarlo`]).
 //! Uses every algorithm layer; does no I/O and reads no clock.
 
+pub mod instants;
 pub mod methods;
 pub mod metrics;
 pub mod montecarlo;
+pub mod run;
 pub mod scenario;
 pub mod sim;
 
-pub use methods::{EvalError, Method, MethodListError, RunOutput, fusion_weights, run_methods};
+pub use methods::{EvalError, Method, MethodListError, RunOutput, fusion_weights};
 pub use montecarlo::{Evaluation, MethodSummary, Scores, Spread, evaluate, evaluate_recorded, quantile, score};
+pub use run::run_methods;
 pub use scenario::{Scenario, Sensor};
-pub use sim::{generate_truth, simulate_run, simulate_sensor, simulate_sensor_run};
+pub use sim::{generate_truth, simulate_run, simulate_sensor, simulate_sensor_run, truth_at, truth_at_times};

@@ -12,12 +12,13 @@ use serde::Serialize;
 
 use crate::types::{Estimate, Label, RunData, State, Truth};
 
-use super::methods::{EvalError, Method, RunOutput, run_methods};
+use super::methods::{EvalError, Method, RunOutput};
 use super::metrics::{
     OspaSplit, Position, TracksByScan, close_pairs, ospa_with_split_of_close_pairs, ospa2_of_close_pairs,
 };
+use super::run::run_methods;
 use super::scenario::Scenario;
-use super::sim::simulate_run;
+use super::sim::{simulate_run, truth_at_times};
 
 /// Scores of one method in one run, per scan.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -226,6 +227,9 @@ fn summarise(
         .iter()
         .map(|&m| {
             let scores: Vec<&Scores> = runs.iter().map(|r| &r[&m]).collect();
+            // Every run has as many scores as the method has times: the
+            // scans, or on their own clocks its sensor's scans or instants.
+            let scans = scores.first().map_or(scans, |s| s.ospa.len());
             let ospa = per_scan_mean(scores.iter().map(|s| &s.ospa), scans);
             let ace = per_scan_mean(scores.iter().map(|s| &s.abs_cardinality_error), scans);
             let ospa2 = scores
@@ -284,9 +288,22 @@ fn evaluate_run(
     let output = run_methods(scenario, data, methods, run, keep)?;
     let empty = Truth::default();
     let truth = data.truth.as_ref().unwrap_or(&empty);
+    // On their own clocks, each method is scored at its own times (its
+    // sensor's scans, or the fusion instants) against the truth then.
     let score_all = |by: &BTreeMap<Method, Vec<Vec<Estimate>>>| {
         by.iter()
-            .map(|(&m, est)| (m, score(truth, est, m.labeled(), scenario)))
+            .map(|(&m, est)| {
+                let scored = match output.times.get(&m) {
+                    Some(times) if data.truth.is_some() => score(
+                        &truth_at_times(&scenario.targets, times, scenario.motion.period),
+                        est,
+                        m.labeled(),
+                        scenario,
+                    ),
+                    _ => score(truth, est, m.labeled(), scenario),
+                };
+                (m, scored)
+            })
             .collect()
     };
     let scores = (score_all(&output.methods), score_all(&output.lagged));

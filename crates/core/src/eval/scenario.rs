@@ -5,7 +5,7 @@
 use crate::filter::lag::{EstimateParams, FixedLag, ReportRule};
 use crate::filter::{LmbFilter, LmbParams, PhdFilter, PhdParams};
 use crate::fusion::{Coverage, FusionParams};
-use crate::models::{BirthKind, BirthModel, MeasurementKind, MotionModel, Region, SensorModel};
+use crate::models::{BirthKind, BirthModel, Clock, MeasurementKind, MotionModel, Region, SensorModel};
 use crate::types::{Source, TargetSpec};
 
 use super::metrics::MetricParams;
@@ -19,6 +19,8 @@ pub struct Sensor {
     /// (range–bearing, field of view), drawn on plots.
     pub position: Option<[f64; 2]>,
     pub model: SensorModel,
+    /// When it scans (the reference clock: every `motion.period` from 0).
+    pub clock: Clock,
 }
 
 /// A scenario with its models built.
@@ -46,6 +48,24 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// Whether every sensor scans on the reference clock and the fusion
+    /// runs at every scan: the paper's setting, where scan k of every
+    /// sensor is at k·Δ (docs/math.md section 18).
+    pub fn synchronous(&self) -> bool {
+        let period = self.motion.period;
+        self.sensors.iter().all(|s| s.clock.is_reference(period)) && self.fusion.period.is_none_or(|p| p == period)
+    }
+
+    /// The fusion instants' period (s).
+    pub fn fusion_period(&self) -> f64 {
+        self.fusion.period.unwrap_or(self.motion.period)
+    }
+
+    /// The end of a run (s): its scans' span, `scans · Δ`.
+    pub fn horizon(&self) -> f64 {
+        f64::from(self.scans) * self.motion.period
+    }
+
     pub fn sensor(&self, id: u32) -> Option<&Sensor> {
         self.sensors.iter().find(|s| s.id == id)
     }

@@ -26,6 +26,8 @@ use super::scenario::{Scenario, Sensor};
 #[repr(u64)]
 pub enum StreamPurpose {
     Measurements = 1,
+    /// A sensor's scan-time jitter.
+    Clock = 2,
 }
 
 /// The random stream for `(seed, run, sensor, purpose)`. The four words fill
@@ -53,6 +55,33 @@ pub fn generate_truth(targets: &[TargetSpec], scans: u32, motion: &MotionModel) 
         }
     }
     Truth { scans: out }
+}
+
+/// The targets present at time `t` (s), on their straight lines: a target
+/// is present from `born · Δ` until before `dies · Δ`, at its birth state
+/// moved by `(t − born · Δ)` times its velocity. At `t = k · Δ` this is
+/// the truth of scan k (to rounding: [`generate_truth`] steps with F).
+pub fn truth_at(targets: &[TargetSpec], t: f64, period: f64) -> Vec<TruthPoint> {
+    targets
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| f64::from(s.born) * period <= t && t < f64::from(s.dies) * period)
+        .map(|(id, s)| {
+            let tau = t - f64::from(s.born) * period;
+            let [px, py, vx, vy] = s.state;
+            TruthPoint {
+                id: id as u32 + 1,
+                state: State::new(px + vx * tau, py + vy * tau, vx, vy),
+            }
+        })
+        .collect()
+}
+
+/// The truth at each of `times`.
+pub fn truth_at_times(targets: &[TargetSpec], times: &[f64], period: f64) -> Truth {
+    Truth {
+        scans: times.iter().map(|&t| truth_at(targets, t, period)).collect(),
+    }
 }
 
 /// Reports of one sensor at every scan of `truth`: each present target is
@@ -140,8 +169,31 @@ fn draw_bearing(f: &FieldOfView, rng: &mut impl Rng) -> f64 {
 }
 
 /// Simulates run `run` of a scenario: the truth and every sensor's reports.
+///
+/// With sensors on their own clocks each sensor scans at its own times
+/// (drawn from its own clock stream) and sees the targets where they are
+/// then ([`truth_at`]); the run's truth stays at the reference scans.
 pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
     let truth = generate_truth(&scenario.targets, scenario.scans, &scenario.motion);
+    if !scenario.synchronous() {
+        let (sensors, clocks) = scenario
+            .sensors
+            .iter()
+            .map(|s| {
+                let times = sensor_times(scenario, s, run);
+                let seen = truth_at_times(&scenario.targets, &times, scenario.motion.period);
+                ((s.id, simulate_sensor_run(scenario, s, &seen, run)), times)
+            })
+            .unzip();
+        return RunData {
+            scans: scenario.scans as usize,
+            truth: Some(truth),
+            sensors,
+            times: None,
+            first_scan: 0,
+            clocks: Some(clocks),
+        };
+    }
     let sensors = scenario
         .sensors
         .iter()
@@ -153,7 +205,14 @@ pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
         sensors,
         times: None,
         first_scan: 0,
+        clocks: None,
     }
+}
+
+/// Sensor `sensor`'s scan times in run `run`, from its own clock stream.
+pub fn sensor_times(scenario: &Scenario, sensor: &Sensor, run: u64) -> Vec<f64> {
+    let mut rng = stream(scenario.seed, run, sensor.id as u64, StreamPurpose::Clock);
+    sensor.clock.times(scenario.horizon(), &mut rng)
 }
 
 /// One sensor's reports in run `run`, from its own random stream.

@@ -54,6 +54,15 @@ pub struct FusionParams {
     /// The existence of that counterpart: a track a sensor's LMB does not
     /// hold had r below the local filters' truncation threshold.
     pub unmatched_floor: f64,
+    /// Time between fusion instants (s; default `motion.period`): with
+    /// sensors on their own clocks, the fusion runs at `i · period`
+    /// (docs/math.md section 18).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub period: Option<f64>,
+    /// An input whose latest posterior is older than this at an instant
+    /// (s) is left out of it (default: none is).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_age: Option<f64>,
 }
 
 /// GCI-LSM's treatment of a track without a match in a step of the fold.
@@ -87,6 +96,8 @@ impl Default for FusionParams {
             feedback: false,
             unmatched: Unmatched::Floor,
             unmatched_floor: 1e-4,
+            period: None,
+            max_age: None,
         }
     }
 }

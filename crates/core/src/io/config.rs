@@ -17,7 +17,7 @@ use crate::filter::lag::EstimateParams;
 use crate::filter::{LmbParams, PhdParams};
 use crate::fusion::{FusionParams, WeightRule};
 use crate::models::{
-    AdaptiveBirth, BirthKind, BirthModel, FieldOfView, MeasurementKind, MotionModel, Region, SensorModel,
+    AdaptiveBirth, BirthKind, BirthModel, Clock, FieldOfView, MeasurementKind, MotionModel, Region, SensorModel,
 };
 use crate::numerics::gaussian::GmParams;
 use crate::types::TargetSpec;
@@ -95,6 +95,13 @@ pub struct SensorEntry {
     pub bearing_std: Option<f64>,
     /// Where the sensor detects; none: the whole region.
     pub field_of_view: Option<FieldOfView>,
+    /// Its own scan period (s; default `motion.period`).
+    pub period: Option<f64>,
+    /// The time of its scan 0 (s, in `[0, period)`; default 0).
+    pub offset: Option<f64>,
+    /// The standard deviation of a scan's time about its due time (s; at
+    /// most a quarter period; default 0).
+    pub jitter_std: Option<f64>,
 }
 
 /// A scenario file, as written.
@@ -601,6 +608,39 @@ impl ScenarioConfig {
                 c.finite(&format!("{p}.position"), &pos);
             }
             self.check_sensor_model(c, &p, s);
+            self.check_clock(c, &p, s);
+        }
+    }
+
+    /// A sensor's clock: a period within the ceiling, an offset within its
+    /// period, a jitter of at most a quarter period (so that its scans stay
+    /// in order but for a 4σ draw, which is clamped).
+    fn check_clock(&self, c: &mut Checker, p: &str, s: &SensorEntry) {
+        let period = s.period.unwrap_or(self.motion.period);
+        if let Some(v) = s.period {
+            c.positive(&format!("{p}.period"), v);
+            if v > ceilings::PERIOD_S {
+                c.fail(
+                    format!("{p}.period"),
+                    format!("expected at most {} s (an hour), found {v}", ceilings::PERIOD_S),
+                );
+            }
+        }
+        if let Some(v) = s.offset
+            && !(v.is_finite() && (0.0..period).contains(&v))
+        {
+            c.fail(
+                format!("{p}.offset"),
+                format!("expected a time in [0, {period}) s (its period), found {v}"),
+            );
+        }
+        if let Some(v) = s.jitter_std
+            && !(v.is_finite() && (0.0..=period / 4.0).contains(&v))
+        {
+            c.fail(
+                format!("{p}.jitter_std"),
+                format!("expected 0 to {} s (a quarter of its period), found {v}", period / 4.0),
+            );
         }
     }
 
@@ -658,6 +698,17 @@ impl ScenarioConfig {
         c.positive("fusion.match_threshold", f.match_threshold);
         c.positive("fusion.spatial_gate", f.spatial_gate);
         c.count("fusion.gmb_hypotheses", f.gmb_hypotheses, 1, ceilings::HYPOTHESES);
+        for (key, v) in [("fusion.period", f.period), ("fusion.max_age", f.max_age)] {
+            if let Some(v) = v {
+                c.positive(key, v);
+                if v > ceilings::PERIOD_S {
+                    c.fail(
+                        key,
+                        format!("expected at most {} s (an hour), found {v}", ceilings::PERIOD_S),
+                    );
+                }
+            }
+        }
         if !(f.unmatched_floor > 0.0 && f.unmatched_floor < 0.5) {
             c.fail(
                 "fusion.unmatched_floor",
@@ -754,6 +805,11 @@ impl ScenarioConfig {
             id: s.id,
             position: s.position,
             model,
+            clock: Clock {
+                period: s.period.unwrap_or(self.motion.period),
+                offset: s.offset.unwrap_or(0.0),
+                jitter_std: s.jitter_std.unwrap_or(0.0),
+            },
         }
     }
 

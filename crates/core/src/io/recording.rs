@@ -590,6 +590,7 @@ pub fn from_first_scan(data: RunData, file: &Path) -> (RunData, Option<String>) 
             .collect(),
         times: data.times.map(|t| t.into_iter().skip(skip).collect()),
         first_scan: 0,
+        clocks: None,
     };
     (data, Some(note))
 }
@@ -671,5 +672,6 @@ fn assemble(truth_rows: Vec<(u32, TruthPoint)>, reports: Vec<(u32, u32, Measurem
         sensors,
         times: None,
         first_scan: 0,
+        clocks: None,
     }
 }

@@ -145,15 +145,20 @@ pub fn write_tracks_csv(out: impl Write, eval: &Evaluation, period: f64) -> Resu
     let mut w = csv::Writer::from_writer(out);
     w.write_record(TRACKS_HEADER)?;
     let data = &eval.first_data;
-    let methods = eval.first_output.methods.iter().map(|(m, e)| (m.name(), None, e));
-    let sensors = eval
-        .first_output
+    let output = &eval.first_output;
+    let methods = output.methods.iter().map(|(m, e)| (m.name(), Some(*m), None, e));
+    let sensors = output
         .sensors
         .iter()
-        .map(|(id, e)| ("sensor".into(), Some(*id), e));
+        .map(|(id, e)| ("sensor".into(), None, Some(*id), e));
     let num = |v: f64| format!("{v}");
-    for (method, sensor, scans) in methods.chain(sensors) {
+    for (method, of, sensor, scans) in methods.chain(sensors) {
         for (k, estimates) in scans.iter().enumerate() {
+            let time = match (of, sensor) {
+                (Some(m), _) => output.time(m, k, data, period),
+                (None, Some(id)) => data.sensor_time(id, k, period),
+                (None, None) => data.time(k, period),
+            };
             for e in estimates {
                 let (label, r, weight) = match e.label {
                     Some(l) => (format!("{}:{}", l.birth_scan, l.index), num(e.existence), String::new()),
@@ -165,7 +170,7 @@ pub fn write_tracks_csv(out: impl Write, eval: &Evaluation, period: f64) -> Resu
                     sensor.map_or(String::new(), |s| s.to_string()),
                     "0".to_string(),
                     k.to_string(),
-                    num(data.time(k, period)),
+                    num(time),
                     label,
                     r,
                     weight,
@@ -243,13 +248,14 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
     let path = dir.join("estimates.jsonl");
     let mut out = BufWriter::new(File::create(&path).map_err(|e| write_err(&path, e))?);
     let period = scenario.motion.period;
-    for (m, scans) in &eval.first_output.methods {
-        write_estimate_lines(&mut out, &m.name(), None, scans, |k| eval.first_data.time(k, period))
+    let (data, output) = (&eval.first_data, &eval.first_output);
+    for (&m, scans) in &output.methods {
+        write_estimate_lines(&mut out, &m.name(), None, scans, |k| output.time(m, k, data, period))
             .map_err(|e| write_err(&path, e))?;
     }
-    for (&sensor, scans) in &eval.first_output.sensors {
+    for (&sensor, scans) in &output.sensors {
         write_estimate_lines(&mut out, "sensor", Some(sensor), scans, |k| {
-            eval.first_data.time(k, period)
+            data.sensor_time(sensor, k, period)
         })
         .map_err(|e| write_err(&path, e))?;
     }

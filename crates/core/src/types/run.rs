@@ -54,6 +54,11 @@ pub struct RunData {
     /// The first scan with a row, in a recording (0 for a simulated run);
     /// the scans before it are empty ([`crate::io::recording::from_first_scan`]).
     pub first_scan: u32,
+    /// With sensors on their own clocks, each sensor's scan times (s), in
+    /// the order of `sensors`: its reports are then of its own scans, and
+    /// `truth` (when present) is at the reference scans k·Δ. None: every
+    /// sensor's scan k is at [`RunData::time`].
+    pub clocks: Option<Vec<Vec<f64>>>,
 }
 
 impl RunData {
@@ -63,6 +68,16 @@ impl RunData {
             .as_ref()
             .and_then(|t| t.get(k).copied())
             .unwrap_or(k as f64 * period)
+    }
+
+    /// The time of sensor `id`'s scan k (s): its own clock's, when the
+    /// sensors keep their own, else [`RunData::time`].
+    pub fn sensor_time(&self, id: u32, k: usize, period: f64) -> f64 {
+        let own = self.clocks.as_ref().and_then(|clocks| {
+            let s = self.sensors.iter().position(|(s, _)| *s == id)?;
+            clocks.get(s)?.get(k).copied()
+        });
+        own.unwrap_or_else(|| self.time(k, period))
     }
 
     /// The reports of sensor `id`, if the data has it.

@@ -7,6 +7,7 @@
 mod common;
 
 mod assignment;
+mod clocks;
 mod coverage;
 mod formats;
 mod fusion;

@@ -108,6 +108,31 @@ impl LmbFilter {
         &self.params
     }
 
+    /// The time of the last scan (s); None before the first.
+    pub fn time(&self) -> Option<f64> {
+        self.time
+    }
+
+    /// The posterior predicted to `time` (s, not before the last scan's):
+    /// each track survives with `P_S^(Δt/Δ)` and its density is predicted
+    /// with F(Δt), Q(Δt); nothing is born (births come with the sensor's
+    /// scans). At the last scan's own time it is the posterior itself
+    /// (docs/math.md section 18).
+    pub fn posterior_at(&self, time: f64) -> Vec<Track> {
+        let Some(last) = self.time.filter(|&last| time > last) else {
+            return self.posterior.clone();
+        };
+        let motion = self.motion.over(time - last);
+        self.posterior
+            .iter()
+            .map(|t| Track {
+                label: t.label,
+                existence: motion.survival * t.existence,
+                density: motion.predict_mixture(&t.density),
+            })
+            .collect()
+    }
+
     /// Prediction to scan `scan` over the interval `motion` since the last
     /// one: surviving tracks (`r⁺ = P_S^(Δt/Δ) r`, Kalman prediction of every
     /// component with F(Δt), Q(Δt)) followed by the births of that scan

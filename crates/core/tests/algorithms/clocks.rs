@@ -1,0 +1,270 @@
+//! Sensors on their own clocks (docs/math.md section 18): a clock's scan
+//! times, the truth at any time, a posterior predicted to an instant
+//! against the closed forms, the keys' checks, and the run at fusion
+//! instants against the scan-by-scan run when every clock is the reference.
+
+use std::path::Path;
+
+use labelfuse::eval::{Method, generate_truth, run_methods, simulate_run, truth_at};
+use labelfuse::filter::{Filter, LmbFilter, LmbParams};
+use labelfuse::io::config::parse_scenario;
+use labelfuse::models::{BirthModel, Clock, MotionModel, Region, SensorModel};
+use labelfuse::numerics::gaussian::Mixture;
+use labelfuse::types::{Label, Track};
+use nalgebra::{Matrix4, Vector4};
+
+use crate::common::rng;
+
+fn bundled(name: &str) -> String {
+    std::fs::read_to_string(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join(name)).unwrap()
+}
+
+/// Scan j at offset + j·period, every one before the horizon and no more
+/// (counted by brute force).
+#[test]
+fn a_clock_scans_at_its_offset_plus_periods_before_the_horizon() {
+    for (period, offset, horizon) in [
+        (0.8, 0.2, 65.0),
+        (0.5, 0.0, 65.0),
+        (1.3, 0.45, 65.0),
+        (1.0, 0.0, 65.0),
+        (0.7, 0.3, 0.3),
+    ] {
+        let clock = Clock {
+            period,
+            offset,
+            jitter_std: 0.0,
+        };
+        let times = clock.times(horizon, &mut rng(1));
+        let mut expected = Vec::new();
+        let mut j = 0u32;
+        while offset + f64::from(j) * period < horizon {
+            expected.push(offset + f64::from(j) * period);
+            j += 1;
+        }
+        assert_eq!(times, expected, "period {period}, offset {offset}");
+    }
+    assert_eq!(Clock::reference(1.0).times(65.0, &mut rng(1)).len(), 65);
+}
+
+/// Jittered times strictly increase, and their deviations from the due
+/// times have mean 0 and the given standard deviation (20 000 draws: the
+/// bounds are 5 standard errors).
+#[test]
+fn jitter_is_gaussian_about_the_due_times_and_keeps_the_order() {
+    let clock = Clock {
+        period: 0.5,
+        offset: 0.1,
+        jitter_std: 0.02,
+    };
+    let times = clock.times(10_000.0, &mut rng(7));
+    assert_eq!(times.len(), 20_000);
+    assert!(times.windows(2).all(|w| w[1] > w[0]));
+    let dev: Vec<f64> = times.iter().enumerate().map(|(j, t)| t - clock.due(j)).collect();
+    let n = dev.len() as f64;
+    let mean = dev.iter().sum::<f64>() / n;
+    let std = (dev.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    assert!(mean.abs() < 5.0 * 0.02 / n.sqrt(), "mean {mean}");
+    assert!((std - 0.02).abs() < 5.0 * 0.02 / (2.0 * n).sqrt(), "std {std}");
+}
+
+/// The truth at k·Δ is scenario 2's truth of scan k; between scans each
+/// target is on its line (F(τ) of the scan's state), and a target is
+/// present from its birth time until before its death time.
+#[test]
+fn the_truth_at_any_time_is_on_the_targets_lines() {
+    let scenario = parse_scenario(&bundled("config/scenarios/scenario2.toml"), Path::new("s2.toml")).unwrap();
+    let period = scenario.motion.period;
+    let truth = generate_truth(&scenario.targets, scenario.scans, &scenario.motion);
+    for (k, scan) in truth.scans.iter().enumerate() {
+        let at = truth_at(&scenario.targets, k as f64 * period, period);
+        assert_eq!(at.len(), scan.len(), "scan {k}");
+        for (a, b) in at.iter().zip(scan) {
+            assert_eq!(a.id, b.id);
+            assert!((a.state - b.state).abs().max() < 1e-9, "scan {k}");
+        }
+        let tau = 0.3 * period;
+        let moved = MotionModel::constant_velocity(tau, 0.0, 1.0).f;
+        for (a, b) in truth_at(&scenario.targets, k as f64 * period + tau, period)
+            .iter()
+            .zip(scan)
+        {
+            assert!((a.state - moved * b.state).abs().max() < 1e-9, "scan {k} + {tau}");
+        }
+    }
+    let t = &scenario.targets[2];
+    let born = f64::from(t.born) * period;
+    let dies = f64::from(t.dies) * period;
+    let present = |time: f64| truth_at(&scenario.targets, time, period).iter().any(|p| p.id == 3);
+    assert!(!present(born - 1e-9) && present(born) && present(dies - 1e-9) && !present(dies));
+}
+
+fn motion() -> MotionModel {
+    MotionModel::constant_velocity(1.0, 2.0, 0.9)
+}
+
+/// A filter with one track after one scan at `t0`.
+fn stepped(t0: f64) -> LmbFilter {
+    let region = Region {
+        x: [-1000.0, 1000.0],
+        y: [-1000.0, 1000.0],
+    };
+    let sensor = SensorModel::position(5.0, 0.9, 1.0, region);
+    let mut f = LmbFilter::new(motion(), sensor, LmbParams::default(), BirthModel::prior(Vec::new()));
+    f.step(0, t0, &[]).unwrap();
+    f.set_posterior(vec![Track {
+        label: Label::new(0, 0),
+        existence: 0.8,
+        density: Mixture::single(Vector4::new(1.0, 2.0, 10.0, -4.0), Matrix4::identity() * 4.0),
+    }]);
+    f
+}
+
+/// Predicted to an instant 0.35 s after its scan: r·P_S^0.35, the mean on
+/// its line, F P Fᵀ + Q(0.35) from the written-out white-noise model; at
+/// the scan's own time, the posterior itself.
+#[test]
+fn a_posterior_is_predicted_to_an_instant_by_the_closed_form() {
+    let f = stepped(3.0);
+    assert_eq!(f.posterior_at(3.0), f.posterior().to_vec());
+    let dt = 0.35;
+    let at = f.posterior_at(3.0 + dt);
+    assert!((at[0].existence - 0.8 * 0.9f64.powf(dt)).abs() < 1e-15);
+    let c = &at[0].density.components[0];
+    assert!(
+        (c.mean - Vector4::new(1.0 + 10.0 * dt, 2.0 - 4.0 * dt, 10.0, -4.0))
+            .abs()
+            .max()
+            < 1e-12
+    );
+    let mut ff = Matrix4::identity();
+    ff[(0, 2)] = dt;
+    ff[(1, 3)] = dt;
+    let s2 = 4.0;
+    let mut q = Matrix4::zeros();
+    for (p, v) in [(0, 2), (1, 3)] {
+        q[(p, p)] = s2 * dt.powi(4) / 4.0;
+        q[(p, v)] = s2 * dt.powi(3) / 2.0;
+        q[(v, p)] = s2 * dt.powi(3) / 2.0;
+        q[(v, v)] = s2 * dt * dt;
+    }
+    assert!(
+        (c.cov - (ff * Matrix4::identity() * 4.0 * ff.transpose() + q))
+            .abs()
+            .max()
+            < 1e-12
+    );
+}
+
+/// A sensor's clock keys and the fusion's are checked with their key paths.
+#[test]
+fn clock_keys_out_of_range_are_refused_by_name() {
+    let base = bundled("config/scenarios/async.toml");
+    let refused = |from: &str, to: &str, expect: &str| {
+        let text = base.replacen(from, to, 1);
+        assert_ne!(text, base, "{from}");
+        let e = parse_scenario(&text, Path::new("a.toml")).unwrap_err();
+        let problems: Vec<String> = e.problems().iter().map(ToString::to_string).collect();
+        assert!(problems.iter().any(|p| p.contains(expect)), "{expect}: {problems:?}");
+    };
+    refused(
+        "offset = 0.2\n",
+        "offset = 0.8\n",
+        "sensors[1].offset: expected a time in [0, 0.8)",
+    );
+    refused(
+        "jitter_std = 0.02            #",
+        "jitter_std = 0.2            #",
+        "sensors[0].jitter_std: expected 0 to 0.125",
+    );
+    refused("period = 1.3\n", "period = 0.0\n", "sensors[2].period");
+    refused(
+        "period = 1.0                 # s between",
+        "period = -1.0                 # s between",
+        "fusion.period",
+    );
+    refused(
+        "period = 1.0                 # s between",
+        "max_age = 1e9\nperiod = 1.0                 # s between",
+        "fusion.max_age: expected at most 3600",
+    );
+    let scenario = parse_scenario(&base, Path::new("async.toml")).unwrap();
+    assert!(!scenario.synchronous());
+    let s2 = parse_scenario(&bundled("config/scenarios/scenario2-pbp.toml"), Path::new("s.toml")).unwrap();
+    assert!(s2.synchronous());
+}
+
+/// With every sensor on the reference clock, the run at fusion instants
+/// (each sensor's scans at k·Δ, instants at i·Δ) is the scan-by-scan run:
+/// two code paths, the same estimates to 1e-9 for every method they share.
+#[test]
+fn at_instants_on_the_reference_clocks_is_the_scan_by_scan_run() {
+    let scenario = parse_scenario(&bundled("config/scenarios/scenario2-pbp.toml"), Path::new("s.toml")).unwrap();
+    let methods = [
+        Method::Local,
+        Method::LocalOf(3),
+        Method::GciLsm,
+        Method::GciLmb,
+        Method::GciGmb,
+    ];
+    for run in 0..3 {
+        let by_scan = simulate_run(&scenario, run);
+        let mut at_instants = by_scan.clone();
+        let period = scenario.motion.period;
+        at_instants.clocks = Some(
+            by_scan
+                .sensors
+                .iter()
+                .map(|(_, r)| (0..r.len()).map(|k| k as f64 * period).collect())
+                .collect(),
+        );
+        let a = run_methods(&scenario, &by_scan, &methods, run, true).unwrap();
+        let b = run_methods(&scenario, &at_instants, &methods, run, true).unwrap();
+        assert!(a.times.is_empty() && !b.times.is_empty());
+        for m in methods {
+            let (ea, eb) = (&a.methods[&m], &b.methods[&m]);
+            assert_eq!(ea.len(), eb.len(), "{m:?}");
+            for (k, (x, y)) in ea.iter().zip(eb).enumerate() {
+                assert_eq!(x.len(), y.len(), "{m:?}, run {run}, scan {k}");
+                for (p, q) in x.iter().zip(y) {
+                    assert_eq!(p.label, q.label, "{m:?}, run {run}, scan {k}");
+                    assert!((p.state - q.state).abs().max() < 1e-9, "{m:?}, run {run}, scan {k}");
+                    assert!((p.existence - q.existence).abs() < 1e-9);
+                }
+            }
+        }
+        assert_eq!(a.sensors, b.sensors);
+    }
+}
+
+/// The bundled asynchronous scenario: each sensor's scans are its clock's,
+/// strictly increasing, and the same seed gives the same data.
+#[test]
+fn the_async_scenario_simulates_each_sensor_on_its_clock() {
+    let scenario = parse_scenario(&bundled("config/scenarios/async.toml"), Path::new("async.toml")).unwrap();
+    let data = simulate_run(&scenario, 4);
+    assert_eq!(data, simulate_run(&scenario, 4));
+    let clocks = data.clocks.as_ref().unwrap();
+    for ((id, reports), times) in data.sensors.iter().zip(clocks) {
+        let clock = scenario.sensor(*id).unwrap().clock;
+        assert_eq!(times.len(), clock.scans_before(scenario.horizon()), "sensor {id}");
+        assert_eq!(reports.len(), times.len());
+        assert!(times.windows(2).all(|w| w[1] > w[0]));
+    }
+    assert_eq!([clocks[0].len(), clocks[1].len(), clocks[2].len()], [130, 81, 50]);
+}
+
+/// What does not run at instants yet is refused, naming it, not run wrong.
+#[test]
+fn what_does_not_run_at_instants_yet_is_refused_by_name() {
+    let mut scenario = parse_scenario(&bundled("config/scenarios/async.toml"), Path::new("async.toml")).unwrap();
+    let data = simulate_run(&scenario, 0);
+    for (m, name) in [(Method::GciPhd, "gci-phd"), (Method::LocalPhd, "local-phd")] {
+        let e = run_methods(&scenario, &data, &[Method::GciLsm, m], 0, false).unwrap_err();
+        assert!(e.to_string().contains(name), "{e}");
+    }
+    scenario.estimate.lag = 2;
+    let e = run_methods(&scenario, &data, &[Method::GciLsm], 0, false).unwrap_err();
+    assert!(e.to_string().contains("estimate.lag"), "{e}");
+}
+

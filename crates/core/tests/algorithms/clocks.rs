@@ -267,4 +267,3 @@ fn what_does_not_run_at_instants_yet_is_refused_by_name() {
     let e = run_methods(&scenario, &data, &[Method::GciLsm], 0, false).unwrap_err();
     assert!(e.to_string().contains("estimate.lag"), "{e}");
 }
-

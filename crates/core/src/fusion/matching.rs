@@ -125,6 +125,44 @@ pub fn match_sparse(costs: &SparseCosts, threshold: f64) -> Vec<(usize, usize)> 
     best_partial(costs.rows.len(), costs.cols, &pairs, |_| threshold).pairs
 }
 
+/// [`match_sparse`] with the cost of leaving a track unmatched its Rényi
+/// divergence from no track (docs/math.md section 18): for a track of the
+/// first side `m_i = −(α/β) ln(1 − r_i)`, of the second `m'_j = −ln(1 − r_j)`
+/// (the cost of section 7 with the other existence 0), each at most Γm/2.
+/// An unlikely track is then cheap to leave out and a confident one dear,
+/// so a confident track is not left unmatched so that two unlikely ones
+/// can pair. `r1` and `r2` are the existences of the rows and columns.
+///
+/// Solved in the one-sided form of [`match_sparse`]: a pair costs
+/// `C_ij − m'_j + s` and a row's miss `m_i + s`, with `s = max m'_j` (so
+/// that no cost is negative); this differs from the objective
+/// `Σ C_ij + Σ_unmatched m_i + Σ_unmatched m'_j` by a constant.
+pub fn match_sparse_by_existence(
+    costs: &SparseCosts,
+    r1: &[f64],
+    r2: &[f64],
+    alpha: f64,
+    threshold: f64,
+) -> Vec<(usize, usize)> {
+    let beta = 1.0 - alpha;
+    let half = threshold / 2.0;
+    let miss1: Vec<f64> = r1.iter().map(|&r| (-(alpha / beta) * (-r).ln_1p()).min(half)).collect();
+    let miss2: Vec<f64> = r2.iter().map(|&r| (-(-r).ln_1p()).min(half)).collect();
+    let shift = miss2.iter().copied().fold(0.0, f64::max);
+    let pairs: Vec<(usize, usize, f64)> = costs
+        .rows
+        .iter()
+        .enumerate()
+        .flat_map(|(i, row)| {
+            let (miss1, miss2) = (&miss1, &miss2);
+            row.iter()
+                .filter(move |&&(j, c)| c < threshold && c < miss1[i] + miss2[j])
+                .map(move |&(j, c)| (i, j, c - miss2[j] + shift))
+        })
+        .collect();
+    best_partial(costs.rows.len(), costs.cols, &pairs, |i| miss1[i] + shift).pairs
+}
+
 /// [`match_sparse`] on a dense cost matrix with `n2` columns (`+∞` for
 /// pairs that may not match).
 pub fn match_label_spaces(costs: &[Vec<f64>], n2: usize, threshold: f64) -> Vec<(usize, usize)> {

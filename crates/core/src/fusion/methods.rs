@@ -13,7 +13,7 @@ use crate::types::{FusedTrack, Label, Source, Track};
 pub use super::coverage::SensorPosterior;
 use super::coverage::{Coverage, Step, Weighed};
 use super::gci::{self, Prepared, fuse_tracks, fuse_tracks_prepared};
-use super::matching::{SparseCosts, match_sparse, prepare, prepared_matching_costs};
+use super::matching::{SparseCosts, match_sparse, match_sparse_by_existence, prepare, prepared_matching_costs};
 use super::weights::{WeightRule, fold_weights};
 
 /// Parameters of the fusion methods.
@@ -63,6 +63,28 @@ pub struct FusionParams {
     /// (s) is left out of it (default: none is).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_age: Option<f64>,
+    /// What GCI-LSM's matching charges for a track left unmatched: Γm/2
+    /// (the paper) or its divergence from no track (docs/math.md section 18).
+    #[serde(skip_serializing_if = "MissCost::is_threshold")]
+    pub miss_cost: MissCost,
+}
+
+/// The cost of an unmatched track in GCI-LSM's label-space matching.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MissCost {
+    /// Γm/2 on each side, whatever the track (the paper).
+    #[default]
+    Threshold,
+    /// The track's Rényi divergence from no track, at most Γm/2: cheap for
+    /// an unlikely track, dear for a confident one.
+    Existence,
+}
+
+impl MissCost {
+    fn is_threshold(&self) -> bool {
+        *self == MissCost::Threshold
+    }
 }
 
 /// GCI-LSM's treatment of a track without a match in a step of the fold.
@@ -98,6 +120,7 @@ impl Default for FusionParams {
             unmatched_floor: 1e-4,
             period: None,
             max_age: None,
+            miss_cost: MissCost::Threshold,
         }
     }
 }
@@ -262,7 +285,15 @@ fn lsm_step(step: &Step, params: &FusionParams) -> Result<Vec<Weighed>, FusionEr
     // 1) The consensual label space.
     let costs = prepared_matching_costs((&tracks, &p1), (next.tracks, &p2), params.alpha, params.spatial_gate)
         .map_err(numeric)?;
-    let consensual = match_sparse(&step.restrict(costs), params.match_threshold);
+    let costs = step.restrict(costs);
+    let consensual = match params.miss_cost {
+        MissCost::Threshold => match_sparse(&costs, params.match_threshold),
+        MissCost::Existence => {
+            let r1: Vec<f64> = tracks.iter().map(|t| t.existence).collect();
+            let r2: Vec<f64> = next.tracks.iter().map(|t| t.existence).collect();
+            match_sparse_by_existence(&costs, &r1, &r2, params.alpha, params.match_threshold)
+        }
+    };
     // 2) GCI fusion on it.
     let mut out = fuse_pairs(step, Some((&p1, &p2)), &consensual, &params.mixture)?;
     if params.unmatched == Unmatched::Floor {

@@ -14,9 +14,11 @@ pub mod weights;
 
 pub use consensus::ConsensusLabels;
 pub use coverage::Coverage;
-pub use matching::{SparseCosts, match_label_spaces, match_sparse, matching_costs, sparse_matching_costs};
+pub use matching::{
+    SparseCosts, match_label_spaces, match_sparse, match_sparse_by_existence, matching_costs, sparse_matching_costs,
+};
 pub use methods::{
-    Fold, FusionError, FusionParams, SensorIntensity, SensorPosterior, Unmatched, fused_with_floor, gci_gmb, gci_lmb,
-    gci_lsm, gci_phd,
+    Fold, FusionError, FusionParams, MissCost, SensorIntensity, SensorPosterior, Unmatched, fused_with_floor, gci_gmb,
+    gci_lmb, gci_lsm, gci_phd,
 };
 pub use weights::{WeightRule, fold_weights, metropolis_weights};

@@ -267,3 +267,88 @@ fn what_does_not_run_at_instants_yet_is_refused_by_name() {
     let e = run_methods(&scenario, &data, &[Method::GciLsm], 0, false).unwrap_err();
     assert!(e.to_string().contains("estimate.lag"), "{e}");
 }
+
+/// All partial matchings of `rows` rows into `cols` columns (each row to a
+/// distinct column or to none), by brute force.
+fn partial_matchings(rows: usize, cols: usize) -> Vec<Vec<Option<usize>>> {
+    let mut out = vec![Vec::new()];
+    for _ in 0..rows {
+        out = out
+            .into_iter()
+            .flat_map(|m: Vec<Option<usize>>| {
+                let free: Vec<Option<usize>> = (0..cols).filter(|j| !m.contains(&Some(*j))).map(Some).collect();
+                std::iter::once(None).chain(free).map(move |c| {
+                    let mut next = m.clone();
+                    next.push(c);
+                    next
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+/// The matching with existence-dependent miss costs minimises
+/// `Σ C_ij + Σ_unmatched m_i + Σ_unmatched m'_j` with `m = −(α/β) ln(1 − r)`
+/// for rows and `−ln(1 − r)` for columns, each at most Γm/2, over pairs
+/// below Γm: against every partial matching, on 300 random problems up to
+/// 4 × 4 with random existences and some forbidden pairs.
+#[test]
+fn matching_by_existence_is_the_brute_force_optimum() {
+    use labelfuse::fusion::{SparseCosts, match_sparse_by_existence};
+    use rand::RngExt;
+    let mut r = rng(11);
+    for case in 0..300 {
+        let (rows, cols) = (r.random_range(1..=4usize), r.random_range(1..=4usize));
+        let (alpha, threshold) = (r.random_range(0.2..0.8), r.random_range(2.0..12.0));
+        let r1: Vec<f64> = (0..rows).map(|_| r.random_range(0.0..0.9999)).collect();
+        let r2: Vec<f64> = (0..cols).map(|_| r.random_range(0.0..0.9999)).collect();
+        let dense: Vec<Vec<f64>> = (0..rows)
+            .map(|_| {
+                (0..cols)
+                    .map(|_| {
+                        if r.random_bool(0.2) {
+                            f64::INFINITY
+                        } else {
+                            r.random_range(0.0..15.0)
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let miss1: Vec<f64> = r1
+            .iter()
+            .map(|&x| (-(alpha / (1.0 - alpha)) * (1.0 - x).ln()).min(threshold / 2.0))
+            .collect();
+        let miss2: Vec<f64> = r2.iter().map(|&x| (-(1.0 - x).ln()).min(threshold / 2.0)).collect();
+        let objective = |m: &[Option<usize>]| -> f64 {
+            let mut total = 0.0;
+            for (i, c) in m.iter().enumerate() {
+                total += match c {
+                    Some(j) if dense[i][*j] < threshold => dense[i][*j],
+                    Some(_) => f64::INFINITY,
+                    None => miss1[i],
+                };
+            }
+            total
+                + (0..cols)
+                    .filter(|j| !m.contains(&Some(*j)))
+                    .map(|j| miss2[j])
+                    .sum::<f64>()
+        };
+        let best = partial_matchings(rows, cols)
+            .iter()
+            .map(|m| objective(m))
+            .fold(f64::INFINITY, f64::min);
+        let pairs = match_sparse_by_existence(&SparseCosts::from_dense(&dense, cols), &r1, &r2, alpha, threshold);
+        let mut chosen = vec![None; rows];
+        for (i, j) in pairs {
+            chosen[i] = Some(j);
+        }
+        let got = objective(&chosen);
+        assert!(
+            (got - best).abs() < 1e-9,
+            "case {case}: {got} against the optimum {best}"
+        );
+    }
+}

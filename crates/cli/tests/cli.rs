@@ -705,3 +705,63 @@ fn check_and_launch_take_the_same_network_values_within_their_ceilings() {
         }
     }
 }
+
+/// Any file: `track` refuses the scenario before it reads the recording.
+fn csv_of(dir: &Path) -> PathBuf {
+    let csv = dir.join("any.csv");
+    std::fs::write(&csv, "scan,sensor,kind,id,x,y,vx,vy\n").unwrap();
+    csv
+}
+
+/// A scenario whose sensors keep their own clocks runs in `simulate`; what
+/// cannot run it yet says so by name rather than running every sensor on
+/// the scenario's period.
+#[test]
+fn own_clocks_run_in_simulate_and_are_refused_where_they_cannot_run_yet() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = bundled("async.toml");
+    let out = dir.path().join("out");
+    let o = labelfuse(&[
+        "simulate",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--runs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let lines = std::fs::read_to_string(out.join("estimates.jsonl")).unwrap();
+    assert!(
+        !lines.contains("\"method\":\"gci-phd\""),
+        "gci-phd is not run at instants"
+    );
+    let o = labelfuse(&[
+        "track",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--measurements",
+        csv_of(dir.path()).to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["async.toml", "own clocks", "to track it"]);
+    let csv = dir.path().join("rec.csv");
+    let o = labelfuse(&[
+        "export",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["async.toml", "own clocks", "`export` cannot write it yet"]);
+    let net = dir.path().join("net.toml");
+    std::fs::write(
+        &net,
+        format!(
+            "name = \"a\"\nscenario = {:?}\n[[sensors]]\nid = 1\n[[fusion]]\nid = \"c\"\nsensors = [1]\n",
+            scenario.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
+    assert_refused(&o, &["scenario:", "own clocks", "a network does not yet"]);
+}

@@ -32,6 +32,12 @@ pub fn run(args: Args) -> Result<()> {
 
 fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: Option<&str>, out: &Path) -> Result<()> {
     let scenario = load(config, None, lag)?;
+    if !scenario.synchronous() {
+        anyhow::bail!(
+            "{}: its sensors keep their own clocks, but a recording is read with one scan numbering for every sensor              (its `time` column gives each scan's time): remove the sensors' period, offset and jitter_std and              fusion.period to track it",
+            config.display()
+        );
+    }
     let methods = parse_methods(methods, &scenario)?;
     let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
     let data = recording::read_run_for(std::io::BufReader::new(file), measurements, &|id| {

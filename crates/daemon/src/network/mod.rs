@@ -119,6 +119,15 @@ impl Network {
         let scenario = load_scenario(&scenario_path)?;
         let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
         let mut problems = config.check(&ids);
+        if !scenario.synchronous() {
+            problems.push(Problem {
+                path: "scenario".into(),
+                message: format!(
+                    "{}: its sensors keep their own clocks (a sensor's period, offset or jitter_std, or fusion.period),                      which `simulate` runs but a network does not yet: its nodes would run every sensor on the scenario's period",
+                    scenario_path.display()
+                ),
+            });
+        }
         let mut net = Self {
             config,
             file: file.to_path_buf(),

@@ -619,6 +619,7 @@ impl ScenarioConfig {
         let period = s.period.unwrap_or(self.motion.period);
         if let Some(v) = s.period {
             c.positive(&format!("{p}.period"), v);
+            self.check_scans_of(c, &format!("{p}.period"), v);
             if v > ceilings::PERIOD_S {
                 c.fail(
                     format!("{p}.period"),
@@ -640,6 +641,22 @@ impl ScenarioConfig {
             c.fail(
                 format!("{p}.jitter_std"),
                 format!("expected 0 to {} s (a quarter of its period), found {v}", period / 4.0),
+            );
+        }
+    }
+
+    /// A clock of period `period` has at most `ceilings::SCANS` scans over
+    /// the run's `scans · motion.period` seconds.
+    fn check_scans_of(&self, c: &mut Checker, key: &str, period: f64) {
+        let horizon = f64::from(self.scans) * self.motion.period;
+        if period > 0.0 && horizon / period > ceilings::SCANS as f64 {
+            c.fail(
+                key,
+                format!(
+                    "expected at most {} scans over the run's {horizon} s, found a period of {period} s ({:.0} scans)",
+                    ceilings::SCANS,
+                    horizon / period
+                ),
             );
         }
     }
@@ -698,6 +715,9 @@ impl ScenarioConfig {
         c.positive("fusion.match_threshold", f.match_threshold);
         c.positive("fusion.spatial_gate", f.spatial_gate);
         c.count("fusion.gmb_hypotheses", f.gmb_hypotheses, 1, ceilings::HYPOTHESES);
+        if let Some(v) = f.period {
+            self.check_scans_of(c, "fusion.period", v);
+        }
         for (key, v) in [("fusion.period", f.period), ("fusion.max_age", f.max_age)] {
             if let Some(v) = v {
                 c.positive(key, v);

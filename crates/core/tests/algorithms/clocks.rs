@@ -188,6 +188,17 @@ fn clock_keys_out_of_range_are_refused_by_name() {
         "max_age = 1e9\nperiod = 1.0                 # s between",
         "fusion.max_age: expected at most 3600",
     );
+    // A period so short that the run would hold more than 10⁶ scans.
+    refused(
+        "period = 0.8\n",
+        "period = 1e-9\n",
+        "sensors[1].period: expected at most 1000000 scans",
+    );
+    refused(
+        "period = 1.0                 # s between",
+        "period = 1e-5                 # s between",
+        "fusion.period: expected at most 1000000 scans",
+    );
     let scenario = parse_scenario(&base, Path::new("async.toml")).unwrap();
     assert!(!scenario.synchronous());
     let s2 = parse_scenario(&bundled("config/scenarios/scenario2-pbp.toml"), Path::new("s.toml")).unwrap();

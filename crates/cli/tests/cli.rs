@@ -717,7 +717,7 @@ fn csv_of(dir: &Path) -> PathBuf {
 /// cannot run it yet says so by name rather than running every sensor on
 /// the scenario's period.
 #[test]
-fn own_clocks_run_in_simulate_and_are_refused_where_they_cannot_run_yet() {
+fn own_clocks_run_in_simulate_and_paced_networks_and_are_refused_where_they_cannot_run_yet() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = bundled("async.toml");
     let out = dir.path().join("out");
@@ -753,15 +753,27 @@ fn own_clocks_run_in_simulate_and_are_refused_where_they_cannot_run_yet() {
         csv.to_str().unwrap(),
     ]);
     assert_refused(&o, &["async.toml", "own clocks", "`export` cannot write it yet"]);
+    // A network of it: paced, its sensors simulated.
     let net = dir.path().join("net.toml");
-    std::fs::write(
-        &net,
+    let network = |head: &str, sensor: &str| {
         format!(
-            "name = \"a\"\nscenario = {:?}\n[[sensors]]\nid = 1\n[[fusion]]\nid = \"c\"\nsensors = [1]\n",
+            "name = \"a\"\nscenario = {:?}\n{head}\n[[sensors]]\nid = 1\n{sensor}\n[[fusion]]\nid = \"c\"\nsensors = [1]\n",
             scenario.to_str().unwrap()
-        ),
-    )
-    .unwrap();
+        )
+    };
+    std::fs::write(&net, network("scan_period_ms = 100", "")).unwrap();
     let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
-    assert_refused(&o, &["scenario:", "own clocks", "a network does not yet"]);
+    assert!(o.status.success(), "{}", text(&o));
+    std::fs::write(&net, network("scan_period_ms = 0", "measurements = \"rec.csv\"")).unwrap();
+    let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
+    assert_refused(
+        &o,
+        &[
+            "scan_period_ms:",
+            "must be paced",
+            "sensors[0]:",
+            "must be simulated",
+            "own clocks",
+        ],
+    );
 }

@@ -249,6 +249,48 @@ fn launch_matches_the_in_process_evaluation() {
     assert_eq!(net.shm_files(), Vec::<String>::new(), "left in /dev/shm");
 }
 
+/// The bundled network of sensors on their own clocks (periods 0.5, 0.8
+/// and 1.3 s, offsets and 20 ms jitter; fusion every 1 s), paced at 40 ms
+/// a second: each sensor node scans by its own clock and the fusion node
+/// fuses at the instants on the network's clock, exactly as the in-process
+/// run at instants does (the same labels, states to 1e-9). Instant 0
+/// precedes sensors 2's and 3's first scans: it is fused from sensor 1
+/// alone, or from nothing if its jittered first scan came after 0 s.
+#[test]
+fn a_network_on_its_own_clocks_matches_the_in_process_fusion_at_instants() {
+    let _serial = real_time();
+    let net = TestNet::new("async", 40, 100);
+    let bundled = labelfuse_testkit::bundled("config/networks/async.toml");
+    let scenario = labelfuse_testkit::bundled("config/scenarios/async.toml");
+    let text = std::fs::read_to_string(&bundled)
+        .unwrap()
+        .replace(
+            "\"../scenarios/async.toml\"",
+            &format!("{:?}", scenario.display().to_string()),
+        )
+        .replace("scan_period_ms = 100", "scan_period_ms = 40")
+        .replace("deadline_ms = 200", "deadline_ms = 100")
+        .replace("domain = \"labelfuse_\"", &format!("domain = \"{}\"", net.domain))
+        .replace("restart = \"on-failure\"", "restart = \"never\"");
+    assert!(
+        text.contains(&net.domain) && text.contains("scan_period_ms = 40"),
+        "{text}"
+    );
+    std::fs::write(&net.file, text).unwrap();
+    let network = Network::load(&net.file).unwrap();
+    assert!(!network.scenario.synchronous());
+    let out = net.path("out");
+    let (ok, text) = run_launch(&net, &out);
+    assert!(ok, "{text}");
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(lines.len(), 65, "one line per fusion instant: {text}");
+    for (i, l) in lines.iter().enumerate() {
+        assert_eq!(l["time"].as_f64(), Some(i as f64), "instant {i}'s time");
+    }
+    assert!(lines[2..].iter().all(|l| contributors(l).len() == 3), "{text}");
+    assert_same_as_in_process(&lines, &in_process(&net));
+}
+
 /// The bundled radars network (four range–bearing radars, each over its
 /// own sector), unpaced: `launch` gives exactly the in-process consensus,
 /// each track fused over the radars whose field of view covers it, every

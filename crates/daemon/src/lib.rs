@@ -7,6 +7,7 @@
 //! | [`network`] | network files, their checks, and placement over hosts |
 //! | [`node`] | what every node shares: errors, claims, statistics publishing |
 //! | [`scheduler`] | the fusion node's pure scan scheduler (the clock passed in) |
+//! | [`instants`] | its pure scheduler at fusion instants, for sensors on their own clocks |
 //! | [`sensor_node`], [`producer`] | a sensor node and what feeds it measurements |
 //! | [`fusion_node`] | the fusion node: the pure fold, its sinks, its ports and its loop |
 //! | [`supervisor`], [`listen`], [`status`], [`stats`] | the operator's side: `launch`, `listen`, `status` |
@@ -18,6 +19,7 @@
 //! modules read the clock: pacing and deadlines are wall-clock matters.
 
 pub mod fusion_node;
+pub mod instants;
 pub mod listen;
 pub mod network;
 pub mod node;

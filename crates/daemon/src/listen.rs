@@ -44,9 +44,19 @@ impl<'n> Scorer<'n> {
 
     /// The number of true targets at the line's scan and the OSPA of its
     /// tracks against them, when the truth is known.
+    /// With sensors on their own clocks a line is a fusion instant, scored
+    /// against the truth at its time.
     pub fn score(&self, line: &ConsensusLine) -> Option<(usize, f64)> {
-        let present = self.truth.as_ref()?.scans.get(line.scan as usize)?;
-        let m = &self.net.scenario.metrics;
+        let sc = &self.net.scenario;
+        let at_instant;
+        let present = if sc.synchronous() {
+            self.truth.as_ref()?.scans.get(line.scan as usize)?
+        } else {
+            self.truth.as_ref()?;
+            at_instant = labelfuse::eval::truth_at(&sc.targets, line.time, sc.motion.period);
+            &at_instant
+        };
+        let m = &sc.metrics;
         let positions: Vec<Position> = line.tracks.iter().map(|t| Position::new(t.x[0], t.x[1])).collect();
         let tk: Vec<Position> = present.iter().map(|p| Position::new(p.state[0], p.state[1])).collect();
         Some((tk.len(), metrics::ospa(&positions, &tk, m.ospa_order, m.ospa_cutoff)))
@@ -133,7 +143,12 @@ pub fn consensus_table(scorer: &Scorer, path: &Path) -> Result<String, LogError>
         );
     }
     if n > 0 {
-        let _ = writeln!(out, "  mean OSPA over {n} scans: {:.3} m", total / n as f64);
+        let what = if scorer.net.scenario.synchronous() {
+            "scans"
+        } else {
+            "fusion instants"
+        };
+        let _ = writeln!(out, "  mean OSPA over {n} {what}: {:.3} m", total / n as f64);
     }
     Ok(out)
 }

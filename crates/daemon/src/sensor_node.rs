@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use tracing::{debug, info, warn};
 
+use labelfuse::eval::sim::simulate_sensor_on_its_clock;
 use labelfuse::eval::{generate_truth, simulate_sensor_run};
 use labelfuse::filter::{Filter, FilterError, LmbFilter};
 use labelfuse::types::{Measurement, ScanReports};
@@ -42,7 +43,7 @@ pub struct SensorOptions {
 /// launch's scan-0 time; pure, the clock passed in. Scans fed by a
 /// producer, and every scan of an unpaced network, are never waited for
 /// nor late.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pacing {
     /// Scan 0's time (ms since the Unix epoch).
     pub epoch_ms: u64,
@@ -51,13 +52,52 @@ pub struct Pacing {
     /// Whether the scans are the node's own (simulated or recorded), due on
     /// the network's clock, rather than fed by a producer that sets the pace.
     pub scheduled: bool,
+    /// A sensor on its own clock, in wall ms: its scan k is due
+    /// `offset + k · period` after the epoch (None: `k · period_ms`).
+    pub own: Option<OwnClock>,
+}
+
+/// A sensor's clock (`models::Clock`) on the network's wall clock: its
+/// offset and period in ms, `scan_period_ms / motion.period` ms a second.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OwnClock {
+    pub offset_ms: f64,
+    pub period_ms: f64,
+}
+
+impl OwnClock {
+    /// Sensor `id`'s clock on a network paced at `scan_period_ms`, when the
+    /// scenario keeps its sensors on their own clocks.
+    pub fn of(net: &Network, id: u32) -> Option<Self> {
+        let scenario = &net.scenario;
+        let clock = scenario.sensor(id).filter(|_| !scenario.synchronous())?.clock;
+        let per_second = net.config.scan_period_ms as f64 / scenario.motion.period;
+        Some(Self {
+            offset_ms: clock.offset * per_second,
+            period_ms: clock.period * per_second,
+        })
+    }
 }
 
 impl Pacing {
-    /// Scan `k`'s due time (ms since the Unix epoch).
+    /// Scan `k`'s due time (ms since the Unix epoch). A jittered scan is
+    /// due at its clock's nominal time: the jitter is in its time stamp.
     pub fn due_ms(&self, k: u32) -> u64 {
-        self.epoch_ms
-            .saturating_add(u64::from(k).saturating_mul(self.period_ms))
+        match self.own {
+            Some(c) => {
+                let after = (c.offset_ms + f64::from(k) * c.period_ms).round();
+                // In range: a run has at most 10⁶ scans of at most an hour.
+                self.epoch_ms.saturating_add(after as u64)
+            }
+            None => self
+                .epoch_ms
+                .saturating_add(u64::from(k).saturating_mul(self.period_ms)),
+        }
+    }
+
+    /// The wall time between two of the node's scans (ms).
+    fn own_period_ms(&self) -> u64 {
+        self.own.map_or(self.period_ms, |c| c.period_ms.round() as u64)
     }
 
     /// How long to wait at `now_ms` before stepping scan `k` (zero: now).
@@ -72,7 +112,7 @@ impl Pacing {
     /// a restarted sensor catching up steps it (its filter needs it) but
     /// does not send it.
     pub fn overdue(&self, k: u32, now_ms: u64) -> bool {
-        self.scheduled && self.period_ms > 0 && now_ms > self.due_ms(k).saturating_add(2 * self.period_ms)
+        self.scheduled && self.period_ms > 0 && now_ms > self.due_ms(k).saturating_add(2 * self.own_period_ms())
     }
 }
 
@@ -141,6 +181,13 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<SensorData, NodeError> {
                 .map(|(_, reports)| SensorData { reports, times })
                 .ok_or(NodeError::NoRows { file: path, sensor: id })
         }
+        None if !scenario.synchronous() => {
+            let (reports, times) = simulate_sensor_on_its_clock(scenario, sensor, net.config.run);
+            Ok(SensorData {
+                reports,
+                times: Some(times),
+            })
+        }
         None => {
             let truth = generate_truth(&scenario.targets, scenario.scans.max(net.scans()), &scenario.motion);
             Ok(SensorData {
@@ -148,6 +195,19 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<SensorData, NodeError> {
                 times: None,
             })
         }
+    }
+}
+
+/// How many of a sensor's scans fall in the first `requested` scans of the
+/// run: on its own clock, those before `requested · Δ`.
+fn scans_within(net: &Network, requested: u32, data: &SensorData) -> u32 {
+    let n = data.reports.len() as u32;
+    match &data.times {
+        Some(times) if !net.scenario.synchronous() => {
+            let end = f64::from(requested) * net.scenario.motion.period;
+            times.iter().take_while(|&&t| t < end).count() as u32
+        }
+        _ => requested.min(n),
     }
 }
 
@@ -164,6 +224,7 @@ pub fn run_sensor(net: &Network, id: u32, mut opts: SensorOptions) -> Result<Sen
         epoch_ms: opts.epoch_ms.unwrap_or_else(unix_ms_now),
         period_ms: net.config.scan_period_ms,
         scheduled: matches!(node.scans_from, Scans::Scheduled(_)),
+        own: OwnClock::of(net, id),
     };
     // Unpaced, a sensor would outrun its fusion nodes' scan windows
     // (`NetworkConfig::follows_progress`, for a sensor of `[[sensors]]`).
@@ -220,9 +281,7 @@ impl<'a> SensorNode<'a> {
             id: id.to_string(),
             file: net.file.clone(),
         })?;
-        let scans = reports
-            .as_ref()
-            .map_or(requested, |r| requested.min(r.reports.len() as u32));
+        let scans = reports.as_ref().map_or(requested, |r| scans_within(net, requested, r));
         crate::node::warn_if_unauthenticated(net);
         let claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
         let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;

@@ -171,8 +171,13 @@ fn print_launch(
         let fused = lines.iter().filter(|l| !l.gap).count();
         let partial = lines.iter().filter(|l| !l.gap && l.contributors.len() < inputs).count();
         let gaps: Vec<u32> = lines.iter().filter(|l| l.gap).map(|l| l.scan).collect();
+        let what = if net.scenario.synchronous() {
+            "scans"
+        } else {
+            "fusion instants"
+        };
         println!(
-            "fusion/{}: {fused} scans fused, {partial} without every input, gaps: {} \
+            "fusion/{}: {fused} {what} fused, {partial} without every input, gaps: {} \
              (its own line above counts the messages it refused, by reason)",
             f.id,
             if gaps.is_empty() {

@@ -9,7 +9,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::filter::{Filter, LmbFilter};
+use crate::filter::{Filter, LmbFilter, predict_tracks};
 use crate::fusion::{ConsensusLabels, SensorPosterior, gci_gmb, gci_lmb, gci_lsm};
 use crate::types::{RunData, Source, Track};
 
@@ -119,7 +119,7 @@ pub fn run_methods_at_instants(
                 }
             }
             Event::Instant(i) => {
-                let latest = latest_posteriors(scenario, &ids, &filters, &weights, t);
+                let (latest, aged) = latest_posteriors(scenario, &ids, &filters, &weights, t);
                 let inputs: Vec<SensorPosterior> = latest
                     .iter()
                     .map(|(source, weight, tracks)| {
@@ -132,12 +132,16 @@ pub fn run_methods_at_instants(
                         scan: i as u32,
                         cause,
                     })?;
-                    f.labels.assign(i as u32, &mut fused);
+                    // An instant no input could serve says nothing of the
+                    // tracks: the labels carry over it (as in a fusion node).
+                    if !inputs.is_empty() {
+                        f.labels.assign(i as u32, &mut fused);
+                    }
                     let tracks: Vec<Track> = fused.into_iter().map(|f| f.track).collect();
                     out.methods.entry(f.method).or_default().push(rule.estimates(&tracks));
                     out.times.entry(f.method).or_default().push(t);
                 }
-                out.left_out += (weights.len() - latest.len()) as u64;
+                out.left_out += aged as u64;
             }
         }
     }
@@ -186,24 +190,63 @@ fn fusion_methods(methods: &[Method]) -> Vec<AtInstants> {
 }
 
 /// `(source, weight, posterior at t)` of every weighted sensor that has
-/// scanned and whose last scan is at most `fusion.max_age` before `t`.
+/// scanned and whose last scan is at most `fusion.max_age` before `t`
+/// ([`at_instant`]), and how many were left out for their age.
 fn latest_posteriors(
     scenario: &Scenario,
     ids: &[u32],
     filters: &[LmbFilter],
     weights: &[(u32, f64)],
     t: f64,
-) -> Vec<(Source, f64, Vec<Track>)> {
+) -> (Vec<(Source, f64, Vec<Track>)>, usize) {
     let by_id: BTreeMap<u32, &LmbFilter> = ids.iter().copied().zip(filters).collect();
-    weights
+    let latest = weights
         .iter()
-        .filter_map(|&(id, w)| {
+        .filter_map(|&(id, weight)| {
             let f = by_id.get(&id)?;
-            let age = t - f.time()?;
-            if scenario.fusion.max_age.is_some_and(|max| age > max) {
-                return None;
-            }
-            Some((Source::Sensor(id), w, f.posterior_at(t)))
+            Some(Latest {
+                key: Source::Sensor(id),
+                weight,
+                time: f.time()?,
+                tracks: f.posterior(),
+            })
         })
-        .collect()
+        .collect();
+    at_instant(scenario, t, latest)
+}
+
+/// One input's latest posterior when a fusion instant is due.
+#[derive(Clone, Debug)]
+pub struct Latest<'a, K> {
+    /// Whatever the caller tells its inputs by.
+    pub key: K,
+    pub weight: f64,
+    /// The posterior's time τ ≤ t (s).
+    pub time: f64,
+    pub tracks: &'a [Track],
+}
+
+/// The inputs of the fusion at instant `t` (docs/math.md section 18): each
+/// input's latest posterior predicted from τ to `t` with the scenario's
+/// motion model ([`predict_tracks`]), left out when `t − τ` exceeds
+/// `fusion.max_age`, the weights renormalised over those kept (in input
+/// order, as a fusion node does over the inputs that arrived). Returns
+/// `(key, weight, tracks at t)` and how many were left out. The in-process
+/// run at instants and the daemons' fusion at instants both go through it.
+pub fn at_instant<K>(scenario: &Scenario, t: f64, latest: Vec<Latest<'_, K>>) -> (Vec<(K, f64, Vec<Track>)>, usize) {
+    let offered = latest.len();
+    let kept: Vec<Latest<'_, K>> = latest
+        .into_iter()
+        .filter(|l| !scenario.fusion.max_age.is_some_and(|max| t - l.time > max))
+        .collect();
+    let left_out = offered - kept.len();
+    let total: f64 = kept.iter().map(|l| l.weight).sum();
+    let inputs = kept
+        .into_iter()
+        .map(|l| {
+            let tracks = predict_tracks(l.tracks, &scenario.motion, t - l.time);
+            (l.key, l.weight / total, tracks)
+        })
+        .collect();
+    (inputs, left_out)
 }

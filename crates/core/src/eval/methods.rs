@@ -168,8 +168,8 @@ pub struct RunOutput {
     /// its sensor's scans for a local method, the fusion instants for a
     /// fusion. Empty otherwise (estimate k is at scan k's time).
     pub times: BTreeMap<Method, Vec<f64>>,
-    /// Inputs left out of a fusion instant as older than `fusion.max_age`
-    /// (or not yet heard), summed over the instants.
+    /// Inputs left out of a fusion instant as older than `fusion.max_age`,
+    /// summed over the instants (one not yet heard is not counted).
     pub left_out: u64,
 }
 

@@ -180,9 +180,8 @@ pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
             .sensors
             .iter()
             .map(|s| {
-                let times = sensor_times(scenario, s, run);
-                let seen = truth_at_times(&scenario.targets, &times, scenario.motion.period);
-                ((s.id, simulate_sensor_run(scenario, s, &seen, run)), times)
+                let (reports, times) = simulate_sensor_on_its_clock(scenario, s, run);
+                ((s.id, reports), times)
             })
             .unzip();
         return RunData {
@@ -213,6 +212,15 @@ pub fn simulate_run(scenario: &Scenario, run: u64) -> RunData {
 pub fn sensor_times(scenario: &Scenario, sensor: &Sensor, run: u64) -> Vec<f64> {
     let mut rng = stream(scenario.seed, run, sensor.id as u64, StreamPurpose::Clock);
     sensor.clock.times(scenario.horizon(), &mut rng)
+}
+
+/// One sensor's reports in run `run` at its own scan times
+/// ([`sensor_times`]), seeing the targets where they are then, and those
+/// times: what [`simulate_run`] gives it, for a sensor node to run alone.
+pub fn simulate_sensor_on_its_clock(scenario: &Scenario, sensor: &Sensor, run: u64) -> (Vec<ScanReports>, Vec<f64>) {
+    let times = sensor_times(scenario, sensor, run);
+    let seen = truth_at_times(&scenario.targets, &times, scenario.motion.period);
+    (simulate_sensor_run(scenario, sensor, &seen, run), times)
 }
 
 /// One sensor's reports in run `run`, from its own random stream.

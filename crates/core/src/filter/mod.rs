@@ -9,7 +9,7 @@ pub mod lag;
 pub mod lmb;
 pub mod phd;
 
-pub use lmb::{LmbFilter, LmbParams};
+pub use lmb::{LmbFilter, LmbParams, predict_tracks};
 pub use phd::{PhdFilter, PhdParams};
 
 use crate::models::{MotionModel, Transition};

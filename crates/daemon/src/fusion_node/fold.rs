@@ -2,9 +2,14 @@
 //! (Algorithm 1, [`fuse_ready`]), or from what was folded in while the scan
 //! came in ([`Prefold`]), with its persistent consensus labels. No I/O.
 
+use std::sync::Arc;
+
+use labelfuse::eval::Scenario;
+use labelfuse::eval::instants::{Latest, at_instant};
 use labelfuse::fusion::{ConsensusLabels, Fold, FusionError, FusionParams, SensorPosterior, gci_lsm};
 use labelfuse::types::FusedTrack;
 
+use crate::instants::ReadyInstant;
 use crate::node::NodeError;
 use crate::scheduler::{ReadyScan, Scheduler};
 
@@ -30,6 +35,58 @@ pub fn fuse_ready(
         cause,
     })?;
     Ok(labelled(ready, tracks, inputs, labels))
+}
+
+/// Fuses a ready fusion instant with GCI-LSM (docs/math.md section 18):
+/// each input's latest posterior predicted to the instant, those older than
+/// `fusion.max_age` left out, the weights renormalised over the rest
+/// ([`at_instant`], as the in-process run at instants does); the consensus
+/// labels as for a scan, with the instant's index for a scan. Returns the
+/// consensus and how many inputs were left out for their age.
+pub fn fuse_instant(
+    ready: &ReadyInstant<Arc<Arrival>>,
+    inputs: &[FusionInput],
+    scenario: &Scenario,
+    labels: &mut ConsensusLabels,
+) -> Result<(Consensus, usize), NodeError> {
+    let latest = ready
+        .latest
+        .iter()
+        .map(|(i, tau, a)| Latest {
+            key: *i,
+            weight: inputs[*i].weight,
+            time: *tau,
+            tracks: &a.tracks,
+        })
+        .collect();
+    let (kept, aged) = at_instant(scenario, ready.time, latest);
+    let posteriors: Vec<SensorPosterior> = kept
+        .iter()
+        .map(|(i, w, tracks)| SensorPosterior::new(inputs[*i].source, *w, tracks).seeing(inputs[*i].coverage))
+        .collect();
+    let mut tracks = gci_lsm(&posteriors, &scenario.fusion).map_err(|cause| NodeError::Fusion {
+        scan: ready.index,
+        cause,
+    })?;
+    if !kept.is_empty() {
+        labels.assign(ready.index, &mut tracks);
+    }
+    let sent = |i: usize| {
+        ready
+            .latest
+            .iter()
+            .find(|(j, _, _)| *j == i)
+            .map_or(0, |(_, _, a)| a.sent_ns)
+    };
+    let consensus = Consensus {
+        scan: ready.index,
+        tracks,
+        contributors: kept.iter().map(|(i, _, _)| inputs[*i].name.clone()).collect(),
+        complete: ready.complete,
+        last_sent_ns: kept.iter().map(|(i, _, _)| sent(*i)).max().unwrap_or(0),
+        time: Some(ready.time),
+    };
+    Ok((consensus, aged))
 }
 
 /// An arrival as the fusion's input: its weight out of `total`.

@@ -5,13 +5,14 @@
 //! consensus, and the sinks (`sinks.rs`: [`JsonlWriter`],
 //! [`LaggedConsensus`]) report it.
 
+mod at_instants;
 mod fold;
 mod inputs;
 mod ports;
 mod report;
 mod sinks;
 
-pub use fold::{Prefold, fuse_prefolded, fuse_ready};
+pub use fold::{Prefold, fuse_instant, fuse_prefolded, fuse_ready};
 pub use inputs::{Arrival, Consensus, FusionInput, fusion_inputs};
 pub use report::{FusionOptions, FusionReport};
 pub use sinks::{ConsensusObserver, JsonlWriter, LaggedConsensus};
@@ -108,7 +109,17 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
     if opts.resume {
         info!(node = id, scan = start.scan, gaps = ?start.gaps, "resuming");
     }
-    let report = fusion_loop(net, id, scans, start, &inputs, &ports, &mut observers)?;
+    let report = if net.scenario.synchronous() {
+        fusion_loop(net, id, scans, start, &inputs, &ports, &mut observers)?
+    } else {
+        // Sensors on their own clocks: fusion instants on the network's
+        // clock (scan 0's time, this node's start when not given).
+        let epoch = start.epoch_ms.unwrap_or_else(unix_ms_now);
+        for scan in start.gaps.clone() {
+            observers.iter_mut().try_for_each(|o| o.on_gap(scan))?;
+        }
+        at_instants::instants_loop(net, id, (scans, start.scan, epoch), &inputs, &ports, &mut observers)?
+    };
     for o in &mut observers {
         o.finish()?;
     }

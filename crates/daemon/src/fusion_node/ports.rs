@@ -2,10 +2,12 @@
 //! input, the consensus outlet and the statistics, and the checks every
 //! received message passes before the scheduler sees it.
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use tracing::{debug, info, warn};
 
+use crate::instants::{InstantScheduler, Taken};
 use crate::network::Network;
 use crate::node::{NodeError, StatsPublisher};
 use crate::scheduler::{Accepted, Scheduler};
@@ -14,6 +16,38 @@ use crate::wire::{self, SenderKind};
 
 use super::inputs::{Arrival, Consensus, FusionInput};
 use super::report::FusionReport;
+
+/// What keeps a fusion node's arrivals until they are fused: the scan
+/// scheduler, or the one at fusion instants.
+pub(super) trait Store {
+    /// Takes what `input` sent for `scan`, received at `now`.
+    fn store(&mut self, input: usize, scan: u32, arrival: Arrival, now: Duration) -> Accepted;
+    /// The next scan or instant to fuse (for the logs).
+    fn next(&self) -> u32;
+}
+
+impl Store for Scheduler<Arrival> {
+    fn store(&mut self, input: usize, scan: u32, arrival: Arrival, now: Duration) -> Accepted {
+        self.accept(input, scan, arrival, now)
+    }
+    fn next(&self) -> u32 {
+        self.next_scan()
+    }
+}
+
+/// At instants an input is told by its posteriors' times, not their scans.
+impl Store for InstantScheduler<Arc<Arrival>> {
+    fn store(&mut self, input: usize, _scan: u32, arrival: Arrival, _now: Duration) -> Accepted {
+        match self.accept(input, arrival.scan_time, Arc::new(arrival)) {
+            Taken::Stored => Accepted::Stored,
+            Taken::NotForward => Accepted::NotForward,
+            Taken::OutOfWindow => Accepted::OutOfWindow,
+        }
+    }
+    fn next(&self) -> u32 {
+        self.next_instant().map_or(u32::MAX, |(i, _)| i)
+    }
+}
 
 /// Removes what dead peers left behind, logging how many.
 pub(super) fn clean_up(node: &IpcNode, id: &str) {
@@ -84,7 +118,7 @@ impl Ports {
         &self,
         net: &Network,
         inputs: &[FusionInput],
-        scheduler: &mut Scheduler<Arrival>,
+        scheduler: &mut impl Store,
         now: Duration,
         sequences: &mut [Option<(u64, u64)>],
         report: &mut FusionReport,
@@ -147,7 +181,7 @@ impl Ports {
                     sent_ns: header.sent_ns,
                     scan_time: header.scan_time,
                 };
-                match scheduler.accept(idx, header.scan, arrival, now) {
+                match scheduler.store(idx, header.scan, arrival, now) {
                     Accepted::Stored => {}
                     Accepted::Late => {
                         report.late += 1;
@@ -162,7 +196,7 @@ impl Ports {
                     Accepted::OutOfWindow => {
                         report.out_of_window += 1;
                         if crate::process::worth_logging(report.out_of_window) {
-                            warn!(input = %input.name, scan = header.scan, next = scheduler.next_scan(), total = report.out_of_window, "message for a scan outside the window rejected");
+                            warn!(input = %input.name, scan = header.scan, next = scheduler.next(), total = report.out_of_window, "message for a scan outside the window rejected");
                         }
                     }
                 }

@@ -55,6 +55,9 @@ pub struct FusionReport {
     pub scans_done: u32,
     /// Contributors of the last consensus.
     pub contributors: u32,
+    /// At fusion instants: inputs left out as older than `fusion.max_age`,
+    /// summed over the instants.
+    pub too_old: u32,
     pub ending: Option<Ending>,
 }
 

@@ -120,13 +120,7 @@ impl Network {
         let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
         let mut problems = config.check(&ids);
         if !scenario.synchronous() {
-            problems.push(Problem {
-                path: "scenario".into(),
-                message: format!(
-                    "{}: its sensors keep their own clocks (a sensor's period, offset or jitter_std, or fusion.period),                      which `simulate` runs but a network does not yet: its nodes would run every sensor on the scenario's period",
-                    scenario_path.display()
-                ),
-            });
+            problems.extend(own_clock_problems(&config, &scenario, &scenario_path));
         }
         let mut net = Self {
             config,
@@ -339,4 +333,39 @@ impl Network {
             }
         }
     }
+}
+
+/// What a network of sensors on their own clocks cannot have yet (docs/math.md
+/// section 18, docs/daemons.md): its nodes pace each sensor by its own clock
+/// on the network's, so the network must be paced; its sensors are
+/// simulated (a recording or a producer would bring its own times, which a
+/// node does not yet read per sensor); and the fusion runs at instants with
+/// neither a lag nor feedback.
+fn own_clock_problems(config: &NetworkConfig, scenario: &Scenario, path: &Path) -> Vec<Problem> {
+    let why = format!("{} keeps its sensors on their own clocks", path.display());
+    let mut problems = Vec::new();
+    if config.scan_period_ms == 0 {
+        problems.push(Problem {
+            path: "scan_period_ms".into(),
+            message: format!("{why}: the network must be paced (scan_period_ms > 0, the wall time of motion.period)"),
+        });
+    }
+    for (i, s) in config.sensors.iter().enumerate() {
+        if s.measurements.is_some() || s.source != MeasurementSource::Scenario {
+            problems.push(Problem {
+                path: format!("sensors[{i}]"),
+                message: format!(
+                    "{why}: sensor {} must be simulated (no measurements file, source = \"scenario\")",
+                    s.id
+                ),
+            });
+        }
+    }
+    if scenario.estimate.lag > 0 {
+        problems.push(Problem {
+            path: "scenario".into(),
+            message: format!("{why}: estimate.lag is not run at fusion instants yet"),
+        });
+    }
+    problems
 }

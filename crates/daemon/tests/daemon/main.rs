@@ -6,6 +6,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod fuzz;
+mod instants;
 mod network;
 mod pacing;
 mod scheduler;

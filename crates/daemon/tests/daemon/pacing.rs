@@ -4,12 +4,13 @@
 
 use std::time::Duration;
 
-use labelfuse_daemon::sensor_node::Pacing;
+use labelfuse_daemon::sensor_node::{OwnClock, Pacing};
 
 const PACED: Pacing = Pacing {
     epoch_ms: 10_000,
     period_ms: 100,
     scheduled: true,
+    own: None,
 };
 
 #[test]
@@ -57,7 +58,28 @@ fn far_scans_saturate_instead_of_overflowing() {
         epoch_ms: u64::MAX - 10,
         period_ms: u64::MAX / 2,
         scheduled: true,
+        own: None,
     };
     assert_eq!(p.due_ms(u32::MAX), u64::MAX);
     assert!(!p.overdue(u32::MAX, u64::MAX));
+}
+
+/// A sensor on its own clock (period 0.8 s, offset 0.2 s on a network of
+/// 100 ms per 1 s): scan k is due 20 + 80 k ms after the epoch, and overdue
+/// two of its own periods later.
+#[test]
+fn a_sensor_on_its_own_clock_is_paced_by_it() {
+    let p = Pacing {
+        own: Some(OwnClock {
+            offset_ms: 20.0,
+            period_ms: 80.0,
+        }),
+        ..PACED
+    };
+    for k in [0u32, 1, 7, 100] {
+        assert_eq!(p.due_ms(k), 10_000 + 20 + 80 * u64::from(k));
+    }
+    assert_eq!(p.wait(3, 10_000), Duration::from_millis(260));
+    assert!(!p.overdue(3, 10_260 + 160));
+    assert!(p.overdue(3, 10_260 + 161));
 }

@@ -75,6 +75,25 @@ impl LmbParams {
     }
 }
 
+/// Tracks predicted `dt` seconds ahead with no births (docs/math.md
+/// section 18): each survives with `P_S^(Δt/Δ)` and every component is
+/// predicted with F(Δt), Q(Δt). For `dt ≤ 0` the tracks themselves: a
+/// posterior at the time asked for is not predicted.
+pub fn predict_tracks(tracks: &[Track], motion: &MotionModel, dt: f64) -> Vec<Track> {
+    if dt.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+        return tracks.to_vec();
+    }
+    let motion = motion.over(dt);
+    tracks
+        .iter()
+        .map(|t| Track {
+            label: t.label,
+            existence: motion.survival * t.existence,
+            density: motion.predict_mixture(&t.density),
+        })
+        .collect()
+}
+
 /// One sensor's LMB filter.
 #[derive(Clone, Debug)]
 pub struct LmbFilter {
@@ -119,18 +138,10 @@ impl LmbFilter {
     /// scans). At the last scan's own time it is the posterior itself
     /// (docs/math.md section 18).
     pub fn posterior_at(&self, time: f64) -> Vec<Track> {
-        let Some(last) = self.time.filter(|&last| time > last) else {
-            return self.posterior.clone();
-        };
-        let motion = self.motion.over(time - last);
-        self.posterior
-            .iter()
-            .map(|t| Track {
-                label: t.label,
-                existence: motion.survival * t.existence,
-                density: motion.predict_mixture(&t.density),
-            })
-            .collect()
+        match self.time {
+            Some(last) => predict_tracks(&self.posterior, &self.motion, time - last),
+            None => self.posterior.clone(),
+        }
     }
 
     /// Prediction to scan `scan` over the interval `motion` since the last

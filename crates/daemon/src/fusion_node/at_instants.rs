@@ -1,0 +1,112 @@
+//! The loop of a fusion node whose sensors keep their own clocks: the pure
+//! [`InstantScheduler`] decides when each fusion instant is due on the
+//! network's clock, the fold fuses it ([`fuse_instant`]), and the ports and
+//! sinks publish and report it as they do a scan, its index for a scan
+//! number and its time for the scan's.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use tracing::info;
+
+use labelfuse::eval::instants::fusion_instants;
+use labelfuse::fusion::ConsensusLabels;
+
+use crate::instants::InstantScheduler;
+use crate::network::Network;
+use crate::node::{Ending, NodeError};
+use crate::transport::{self as ipc, Inlet, Waiter};
+
+use super::fold::fuse_instant;
+use super::inputs::{Arrival, FusionInput};
+use super::ports::{Ports, clean_up};
+use super::report::FusionReport;
+use super::sinks::ConsensusObserver;
+
+/// Waits for no message longer than this.
+const IDLE: Duration = Duration::from_millis(200);
+
+/// The wall time since scan 0 (`epoch_ms`): the clock the sensors pace by,
+/// so that an instant's deadline is where its scans are.
+fn since(epoch_ms: u64) -> Duration {
+    Duration::from_nanos(ipc::unix_ns().saturating_sub(epoch_ms.saturating_mul(1_000_000)))
+}
+
+/// Fuses instants `first..` of the first `scans` reference scans' span,
+/// each at most `deadline_ms` after its own time on the network's clock.
+pub(super) fn instants_loop(
+    net: &Network,
+    id: &str,
+    (scans, first, epoch_ms): (u32, u32, u64),
+    inputs: &[FusionInput],
+    ports: &Ports,
+    observers: &mut [Box<dyn ConsensusObserver>],
+) -> Result<FusionReport, NodeError> {
+    let scenario = &net.scenario;
+    let end = f64::from(scans) * scenario.motion.period;
+    let instants: Vec<f64> = fusion_instants(scenario).into_iter().take_while(|&t| t < end).collect();
+    let per_second = Duration::from_secs_f64(net.config.scan_period_ms as f64 / 1000.0 / scenario.motion.period);
+    let deadline = Duration::from_millis(net.config.deadline_ms);
+    let window = net.config.scan_window as usize;
+    let mut scheduler: InstantScheduler<Arc<Arrival>> =
+        InstantScheduler::new(inputs.len(), instants, Duration::ZERO, per_second, deadline, window);
+    scheduler.skip_to(first);
+    let mut labels = ConsensusLabels::new();
+    let mut report = FusionReport::default();
+    let waiter = Waiter::new()?;
+    let inlets: Vec<&Inlet> = ports.inlets.iter().collect();
+    let _guards = waiter.attach(&inlets)?;
+    let mut sequences = vec![None; inputs.len()];
+    while !scheduler.finished() {
+        let timeout = scheduler.wait_time(since(epoch_ms)).min(IDLE);
+        if !timeout.is_zero() && !waiter.wait(timeout)? {
+            report.ending = Some(Ending::Interrupted);
+            ports.publish_stats(&report, true);
+            return Ok(report);
+        }
+        let peer_died = ports.receive(
+            net,
+            inputs,
+            &mut scheduler,
+            since(epoch_ms),
+            &mut sequences,
+            &mut report,
+        )?;
+        let mut missed = false;
+        while let Some(ready) = scheduler.due(since(epoch_ms)) {
+            let (c, aged) = fuse_instant(&ready, inputs, scenario, &mut labels)?;
+            report.too_old += aged as u32;
+            if c.contributors.is_empty() {
+                report.gaps += 1;
+            }
+            if !c.complete {
+                missed = true;
+                report.deadline_misses += 1;
+                info!(node = id, instant = c.scan, time = ready.time, contributors = ?c.contributors, "deadline passed, fused the latest of each input");
+            }
+            ports.publish(net, &c)?;
+            if c.complete {
+                report.latency.record(ipc::unix_ns().saturating_sub(c.last_sent_ns));
+            }
+            for o in observers.iter_mut() {
+                o.on_consensus(&c)?;
+            }
+            report.published += 1;
+            report.scans_done = c.scan + 1;
+            report.contributors = c.contributors.len() as u32;
+        }
+        ports.publish_stats(&report, false);
+        if peer_died || missed {
+            clean_up(&ports.node, id);
+        }
+    }
+    info!(
+        node = id,
+        published = report.published,
+        too_old = report.too_old,
+        "all fusion instants fused"
+    );
+    report.ending = Some(Ending::Completed);
+    ports.publish_stats(&report, true);
+    Ok(report)
+}

@@ -291,6 +291,73 @@ fn a_network_on_its_own_clocks_matches_the_in_process_fusion_at_instants() {
     assert_same_as_in_process(&lines, &in_process(&net));
 }
 
+/// Sensors on their own clocks (config/scenarios/async.toml, 40 ms a
+/// second, deadline 1 s of scenario time): sensor 3's scan of about 10.85 s
+/// is held back two of its periods (104 ms). Instants 11 and 12 are fused
+/// at their deadlines with its latest posterior then, of about 9.55 s,
+/// predicted to them; with `fusion.max_age = 1.5` it is left out of
+/// instant 12 (2.45 s old) but not of 11 (1.45 s), and counted.
+#[test]
+fn a_delayed_posterior_is_predicted_over_the_instants_it_misses_or_left_out_past_max_age() {
+    let _serial = real_time();
+    for max_age in [None, Some(1.5)] {
+        let mut net = TestNet::new("delayed", 40, 40);
+        let scenario = std::fs::read_to_string(labelfuse_testkit::bundled("config/scenarios/async.toml")).unwrap();
+        let scenario = match max_age {
+            Some(age) => scenario.replace(
+                "period = 1.0                 # s between fusion instants",
+                &format!("max_age = {age}\nperiod = 1.0 #"),
+            ),
+            None => scenario,
+        };
+        assert_eq!(scenario.contains("max_age"), max_age.is_some());
+        let path = net.path("async.toml");
+        std::fs::write(&path, scenario).unwrap();
+        let text = std::fs::read_to_string(&net.file).unwrap();
+        let bundled = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
+        std::fs::write(
+            &net.file,
+            text.replace(&bundled.display().to_string(), &path.display().to_string()),
+        )
+        .unwrap();
+        let jsonl = net.path("center.jsonl");
+        let epoch = epoch_in_ms(500);
+        let fusion = net.spawn(
+            FUSION,
+            &[
+                "--id",
+                "center",
+                "--scans",
+                "20",
+                "--epoch-ms",
+                &epoch,
+                "--out",
+                jsonl.to_str().unwrap(),
+            ],
+        );
+        for s in ["1", "2"] {
+            net.spawn(SENSOR, &["--id", s, "--scans", "20", "--epoch-ms", &epoch]);
+        }
+        net.spawn(
+            SENSOR,
+            &["--id", "3", "--scans", "20", "--epoch-ms", &epoch, "--delay", "8=104"],
+        );
+        let (ok, err) = net.wait(fusion, Duration::from_secs(60));
+        assert!(ok, "{err}");
+        let lines = read_lines(&jsonl);
+        assert_eq!(lines.len(), 20, "{err}");
+        let has3 = |i: usize| contributors(&lines[i]).contains(&"sensor/3".to_string());
+        assert!((1..12).all(has3), "{err}");
+        assert_eq!(has3(12), max_age.is_none(), "{:?}", lines[12]["contributors"]);
+        assert!((13..20).all(has3), "{err}");
+        assert_eq!(
+            err.contains("older than fusion.max_age left out"),
+            max_age.is_some(),
+            "{err}"
+        );
+    }
+}
+
 /// The bundled radars network (four range–bearing radars, each over its
 /// own sector), unpaced: `launch` gives exactly the in-process consensus,
 /// each track fused over the radars whose field of view covers it, every

@@ -7,7 +7,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use tracing::info;
+use tracing::{info, warn};
 
 use labelfuse::eval::instants::fusion_instants;
 use labelfuse::fusion::ConsensusLabels;
@@ -75,7 +75,18 @@ pub(super) fn instants_loop(
         let mut missed = false;
         while let Some(ready) = scheduler.due(since(epoch_ms)) {
             let (c, aged) = fuse_instant(&ready, inputs, scenario, &mut labels)?;
-            report.too_old += aged as u32;
+            if aged > 0 {
+                report.too_old += aged as u32;
+                if crate::process::worth_logging(report.too_old) {
+                    warn!(
+                        node = id,
+                        instant = c.scan,
+                        time = ready.time,
+                        total = report.too_old,
+                        "an input's latest posterior older than fusion.max_age left out"
+                    );
+                }
+            }
             if c.contributors.is_empty() {
                 report.gaps += 1;
             }

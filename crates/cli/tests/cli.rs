@@ -706,18 +706,12 @@ fn check_and_launch_take_the_same_network_values_within_their_ceilings() {
     }
 }
 
-/// Any file: `track` refuses the scenario before it reads the recording.
-fn csv_of(dir: &Path) -> PathBuf {
-    let csv = dir.join("any.csv");
-    std::fs::write(&csv, "scan,sensor,kind,id,x,y,vx,vy\n").unwrap();
-    csv
-}
-
-/// A scenario whose sensors keep their own clocks runs in `simulate`; what
-/// cannot run it yet says so by name rather than running every sensor on
-/// the scenario's period.
+/// A scenario whose sensors keep their own clocks runs in `simulate`,
+/// `export`, `track` and a paced network of simulated sensors; what cannot
+/// run it yet says so by name rather than running every sensor on the
+/// scenario's period.
 #[test]
-fn own_clocks_run_in_simulate_and_paced_networks_and_are_refused_where_they_cannot_run_yet() {
+fn own_clocks_run_in_simulate_export_track_and_paced_networks_and_are_refused_elsewhere() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = bundled("async.toml");
     let out = dir.path().join("out");
@@ -736,14 +730,8 @@ fn own_clocks_run_in_simulate_and_paced_networks_and_are_refused_where_they_cann
         !lines.contains("\"method\":\"gci-phd\""),
         "gci-phd is not run at instants"
     );
-    let o = labelfuse(&[
-        "track",
-        "--config",
-        scenario.to_str().unwrap(),
-        "--measurements",
-        csv_of(dir.path()).to_str().unwrap(),
-    ]);
-    assert_refused(&o, &["async.toml", "own clocks", "to track it"]);
+    // Exported with each sensor's own scans and times, and tracked back:
+    // the estimates of `simulate`'s run 0, to the bit.
     let csv = dir.path().join("rec.csv");
     let o = labelfuse(&[
         "export",
@@ -752,7 +740,56 @@ fn own_clocks_run_in_simulate_and_paced_networks_and_are_refused_where_they_cann
         "--out",
         csv.to_str().unwrap(),
     ]);
-    assert_refused(&o, &["async.toml", "own clocks", "`export` cannot write it yet"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let recording = std::fs::read_to_string(&csv).unwrap();
+    assert!(
+        recording.lines().any(|l| l.starts_with("100,1,")),
+        "sensor 1 scans twice a second"
+    );
+    assert!(
+        !recording.lines().any(|l| l.starts_with("100,3,")),
+        "sensor 3 has 50 scans"
+    );
+    let tracked = dir.path().join("tracked");
+    let o = labelfuse(&[
+        "track",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--measurements",
+        csv.to_str().unwrap(),
+        "--out",
+        tracked.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let one = dir.path().join("one");
+    let o = labelfuse(&[
+        "simulate",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--runs",
+        "1",
+        "--out",
+        one.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(
+        std::fs::read_to_string(tracked.join("estimates.jsonl")).unwrap(),
+        std::fs::read_to_string(one.join("estimates.jsonl")).unwrap()
+    );
+    // On own clocks every row needs its time.
+    let untimed: String = recording
+        .lines()
+        .map(|l| l.rsplit_once(',').map_or(l, |(head, _)| head).to_string() + "\n")
+        .collect();
+    std::fs::write(&csv, untimed).unwrap();
+    let o = labelfuse(&[
+        "track",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--measurements",
+        csv.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["rec.csv", "line 2", "own clocks", "needs its time"]);
     // A network of it: paced, its sensors simulated.
     let net = dir.path().join("net.toml");
     let network = |head: &str, sensor: &str| {

@@ -31,12 +31,6 @@ pub fn run(args: Args) -> Result<()> {
 
 fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> {
     let scenario = load(config, seed, None)?;
-    if !scenario.synchronous() {
-        anyhow::bail!(
-            "{}: its sensors keep their own clocks, and a recording has one scan numbering for every sensor:              `export` cannot write it yet (`simulate` runs it)",
-            config.display()
-        );
-    }
     let data = eval::simulate_run(&scenario, run);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;

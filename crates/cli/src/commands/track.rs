@@ -32,18 +32,18 @@ pub fn run(args: Args) -> Result<()> {
 
 fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: Option<&str>, out: &Path) -> Result<()> {
     let scenario = load(config, None, lag)?;
-    if !scenario.synchronous() {
-        anyhow::bail!(
-            "{}: its sensors keep their own clocks, but a recording is read with one scan numbering for every sensor              (its `time` column gives each scan's time): remove the sensors' period, offset and jitter_std and              fusion.period to track it",
-            config.display()
-        );
-    }
     let methods = parse_methods(methods, &scenario)?;
     let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
-    let data = recording::read_run_for(std::io::BufReader::new(file), measurements, &|id| {
-        scenario.measurement_kind(id)
-    })?;
-    let (data, note) = recording::from_first_scan(data, measurements);
+    let input = std::io::BufReader::new(file);
+    let kind = |id| scenario.measurement_kind(id);
+    // On their own clocks each sensor's scans are numbered and timed by its
+    // own, and read as they are.
+    let (data, note) = if scenario.synchronous() {
+        let data = recording::read_run_for(input, measurements, &kind)?;
+        recording::from_first_scan(data, measurements)
+    } else {
+        (recording::read_run_on_own_clocks(input, measurements, &kind)?, None)
+    };
     if let Some(note) = note {
         eprintln!("{note}");
     }

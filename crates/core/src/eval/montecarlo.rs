@@ -18,7 +18,7 @@ use super::metrics::{
 };
 use super::run::run_methods;
 use super::scenario::Scenario;
-use super::sim::{simulate_run, truth_at_times};
+use super::sim::{simulate_run, truth_at_times, truth_rows_at_times};
 
 /// Scores of one method in one run, per scan.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -283,23 +283,27 @@ fn evaluate_run(
     data: &RunData,
     methods: &[Method],
     run: u64,
-    keep: bool,
+    (keep, recorded): (bool, bool),
 ) -> Result<(RunScores, Option<RunOutput>), EvalError> {
     let output = run_methods(scenario, data, methods, run, keep)?;
     let empty = Truth::default();
     let truth = data.truth.as_ref().unwrap_or(&empty);
     // On their own clocks, each method is scored at its own times (its
-    // sensor's scans, or the fusion instants) against the truth then.
+    // sensor's scans, or the fusion instants) against the truth then: the
+    // scenario's targets on their lines when simulated, a recording's truth
+    // rows moved on from their scan when recorded.
+    let truth_then = |times: &[f64]| {
+        if recorded {
+            truth_rows_at_times(truth, times, scenario.motion.period)
+        } else {
+            truth_at_times(&scenario.targets, times, scenario.motion.period)
+        }
+    };
     let score_all = |by: &BTreeMap<Method, Vec<Vec<Estimate>>>| {
         by.iter()
             .map(|(&m, est)| {
                 let scored = match output.times.get(&m) {
-                    Some(times) if data.truth.is_some() => score(
-                        &truth_at_times(&scenario.targets, times, scenario.motion.period),
-                        est,
-                        m.labeled(),
-                        scenario,
-                    ),
+                    Some(times) if data.truth.is_some() => score(&truth_then(times), est, m.labeled(), scenario),
                     _ => score(truth, est, m.labeled(), scenario),
                 };
                 (m, scored)
@@ -336,7 +340,7 @@ pub fn evaluate(
         .into_par_iter()
         .map(|run| {
             let data = simulate_run(scenario, run as u64);
-            let (scores, output) = evaluate_run(scenario, &data, methods, run as u64, run == 0)?;
+            let (scores, output) = evaluate_run(scenario, &data, methods, run as u64, (run == 0, false))?;
             on_run_done();
             Ok(RunResult {
                 scores,
@@ -368,7 +372,7 @@ pub fn evaluate(
 
 /// The same methods on one recorded run (truth used for scoring when present).
 pub fn evaluate_recorded(scenario: &Scenario, data: RunData, methods: &[Method]) -> Result<Evaluation, EvalError> {
-    let ((scores, lagged), output) = evaluate_run(scenario, &data, methods, 0, true)?;
+    let ((scores, lagged), output) = evaluate_run(scenario, &data, methods, 0, (true, true))?;
     let has_truth = data.truth.is_some();
     Ok(Evaluation {
         runs: 1,

@@ -77,6 +77,33 @@ pub fn truth_at(targets: &[TargetSpec], t: f64, period: f64) -> Vec<TruthPoint> 
         .collect()
 }
 
+/// A recorded truth (its rows at the reference scans k·Δ) at each of
+/// `times`: at t, the targets of scan k = ⌊t/Δ⌋ moved on by their velocity
+/// over t − k·Δ; none before 0 or past the last scan. For the truth of
+/// straight lines ([`generate_truth`]) this is [`truth_at`] to rounding.
+pub fn truth_rows_at_times(truth: &Truth, times: &[f64], period: f64) -> Truth {
+    let at = |t: f64| -> Vec<TruthPoint> {
+        let k = (t / period).floor();
+        if !(k >= 0.0 && (k as usize) < truth.scans.len()) {
+            return Vec::new();
+        }
+        let dt = t - k * period;
+        truth.scans[k as usize]
+            .iter()
+            .map(|p| {
+                let [px, py, vx, vy] = [p.state[0], p.state[1], p.state[2], p.state[3]];
+                TruthPoint {
+                    id: p.id,
+                    state: State::new(px + vx * dt, py + vy * dt, vx, vy),
+                }
+            })
+            .collect()
+    };
+    Truth {
+        scans: times.iter().map(|&t| at(t)).collect(),
+    }
+}
+
 /// The truth at each of `times`.
 pub fn truth_at_times(targets: &[TargetSpec], times: &[f64], period: f64) -> Truth {
     Truth {

@@ -11,6 +11,7 @@
 //! column (s) is optional; when given, every row of a scan has the same time
 //! and times increase with the scan.
 
+use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::Path;
 
@@ -320,10 +321,14 @@ pub enum RowProblem {
     TimeDiffers { scan: u32, first: f64, found: f64 },
     #[error("some rows have a time and others not: give every row a time or none")]
     TimeMissing,
+    #[error("no `time`: the scenario keeps its sensors on their own clocks, so every row needs its time")]
+    TimeRequired,
 }
 
 /// Writes a run's truth and every sensor's reports, with each scan's time
-/// (`period` Δ apart unless the run has recorded times). `models` names
+/// (`period` Δ apart unless the run has recorded times). With sensors on
+/// their own clocks (`data.clocks`) each sensor's rows carry its own scan
+/// numbers and times, the truth's the reference scans, all in time order. `models` names
 /// the sensors that measure range and bearing (their reports go to the
 /// `range` and `bearing` columns, which exist only when some sensor does).
 pub fn write_run(
@@ -352,8 +357,22 @@ pub fn write_run(
         }
         .map_err(csv_err)
     };
-    for k in 0..data.scans {
-        let time = Some(data.time(k, period));
+    // Rows in time order: the truth at each reference scan, then each
+    // sensor's scans (on their own clocks, numbered and timed by its own).
+    let mut blocks: Vec<(f64, Option<usize>, usize)> = (0..data.scans)
+        .filter(|_| data.truth.is_some())
+        .map(|k| (data.time(k, period), None, k))
+        .collect();
+    for (s, (id, scans)) in data.sensors.iter().enumerate() {
+        blocks.extend((0..scans.len()).map(|j| (data.sensor_time(*id, j, period), Some(s), j)));
+    }
+    if data.clocks.is_some() {
+        blocks.sort_by(|a, b| a.0.total_cmp(&b.0));
+    } else {
+        // One numbering: scan by scan, the truth then the sensors, as always.
+        blocks.sort_by_key(|b| (b.2, b.1.map_or(0, |s| s + 1)));
+    }
+    for (time, who, k) in blocks {
         let row = |sensor, kind: &str, id, p: Option<[f64; 4]>, rb: Option<[f64; 2]>| FullRow {
             scan: k as u32,
             sensor,
@@ -363,28 +382,28 @@ pub fn write_run(
             y: p.map(|p| p[1]),
             vx: p.map(|p| p[2]).filter(|_| sensor.is_none()),
             vy: p.map(|p| p[3]).filter(|_| sensor.is_none()),
-            time,
+            time: Some(time),
             range: rb.map(|z| z[0]),
             bearing: rb.map(|z| z[1]),
         };
-        if let Some(truth) = &data.truth {
-            for t in &truth.scans[k] {
+        let Some(s) = who else {
+            for t in data.truth.as_ref().map_or(&[][..], |t| &t.scans[k]) {
                 let s = t.state;
                 write(row(None, "truth", Some(t.id), Some([s[0], s[1], s[2], s[3]]), None))?;
             }
-        }
-        for (sensor, scans) in &data.sensors {
-            let scan = &scans[k];
-            let bearing = models(*sensor) == MeasurementKind::RangeBearing;
-            for (z, origin) in scan.measurements.iter().zip(&scan.origins) {
-                let (kind, id) = kind_of(origin);
-                let (p, rb) = if bearing {
-                    (None, Some([z.x, z.y]))
-                } else {
-                    (Some([z.x, z.y, 0.0, 0.0]), None)
-                };
-                write(row(Some(*sensor), kind, id, p, rb))?;
-            }
+            continue;
+        };
+        let (sensor, scans) = &data.sensors[s];
+        let scan = &scans[k];
+        let bearing = models(*sensor) == MeasurementKind::RangeBearing;
+        for (z, origin) in scan.measurements.iter().zip(&scan.origins) {
+            let (kind, id) = kind_of(origin);
+            let (p, rb) = if bearing {
+                (None, Some([z.x, z.y]))
+            } else {
+                (Some([z.x, z.y, 0.0, 0.0]), None)
+            };
+            write(row(Some(*sensor), kind, id, p, rb))?;
         }
     }
     w.flush().map_err(|e| csv_err(e.into()))
@@ -500,6 +519,29 @@ pub fn read_run_for(
     file: &Path,
     models: &dyn Fn(u32) -> Option<MeasurementKind>,
 ) -> Result<RunData, RecordingError> {
+    read_rows(input, file, models, false)
+}
+
+/// [`read_run_for`] for sensors on their own clocks: each sensor's `scan`
+/// counts its own scans and its `time` (required) must increase with
+/// them; the truth rows' `scan` is the reference scan. The run has each
+/// sensor's scans and their times (`clocks`), as a simulated run on own
+/// clocks has; a scan of a sensor with no row is empty, its time between
+/// its neighbours'.
+pub fn read_run_on_own_clocks(
+    input: impl Read,
+    file: &Path,
+    models: &dyn Fn(u32) -> Option<MeasurementKind>,
+) -> Result<RunData, RecordingError> {
+    read_rows(input, file, models, true)
+}
+
+fn read_rows(
+    input: impl Read,
+    file: &Path,
+    models: &dyn Fn(u32) -> Option<MeasurementKind>,
+    own_clocks: bool,
+) -> Result<RunData, RecordingError> {
     let name = file.display().to_string();
     let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(input);
     let mut truth_rows: Vec<(u32, TruthPoint)> = Vec::new();
@@ -514,8 +556,9 @@ pub fn read_run_for(
         why,
     })?;
     let mut record = csv::StringRecord::new();
-    // Each scan's time, and whether rows have times at all.
-    let mut times: Vec<Option<f64>> = Vec::new();
+    // Each scan's time (on own clocks, per sensor: key None is the truth's
+    // or, on one clock, every row's), and whether rows have times at all.
+    let mut times: BTreeMap<Option<u32>, Vec<Option<f64>>> = BTreeMap::new();
     let mut timed: Option<bool> = None;
     while reader.read_record(&mut record).map_err(csv_err)? {
         let line = record.position().map_or(0, |p| p.line());
@@ -530,7 +573,15 @@ pub fn read_run_for(
         if *timed.get_or_insert(time.is_some()) != time.is_some() {
             return Err(bad(RowProblem::TimeMissing));
         }
+        if own_clocks && time.is_none() {
+            return Err(bad(RowProblem::TimeRequired));
+        }
         if let Some(t) = time {
+            let key = match &parsed {
+                Parsed::Report(_, sensor, _, _) if own_clocks => Some(*sensor),
+                _ => None,
+            };
+            let times = times.entry(key).or_default();
             let k = scan as usize;
             if times.len() <= k {
                 times.resize(k + 1, None);
@@ -554,10 +605,21 @@ pub fn read_run_for(
         .chain(truth_rows.iter().map(|t| t.0))
         .min()
         .unwrap_or(0);
-    let mut data = assemble(truth_rows, reports);
+    let mut data = assemble(truth_rows, reports, own_clocks);
     data.first_scan = first;
-    if timed == Some(true) {
-        data.times = Some(scan_times(&times, data.scans, &name)?);
+    if own_clocks {
+        let clocks = data
+            .sensors
+            .iter()
+            .map(|(id, scans)| {
+                let known = times.get(&Some(*id)).map_or(&[][..], Vec::as_slice);
+                scan_times(known, scans.len(), &format!("{name} (sensor {id})"))
+            })
+            .collect::<Result<_, _>>()?;
+        data.clocks = Some(clocks);
+    } else if timed == Some(true) {
+        let known = times.get(&None).map_or(&[][..], Vec::as_slice);
+        data.times = Some(scan_times(known, data.scans, &name)?);
     }
     Ok(data)
 }
@@ -633,20 +695,28 @@ fn scan_times(times: &[Option<f64>], scans: usize, file: &str) -> Result<Vec<f64
         .collect())
 }
 
-/// The run of the checked rows: a scan per number up to the largest.
-fn assemble(truth_rows: Vec<(u32, TruthPoint)>, reports: Vec<(u32, u32, Measurement, Origin)>) -> RunData {
-    let scans = reports
-        .iter()
-        .map(|r| r.0)
-        .chain(truth_rows.iter().map(|t| t.0))
-        .max()
-        .map_or(0, |k| k as usize + 1);
+/// The run of the checked rows: a scan per number up to the largest (on
+/// own clocks, per sensor up to its own largest, and the truth's up to its).
+fn assemble(
+    truth_rows: Vec<(u32, TruthPoint)>,
+    reports: Vec<(u32, u32, Measurement, Origin)>,
+    own_clocks: bool,
+) -> RunData {
+    let count = |scans: &mut dyn Iterator<Item = u32>| scans.max().map_or(0, |k| k as usize + 1);
+    let scans = if own_clocks {
+        count(&mut truth_rows.iter().map(|t| t.0))
+    } else {
+        count(&mut reports.iter().map(|r| r.0).chain(truth_rows.iter().map(|t| t.0)))
+    };
     let mut ids: Vec<u32> = reports.iter().map(|r| r.1).collect();
     ids.sort_unstable();
     ids.dedup();
     let mut sensors: Vec<(u32, Vec<ScanReports>)> = ids
         .iter()
-        .map(|&id| (id, vec![ScanReports::default(); scans]))
+        .map(|&id| {
+            let own = count(&mut reports.iter().filter(|r| r.1 == id).map(|r| r.0));
+            (id, vec![ScanReports::default(); if own_clocks { own } else { scans }])
+        })
         .collect();
     for (scan, sensor, z, origin) in reports {
         let s = &mut sensors

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use labelfuse::io::config::{ConfigError, parse_scenario};
-use labelfuse::io::recording::{RecordingError, RowProblem, read_run, read_run_for, write_run};
+use labelfuse::io::recording::{RecordingError, RowProblem, read_run, read_run_for, read_run_on_own_clocks, write_run};
 use labelfuse::models::MeasurementKind;
 
 fn bundled(name: &str) -> String {
@@ -546,4 +546,53 @@ fn a_bad_cell_is_named_by_its_column() {
             .contains("no `scan` column (the header is `sensor,kind,x,y`"),
         "{e}"
     );
+}
+
+/// On own clocks each sensor numbers and times its own scans: the same
+/// scan number may have different times on two sensors, a sensor's scan
+/// with no row is empty with its time between its neighbours', and a time
+/// not after the sensor's previous one is refused naming the sensor.
+#[test]
+fn a_recording_on_own_clocks_is_read_per_sensor() {
+    let own = |rows: &str| read_run_on_own_clocks(rows.as_bytes(), Path::new("r.csv"), &|_| None);
+    let text = "scan,sensor,kind,id,x,y,vx,vy,time\n\
+                0,,truth,1,0,0,1,0,0.0\n\
+                0,1,measurement,,1,2,,,0.0\n\
+                0,2,measurement,,1,2,,,0.2\n\
+                1,1,measurement,,1,2,,,0.5\n\
+                1,,truth,1,1,0,1,0,1.0\n\
+                3,1,measurement,,1,2,,,1.5\n\
+                1,2,measurement,,1,2,,,1.0\n";
+    let data = own(text).unwrap();
+    assert_eq!(data.scans, 2, "the truth's reference scans");
+    let clocks = data.clocks.as_ref().unwrap();
+    assert_eq!(data.sensors[0].1.len(), 4);
+    assert_eq!(data.sensors[1].1.len(), 2);
+    assert_eq!(
+        clocks[0],
+        vec![0.0, 0.5, 1.0, 1.5],
+        "scan 2 of sensor 1, with no row, at 1.0 s"
+    );
+    assert_eq!(clocks[1], vec![0.2, 1.0]);
+    assert!(data.sensors[0].1[2].measurements.is_empty());
+    // The same file on one clock: scan 0 has two times.
+    assert!(matches!(
+        recording(text),
+        Err(RecordingError::Row {
+            line: 4,
+            problem: RowProblem::TimeDiffers { .. },
+            ..
+        })
+    ));
+    let backwards = text.replace("1,2,measurement,,1,2,,,1.0", "1,2,measurement,,1,2,,,0.1");
+    let e = own(&backwards).unwrap_err().to_string();
+    assert!(e.contains("sensor 2") && e.contains("not after scan 0 at 0.2"), "{e}");
+    let untimed = "scan,sensor,kind,id,x,y,vx,vy\n0,1,measurement,,1,2,,\n";
+    match own(untimed) {
+        Err(RecordingError::Row { line: 2, problem, .. }) => {
+            assert!(matches!(problem, RowProblem::TimeRequired), "{problem}");
+            assert!(problem.to_string().contains("own clocks"), "{problem}");
+        }
+        other => panic!("{other:?}"),
+    }
 }

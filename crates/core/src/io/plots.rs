@@ -133,6 +133,40 @@ fn draw_legend(area: &DrawingArea<SVGBackend, plotters::coord::Shift>, entries: 
     Ok(())
 }
 
+/// The x axis of a per-scan figure: scan numbers, or (sensors on their own
+/// clocks) seconds, each column's k-th value at its own k-th time.
+#[derive(Clone, Debug, Default)]
+pub struct Times {
+    /// Per column, the time of each of its rows (s).
+    pub columns: Vec<Vec<f64>>,
+    /// The time of each truth row (s).
+    pub truth: Vec<f64>,
+    /// The run's span (s).
+    pub end: f64,
+}
+
+impl Times {
+    /// Column `i`'s k-th abscissa: its time, or k on scans.
+    fn x(times: Option<&Self>, i: usize, k: usize) -> f64 {
+        times
+            .and_then(|t| t.columns.get(i)?.get(k).copied())
+            .unwrap_or(k as f64)
+    }
+
+    /// The truth's k-th abscissa.
+    fn truth_x(times: Option<&Self>, k: usize) -> f64 {
+        times.and_then(|t| t.truth.get(k).copied()).unwrap_or(k as f64)
+    }
+}
+
+/// The x range and description of a per-scan figure of `scans` rows.
+fn x_range(times: Option<&Times>, scans: usize) -> (std::ops::Range<f64>, &'static str) {
+    match times {
+        Some(t) => (0.0..t.end, "time (s)"),
+        None => (0.0..(scans - 1) as f64, "scan"),
+    }
+}
+
 /// The OSPA per scan, one curve per method over its 10–90 % band across the
 /// runs (no band for one run), on a logarithmic axis up to the cut-off.
 pub fn ospa_plot(
@@ -142,6 +176,7 @@ pub fn ospa_plot(
     mean: &[&[f64]],
     band: &[(&[f64], &[f64])],
     cutoff: f64,
+    times: Option<&Times>,
 ) -> Result<(), PlotError> {
     let scans = mean.iter().map(|c| c.len()).max().unwrap_or(0).max(2);
     // From the decade below the smallest positive value to the cut-off.
@@ -162,10 +197,11 @@ pub fn ospa_plot(
     let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
     root.fill(&WHITE)?;
     let (plot, legend) = root.split_horizontally(900 - LEGEND_WIDTH);
-    let mut chart = per_scan_chart(&plot, title).build_cartesian_2d(0f64..(scans - 1) as f64, (lo..hi).log_scale())?;
+    let (xs, x_desc) = x_range(times, scans);
+    let mut chart = per_scan_chart(&plot, title).build_cartesian_2d(xs, (lo..hi).log_scale())?;
     chart
         .configure_mesh()
-        .x_desc("scan")
+        .x_desc(x_desc)
         .y_desc("OSPA (m, log scale)")
         .x_labels(x_labels(scans))
         .x_label_formatter(&integer_label)
@@ -179,8 +215,13 @@ pub fn ospa_plot(
         let points: Vec<(f64, f64)> = q10
             .iter()
             .enumerate()
-            .map(|(k, &v)| (k as f64, clamp(v)))
-            .chain(q90.iter().enumerate().rev().map(|(k, &v)| (k as f64, clamp(v))))
+            .map(|(k, &v)| (Times::x(times, i, k), clamp(v)))
+            .chain(
+                q90.iter()
+                    .enumerate()
+                    .rev()
+                    .map(|(k, &v)| (Times::x(times, i, k), clamp(v))),
+            )
             .collect();
         chart.draw_series(std::iter::once(Polygon::new(
             points,
@@ -189,7 +230,7 @@ pub fn ospa_plot(
     }
     for (i, col) in mean.iter().enumerate() {
         chart.draw_series(LineSeries::new(
-            col.iter().enumerate().map(|(k, &v)| (k as f64, clamp(v))),
+            col.iter().enumerate().map(|(k, &v)| (Times::x(times, i, k), clamp(v))),
             series_color(i).stroke_width(2),
         ))?;
     }
@@ -229,6 +270,7 @@ pub fn cardinality_plot(
     names: &[&str],
     columns: &[&[f64]],
     truth: Option<&[f64]>,
+    times: Option<&Times>,
 ) -> Result<(), PlotError> {
     let scans = columns.iter().map(|c| c.len()).max().unwrap_or(0).max(2);
     let y_max = columns
@@ -241,10 +283,11 @@ pub fn cardinality_plot(
     let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
     root.fill(&WHITE)?;
     let (plot, legend) = root.split_horizontally(900 - LEGEND_WIDTH);
-    let mut chart = per_scan_chart(&plot, title).build_cartesian_2d(0f64..(scans - 1) as f64, 0f64..y_top)?;
+    let (xs, x_desc) = x_range(times, scans);
+    let mut chart = per_scan_chart(&plot, title).build_cartesian_2d(xs, 0f64..y_top)?;
     chart
         .configure_mesh()
-        .x_desc("scan")
+        .x_desc(x_desc)
         .y_desc("targets (mean over runs)")
         .x_labels(x_labels(scans))
         .x_label_formatter(&integer_label)
@@ -253,14 +296,14 @@ pub fn cardinality_plot(
         .draw()?;
     for (i, col) in columns.iter().enumerate() {
         chart.draw_series(LineSeries::new(
-            col.iter().enumerate().map(|(k, &v)| (k as f64, v)),
+            col.iter().enumerate().map(|(k, &v)| (Times::x(times, i, k), v)),
             series_color(i).stroke_width(2),
         ))?;
     }
     let mut entries = method_entries(names);
     if let Some(t) = truth {
         chart.draw_series(DashedLineSeries::new(
-            t.iter().enumerate().map(|(k, &v)| (k as f64, v)),
+            t.iter().enumerate().map(|(k, &v)| (Times::truth_x(times, k), v)),
             6,
             4,
             BLACK.stroke_width(2),

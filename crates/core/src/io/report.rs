@@ -200,6 +200,18 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
     let names: Vec<&str> = owned.iter().map(|n| n.as_ref()).collect();
     let ospa: Vec<&[f64]> = eval.methods.values().map(|s| s.ospa.as_slice()).collect();
     let card: Vec<&[f64]> = eval.methods.values().map(|s| s.cardinality.as_slice()).collect();
+    // Sensors on their own clocks: the figures' x axis in seconds, each
+    // method's rows at run 0's times of them.
+    #[cfg(feature = "plots")]
+    let times = (!scenario.synchronous()).then(|| super::plots::Times {
+        columns: eval
+            .methods
+            .keys()
+            .map(|m| eval.first_output.times.get(m).cloned().unwrap_or_default())
+            .collect(),
+        truth: (0..eval.scans).map(|k| k as f64 * scenario.motion.period).collect(),
+        end: scenario.horizon(),
+    });
     if eval.truth_cardinality.is_some() {
         write_table(&dir.join("ospa.csv"), &names, &ospa, None)?;
         #[cfg(feature = "plots")]
@@ -214,11 +226,16 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
                 })
                 .collect();
             let m = &scenario.metrics;
+            let per = if scenario.synchronous() {
+                "per scan"
+            } else {
+                "at each method's times"
+            };
             let title = format!(
-                "OSPA per scan (p = {}, c = {} m), mean over {} run(s)",
+                "OSPA {per} (p = {}, c = {} m), mean over {} run(s)",
                 m.ospa_order, m.ospa_cutoff, eval.runs
             );
-            super::plots::ospa_plot(&path, &title, &names, &ospa, &band, m.ospa_cutoff)
+            super::plots::ospa_plot(&path, &title, &names, &ospa, &band, m.ospa_cutoff, times.as_ref())
                 .map_err(|e| write_err(&path, e))?;
         }
     }
@@ -230,8 +247,13 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
     #[cfg(feature = "plots")]
     {
         let path = dir.join("cardinality.svg");
-        let title = format!("Cardinality per scan, mean over {} run(s)", eval.runs);
-        super::plots::cardinality_plot(&path, &title, &names, &card, truth.as_deref())
+        let per = if scenario.synchronous() {
+            "per scan"
+        } else {
+            "at each method's times"
+        };
+        let title = format!("Cardinality {per}, mean over {} run(s)", eval.runs);
+        super::plots::cardinality_plot(&path, &title, &names, &card, truth.as_deref(), times.as_ref())
             .map_err(|e| write_err(&path, e))?;
         let path = dir.join("tracks.svg");
         let sensors: Vec<super::plots::SensorMark> = scenario

@@ -321,7 +321,7 @@ fn a_delayed_posterior_is_predicted_over_the_instants_it_misses_or_left_out_past
         )
         .unwrap();
         let jsonl = net.path("center.jsonl");
-        let epoch = epoch_in_ms(500);
+        let epoch = epoch_in_ms(1500);
         let fusion = net.spawn(
             FUSION,
             &[
@@ -517,7 +517,7 @@ fn slow_sensor_is_fused_without_on_late_scans() {
         FUSION,
         &["--id", "center", "--scans", "30", "--out", jsonl.to_str().unwrap()],
     );
-    let epoch = epoch_in_ms(500);
+    let epoch = epoch_in_ms(1500);
     for s in ["1", "2"] {
         net.spawn(SENSOR, &["--id", s, "--scans", "30", "--epoch-ms", &epoch]);
     }
@@ -581,7 +581,7 @@ fn fusion_survives_a_killed_sensor_and_picks_up_its_restart() {
         FUSION,
         &["--id", "center", "--scans", scans, "--out", jsonl.to_str().unwrap()],
     );
-    let epoch = epoch_in_ms(500);
+    let epoch = epoch_in_ms(1500);
     let sensor2 = net.spawn_sensors(&["--scans", scans, "--epoch-ms", &epoch])[1];
     let wait_for_scan = |k: usize| {
         wait_until(&format!("the consensus of scan {k}"), Duration::from_secs(30), || {
@@ -603,7 +603,9 @@ fn fusion_survives_a_killed_sensor_and_picks_up_its_restart() {
     let has2 = |k: usize| contributors(&lines[k]).contains(&"sensor/2".to_string());
     assert!((23..26).all(|k| !has2(k)), "dead sensor still contributing");
     assert!((23..26).all(|k| contributors(&lines[k]).len() == 2));
-    assert!((32..45).all(has2), "restarted sensor did not rejoin");
+    // It rejoins once it has stepped through the scans it missed (a few
+    // scans; more on a loaded machine).
+    assert!((38..45).all(has2), "restarted sensor did not rejoin");
     // The killed sensor's node was cleaned up by the fusion node.
     let files = net.shm_files();
     assert!(
@@ -1309,7 +1311,7 @@ fn paused_nodes_resume_after_sigcont() {
         FUSION,
         &["--id", "center", "--scans", scans, "--out", jsonl.to_str().unwrap()],
     );
-    let epoch = epoch_in_ms(500);
+    let epoch = epoch_in_ms(1500);
     let sensors = net.spawn_sensors(&["--scans", scans, "--epoch-ms", &epoch]);
     let scan_reached = |k: usize| read_lines(&jsonl).len() > k;
     wait_until("scan 10", Duration::from_secs(30), || scan_reached(10));

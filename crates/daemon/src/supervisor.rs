@@ -28,7 +28,7 @@ pub struct LaunchOptions {
     /// bridge (`labelfuse-bridge`, from `bin_dir`).
     pub host: Option<String>,
     /// Scan 0's wall-clock time (ms since the Unix epoch); every host of a
-    /// split network needs the same. Default: 300 ms from now.
+    /// split network needs the same. Default: [`START_LEAD_MS`] from now.
     pub epoch_ms: Option<u64>,
 }
 
@@ -198,6 +198,12 @@ pub enum SupervisorEvent<'a> {
     },
 }
 
+/// How far ahead of the launch scan 0 is due: every node must be up by
+/// then, or its first scans are late (a sensor more than two periods
+/// behind steps them unsent). 300 ms was too little on a loaded 2-core
+/// machine (scans 0-2 lost while other builds ran).
+pub const START_LEAD_MS: u64 = 1000;
+
 /// The nodes of a launch, fusion nodes first (so they subscribe before
 /// sensors publish), every sensor with the same scan-0 epoch.
 fn plan(net: &Network, opts: &LaunchOptions) -> Vec<Managed> {
@@ -205,7 +211,7 @@ fn plan(net: &Network, opts: &LaunchOptions) -> Vec<Managed> {
         SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .map_or(0, |d| d.as_millis() as u64)
-            + 300
+            + START_LEAD_MS
     });
     let here = |host: &Option<String>| crate::network::hosts::runs_on(host.as_deref(), opts.host.as_deref());
     let file = net.file.display().to_string();

@@ -707,31 +707,12 @@ fn check_and_launch_take_the_same_network_values_within_their_ceilings() {
 }
 
 /// A scenario whose sensors keep their own clocks runs in `simulate`,
-/// `export`, `track` and a paced network of simulated sensors; what cannot
-/// run it yet says so by name rather than running every sensor on the
-/// scenario's period.
+/// `export` and `track`: exported with each sensor's own scans and times
+/// and tracked back, it gives `simulate`'s run 0 to the bit.
 #[test]
-fn own_clocks_run_in_simulate_export_track_and_paced_networks_and_are_refused_elsewhere() {
+fn own_clocks_run_in_simulate_export_and_track() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = bundled("async.toml");
-    let out = dir.path().join("out");
-    let o = labelfuse(&[
-        "simulate",
-        "--config",
-        scenario.to_str().unwrap(),
-        "--runs",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let lines = std::fs::read_to_string(out.join("estimates.jsonl")).unwrap();
-    assert!(
-        !lines.contains("\"method\":\"gci-phd\""),
-        "gci-phd is not run at instants"
-    );
-    // Exported with each sensor's own scans and times, and tracked back:
-    // the estimates of `simulate`'s run 0, to the bit.
     let csv = dir.path().join("rec.csv");
     let o = labelfuse(&[
         "export",
@@ -772,10 +753,12 @@ fn own_clocks_run_in_simulate_export_track_and_paced_networks_and_are_refused_el
         one.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    assert_eq!(
-        std::fs::read_to_string(tracked.join("estimates.jsonl")).unwrap(),
-        std::fs::read_to_string(one.join("estimates.jsonl")).unwrap()
+    let lines = std::fs::read_to_string(one.join("estimates.jsonl")).unwrap();
+    assert!(
+        !lines.contains("\"method\":\"gci-phd\""),
+        "gci-phd is not run at instants"
     );
+    assert_eq!(std::fs::read_to_string(tracked.join("estimates.jsonl")).unwrap(), lines);
     // On own clocks every row needs its time.
     let untimed: String = recording
         .lines()
@@ -790,7 +773,15 @@ fn own_clocks_run_in_simulate_export_track_and_paced_networks_and_are_refused_el
         csv.to_str().unwrap(),
     ]);
     assert_refused(&o, &["rec.csv", "line 2", "own clocks", "needs its time"]);
-    // A network of it: paced, its sensors simulated.
+}
+
+/// A network of sensors on their own clocks is paced and its sensors
+/// simulated; what cannot run it yet is refused by key, rather than
+/// running every sensor on the scenario's period.
+#[test]
+fn own_clocks_networks_are_paced_and_simulated() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = bundled("async.toml");
     let net = dir.path().join("net.toml");
     let network = |head: &str, sensor: &str| {
         format!(

@@ -200,18 +200,8 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
     let names: Vec<&str> = owned.iter().map(|n| n.as_ref()).collect();
     let ospa: Vec<&[f64]> = eval.methods.values().map(|s| s.ospa.as_slice()).collect();
     let card: Vec<&[f64]> = eval.methods.values().map(|s| s.cardinality.as_slice()).collect();
-    // Sensors on their own clocks: the figures' x axis in seconds, each
-    // method's rows at run 0's times of them.
     #[cfg(feature = "plots")]
-    let times = (!scenario.synchronous()).then(|| super::plots::Times {
-        columns: eval
-            .methods
-            .keys()
-            .map(|m| eval.first_output.times.get(m).cloned().unwrap_or_default())
-            .collect(),
-        truth: (0..eval.scans).map(|k| k as f64 * scenario.motion.period).collect(),
-        end: scenario.horizon(),
-    });
+    let (times, per) = figure_times(eval, scenario);
     if eval.truth_cardinality.is_some() {
         write_table(&dir.join("ospa.csv"), &names, &ospa, None)?;
         #[cfg(feature = "plots")]
@@ -226,11 +216,6 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
                 })
                 .collect();
             let m = &scenario.metrics;
-            let per = if scenario.synchronous() {
-                "per scan"
-            } else {
-                "at each method's times"
-            };
             let title = format!(
                 "OSPA {per} (p = {}, c = {} m), mean over {} run(s)",
                 m.ospa_order, m.ospa_cutoff, eval.runs
@@ -247,11 +232,6 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
     #[cfg(feature = "plots")]
     {
         let path = dir.join("cardinality.svg");
-        let per = if scenario.synchronous() {
-            "per scan"
-        } else {
-            "at each method's times"
-        };
         let title = format!("Cardinality {per}, mean over {} run(s)", eval.runs);
         super::plots::cardinality_plot(&path, &title, &names, &card, truth.as_deref(), times.as_ref())
             .map_err(|e| write_err(&path, e))?;
@@ -266,10 +246,35 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
         let page = super::html::report_page(dir, summary, eval).map_err(|e| write_err(&path, e))?;
         std::fs::write(&path, page).map_err(|e| write_err(&path, e))?;
     }
+    write_estimates(dir, eval, scenario.motion.period)?;
+    let path = dir.join("tracks.csv");
+    let file = File::create(&path).map_err(|e| write_err(&path, e))?;
+    write_tracks_csv(BufWriter::new(file), eval, scenario.motion.period).map_err(|e| write_err(&path, e))
+}
 
+/// The figures' x axis: on own clocks in seconds, each method's rows at
+/// run 0's times of them (None: scan numbers), and how titles say it.
+#[cfg(feature = "plots")]
+fn figure_times(eval: &Evaluation, scenario: &Scenario) -> (Option<super::plots::Times>, &'static str) {
+    if scenario.synchronous() {
+        return (None, "per scan");
+    }
+    let times = super::plots::Times {
+        columns: eval
+            .methods
+            .keys()
+            .map(|m| eval.first_output.times.get(m).cloned().unwrap_or_default())
+            .collect(),
+        truth: (0..eval.scans).map(|k| k as f64 * scenario.motion.period).collect(),
+        end: scenario.horizon(),
+    };
+    (Some(times), "at each method's times")
+}
+
+/// `estimates.jsonl`: run 0's estimates of every method and sensor.
+fn write_estimates(dir: &Path, eval: &Evaluation, period: f64) -> Result<(), ReportError> {
     let path = dir.join("estimates.jsonl");
     let mut out = BufWriter::new(File::create(&path).map_err(|e| write_err(&path, e))?);
-    let period = scenario.motion.period;
     let (data, output) = (&eval.first_data, &eval.first_output);
     for (&m, scans) in &output.methods {
         write_estimate_lines(&mut out, &m.name(), None, scans, |k| output.time(m, k, data, period))
@@ -281,11 +286,7 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
         })
         .map_err(|e| write_err(&path, e))?;
     }
-    out.flush().map_err(|e| write_err(&path, e))?;
-
-    let path = dir.join("tracks.csv");
-    let file = File::create(&path).map_err(|e| write_err(&path, e))?;
-    write_tracks_csv(BufWriter::new(file), eval, period).map_err(|e| write_err(&path, e))
+    out.flush().map_err(|e| write_err(&path, e))
 }
 
 /// One row per scan, one column per method (and `truth` when given).

@@ -87,24 +87,10 @@ pub(super) fn instants_loop(
                     );
                 }
             }
-            if c.contributors.is_empty() {
-                report.gaps += 1;
-            }
-            if !c.complete {
+            if ports.deliver(net, &c, observers, &mut report)? {
                 missed = true;
-                report.deadline_misses += 1;
                 info!(node = id, instant = c.scan, time = ready.time, contributors = ?c.contributors, "deadline passed, fused the latest of each input");
             }
-            ports.publish(net, &c)?;
-            if c.complete {
-                report.latency.record(ipc::unix_ns().saturating_sub(c.last_sent_ns));
-            }
-            for o in observers.iter_mut() {
-                o.on_consensus(&c)?;
-            }
-            report.published += 1;
-            report.scans_done = c.scan + 1;
-            report.contributors = c.contributors.len() as u32;
         }
         ports.publish_stats(&report, false);
         if peer_died || missed {

@@ -27,7 +27,7 @@ use labelfuse::io::consensus_log;
 use crate::network::Network;
 use crate::node::{Ending, NodeError, claim, linger, unix_ms_now, wait_for_subscribers};
 use crate::scheduler::Scheduler;
-use crate::transport::{self as ipc, Inlet, Waiter};
+use crate::transport::{Inlet, Waiter};
 
 use ports::{Ports, clean_up};
 
@@ -192,24 +192,10 @@ fn fusion_loop(
         let mut missed = false;
         while let Some(ready) = scheduler.due(now()) {
             let c = fuse_prefolded(ready, &mut prefold, inputs, &net.scenario.fusion, &mut labels)?;
-            if c.contributors.is_empty() {
-                report.gaps += 1;
-            }
-            if !c.complete {
+            if ports.deliver(net, &c, observers, &mut report)? {
                 missed = true;
-                report.deadline_misses += 1;
                 info!(node = id, scan = c.scan, contributors = ?c.contributors, "deadline passed, fused what arrived");
             }
-            ports.publish(net, &c)?;
-            if c.complete {
-                report.latency.record(ipc::unix_ns().saturating_sub(c.last_sent_ns));
-            }
-            for o in observers.iter_mut() {
-                o.on_consensus(&c)?;
-            }
-            report.published += 1;
-            report.scans_done = c.scan + 1;
-            report.contributors = c.contributors.len() as u32;
         }
         ports.publish_stats(&report, false);
         // A missing input may be a dead process: its resources are removed

@@ -16,6 +16,7 @@ use crate::wire::{self, SenderKind};
 
 use super::inputs::{Arrival, Consensus, FusionInput};
 use super::report::FusionReport;
+use super::sinks::ConsensusObserver;
 
 /// What keeps a fusion node's arrivals until they are fused: the scan
 /// scheduler, or the one at fusion instants.
@@ -222,6 +223,35 @@ impl Ports {
             // the input being waited for may need this core to finish.
             std::thread::yield_now();
         }
+    }
+
+    /// Hands a fused scan or instant on: published, timed when complete,
+    /// given to the observers and counted. Returns whether it was fused
+    /// without every input.
+    pub(super) fn deliver(
+        &self,
+        net: &Network,
+        c: &Consensus,
+        observers: &mut [Box<dyn ConsensusObserver>],
+        report: &mut FusionReport,
+    ) -> Result<bool, NodeError> {
+        if c.contributors.is_empty() {
+            report.gaps += 1;
+        }
+        if !c.complete {
+            report.deadline_misses += 1;
+        }
+        self.publish(net, c)?;
+        if c.complete {
+            report.latency.record(ipc::unix_ns().saturating_sub(c.last_sent_ns));
+        }
+        for o in observers.iter_mut() {
+            o.on_consensus(c)?;
+        }
+        report.published += 1;
+        report.scans_done = c.scan + 1;
+        report.contributors = c.contributors.len() as u32;
+        Ok(!c.complete)
     }
 
     /// Publishes a consensus, unless it is not publishable (then logs why).

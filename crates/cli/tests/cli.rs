@@ -163,49 +163,43 @@ fn simulate_is_deterministic_across_thread_counts_and_writes_every_output() {
     assert_eq!(jsonl.lines().count(), (5 + 3) * 65);
 }
 
+/// `export` of run 0 to `dir/run0.csv`, `simulate --runs 1` to `dir/sim`
+/// and `track` of the CSV to `dir/track`, each checked to succeed; their
+/// paths, in that order.
+fn export_simulate_track(cfg: &Path, dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let (csv, a, b) = (dir.join("run0.csv"), dir.join("sim"), dir.join("track"));
+    let cfg = cfg.to_str().unwrap();
+    let runs: [&[&str]; 3] = [
+        &["export", "--config", cfg, "--run", "0", "--out", csv.to_str().unwrap()],
+        &["simulate", "--config", cfg, "--runs", "1", "--out", a.to_str().unwrap()],
+        &[
+            "track",
+            "--config",
+            cfg,
+            "--measurements",
+            csv.to_str().unwrap(),
+            "--out",
+            b.to_str().unwrap(),
+        ],
+    ];
+    for args in runs {
+        let o = labelfuse(args);
+        assert!(o.status.success(), "{args:?}: {}", text(&o));
+    }
+    (csv, a, b)
+}
+
 /// `export` then `track` on the CSV reproduces `simulate --runs 1` exactly.
 #[test]
 fn export_then_track_reproduces_simulate() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = bundled("scenario1-abp.toml");
-    let csv = dir.path().join("run0.csv");
-    let o = labelfuse(&[
-        "export",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--run",
-        "0",
-        "--out",
-        csv.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    let (csv, a, b) = export_simulate_track(&bundled("scenario1-abp.toml"), dir.path());
     let header = std::fs::read_to_string(&csv).unwrap();
     assert!(
         header.starts_with("scan,sensor,kind,id,x,y,vx,vy,time\n"),
         "{}",
         &header[..80]
     );
-    let (a, b) = (dir.path().join("sim"), dir.path().join("track"));
-    let o = labelfuse(&[
-        "simulate",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--runs",
-        "1",
-        "--out",
-        a.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let o = labelfuse(&[
-        "track",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--measurements",
-        csv.to_str().unwrap(),
-        "--out",
-        b.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
     let read = |d: &Path| std::fs::read_to_string(d.join("estimates.jsonl")).unwrap();
     assert_eq!(read(&a), read(&b));
     let (sa, sb) = (summary_without_wall_time(&a), summary_without_wall_time(&b));
@@ -713,15 +707,7 @@ fn check_and_launch_take_the_same_network_values_within_their_ceilings() {
 fn own_clocks_run_in_simulate_export_and_track() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = bundled("async.toml");
-    let csv = dir.path().join("rec.csv");
-    let o = labelfuse(&[
-        "export",
-        "--config",
-        scenario.to_str().unwrap(),
-        "--out",
-        csv.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    let (csv, simulated, tracked) = export_simulate_track(&scenario, dir.path());
     let recording = std::fs::read_to_string(&csv).unwrap();
     assert!(
         recording.lines().any(|l| l.starts_with("100,1,")),
@@ -731,29 +717,7 @@ fn own_clocks_run_in_simulate_export_and_track() {
         !recording.lines().any(|l| l.starts_with("100,3,")),
         "sensor 3 has 50 scans"
     );
-    let tracked = dir.path().join("tracked");
-    let o = labelfuse(&[
-        "track",
-        "--config",
-        scenario.to_str().unwrap(),
-        "--measurements",
-        csv.to_str().unwrap(),
-        "--out",
-        tracked.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let one = dir.path().join("one");
-    let o = labelfuse(&[
-        "simulate",
-        "--config",
-        scenario.to_str().unwrap(),
-        "--runs",
-        "1",
-        "--out",
-        one.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let lines = std::fs::read_to_string(one.join("estimates.jsonl")).unwrap();
+    let lines = std::fs::read_to_string(simulated.join("estimates.jsonl")).unwrap();
     assert!(
         !lines.contains("\"method\":\"gci-phd\""),
         "gci-phd is not run at instants"
@@ -772,7 +736,7 @@ fn own_clocks_run_in_simulate_export_and_track() {
         "--measurements",
         csv.to_str().unwrap(),
     ]);
-    assert_refused(&o, &["rec.csv", "line 2", "own clocks", "needs its time"]);
+    assert_refused(&o, &["run0.csv", "line 2", "own clocks", "needs its time"]);
 }
 
 /// A network of sensors on their own clocks is paced and its sensors

@@ -309,7 +309,9 @@ fn a_network_split_over_two_hosts_fuses_as_on_one() {
 /// fused from sensor 3 alone within their deadline; the bridges report the
 /// other host unreachable, then reachable again once the link is back, and
 /// the scans are fused from all three again. Paced at 100 ms, both hosts
-/// with the same scan-0 time.
+/// with the same scan-0 time; 160 scans, so that on a loaded machine (where
+/// the cut came at scan 23 and `status` took seconds) the run still has
+/// tens of scans left once the bridges have linked again.
 #[test]
 fn a_cut_link_is_fused_around_and_rejoined() {
     let hosts = hosts_or_skip!(1);
@@ -317,7 +319,7 @@ fn a_cut_link_is_fused_around_and_rejoined() {
     let net = split_network(
         dir.path(),
         &hosts,
-        "scan_period_ms = 100\ndeadline_ms = 60\nscans = 100",
+        "scan_period_ms = 100\ndeadline_ms = 60\nscans = 160",
     );
     let epoch = epoch_after_link();
     let consensus = dir.path().join("outB/center.jsonl");
@@ -358,7 +360,7 @@ fn a_cut_link_is_fused_around_and_rejoined() {
     assert!(b.status.success(), "host B: {tb}");
     assert!(a.status.success(), "host A: {ta}");
     let lines = read_lines(&consensus);
-    assert_eq!(lines.len(), 100, "{tb}");
+    assert_eq!(lines.len(), 160, "{tb}");
     let (alone, rejoined) = fused_around(&lines);
     assert!(alone.len() >= 5, "scans fused from sensor 3 alone: {alone:?}\n{tb}");
     assert!(alone.iter().all(|&k| k > 10), "{alone:?}");

@@ -15,4 +15,6 @@ pub use methods::{EvalError, Method, MethodListError, RunOutput, fusion_weights}
 pub use montecarlo::{Evaluation, MethodSummary, Scores, Spread, evaluate, evaluate_recorded, quantile, score};
 pub use run::run_methods;
 pub use scenario::{Scenario, Sensor};
-pub use sim::{generate_truth, simulate_run, simulate_sensor, simulate_sensor_run, truth_at, truth_at_times};
+pub use sim::{
+    generate_truth, simulate_run, simulate_sensor, simulate_sensor_run, truth_at, truth_at_times, truth_rows_at_times,
+};

@@ -58,14 +58,19 @@ pub fn generate_truth(targets: &[TargetSpec], scans: u32, motion: &MotionModel) 
 }
 
 /// The targets present at time `t` (s), on their straight lines: a target
-/// is present from `born · Δ` until before `dies · Δ`, at its birth state
-/// moved by `(t − born · Δ)` times its velocity. At `t = k · Δ` this is
-/// the truth of scan k (to rounding: [`generate_truth`] steps with F).
+/// is present from `(born − ½) · Δ` until before `(dies − ½) · Δ`, at its
+/// birth state moved by `(t − born · Δ)` times its velocity. At `t = k · Δ`
+/// this is the truth of scan k (to rounding: [`generate_truth`] steps with
+/// F). A scenario says only that a target born at scan b was absent at
+/// b − 1 and present at b; its appearance is put halfway between, so that
+/// a sensor scanning in that interval may see it (docs/math.md section 18),
+/// and likewise its death.
 pub fn truth_at(targets: &[TargetSpec], t: f64, period: f64) -> Vec<TruthPoint> {
+    let from = |scan: u32| (f64::from(scan) - 0.5) * period;
     targets
         .iter()
         .enumerate()
-        .filter(|(_, s)| f64::from(s.born) * period <= t && t < f64::from(s.dies) * period)
+        .filter(|(_, s)| from(s.born) <= t && t < from(s.dies))
         .map(|(id, s)| {
             let tau = t - f64::from(s.born) * period;
             let [px, py, vx, vy] = s.state;
@@ -78,12 +83,15 @@ pub fn truth_at(targets: &[TargetSpec], t: f64, period: f64) -> Vec<TruthPoint> 
 }
 
 /// A recorded truth (its rows at the reference scans k·Δ) at each of
-/// `times`: at t, the targets of scan k = ⌊t/Δ⌋ moved on by their velocity
-/// over t − k·Δ; none before 0 or past the last scan. For the truth of
-/// straight lines ([`generate_truth`]) this is [`truth_at`] to rounding.
+/// `times`: at t, the targets of the nearest scan k = ⌊t/Δ + ½⌋ moved by
+/// their velocity over t − k·Δ (a row stands for the half period either
+/// side of its scan, as [`truth_at`] places births and deaths); none
+/// outside the scans. For the truth of straight lines ([`generate_truth`])
+/// this is [`truth_at`] to rounding, up to the last half period for a
+/// target living past the run.
 pub fn truth_rows_at_times(truth: &Truth, times: &[f64], period: f64) -> Truth {
     let at = |t: f64| -> Vec<TruthPoint> {
-        let k = (t / period).floor();
+        let k = (t / period + 0.5).floor();
         if !(k >= 0.0 && (k as usize) < truth.scans.len()) {
             return Vec::new();
         }

@@ -5,7 +5,9 @@
 
 use std::path::Path;
 
-use labelfuse::eval::{Method, generate_truth, run_methods, simulate_run, truth_at};
+use labelfuse::eval::{
+    Method, generate_truth, run_methods, simulate_run, truth_at, truth_at_times, truth_rows_at_times,
+};
 use labelfuse::filter::{Filter, LmbFilter, LmbParams};
 use labelfuse::io::config::parse_scenario;
 use labelfuse::models::{BirthModel, Clock, MotionModel, Region, SensorModel};
@@ -92,11 +94,42 @@ fn the_truth_at_any_time_is_on_the_targets_lines() {
             assert!((a.state - moved * b.state).abs().max() < 1e-9, "scan {k} + {tau}");
         }
     }
+    // Born at scan 10, dead from scan 65: it appears and vanishes halfway
+    // between reference scans.
     let t = &scenario.targets[2];
-    let born = f64::from(t.born) * period;
-    let dies = f64::from(t.dies) * period;
+    let born = (f64::from(t.born) - 0.5) * period;
+    let dies = (f64::from(t.dies) - 0.5) * period;
     let present = |time: f64| truth_at(&scenario.targets, time, period).iter().any(|p| p.id == 3);
     assert!(!present(born - 1e-9) && present(born) && present(dies - 1e-9) && !present(dies));
+}
+
+/// A recording's truth rows read at any time within the run are the
+/// scenario's truth then: the same targets, on the same lines, births and
+/// deaths at the same half periods.
+#[test]
+fn a_recorded_truth_at_any_time_is_the_scenarios() {
+    let scenario = parse_scenario(&bundled("config/scenarios/scenario2.toml"), Path::new("s2.toml")).unwrap();
+    let period = scenario.motion.period;
+    let truth = generate_truth(&scenario.targets, scenario.scans, &scenario.motion);
+    // Every half period and a step off each (the edges), up to the last
+    // half period before the horizon.
+    let last = (f64::from(scenario.scans) - 0.5) * period;
+    let times: Vec<f64> = (0..2 * scenario.scans)
+        .flat_map(|h| {
+            let t = f64::from(h) * 0.5 * period;
+            [t - 1e-7, t, t + 0.013 * period]
+        })
+        .filter(|&t| (0.0..last).contains(&t))
+        .collect();
+    let rows = truth_rows_at_times(&truth, &times, period);
+    let lines = truth_at_times(&scenario.targets, &times, period);
+    for ((t, a), b) in times.iter().zip(&rows.scans).zip(&lines.scans) {
+        let ids = |v: &[labelfuse::types::TruthPoint]| v.iter().map(|p| p.id).collect::<Vec<_>>();
+        assert_eq!(ids(a), ids(b), "t = {t}");
+        for (p, q) in a.iter().zip(b) {
+            assert!((p.state - q.state).abs().max() < 1e-6, "t = {t}");
+        }
+    }
 }
 
 fn motion() -> MotionModel {
@@ -360,6 +393,45 @@ fn matching_by_existence_is_the_brute_force_optimum() {
         assert!(
             (got - best).abs() < 1e-9,
             "case {case}: {got} against the optimum {best}"
+        );
+    }
+}
+
+/// Section 18's normaliser of two single-detection tracks of different
+/// ages: each is a ridge p − vτ_s = z_s (variance R) over the velocity
+/// prior N(0, σ_v²), and ∫ p₁^½ p₂^½ = s²/(σ_v² + s²) · exp(−|v|²/(2(σ_v² +
+/// s²))) with s² = R / Var(τ), Var(τ) = (τ₁ − τ₂)²/4; equal ages give 1.
+#[test]
+fn the_normaliser_of_ridges_of_different_ages_is_the_closed_form() {
+    use labelfuse::fusion::gci::log_normaliser;
+    let (r, sv) = (2.0, 10.0);
+    let (p0, v0) = ([30.0, -20.0], [20.0, 15.0]);
+    // Detected τ seconds before the instant, predicted to it without
+    // process noise: state (px, py, vx, vy).
+    let ridge = |tau: f64| {
+        let mut cov = Matrix4::zeros();
+        for axis in 0..2 {
+            cov[(axis, axis)] = r + tau * tau * sv * sv;
+            cov[(axis, axis + 2)] = tau * sv * sv;
+            cov[(axis + 2, axis)] = tau * sv * sv;
+            cov[(axis + 2, axis + 2)] = sv * sv;
+        }
+        let z = |axis: usize| p0[axis] - v0[axis] * tau;
+        Mixture::single(Vector4::new(z(0), z(1), 0.0, 0.0), cov)
+    };
+    let speed2 = v0[0] * v0[0] + v0[1] * v0[1];
+    for (t1, t2) in [(0.15, 0.51), (0.0, 0.8), (0.3, 1.3), (0.4, 0.4)] {
+        let k = log_normaliser(&ridge(t1), &ridge(t2), 0.5, 0.5).unwrap().exp();
+        let var_tau: f64 = (t1 - t2) * (t1 - t2) / 4.0;
+        let expected = if var_tau == 0.0 {
+            1.0
+        } else {
+            let s2 = r / var_tau;
+            s2 / (sv * sv + s2) * (-speed2 / (2.0 * (sv * sv + s2))).exp()
+        };
+        assert!(
+            (k - expected).abs() < 1e-9 * expected.max(1e-12),
+            "τ = {t1}, {t2}: {k} vs {expected}"
         );
     }
 }

@@ -756,6 +756,19 @@ fn own_clocks_networks_are_paced_and_simulated() {
     std::fs::write(&net, network("scan_period_ms = 100", "")).unwrap();
     let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
+    // `check` says each sensor's clock and the fusion's instants; the
+    // scenario's own file, too.
+    for o in [o, labelfuse(&["check", "--config", scenario.to_str().unwrap()])] {
+        let out = text(&o);
+        for clock in [
+            "sensor 1: position, σε 1.4 m, P_D 0.99, λc 10 per scan; field of view: the whole region; scans every 0.5 s from 0 s, jitter 0.02 s",
+            "scans every 0.8 s from 0.2 s, jitter 0.02 s",
+            "scans every 1.3 s from 0.45 s, jitter 0.02 s",
+            "fusion: an instant every 1 s\n",
+        ] {
+            assert!(out.contains(clock), "{clock:?} in {out}");
+        }
+    }
     std::fs::write(&net, network("scan_period_ms = 0", "measurements = \"rec.csv\"")).unwrap();
     let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
     assert_refused(

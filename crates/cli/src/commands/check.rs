@@ -64,8 +64,23 @@ fn check(config: &Path) -> Result<()> {
     match result {
         Ok((summary, scenario)) => {
             println!("{}: ok ({summary})", config.display());
+            // Own clocks: each sensor's, and the fusion's instants.
+            let own = !scenario.synchronous();
             for s in &scenario.sensors {
-                println!("  sensor {}: {}", s.id, s.model.describe());
+                let clock = if own {
+                    format!("; scans {}", s.clock.describe())
+                } else {
+                    String::new()
+                };
+                println!("  sensor {}: {}{clock}", s.id, s.model.describe());
+            }
+            if own {
+                let period = scenario.fusion.period.unwrap_or(scenario.motion.period);
+                let max_age = scenario
+                    .fusion
+                    .max_age
+                    .map_or(String::new(), |a| format!(", an input older than {a} s left out"));
+                println!("  fusion: an instant every {period} s{max_age}");
             }
             Ok(())
         }

@@ -31,6 +31,15 @@ impl Clock {
         *self == Self::reference(period)
     }
 
+    /// One phrase for `check`: "every 0.8 s from 0.2 s, jitter 0.02 s".
+    pub fn describe(&self) -> String {
+        let mut out = format!("every {} s from {} s", self.period, self.offset);
+        if self.jitter_std > 0.0 {
+            out += &format!(", jitter {} s", self.jitter_std);
+        }
+        out
+    }
+
     /// How many scans are due before `horizon` (s).
     pub fn scans_before(&self, horizon: f64) -> usize {
         if self.offset >= horizon {

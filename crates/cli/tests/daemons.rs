@@ -289,6 +289,39 @@ fn a_network_on_its_own_clocks_matches_the_in_process_fusion_at_instants() {
     }
     assert!(lines[2..].iter().all(|l| contributors(l).len() == 3), "{text}");
     assert_same_as_in_process(&lines, &in_process(&net));
+    // Each input's age at each instant: at least 0 and within its period
+    // (and the jitter's reach) of the instant, on average about half of
+    // it; the live lines show them.
+    let period = |name: &str| match name {
+        "sensor/1" => 0.5,
+        "sensor/2" => 0.8,
+        _ => 1.3,
+    };
+    let mut by_input: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
+    for l in &lines {
+        let ages: Vec<f64> = l["ages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_f64().unwrap())
+            .collect();
+        assert_eq!(ages.len(), contributors(l).len(), "{l}");
+        for (c, a) in contributors(l).iter().zip(ages) {
+            assert!((0.0..period(c) + 0.1).contains(&a), "{c} aged {a} s at {l}");
+            by_input.entry(c.clone()).or_default().push(a);
+        }
+    }
+    for (c, ages) in &by_input {
+        let mean = ages.iter().sum::<f64>() / ages.len() as f64;
+        assert!(
+            (mean - period(c) / 2.0).abs() < 0.25 * period(c),
+            "{c}: mean age {mean} s"
+        );
+    }
+    assert!(
+        text.contains("center     instant   12 (12.0 s)  3/3 inputs (ages "),
+        "{text}"
+    );
 }
 
 /// Sensors on their own clocks (config/scenarios/async.toml, 40 ms a

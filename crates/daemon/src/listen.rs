@@ -72,12 +72,17 @@ impl<'n> Scorer<'n> {
             return format!("{node:<10} scan {:>4}  not fused (the node was down)", line.scan);
         }
         let inputs = f.sensors.len() + f.fusion_inputs.len();
-        let mut text = format!(
-            "{node:<10} scan {:>4}  {}/{inputs} inputs  {:>3} tracks",
-            line.scan,
-            line.contributors.len(),
-            line.tracks.len()
-        );
+        let mut text = if self.net.scenario.synchronous() {
+            format!("{node:<10} scan {:>4}", line.scan)
+        } else {
+            format!("{node:<10} instant {:>4} ({:.1} s)", line.scan, line.time)
+        };
+        text.push_str(&format!("  {}/{inputs} inputs", line.contributors.len()));
+        if !line.ages.is_empty() {
+            let ages: Vec<String> = line.ages.iter().map(|a| format!("{a:.2}")).collect();
+            text.push_str(&format!(" (ages {} s)", ages.join("/")));
+        }
+        text.push_str(&format!("  {:>3} tracks", line.tracks.len()));
         if let Some((_, d)) = self.score(line) {
             text.push_str(&format!("  OSPA {d:>6.2} m"));
         }
@@ -133,6 +138,12 @@ pub fn consensus_table(scorer: &Scorer, path: &Path) -> Result<String, LogError>
         }
         let contributors = if line.contributors.len() > CONTRIBUTORS_LISTED {
             format!("{} inputs", line.contributors.len())
+        } else if line.ages.len() == line.contributors.len() && !line.ages.is_empty() {
+            // At an instant, each input with the age of what it gave.
+            let aged: Vec<String> = (line.contributors.iter().zip(&line.ages))
+                .map(|(c, a)| format!("{c} {a:.2}s"))
+                .collect();
+            aged.join(",")
         } else {
             line.contributors.join(",")
         };

@@ -29,6 +29,10 @@ pub struct ConsensusLine {
     /// fusion node measured it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub latency_us: Option<u64>,
+    /// At a fusion instant (sensors on their own clocks): each
+    /// contributor's age t − τ (s), in the order of `contributors`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ages: Vec<f64>,
 }
 
 /// A reported consensus track.
@@ -72,6 +76,7 @@ impl ConsensusLine {
             contributors: contributors.to_vec(),
             gap: false,
             latency_us: None,
+            ages: Vec::new(),
         }
     }
 
@@ -85,6 +90,7 @@ impl ConsensusLine {
             contributors: Vec::new(),
             gap: true,
             latency_us: None,
+            ages: Vec::new(),
         }
     }
 

@@ -71,19 +71,16 @@ pub fn fuse_instant(
     if !kept.is_empty() {
         labels.assign(ready.index, &mut tracks);
     }
-    let sent = |i: usize| {
-        ready
-            .latest
-            .iter()
-            .find(|(j, _, _)| *j == i)
-            .map_or(0, |(_, _, a)| a.sent_ns)
-    };
+    let taken = |i: usize| ready.latest.iter().find(|(j, _, _)| *j == i);
+    let sent = |i: usize| taken(i).map_or(0, |(_, _, a)| a.sent_ns);
+    let age = |i: usize| taken(i).map_or(0.0, |(_, tau, _)| ready.time - tau);
     let consensus = Consensus {
         scan: ready.index,
         tracks,
         contributors: kept.iter().map(|(i, _, _)| inputs[*i].name.clone()).collect(),
         complete: ready.complete,
         last_sent_ns: kept.iter().map(|(i, _, _)| sent(*i)).max().unwrap_or(0),
+        ages: kept.iter().map(|(i, _, _)| age(*i)).collect(),
         time: Some(ready.time),
     };
     Ok((consensus, aged))
@@ -112,6 +109,7 @@ fn labelled(
         contributors: ready.arrived.iter().map(|(i, _)| inputs[*i].name.clone()).collect(),
         complete: ready.complete,
         last_sent_ns: ready.arrived.iter().map(|(_, a)| a.sent_ns).max().unwrap_or(0),
+        ages: Vec::new(),
         time: ready.arrived.first().map(|(_, a)| a.scan_time),
     }
 }

@@ -45,6 +45,9 @@ pub struct Consensus {
     pub complete: bool,
     /// The latest send time of the contributions.
     pub last_sent_ns: u64,
+    /// At a fusion instant, each contributor's age t − τ (s), in the
+    /// order of `contributors`; empty for a scan.
+    pub ages: Vec<f64>,
     /// The scan's time (s): that of its first input in input order (a
     /// recording's time when the sensors were fed one), None when no
     /// input arrived.

@@ -77,6 +77,7 @@ impl ConsensusObserver for JsonlWriter {
         let time = c.time_or(self.period);
         let mut line = ConsensusLine::new(c.scan, time, &c.tracks, &c.contributors, self.threshold);
         line.latency_us = Some(ipc::unix_ns().saturating_sub(c.last_sent_ns) / 1000);
+        line.ages.clone_from(&c.ages);
         self.write(&line)
     }
 

@@ -253,15 +253,20 @@ fn launch_matches_the_in_process_evaluation() {
 /// and 1.3 s, offsets and 20 ms jitter; fusion every 1 s), paced at 40 ms
 /// a second: each sensor node scans by its own clock and the fusion node
 /// fuses at the instants on the network's clock, exactly as the in-process
-/// run at instants does (the same labels, states to 1e-9). Instant 0
-/// precedes sensors 2's and 3's first scans: it is fused from sensor 1
-/// alone, or from nothing if its jittered first scan came after 0 s.
+/// run at instants does (the same labels, states to 1e-9), and so is its
+/// fixed-lag consensus with `estimate.lag = 2`. Instant 0 precedes sensors
+/// 2's and 3's first scans: it is fused from sensor 1 alone, or from
+/// nothing if its jittered first scan came after 0 s.
 #[test]
 fn a_network_on_its_own_clocks_matches_the_in_process_fusion_at_instants() {
     let _serial = real_time();
     let net = TestNet::new("async", 40, 100);
     let bundled = labelfuse_testkit::bundled("config/networks/async.toml");
-    let scenario = labelfuse_testkit::bundled("config/scenarios/async.toml");
+    // The bundled scenario with fixed-lag estimates two instants back.
+    let scenario = net.path("async.toml");
+    let with_lag = std::fs::read_to_string(labelfuse_testkit::bundled("config/scenarios/async.toml")).unwrap()
+        + "\n[estimate]\nlag = 2\n";
+    std::fs::write(&scenario, with_lag).unwrap();
     let text = std::fs::read_to_string(&bundled)
         .unwrap()
         .replace(
@@ -288,7 +293,14 @@ fn a_network_on_its_own_clocks_matches_the_in_process_fusion_at_instants() {
         assert_eq!(l["time"].as_f64(), Some(i as f64), "instant {i}'s time");
     }
     assert!(lines[2..].iter().all(|l| contributors(l).len() == 3), "{text}");
-    assert_same_as_in_process(&lines, &in_process(&net));
+    let data = simulate_run(&network.scenario, 0);
+    let expected = run_methods(&network.scenario, &data, &[Method::GciLsm], 0, false).unwrap();
+    assert_same_as_in_process(&lines, &expected.methods[&Method::GciLsm]);
+    // The lagged consensus, by time, as in process.
+    let lagged = read_lines(&out.join("center.lag.jsonl"));
+    assert_eq!(lagged.len(), 65, "{text}");
+    assert_same_as_in_process(&lagged, &expected.lagged[&Method::GciLsm]);
+    assert_ne!(expected.lagged[&Method::GciLsm], expected.methods[&Method::GciLsm]);
     // Each input's age at each instant: at least 0 and within its period
     // (and the jitter's reach) of the instant, on average about half of
     // it; the live lines show them.

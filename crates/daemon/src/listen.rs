@@ -53,7 +53,7 @@ impl<'n> Scorer<'n> {
             self.truth.as_ref()?.scans.get(line.scan as usize)?
         } else {
             self.truth.as_ref()?;
-            at_instant = labelfuse::eval::truth_at(&sc.targets, line.time, sc.motion.period);
+            at_instant = labelfuse::eval::truth_at(sc, line.time);
             &at_instant
         };
         let m = &sc.metrics;

@@ -9,9 +9,12 @@
 
 use std::collections::BTreeMap;
 
-use crate::filter::{Filter, LmbFilter, predict_tracks};
-use crate::fusion::{ConsensusLabels, SensorPosterior, gci_gmb, gci_lmb, gci_lsm};
-use crate::types::{RunData, Source, Track};
+use crate::filter::lag::FixedLag;
+use crate::filter::phd::{intensity_estimates, predict_intensity};
+use crate::filter::{Filter, LmbFilter, PhdFilter, predict_tracks};
+use crate::fusion::{ConsensusLabels, SensorIntensity, SensorPosterior, gci_gmb, gci_lmb, gci_lsm, gci_phd};
+use crate::numerics::gaussian::Mixture;
+use crate::types::{Estimate, RunData, Source, Track};
 
 use super::methods::{EvalError, LmbFusionFn, Method, RunOutput, fusion_weights};
 use super::scenario::Scenario;
@@ -53,18 +56,11 @@ fn events(clocks: &[Vec<f64>], instants: &[f64]) -> Vec<(f64, Event)> {
 }
 
 /// Which methods run at instants, and why one cannot yet.
-fn supported(scenario: &Scenario, methods: &[Method]) -> Result<(), EvalError> {
-    let refuse = |what: &str| Err(EvalError::NotAtInstants(what.to_string()));
+fn supported(scenario: &Scenario) -> Result<(), EvalError> {
     if scenario.fusion.feedback {
-        return refuse("fusion.feedback");
+        return Err(EvalError::NotAtInstants("fusion.feedback".to_string()));
     }
-    if scenario.estimate.lag > 0 {
-        return refuse("estimate.lag");
-    }
-    match methods.iter().find(|m| matches!(m, Method::LocalPhd | Method::GciPhd)) {
-        Some(m) => refuse(&format!("the method {}", m.name())),
-        None => Ok(()),
-    }
+    Ok(())
 }
 
 /// A fusion method at instants: its fusion and its consensus labels.
@@ -74,11 +70,38 @@ struct AtInstants {
     labels: ConsensusLabels,
 }
 
+/// A local method: the sensor (its index in the data) it reports, and
+/// which of that sensor's filters.
+#[derive(Clone, Copy)]
+struct LocalAt {
+    method: Method,
+    sensor: usize,
+    phd: bool,
+}
+
+/// The state of one run at instants: the sensors' filters (an LMB filter
+/// each, and a GM-PHD filter each when a PHD method runs), the fusions,
+/// and the fixed-lag reporters of the labeled methods.
+struct InstantsRun<'s> {
+    scenario: &'s Scenario,
+    run: u64,
+    ids: Vec<u32>,
+    weights: Vec<(u32, f64)>,
+    filters: Vec<LmbFilter>,
+    phd: Vec<PhdFilter>,
+    locals: Vec<LocalAt>,
+    fusions: Vec<AtInstants>,
+    gci_phd: bool,
+    lagged: BTreeMap<Method, FixedLag>,
+    out: RunOutput,
+}
+
 /// Runs `methods` on a run whose sensors keep their own clocks
 /// (`data.clocks`): the local methods report at their sensor's scans, the
 /// fusion methods at the fusion instants; `RunOutput::times` has each
 /// method's times. With `all_sensors` every sensor's local estimates are
-/// kept, at its own scans.
+/// kept, at its own scans. With `estimate.lag` L > 0 the labeled methods'
+/// fixed-lag estimates follow each method's own times (L of its steps).
 pub fn run_methods_at_instants(
     scenario: &Scenario,
     data: &RunData,
@@ -86,83 +109,171 @@ pub fn run_methods_at_instants(
     run: u64,
     all_sensors: bool,
 ) -> Result<RunOutput, EvalError> {
-    supported(scenario, methods)?;
+    supported(scenario)?;
     let clocks = data.clocks.as_deref().ok_or(EvalError::NoSensor)?;
-    let ids: Vec<u32> = data.sensors.iter().map(|(id, _)| *id).collect();
-    let mut filters: Vec<LmbFilter> = ids
-        .iter()
-        .map(|&id| scenario.lmb_filter(id).ok_or(EvalError::UnknownSensor(id)))
-        .collect::<Result<_, _>>()?;
-    let locals = local_methods(methods, &ids)?;
-    let mut fusions = fusion_methods(methods);
-    let weights = fusion_weights(scenario, &ids);
-    let instants = fusion_instants(scenario);
-    let rule = scenario.report_rule();
-    let mut out = RunOutput::default();
-    for (t, event) in events(clocks, &instants) {
+    let mut state = InstantsRun::new(scenario, data, methods, run)?;
+    for (t, event) in events(clocks, &fusion_instants(scenario)) {
         match event {
-            Event::Scan { s, j } => {
-                let reports = &data.sensors[s].1[j];
-                filters[s]
-                    .step(j as u32, t, &reports.measurements)
-                    .map_err(|cause| EvalError::Filter {
-                        run,
-                        sensor: ids[s],
-                        cause,
-                    })?;
-                for &(m, _) in locals.iter().filter(|(_, of)| *of == s) {
-                    out.methods.entry(m).or_default().push(filters[s].estimates());
-                    out.times.entry(m).or_default().push(t);
-                }
-                if all_sensors {
-                    out.sensors.entry(ids[s]).or_default().push(filters[s].estimates());
-                }
-            }
-            Event::Instant(i) => {
-                let (latest, aged) = latest_posteriors(scenario, &ids, &filters, &weights, t);
-                let inputs: Vec<SensorPosterior> = latest
-                    .iter()
-                    .map(|(source, weight, tracks)| {
-                        SensorPosterior::new(*source, *weight, tracks).seeing(scenario.coverage(*source))
-                    })
-                    .collect();
-                for f in &mut fusions {
-                    let mut fused = (f.fuse)(&inputs, &scenario.fusion).map_err(|cause| EvalError::Fusion {
-                        run,
-                        scan: i as u32,
-                        cause,
-                    })?;
-                    // An instant no input could serve says nothing of the
-                    // tracks: the labels carry over it (as in a fusion node).
-                    if !inputs.is_empty() {
-                        f.labels.assign(i as u32, &mut fused);
-                    }
-                    let tracks: Vec<Track> = fused.into_iter().map(|f| f.track).collect();
-                    out.methods.entry(f.method).or_default().push(rule.estimates(&tracks));
-                    out.times.entry(f.method).or_default().push(t);
-                }
-                out.left_out += aged as u64;
-            }
+            Event::Scan { s, j } => state.scan(data, s, j, t, all_sensors)?,
+            Event::Instant(i) => state.instant(i, t)?,
         }
     }
-    Ok(out)
+    Ok(state.finish())
 }
 
-/// The local methods and the index of the sensor each reports.
-fn local_methods(methods: &[Method], ids: &[u32]) -> Result<Vec<(Method, usize)>, EvalError> {
+impl<'s> InstantsRun<'s> {
+    fn new(scenario: &'s Scenario, data: &RunData, methods: &[Method], run: u64) -> Result<Self, EvalError> {
+        let ids: Vec<u32> = data.sensors.iter().map(|(id, _)| *id).collect();
+        let filters: Vec<LmbFilter> = ids
+            .iter()
+            .map(|&id| scenario.lmb_filter(id).ok_or(EvalError::UnknownSensor(id)))
+            .collect::<Result<_, _>>()?;
+        let gci_phd = methods.contains(&Method::GciPhd);
+        let phd = if gci_phd || methods.contains(&Method::LocalPhd) {
+            ids.iter()
+                .map(|&id| scenario.phd_filter(id).ok_or(EvalError::UnknownSensor(id)))
+                .collect::<Result<_, _>>()?
+        } else {
+            Vec::new()
+        };
+        Ok(Self {
+            scenario,
+            run,
+            weights: fusion_weights(scenario, &ids),
+            locals: local_methods(methods, &ids)?,
+            ids,
+            filters,
+            phd,
+            fusions: fusion_methods(methods),
+            gci_phd,
+            lagged: BTreeMap::new(),
+            out: RunOutput::default(),
+        })
+    }
+
+    /// Method `m`'s estimates at `t`; a labeled method's tracks also go to
+    /// its fixed-lag reporter.
+    fn report(&mut self, m: Method, t: f64, estimates: Vec<Estimate>, tracks: Option<Vec<Track>>) {
+        if let Some(tracks) = tracks.filter(|_| self.scenario.estimate.lag > 0) {
+            let reporter = self.lagged.entry(m).or_insert_with(|| self.scenario.fixed_lag());
+            if let Some(e) = reporter.push(t, tracks) {
+                self.out.lagged.entry(m).or_default().push(e);
+            }
+        }
+        self.out.methods.entry(m).or_default().push(estimates);
+        self.out.times.entry(m).or_default().push(t);
+    }
+
+    /// Sensor `s` takes its scan `j` at `t`: its filters step, and its
+    /// local methods report.
+    fn scan(&mut self, data: &RunData, s: usize, j: usize, t: f64, all_sensors: bool) -> Result<(), EvalError> {
+        let reports = &data.sensors[s].1[j];
+        let failed = |cause| EvalError::Filter {
+            run: self.run,
+            sensor: self.ids[s],
+            cause,
+        };
+        self.filters[s]
+            .step(j as u32, t, &reports.measurements)
+            .map_err(failed)?;
+        if let Some(phd) = self.phd.get_mut(s) {
+            phd.step(j as u32, t, &reports.measurements).map_err(failed)?;
+        }
+        let locals: Vec<LocalAt> = self.locals.iter().filter(|l| l.sensor == s).copied().collect();
+        for l in locals {
+            if l.phd {
+                let estimates = self.phd[s].estimates();
+                self.report(l.method, t, estimates, None);
+            } else {
+                let (estimates, tracks) = (self.filters[s].estimates(), self.filters[s].posterior().to_vec());
+                self.report(l.method, t, estimates, Some(tracks));
+            }
+        }
+        if all_sensors {
+            self.out
+                .sensors
+                .entry(self.ids[s])
+                .or_default()
+                .push(self.filters[s].estimates());
+        }
+        Ok(())
+    }
+
+    /// Fusion instant `i` at `t`: every fusion method on the sensors'
+    /// latest posteriors predicted to `t`.
+    fn instant(&mut self, i: usize, t: f64) -> Result<(), EvalError> {
+        let (scenario, run) = (self.scenario, self.run);
+        let failed = |cause| EvalError::Fusion {
+            run,
+            scan: i as u32,
+            cause,
+        };
+        let (latest, aged) = latest_posteriors(scenario, &self.ids, &self.filters, &self.weights, t);
+        let inputs: Vec<SensorPosterior> = latest
+            .iter()
+            .map(|(source, weight, tracks)| {
+                SensorPosterior::new(*source, *weight, tracks).seeing(scenario.coverage(*source))
+            })
+            .collect();
+        let mut reported = Vec::with_capacity(self.fusions.len());
+        for f in &mut self.fusions {
+            let mut fused = (f.fuse)(&inputs, &scenario.fusion).map_err(failed)?;
+            // An instant no input could serve says nothing of the tracks:
+            // the labels carry over it (as in a fusion node).
+            if !inputs.is_empty() {
+                f.labels.assign(i as u32, &mut fused);
+            }
+            let tracks: Vec<Track> = fused.into_iter().map(|f| f.track).collect();
+            reported.push((f.method, tracks));
+        }
+        for (m, tracks) in reported {
+            let estimates = scenario.report_rule().estimates(&tracks);
+            self.report(m, t, estimates, Some(tracks));
+        }
+        if self.gci_phd {
+            let (latest, _) = latest_intensities(scenario, &self.ids, &self.phd, &self.weights, t);
+            let inputs: Vec<SensorIntensity> = latest
+                .iter()
+                .map(|(source, weight, intensity)| SensorIntensity {
+                    source: *source,
+                    weight: *weight,
+                    intensity,
+                    coverage: scenario.coverage(*source),
+                })
+                .collect();
+            let fused = gci_phd(&inputs, &scenario.fusion.phd_mixture).map_err(failed)?;
+            self.report(Method::GciPhd, t, intensity_estimates(&fused), None);
+        }
+        self.out.left_out += aged as u64;
+        Ok(())
+    }
+
+    /// The output, with the last steps of each fixed-lag reporter.
+    fn finish(mut self) -> RunOutput {
+        for (m, reporter) in std::mem::take(&mut self.lagged) {
+            self.out.lagged.entry(m).or_default().extend(reporter.finish());
+        }
+        self.out
+    }
+}
+
+/// The local methods, the index of the sensor each reports, and whether
+/// it is that sensor's PHD filter.
+fn local_methods(methods: &[Method], ids: &[u32]) -> Result<Vec<LocalAt>, EvalError> {
     let first = *ids.first().ok_or(EvalError::NoSensor)?;
     methods
         .iter()
-        .filter_map(|&m| {
-            let id = match m {
-                Method::Local => first,
-                Method::LocalOf(id) => id,
+        .filter_map(|&method| {
+            let (id, phd) = match method {
+                Method::Local => (first, false),
+                Method::LocalPhd => (first, true),
+                Method::LocalOf(id) => (id, false),
                 _ => return None,
             };
             Some(
                 ids.iter()
                     .position(|&s| s == id)
-                    .map(|s| (m, s))
+                    .map(|sensor| LocalAt { method, sensor, phd })
                     .ok_or(EvalError::NoLocalSensor(id)),
             )
         })
@@ -189,6 +300,30 @@ fn fusion_methods(methods: &[Method]) -> Vec<AtInstants> {
         .collect()
 }
 
+/// The latest posterior of each weighted sensor that has scanned, as
+/// [`Latest`]s ([`at_instant`] then keeps, predicts and reweighs them).
+fn latest_of<'a, F, P: ?Sized + 'a>(
+    ids: &[u32],
+    filters: &'a [F],
+    weights: &[(u32, f64)],
+    time: impl Fn(&F) -> Option<f64>,
+    posterior: impl Fn(&'a F) -> &'a P,
+) -> Vec<Latest<'a, Source, P>> {
+    let by_id: BTreeMap<u32, &F> = ids.iter().copied().zip(filters).collect();
+    weights
+        .iter()
+        .filter_map(|&(id, weight)| {
+            let f = *by_id.get(&id)?;
+            Some(Latest {
+                key: Source::Sensor(id),
+                weight,
+                time: time(f)?,
+                posterior: posterior(f),
+            })
+        })
+        .collect()
+}
+
 /// `(source, weight, posterior at t)` of every weighted sensor that has
 /// scanned and whose last scan is at most `fusion.max_age` before `t`
 /// ([`at_instant`]), and how many were left out for their age.
@@ -199,31 +334,51 @@ fn latest_posteriors(
     weights: &[(u32, f64)],
     t: f64,
 ) -> (Vec<(Source, f64, Vec<Track>)>, usize) {
-    let by_id: BTreeMap<u32, &LmbFilter> = ids.iter().copied().zip(filters).collect();
-    let latest = weights
-        .iter()
-        .filter_map(|&(id, weight)| {
-            let f = by_id.get(&id)?;
-            Some(Latest {
-                key: Source::Sensor(id),
-                weight,
-                time: f.time()?,
-                tracks: f.posterior(),
-            })
-        })
-        .collect();
+    let latest = latest_of(ids, filters, weights, LmbFilter::time, Filter::posterior);
     at_instant(scenario, t, latest)
 }
 
-/// One input's latest posterior when a fusion instant is due.
+/// [`latest_posteriors`] of the sensors' GM-PHD filters.
+fn latest_intensities(
+    scenario: &Scenario,
+    ids: &[u32],
+    filters: &[PhdFilter],
+    weights: &[(u32, f64)],
+    t: f64,
+) -> (Vec<(Source, f64, Mixture<4>)>, usize) {
+    let latest = latest_of(ids, filters, weights, PhdFilter::time, Filter::posterior);
+    intensities_at_instant(scenario, t, latest)
+}
+
+/// One input's latest posterior when a fusion instant is due: its tracks,
+/// or a PHD intensity.
 #[derive(Clone, Debug)]
-pub struct Latest<'a, K> {
+pub struct Latest<'a, K, P: ?Sized = [Track]> {
     /// Whatever the caller tells its inputs by.
     pub key: K,
     pub weight: f64,
     /// The posterior's time τ ≤ t (s).
     pub time: f64,
-    pub tracks: &'a [Track],
+    pub posterior: &'a P,
+}
+
+/// The inputs of an instant kept: those at most `fusion.max_age` old,
+/// their weights renormalised over them (in input order); and how many
+/// were left out.
+fn kept<'a, K, P: ?Sized>(
+    scenario: &Scenario,
+    t: f64,
+    latest: Vec<Latest<'a, K, P>>,
+) -> (Vec<Latest<'a, K, P>>, usize) {
+    let offered = latest.len();
+    let mut kept: Vec<Latest<'_, K, P>> = latest
+        .into_iter()
+        .filter(|l| !scenario.fusion.max_age.is_some_and(|max| t - l.time > max))
+        .collect();
+    let total: f64 = kept.iter().map(|l| l.weight).sum();
+    kept.iter_mut().for_each(|l| l.weight /= total);
+    let left_out = offered - kept.len();
+    (kept, left_out)
 }
 
 /// The inputs of the fusion at instant `t` (docs/math.md section 18): each
@@ -234,18 +389,30 @@ pub struct Latest<'a, K> {
 /// `(key, weight, tracks at t)` and how many were left out. The in-process
 /// run at instants and the daemons' fusion at instants both go through it.
 pub fn at_instant<K>(scenario: &Scenario, t: f64, latest: Vec<Latest<'_, K>>) -> (Vec<(K, f64, Vec<Track>)>, usize) {
-    let offered = latest.len();
-    let kept: Vec<Latest<'_, K>> = latest
-        .into_iter()
-        .filter(|l| !scenario.fusion.max_age.is_some_and(|max| t - l.time > max))
-        .collect();
-    let left_out = offered - kept.len();
-    let total: f64 = kept.iter().map(|l| l.weight).sum();
+    let (kept, left_out) = kept(scenario, t, latest);
     let inputs = kept
         .into_iter()
         .map(|l| {
-            let tracks = predict_tracks(l.tracks, &scenario.motion, t - l.time);
-            (l.key, l.weight / total, tracks)
+            let tracks = predict_tracks(l.posterior, &scenario.motion, t - l.time);
+            (l.key, l.weight, tracks)
+        })
+        .collect();
+    (inputs, left_out)
+}
+
+/// [`at_instant`] for GM-PHD intensities, each predicted to `t` by
+/// [`predict_intensity`].
+pub fn intensities_at_instant<K>(
+    scenario: &Scenario,
+    t: f64,
+    latest: Vec<Latest<'_, K, Mixture<4>>>,
+) -> (Vec<(K, f64, Mixture<4>)>, usize) {
+    let (kept, left_out) = kept(scenario, t, latest);
+    let inputs = kept
+        .into_iter()
+        .map(|l| {
+            let intensity = predict_intensity(l.posterior, &scenario.motion, t - l.time);
+            (l.key, l.weight, intensity)
         })
         .collect();
     (inputs, left_out)

@@ -150,7 +150,7 @@ pub enum EvalError {
     #[error("the data has no sensor")]
     NoSensor,
     #[error(
-        "sensors on their own clocks (a sensor's period, offset or jitter_std, or fusion.period): {0} is not run at fusion instants yet; use gci-lsm, gci-lmb, gci-gmb, local or local:N without it"
+        "sensors on their own clocks (a sensor's period, offset or jitter_std, or fusion.period): {0} is not run at fusion instants yet; run without it"
     )]
     NotAtInstants(String),
 }

@@ -296,7 +296,7 @@ fn evaluate_run(
         if recorded {
             truth_rows_at_times(truth, times, scenario.motion.period)
         } else {
-            truth_at_times(&scenario.targets, times, scenario.motion.period)
+            truth_at_times(scenario, times)
         }
     };
     let score_all = |by: &BTreeMap<Method, Vec<Vec<Estimate>>>| {

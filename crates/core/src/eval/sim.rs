@@ -57,20 +57,30 @@ pub fn generate_truth(targets: &[TargetSpec], scans: u32, motion: &MotionModel) 
     Truth { scans: out }
 }
 
-/// The targets present at time `t` (s), on their straight lines: a target
-/// is present from `(born − ½) · Δ` until before `(dies − ½) · Δ`, at its
-/// birth state moved by `(t − born · Δ)` times its velocity. At `t = k · Δ`
-/// this is the truth of scan k (to rounding: [`generate_truth`] steps with
-/// F). A scenario says only that a target born at scan b was absent at
-/// b − 1 and present at b; its appearance is put halfway between, so that
-/// a sensor scanning in that interval may see it (docs/math.md section 18),
-/// and likewise its death.
-pub fn truth_at(targets: &[TargetSpec], t: f64, period: f64) -> Vec<TruthPoint> {
+/// The targets of `scenario` present at time `t` (s), on their straight
+/// lines: a target is present from `(born − ½) · Δ` until before
+/// `(dies − ½) · Δ`, at its birth state moved by `(t − born · Δ)` times its
+/// velocity. At `t = k · Δ` this is the truth of scan k (to rounding:
+/// [`generate_truth`] steps with F). A scenario says only that a target
+/// born at scan b was absent at b − 1 and present at b; its appearance is
+/// put halfway between, so that a sensor scanning in that interval may see
+/// it (docs/math.md section 18), and likewise its death; a target that
+/// `dies` at or past the last scan lives to the end of the run.
+pub fn truth_at(scenario: &Scenario, t: f64) -> Vec<TruthPoint> {
+    let period = scenario.motion.period;
     let from = |scan: u32| (f64::from(scan) - 0.5) * period;
-    targets
+    let until = |dies: u32| {
+        if dies >= scenario.scans {
+            f64::INFINITY
+        } else {
+            from(dies)
+        }
+    };
+    scenario
+        .targets
         .iter()
         .enumerate()
-        .filter(|(_, s)| from(s.born) <= t && t < from(s.dies))
+        .filter(|(_, s)| from(s.born) <= t && t < until(s.dies))
         .map(|(id, s)| {
             let tau = t - f64::from(s.born) * period;
             let [px, py, vx, vy] = s.state;
@@ -85,14 +95,14 @@ pub fn truth_at(targets: &[TargetSpec], t: f64, period: f64) -> Vec<TruthPoint> 
 /// A recorded truth (its rows at the reference scans k·Δ) at each of
 /// `times`: at t, the targets of the nearest scan k = ⌊t/Δ + ½⌋ moved by
 /// their velocity over t − k·Δ (a row stands for the half period either
-/// side of its scan, as [`truth_at`] places births and deaths); none
-/// outside the scans. For the truth of straight lines ([`generate_truth`])
-/// this is [`truth_at`] to rounding, up to the last half period for a
-/// target living past the run.
+/// side of its scan, as [`truth_at`] places births and deaths; the last
+/// row to the end of the run); none outside the run. For the truth of
+/// straight lines ([`generate_truth`]) this is [`truth_at`] to rounding.
 pub fn truth_rows_at_times(truth: &Truth, times: &[f64], period: f64) -> Truth {
+    let scans = truth.scans.len();
     let at = |t: f64| -> Vec<TruthPoint> {
-        let k = (t / period + 0.5).floor();
-        if !(k >= 0.0 && (k as usize) < truth.scans.len()) {
+        let k = (t / period + 0.5).floor().min(scans as f64 - 1.0);
+        if !(k >= 0.0 && t >= -0.5 * period && t < scans as f64 * period) {
             return Vec::new();
         }
         let dt = t - k * period;
@@ -112,10 +122,10 @@ pub fn truth_rows_at_times(truth: &Truth, times: &[f64], period: f64) -> Truth {
     }
 }
 
-/// The truth at each of `times`.
-pub fn truth_at_times(targets: &[TargetSpec], times: &[f64], period: f64) -> Truth {
+/// The truth of `scenario` at each of `times`.
+pub fn truth_at_times(scenario: &Scenario, times: &[f64]) -> Truth {
     Truth {
-        scans: times.iter().map(|&t| truth_at(targets, t, period)).collect(),
+        scans: times.iter().map(|&t| truth_at(scenario, t)).collect(),
     }
 }
 
@@ -254,7 +264,7 @@ pub fn sensor_times(scenario: &Scenario, sensor: &Sensor, run: u64) -> Vec<f64> 
 /// times: what [`simulate_run`] gives it, for a sensor node to run alone.
 pub fn simulate_sensor_on_its_clock(scenario: &Scenario, sensor: &Sensor, run: u64) -> (Vec<ScanReports>, Vec<f64>) {
     let times = sensor_times(scenario, sensor, run);
-    let seen = truth_at_times(&scenario.targets, &times, scenario.motion.period);
+    let seen = truth_at_times(scenario, &times);
     (simulate_sensor_run(scenario, sensor, &seen, run), times)
 }
 

@@ -52,6 +52,11 @@ pub struct PhdFilter {
 }
 
 impl PhdFilter {
+    /// The time of the last scan (s); None before the first.
+    pub fn time(&self) -> Option<f64> {
+        self.time
+    }
+
     pub fn new(motion: MotionModel, sensor: SensorModel, params: PhdParams) -> Self {
         Self {
             motion,
@@ -159,6 +164,20 @@ impl Filter for PhdFilter {
     fn estimates(&self) -> Vec<Estimate> {
         intensity_estimates(&self.intensity)
     }
+}
+
+/// A PHD intensity predicted over `dt` seconds without births (to a
+/// fusion instant, docs/math.md section 18): each component's weight times
+/// `P_S^(dt/Δ)`, its Gaussian moved by F(dt) with Q(dt) added. At `dt ≤ 0`
+/// the intensity itself.
+pub fn predict_intensity(intensity: &Mixture<4>, motion: &MotionModel, dt: f64) -> Mixture<4> {
+    if dt.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+        return intensity.clone();
+    }
+    let motion = motion.over(dt);
+    let mut out = motion.predict_mixture(intensity);
+    out.components.iter_mut().for_each(|c| c.weight *= motion.survival);
+    out
 }
 
 /// Estimates of a PHD intensity: the `round(∫D)` heaviest components.

@@ -79,7 +79,7 @@ fn the_truth_at_any_time_is_on_the_targets_lines() {
     let period = scenario.motion.period;
     let truth = generate_truth(&scenario.targets, scenario.scans, &scenario.motion);
     for (k, scan) in truth.scans.iter().enumerate() {
-        let at = truth_at(&scenario.targets, k as f64 * period, period);
+        let at = truth_at(&scenario, k as f64 * period);
         assert_eq!(at.len(), scan.len(), "scan {k}");
         for (a, b) in at.iter().zip(scan) {
             assert_eq!(a.id, b.id);
@@ -87,20 +87,20 @@ fn the_truth_at_any_time_is_on_the_targets_lines() {
         }
         let tau = 0.3 * period;
         let moved = MotionModel::constant_velocity(tau, 0.0, 1.0).f;
-        for (a, b) in truth_at(&scenario.targets, k as f64 * period + tau, period)
-            .iter()
-            .zip(scan)
-        {
+        for (a, b) in truth_at(&scenario, k as f64 * period + tau).iter().zip(scan) {
             assert!((a.state - moved * b.state).abs().max() < 1e-9, "scan {k} + {tau}");
         }
     }
-    // Born at scan 10, dead from scan 65: it appears and vanishes halfway
-    // between reference scans.
-    let t = &scenario.targets[2];
-    let born = (f64::from(t.born) - 0.5) * period;
-    let dies = (f64::from(t.dies) - 0.5) * period;
-    let present = |time: f64| truth_at(&scenario.targets, time, period).iter().any(|p| p.id == 3);
-    assert!(!present(born - 1e-9) && present(born) && present(dies - 1e-9) && !present(dies));
+    // Target 1 (scans 0 to 54) vanishes halfway between scans 54 and 55;
+    // target 3 appears halfway between 9 and 10 and, alive at the last
+    // scan (64), lives to the end of the run.
+    let present = |id: u32, time: f64| truth_at(&scenario, time).iter().any(|p| p.id == id);
+    let half = |scan: u32| (f64::from(scan) - 0.5) * period;
+    let (dies, born) = (scenario.targets[0].dies, scenario.targets[2].born);
+    assert_eq!((dies, born, scenario.targets[2].dies, scenario.scans), (55, 10, 65, 65));
+    assert!(present(1, half(dies) - 1e-9) && !present(1, half(dies)));
+    assert!(!present(3, half(born) - 1e-9) && present(3, half(born)));
+    assert!(present(3, 65.0 * period - 1e-9));
 }
 
 /// A recording's truth rows read at any time within the run are the
@@ -111,9 +111,8 @@ fn a_recorded_truth_at_any_time_is_the_scenarios() {
     let scenario = parse_scenario(&bundled("config/scenarios/scenario2.toml"), Path::new("s2.toml")).unwrap();
     let period = scenario.motion.period;
     let truth = generate_truth(&scenario.targets, scenario.scans, &scenario.motion);
-    // Every half period and a step off each (the edges), up to the last
-    // half period before the horizon.
-    let last = (f64::from(scenario.scans) - 0.5) * period;
+    // Every half period and a step off each (the edges), to the end.
+    let last = f64::from(scenario.scans) * period;
     let times: Vec<f64> = (0..2 * scenario.scans)
         .flat_map(|h| {
             let t = f64::from(h) * 0.5 * period;
@@ -122,7 +121,7 @@ fn a_recorded_truth_at_any_time_is_the_scenarios() {
         .filter(|&t| (0.0..last).contains(&t))
         .collect();
     let rows = truth_rows_at_times(&truth, &times, period);
-    let lines = truth_at_times(&scenario.targets, &times, period);
+    let lines = truth_at_times(&scenario, &times);
     for ((t, a), b) in times.iter().zip(&rows.scans).zip(&lines.scans) {
         let ids = |v: &[labelfuse::types::TruthPoint]| v.iter().map(|p| p.id).collect::<Vec<_>>();
         assert_eq!(ids(a), ids(b), "t = {t}");
@@ -189,6 +188,36 @@ fn a_posterior_is_predicted_to_an_instant_by_the_closed_form() {
     );
 }
 
+/// A PHD intensity predicted to an instant: each weight times
+/// P_S^(dt/Δ), each Gaussian as a track's is (the test above), at the
+/// scan's own time the intensity itself.
+#[test]
+fn an_intensity_is_predicted_to_an_instant_by_the_closed_form() {
+    use labelfuse::filter::phd::predict_intensity;
+    let m = motion();
+    let intensity = Mixture::new(vec![
+        labelfuse::numerics::gaussian::Component::new(
+            0.7,
+            Vector4::new(1.0, 2.0, 10.0, -4.0),
+            Matrix4::identity() * 4.0,
+        ),
+        labelfuse::numerics::gaussian::Component::new(0.2, Vector4::new(-5.0, 0.0, 0.0, 3.0), Matrix4::identity()),
+    ]);
+    assert_eq!(predict_intensity(&intensity, &m, 0.0), intensity);
+    let dt = 0.35;
+    let at = predict_intensity(&intensity, &m, dt);
+    let tracks = stepped(3.0).posterior_at(3.0 + dt);
+    let track = &tracks[0].density.components[0];
+    for (c, w) in at.components.iter().zip([0.7, 0.2]) {
+        assert!((c.weight - w * 0.9f64.powf(dt)).abs() < 1e-15);
+    }
+    // The first component is the track's Gaussian of the test above.
+    assert!((at.components[0].mean - track.mean).abs().max() < 1e-12);
+    assert!((at.components[0].cov - track.cov).abs().max() < 1e-12);
+    let moved = MotionModel::constant_velocity(dt, 0.0, 1.0).f * intensity.components[1].mean;
+    assert!((at.components[1].mean - moved).abs().max() < 1e-12);
+}
+
 /// A sensor's clock keys and the fusion's are checked with their key paths.
 #[test]
 fn clock_keys_out_of_range_are_refused_by_name() {
@@ -243,15 +272,18 @@ fn clock_keys_out_of_range_are_refused_by_name() {
 /// two code paths, the same estimates to 1e-9 for every method they share.
 #[test]
 fn at_instants_on_the_reference_clocks_is_the_scan_by_scan_run() {
-    let scenario = parse_scenario(&bundled("config/scenarios/scenario2-pbp.toml"), Path::new("s.toml")).unwrap();
+    let mut scenario = parse_scenario(&bundled("config/scenarios/scenario2-pbp.toml"), Path::new("s.toml")).unwrap();
     let methods = [
         Method::Local,
         Method::LocalOf(3),
+        Method::LocalPhd,
         Method::GciLsm,
         Method::GciLmb,
         Method::GciGmb,
+        Method::GciPhd,
     ];
-    for run in 0..3 {
+    for (run, lag) in [(0, 0), (1, 0), (2, 3)] {
+        scenario.estimate.lag = lag;
         let by_scan = simulate_run(&scenario, run);
         let mut at_instants = by_scan.clone();
         let period = scenario.motion.period;
@@ -265,8 +297,11 @@ fn at_instants_on_the_reference_clocks_is_the_scan_by_scan_run() {
         let a = run_methods(&scenario, &by_scan, &methods, run, true).unwrap();
         let b = run_methods(&scenario, &at_instants, &methods, run, true).unwrap();
         assert!(a.times.is_empty() && !b.times.is_empty());
-        for m in methods {
-            let (ea, eb) = (&a.methods[&m], &b.methods[&m]);
+        assert_eq!(a.lagged.len(), if lag > 0 { 5 } else { 0 });
+        assert_eq!(a.lagged.keys().collect::<Vec<_>>(), b.lagged.keys().collect::<Vec<_>>());
+        let estimates = methods.iter().map(|m| (m, &a.methods[m], &b.methods[m]));
+        let lagged = a.lagged.iter().map(|(m, e)| (m, e, &b.lagged[m]));
+        for (m, ea, eb) in estimates.chain(lagged) {
             assert_eq!(ea.len(), eb.len(), "{m:?}");
             for (k, (x, y)) in ea.iter().zip(eb).enumerate() {
                 assert_eq!(x.len(), y.len(), "{m:?}, run {run}, scan {k}");
@@ -303,13 +338,54 @@ fn the_async_scenario_simulates_each_sensor_on_its_clock() {
 fn what_does_not_run_at_instants_yet_is_refused_by_name() {
     let mut scenario = parse_scenario(&bundled("config/scenarios/async.toml"), Path::new("async.toml")).unwrap();
     let data = simulate_run(&scenario, 0);
-    for (m, name) in [(Method::GciPhd, "gci-phd"), (Method::LocalPhd, "local-phd")] {
-        let e = run_methods(&scenario, &data, &[Method::GciLsm, m], 0, false).unwrap_err();
-        assert!(e.to_string().contains(name), "{e}");
-    }
-    scenario.estimate.lag = 2;
+    scenario.fusion.feedback = true;
     let e = run_methods(&scenario, &data, &[Method::GciLsm], 0, false).unwrap_err();
-    assert!(e.to_string().contains("estimate.lag"), "{e}");
+    assert!(e.to_string().contains("fusion.feedback"), "{e}");
+}
+
+/// On own clocks every method runs, each at its own times: the locals at
+/// their sensor's scans (the 0.5 s sensor's 130), the fusions at the 65
+/// instants; with a lag, the labeled methods' lagged estimates at the same
+/// times. GCI-LSM's count is the truth's within one at most instants;
+/// GCI-PHD, which misses targets on its synchronous twin too (51 m there,
+/// 200 runs), reports only targets that are there.
+#[test]
+fn every_method_and_the_lag_run_on_own_clocks() {
+    let mut scenario = parse_scenario(&bundled("config/scenarios/async.toml"), Path::new("async.toml")).unwrap();
+    scenario.estimate.lag = 2;
+    let data = simulate_run(&scenario, 0);
+    let methods = [Method::Local, Method::LocalPhd, Method::GciLsm, Method::GciPhd];
+    let out = run_methods(&scenario, &data, &methods, 0, false).unwrap();
+    for m in methods {
+        let n = if matches!(m, Method::Local | Method::LocalPhd) {
+            130
+        } else {
+            65
+        };
+        assert_eq!(out.methods[&m].len(), n, "{m:?}");
+        assert_eq!(out.times[&m].len(), n, "{m:?}");
+        let lagged = out.lagged.get(&m).map_or(0, Vec::len);
+        assert_eq!(lagged, if m.labeled() { n } else { 0 }, "{m:?}");
+    }
+    let truth = truth_at_times(&scenario, &out.times[&Method::GciPhd]);
+    let close = (out.methods[&Method::GciLsm].iter().zip(&truth.scans))
+        .skip(2)
+        .filter(|(e, t)| e.len().abs_diff(t.len()) <= 1)
+        .count();
+    assert!(close >= 55, "GCI-LSM: {close} of 63 instants");
+    let (mut reported, mut instants) = (0, 0);
+    for (i, (e, t)) in out.methods[&Method::GciPhd].iter().zip(&truth.scans).enumerate() {
+        for x in e {
+            let near = t.iter().any(|p| (p.state.xy() - x.state.xy()).norm() < 20.0);
+            assert!(near, "instant {i}: {:?} is no target", x.state);
+        }
+        reported += e.len();
+        instants += usize::from(!e.is_empty());
+    }
+    assert!(
+        instants >= 40 && reported >= instants,
+        "GCI-PHD: {reported} estimates at {instants} instants"
+    );
 }
 
 /// All partial matchings of `rows` rows into `cols` columns (each row to a

@@ -56,7 +56,7 @@ pub fn fuse_instant(
             key: *i,
             weight: inputs[*i].weight,
             time: *tau,
-            tracks: &a.tracks,
+            posterior: a.tracks.as_slice(),
         })
         .collect();
     let (kept, aged) = at_instant(scenario, ready.time, latest);

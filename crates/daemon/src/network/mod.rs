@@ -120,7 +120,7 @@ impl Network {
         let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
         let mut problems = config.check(&ids);
         if !scenario.synchronous() {
-            problems.extend(own_clock_problems(&config, &scenario, &scenario_path));
+            problems.extend(own_clock_problems(&config, &scenario_path));
         }
         let mut net = Self {
             config,
@@ -339,9 +339,8 @@ impl Network {
 /// section 18, docs/daemons.md): its nodes pace each sensor by its own clock
 /// on the network's, so the network must be paced; its sensors are
 /// simulated (a recording or a producer would bring its own times, which a
-/// node does not yet read per sensor); and the fusion runs at instants with
-/// neither a lag nor feedback.
-fn own_clock_problems(config: &NetworkConfig, scenario: &Scenario, path: &Path) -> Vec<Problem> {
+/// node does not yet read per sensor).
+fn own_clock_problems(config: &NetworkConfig, path: &Path) -> Vec<Problem> {
     let why = format!("{} keeps its sensors on their own clocks", path.display());
     let mut problems = Vec::new();
     if config.scan_period_ms == 0 {
@@ -360,12 +359,6 @@ fn own_clock_problems(config: &NetworkConfig, scenario: &Scenario, path: &Path) 
                 ),
             });
         }
-    }
-    if scenario.estimate.lag > 0 {
-        problems.push(Problem {
-            path: "scenario".into(),
-            message: format!("{why}: estimate.lag is not run at fusion instants yet"),
-        });
     }
     problems
 }

@@ -341,7 +341,8 @@ fn a_network_on_its_own_clocks_matches_the_in_process_fusion_at_instants() {
 /// is held back two of its periods (104 ms). Instants 11 and 12 are fused
 /// at their deadlines with its latest posterior then, of about 9.55 s,
 /// predicted to them; with `fusion.max_age = 1.5` it is left out of
-/// instant 12 (2.45 s old) but not of 11 (1.45 s), and counted.
+/// instant 12 (2.45 s old) but not of 11 (1.45 s), and counted, in the log
+/// and in `status` (with the oldest input of the last instant).
 #[test]
 fn a_delayed_posterior_is_predicted_over_the_instants_it_misses_or_left_out_past_max_age() {
     let _serial = real_time();
@@ -387,8 +388,34 @@ fn a_delayed_posterior_is_predicted_over_the_instants_it_misses_or_left_out_past
             SENSOR,
             &["--id", "3", "--scans", "20", "--epoch-ms", &epoch, "--delay", "8=104"],
         );
+        // `status` from instant 14 on: it hears the node's statistics until
+        // its last record.
+        let status = max_age.map(|_| {
+            let (cfg, jsonl) = (net.file.clone(), jsonl.clone());
+            std::thread::spawn(move || {
+                wait_until("instant 14", Duration::from_secs(30), || read_lines(&jsonl).len() >= 14);
+                let o = Command::new(LABELFUSE)
+                    .args(["status", "--config", cfg.to_str().unwrap()])
+                    .output()
+                    .unwrap();
+                String::from_utf8_lossy(&o.stdout).into_owned()
+            })
+        });
         let (ok, err) = net.wait(fusion, Duration::from_secs(60));
         assert!(ok, "{err}");
+        if let Some(status) = status {
+            let table = status.join().unwrap();
+            assert!(table.contains("   oldest  too old\n"), "{table}");
+            let row: Vec<&str> = table
+                .lines()
+                .find(|l| l.starts_with("fusion/center"))
+                .unwrap_or_else(|| panic!("{table}"))
+                .split_whitespace()
+                .collect();
+            let oldest: f64 = row[row.len() - 3].parse().unwrap();
+            assert_eq!(row[row.len() - 1], "1", "{table}");
+            assert!(oldest > 0.0 && oldest <= 1.5, "{table}");
+        }
         let lines = read_lines(&jsonl);
         assert_eq!(lines.len(), 20, "{err}");
         let has3 = |i: usize| contributors(&lines[i]).contains(&"sensor/3".to_string());

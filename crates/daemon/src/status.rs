@@ -152,10 +152,13 @@ impl Watcher {
             .collect()
     }
 
-    /// The table `labelfuse status` prints.
+    /// The table `labelfuse status` prints; on own clocks with each fusion
+    /// node's oldest input at its last instant and the inputs it left out
+    /// as too old.
     pub fn table(&self, net: &Network) -> String {
+        let own = !net.scenario.synchronous();
         let mut out = format!(
-            "network `{}` (domain `{}`)\n{:<16} {:>8} {:<11} {:>8} {:>6} {:>7} {:>10} {:>10} {:>8} {:>6} {:>6} {:>8}\n",
+            "network `{}` (domain `{}`)\n{:<16} {:>8} {:<11} {:>8} {:>6} {:>7} {:>10} {:>10} {:>8} {:>6} {:>6} {:>8}",
             net.config.name,
             net.config.domain,
             "node",
@@ -171,6 +174,7 @@ impl Watcher {
             "early",
             "RSS MiB"
         );
+        out.push_str(if own { "   oldest  too old\n" } else { "\n" });
         for (name, state, stats) in self.nodes() {
             let Some(s) = stats else {
                 let _ = writeln!(out, "{name:<16} {:>8} {:<11}", "-", state.as_str());
@@ -184,7 +188,7 @@ impl Watcher {
                     "-".to_string()
                 }
             };
-            let _ = writeln!(
+            let _ = write!(
                 out,
                 "{name:<16} {:>8} {:<11} {:>8.1} {:>6} {:>7} {:>10} {:>10} {:>8} {:>6} {:>6} {:>8.1}",
                 s.pid,
@@ -199,6 +203,10 @@ impl Watcher {
                 s.early,
                 s.rss_kib as f64 / 1024.0
             );
+            if own && fusion {
+                let _ = write!(out, " {:>6.2} s {:>8}", s.oldest_input_s, s.too_old);
+            }
+            out.push('\n');
         }
         if self.refused > 0 {
             let _ = writeln!(out, "({} statistics messages refused by their checks)", self.refused);

@@ -75,6 +75,7 @@ pub(super) fn instants_loop(
         let mut missed = false;
         while let Some(ready) = scheduler.due(since(epoch_ms)) {
             let (c, aged) = fuse_instant(&ready, inputs, scenario, &mut labels)?;
+            report.oldest_input_s = c.ages.iter().copied().fold(0.0, f64::max);
             if aged > 0 {
                 report.too_old += aged as u32;
                 if crate::process::worth_logging(report.too_old) {

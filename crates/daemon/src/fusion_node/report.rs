@@ -58,6 +58,8 @@ pub struct FusionReport {
     /// At fusion instants: inputs left out as older than `fusion.max_age`,
     /// summed over the instants.
     pub too_old: u32,
+    /// At fusion instants: the age (s) of the oldest input of the last one.
+    pub oldest_input_s: f64,
     pub ending: Option<Ending>,
 }
 
@@ -79,6 +81,8 @@ impl FusionReport {
             contributors: u64::from(self.contributors),
             latency_p50_ns: self.latency.quantile(0.5).unwrap_or(0.0),
             latency_p99_ns: self.latency.quantile(0.99).unwrap_or(0.0),
+            oldest_input_s: self.oldest_input_s,
+            too_old: u64::from(self.too_old),
             last: u64::from(last),
             ..NodeStats::default()
         }

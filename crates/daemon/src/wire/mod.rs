@@ -55,8 +55,8 @@ compile_error!("the labelfuse wire format is little-endian");
 /// Version of the header and payload layout; bumped on any change
 /// (2: sources name sensors and fusion nodes apart; 3: nonce, sequence and
 /// MAC in the header; 4: the payload is `#[repr(C)]` records read in place,
-/// not bincode).
-pub const FORMAT_VERSION: u32 = 4;
+/// not bincode; 5: the statistics record has the inputs' ages).
+pub const FORMAT_VERSION: u32 = 5;
 
 /// The 32-byte key of an authenticated network.
 pub type AuthKey = [u8; 32];

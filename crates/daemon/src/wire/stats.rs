@@ -43,6 +43,11 @@ pub struct NodeStats {
     /// 0 when there are none.
     pub latency_p50_ns: f64,
     pub latency_p99_ns: f64,
+    /// At fusion instants: the age (s) of the oldest input of the last
+    /// instant, and the inputs left out as older than `fusion.max_age`,
+    /// summed over the instants (0 for a node that fuses scans).
+    pub oldest_input_s: f64,
+    pub too_old: u64,
     /// Resident set size (KiB).
     pub rss_kib: u64,
     /// 1 in the message a node sends as it ends.
@@ -50,7 +55,7 @@ pub struct NodeStats {
 }
 
 // The size docs/formats.md gives.
-const _: () = assert!(std::mem::size_of::<NodeStats>() == 152);
+const _: () = assert!(std::mem::size_of::<NodeStats>() == 168);
 
 impl NodeStats {
     /// The record's size in bytes: the payload length of every statistics
@@ -73,7 +78,7 @@ impl NodeStats {
             )));
         }
         let s: Self = bytemuck::pod_read_unaligned(bytes);
-        let rates = [s.scan_rate_hz, s.latency_p50_ns, s.latency_p99_ns];
+        let rates = [s.scan_rate_hz, s.latency_p50_ns, s.latency_p99_ns, s.oldest_input_s];
         if rates.iter().any(|v| !(v.is_finite() && *v >= 0.0)) || s.last > 1 {
             return Err(DecodeError::Malformed(format!(
                 "statistics out of range: {rates:?}, last {}",

@@ -230,7 +230,7 @@ fn a_format_3_message_is_refused_by_name() {
     let e = wire::decode(&h, &bytes, 1 << 20).unwrap_err();
     assert!(matches!(e, DecodeError::Version { found: 3 }));
     assert_eq!(e.to_string(), format!("format version 3, expected {FORMAT_VERSION}"));
-    assert_eq!(FORMAT_VERSION, 4);
+    assert_eq!(FORMAT_VERSION, 5);
 }
 
 /// The view hands out the sender's values where they lie: typed slices in
@@ -519,6 +519,8 @@ fn a_statistics_record_round_trips_and_is_checked() {
         scan_rate_hz: 9.5,
         latency_p50_ns: 1.5e5,
         latency_p99_ns: 6.0e5,
+        oldest_input_s: 0.85,
+        too_old: 3,
         last: 1,
         ..NodeStats::default()
     };
@@ -538,6 +540,10 @@ fn a_statistics_record_round_trips_and_is_checked() {
             ..s
         },
         NodeStats { last: 2, ..s },
+        NodeStats {
+            oldest_input_s: f64::INFINITY,
+            ..s
+        },
     ] {
         assert!(NodeStats::from_bytes(bad.as_bytes()).is_err(), "{bad:?}");
     }

@@ -154,25 +154,63 @@ pub fn health_rows(watcher: &Watcher) -> Vec<NodeHealth> {
         .collect()
 }
 
+/// The recent message times of every source the view follows, so that a
+/// fusion instant's frame can say how old each of its inputs was: the
+/// latest time at or before the instant's (as the view saw them: a
+/// message the view missed is not counted).
+#[derive(Default)]
+pub struct InputTimes {
+    by_source: BTreeMap<String, std::collections::VecDeque<f64>>,
+}
+
+impl InputTimes {
+    /// Times kept per source: well over the messages of one instant.
+    const KEPT: usize = 64;
+
+    /// A message of `source` at `time` (s).
+    pub fn saw(&mut self, source: &str, time: f64) {
+        let times = self.by_source.entry(source.to_string()).or_default();
+        if times.len() == Self::KEPT {
+            times.pop_front();
+        }
+        times.push_back(time);
+    }
+
+    /// Each contributor's age at `t`, or nothing when one is not known.
+    pub fn ages(&self, contributors: &[String], t: f64) -> Vec<f64> {
+        let age = |c: &String| {
+            let latest = self.by_source.get(c)?.iter().rev().find(|&&tau| tau <= t)?;
+            Some(t - latest)
+        };
+        contributors
+            .iter()
+            .map(age)
+            .collect::<Option<Vec<f64>>>()
+            .unwrap_or_default()
+    }
+}
+
 /// Follows `net` until a termination request, passing everything to `hub`;
 /// on a split network, from `host` (what reaches it, and the other hosts'
 /// health from the statistics their bridges carry).
 pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeError> {
     let cfg = &net.config;
     let node = ipc::create_node(&cfg.domain, &format!("view-{}", std::process::id()))?;
+    // Sensors first: a fusion instant's inputs are read before it.
     let mut inlets = Vec::new();
-    for f in &cfg.fusion {
-        inlets.push((
-            format!("fusion/{}", f.id),
-            Inlet::new(&node, &ipc::fusion_service(&cfg.name, &f.id))?,
-        ));
-    }
     for s in &cfg.sensors {
         inlets.push((
             format!("sensor/{}", s.id),
             Inlet::new(&node, &ipc::sensor_service(&cfg.name, s.id))?,
         ));
     }
+    for f in &cfg.fusion {
+        inlets.push((
+            format!("fusion/{}", f.id),
+            Inlet::new(&node, &ipc::fusion_service(&cfg.name, &f.id))?,
+        ));
+    }
+    let mut seen = (!net.scenario.synchronous()).then(InputTimes::default);
     let waiter = Waiter::new()?;
     let _guards = waiter.attach(&inlets.iter().map(|(_, i)| i).collect::<Vec<_>>())?;
     let mut watcher = Watcher::open(net, host)?;
@@ -190,12 +228,18 @@ pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeEr
                 |header, checked| match checked {
                     Ok(p) => {
                         let estimates = extract_estimates(&p.to_tracks(), threshold);
+                        let contributors = p.contributor_names();
+                        let ages = seen.as_mut().map_or_else(Vec::new, |s| {
+                            s.saw(source, header.scan_time);
+                            s.ages(&contributors, header.scan_time)
+                        });
                         let dropped = hub.frame(Frame {
                             source: source.clone(),
                             scan: header.scan,
                             time: header.scan_time,
                             tracks: estimates.iter().map(DrawnTrack::of_estimate).collect(),
-                            contributors: p.contributor_names(),
+                            contributors,
+                            ages,
                             gap: false,
                             sent_ns: header.sent_ns,
                         });

@@ -24,6 +24,9 @@ struct Line {
     tracks: Vec<LineTrack>,
     #[serde(default)]
     contributors: Vec<String>,
+    /// A fusion instant's inputs' ages (s).
+    #[serde(default)]
+    ages: Vec<f64>,
     #[serde(default)]
     gap: bool,
 }
@@ -130,6 +133,11 @@ impl Run {
                 scan: line.scan,
                 time: line.time,
                 tracks,
+                ages: if line.ages.len() == line.contributors.len() && line.ages.iter().all(|a| a.is_finite()) {
+                    line.ages
+                } else {
+                    Vec::new()
+                },
                 contributors: line.contributors,
                 gap: line.gap,
                 sent_ns: 0,

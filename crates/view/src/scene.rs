@@ -160,6 +160,10 @@ pub struct Frame {
     /// Inputs of a consensus.
     #[serde(default)]
     pub contributors: Vec<String>,
+    /// At a fusion instant: each contributor's age (s), in the order of
+    /// `contributors`; empty otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ages: Vec<f64>,
     /// The scan was not fused.
     #[serde(default)]
     pub gap: bool,

@@ -3,7 +3,7 @@
 //! feeds the pages.
 #![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
-use labelfuse_view::live::Hub;
+use labelfuse_view::live::{Hub, InputTimes};
 use labelfuse_view::replay::{ParseError, Run};
 use labelfuse_view::scene::{DrawnTrack, Ellipse, Frame};
 
@@ -53,6 +53,7 @@ fn non_finite_tracks_never_reach_the_page() {
         time: 3.0,
         tracks: vec![good.clone(), bad],
         contributors: vec![],
+        ages: vec![],
         gap: false,
         sent_ns: 0,
     };
@@ -122,6 +123,7 @@ fn frame(source: &str, scan: u32) -> Frame {
         time: scan as f64,
         tracks: vec![],
         contributors: vec![],
+        ages: vec![],
         gap: false,
         sent_ns: 0,
     }
@@ -154,4 +156,46 @@ fn a_chain_is_drawn_from_its_top() {
     assert_eq!(scene.mode, "live");
     assert_eq!(scene.sensors.len(), 3);
     assert_eq!(scene.truth.len(), 5, "scenario 2's five targets");
+}
+
+/// A fusion instant's inputs' ages, as the view saw their messages: each
+/// input's latest time at or before the instant, a later one (already in)
+/// not counted; nothing when an input was never seen.
+#[test]
+fn an_instants_inputs_are_aged_by_their_latest_message_before_it() {
+    let mut seen = InputTimes::default();
+    for t in [9.5, 10.0, 10.5] {
+        seen.saw("sensor/1", t);
+    }
+    seen.saw("sensor/2", 9.8);
+    seen.saw("sensor/3", 8.25);
+    let inputs = |names: &[&str]| names.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let ages = seen.ages(&inputs(&["sensor/1", "sensor/2", "sensor/3"]), 10.0);
+    let expected = [0.0, 0.2, 1.75];
+    assert_eq!(ages.len(), 3);
+    for (a, e) in ages.iter().zip(expected) {
+        assert!((a - e).abs() < 1e-12, "{ages:?}");
+    }
+    assert!(seen.ages(&inputs(&["sensor/1", "sensor/4"]), 10.0).is_empty());
+    assert!(seen.ages(&inputs(&["sensor/2"]), 9.0).is_empty());
+    // Only the last 64 messages of a source are kept.
+    for k in 0..100 {
+        seen.saw("sensor/5", f64::from(k));
+    }
+    assert!(seen.ages(&inputs(&["sensor/5"]), 20.5).is_empty());
+    assert_eq!(seen.ages(&inputs(&["sensor/5"]), 50.5), vec![0.5]);
+}
+
+/// A fusion node's consensus line at an instant gives its frame the
+/// inputs' ages; ages that do not match the contributors are not shown.
+#[test]
+fn a_consensus_line_at_an_instant_keeps_its_ages() {
+    let text = concat!(
+        r#"{"method":"gci-lsm","scan":3,"time":3.0,"tracks":[],"contributors":["sensor/1","sensor/2"],"ages":[0.02,0.41]}"#,
+        "\n",
+        r#"{"method":"gci-lsm","scan":4,"time":4.0,"tracks":[],"contributors":["sensor/1","sensor/2"],"ages":[0.02]}"#,
+    );
+    let run = Run::parse(text).unwrap();
+    assert_eq!(run.frames[0].ages, vec![0.02, 0.41]);
+    assert!(run.frames[1].ages.is_empty());
 }

@@ -161,7 +161,14 @@ function drawFrame(frame, tails, locals) {
   $("f-scan").textContent = frame ? frame.scan : "–";
   $("f-time").textContent = frame ? `${frame.time.toFixed(1)} s` : "–";
   $("f-tracks").textContent = frame ? (frame.gap ? "not fused (gap)" : n) : "–";
-  $("f-contributors").textContent = frame && frame.contributors.length ? frame.contributors.join(", ") : "–";
+  // At a fusion instant (sensors on their own clocks) each input with the
+  // age of the posterior it gave.
+  const ages = frame && frame.ages && frame.ages.length === frame.contributors.length ? frame.ages : null;
+  $("f-scan-label").textContent = ages ? "instant" : "scan";
+  $("f-contributors").textContent =
+    frame && frame.contributors.length
+      ? frame.contributors.map((c, i) => (ages ? `${c} (${ages[i].toFixed(2)} s old)` : c)).join(", ")
+      : "–";
 }
 
 function quantile(xs, q) {

@@ -1479,14 +1479,49 @@ fn launch_gives_up_when_every_sensor_is_gone() {
 /// labels, and exit 0.)
 #[test]
 fn a_restarted_fusion_node_keeps_its_history() {
+    restarted_fusion_node_keeps_its_history(false);
+}
+
+/// The same on own clocks with a fusion instant every 2 s (33 instants):
+/// the restart resumes at the instant due, by instants, not by scans, and
+/// its gaps carry their instants' times.
+#[test]
+fn a_restarted_fusion_node_at_instants_keeps_its_history() {
+    restarted_fusion_node_keeps_its_history(true);
+}
+
+fn restarted_fusion_node_keeps_its_history(own_clocks: bool) {
     let _serial = real_time();
-    let net = TestNet::new("fusionkill", 50, 25);
+    let net = TestNet::new("fusionkill", 50, if own_clocks { 150 } else { 25 });
     net.restart_on_failure();
+    let (steps, period) = if own_clocks {
+        let bundled = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
+        let scenario = net.path("async.toml");
+        let text = std::fs::read_to_string(labelfuse_testkit::bundled("config/scenarios/async.toml")).unwrap();
+        let every_2s = text.replace(
+            "period = 1.0                 # s between fusion instants",
+            "period = 2.0 #",
+        );
+        assert_ne!(every_2s, text);
+        std::fs::write(&scenario, every_2s).unwrap();
+        let net_text = std::fs::read_to_string(&net.file).unwrap();
+        std::fs::write(
+            &net.file,
+            net_text.replace(&bundled.display().to_string(), &scenario.display().to_string()),
+        )
+        .unwrap();
+        (33u64, 2.0)
+    } else {
+        (65u64, 1.0)
+    };
     let out = net.path("out");
     let jsonl = out.join("center.jsonl");
     let launch = start_launch(&net, &out, &[]);
     let file = net.file.to_str().unwrap().to_string();
-    wait_until("scan 20", Duration::from_secs(30), || read_lines(&jsonl).len() > 20);
+    let at = steps / 3;
+    wait_until("a third of the run", Duration::from_secs(30), || {
+        read_lines(&jsonl).len() as u64 > at
+    });
     let fusion = pids_with(&[&file, "fusion-node"]);
     assert_eq!(fusion.len(), 1, "{fusion:?}");
     unsafe { libc::kill(fusion[0], libc::SIGKILL) };
@@ -1503,7 +1538,10 @@ fn a_restarted_fusion_node_keeps_its_history() {
 
     let lines = read_lines(&jsonl);
     let scans: Vec<u64> = lines.iter().map(|l| l["scan"].as_u64().unwrap()).collect();
-    assert_eq!(scans, (0..65).collect::<Vec<u64>>(), "every scan once, in order");
+    assert_eq!(scans, (0..steps).collect::<Vec<u64>>(), "every scan once, in order");
+    for l in &lines {
+        assert_eq!(l["time"].as_f64(), Some(l["scan"].as_f64().unwrap() * period), "{l}");
+    }
     assert_eq!(
         lines[..before.len()],
         before[..],
@@ -1512,7 +1550,10 @@ fn a_restarted_fusion_node_keeps_its_history() {
     let gap = |l: &serde_json::Value| l["gap"].as_bool() == Some(true);
     let first_gap = lines.iter().position(gap).expect("the scans missed are marked");
     let resumed = lines.iter().skip(first_gap).position(|l| !gap(l)).unwrap() + first_gap;
-    assert!(first_gap >= before.len() && resumed < 40, "gap {first_gap}..{resumed}");
+    assert!(
+        first_gap >= before.len() && resumed < (steps * 2 / 3) as usize,
+        "gap {first_gap}..{resumed}"
+    );
     assert!(lines[resumed..].iter().all(|l| !gap(l)));
     let labels = |ls: &[serde_json::Value]| -> std::collections::BTreeSet<(u64, u64)> {
         ls.iter()

@@ -258,7 +258,10 @@ fn a_replay_shows_each_scan_as_the_file_has_it() {
     let shown = browser.eval(SHOWN, Value::Null);
     assert_eq!(shown["scan"], 30);
     assert_eq!(
-        browser.eval("return document.getElementById('f-scan-label').textContent", Value::Null),
+        browser.eval(
+            "return document.getElementById('f-scan-label').textContent",
+            Value::Null
+        ),
         "scan"
     );
     let at30 = expected("gci-lsm", 30);

@@ -33,11 +33,13 @@ fn since(epoch_ms: u64) -> Duration {
 }
 
 /// Fuses instants `first..` of the first `scans` reference scans' span,
-/// each at most `deadline_ms` after its own time on the network's clock.
+/// each at most `deadline_ms` after its own time on the network's clock,
+/// carrying on `labels` (a resumed node's).
 pub(super) fn instants_loop(
     net: &Network,
     id: &str,
     (scans, first, epoch_ms): (u32, u32, u64),
+    mut labels: ConsensusLabels,
     inputs: &[FusionInput],
     ports: &Ports,
     observers: &mut [Box<dyn ConsensusObserver>],
@@ -51,7 +53,6 @@ pub(super) fn instants_loop(
     let mut scheduler: InstantScheduler<Arc<Arrival>> =
         InstantScheduler::new(inputs.len(), instants, Duration::ZERO, per_second, deadline, window);
     scheduler.skip_to(first);
-    let mut labels = ConsensusLabels::new();
     let mut report = FusionReport::default();
     let waiter = Waiter::new()?;
     let inlets: Vec<&Inlet> = ports.inlets.iter().collect();

@@ -21,6 +21,7 @@ use std::time::{Duration, Instant};
 
 use tracing::info;
 
+use labelfuse::eval::instants::fusion_instants;
 use labelfuse::fusion::ConsensusLabels;
 use labelfuse::io::consensus_log;
 
@@ -44,7 +45,8 @@ struct Start {
 
 /// A fresh node starts at scan 0. A resuming one starts after the last scan
 /// of its output, with the labels of that scan, or at the scan that is due
-/// now if that is later (the scans it was down for are gaps).
+/// now if that is later (the scans it was down for are gaps). On own clocks
+/// the steps are the fusion instants, `fusion.period` apart.
 fn start_point(net: &Network, opts: &FusionOptions, scans: u32) -> Result<Start, NodeError> {
     let fresh = Start {
         scan: 0,
@@ -60,9 +62,20 @@ fn start_point(net: &Network, opts: &FusionOptions, scans: u32) -> Result<Start,
         Some(last) => (last.scan + 1, consensus_log::labels_after(last)),
         None => (0, ConsensusLabels::new()),
     };
-    let period = net.config.scan_period_ms;
+    let sc = &net.scenario;
+    let (steps, step_ms) = if sc.synchronous() {
+        (scans as usize, net.config.scan_period_ms as f64)
+    } else {
+        let end = f64::from(scans) * sc.motion.period;
+        let instants = fusion_instants(sc).into_iter().take_while(|&t| t < end).count();
+        let per_second = net.config.scan_period_ms as f64 / sc.motion.period;
+        (instants, sc.fusion_period() * per_second)
+    };
     let due = match opts.epoch_ms {
-        Some(epoch) if period > 0 => (unix_ms_now().saturating_sub(epoch) / period).min(scans as u64) as u32,
+        Some(epoch) if step_ms > 0.0 => {
+            let elapsed = unix_ms_now().saturating_sub(epoch) as f64;
+            ((elapsed / step_ms).floor() as usize).min(steps) as u32
+        }
         _ => 0,
     };
     let scan = after.max(due);
@@ -87,7 +100,8 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
     let mut observers: Vec<Box<dyn ConsensusObserver>> = Vec::new();
     if let Some(path) = &opts.out {
         let threshold = net.scenario.filter.estimate_threshold;
-        let period = net.scenario.motion.period;
+        // A gap's time: its scan's, or its fusion instant's.
+        let period = net.scenario.fusion_period();
         observers.push(Box::new(JsonlWriter::open(
             path.clone(),
             threshold,
@@ -118,7 +132,8 @@ pub fn run_fusion(net: &Network, id: &str, opts: &FusionOptions) -> Result<Fusio
         for scan in start.gaps.clone() {
             observers.iter_mut().try_for_each(|o| o.on_gap(scan))?;
         }
-        at_instants::instants_loop(net, id, (scans, start.scan, epoch), &inputs, &ports, &mut observers)?
+        let first = (scans, start.scan, epoch);
+        at_instants::instants_loop(net, id, first, start.labels, &inputs, &ports, &mut observers)?
     };
     for o in &mut observers {
         o.finish()?;

@@ -131,7 +131,7 @@ impl LaggedConsensus {
             net.auth_key,
         )?;
         let file = out
-            .map(|p| JsonlWriter::open(p.with_extension("lag.jsonl"), 0.0, sc.motion.period, append))
+            .map(|p| JsonlWriter::open(p.with_extension("lag.jsonl"), 0.0, sc.fusion_period(), append))
             .transpose()?;
         Ok(Self {
             lag: sc.fixed_lag(),
@@ -139,7 +139,7 @@ impl LaggedConsensus {
             outlet,
             file,
             max_len: cfg.max_message_bytes,
-            period: sc.motion.period,
+            period: sc.fusion_period(),
         })
     }
 

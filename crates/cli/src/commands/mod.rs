@@ -22,12 +22,9 @@ use labelfuse::eval::{Evaluation, Method, Scenario};
 use labelfuse::io::config as scenario_file;
 use labelfuse::io::report;
 
-/// The methods `simulate` and `track` run unless told otherwise.
+/// The methods `simulate` and `track` run unless told otherwise (on any
+/// clocks).
 pub const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
-
-/// The default with sensors on their own clocks: GCI-PHD does not run at
-/// fusion instants yet.
-pub const DEFAULT_METHODS_AT_INSTANTS: &str = "local,gci-lsm,gci-lmb,gci-gmb";
 
 /// What `simulate` and `track` share: the methods, where the outputs go,
 /// the lag and the threads.
@@ -36,8 +33,7 @@ pub struct EvaluationArgs {
     /// Comma-separated methods: local (sensor 1's LMB), local:N (sensor
     /// N's LMB, to score each sensor), local-phd (sensor 1's GM-PHD), gci-lsm (label-space matching, the paper's
     /// method), gci-lmb (label-wise GCI), gci-gmb (K best fusion maps),
-    /// gci-phd (GCI of GM-PHDs). Default: local,gci-lsm,gci-lmb,gci-gmb,gci-phd
-    /// (without gci-phd when the sensors keep their own clocks).
+    /// gci-phd (GCI of GM-PHDs). Default: local,gci-lsm,gci-lmb,gci-gmb,gci-phd.
     #[arg(long)]
     methods: Option<String>,
     /// Output directory.
@@ -81,14 +77,9 @@ fn load(config: &Path, seed: Option<u64>, lag: Option<usize>) -> Result<Scenario
     Ok(scenario)
 }
 
-/// `--methods`, or the default for the scenario.
-fn parse_methods(text: Option<&str>, scenario: &Scenario) -> Result<Vec<Method>> {
-    let default = if scenario.synchronous() {
-        DEFAULT_METHODS
-    } else {
-        DEFAULT_METHODS_AT_INSTANTS
-    };
-    Method::parse_list(text.unwrap_or(default)).map_err(|e| anyhow::anyhow!("--methods: {e}"))
+/// `--methods`, or the default.
+fn parse_methods(text: Option<&str>) -> Result<Vec<Method>> {
+    Method::parse_list(text.unwrap_or(DEFAULT_METHODS)).map_err(|e| anyhow::anyhow!("--methods: {e}"))
 }
 
 /// A progress bar on stderr: `template` with `{bar:40}`, `{pos}`, `{len}`.

@@ -40,7 +40,7 @@ fn simulate(
     out: &Path,
 ) -> Result<()> {
     let scenario = load(config, seed, lag)?;
-    let methods = parse_methods(methods, &scenario)?;
+    let methods = parse_methods(methods)?;
     let runs = runs.unwrap_or(scenario.runs);
     if runs == 0 {
         bail!("--runs must be at least 1");

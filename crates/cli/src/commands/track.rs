@@ -32,7 +32,7 @@ pub fn run(args: Args) -> Result<()> {
 
 fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: Option<&str>, out: &Path) -> Result<()> {
     let scenario = load(config, None, lag)?;
-    let methods = parse_methods(methods, &scenario)?;
+    let methods = parse_methods(methods)?;
     let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
     let input = std::io::BufReader::new(file);
     let kind = |id| scenario.measurement_kind(id);

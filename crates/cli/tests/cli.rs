@@ -702,7 +702,8 @@ fn check_and_launch_take_the_same_network_values_within_their_ceilings() {
 
 /// A scenario whose sensors keep their own clocks runs in `simulate`,
 /// `export` and `track`: exported with each sensor's own scans and times
-/// and tracked back, it gives `simulate`'s run 0 to the bit.
+/// and tracked back, it gives `simulate`'s run 0 to the bit, for every
+/// default method, GCI-PHD's instants included.
 #[test]
 fn own_clocks_run_in_simulate_export_and_track() {
     let dir = tempfile::tempdir().unwrap();
@@ -719,8 +720,8 @@ fn own_clocks_run_in_simulate_export_and_track() {
     );
     let lines = std::fs::read_to_string(simulated.join("estimates.jsonl")).unwrap();
     assert!(
-        !lines.contains("\"method\":\"gci-phd\""),
-        "gci-phd is not run at instants"
+        lines.contains("\"method\":\"gci-phd\",\"scan\":64,\"time\":64.0"),
+        "gci-phd runs at the instants"
     );
     assert_eq!(std::fs::read_to_string(tracked.join("estimates.jsonl")).unwrap(), lines);
     // On own clocks every row needs its time.

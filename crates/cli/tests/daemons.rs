@@ -374,7 +374,7 @@ fn a_delayed_posterior_is_predicted_over_the_instants_it_misses_or_left_out_past
                 "--id",
                 "center",
                 "--scans",
-                "20",
+                "45",
                 "--epoch-ms",
                 &epoch,
                 "--out",
@@ -382,14 +382,14 @@ fn a_delayed_posterior_is_predicted_over_the_instants_it_misses_or_left_out_past
             ],
         );
         for s in ["1", "2"] {
-            net.spawn(SENSOR, &["--id", s, "--scans", "20", "--epoch-ms", &epoch]);
+            net.spawn(SENSOR, &["--id", s, "--scans", "45", "--epoch-ms", &epoch]);
         }
         net.spawn(
             SENSOR,
-            &["--id", "3", "--scans", "20", "--epoch-ms", &epoch, "--delay", "8=104"],
+            &["--id", "3", "--scans", "45", "--epoch-ms", &epoch, "--delay", "8=104"],
         );
-        // `status` from instant 14 on: it hears the node's statistics until
-        // its last record.
+        // `status` from instant 14 on (of 45, 1.2 s of the run left): it
+        // hears the node's statistics once a second and its last record.
         let status = max_age.map(|_| {
             let (cfg, jsonl) = (net.file.clone(), jsonl.clone());
             std::thread::spawn(move || {
@@ -412,16 +412,16 @@ fn a_delayed_posterior_is_predicted_over_the_instants_it_misses_or_left_out_past
                 .unwrap_or_else(|| panic!("{table}"))
                 .split_whitespace()
                 .collect();
-            let oldest: f64 = row[row.len() - 3].parse().unwrap();
+            let oldest: f64 = row[row.len() - 3].parse().unwrap_or_else(|_| panic!("{table}"));
             assert_eq!(row[row.len() - 1], "1", "{table}");
             assert!(oldest > 0.0 && oldest <= 1.5, "{table}");
         }
         let lines = read_lines(&jsonl);
-        assert_eq!(lines.len(), 20, "{err}");
+        assert_eq!(lines.len(), 45, "{err}");
         let has3 = |i: usize| contributors(&lines[i]).contains(&"sensor/3".to_string());
         assert!((1..12).all(has3), "{err}");
         assert_eq!(has3(12), max_age.is_none(), "{:?}", lines[12]["contributors"]);
-        assert!((13..20).all(has3), "{err}");
+        assert!((13..45).all(has3), "{err}");
         assert_eq!(
             err.contains("older than fusion.max_age left out"),
             max_age.is_some(),

@@ -336,6 +336,22 @@ fn a_network_on_its_own_clocks_matches_the_in_process_fusion_at_instants() {
     );
 }
 
+/// `labelfuse status` of the network in `cfg`, run once `jsonl` has
+/// `lines` lines, in a thread.
+fn status_after(cfg: &Path, jsonl: &Path, lines: usize) -> std::thread::JoinHandle<String> {
+    let (cfg, jsonl) = (cfg.to_path_buf(), jsonl.to_path_buf());
+    std::thread::spawn(move || {
+        wait_until("the consensus", Duration::from_secs(30), || {
+            read_lines(&jsonl).len() >= lines
+        });
+        let o = Command::new(LABELFUSE)
+            .args(["status", "--config", cfg.to_str().unwrap()])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    })
+}
+
 /// Sensors on their own clocks (config/scenarios/async.toml, 40 ms a
 /// second, deadline 1 s of scenario time): sensor 3's scan of about 10.85 s
 /// is held back two of its periods (104 ms). Instants 11 and 12 are fused
@@ -390,17 +406,7 @@ fn a_delayed_posterior_is_predicted_over_the_instants_it_misses_or_left_out_past
         );
         // `status` from instant 14 on (of 45, 1.2 s of the run left): it
         // hears the node's statistics once a second and its last record.
-        let status = max_age.map(|_| {
-            let (cfg, jsonl) = (net.file.clone(), jsonl.clone());
-            std::thread::spawn(move || {
-                wait_until("instant 14", Duration::from_secs(30), || read_lines(&jsonl).len() >= 14);
-                let o = Command::new(LABELFUSE)
-                    .args(["status", "--config", cfg.to_str().unwrap()])
-                    .output()
-                    .unwrap();
-                String::from_utf8_lossy(&o.stdout).into_owned()
-            })
-        });
+        let status = max_age.map(|_| status_after(&net.file, &jsonl, 14));
         let (ok, err) = net.wait(fusion, Duration::from_secs(60));
         assert!(ok, "{err}");
         if let Some(status) = status {

@@ -257,13 +257,6 @@ fn a_replay_shows_each_scan_as_the_file_has_it() {
     browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
     let shown = browser.eval(SHOWN, Value::Null);
     assert_eq!(shown["scan"], 30);
-    assert_eq!(
-        browser.eval(
-            "return document.getElementById('f-scan-label').textContent",
-            Value::Null
-        ),
-        "scan"
-    );
     let at30 = expected("gci-lsm", 30);
     assert!(!at30.is_empty(), "scan 30 of scenario 2 has targets");
     assert_eq!(shown["labels"], json!(at30), "the paper's method is shown first");
@@ -322,7 +315,7 @@ fn a_replay_shows_each_scan_as_the_file_has_it() {
 
 /// A fusion node's consensus on own clocks: the page names each line a
 /// fusion instant and gives each contributor the age of what it gave; a
-/// scan of a synchronous file keeps its "scan".
+/// line without ages (a scan) keeps its "scan".
 #[test]
 fn a_replay_at_fusion_instants_shows_each_inputs_age() {
     let _one = BROWSER.lock().unwrap_or_else(|e| e.into_inner());
@@ -334,6 +327,8 @@ fn a_replay_at_fusion_instants_shows_each_inputs_age() {
             r#"{"method":"gci-lsm","scan":11,"time":11.0,"tracks":[],"contributors":["sensor/1","sensor/3"],"ages":[0.01,0.15]}"#,
             "\n",
             r#"{"method":"gci-lsm","scan":12,"time":12.0,"tracks":[],"contributors":["sensor/1","sensor/2","sensor/3"],"ages":[0.05,0.58,1.15]}"#,
+            "\n",
+            r#"{"method":"gci-lsm","scan":13,"time":13.0,"tracks":[],"contributors":["sensor/1","sensor/2"]}"#,
             "\n",
         ),
     )
@@ -362,6 +357,8 @@ fn a_replay_at_fusion_instants_shows_each_inputs_age() {
         browser.eval(panel, Value::Null),
         json!(["instant", "sensor/1 (0.01 s old), sensor/3 (0.15 s old)"])
     );
+    browser.eval(MOVE_SLIDER, json!(13));
+    assert_eq!(browser.eval(panel, Value::Null), json!(["scan", "sensor/1, sensor/2"]));
 }
 
 /// A network file of scenario 2 at 10 Hz in a domain of its own, `scans` long.

@@ -151,10 +151,10 @@ impl<'s> InstantsRun<'s> {
         })
     }
 
-    /// Method `m`'s estimates at `t`; a labeled method's tracks also go to
-    /// its fixed-lag reporter.
+    /// Method `m`'s estimates at `t`; with a lag, a labeled method's tracks
+    /// also go to its fixed-lag reporter.
     fn report(&mut self, m: Method, t: f64, estimates: Vec<Estimate>, tracks: Option<Vec<Track>>) {
-        if let Some(tracks) = tracks.filter(|_| self.scenario.estimate.lag > 0) {
+        if let Some(tracks) = tracks {
             let reporter = self.lagged.entry(m).or_insert_with(|| self.scenario.fixed_lag());
             if let Some(e) = reporter.push(t, tracks) {
                 self.out.lagged.entry(m).or_default().push(e);
@@ -185,8 +185,8 @@ impl<'s> InstantsRun<'s> {
                 let estimates = self.phd[s].estimates();
                 self.report(l.method, t, estimates, None);
             } else {
-                let (estimates, tracks) = (self.filters[s].estimates(), self.filters[s].posterior().to_vec());
-                self.report(l.method, t, estimates, Some(tracks));
+                let tracks = self.lag().then(|| self.filters[s].posterior().to_vec());
+                self.report(l.method, t, self.filters[s].estimates(), tracks);
             }
         }
         if all_sensors {
@@ -228,7 +228,8 @@ impl<'s> InstantsRun<'s> {
         }
         for (m, tracks) in reported {
             let estimates = scenario.report_rule().estimates(&tracks);
-            self.report(m, t, estimates, Some(tracks));
+            let lagged = self.lag().then_some(tracks);
+            self.report(m, t, estimates, lagged);
         }
         if self.gci_phd {
             let (latest, _) = latest_intensities(scenario, &self.ids, &self.phd, &self.weights, t);
@@ -246,6 +247,11 @@ impl<'s> InstantsRun<'s> {
         }
         self.out.left_out += aged as u64;
         Ok(())
+    }
+
+    /// Whether the labeled methods also report with a lag.
+    fn lag(&self) -> bool {
+        self.scenario.estimate.lag > 0
     }
 
     /// The output, with the last steps of each fixed-lag reporter.

@@ -765,7 +765,7 @@ fn own_clocks_networks_are_paced_and_simulated() {
             "sensor 1: position, σε 1.4 m, P_D 0.99, λc 10 per scan; field of view: the whole region; scans every 0.5 s from 0 s, jitter 0.02 s",
             "scans every 0.8 s from 0.2 s, jitter 0.02 s",
             "scans every 1.3 s from 0.45 s, jitter 0.02 s",
-            "fusion: an instant every 1 s\n",
+            "fusion: an instant every 1 s, taking posteriors up to 0.1 s after it\n",
         ] {
             assert!(out.contains(clock), "{clock:?} in {out}");
         }

@@ -301,9 +301,10 @@ fn a_network_on_its_own_clocks_matches_the_in_process_fusion_at_instants() {
     assert_eq!(lagged.len(), 65, "{text}");
     assert_same_as_in_process(&lagged, &expected.lagged[&Method::GciLsm]);
     assert_ne!(expected.lagged[&Method::GciLsm], expected.methods[&Method::GciLsm]);
-    // Each input's age at each instant: at least 0 and within its period
-    // (and the jitter's reach) of the instant, on average about half of
-    // it; the live lines show them.
+    // Each input's age at each instant: within the tolerance after the
+    // instant and its period (and the jitter's reach) before it; on average
+    // about half a period, but about 0 for sensor 1, whose scans fall on
+    // the instants (within the tolerance); the live lines show them.
     let period = |name: &str| match name {
         "sensor/1" => 0.5,
         "sensor/2" => 0.8,
@@ -319,16 +320,16 @@ fn a_network_on_its_own_clocks_matches_the_in_process_fusion_at_instants() {
             .collect();
         assert_eq!(ages.len(), contributors(l).len(), "{l}");
         for (c, a) in contributors(l).iter().zip(ages) {
-            assert!((0.0..period(c) + 0.1).contains(&a), "{c} aged {a} s at {l}");
+            // From 0.1 s after the instant (the tolerance) to a period and
+            // the jitter's reach before it.
+            assert!((-0.1..period(c) + 0.1).contains(&a), "{c} aged {a} s at {l}");
             by_input.entry(c.clone()).or_default().push(a);
         }
     }
     for (c, ages) in &by_input {
         let mean = ages.iter().sum::<f64>() / ages.len() as f64;
-        assert!(
-            (mean - period(c) / 2.0).abs() < 0.25 * period(c),
-            "{c}: mean age {mean} s"
-        );
+        let expected = if c == "sensor/1" { 0.0 } else { period(c) / 2.0 };
+        assert!((mean - expected).abs() < 0.25 * period(c), "{c}: mean age {mean} s");
     }
     assert!(
         text.contains("center     instant   12 (12.0 s)  3/3 inputs (ages "),

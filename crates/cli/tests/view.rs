@@ -324,7 +324,7 @@ fn a_replay_at_fusion_instants_shows_each_inputs_age() {
     std::fs::write(
         &file,
         concat!(
-            r#"{"method":"gci-lsm","scan":11,"time":11.0,"tracks":[],"contributors":["sensor/1","sensor/3"],"ages":[0.01,0.15]}"#,
+            r#"{"method":"gci-lsm","scan":11,"time":11.0,"tracks":[],"contributors":["sensor/1","sensor/3"],"ages":[-0.01,0.15]}"#,
             "\n",
             r#"{"method":"gci-lsm","scan":12,"time":12.0,"tracks":[],"contributors":["sensor/1","sensor/2","sensor/3"],"ages":[0.05,0.58,1.15]}"#,
             "\n",
@@ -355,7 +355,7 @@ fn a_replay_at_fusion_instants_shows_each_inputs_age() {
     browser.eval(MOVE_SLIDER, json!(11));
     assert_eq!(
         browser.eval(panel, Value::Null),
-        json!(["instant", "sensor/1 (0.01 s old), sensor/3 (0.15 s old)"])
+        json!(["instant", "sensor/1 (0.01 s after), sensor/3 (0.15 s old)"])
     );
     browser.eval(MOVE_SLIDER, json!(13));
     assert_eq!(browser.eval(panel, Value::Null), json!(["scan", "sensor/1, sensor/2"]));

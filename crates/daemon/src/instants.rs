@@ -19,6 +19,11 @@
 //! latest); an input that publishes twice before an instant is taken at its
 //! latest. What is stored is bounded: per input the latest posterior at or
 //! before the next instant and at most `window` after it.
+//!
+//! With a tolerance ε (`fusion.tolerance`, [`InstantScheduler::tolerant`])
+//! every "at or before t_i" above reads "at or before t_i + ε", and the
+//! deadline runs from t_i + ε: a posterior stamped just after the instant
+//! (a jittered scan) is taken for it.
 
 use std::collections::VecDeque;
 use std::time::Duration;
@@ -42,7 +47,7 @@ pub struct ReadyInstant<M> {
     pub index: u32,
     pub time: f64,
     /// `(input index, posterior time τ, message)`, in input order; an input
-    /// with nothing at or before `t_i` is absent.
+    /// with nothing at or before `t_i` (plus the tolerance) is absent.
     pub latest: Vec<(usize, f64, M)>,
     /// Whether every input had published at or after `t_i` (false: its
     /// deadline passed).
@@ -61,6 +66,8 @@ pub struct InstantScheduler<M> {
     per_second: Duration,
     deadline: Duration,
     window: usize,
+    /// ε (s): how long after an instant a posterior may be and serve it.
+    tolerance: f64,
     /// Per input: its posteriors in time order, the first possibly at or
     /// before the next instant and the rest after it.
     held: Vec<VecDeque<(f64, M)>>,
@@ -88,9 +95,23 @@ impl<M: Clone> InstantScheduler<M> {
             per_second,
             deadline,
             window: window.max(1),
+            tolerance: 0.0,
             held: vec![VecDeque::new(); inputs],
             last: vec![None; inputs],
         }
+    }
+
+    /// The scheduler with a tolerance of `epsilon` s (at least 0): a
+    /// posterior up to `epsilon` after an instant serves it.
+    #[must_use]
+    pub fn tolerant(mut self, epsilon: f64) -> Self {
+        self.tolerance = epsilon.max(0.0);
+        self
+    }
+
+    /// Instant `i`'s cut: the latest time a posterior may have to serve it.
+    fn cut(&self, i: usize) -> f64 {
+        self.instants[i] + self.tolerance
     }
 
     /// The next instant to fuse, `(index, time)`.
@@ -104,9 +125,10 @@ impl<M: Clone> InstantScheduler<M> {
         self.next >= self.instants.len()
     }
 
-    /// The wall time by which instant `i` is fused whatever has arrived.
+    /// The wall time by which instant `i` is fused whatever has arrived:
+    /// `deadline` past its cut.
     fn deadline_of(&self, i: usize) -> Duration {
-        let t = self.instants[i].max(0.0);
+        let t = self.cut(i).max(0.0);
         self.origin + self.per_second.mul_f64(t) + self.deadline
     }
 
@@ -119,7 +141,11 @@ impl<M: Clone> InstantScheduler<M> {
         if self.last[input].is_some_and(|last| time <= last) {
             return Taken::NotForward;
         }
-        let next = self.instants.get(self.next).copied().unwrap_or(f64::INFINITY);
+        let next = if self.finished() {
+            f64::INFINITY
+        } else {
+            self.cut(self.next)
+        };
         let queue = &mut self.held[input];
         let ahead = queue.iter().filter(|(t, _)| *t > next).count();
         if time > next && ahead >= self.window {
@@ -151,7 +177,8 @@ impl<M: Clone> InstantScheduler<M> {
     /// The next instant, if every input has passed it or its deadline has
     /// passed at `now`. Call until it returns None: several may be due.
     pub fn due(&mut self, now: Duration) -> Option<ReadyInstant<M>> {
-        let t = *self.instants.get(self.next)?;
+        let time = *self.instants.get(self.next)?;
+        let t = self.cut(self.next);
         let complete = (0..self.held.len()).all(|i| self.passed(i, t));
         if !complete && now < self.deadline_of(self.next) {
             return None;
@@ -172,7 +199,7 @@ impl<M: Clone> InstantScheduler<M> {
         self.next += 1;
         Some(ReadyInstant {
             index,
-            time: t,
+            time,
             latest,
             complete,
         })

@@ -176,10 +176,12 @@ impl InputTimes {
         times.push_back(time);
     }
 
-    /// Each contributor's age at `t`, or nothing when one is not known.
-    pub fn ages(&self, contributors: &[String], t: f64) -> Vec<f64> {
+    /// Each contributor's age at `t` (its latest message at or before
+    /// `t + tolerance`, `fusion.tolerance`; negative when after `t`), or
+    /// nothing when one is not known.
+    pub fn ages(&self, contributors: &[String], t: f64, tolerance: f64) -> Vec<f64> {
         let age = |c: &String| {
-            let latest = self.by_source.get(c)?.iter().rev().find(|&&tau| tau <= t)?;
+            let latest = self.by_source.get(c)?.iter().rev().find(|&&tau| tau <= t + tolerance)?;
             Some(t - latest)
         };
         contributors
@@ -231,7 +233,7 @@ pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeEr
                         let contributors = p.contributor_names();
                         let ages = seen.as_mut().map_or_else(Vec::new, |s| {
                             s.saw(source, header.scan_time);
-                            s.ages(&contributors, header.scan_time)
+                            s.ages(&contributors, header.scan_time, net.scenario.fusion.tolerance)
                         });
                         let dropped = hub.frame(Frame {
                             source: source.clone(),

@@ -170,20 +170,24 @@ fn an_instants_inputs_are_aged_by_their_latest_message_before_it() {
     seen.saw("sensor/2", 9.8);
     seen.saw("sensor/3", 8.25);
     let inputs = |names: &[&str]| names.iter().map(|s| s.to_string()).collect::<Vec<_>>();
-    let ages = seen.ages(&inputs(&["sensor/1", "sensor/2", "sensor/3"]), 10.0);
+    let ages = seen.ages(&inputs(&["sensor/1", "sensor/2", "sensor/3"]), 10.0, 0.0);
     let expected = [0.0, 0.2, 1.75];
     assert_eq!(ages.len(), 3);
     for (a, e) in ages.iter().zip(expected) {
         assert!((a - e).abs() < 1e-12, "{ages:?}");
     }
-    assert!(seen.ages(&inputs(&["sensor/1", "sensor/4"]), 10.0).is_empty());
-    assert!(seen.ages(&inputs(&["sensor/2"]), 9.0).is_empty());
+    assert!(seen.ages(&inputs(&["sensor/1", "sensor/4"]), 10.0, 0.0).is_empty());
+    assert!(seen.ages(&inputs(&["sensor/2"]), 9.0, 0.0).is_empty());
+    // With a tolerance, a message just after the instant is the one.
+    seen.saw("sensor/2", 10.04);
+    let after = seen.ages(&inputs(&["sensor/2"]), 10.0, 0.1);
+    assert!((after[0] + 0.04).abs() < 1e-12, "{after:?}");
     // Only the last 64 messages of a source are kept.
     for k in 0..100 {
         seen.saw("sensor/5", f64::from(k));
     }
-    assert!(seen.ages(&inputs(&["sensor/5"]), 20.5).is_empty());
-    assert_eq!(seen.ages(&inputs(&["sensor/5"]), 50.5), vec![0.5]);
+    assert!(seen.ages(&inputs(&["sensor/5"]), 20.5, 0.0).is_empty());
+    assert_eq!(seen.ages(&inputs(&["sensor/5"]), 50.5, 0.0), vec![0.5]);
 }
 
 /// A fusion node's consensus line at an instant gives its frame the

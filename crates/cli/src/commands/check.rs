@@ -80,7 +80,13 @@ fn check(config: &Path) -> Result<()> {
                     .fusion
                     .max_age
                     .map_or(String::new(), |a| format!(", an input older than {a} s left out"));
-                println!("  fusion: an instant every {period} s{max_age}");
+                let tolerance = scenario.fusion.tolerance;
+                let tolerance = if tolerance > 0.0 {
+                    format!(", taking posteriors up to {tolerance} s after it")
+                } else {
+                    String::new()
+                };
+                println!("  fusion: an instant every {period} s{tolerance}{max_age}");
             }
             Ok(())
         }

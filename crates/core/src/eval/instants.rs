@@ -112,10 +112,14 @@ pub fn run_methods_at_instants(
     supported(scenario)?;
     let clocks = data.clocks.as_deref().ok_or(EvalError::NoSensor)?;
     let mut state = InstantsRun::new(scenario, data, methods, run)?;
-    for (t, event) in events(clocks, &fusion_instants(scenario)) {
+    let instants = fusion_instants(scenario);
+    // Instant i comes after the scans up to its cut t_i + ε, and is fused
+    // at t_i.
+    let cuts: Vec<f64> = instants.iter().map(|t| t + scenario.fusion.tolerance).collect();
+    for (t, event) in events(clocks, &cuts) {
         match event {
             Event::Scan { s, j } => state.scan(data, s, j, t, all_sensors)?,
-            Event::Instant(i) => state.instant(i, t)?,
+            Event::Instant(i) => state.instant(i, instants[i])?,
         }
     }
     Ok(state.finish())

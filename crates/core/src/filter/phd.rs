@@ -168,13 +168,13 @@ impl Filter for PhdFilter {
 
 /// A PHD intensity predicted over `dt` seconds without births (to a
 /// fusion instant, docs/math.md section 18): each component's weight times
-/// `P_S^(dt/Δ)`, its Gaussian moved by F(dt) with Q(dt) added. At `dt ≤ 0`
-/// the intensity itself.
+/// `P_S^(dt/Δ)`, its Gaussian moved by F(dt) with Q(dt) added; back for
+/// `dt < 0` ([`MotionModel::toward`]); at `dt = 0` the intensity itself.
 pub fn predict_intensity(intensity: &Mixture<4>, motion: &MotionModel, dt: f64) -> Mixture<4> {
-    if dt.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+    if dt == 0.0 || !dt.is_finite() {
         return intensity.clone();
     }
-    let motion = motion.over(dt);
+    let motion = motion.toward(dt);
     let mut out = motion.predict_mixture(intensity);
     out.components.iter_mut().for_each(|c| c.weight *= motion.survival);
     out

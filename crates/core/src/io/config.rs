@@ -718,6 +718,16 @@ impl ScenarioConfig {
         if let Some(v) = f.period {
             self.check_scans_of(c, "fusion.period", v);
         }
+        let half = f.period.unwrap_or(self.motion.period) / 2.0;
+        if !(f.tolerance >= 0.0 && f.tolerance < half) {
+            c.fail(
+                "fusion.tolerance",
+                format!(
+                    "expected seconds in [0, fusion.period / 2 = {half}), found {}",
+                    f.tolerance
+                ),
+            );
+        }
         for (key, v) in [("fusion.period", f.period), ("fusion.max_age", f.max_age)] {
             if let Some(v) = v {
                 c.positive(key, v);

@@ -103,6 +103,25 @@ impl MotionModel {
     }
 }
 
+impl MotionModel {
+    /// To a time `dt` away, ahead or back: [`over`](Self::over) for
+    /// `dt > 0`; for `dt < 0` (a posterior a little after a fusion
+    /// instant, docs/math.md section 18) the state moved back by F(dt),
+    /// the covariance widened by Q(|dt|) (moving back does not make it
+    /// surer), and the existence kept (survival 1).
+    pub fn toward(&self, dt: f64) -> Transition {
+        if dt >= 0.0 {
+            return self.over(dt);
+        }
+        Transition {
+            periods: 0.0,
+            f: self.over(dt).f,
+            q: self.over(-dt).q,
+            survival: 1.0,
+        }
+    }
+}
+
 /// F and Q of the white-noise-acceleration model over `dt`.
 fn cv_matrices(dt: f64, sigma_v: f64) -> (Matrix4<f64>, Matrix4<f64>) {
     let mut f = Matrix4::identity();

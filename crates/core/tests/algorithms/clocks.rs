@@ -188,6 +188,27 @@ fn a_posterior_is_predicted_to_an_instant_by_the_closed_form() {
     );
 }
 
+/// A posterior a little after an instant, moved back to it (the
+/// tolerance): the mean by F(−δ), the covariance F(−δ) P F(−δ)ᵀ + Q(δ)
+/// (wider, not narrower), the existence kept.
+#[test]
+fn a_posterior_just_after_an_instant_is_moved_back_by_the_closed_form() {
+    let f = stepped(3.0);
+    let delta = 0.04;
+    let at = f.posterior_at(3.0 - delta);
+    assert_eq!(at[0].existence, 0.8);
+    let c = &at[0].density.components[0];
+    let expected = Vector4::new(1.0 - 10.0 * delta, 2.0 + 4.0 * delta, 10.0, -4.0);
+    assert!((c.mean - expected).abs().max() < 1e-12);
+    let mut back = Matrix4::identity();
+    back[(0, 2)] = -delta;
+    back[(1, 3)] = -delta;
+    let ahead = MotionModel::constant_velocity(delta, 2.0, 0.9);
+    let widened = back * Matrix4::identity() * 4.0 * back.transpose() + ahead.q;
+    assert!((c.cov - widened).abs().max() < 1e-12);
+    assert!(c.cov[(0, 0)] > 4.0 && c.cov.symmetric_eigen().eigenvalues.min() > 0.0);
+}
+
 /// A PHD intensity predicted to an instant: each weight times
 /// P_S^(dt/Δ), each Gaussian as a track's is (the test above), at the
 /// scan's own time the intensity itself.
@@ -250,6 +271,12 @@ fn clock_keys_out_of_range_are_refused_by_name() {
         "max_age = 1e9\nperiod = 1.0                 # s between",
         "fusion.max_age: expected at most 3600",
     );
+    refused(
+        "tolerance = 0.1 ",
+        "tolerance = 0.5 ",
+        "fusion.tolerance: expected seconds in [0, fusion.period / 2 = 0.5), found 0.5",
+    );
+    refused("tolerance = 0.1 ", "tolerance = -0.01 ", "fusion.tolerance");
     // A period so short that the run would hold more than 10⁶ scans.
     refused(
         "period = 0.8\n",

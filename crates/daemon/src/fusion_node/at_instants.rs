@@ -51,7 +51,8 @@ pub(super) fn instants_loop(
     let deadline = Duration::from_millis(net.config.deadline_ms);
     let window = net.config.scan_window as usize;
     let mut scheduler: InstantScheduler<Arc<Arrival>> =
-        InstantScheduler::new(inputs.len(), instants, Duration::ZERO, per_second, deadline, window);
+        InstantScheduler::new(inputs.len(), instants, Duration::ZERO, per_second, deadline, window)
+            .tolerant(scenario.fusion.tolerance);
     scheduler.skip_to(first);
     let mut report = FusionReport::default();
     let waiter = Waiter::new()?;

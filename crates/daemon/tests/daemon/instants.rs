@@ -189,3 +189,38 @@ fn backward_repeated_non_finite_and_far_posteriors_are_refused() {
         "a ninth one ahead of instant 0"
     );
 }
+
+/// With a tolerance of 0.1 s, a posterior up to 0.1 s after an instant
+/// serves it: the instant waits until every input has passed t + 0.1 (or
+/// its deadline, 50 ms past t + 0.1 on the wall clock), takes each input's
+/// latest at or before t + 0.1, and is still fused at t.
+#[test]
+fn with_a_tolerance_a_posterior_just_after_the_instant_serves_it() {
+    let messages = [(0, 0.5), (1, 0.98), (0, 1.02), (1, 1.05), (0, 1.5), (1, 1.3)];
+    let mut s = scheduler(2, 3).tolerant(0.1);
+    for &(i, tau) in &messages[..2] {
+        send(&mut s, i, tau);
+    }
+    let r0 = s.due(ms(0)).expect("both passed 0.1");
+    assert_eq!((r0.index, r0.time, r0.complete), (0, 0.0, true));
+    assert!(taken(&r0).is_empty(), "nothing at or before 0.1");
+    send(&mut s, 0, 1.02);
+    assert!(s.due(ms(100)).is_none(), "input 1 may still publish before 1.1");
+    send(&mut s, 1, 1.05);
+    assert!(s.due(ms(105)).is_none(), "nobody has passed 1.1 yet");
+    assert_eq!(s.wait_time(ms(150)), ms(10), "the deadline is 50 ms past 1.1 s");
+    send(&mut s, 0, 1.5);
+    assert!(s.due(ms(150)).is_none(), "input 1 has not passed 1.1");
+    send(&mut s, 1, 1.3);
+    let r1 = s.due(ms(151)).expect("both passed 1.1");
+    assert_eq!((r1.index, r1.time, r1.complete), (1, 1.0, true));
+    assert_eq!(taken(&r1), vec![(0, 1.02), (1, 1.05)], "the posteriors just after 1 s");
+    // Without the tolerance the same messages give the ones before 1 s.
+    let mut plain = scheduler(2, 3);
+    for (i, tau) in messages {
+        send(&mut plain, i, tau);
+    }
+    plain.due(ms(150)).expect("instant 0");
+    let r = plain.due(ms(150)).expect("instant 1");
+    assert_eq!(taken(&r), vec![(0, 0.5), (1, 0.98)]);
+}

@@ -167,9 +167,13 @@ function drawFrame(frame, tails, locals) {
   $("f-scan-label").textContent = ages ? "instant" : "scan";
   $("f-contributors").textContent =
     frame && frame.contributors.length
-      ? frame.contributors.map((c, i) => (ages ? `${c} (${ages[i].toFixed(2)} s old)` : c)).join(", ")
+      ? frame.contributors.map((c, i) => (ages ? `${c} (${age(ages[i])})` : c)).join(", ")
       : "–";
 }
+
+// A posterior's age at an instant; negative within the fusion's tolerance
+// (a posterior just after the instant).
+const age = (a) => (a < 0 ? `${(-a).toFixed(2)} s after` : `${a.toFixed(2)} s old`);
 
 function quantile(xs, q) {
   if (!xs.length) return null;

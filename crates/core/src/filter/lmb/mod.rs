@@ -77,13 +77,14 @@ impl LmbParams {
 
 /// Tracks predicted `dt` seconds ahead with no births (docs/math.md
 /// section 18): each survives with `P_S^(Δt/Δ)` and every component is
-/// predicted with F(Δt), Q(Δt). For `dt ≤ 0` the tracks themselves: a
-/// posterior at the time asked for is not predicted.
+/// predicted with F(Δt), Q(Δt). For `dt < 0` (within a fusion instant's
+/// tolerance) moved back by [`MotionModel::toward`]; at `dt = 0` the
+/// tracks themselves.
 pub fn predict_tracks(tracks: &[Track], motion: &MotionModel, dt: f64) -> Vec<Track> {
-    if dt.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+    if dt == 0.0 || !dt.is_finite() {
         return tracks.to_vec();
     }
-    let motion = motion.over(dt);
+    let motion = motion.toward(dt);
     tracks
         .iter()
         .map(|t| Track {

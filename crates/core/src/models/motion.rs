@@ -101,9 +101,7 @@ impl MotionModel {
             survival: self.survival_probability.powf(periods),
         }
     }
-}
 
-impl MotionModel {
     /// To a time `dt` away, ahead or back: [`over`](Self::over) for
     /// `dt > 0`; for `dt < 0` (a posterior a little after a fusion
     /// instant, docs/math.md section 18) the state moved back by F(dt),

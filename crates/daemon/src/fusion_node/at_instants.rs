@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use tracing::{info, warn};
 
+use labelfuse::eval::Scenario;
 use labelfuse::eval::instants::fusion_instants;
 use labelfuse::fusion::ConsensusLabels;
 
@@ -32,6 +33,12 @@ fn since(epoch_ms: u64) -> Duration {
     Duration::from_nanos(ipc::unix_ns().saturating_sub(epoch_ms.saturating_mul(1_000_000)))
 }
 
+/// The fusion instants within the first `scans` reference scans' span.
+pub(super) fn instants_within(scenario: &Scenario, scans: u32) -> Vec<f64> {
+    let end = f64::from(scans) * scenario.motion.period;
+    fusion_instants(scenario).into_iter().take_while(|&t| t < end).collect()
+}
+
 /// Fuses instants `first..` of the first `scans` reference scans' span,
 /// each at most `deadline_ms` after its own time on the network's clock,
 /// carrying on `labels` (a resumed node's).
@@ -45,8 +52,7 @@ pub(super) fn instants_loop(
     observers: &mut [Box<dyn ConsensusObserver>],
 ) -> Result<FusionReport, NodeError> {
     let scenario = &net.scenario;
-    let end = f64::from(scans) * scenario.motion.period;
-    let instants: Vec<f64> = fusion_instants(scenario).into_iter().take_while(|&t| t < end).collect();
+    let instants = instants_within(scenario, scans);
     let per_second = Duration::from_secs_f64(net.config.scan_period_ms as f64 / 1000.0 / scenario.motion.period);
     let deadline = Duration::from_millis(net.config.deadline_ms);
     let window = net.config.scan_window as usize;

@@ -21,7 +21,6 @@ use std::time::{Duration, Instant};
 
 use tracing::info;
 
-use labelfuse::eval::instants::fusion_instants;
 use labelfuse::fusion::ConsensusLabels;
 use labelfuse::io::consensus_log;
 
@@ -66,8 +65,7 @@ fn start_point(net: &Network, opts: &FusionOptions, scans: u32) -> Result<Start,
     let (steps, step_ms) = if sc.synchronous() {
         (scans as usize, net.config.scan_period_ms as f64)
     } else {
-        let end = f64::from(scans) * sc.motion.period;
-        let instants = fusion_instants(sc).into_iter().take_while(|&t| t < end).count();
+        let instants = at_instants::instants_within(sc, scans).len();
         let per_second = net.config.scan_period_ms as f64 / sc.motion.period;
         (instants, sc.fusion_period() * per_second)
     };

@@ -740,11 +740,12 @@ fn own_clocks_run_in_simulate_export_and_track() {
     assert_refused(&o, &["run0.csv", "line 2", "own clocks", "needs its time"]);
 }
 
-/// A network of sensors on their own clocks is paced and its sensors
-/// simulated; what cannot run it yet is refused by key, rather than
-/// running every sensor on the scenario's period.
+/// A network of sensors on their own clocks whose sensor nodes scan by
+/// those clocks (simulated or recorded) is paced; an unpaced one is
+/// refused by key, naming the sensors, unless every sensor is fed by its
+/// service.
 #[test]
-fn own_clocks_networks_are_paced_and_simulated() {
+fn own_clocks_networks_are_paced_unless_their_sensors_are_fed() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = bundled("async.toml");
     let net = dir.path().join("net.toml");
@@ -770,16 +771,60 @@ fn own_clocks_networks_are_paced_and_simulated() {
             assert!(out.contains(clock), "{clock:?} in {out}");
         }
     }
-    std::fs::write(&net, network("scan_period_ms = 0", "measurements = \"rec.csv\"")).unwrap();
+    for sensor in ["", "measurements = \"rec.csv\""] {
+        std::fs::write(&net, network("scan_period_ms = 0", sensor)).unwrap();
+        let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
+        assert_refused(
+            &o,
+            &[
+                "scan_period_ms:",
+                "sensors 1 scan by their own clocks",
+                "must be paced",
+                "own clocks",
+            ],
+        );
+    }
+    // A recorded sensor on a paced network, and fed sensors on an unpaced one.
+    let rec = dir.path().join("rec.csv");
+    let o = labelfuse(&[
+        "export",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--out",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    for (head, sensor) in [
+        ("scan_period_ms = 100", "measurements = \"rec.csv\""),
+        ("scan_period_ms = 0", "source = \"service\""),
+    ] {
+        std::fs::write(&net, network(head, sensor)).unwrap();
+        let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
+        assert!(o.status.success(), "{head} {sensor}: {}", text(&o));
+    }
+    // A recording that stops half way would leave its fusion nodes without
+    // that sensor: refused, with its last scan's time.
+    let full = std::fs::read_to_string(&rec).unwrap();
+    let half: Vec<&str> = full
+        .lines()
+        .filter(|l| {
+            l.rsplit(',')
+                .next()
+                .unwrap()
+                .parse::<f64>()
+                .ok()
+                .is_none_or(|t| t < 30.0)
+        })
+        .collect();
+    std::fs::write(&rec, half.join("\n") + "\n").unwrap();
+    std::fs::write(&net, network("scan_period_ms = 100", "measurements = \"rec.csv\"")).unwrap();
     let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
     assert_refused(
         &o,
         &[
-            "scan_period_ms:",
-            "must be paced",
-            "sensors[0]:",
-            "must be simulated",
-            "own clocks",
+            "sensors[0].measurements",
+            "sensor 1's last scan is at 29.",
+            "before the run's end at 65 s",
         ],
     );
 }

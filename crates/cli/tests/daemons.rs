@@ -66,6 +66,21 @@ impl TestNet {
         std::fs::write(&self.file, text).unwrap();
     }
 
+    /// Runs the network on config/scenarios/async.toml (sensors on their
+    /// own clocks) as `edit` changes it, written beside the network file;
+    /// returns its path.
+    fn on_own_clocks(&self, edit: impl FnOnce(&str) -> String) -> PathBuf {
+        let bundled = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
+        let scenario = self.path("async.toml");
+        let text = std::fs::read_to_string(labelfuse_testkit::bundled("config/scenarios/async.toml")).unwrap();
+        std::fs::write(&scenario, edit(&text)).unwrap();
+        let net_text = std::fs::read_to_string(&self.file).unwrap();
+        let moved = net_text.replace(&bundled.display().to_string(), &scenario.display().to_string());
+        assert_ne!(moved, net_text);
+        std::fs::write(&self.file, moved).unwrap();
+        scenario
+    }
+
     /// `launch` restarts failed nodes.
     fn restart_on_failure(&self) {
         let text = std::fs::read_to_string(&self.file).unwrap();
@@ -365,24 +380,17 @@ fn a_delayed_posterior_is_predicted_over_the_instants_it_misses_or_left_out_past
     let _serial = real_time();
     for max_age in [None, Some(1.5)] {
         let mut net = TestNet::new("delayed", 40, 40);
-        let scenario = std::fs::read_to_string(labelfuse_testkit::bundled("config/scenarios/async.toml")).unwrap();
-        let scenario = match max_age {
+        let path = net.on_own_clocks(|scenario| match max_age {
             Some(age) => scenario.replace(
                 "period = 1.0                 # s between fusion instants",
                 &format!("max_age = {age}\nperiod = 1.0 #"),
             ),
-            None => scenario,
-        };
-        assert_eq!(scenario.contains("max_age"), max_age.is_some());
-        let path = net.path("async.toml");
-        std::fs::write(&path, scenario).unwrap();
-        let text = std::fs::read_to_string(&net.file).unwrap();
-        let bundled = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
-        std::fs::write(
-            &net.file,
-            text.replace(&bundled.display().to_string(), &path.display().to_string()),
-        )
-        .unwrap();
+            None => scenario.to_string(),
+        });
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap().contains("max_age"),
+            max_age.is_some()
+        );
         let jsonl = net.path("center.jsonl");
         let epoch = epoch_in_ms(1500);
         let fusion = net.spawn(
@@ -926,10 +934,18 @@ fn replayed_recording_matches_the_simulation() {
     assert_same_as_in_process(&read_lines(&out.join("center.jsonl")), &in_process(&net));
 }
 
-/// Writes run 0 of the test network's scenario as a recording, `name` in its folder.
+/// Writes run 0 of scenario 2 as a recording, `name` in the test network's folder.
 fn export_run0(net: &TestNet, name: &str) -> PathBuf {
+    export_run0_of(
+        net,
+        &labelfuse_testkit::bundled("config/scenarios/scenario2.toml"),
+        name,
+    )
+}
+
+/// Writes run 0 of `scenario` as a recording, `name` in the test network's folder.
+fn export_run0_of(net: &TestNet, scenario: &Path, name: &str) -> PathBuf {
     let csv = net.path(name);
-    let scenario = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
     let o = Command::new(LABELFUSE)
         .args([
             "export",
@@ -1032,6 +1048,60 @@ fn sensors_fed_by_replay_match_sensors_reading_the_file() {
         assert_eq!(a["time"].as_f64().unwrap(), 100.5 + a["scan"].as_f64().unwrap());
     }
     assert_same_as_in_process(&from_service, &in_process(&fed));
+}
+
+/// Sensors on their own clocks reading a recording of them (`labelfuse
+/// export` of config/scenarios/async.toml) are paced by its times and give
+/// exactly the in-process fusion at instants of the same run.
+#[test]
+fn recorded_sensors_on_their_own_clocks_match_the_in_process_fusion_at_instants() {
+    let _serial = real_time();
+    let net = TestNet::new("asyncrec", 40, 100);
+    let scenario = net.on_own_clocks(str::to_string);
+    export_run0_of(&net, &scenario, "run0.csv");
+    sensors_with(&net, "measurements = \"run0.csv\"");
+    let out = net.path("out");
+    let (ok, text) = run_launch(&net, &out);
+    assert!(ok, "{text}");
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(lines.len(), 65, "one line per fusion instant: {text}");
+    assert_same_as_in_process(&lines, &in_process(&net));
+}
+
+/// Sensors on their own clocks fed by `labelfuse replay` on an unpaced
+/// network: the replay sends each sensor's own scans in time order, the
+/// fusion node fuses each instant once every input has passed it, and the
+/// consensus is exactly the in-process fusion at instants of the same run.
+#[test]
+fn sensors_on_their_own_clocks_fed_by_replay_match_the_in_process_fusion_at_instants() {
+    let net = TestNet::new("asyncfed", 0, 5000);
+    let scenario = net.on_own_clocks(str::to_string);
+    let csv = export_run0_of(&net, &scenario, "run0.csv");
+    sensors_with(&net, "source = \"service\"");
+    let network = Network::load(&net.file).unwrap();
+    let end = f64::from(network.scans()) * network.scenario.motion.period;
+    let scans: usize = network.scenario.sensors.iter().map(|s| s.clock.scans_before(end)).sum();
+    let out = net.path("out");
+    let launch = start_launch(&net, &out, &[]);
+    let replay = replay_cmd(&net, &csv, &["--speed", "100"]).output().unwrap();
+    let replayed = String::from_utf8_lossy(&replay.stdout);
+    assert!(
+        replay.status.success(),
+        "{replayed}{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    assert!(
+        replayed.contains(&format!(
+            "replayed {scans} scans ({scans} messages, each sensor's on its own clock)"
+        )),
+        "{replayed}"
+    );
+    let o = launch.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines = read_lines(&out.join("center.jsonl"));
+    assert_eq!(lines.len(), 65);
+    assert!(lines[2..].iter().all(|l| contributors(l).len() == 3));
+    assert_same_as_in_process(&lines, &in_process(&net));
 }
 
 /// A replay killed mid-run and started again: the sensor nodes drop the
@@ -1502,21 +1572,14 @@ fn restarted_fusion_node_keeps_its_history(own_clocks: bool) {
     let net = TestNet::new("fusionkill", 50, if own_clocks { 150 } else { 25 });
     net.restart_on_failure();
     let (steps, period) = if own_clocks {
-        let bundled = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
-        let scenario = net.path("async.toml");
-        let text = std::fs::read_to_string(labelfuse_testkit::bundled("config/scenarios/async.toml")).unwrap();
-        let every_2s = text.replace(
-            "period = 1.0                 # s between fusion instants",
-            "period = 2.0 #",
-        );
-        assert_ne!(every_2s, text);
-        std::fs::write(&scenario, every_2s).unwrap();
-        let net_text = std::fs::read_to_string(&net.file).unwrap();
-        std::fs::write(
-            &net.file,
-            net_text.replace(&bundled.display().to_string(), &scenario.display().to_string()),
-        )
-        .unwrap();
+        net.on_own_clocks(|text| {
+            let every_2s = text.replace(
+                "period = 1.0                 # s between fusion instants",
+                "period = 2.0 #",
+            );
+            assert_ne!(every_2s, text);
+            every_2s
+        });
         (33u64, 2.0)
     } else {
         (65u64, 1.0)

@@ -9,9 +9,14 @@
 //! - when every input has published a posterior with `τ ≥ t_i` (so the one
 //!   at or before `t_i` is final: inputs are forward in time), or
 //! - when its deadline has passed: `t_i`'s own time on the network's clock
-//!   plus `deadline`. The network's clock is the only anchor (paced
-//!   networks only), so no input's message, early, forged or in a burst,
-//!   can move the schedule.
+//!   plus `deadline`. The network's clock is the only anchor, so no input's
+//!   message, early, forged or in a burst, can move the schedule.
+//!
+//! An unpaced network ([`InstantScheduler::unpaced`]: sensors fed by their
+//! producers, which set the pace) has no clock to anchor to: there the
+//! deadline runs from the moment `t_i` is the next instant and two inputs
+//! (the one, for a one-input node) have passed it, so a single input
+//! running ahead cannot start it either.
 //!
 //! Instants are fused in order. A posterior older than one already taken
 //! from its input is refused as not forward; one that arrives after its
@@ -65,6 +70,11 @@ pub struct InstantScheduler<M> {
     origin: Duration,
     per_second: Duration,
     deadline: Duration,
+    /// Whether deadlines are anchored to the network's clock (else to the
+    /// inputs, `started`).
+    paced: bool,
+    /// Unpaced: when the next instant's deadline began to run.
+    started: Option<Duration>,
     window: usize,
     /// ε (s): how long after an instant a posterior may be and serve it.
     tolerance: f64,
@@ -94,6 +104,8 @@ impl<M: Clone> InstantScheduler<M> {
             origin,
             per_second,
             deadline,
+            paced: true,
+            started: None,
             window: window.max(1),
             tolerance: 0.0,
             held: vec![VecDeque::new(); inputs],
@@ -106,6 +118,15 @@ impl<M: Clone> InstantScheduler<M> {
     #[must_use]
     pub fn tolerant(mut self, epsilon: f64) -> Self {
         self.tolerance = epsilon.max(0.0);
+        self
+    }
+
+    /// The scheduler of an unpaced network: `origin` and `per_second` are
+    /// not used, and each instant's deadline runs from the moment it is the
+    /// next one and two inputs (one for a one-input node) have passed it.
+    #[must_use]
+    pub fn unpaced(mut self) -> Self {
+        self.paced = false;
         self
     }
 
@@ -125,15 +146,34 @@ impl<M: Clone> InstantScheduler<M> {
         self.next >= self.instants.len()
     }
 
-    /// The wall time by which instant `i` is fused whatever has arrived:
-    /// `deadline` past its cut.
-    fn deadline_of(&self, i: usize) -> Duration {
-        let t = self.cut(i).max(0.0);
-        self.origin + self.per_second.mul_f64(t) + self.deadline
+    /// The wall time by which the next instant is fused whatever has
+    /// arrived: `deadline` past its cut on the network's clock, or (unpaced)
+    /// past the moment its deadline began to run; None: not yet begun.
+    fn deadline_of_next(&self) -> Option<Duration> {
+        if self.paced {
+            let t = self.cut(self.next).max(0.0);
+            Some(self.origin + self.per_second.mul_f64(t) + self.deadline)
+        } else {
+            self.started.map(|s| s + self.deadline)
+        }
     }
 
-    /// Takes input `input`'s posterior of scenario time `time`.
-    pub fn accept(&mut self, input: usize, time: f64, message: M) -> Taken {
+    /// Unpaced: starts the next instant's deadline at `now` once two inputs
+    /// (one for a one-input node) have passed it.
+    fn arm(&mut self, now: Duration) {
+        if self.paced || self.started.is_some() || self.finished() {
+            return;
+        }
+        let t = self.cut(self.next);
+        let passed = (0..self.held.len()).filter(|&i| self.passed(i, t)).count();
+        if passed >= self.held.len().min(2) {
+            self.started = Some(now);
+        }
+    }
+
+    /// Takes input `input`'s posterior of scenario time `time`, received at
+    /// wall time `now`.
+    pub fn accept(&mut self, input: usize, time: f64, message: M, now: Duration) -> Taken {
         debug_assert!(input < self.held.len(), "input {input} of {}", self.held.len());
         if !time.is_finite() {
             return Taken::OutOfWindow;
@@ -157,6 +197,7 @@ impl<M: Clone> InstantScheduler<M> {
         while queue.len() > 1 && queue[1].0 <= next {
             queue.pop_front();
         }
+        self.arm(now);
         Taken::Stored
     }
 
@@ -171,7 +212,7 @@ impl<M: Clone> InstantScheduler<M> {
         if self.finished() {
             return Duration::ZERO;
         }
-        self.deadline_of(self.next).saturating_sub(now)
+        self.deadline_of_next().map_or(Duration::MAX, |d| d.saturating_sub(now))
     }
 
     /// The next instant, if every input has passed it or its deadline has
@@ -180,7 +221,7 @@ impl<M: Clone> InstantScheduler<M> {
         let time = *self.instants.get(self.next)?;
         let t = self.cut(self.next);
         let complete = (0..self.held.len()).all(|i| self.passed(i, t));
-        if !complete && now < self.deadline_of(self.next) {
+        if !complete && self.deadline_of_next().is_none_or(|d| now < d) {
             return None;
         }
         let latest = self
@@ -197,6 +238,8 @@ impl<M: Clone> InstantScheduler<M> {
             .collect();
         let index = self.next as u32;
         self.next += 1;
+        self.started = None;
+        self.arm(now);
         Some(ReadyInstant {
             index,
             time,
@@ -208,6 +251,10 @@ impl<M: Clone> InstantScheduler<M> {
     /// Moves on to instant `index` without fusing those before it (a
     /// restarted node resuming after its last published instant).
     pub fn skip_to(&mut self, index: u32) {
-        self.next = self.next.max(index as usize).min(self.instants.len());
+        let next = self.next.max(index as usize).min(self.instants.len());
+        if next != self.next {
+            self.started = None;
+        }
+        self.next = next;
     }
 }

@@ -144,7 +144,8 @@ impl MeasurementFeed {
 /// How a replay went.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct ReplayReport {
-    /// Scans sent to every fed sensor.
+    /// Scans sent: each scan of the recording's one clock (to every fed
+    /// sensor), or on own clocks each sensor's own scans.
     pub scans: u32,
     /// Messages sent.
     pub messages: u32,
@@ -161,19 +162,23 @@ pub fn fed_sensors(net: &Network) -> Vec<u32> {
         .collect()
 }
 
-/// Publishes a recording to the measurement services of the network's
-/// sensor nodes with `source = "service"`, scan k at `(t_k − t_0) / speed`
-/// after the first (its recorded times, or k·Δ), waiting first for the
-/// sensor nodes to subscribe (at most `connect_timeout`). Stops early when
-/// `stop` is set; `on_scan(k)` is called after each scan is sent.
-pub fn replay(
-    net: &Network,
-    data: &RunData,
-    speed: f64,
-    connect_timeout: Duration,
-    stop: &AtomicBool,
-    mut on_scan: impl FnMut(u32),
-) -> Result<ReplayReport, FeedError> {
+/// One message of a replay: sensor `sensor`'s scan `scan`, taken at `time`
+/// (s), with its reports `(x, y)` (m).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sending {
+    pub time: f64,
+    pub sensor: u32,
+    pub scan: u32,
+    pub reports: Vec<[f64; 2]>,
+}
+
+/// What a replay of `data` to `net` sends, in the order it sends it: scan
+/// by scan to every fed sensor, or, when the scenario keeps its sensors on
+/// their own clocks, every fed sensor's own scans that its clock has within
+/// the run's span (`scans · Δ`), in time order (a sensor's own scans in order; at one time,
+/// in the network's sensor order). Errs if the recording cannot cover the
+/// network's fed sensors.
+pub fn replay_plan(net: &Network, data: &RunData) -> Result<Vec<Sending>, FeedError> {
     let sensors = fed_sensors(net);
     if sensors.is_empty() {
         return Err(FeedError::Recording {
@@ -183,51 +188,100 @@ pub fn replay(
             ),
         });
     }
+    let mut fed = Vec::with_capacity(sensors.len());
+    for &id in &sensors {
+        let scans = data.reports(id).ok_or_else(|| FeedError::Recording {
+            problem: format!("has no rows for sensor {id}"),
+        })?;
+        fed.push((id, scans));
+    }
+    let scans = net.scans();
+    let period = net.scenario.motion.period;
+    let sending = |id: u32, k: usize, time: f64, scans: &[labelfuse::types::ScanReports]| Sending {
+        time,
+        sensor: id,
+        scan: k as u32,
+        reports: scans[k].measurements.iter().map(|z| [z.x, z.y]).collect(),
+    };
+    if net.scenario.synchronous() {
+        if data.scans < scans as usize {
+            return Err(FeedError::Recording {
+                problem: format!(
+                    "has {} scans, fewer than the network's {scans} (set `scans` in the network file)",
+                    data.scans
+                ),
+            });
+        }
+        return Ok((0..scans as usize)
+            .flat_map(|k| fed.iter().map(move |&(id, r)| sending(id, k, data.time(k, period), r)))
+            .collect());
+    }
+    if data.clocks.is_none() {
+        return Err(FeedError::Recording {
+            problem: "has one clock for every sensor, but the scenario keeps them on their own".into(),
+        });
+    }
+    // As many scans as a fed sensor node steps: its clock's within the run
+    // (fewer would leave it waiting for the rest).
+    let end = f64::from(scans) * period;
+    let mut plan = Vec::new();
+    for &(id, r) in &fed {
+        let n = net.scenario.sensor(id).map_or(0, |s| s.clock.scans_before(end));
+        if r.len() < n {
+            return Err(FeedError::Recording {
+                problem: format!(
+                    "has {} scans of sensor {id}, fewer than the {n} its clock has in the network's {scans} scans of {period} s",
+                    r.len()
+                ),
+            });
+        }
+        plan.extend((0..n).map(|j| sending(id, j, data.sensor_time(id, j, period), r)));
+    }
+    // Stable: at one time, the network's sensor order.
+    plan.sort_by(|a, b| a.time.total_cmp(&b.time));
+    Ok(plan)
+}
+
+/// Publishes `plan` ([`replay_plan`]) to the measurement services of the
+/// network's sensor nodes with `source = "service"`, each message at
+/// `(t − t_0) / speed` after the first, waiting first for the sensor nodes
+/// to subscribe (at most `connect_timeout`). Stops early when `stop` is
+/// set; `on_sent(i)` is called after message i is sent.
+pub fn replay(
+    net: &Network,
+    plan: &[Sending],
+    speed: f64,
+    connect_timeout: Duration,
+    stop: &AtomicBool,
+    mut on_sent: impl FnMut(usize),
+) -> Result<ReplayReport, FeedError> {
     if !(speed.is_finite() && speed > 0.0) {
         return Err(FeedError::Recording {
             problem: format!("cannot be replayed at speed {speed}: expected a positive factor"),
         });
     }
-    for &id in &sensors {
-        if data.reports(id).is_none() {
-            return Err(FeedError::Recording {
-                problem: format!("has no rows for sensor {id}"),
-            });
-        }
-    }
-    let scans = net.scans();
-    if data.scans < scans as usize {
-        return Err(FeedError::Recording {
-            problem: format!(
-                "has {} scans, fewer than the network's {scans} (set `scans` in the network file)",
-                data.scans
-            ),
-        });
-    }
-    let feed = MeasurementFeed::open(net, &sensors, "replay")?;
+    let feed = MeasurementFeed::open(net, &fed_sensors(net), "replay")?;
     let mut report = ReplayReport::default();
     if !feed.wait_for_sensors(connect_timeout)? {
         report.interrupted = true;
         return Ok(report);
     }
-    let period = net.scenario.motion.period;
     let start = Instant::now();
-    let t0 = data.time(0, period);
-    for k in 0..scans {
-        let offset = (data.time(k as usize, period) - t0) / speed;
+    let t0 = plan.first().map_or(0.0, |m| m.time);
+    let own_clocks = !net.scenario.synchronous();
+    for (i, m) in plan.iter().enumerate() {
+        let offset = (m.time - t0) / speed;
         if stop.load(Ordering::Relaxed) || !feed.sleep_until(start + Duration::from_secs_f64(offset.max(0.0))) {
             report.interrupted = true;
             return Ok(report);
         }
-        let time = data.time(k as usize, period);
-        for &id in &sensors {
-            let scan = &data.reports(id).expect("checked above")[k as usize];
-            let reports: Vec<[f64; 2]> = scan.measurements.iter().map(|z| [z.x, z.y]).collect();
-            feed.publish(id, k, time, &reports)?;
-            report.messages += 1;
+        feed.publish(m.sensor, m.scan, m.time, &m.reports)?;
+        report.messages += 1;
+        // On one clock a scan is sent once every fed sensor has it.
+        if own_clocks || plan.get(i + 1).is_none_or(|next| next.scan != m.scan) {
+            report.scans += 1;
         }
-        report.scans += 1;
-        on_scan(k);
+        on_sent(i);
     }
     feed.finish(Duration::from_secs(60));
     Ok(report)

@@ -44,7 +44,7 @@ pub struct SensorOptions {
 /// producer, and every scan of an unpaced network, are never waited for
 /// nor late.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pacing {
+pub struct Pacing<'a> {
     /// Scan 0's time (ms since the Unix epoch).
     pub epoch_ms: u64,
     /// The network's scan period (ms); 0 is unpaced.
@@ -54,18 +54,25 @@ pub struct Pacing {
     pub scheduled: bool,
     /// A sensor on its own clock, in wall ms: its scan k is due
     /// `offset + k · period` after the epoch (None: `k · period_ms`).
-    pub own: Option<OwnClock>,
+    pub own: Option<OwnClock<'a>>,
 }
 
 /// A sensor's clock (`models::Clock`) on the network's wall clock: its
-/// offset and period in ms, `scan_period_ms / motion.period` ms a second.
+/// offset and period in ms, `per_second` ms a second
+/// (`scan_period_ms / motion.period`).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct OwnClock {
+pub struct OwnClock<'a> {
     pub offset_ms: f64,
     pub period_ms: f64,
+    pub per_second: f64,
+    /// A recording's scan times (s): scan k is due at its recorded time
+    /// rather than the clock's nominal one (a recording need not keep the
+    /// clock the scenario states; the clock then only says when a scan is
+    /// late).
+    pub recorded: Option<&'a [f64]>,
 }
 
-impl OwnClock {
+impl OwnClock<'_> {
     /// Sensor `id`'s clock on a network paced at `scan_period_ms`, when the
     /// scenario keeps its sensors on their own clocks.
     pub fn of(net: &Network, id: u32) -> Option<Self> {
@@ -75,19 +82,35 @@ impl OwnClock {
         Some(Self {
             offset_ms: clock.offset * per_second,
             period_ms: clock.period * per_second,
+            per_second,
+            recorded: None,
         })
+    }
+
+    /// The clock with scans due at `times` (s), a recording's.
+    #[must_use]
+    pub fn recorded(self, times: &[f64]) -> OwnClock<'_> {
+        OwnClock {
+            recorded: Some(times),
+            ..self
+        }
     }
 }
 
-impl Pacing {
+impl Pacing<'_> {
     /// Scan `k`'s due time (ms since the Unix epoch). A jittered scan is
-    /// due at its clock's nominal time: the jitter is in its time stamp.
+    /// due at its clock's nominal time: the jitter is in its time stamp; a
+    /// recorded one at its recorded time.
     pub fn due_ms(&self, k: u32) -> u64 {
         match self.own {
             Some(c) => {
-                let after = (c.offset_ms + f64::from(k) * c.period_ms).round();
-                // In range: a run has at most 10⁶ scans of at most an hour.
-                self.epoch_ms.saturating_add(after as u64)
+                let after = match c.recorded.and_then(|t| t.get(k as usize)) {
+                    Some(t) => t * c.per_second,
+                    None => c.offset_ms + f64::from(k) * c.period_ms,
+                };
+                // In range: a run has at most 10⁶ scans of at most an hour;
+                // a scan recorded before 0 s is due at the epoch.
+                self.epoch_ms.saturating_add(after.max(0.0).round() as u64)
             }
             None => self
                 .epoch_ms
@@ -150,10 +173,12 @@ impl SensorReport {
 }
 
 /// A sensor's reports per scan, with the scan times when a recording gives
-/// them (else scan k is at k·Δ).
+/// them or the sensor keeps its own clock (else scan k is at k·Δ).
 pub struct SensorData {
     pub reports: Vec<ScanReports>,
     pub times: Option<Vec<f64>>,
+    /// Whether they are a recording's (else simulated).
+    pub recorded: bool,
 }
 
 /// The sensor's reports per scan: simulated from its own seeded stream, or
@@ -171,21 +196,32 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<SensorData, NodeError> {
                 file: path.clone(),
                 cause,
             })?;
-            let data = labelfuse::io::recording::read_run_for(std::io::BufReader::new(file), &path, &|s| {
-                net.scenario.measurement_kind(s)
-            })?;
-            let times = data.times;
-            data.sensors
-                .into_iter()
-                .find(|(s, _)| *s == id)
-                .map(|(_, reports)| SensorData { reports, times })
-                .ok_or(NodeError::NoRows { file: path, sensor: id })
+            let input = std::io::BufReader::new(file);
+            let kind = |s| net.scenario.measurement_kind(s);
+            // On own clocks each sensor's rows count and time its own scans.
+            let mut data = if scenario.synchronous() {
+                labelfuse::io::recording::read_run_for(input, &path, &kind)?
+            } else {
+                labelfuse::io::recording::read_run_on_own_clocks(input, &path, &kind)?
+            };
+            let at = data
+                .sensors
+                .iter()
+                .position(|(s, _)| *s == id)
+                .ok_or(NodeError::NoRows { file: path, sensor: id })?;
+            let own = data.clocks.as_mut().map(|clocks| std::mem::take(&mut clocks[at]));
+            Ok(SensorData {
+                reports: data.sensors.swap_remove(at).1,
+                times: own.or(data.times),
+                recorded: true,
+            })
         }
         None if !scenario.synchronous() => {
             let (reports, times) = simulate_sensor_on_its_clock(scenario, sensor, net.config.run);
             Ok(SensorData {
                 reports,
                 times: Some(times),
+                recorded: false,
             })
         }
         None => {
@@ -193,6 +229,7 @@ pub fn sensor_reports(net: &Network, id: u32) -> Result<SensorData, NodeError> {
             Ok(SensorData {
                 reports: simulate_sensor_run(scenario, sensor, &truth, net.config.run),
                 times: None,
+                recorded: false,
             })
         }
     }
@@ -220,11 +257,20 @@ pub fn run_sensor(net: &Network, id: u32, mut opts: SensorOptions) -> Result<Sen
     if !connect(net, id, &node.node, &node.outlet, &opts) {
         return Ok(node.interrupted());
     }
+    // A recording on its own clock is paced by its own times.
+    let stamps = match &node.scans_from {
+        Scans::Scheduled(data) if data.recorded => data.times.clone(),
+        _ => None,
+    };
+    let clock = OwnClock::of(net, id);
     let pacing = Pacing {
         epoch_ms: opts.epoch_ms.unwrap_or_else(unix_ms_now),
         period_ms: net.config.scan_period_ms,
         scheduled: matches!(node.scans_from, Scans::Scheduled(_)),
-        own: OwnClock::of(net, id),
+        own: match &stamps {
+            Some(times) => clock.map(|c| c.recorded(times)),
+            None => clock,
+        },
     };
     // Unpaced, a sensor would outrun its fusion nodes' scan windows
     // (`NetworkConfig::follows_progress`, for a sensor of `[[sensors]]`).
@@ -281,7 +327,16 @@ impl<'a> SensorNode<'a> {
             id: id.to_string(),
             file: net.file.clone(),
         })?;
-        let scans = reports.as_ref().map_or(requested, |r| scans_within(net, requested, r));
+        let scans = match &reports {
+            Some(r) => scans_within(net, requested, r),
+            // Fed on its own clock: the scans its clock has in the run.
+            None if !net.scenario.synchronous() => {
+                let end = f64::from(requested) * net.scenario.motion.period;
+                let clock = net.scenario.sensor(id).map(|s| s.clock);
+                clock.map_or(requested, |c| c.scans_before(end) as u32)
+            }
+            None => requested,
+        };
         crate::node::warn_if_unauthenticated(net);
         let claim = claim(&cfg.domain, &cfg.name, &format!("sensor-{id}"))?;
         let node = ipc::create_node(&cfg.domain, &format!("sensor-{id}"))?;
@@ -500,7 +555,11 @@ impl Feed {
                     }
                 },
             )?;
-            let period = net.scenario.motion.period;
+            // A skipped scan's time comes from the sensor's own period.
+            let period = net
+                .scenario
+                .sensor(sensor)
+                .map_or(net.scenario.motion.period, |s| s.clock.period);
             if let Some(next) = take_pending(&mut self.pending, self.last, sensor, (k, period), report) {
                 self.last = Some((k, next.0));
                 return Ok(Some(next));

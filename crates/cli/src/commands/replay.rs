@@ -1,6 +1,7 @@
 //! Publish a recording to the sensor nodes of a network that take their
 //! measurements from their service (`source = "service"`), paced by the
-//! recording's scan times. Start the network first (`launch`).
+//! recording's scan times (on own clocks, each sensor's scans in time
+//! order). Start the network first (`launch`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -38,7 +39,16 @@ fn replay(config: &Path, recording_file: &Path, speed: f64, connect_timeout_s: u
     let net = Network::load(config)?;
     let file =
         std::fs::File::open(recording_file).with_context(|| format!("{}: cannot open", recording_file.display()))?;
-    let data = recording::read_run(std::io::BufReader::new(file), recording_file)?;
+    let input = std::io::BufReader::new(file);
+    let kind = |id| net.scenario.measurement_kind(id);
+    // On own clocks each sensor's rows count and time its own scans.
+    let data = if net.scenario.synchronous() {
+        recording::read_run_for(input, recording_file, &kind)?
+    } else {
+        recording::read_run_on_own_clocks(input, recording_file, &kind)?
+    };
+    let plan = producer::replay_plan(&net, &data)
+        .with_context(|| format!("{} to {}", recording_file.display(), config.display()))?;
 
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -49,10 +59,10 @@ fn replay(config: &Path, recording_file: &Path, speed: f64, connect_timeout_s: u
         "replay: waiting for sensor nodes {sensors:?} of `{}` to subscribe (at most {connect_timeout_s} s)",
         net.config.name
     );
-    let bar = progress(u64::from(net.scans()), "replay [{bar:40}] scan {pos}/{len}, {elapsed}");
+    let bar = progress(plan.len() as u64, "replay [{bar:40}] message {pos}/{len}, {elapsed}");
     let report = producer::replay(
         &net,
-        &data,
+        &plan,
         speed,
         std::time::Duration::from_secs(connect_timeout_s),
         &stop,
@@ -63,8 +73,13 @@ fn replay(config: &Path, recording_file: &Path, speed: f64, connect_timeout_s: u
     if report.interrupted {
         bail!("interrupted after {} scans", report.scans);
     }
+    let own = if net.scenario.synchronous() {
+        ""
+    } else {
+        ", each sensor's on its own clock"
+    };
     println!(
-        "replayed {} scans ({} messages) of {} to sensors {sensors:?}",
+        "replayed {} scans ({} messages{own}) of {} to sensors {sensors:?}",
         report.scans,
         report.messages,
         recording_file.display()

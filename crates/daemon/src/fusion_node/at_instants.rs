@@ -40,8 +40,9 @@ pub(super) fn instants_within(scenario: &Scenario, scans: u32) -> Vec<f64> {
 }
 
 /// Fuses instants `first..` of the first `scans` reference scans' span,
-/// each at most `deadline_ms` after its own time on the network's clock,
-/// carrying on `labels` (a resumed node's).
+/// each at most `deadline_ms` after its own time on the network's clock
+/// (unpaced: after two inputs passed it), carrying on `labels` (a resumed
+/// node's).
 pub(super) fn instants_loop(
     net: &Network,
     id: &str,
@@ -59,6 +60,10 @@ pub(super) fn instants_loop(
     let mut scheduler: InstantScheduler<Arc<Arrival>> =
         InstantScheduler::new(inputs.len(), instants, Duration::ZERO, per_second, deadline, window)
             .tolerant(scenario.fusion.tolerance);
+    // Unpaced, the sensors' producers set the pace: no clock to anchor to.
+    if net.config.scan_period_ms == 0 {
+        scheduler = scheduler.unpaced();
+    }
     scheduler.skip_to(first);
     let mut report = FusionReport::default();
     let waiter = Waiter::new()?;

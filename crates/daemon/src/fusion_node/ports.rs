@@ -38,8 +38,8 @@ impl Store for Scheduler<Arrival> {
 
 /// At instants an input is told by its posteriors' times, not their scans.
 impl Store for InstantScheduler<Arc<Arrival>> {
-    fn store(&mut self, input: usize, _scan: u32, arrival: Arrival, _now: Duration) -> Accepted {
-        match self.accept(input, arrival.scan_time, Arc::new(arrival)) {
+    fn store(&mut self, input: usize, _scan: u32, arrival: Arrival, now: Duration) -> Accepted {
+        match self.accept(input, arrival.scan_time, Arc::new(arrival), now) {
             Taken::Stored => Accepted::Stored,
             Taken::NotForward => Accepted::NotForward,
             Taken::OutOfWindow => Accepted::OutOfWindow,

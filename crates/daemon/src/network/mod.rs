@@ -159,18 +159,28 @@ impl Network {
                 continue;
             };
             let key = format!("sensors[{i}].measurements");
+            let own_clocks = !self.scenario.synchronous();
             let data = std::fs::File::open(&path)
                 .map_err(|e| format!("{}: cannot open: {e}", path.display()))
                 .and_then(|f| {
-                    labelfuse::io::recording::read_run_for(std::io::BufReader::new(f), &path, &|id| {
-                        self.scenario.measurement_kind(id)
-                    })
-                    .map_err(|e| ErrorChain(&e).to_string())
+                    let input = std::io::BufReader::new(f);
+                    let kind = |id| self.scenario.measurement_kind(id);
+                    let read = if own_clocks {
+                        labelfuse::io::recording::read_run_on_own_clocks(input, &path, &kind)
+                    } else {
+                        labelfuse::io::recording::read_run_for(input, &path, &kind)
+                    };
+                    read.map_err(|e| ErrorChain(&e).to_string())
                 });
             match data {
                 Err(message) => c.fail(key, message),
                 Ok(d) if d.reports(s.id).is_none() => {
                     c.fail(key, format!("{}: no rows for sensor {}", path.display(), s.id));
+                }
+                Ok(d) if own_clocks => {
+                    if let Some(short) = self.short_of_the_run(&d, s.id) {
+                        c.fail(key, format!("{}: {short}", path.display()));
+                    }
                 }
                 Ok(d) if d.scans < self.scans() as usize => c.fail(
                     key,
@@ -185,6 +195,23 @@ impl Network {
             }
         }
         c.problems
+    }
+
+    /// On own clocks, how sensor `id`'s recorded scans fall short of the
+    /// run: their last is more than two of its periods before the run's
+    /// end (the scans' span, `scans · Δ`).
+    fn short_of_the_run(&self, data: &labelfuse::types::RunData, id: u32) -> Option<String> {
+        let n = data.reports(id).map_or(0, <[_]>::len);
+        let period = self.scenario.sensor(id)?.clock.period;
+        let end = f64::from(self.scans()) * self.scenario.motion.period;
+        let last = n.checked_sub(1).map(|j| data.sensor_time(id, j, period));
+        match last {
+            Some(t) if t >= end - 2.0 * period => None,
+            Some(t) => Some(format!(
+                "sensor {id}'s last scan is at {t} s, more than two of its periods ({period} s) before the run's end at {end} s"
+            )),
+            None => Some(format!("no scans for sensor {id}")),
+        }
     }
 
     /// The scans a node or launch runs: `requested` if given (it may not
@@ -335,30 +362,29 @@ impl Network {
     }
 }
 
-/// What a network of sensors on their own clocks cannot have yet (docs/math.md
-/// section 18, docs/daemons.md): its nodes pace each sensor by its own clock
-/// on the network's, so the network must be paced; its sensors are
-/// simulated (a recording or a producer would bring its own times, which a
-/// node does not yet read per sensor).
+/// What a network of sensors on their own clocks cannot have (docs/math.md
+/// section 18, docs/daemons.md): a sensor node scans a simulated or
+/// recorded sensor by its clock on the network's, so such a network must be
+/// paced; only one whose every sensor is fed by its service (its producer
+/// sets the pace) may be unpaced.
 fn own_clock_problems(config: &NetworkConfig, path: &Path) -> Vec<Problem> {
     let why = format!("{} keeps its sensors on their own clocks", path.display());
-    let mut problems = Vec::new();
-    if config.scan_period_ms == 0 {
-        problems.push(Problem {
+    let scheduled: Vec<u32> = config
+        .sensors
+        .iter()
+        .filter(|s| s.source == MeasurementSource::Scenario)
+        .map(|s| s.id)
+        .collect();
+    if config.scan_period_ms == 0 && !scheduled.is_empty() {
+        let ids = scheduled.iter().map(u32::to_string).collect::<Vec<_>>().join(", ");
+        return vec![Problem {
             path: "scan_period_ms".into(),
-            message: format!("{why}: the network must be paced (scan_period_ms > 0, the wall time of motion.period)"),
-        });
+            message: format!(
+                "{why}: sensors {ids} scan by their own clocks on the network's, so the network must be paced \
+                 (scan_period_ms > 0, the wall time of motion.period), unless every sensor is fed by its service \
+                 (source = \"service\")"
+            ),
+        }];
     }
-    for (i, s) in config.sensors.iter().enumerate() {
-        if s.measurements.is_some() || s.source != MeasurementSource::Scenario {
-            problems.push(Problem {
-                path: format!("sensors[{i}]"),
-                message: format!(
-                    "{why}: sensor {} must be simulated (no measurements file, source = \"scenario\")",
-                    s.id
-                ),
-            });
-        }
-    }
-    problems
+    Vec::new()
 }

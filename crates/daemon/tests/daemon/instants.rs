@@ -22,7 +22,12 @@ fn scheduler(inputs: usize, n: u32) -> InstantScheduler<Msg> {
 }
 
 fn send(s: &mut InstantScheduler<Msg>, input: usize, tau: f64) -> Taken {
-    s.accept(input, tau, (input, tau))
+    send_at(s, input, tau, ms(0))
+}
+
+/// [`send`], received at wall time `now` (what an unpaced node goes by).
+fn send_at(s: &mut InstantScheduler<Msg>, input: usize, tau: f64, now: Duration) -> Taken {
+    s.accept(input, tau, (input, tau), now)
 }
 
 /// `(input, τ)` of each input taken.
@@ -223,4 +228,50 @@ fn with_a_tolerance_a_posterior_just_after_the_instant_serves_it() {
     plain.due(ms(150)).expect("instant 0");
     let r = plain.due(ms(150)).expect("instant 1");
     assert_eq!(taken(&r), vec![(0, 0.5), (1, 0.98)]);
+}
+
+/// Unpaced (sensors fed by their producers): no instant has a deadline on a
+/// clock; instant t's runs from the moment two inputs have passed it, so a
+/// burst of one input moves nothing, and a stalled third input holds each
+/// instant only `deadline` past the second input's arrival.
+#[test]
+fn unpaced_an_instant_s_deadline_runs_from_the_second_input_past_it() {
+    let mut s = scheduler(3, 4).unpaced();
+    // Input 0 far ahead: one input past every instant starts nothing.
+    for tau in [0.0, 1.0, 2.0, 3.0] {
+        send_at(&mut s, 0, tau, ms(5));
+    }
+    assert_eq!(s.wait_time(ms(10)), Duration::MAX, "no deadline is running");
+    assert!(s.due(ms(10_000)).is_none(), "no clock: nothing is ever late by itself");
+    // Input 1 passes instant 0 at 10 s of wall time: its deadline runs.
+    send_at(&mut s, 1, 0.2, ms(10_000));
+    assert_eq!(s.wait_time(ms(10_020)), ms(30));
+    assert!(s.due(ms(10_049)).is_none());
+    let r0 = s.due(ms(10_050)).expect("the deadline from input 1's arrival");
+    assert_eq!((r0.index, r0.complete, taken(&r0)), (0, false, vec![(0, 0.0)]));
+    // Instant 1: input 1 passes it at 10.05 s; its deadline runs from then.
+    send_at(&mut s, 1, 1.4, ms(10_050));
+    assert!(s.due(ms(10_099)).is_none());
+    let r1 = s.due(ms(10_100)).expect("deadline");
+    assert_eq!(taken(&r1), vec![(0, 1.0), (1, 0.2)]);
+    // Input 2 comes back: instant 2 is due once every input has passed it,
+    // at once, whatever the wall time.
+    send_at(&mut s, 1, 2.0, ms(20_000));
+    send_at(&mut s, 2, 2.5, ms(20_001));
+    let r2 = s.due(ms(20_001)).expect("all three past 2 s");
+    assert_eq!((r2.complete, taken(&r2)), (true, vec![(0, 2.0), (1, 2.0)]));
+}
+
+/// Unpaced with one input: each instant is fused once that input has passed
+/// it, never by a deadline.
+#[test]
+fn unpaced_a_one_input_node_fuses_each_instant_once_its_input_passed_it() {
+    let mut s = scheduler(1, 3).unpaced();
+    assert!(s.due(ms(1_000_000)).is_none());
+    send_at(&mut s, 0, 0.6, ms(1));
+    let r0 = s.due(ms(1)).expect("passed 0");
+    assert_eq!((r0.complete, taken(&r0)), (true, vec![]));
+    assert!(s.due(ms(1_000_000)).is_none(), "instant 1 waits for its input");
+    send_at(&mut s, 0, 1.0, ms(2));
+    assert_eq!(taken(&s.due(ms(2)).expect("at 1 s")), vec![(0, 1.0)]);
 }

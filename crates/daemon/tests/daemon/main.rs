@@ -9,5 +9,6 @@ mod fuzz;
 mod instants;
 mod network;
 mod pacing;
+mod replay;
 mod scheduler;
 mod wire;

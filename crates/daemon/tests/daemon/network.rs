@@ -29,14 +29,15 @@ fn metropolis_weights_of_the_chain() {
 
 #[test]
 fn every_bundled_network_loads() {
-    for name in [
-        "scenario1-abp.toml",
-        "scenario1-pbp.toml",
-        "scenario2.toml",
-        "scenario2-pbp.toml",
-        "scenario2-chain.toml",
-        "scenario2-hosts.toml",
-    ] {
+    let dir = labelfuse_testkit::bundled("config/networks");
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".toml"))
+        .collect();
+    names.sort();
+    assert!(names.len() >= 10, "{names:?}");
+    for name in &names {
         let net = bundled(name);
         assert!(net.scans() > 0, "{name}");
         for f in &net.config.fusion {

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use labelfuse_daemon::sensor_node::{OwnClock, Pacing};
 
-const PACED: Pacing = Pacing {
+const PACED: Pacing<'static> = Pacing {
     epoch_ms: 10_000,
     period_ms: 100,
     scheduled: true,
@@ -73,6 +73,8 @@ fn a_sensor_on_its_own_clock_is_paced_by_it() {
         own: Some(OwnClock {
             offset_ms: 20.0,
             period_ms: 80.0,
+            per_second: 100.0,
+            recorded: None,
         }),
         ..PACED
     };
@@ -82,4 +84,27 @@ fn a_sensor_on_its_own_clock_is_paced_by_it() {
     assert_eq!(p.wait(3, 10_000), Duration::from_millis(260));
     assert!(!p.overdue(3, 10_260 + 160));
     assert!(p.overdue(3, 10_260 + 161));
+}
+
+/// A recorded sensor on its own clock is paced by its recording's times,
+/// not by the clock the scenario states (here 0.8 s from 0.2 s, while the
+/// recording scans at 0.5 s from 0.1 s, and once before 0 s).
+#[test]
+fn a_recorded_sensor_on_its_own_clock_is_paced_by_its_recorded_times() {
+    let times = [-0.3, 0.1, 0.6, 1.1, 1.6];
+    let clock = OwnClock {
+        offset_ms: 20.0,
+        period_ms: 80.0,
+        per_second: 100.0,
+        recorded: None,
+    };
+    let p = Pacing {
+        own: Some(clock.recorded(&times)),
+        ..PACED
+    };
+    let due: Vec<u64> = (0..5).map(|k| p.due_ms(k) - 10_000).collect();
+    assert_eq!(due, vec![0, 10, 60, 110, 160]);
+    // Past the recording, the stated clock.
+    assert_eq!(p.due_ms(5), 10_000 + 20 + 400);
+    assert_eq!(p.wait(2, 10_010), Duration::from_millis(50));
 }

@@ -233,7 +233,7 @@ pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeEr
                         let contributors = p.contributor_names();
                         let ages = seen.as_mut().map_or_else(Vec::new, |s| {
                             s.saw(source, header.scan_time);
-                            s.ages(&contributors, header.scan_time, net.scenario.fusion.tolerance)
+                            s.ages(&contributors, header.scan_time, net.scenario.fusion_tolerance())
                         });
                         let dropped = hub.frame(Frame {
                             source: source.clone(),

@@ -80,9 +80,14 @@ fn check(config: &Path) -> Result<()> {
                     .fusion
                     .max_age
                     .map_or(String::new(), |a| format!(", an input older than {a} s left out"));
-                let tolerance = scenario.fusion.tolerance;
+                let tolerance = scenario.fusion_tolerance();
+                let implied = if scenario.fusion.tolerance.is_none() {
+                    " (five times the jitter)"
+                } else {
+                    ""
+                };
                 let tolerance = if tolerance > 0.0 {
-                    format!(", taking posteriors up to {tolerance} s after it")
+                    format!(", taking posteriors up to {tolerance} s after it{implied}")
                 } else {
                     String::new()
                 };

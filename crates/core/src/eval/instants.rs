@@ -115,7 +115,7 @@ pub fn run_methods_at_instants(
     let instants = fusion_instants(scenario);
     // Instant i comes after the scans up to its cut t_i + ε, and is fused
     // at t_i.
-    let cuts: Vec<f64> = instants.iter().map(|t| t + scenario.fusion.tolerance).collect();
+    let cuts: Vec<f64> = instants.iter().map(|t| t + scenario.fusion_tolerance()).collect();
     for (t, event) in events(clocks, &cuts) {
         match event {
             Event::Scan { s, j } => state.scan(data, s, j, t, all_sensors)?,

@@ -61,6 +61,17 @@ impl Scenario {
         self.fusion.period.unwrap_or(self.motion.period)
     }
 
+    /// ε (s), how long after an instant a posterior may be and serve it:
+    /// `fusion.tolerance`, or by default five times the sensors' largest
+    /// jitter σ (a jittered scan due on an instant lands within it), at
+    /// most a quarter of the fusion period; 0 without jitter.
+    pub fn fusion_tolerance(&self) -> f64 {
+        self.fusion.tolerance.unwrap_or_else(|| {
+            let jitter = self.sensors.iter().map(|s| s.clock.jitter_std).fold(0.0, f64::max);
+            (5.0 * jitter).min(self.fusion_period() / 4.0)
+        })
+    }
+
     /// The end of a run (s): its scans' span, `scans · Δ`.
     pub fn horizon(&self) -> f64 {
         f64::from(self.scans) * self.motion.period

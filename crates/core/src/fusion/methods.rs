@@ -64,9 +64,11 @@ pub struct FusionParams {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_age: Option<f64>,
     /// ε (s): a posterior up to this long after an instant serves it,
-    /// predicted back to it (docs/math.md section 18; default 0).
-    #[serde(skip_serializing_if = "is_zero")]
-    pub tolerance: f64,
+    /// predicted back to it (docs/math.md section 18; by default five times
+    /// the sensors' largest jitter σ, at most a quarter of the period:
+    /// `Scenario::fusion_tolerance`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tolerance: Option<f64>,
     /// What GCI-LSM's matching charges for a track left unmatched: Γm/2
     /// (the paper) or its divergence from no track (docs/math.md section 18).
     #[serde(skip_serializing_if = "MissCost::is_threshold")]
@@ -124,16 +126,10 @@ impl Default for FusionParams {
             unmatched_floor: 1e-4,
             period: None,
             max_age: None,
-            tolerance: 0.0,
+            tolerance: None,
             miss_cost: MissCost::Threshold,
         }
     }
-}
-
-/// For serde: a tolerance of 0 is not written (outputs as before it existed).
-#[allow(clippy::trivially_copy_pass_by_ref)]
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 /// Failure of a fusion step.

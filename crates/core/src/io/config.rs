@@ -719,13 +719,12 @@ impl ScenarioConfig {
             self.check_scans_of(c, "fusion.period", v);
         }
         let half = f.period.unwrap_or(self.motion.period) / 2.0;
-        if !(f.tolerance >= 0.0 && f.tolerance < half) {
+        if let Some(tolerance) = f.tolerance
+            && !(tolerance >= 0.0 && tolerance < half)
+        {
             c.fail(
                 "fusion.tolerance",
-                format!(
-                    "expected seconds in [0, fusion.period / 2 = {half}), found {}",
-                    f.tolerance
-                ),
+                format!("expected seconds in [0, fusion.period / 2 = {half}), found {tolerance}"),
             );
         }
         for (key, v) in [("fusion.period", f.period), ("fusion.max_age", f.max_age)] {

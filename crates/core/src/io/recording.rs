@@ -317,7 +317,11 @@ pub enum RowProblem {
     ScanCeiling(u32),
     #[error("time must be finite, found {0}")]
     TimeNotFinite(f64),
-    #[error("scan {scan} has time {found} here but {first} on an earlier row")]
+    #[error(
+        "scan {scan} has time {found} here but {first} on an earlier row: on one clock a scan's rows share its time; \
+         sensors on clocks of their own say so in the scenario (a sensor's `period`, `offset` or `jitter_std`, \
+         docs/formats.md)"
+    )]
     TimeDiffers { scan: u32, first: f64, found: f64 },
     #[error("some rows have a time and others not: give every row a time or none")]
     TimeMissing,

@@ -294,6 +294,42 @@ fn clock_keys_out_of_range_are_refused_by_name() {
     assert!(s2.synchronous());
 }
 
+/// The tolerance ε: as written; by default five times the largest jitter
+/// σ, at most a quarter of the fusion period; 0 without jitter, so every
+/// scenario without jitter is as before.
+#[test]
+fn the_tolerance_defaults_to_five_times_the_jitter() {
+    let base = bundled("config/scenarios/async.toml");
+    let tolerance = |text: &str| {
+        parse_scenario(text, Path::new("async.toml"))
+            .unwrap()
+            .fusion_tolerance()
+    };
+    let line = base.lines().find(|l| l.starts_with("tolerance =")).unwrap();
+    let unset = base.replace(line, "");
+    assert_eq!(tolerance(&base), 0.1);
+    assert_eq!(
+        tolerance(&base.replace(line, "tolerance = 0.0")),
+        0.0,
+        "written, it is kept"
+    );
+    // σ = 0.02 s on every sensor: 0.1 s.
+    assert_eq!(tolerance(&unset), 5.0 * 0.02);
+    // One sensor at 0.03 s: the largest counts.
+    let one = unset.replacen("jitter_std = 0.02", "jitter_std = 0.03", 1);
+    assert!((tolerance(&one) - 0.15).abs() < 1e-15);
+    // Capped at a quarter of an instant every 0.4 s.
+    let fast = one.replace(
+        "period = 1.0                 # s between",
+        "period = 0.4                 # s between",
+    );
+    assert!((tolerance(&fast) - 0.1).abs() < 1e-15, "{}", tolerance(&fast));
+    // No jitter: none.
+    assert_eq!(tolerance(&unset.replace("jitter_std = 0.02", "jitter_std = 0.0")), 0.0);
+    let s2 = parse_scenario(&bundled("config/scenarios/scenario2-pbp.toml"), Path::new("s.toml")).unwrap();
+    assert_eq!(s2.fusion_tolerance(), 0.0);
+}
+
 /// With every sensor on the reference clock, the run at fusion instants
 /// (each sensor's scans at k·Δ, instants at i·Δ) is the scan-by-scan run:
 /// two code paths, the same estimates to 1e-9 for every method they share.

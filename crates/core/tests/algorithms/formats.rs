@@ -575,15 +575,20 @@ fn a_recording_on_own_clocks_is_read_per_sensor() {
     );
     assert_eq!(clocks[1], vec![0.2, 1.0]);
     assert!(data.sensors[0].1[2].measurements.is_empty());
-    // The same file on one clock: scan 0 has two times.
-    assert!(matches!(
-        recording(text),
-        Err(RecordingError::Row {
-            line: 4,
-            problem: RowProblem::TimeDiffers { .. },
-            ..
-        })
-    ));
+    // The same file on one clock: scan 0 has two times, and the message
+    // says how to state the sensors' own clocks.
+    match recording(text) {
+        Err(RecordingError::Row { line: 4, problem, .. }) => {
+            assert!(matches!(problem, RowProblem::TimeDiffers { .. }), "{problem}");
+            assert!(
+                problem
+                    .to_string()
+                    .contains("a sensor's `period`, `offset` or `jitter_std`"),
+                "{problem}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
     let backwards = text.replace("1,2,measurement,,1,2,,,1.0", "1,2,measurement,,1,2,,,0.1");
     let e = own(&backwards).unwrap_err().to_string();
     assert!(e.contains("sensor 2") && e.contains("not after scan 0 at 0.2"), "{e}");

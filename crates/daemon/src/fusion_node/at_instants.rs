@@ -59,7 +59,7 @@ pub(super) fn instants_loop(
     let window = net.config.scan_window as usize;
     let mut scheduler: InstantScheduler<Arc<Arrival>> =
         InstantScheduler::new(inputs.len(), instants, Duration::ZERO, per_second, deadline, window)
-            .tolerant(scenario.fusion.tolerance);
+            .tolerant(scenario.fusion_tolerance());
     // Unpaced, the sensors' producers set the pace: no clock to anchor to.
     if net.config.scan_period_ms == 0 {
         scheduler = scheduler.unpaced();

@@ -12,6 +12,7 @@ use std::collections::BTreeMap;
 use crate::filter::lag::FixedLag;
 use crate::filter::phd::{intensity_estimates, predict_intensity};
 use crate::filter::{Filter, LmbFilter, PhdFilter, predict_tracks};
+use crate::fusion::consensus::as_local;
 use crate::fusion::{ConsensusLabels, SensorIntensity, SensorPosterior, gci_gmb, gci_lmb, gci_lsm, gci_phd};
 use crate::numerics::gaussian::Mixture;
 use crate::types::{Estimate, RunData, Source, Track};
@@ -55,19 +56,16 @@ fn events(clocks: &[Vec<f64>], instants: &[f64]) -> Vec<(f64, Event)> {
     all.into_iter().map(|(t, _, e)| (t, e)).collect()
 }
 
-/// Which methods run at instants, and why one cannot yet.
-fn supported(scenario: &Scenario) -> Result<(), EvalError> {
-    if scenario.fusion.feedback {
-        return Err(EvalError::NotAtInstants("fusion.feedback".to_string()));
-    }
-    Ok(())
-}
-
-/// A fusion method at instants: its fusion and its consensus labels.
+/// A fusion method at instants: its fusion and its consensus labels; with
+/// `fusion.feedback`, its own local filters, which take its fused
+/// posterior at each instant.
 struct AtInstants {
     method: Method,
     fuse: LmbFusionFn,
     labels: ConsensusLabels,
+    own: Option<Vec<LmbFilter>>,
+    /// Per own filter, the next label of a fused track it did not hold.
+    fresh: Vec<u32>,
 }
 
 /// A local method: the sensor (its index in the data) it reports, and
@@ -80,8 +78,9 @@ struct LocalAt {
 }
 
 /// The state of one run at instants: the sensors' filters (an LMB filter
-/// each, and a GM-PHD filter each when a PHD method runs), the fusions,
-/// and the fixed-lag reporters of the labeled methods.
+/// each, and a GM-PHD filter each when a PHD method runs), the fusions
+/// (with feedback, each with its own filters), and the fixed-lag
+/// reporters of the labeled methods.
 struct InstantsRun<'s> {
     scenario: &'s Scenario,
     run: u64,
@@ -92,6 +91,8 @@ struct InstantsRun<'s> {
     locals: Vec<LocalAt>,
     fusions: Vec<AtInstants>,
     gci_phd: bool,
+    /// GCI-PHD's own GM-PHD filters (feedback).
+    phd_own: Option<Vec<PhdFilter>>,
     lagged: BTreeMap<Method, FixedLag>,
     out: RunOutput,
 }
@@ -109,7 +110,6 @@ pub fn run_methods_at_instants(
     run: u64,
     all_sensors: bool,
 ) -> Result<RunOutput, EvalError> {
-    supported(scenario)?;
     let clocks = data.clocks.as_deref().ok_or(EvalError::NoSensor)?;
     let mut state = InstantsRun::new(scenario, data, methods, run)?;
     let instants = fusion_instants(scenario);
@@ -140,15 +140,23 @@ impl<'s> InstantsRun<'s> {
         } else {
             Vec::new()
         };
+        // With feedback each fusion steps filters of its own, fresh ones.
+        let feedback = scenario.fusion.feedback;
+        let mut fusions = fusion_methods(methods);
+        for f in fusions.iter_mut().filter(|_| feedback) {
+            f.own = Some(filters.clone());
+            f.fresh = vec![0; filters.len()];
+        }
         Ok(Self {
             scenario,
             run,
             weights: fusion_weights(scenario, &ids),
             locals: local_methods(methods, &ids)?,
             ids,
+            phd_own: (feedback && gci_phd).then(|| phd.clone()),
             filters,
             phd,
-            fusions: fusion_methods(methods),
+            fusions,
             gci_phd,
             lagged: BTreeMap::new(),
             out: RunOutput::default(),
@@ -183,6 +191,12 @@ impl<'s> InstantsRun<'s> {
         if let Some(phd) = self.phd.get_mut(s) {
             phd.step(j as u32, t, &reports.measurements).map_err(failed)?;
         }
+        for own in self.fusions.iter_mut().filter_map(|f| f.own.as_mut()) {
+            own[s].step(j as u32, t, &reports.measurements).map_err(failed)?;
+        }
+        if let Some(own) = self.phd_own.as_mut() {
+            own[s].step(j as u32, t, &reports.measurements).map_err(failed)?;
+        }
         let locals: Vec<LocalAt> = self.locals.iter().filter(|l| l.sensor == s).copied().collect();
         for l in locals {
             if l.phd {
@@ -212,20 +226,33 @@ impl<'s> InstantsRun<'s> {
             scan: i as u32,
             cause,
         };
-        let (latest, aged) = latest_posteriors(scenario, &self.ids, &self.filters, &self.weights, t);
-        let inputs: Vec<SensorPosterior> = latest
-            .iter()
-            .map(|(source, weight, tracks)| {
-                SensorPosterior::new(*source, *weight, tracks).seeing(scenario.coverage(*source))
-            })
-            .collect();
+        let (shared, aged) = latest_posteriors(scenario, &self.ids, &self.filters, &self.weights, t);
         let mut reported = Vec::with_capacity(self.fusions.len());
         for f in &mut self.fusions {
+            let own = f
+                .own
+                .as_ref()
+                .map(|own| latest_posteriors(scenario, &self.ids, own, &self.weights, t).0);
+            let inputs: Vec<SensorPosterior> = own
+                .as_ref()
+                .unwrap_or(&shared)
+                .iter()
+                .map(|(source, weight, tracks)| {
+                    SensorPosterior::new(*source, *weight, tracks).seeing(scenario.coverage(*source))
+                })
+                .collect();
             let mut fused = (f.fuse)(&inputs, &scenario.fusion).map_err(failed)?;
             // An instant no input could serve says nothing of the tracks:
             // the labels carry over it (as in a fusion node).
             if !inputs.is_empty() {
                 f.labels.assign(i as u32, &mut fused);
+            }
+            // Feedback: every filter goes on from the fused posterior at t,
+            // each under its own labels.
+            if let Some(own) = f.own.as_mut().filter(|_| !inputs.is_empty()) {
+                for ((filter, &id), fresh) in own.iter_mut().zip(&self.ids).zip(&mut f.fresh) {
+                    filter.set_posterior_at(as_local(&fused, Source::Sensor(id), fresh), t);
+                }
             }
             let tracks: Vec<Track> = fused.into_iter().map(|f| f.track).collect();
             reported.push((f.method, tracks));
@@ -236,7 +263,8 @@ impl<'s> InstantsRun<'s> {
             self.report(m, t, estimates, lagged);
         }
         if self.gci_phd {
-            let (latest, _) = latest_intensities(scenario, &self.ids, &self.phd, &self.weights, t);
+            let filters = self.phd_own.as_deref().unwrap_or(&self.phd);
+            let (latest, _) = latest_intensities(scenario, &self.ids, filters, &self.weights, t);
             let inputs: Vec<SensorIntensity> = latest
                 .iter()
                 .map(|(source, weight, intensity)| SensorIntensity {
@@ -247,6 +275,10 @@ impl<'s> InstantsRun<'s> {
                 })
                 .collect();
             let fused = gci_phd(&inputs, &scenario.fusion.phd_mixture).map_err(failed)?;
+            let fed = !inputs.is_empty();
+            for filter in self.phd_own.iter_mut().flatten().filter(|_| fed) {
+                filter.set_posterior_at(fused.clone(), t);
+            }
             self.report(Method::GciPhd, t, intensity_estimates(&fused), None);
         }
         self.out.left_out += aged as u64;
@@ -305,6 +337,8 @@ fn fusion_methods(methods: &[Method]) -> Vec<AtInstants> {
                 method,
                 fuse,
                 labels: ConsensusLabels::new(),
+                own: None,
+                fresh: Vec::new(),
             })
         })
         .collect()

@@ -13,6 +13,7 @@ use serde::Serialize;
 use crate::filter::lag::FixedLag;
 use crate::filter::phd::intensity_estimates;
 use crate::filter::{Filter, FilterError, LmbFilter, PhdFilter};
+use crate::fusion::consensus::as_local;
 use crate::fusion::{
     ConsensusLabels, FusionError, FusionParams, SensorIntensity, SensorPosterior, WeightRule, gci_gmb, gci_lmb,
     gci_lsm, gci_phd, metropolis_weights,
@@ -352,8 +353,10 @@ struct LmbFusion<'s> {
     fuse: LmbFusionFn,
     scenario: &'s Scenario,
     weights: Vec<(u32, f64)>,
-    /// The method's own local filters (feedback mode).
+    /// The method's own local filters (feedback mode), and the next label
+    /// each gives a fused track it did not hold.
     own: Option<Bank<LmbFilter>>,
+    fresh: Vec<u32>,
     labels: ConsensusLabels,
 }
 
@@ -373,10 +376,12 @@ impl Runner for LmbFusion<'_> {
             cause,
         })?;
         self.labels.assign(k as u32, &mut fused);
-        let tracks: Vec<Track> = fused.into_iter().map(|f| f.track).collect();
         if let Some(own) = self.own.as_mut() {
-            own.feed_back(&tracks);
+            for ((id, filter), fresh) in own.filters.iter_mut().zip(&mut self.fresh) {
+                filter.set_posterior(as_local(&fused, Source::Sensor(*id), fresh));
+            }
         }
+        let tracks: Vec<Track> = fused.into_iter().map(|f| f.track).collect();
         Ok(Posterior::Labeled(Cow::Owned(tracks)))
     }
 }
@@ -427,6 +432,7 @@ fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn 
             own: feedback
                 .then(|| Bank::new(scenario, ids, |id| scenario.lmb_filter(id)))
                 .transpose()?,
+            fresh: vec![0; ids.len()],
             labels: ConsensusLabels::new(),
         }))
     };

@@ -34,6 +34,13 @@ pub trait Filter {
     /// the next scan.
     fn set_posterior(&mut self, posterior: <Self::Posterior as ToOwned>::Owned);
 
+    /// Replaces the posterior with one at `time` (s), a fused posterior of
+    /// a fusion instant fed back (docs/math.md section 18): the next scan
+    /// predicts from `time`; the births the last scan proposed keep their
+    /// rate, their densities moved to `time`, and the next scan's births
+    /// are those of the interval since `time`.
+    fn set_posterior_at(&mut self, posterior: <Self::Posterior as ToOwned>::Owned, time: f64);
+
     /// The targets reported after the last step.
     fn estimates(&self) -> Vec<Estimate>;
 }

@@ -160,6 +160,16 @@ impl Filter for PhdFilter {
         self.intensity = intensity;
     }
 
+    fn set_posterior_at(&mut self, intensity: Mixture<4>, time: f64) {
+        if let Some(last) = self.time {
+            // Births keep their mass; their Gaussians move to `time`.
+            let proposed = Mixture::new(std::mem::take(&mut self.proposed_births));
+            self.proposed_births = self.motion.toward(time - last).predict_mixture(&proposed).components;
+        }
+        self.intensity = intensity;
+        self.time = Some(time);
+    }
+
     /// The `round(∫D)` heaviest components, as unlabeled estimates.
     fn estimates(&self) -> Vec<Estimate> {
         intensity_estimates(&self.intensity)

@@ -2,7 +2,36 @@
 
 use std::collections::HashMap;
 
-use crate::types::{FusedTrack, Label, Source};
+use crate::types::{FusedTrack, Label, Source, Track};
+
+/// The birth scan of the labels [`as_local`] gives the fused tracks a
+/// filter did not hold (u32::MAX is the fold's own numbering).
+pub const FED_BACK: u32 = u32::MAX - 1;
+
+/// The fused tracks as `source`'s filter takes them back (`fusion.feedback`):
+/// each under the label that filter has for it (its source `(source, l)`),
+/// so that the filter's label space, and the consensus labels kept by
+/// sources, go on as without feedback; a track the filter did not hold
+/// gets `(FED_BACK, n)`, `n` counting up in `fresh` (one per filter).
+/// Under consensus labels instead, the next scan's sources would be labels
+/// no earlier fused track had, and every track born since the first scan
+/// would get a new consensus label at every scan.
+pub fn as_local(fused: &[FusedTrack], source: Source, fresh: &mut u32) -> Vec<Track> {
+    fused
+        .iter()
+        .map(|f| {
+            let own = f.sources.iter().find(|(s, _)| *s == source).map(|(_, l)| *l);
+            let label = own.unwrap_or_else(|| {
+                *fresh += 1;
+                Label::new(FED_BACK, *fresh - 1)
+            });
+            Track {
+                label,
+                ..f.track.clone()
+            }
+        })
+        .collect()
+}
 
 /// Keeps consensus labels stable from scan to scan: a fused track inherits
 /// the consensus label of the previous scan's fused track with which it

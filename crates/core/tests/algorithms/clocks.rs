@@ -8,11 +8,11 @@ use std::path::Path;
 use labelfuse::eval::{
     Method, generate_truth, run_methods, simulate_run, truth_at, truth_at_times, truth_rows_at_times,
 };
-use labelfuse::filter::{Filter, LmbFilter, LmbParams};
+use labelfuse::filter::{Filter, LmbFilter, LmbParams, predict_tracks};
 use labelfuse::io::config::parse_scenario;
 use labelfuse::models::{BirthModel, Clock, MotionModel, Region, SensorModel};
 use labelfuse::numerics::gaussian::Mixture;
-use labelfuse::types::{Label, Track};
+use labelfuse::types::{Label, Measurement, Track};
 use nalgebra::{Matrix4, Vector4};
 
 use crate::common::rng;
@@ -150,6 +150,58 @@ fn stepped(t0: f64) -> LmbFilter {
         density: Mixture::single(Vector4::new(1.0, 2.0, 10.0, -4.0), Matrix4::identity() * 4.0),
     }]);
     f
+}
+
+/// Feedback at an instant: a posterior set at 0.4 s, after a scan at 0,
+/// goes on as if it had been predicted there. Without process noise (the
+/// paper's discretised Q does not compose over split intervals; F and
+/// P_S^(dt/Δ) do) and without births (their rate is per interval), the
+/// next scan (1.0 s) from `F(0.4)`-predicted tracks set at 0.4 s equals the
+/// next scan from the same tracks set at 0 s.
+#[test]
+fn a_posterior_fed_back_at_an_instant_composes_with_the_next_scan() {
+    let motion = || MotionModel::constant_velocity(1.0, 0.0, 0.9);
+    let region = Region {
+        x: [-1000.0, 1000.0],
+        y: [-1000.0, 1000.0],
+    };
+    let sensor = SensorModel::position(5.0, 0.9, 1.0, region);
+    let mut at0 = LmbFilter::new(motion(), sensor, LmbParams::default(), BirthModel::prior(Vec::new()));
+    at0.step(0, 0.0, &[Measurement::new(100.0, 50.0)]).unwrap();
+    let fused = vec![
+        Track {
+            label: Label::new(0, 7),
+            existence: 0.8,
+            density: Mixture::single(Vector4::new(1.0, 2.0, 10.0, -4.0), Matrix4::identity() * 4.0),
+        },
+        Track {
+            label: Label::new(0, 8),
+            existence: 0.6,
+            density: Mixture::single(Vector4::new(14.0, -1.0, 2.0, 1.0), Matrix4::identity() * 9.0),
+        },
+    ];
+    let mut at_instant = at0.clone();
+    at0.set_posterior(fused.clone());
+    at_instant.set_posterior_at(predict_tracks(&fused, &motion(), 0.4), 0.4);
+    assert_eq!(at_instant.time(), Some(0.4));
+    // The filter is at 0.4 s now: a scan at 0.3 s is not after it.
+    assert!(at_instant.clone().step(1, 0.3, &[]).is_err());
+    assert!(at0.clone().step(1, 0.3, &[]).is_ok());
+    // Both targets near one report, and clutter: the association couples them.
+    let z = [Measurement::new(11.0, -2.0), Measurement::new(500.0, 500.0)];
+    let a = at0.step(1, 1.0, &z).unwrap().to_vec();
+    let b = at_instant.step(1, 1.0, &z).unwrap().to_vec();
+    assert_eq!(a.len(), 2);
+    assert_eq!(a.len(), b.len());
+    for (p, q) in a.iter().zip(&b) {
+        assert_eq!(p.label, q.label);
+        assert!((p.existence - q.existence).abs() < 1e-12, "{p:?} {q:?}");
+        assert_eq!(p.density.components.len(), q.density.components.len());
+        for (c, d) in p.density.components.iter().zip(&q.density.components) {
+            assert!((c.mean - d.mean).abs().max() < 1e-9 && (c.cov - d.cov).abs().max() < 1e-9);
+            assert!((c.weight - d.weight).abs() < 1e-12);
+        }
+    }
 }
 
 /// Predicted to an instant 0.35 s after its scan: r·P_S^0.35, the mean on
@@ -332,7 +384,8 @@ fn the_tolerance_defaults_to_five_times_the_jitter() {
 
 /// With every sensor on the reference clock, the run at fusion instants
 /// (each sensor's scans at k·Δ, instants at i·Δ) is the scan-by-scan run:
-/// two code paths, the same estimates to 1e-9 for every method they share.
+/// two code paths, the same estimates to 1e-9 for every method they share,
+/// with a lag and with feedback too.
 #[test]
 fn at_instants_on_the_reference_clocks_is_the_scan_by_scan_run() {
     let mut scenario = parse_scenario(&bundled("config/scenarios/scenario2-pbp.toml"), Path::new("s.toml")).unwrap();
@@ -345,8 +398,9 @@ fn at_instants_on_the_reference_clocks_is_the_scan_by_scan_run() {
         Method::GciGmb,
         Method::GciPhd,
     ];
-    for (run, lag) in [(0, 0), (1, 0), (2, 3)] {
+    for (run, lag, feedback) in [(0, 0, false), (1, 0, false), (2, 3, false), (3, 0, true), (4, 2, true)] {
         scenario.estimate.lag = lag;
+        scenario.fusion.feedback = feedback;
         let by_scan = simulate_run(&scenario, run);
         let mut at_instants = by_scan.clone();
         let period = scenario.motion.period;
@@ -396,14 +450,32 @@ fn the_async_scenario_simulates_each_sensor_on_its_clock() {
     assert_eq!([clocks[0].len(), clocks[1].len(), clocks[2].len()], [130, 81, 50]);
 }
 
-/// What does not run at instants yet is refused, naming it, not run wrong.
+/// Feedback on own clocks: each fusion's own filters go on from its fused
+/// posterior at every instant, so the fusions change and the local filters
+/// (the shared ones) do not; the fused posterior fed back keeps the targets.
 #[test]
-fn what_does_not_run_at_instants_yet_is_refused_by_name() {
+fn feedback_at_instants_changes_the_fusions_and_not_the_locals() {
     let mut scenario = parse_scenario(&bundled("config/scenarios/async.toml"), Path::new("async.toml")).unwrap();
     let data = simulate_run(&scenario, 0);
+    let methods = [Method::LocalOf(3), Method::GciLsm, Method::GciPhd];
+    let off = run_methods(&scenario, &data, &methods, 0, false).unwrap();
     scenario.fusion.feedback = true;
-    let e = run_methods(&scenario, &data, &[Method::GciLsm], 0, false).unwrap_err();
-    assert!(e.to_string().contains("fusion.feedback"), "{e}");
+    let on = run_methods(&scenario, &data, &methods, 0, false).unwrap();
+    assert_eq!(on.methods[&Method::LocalOf(3)], off.methods[&Method::LocalOf(3)]);
+    for m in [Method::GciLsm, Method::GciPhd] {
+        assert_ne!(on.methods[&m], off.methods[&m], "{m:?}");
+        assert_eq!(on.times[&m], off.times[&m], "{m:?} at the same instants");
+    }
+    // Between the births and the deaths (12 to 24 s: three targets), the
+    // consensus holds each of them.
+    let truth = labelfuse::eval::truth_at_times(&scenario, &on.times[&Method::GciLsm]);
+    for k in 12..24 {
+        assert_eq!(
+            on.methods[&Method::GciLsm][k].len(),
+            truth.scans[k].len(),
+            "instant {k}"
+        );
+    }
 }
 
 /// On own clocks every method runs, each at its own times: the locals at

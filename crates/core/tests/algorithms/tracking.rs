@@ -142,3 +142,30 @@ fn feedback_mode_changes_fusion_but_not_the_local_filter() {
         assert!(b.methods[&m].mean_ospa.unwrap() < 10.0, "{m}: {:?}", b.methods[&m]);
     }
 }
+
+/// With feedback the consensus labels persist as without it: each filter
+/// takes the fused tracks back under its own labels (`fusion::consensus::
+/// as_local`), so the next scan's sources are the ones the consensus labels
+/// were kept by. (Fed back under consensus labels, every target born after
+/// the first scan got a new consensus label at every scan: OSPA(2) of
+/// scenario 2 with prior birth 16.4 m against 1.7 m.) Five targets, on one
+/// clock and on their own clocks: at most a few labels more than targets
+/// (a target lost and found again, a short false track).
+#[test]
+fn feedback_keeps_the_consensus_labels() {
+    for name in ["scenario2-pbp.toml", "async.toml"] {
+        let mut s = scenario(name);
+        s.fusion.feedback = true;
+        let data = simulate_run(&s, 0);
+        let out = run_methods(&s, &data, &[Method::GciLsm, Method::GciGmb], 0, false).unwrap();
+        for (m, estimates) in &out.methods {
+            let labels: std::collections::BTreeSet<Label> =
+                estimates.iter().flatten().filter_map(|e| e.label).collect();
+            assert!(
+                (5..=8).contains(&labels.len()),
+                "{name}, {m}: {} labels {labels:?}",
+                labels.len()
+            );
+        }
+    }
+}

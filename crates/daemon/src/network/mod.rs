@@ -122,6 +122,18 @@ impl Network {
         if !scenario.synchronous() {
             problems.extend(own_clock_problems(&config, &scenario_path));
         }
+        // Sensor nodes run their filters on their own: nothing carries a
+        // fused posterior back to them, so the network could not give the
+        // in-process feedback result.
+        if scenario.fusion.feedback {
+            problems.push(Problem {
+                path: "scenario".into(),
+                message: format!(
+                    "{} sets fusion.feedback, which only `simulate` and `track` run: a network's sensor nodes do not take the fused posterior back",
+                    scenario_path.display()
+                ),
+            });
+        }
         let mut net = Self {
             config,
             file: file.to_path_buf(),

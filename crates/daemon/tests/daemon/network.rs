@@ -116,6 +116,35 @@ fn recordings_and_scans_are_checked_before_anything_runs() {
     }
 }
 
+/// A scenario with `fusion.feedback` is refused for a network, naming it:
+/// its sensor nodes would run without the fused posterior, silently unlike
+/// the in-process run.
+#[test]
+fn feedback_is_refused_for_a_network() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(labelfuse_testkit::bundled("config/scenarios/scenario2.toml")).unwrap();
+    let fed_back = text.replace("[fusion]", "[fusion]\nfeedback = true");
+    assert_ne!(fed_back, text);
+    let scenario = dir.path().join("s.toml");
+    std::fs::write(&scenario, fed_back).unwrap();
+    let file = dir.path().join("net.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "name = \"n\"\nscenario = \"{}\"\n[[sensors]]\nid = 1\n[[fusion]]\nid = \"c\"\nsensors = [1]\n",
+            scenario.display()
+        ),
+    )
+    .unwrap();
+    let problems = Network::load(&file).unwrap_err().problems();
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.path == "scenario" && p.message.contains("fusion.feedback")),
+        "{problems:?}"
+    );
+}
+
 /// `auth_key_file` must hold exactly 32 bytes readable by its owner alone.
 #[test]
 fn the_key_file_is_checked() {

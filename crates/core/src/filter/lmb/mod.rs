@@ -245,6 +245,18 @@ impl Filter for LmbFilter {
         self.posterior = tracks;
     }
 
+    fn set_posterior_at(&mut self, tracks: Vec<Track>, time: f64) {
+        if let Some(last) = self.time {
+            // Births keep their rate; their densities move to `time`.
+            let motion = self.motion.toward(time - last);
+            for b in &mut self.proposed_births {
+                b.density = motion.predict_mixture(&b.density);
+            }
+        }
+        self.posterior = tracks;
+        self.time = Some(time);
+    }
+
     /// Tracks with `r ≥` the estimate threshold.
     fn estimates(&self) -> Vec<Estimate> {
         extract_estimates(&self.posterior, self.params.estimate_threshold)

@@ -47,6 +47,9 @@ use labelfuse_daemon::wire::{self, SenderKind};
 /// How often the bridge looks at who subscribes, on either side.
 const PRESENCE_PERIOD: Duration = Duration::from_millis(20);
 
+/// How long the bridge waits for its Zenoh session to close on the way out.
+const CLOSE_TIMEOUT: Duration = Duration::from_secs(2);
+
 /// Messages from other hosts waiting to be checked and published, however
 /// hard a peer floods (a full queue drops, counted in
 /// [`BridgeReport::dropped`]); a network's own traffic is a few messages
@@ -240,15 +243,37 @@ pub fn run(net: &Network, host: &str) -> Result<BridgeReport, BridgeError> {
     };
     let result = receive_loop(net, host, &session, &incoming, &stop);
     stop.store(true, Ordering::Relaxed);
+    // The session is closed before the send side is joined, so that a put
+    // it is blocked in (congestion control Block, on a link whose peer has
+    // gone) ends with it.
+    close_within(&session, CLOSE_TIMEOUT);
     let sent = out
         .join()
         .unwrap_or_else(|_| Err(BridgeError::Config("the send thread panicked".into())));
-    let _ = session.close().wait();
     let mut report = result?;
     let (sent, pickup) = sent?;
     report.sent = sent;
     report.pickup_us = p50_p99_us(&pickup);
     Ok(report)
+}
+
+/// Closes the Zenoh session, waiting at most `bound`: with the peer host
+/// gone, a close can wait for an answer that never comes (up to Zenoh's
+/// own 10 s), past the 5 s a supervisor gives a node to stop before it
+/// kills it. The process is about to exit; what is left is dropped then.
+fn close_within(session: &zenoh::Session, bound: Duration) {
+    let (done, closed) = mpsc::channel();
+    let session = session.clone();
+    let closing = std::thread::Builder::new().name("bridge-close".into()).spawn(move || {
+        let _ = session.close().wait();
+        let _ = done.send(());
+    });
+    if closing.is_ok() && closed.recv_timeout(bound).is_err() {
+        warn!(
+            seconds = bound.as_secs_f64(),
+            "the Zenoh session did not close in time: leaving without"
+        );
+    }
 }
 
 /// Declares this host's liveliness token, `labelfuse/<net>/bridge/<host>`,
@@ -382,8 +407,14 @@ fn send_loop(
                     Err(e) => failed = Some(zerr(&format!("put {}", o.service), e)),
                 }
             })?;
+            // A put cut short by the session closing on the way out is
+            // the end, not a failure.
             if let Some(e) = failed {
-                return Err(e);
+                return if stop.load(Ordering::Relaxed) {
+                    Ok((sent, pickup))
+                } else {
+                    Err(e)
+                };
             }
         }
     }

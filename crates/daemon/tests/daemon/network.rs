@@ -123,7 +123,7 @@ fn recordings_and_scans_are_checked_before_anything_runs() {
 fn feedback_is_refused_for_a_network() {
     let dir = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(labelfuse_testkit::bundled("config/scenarios/scenario2.toml")).unwrap();
-    let fed_back = text.replace("[fusion]", "[fusion]\nfeedback = true");
+    let fed_back = text.replace("feedback = false", "feedback = true");
     assert_ne!(fed_back, text);
     let scenario = dir.path().join("s.toml");
     std::fs::write(&scenario, fed_back).unwrap();

@@ -801,6 +801,12 @@ fn own_clocks_networks_are_paced_unless_their_sensors_are_fed() {
         std::fs::write(&net, network(head, sensor)).unwrap();
         let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
         assert!(o.status.success(), "{head} {sensor}: {}", text(&o));
+        // The run's span, not a count of scans the sensors do not share.
+        assert!(
+            text(&o).contains("1 fusion nodes, 65 s of scans on the sensors' own clocks "),
+            "{}",
+            text(&o)
+        );
     }
     // A recording that stops half way would leave its fusion nodes without
     // that sensor: refused, with its last scan's time.

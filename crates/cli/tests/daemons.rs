@@ -1097,7 +1097,13 @@ fn sensors_on_their_own_clocks_fed_by_replay_match_the_in_process_fusion_at_inst
         "{replayed}"
     );
     let o = launch.wait_with_output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    // `launch` said who feeds the sensors.
+    assert!(
+        stderr.contains("sensors [1, 2, 3] take their measurements from their services"),
+        "{stderr}"
+    );
     let lines = read_lines(&out.join("center.jsonl"));
     assert_eq!(lines.len(), 65);
     assert!(lines[2..].iter().all(|l| contributors(l).len() == 3));

@@ -34,13 +34,18 @@ fn check(config: &Path) -> Result<()> {
             } else {
                 format!("every {} ms", n.config.scan_period_ms)
             };
+            // On own clocks the sensors' scans differ: the run's span.
+            let span = if n.scenario.synchronous() {
+                format!("{} scans", n.scans())
+            } else {
+                format!("{} s of scans on the sensors' own clocks", f64::from(n.scans()) * n.scenario.motion.period)
+            };
             let mut line = format!(
-                "network `{}`: {} sensor nodes ({} fed by their measurement service), {} fusion nodes, {} scans {pace}",
+                "network `{}`: {} sensor nodes ({} fed by their measurement service), {} fusion nodes, {span} {pace}",
                 n.config.name,
                 n.config.sensors.len(),
                 fed.len(),
                 n.config.fusion.len(),
-                n.scans(),
             );
             if !n.config.hosts.is_empty() {
                 let _ = write!(line, "; on {} hosts: {}", n.config.hosts.len(), hosts::placement(&n.config));

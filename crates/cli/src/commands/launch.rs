@@ -87,6 +87,15 @@ fn launch(
         host: host.clone(),
         epoch_ms,
     };
+    // Fed sensors wait for their producer: say who that is, once.
+    let fed = labelfuse_daemon::producer::fed_sensors(&net);
+    if !fed.is_empty() && !quiet {
+        eprintln!(
+            "launch: sensors {fed:?} take their measurements from their services: feed them with \
+             `labelfuse replay --config {} --recording <file.csv>` or a driver",
+            config.display()
+        );
+    }
     let start = Instant::now();
     let scorer = consensus::Scorer::new(&net);
     let mut show = |event: &SupervisorEvent| {

@@ -749,12 +749,7 @@ fn own_clocks_networks_are_paced_unless_their_sensors_are_fed() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = bundled("async.toml");
     let net = dir.path().join("net.toml");
-    let network = |head: &str, sensor: &str| {
-        format!(
-            "name = \"a\"\nscenario = {:?}\n{head}\n[[sensors]]\nid = 1\n{sensor}\n[[fusion]]\nid = \"c\"\nsensors = [1]\n",
-            scenario.to_str().unwrap()
-        )
-    };
+    let network = |head: &str, sensor: &str| one_sensor_network(&scenario, head, sensor);
     std::fs::write(&net, network("scan_period_ms = 100", "")).unwrap();
     let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
@@ -785,15 +780,7 @@ fn own_clocks_networks_are_paced_unless_their_sensors_are_fed() {
         );
     }
     // A recorded sensor on a paced network, and fed sensors on an unpaced one.
-    let rec = dir.path().join("rec.csv");
-    let o = labelfuse(&[
-        "export",
-        "--config",
-        scenario.to_str().unwrap(),
-        "--out",
-        rec.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    export_to(&scenario, &dir.path().join("rec.csv"));
     for (head, sensor) in [
         ("scan_period_ms = 100", "measurements = \"rec.csv\""),
         ("scan_period_ms = 0", "source = \"service\""),
@@ -808,8 +795,16 @@ fn own_clocks_networks_are_paced_unless_their_sensors_are_fed() {
             text(&o)
         );
     }
-    // A recording that stops half way would leave its fusion nodes without
-    // that sensor: refused, with its last scan's time.
+}
+
+/// An own-clocks recording that stops half way would leave its fusion
+/// nodes without that sensor: refused by `check`, with its last scan's time.
+#[test]
+fn an_own_clocks_recording_that_stops_short_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = bundled("async.toml");
+    let (net, rec) = (dir.path().join("net.toml"), dir.path().join("rec.csv"));
+    export_to(&scenario, &rec);
     let full = std::fs::read_to_string(&rec).unwrap();
     let half: Vec<&str> = full
         .lines()
@@ -823,7 +818,11 @@ fn own_clocks_networks_are_paced_unless_their_sensors_are_fed() {
         })
         .collect();
     std::fs::write(&rec, half.join("\n") + "\n").unwrap();
-    std::fs::write(&net, network("scan_period_ms = 100", "measurements = \"rec.csv\"")).unwrap();
+    std::fs::write(
+        &net,
+        one_sensor_network(&scenario, "scan_period_ms = 100", "measurements = \"rec.csv\""),
+    )
+    .unwrap();
     let o = labelfuse(&["check", "--config", net.to_str().unwrap()]);
     assert_refused(
         &o,
@@ -833,4 +832,25 @@ fn own_clocks_networks_are_paced_unless_their_sensors_are_fed() {
             "before the run's end at 65 s",
         ],
     );
+}
+
+/// A network of sensor 1 of `scenario` with `head` among its keys and
+/// `sensor` among its sensor's, fused by one node.
+fn one_sensor_network(scenario: &Path, head: &str, sensor: &str) -> String {
+    format!(
+        "name = \"a\"\nscenario = {:?}\n{head}\n[[sensors]]\nid = 1\n{sensor}\n[[fusion]]\nid = \"c\"\nsensors = [1]\n",
+        scenario.to_str().unwrap()
+    )
+}
+
+/// `labelfuse export` of run 0 of `scenario` to `out`.
+fn export_to(scenario: &Path, out: &Path) {
+    let o = labelfuse(&[
+        "export",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
 }

@@ -21,51 +21,60 @@ pub fn run(args: Args) -> Result<()> {
     check(&args.config)
 }
 
+/// `check`'s line of a network: its nodes, its span and its pace, and its
+/// hosts.
+fn network_line(n: &Network) -> String {
+    let fed = producer::fed_sensors(n);
+    let pace = if fed.len() == n.config.sensors.len() {
+        "paced by their producers".to_string()
+    } else if n.config.scan_period_ms == 0 {
+        "as fast as the slowest node".to_string()
+    } else {
+        format!("every {} ms", n.config.scan_period_ms)
+    };
+    // On own clocks the sensors' scans differ: the run's span.
+    let span = if n.scenario.synchronous() {
+        format!("{} scans", n.scans())
+    } else {
+        let seconds = f64::from(n.scans()) * n.scenario.motion.period;
+        format!("{seconds} s of scans on the sensors' own clocks")
+    };
+    let mut line = format!(
+        "network `{}`: {} sensor nodes ({} fed by their measurement service), {} fusion nodes, {span} {pace}",
+        n.config.name,
+        n.config.sensors.len(),
+        fed.len(),
+        n.config.fusion.len(),
+    );
+    if !n.config.hosts.is_empty() {
+        let _ = write!(
+            line,
+            "; on {} hosts: {}",
+            n.config.hosts.len(),
+            hosts::placement(&n.config)
+        );
+        let crossing = hosts::crossings(&n.config);
+        let _ = write!(line, "; {} services cross hosts", crossing.len());
+    }
+    line
+}
+
 fn check(config: &Path) -> Result<()> {
     let text = scenario_file::read_file(config)?;
-    let result =
-        if scenario_file::looks_like_network(&text) {
-            Network::from_toml(&text, config).map(|n| {
-            let fed = producer::fed_sensors(&n);
-            let pace = if fed.len() == n.config.sensors.len() {
-                "paced by their producers".to_string()
-            } else if n.config.scan_period_ms == 0 {
-                "as fast as the slowest node".to_string()
-            } else {
-                format!("every {} ms", n.config.scan_period_ms)
-            };
-            // On own clocks the sensors' scans differ: the run's span.
-            let span = if n.scenario.synchronous() {
-                format!("{} scans", n.scans())
-            } else {
-                format!("{} s of scans on the sensors' own clocks", f64::from(n.scans()) * n.scenario.motion.period)
-            };
-            let mut line = format!(
-                "network `{}`: {} sensor nodes ({} fed by their measurement service), {} fusion nodes, {span} {pace}",
-                n.config.name,
-                n.config.sensors.len(),
-                fed.len(),
-                n.config.fusion.len(),
+    let result = if scenario_file::looks_like_network(&text) {
+        Network::from_toml(&text, config).map(|n| (network_line(&n), n.scenario))
+    } else {
+        scenario_file::parse_scenario(&text, config).map(|s: Scenario| {
+            let line = format!(
+                "scenario `{}`, {} sensors, {} targets, {} scans",
+                s.name,
+                s.sensors.len(),
+                s.targets.len(),
+                s.scans
             );
-            if !n.config.hosts.is_empty() {
-                let _ = write!(line, "; on {} hosts: {}", n.config.hosts.len(), hosts::placement(&n.config));
-                let crossing = hosts::crossings(&n.config);
-                let _ = write!(line, "; {} services cross hosts", crossing.len());
-            }
-            (line, n.scenario)
+            (line, s)
         })
-        } else {
-            scenario_file::parse_scenario(&text, config).map(|s: Scenario| {
-                let line = format!(
-                    "scenario `{}`, {} sensors, {} targets, {} scans",
-                    s.name,
-                    s.sensors.len(),
-                    s.targets.len(),
-                    s.scans
-                );
-                (line, s)
-            })
-        };
+    };
     match result {
         Ok((summary, scenario)) => {
             println!("{}: ok ({summary})", config.display());

@@ -44,6 +44,31 @@ pub fn run(args: Args) -> Result<()> {
     launch(&args.config, args.scans, args.out, args.quiet, args.host, args.epoch_ms)
 }
 
+/// A flag raised by SIGINT, SIGTERM or SIGHUP.
+fn stop_on_signals() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handler")?;
+    }
+    Ok(stop)
+}
+
+/// Fed sensors wait for their producer: says so, naming them, once.
+fn say_who_feeds(net: &Network, config: &Path) {
+    let fed = labelfuse_daemon::producer::fed_sensors(net);
+    if !fed.is_empty() {
+        eprintln!(
+            "launch: sensors {fed:?} take their measurements from their services: feed them with \
+             `labelfuse replay --config {} --recording <file.csv>` or a driver",
+            config.display()
+        );
+    }
+}
+
 fn launch(
     config: &Path,
     scans: Option<u32>,
@@ -57,14 +82,7 @@ fn launch(
     net.check_host(host.as_deref())?;
     let role = host.as_ref().map_or("launch".to_string(), |h| format!("launch-{h}"));
     let _claim = labelfuse_daemon::node::claim(&net.config.domain, &net.config.name, &role)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGHUP,
-    ] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("installing the signal handler")?;
-    }
+    let stop = stop_on_signals()?;
     let (dir, temporary) = match out {
         Some(d) => (d, false),
         None => (
@@ -87,14 +105,8 @@ fn launch(
         host: host.clone(),
         epoch_ms,
     };
-    // Fed sensors wait for their producer: say who that is, once.
-    let fed = labelfuse_daemon::producer::fed_sensors(&net);
-    if !fed.is_empty() && !quiet {
-        eprintln!(
-            "launch: sensors {fed:?} take their measurements from their services: feed them with \
-             `labelfuse replay --config {} --recording <file.csv>` or a driver",
-            config.display()
-        );
+    if !quiet {
+        say_who_feeds(&net, config);
     }
     let start = Instant::now();
     let scorer = consensus::Scorer::new(&net);

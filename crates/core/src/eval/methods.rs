@@ -150,10 +150,6 @@ pub enum EvalError {
     NoLocalSensor(u32),
     #[error("the data has no sensor")]
     NoSensor,
-    #[error(
-        "sensors on their own clocks (a sensor's period, offset or jitter_std, or fusion.period): {0} is not run at fusion instants yet; run without it"
-    )]
-    NotAtInstants(String),
 }
 
 /// What one run produced: per method and per scan, the estimates; and each

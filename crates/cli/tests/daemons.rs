@@ -975,6 +975,19 @@ fn replay_cmd(net: &TestNet, csv: &Path, args: &[&str]) -> Command {
     c
 }
 
+/// `labelfuse replay` of `csv` to the test network at speed 100, which
+/// must succeed; its standard output.
+fn replayed_at_speed_100(net: &TestNet, csv: &Path) -> String {
+    let replay = replay_cmd(net, csv, &["--speed", "100"]).output().unwrap();
+    let replayed = String::from_utf8_lossy(&replay.stdout).into_owned();
+    assert!(
+        replay.status.success(),
+        "{replayed}{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    replayed
+}
+
 /// Moves every scan time of a recording `offset` seconds later.
 fn shift_times(csv: &Path, offset: f64) {
     let text = std::fs::read_to_string(csv).unwrap();
@@ -1021,13 +1034,7 @@ fn sensors_fed_by_replay_match_sensors_reading_the_file() {
     sensors_with(&fed, "source = \"service\"");
     let out = fed.path("out");
     let launch = start_launch(&fed, &out, &[]);
-    let replay = replay_cmd(&fed, &csv, &["--speed", "100"]).output().unwrap();
-    let replayed = String::from_utf8_lossy(&replay.stdout);
-    assert!(
-        replay.status.success(),
-        "{replayed}{}",
-        String::from_utf8_lossy(&replay.stderr)
-    );
+    let replayed = replayed_at_speed_100(&fed, &csv);
     assert!(replayed.contains("replayed 65 scans (195 messages)"), "{replayed}");
     let o = launch.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -1083,13 +1090,7 @@ fn sensors_on_their_own_clocks_fed_by_replay_match_the_in_process_fusion_at_inst
     let scans: usize = network.scenario.sensors.iter().map(|s| s.clock.scans_before(end)).sum();
     let out = net.path("out");
     let launch = start_launch(&net, &out, &[]);
-    let replay = replay_cmd(&net, &csv, &["--speed", "100"]).output().unwrap();
-    let replayed = String::from_utf8_lossy(&replay.stdout);
-    assert!(
-        replay.status.success(),
-        "{replayed}{}",
-        String::from_utf8_lossy(&replay.stderr)
-    );
+    let replayed = replayed_at_speed_100(&net, &csv);
     assert!(
         replayed.contains(&format!(
             "replayed {scans} scans ({scans} messages, each sensor's on its own clock)"

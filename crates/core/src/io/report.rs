@@ -275,18 +275,24 @@ fn figure_times(eval: &Evaluation, scenario: &Scenario) -> (Option<super::plots:
 fn write_estimates(dir: &Path, eval: &Evaluation, period: f64) -> Result<(), ReportError> {
     let path = dir.join("estimates.jsonl");
     let mut out = BufWriter::new(File::create(&path).map_err(|e| write_err(&path, e))?);
+    write_estimates_to(&mut out, eval, period)
+        .and_then(|()| out.flush())
+        .map_err(|e| write_err(&path, e))
+}
+
+/// Writes `estimates.jsonl`'s lines: run 0's estimates of every method,
+/// then every sensor's local ones.
+pub fn write_estimates_to(out: &mut impl Write, eval: &Evaluation, period: f64) -> std::io::Result<()> {
     let (data, output) = (&eval.first_data, &eval.first_output);
     for (&m, scans) in &output.methods {
-        write_estimate_lines(&mut out, &m.name(), None, scans, |k| output.time(m, k, data, period))
-            .map_err(|e| write_err(&path, e))?;
+        write_estimate_lines(out, &m.name(), None, scans, |k| output.time(m, k, data, period))?;
     }
     for (&sensor, scans) in &output.sensors {
-        write_estimate_lines(&mut out, "sensor", Some(sensor), scans, |k| {
+        write_estimate_lines(out, "sensor", Some(sensor), scans, |k| {
             data.sensor_time(sensor, k, period)
-        })
-        .map_err(|e| write_err(&path, e))?;
+        })?;
     }
-    out.flush().map_err(|e| write_err(&path, e))
+    Ok(())
 }
 
 /// One row per scan, one column per method (and `truth` when given).

@@ -1,0 +1,162 @@
+//! `simulate` and `track`, the evaluation of `labelfuse simulate` and
+//! `labelfuse track`, and `read_consensus`. They return what the command
+//! writes (summary.json, tracks.csv, estimates.jsonl) as text, for the
+//! Python side to turn into dicts and DataFrames; with `out`, the same
+//! files are written there too.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use labelfuse::eval::{self, Evaluation, Method, Scenario};
+use labelfuse::filter::lag::MAX_LAG;
+use labelfuse::io::report::{self, DataSource, Summary};
+use labelfuse::io::{consensus_log, recording};
+use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::convert::{chain, value_error};
+use crate::scenario::scenario_of;
+
+/// The methods `simulate` and `track` run when none are named.
+const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
+
+fn methods_of(methods: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<Method>> {
+    let text = match methods {
+        None => DEFAULT_METHODS.to_string(),
+        Some(m) => match m.extract::<String>() {
+            Ok(s) => s,
+            Err(_) => m.extract::<Vec<String>>()?.join(","),
+        },
+    };
+    Method::parse_list(&text).map_err(|e| PyValueError::new_err(format!("methods: {e}")))
+}
+
+/// The scenario with `seed` and `lag` laid over it.
+fn scenario_with(config: &Bound<'_, PyAny>, seed: Option<u64>, lag: Option<usize>) -> PyResult<Scenario> {
+    let (scenario, _) = scenario_of(config)?;
+    let mut scenario = Arc::unwrap_or_clone(scenario);
+    if let Some(s) = seed {
+        scenario.seed = s;
+    }
+    if let Some(l) = lag {
+        if l > MAX_LAG {
+            return Err(PyValueError::new_err(format!(
+                "lag must be at most {MAX_LAG} scans, found {l}"
+            )));
+        }
+        scenario.estimate.lag = l;
+    }
+    Ok(scenario)
+}
+
+/// What the Python side turns into the result: the texts of summary.json,
+/// tracks.csv and estimates.jsonl.
+fn outputs<'py>(
+    py: Python<'py>,
+    scenario: &Scenario,
+    data: DataSource,
+    evaluation: &Evaluation,
+    wall_s: f64,
+    out: Option<PathBuf>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let summary = Summary::new(scenario, data, wall_s, evaluation);
+    if let Some(dir) = out {
+        report::write_all(&dir, &summary, evaluation, scenario).map_err(|e| value_error(&e))?;
+    }
+    let json = serde_json::to_string(&summary).map_err(|e| value_error(&e))?;
+    let period = scenario.motion.period;
+    let mut tracks = Vec::new();
+    report::write_tracks_csv(&mut tracks, evaluation, period).map_err(|e| value_error(&e))?;
+    let mut estimates = Vec::new();
+    report::write_estimates_to(&mut estimates, evaluation, period).map_err(|e| value_error(&e))?;
+    let d = PyDict::new(py);
+    d.set_item("summary", json)?;
+    d.set_item("tracks_csv", String::from_utf8_lossy(&tracks).into_owned())?;
+    d.set_item("estimates_jsonl", String::from_utf8_lossy(&estimates).into_owned())?;
+    Ok(d)
+}
+
+/// The Monte Carlo evaluation of `labelfuse simulate`.
+#[pyfunction]
+#[pyo3(signature = (config, methods = None, runs = None, seed = None, lag = None, out = None))]
+pub fn _simulate<'py>(
+    py: Python<'py>,
+    config: &Bound<'py, PyAny>,
+    methods: Option<&Bound<'py, PyAny>>,
+    runs: Option<usize>,
+    seed: Option<u64>,
+    lag: Option<usize>,
+    out: Option<PathBuf>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let scenario = scenario_with(config, seed, lag)?;
+    let methods = methods_of(methods)?;
+    let runs = runs.unwrap_or(scenario.runs);
+    if runs == 0 {
+        return Err(PyValueError::new_err("runs must be at least 1"));
+    }
+    let start = Instant::now();
+    let evaluation = py
+        .detach(|| eval::evaluate(&scenario, runs, &methods, &|| ()))
+        .map_err(|e| value_error(&e))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    let data = DataSource::Simulated { seed: scenario.seed };
+    outputs(py, &scenario, data, &evaluation, wall_s, out)
+}
+
+/// The methods of `labelfuse track` on a recording (docs/formats.md).
+#[pyfunction]
+#[pyo3(signature = (recording, config, methods = None, lag = None, out = None))]
+pub fn _track<'py>(
+    py: Python<'py>,
+    recording: PathBuf,
+    config: &Bound<'py, PyAny>,
+    methods: Option<&Bound<'py, PyAny>>,
+    lag: Option<usize>,
+    out: Option<PathBuf>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let scenario = scenario_with(config, None, lag)?;
+    let methods = methods_of(methods)?;
+    let data = read_recording(&recording, &scenario)?;
+    let start = Instant::now();
+    let evaluation = py
+        .detach(|| eval::evaluate_recorded(&scenario, data, &methods))
+        .map_err(|e| PyValueError::new_err(format!("{}: {}", recording.display(), chain(&e))))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    let name = recording.display().to_string();
+    let data = DataSource::Recorded { measurements: &name };
+    outputs(py, &scenario, data, &evaluation, wall_s, out)
+}
+
+/// A recording read as `track` reads it: from its first scan on the
+/// reference clock, as it is on the sensors' own.
+fn read_recording(path: &Path, scenario: &Scenario) -> PyResult<labelfuse::types::RunData> {
+    let file = std::fs::File::open(path)
+        .map_err(|e| PyFileNotFoundError::new_err(format!("{}: cannot open: {e}", path.display())))?;
+    let input = std::io::BufReader::new(file);
+    let kind = |id| scenario.measurement_kind(id);
+    if scenario.synchronous() {
+        let data = recording::read_run_for(input, path, &kind).map_err(|e| value_error(&e))?;
+        Ok(recording::from_first_scan(data, path).0)
+    } else {
+        recording::read_run_on_own_clocks(input, path, &kind).map_err(|e| value_error(&e))
+    }
+}
+
+/// A consensus file's lines (`consensus.jsonl` of a fusion node) as JSON
+/// text, one per line, checked by the library's reader.
+#[pyfunction]
+pub fn _read_consensus(path: PathBuf) -> PyResult<Vec<String>> {
+    if !path.exists() {
+        return Err(PyFileNotFoundError::new_err(format!(
+            "{}: no such file",
+            path.display()
+        )));
+    }
+    let lines = consensus_log::read(&path).map_err(|e| value_error(&e))?;
+    lines
+        .iter()
+        .map(|l| serde_json::to_string(l).map_err(|e| value_error(&e)))
+        .collect()
+}

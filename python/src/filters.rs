@@ -1,0 +1,208 @@
+//! `LmbFilter` and `PhdFilter`: one sensor's filter of a scenario, stepped
+//! scan by scan with a numpy array of that scan's reports.
+
+use std::sync::Arc;
+
+use labelfuse::eval::Scenario;
+use labelfuse::filter::{Filter, LmbFilter, PhdFilter};
+use labelfuse::types::Source;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use crate::convert::{chain, measurements, time};
+use crate::scenario::scenario_of;
+use crate::tracks::{Origin, Tracks};
+
+fn no_sensor(scenario: &Scenario, id: u32) -> PyErr {
+    let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
+    PyValueError::new_err(format!(
+        "the scenario {:?} has no sensor {id} (its sensors: {ids:?})",
+        scenario.name
+    ))
+}
+
+/// What both filters keep beside the library's filter.
+struct Stepping {
+    scenario: Arc<Scenario>,
+    sensor: u32,
+    /// The next scan's number.
+    scan: u32,
+    /// The last step's time.
+    time: Option<f64>,
+}
+
+impl Stepping {
+    fn new(scenario: &Bound<'_, PyAny>, sensor: u32) -> PyResult<Self> {
+        let (scenario, _) = scenario_of(scenario)?;
+        if scenario.sensor(sensor).is_none() {
+            return Err(no_sensor(&scenario, sensor));
+        }
+        Ok(Self {
+            scenario,
+            sensor,
+            scan: 0,
+            time: None,
+        })
+    }
+
+    /// The step's scan number and its checked time.
+    fn next(&self, t: f64) -> PyResult<(u32, f64)> {
+        let t = time(t)?;
+        if let Some(last) = self.time.filter(|&last| t <= last) {
+            return Err(PyValueError::new_err(format!(
+                "scan {}: time {t} s is not after the previous scan's ({last} s)",
+                self.scan
+            )));
+        }
+        Ok((self.scan, t))
+    }
+
+    fn stepped(&mut self, t: f64) -> Origin {
+        let origin = self.origin(self.scan, t);
+        self.scan += 1;
+        self.time = Some(t);
+        origin
+    }
+
+    fn origin(&self, scan: u32, time: f64) -> Origin {
+        let source = Source::Sensor(self.sensor);
+        Origin {
+            source,
+            coverage: self.scenario.coverage(source),
+            scenario: self.scenario.clone(),
+            scan,
+            time,
+        }
+    }
+
+    /// The last step's scan and time (scan 0 at t = 0 before any).
+    fn last(&self) -> (u32, f64) {
+        (self.scan.saturating_sub(1), self.time.unwrap_or(0.0))
+    }
+}
+
+/// Sensor `sensor`'s labeled multi-Bernoulli filter, with the scenario's
+/// motion, sensor, birth and filter settings.
+#[pyclass(module = "labelfuse._native", name = "LmbFilter")]
+pub struct PyLmbFilter {
+    filter: LmbFilter,
+    at: Stepping,
+}
+
+#[pymethods]
+impl PyLmbFilter {
+    #[new]
+    #[pyo3(signature = (scenario, sensor = 1))]
+    fn new(scenario: &Bound<'_, PyAny>, sensor: u32) -> PyResult<Self> {
+        let at = Stepping::new(scenario, sensor)?;
+        let filter = at
+            .scenario
+            .lmb_filter(sensor)
+            .ok_or_else(|| no_sensor(&at.scenario, sensor))?;
+        Ok(Self { filter, at })
+    }
+
+    /// One scan at `time` (s, after the last) with its reports `z`, a
+    /// float64 array of shape (n, 2): positions (x, y), or (range, bearing)
+    /// for a range–bearing sensor. Returns the posterior.
+    fn step(&mut self, time: f64, z: &Bound<'_, PyAny>) -> PyResult<Tracks> {
+        let (scan, t) = self.at.next(time)?;
+        let z = measurements(z)?;
+        let posterior = self
+            .filter
+            .step(scan, t, &z)
+            .map_err(|e| PyValueError::new_err(format!("sensor {}: {}", self.at.sensor, chain(&e))))?
+            .to_vec();
+        Ok(Tracks::lmb(self.at.stepped(t), posterior))
+    }
+
+    /// The last posterior.
+    fn posterior(&self) -> Tracks {
+        let (scan, t) = self.at.last();
+        Tracks::lmb(self.at.origin(scan, t), self.filter.posterior().to_vec())
+    }
+
+    /// The last posterior predicted to `time` (s), with no births: what
+    /// the fusion of an instant takes from a sensor that scanned before it.
+    fn posterior_at(&self, time: f64) -> PyResult<Tracks> {
+        let t = crate::convert::time(time)?;
+        Ok(Tracks::lmb(
+            self.at.origin(self.at.last().0, t),
+            self.filter.posterior_at(t),
+        ))
+    }
+
+    /// What the last step reports: tracks with `r` at or above the
+    /// scenario's `filter.estimate_threshold` (and the `one_report` rule),
+    /// as `simulate` and `track` report the local filter.
+    fn estimates(&self) -> Tracks {
+        let (scan, t) = self.at.last();
+        let estimates = self.at.scenario.report_rule().estimates(self.filter.posterior());
+        Tracks::from_estimates(self.at.origin(scan, t), &estimates)
+    }
+
+    /// The next step's scan number.
+    #[getter]
+    fn scan(&self) -> u32 {
+        self.at.scan
+    }
+
+    #[getter]
+    fn sensor(&self) -> u32 {
+        self.at.sensor
+    }
+
+    fn __repr__(&self) -> String {
+        format!("LmbFilter(sensor={}, scans stepped={})", self.at.sensor, self.at.scan)
+    }
+}
+
+/// Sensor `sensor`'s GM-PHD filter (the local filter of GCI-PHD).
+#[pyclass(module = "labelfuse._native", name = "PhdFilter")]
+pub struct PyPhdFilter {
+    filter: PhdFilter,
+    at: Stepping,
+}
+
+#[pymethods]
+impl PyPhdFilter {
+    #[new]
+    #[pyo3(signature = (scenario, sensor = 1))]
+    fn new(scenario: &Bound<'_, PyAny>, sensor: u32) -> PyResult<Self> {
+        let at = Stepping::new(scenario, sensor)?;
+        let filter = at
+            .scenario
+            .phd_filter(sensor)
+            .ok_or_else(|| no_sensor(&at.scenario, sensor))?;
+        Ok(Self { filter, at })
+    }
+
+    /// One scan at `time` (s) with its reports `z` (n, 2). Returns the
+    /// intensity, a row per component (`r` is its weight).
+    fn step(&mut self, time: f64, z: &Bound<'_, PyAny>) -> PyResult<Tracks> {
+        let (scan, t) = self.at.next(time)?;
+        let z = measurements(z)?;
+        let intensity = self
+            .filter
+            .step(scan, t, &z)
+            .map_err(|e| PyValueError::new_err(format!("sensor {}: {}", self.at.sensor, chain(&e))))?
+            .clone();
+        Ok(Tracks::phd(self.at.stepped(t), intensity))
+    }
+
+    /// The `round(∫D)` heaviest components of the last intensity.
+    fn estimates(&self) -> Tracks {
+        let (scan, t) = self.at.last();
+        Tracks::from_estimates(self.at.origin(scan, t), &self.filter.estimates())
+    }
+
+    #[getter]
+    fn scan(&self) -> u32 {
+        self.at.scan
+    }
+
+    #[getter]
+    fn sensor(&self) -> u32 {
+        self.at.sensor
+    }
+}

@@ -123,12 +123,15 @@ class Recording:
 
     truths: Set[GroundTruthPath] = field(default_factory=set)
     detections: Dict[int, List[Tuple[datetime.datetime, Set[Detection]]]] = field(default_factory=dict)
+    #: The time of the recording's 0 s.
+    epoch: datetime.datetime = EPOCH
 
     def detector(self, sensor: int) -> "ScanDetector":
-        """A detector of one sensor's scans, to give a tracker."""
+        """A detector of one sensor's scans, to give a tracker (which takes
+        the recording's epoch from it)."""
         if sensor not in self.detections:
             raise KeyError(f"the recording has no sensor {sensor} (its sensors: {sorted(self.detections)})")
-        return ScanDetector(self.detections[sensor])
+        return ScanDetector(self.detections[sensor], self.epoch)
 
 
 class ScanDetector:
@@ -136,8 +139,10 @@ class ScanDetector:
     Detection)`` per scan, as Stone Soup's detection readers do, and it can
     be iterated again."""
 
-    def __init__(self, scans: Sequence[Tuple[datetime.datetime, Set[Detection]]]):
+    def __init__(self, scans: Sequence[Tuple[datetime.datetime, Set[Detection]]],
+                 epoch: datetime.datetime = EPOCH):
         self.scans = list(scans)
+        self.epoch = epoch
 
     def __iter__(self) -> Iterator[Tuple[datetime.datetime, Set[Detection]]]:
         return iter(self.scans)
@@ -241,7 +246,7 @@ def read_recording(
             (timestamp(times.get(k, k * period), epoch), by_scan.get(k, set())) for k in range(scans)
         ]
     paths = {GroundTruthPath(states, id=str(target)) for target, states in sorted(truth.items())}
-    return Recording(truths=paths, detections=detections)
+    return Recording(truths=paths, detections=detections, epoch=epoch)
 
 
 class _Labelled:
@@ -275,10 +280,13 @@ class Tracker(_TrackerMixInNext, _StoneSoupTracker):
     detector: object = Property(doc="Stone Soup detector: an iterable of (time, set of Detection)")
     scenario: object = Property(doc="labelfuse Scenario (or a scenario file's path) giving every model")
     sensor: int = Property(default=1, doc="which of the scenario's sensors the detections are")
-    epoch: datetime.datetime = Property(default=EPOCH, doc="the time of labelfuse's 0 s")
+    epoch: datetime.datetime = Property(
+        default=None, doc="the time of labelfuse's 0 s (default: the detector's epoch, else EPOCH)")
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
+        if self.epoch is None:
+            self.epoch = getattr(self.detector, "epoch", EPOCH)
         if not isinstance(self.scenario, Scenario):
             self.scenario = Scenario.from_toml(self.scenario)
         self.filter = LmbFilter(self.scenario, sensor=self.sensor)
@@ -312,7 +320,8 @@ class FusionTracker(_TrackerMixInNext, _StoneSoupTracker):
     detectors: object = Property(doc="{sensor id: detector}, or a list of detectors for sensors 1, 2, ...")
     scenario: object = Property(doc="labelfuse Scenario (or a scenario file's path)")
     method: str = Property(default="gci-lsm", doc="gci-lsm, gci-lmb or gci-gmb")
-    epoch: datetime.datetime = Property(default=EPOCH, doc="the time of labelfuse's 0 s")
+    epoch: datetime.datetime = Property(
+        default=None, doc="the time of labelfuse's 0 s (default: the first detector's epoch, else EPOCH)")
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
@@ -322,6 +331,8 @@ class FusionTracker(_TrackerMixInNext, _StoneSoupTracker):
             self.detectors = {i + 1: d for i, d in enumerate(self.detectors)}
         if not self.detectors:
             raise ValueError("FusionTracker: no detector")
+        if self.epoch is None:
+            self.epoch = getattr(next(iter(self.detectors.values())), "epoch", EPOCH)
         self.filters = {s: LmbFilter(self.scenario, sensor=s) for s in self.detectors}
         self.consensus = Consensus(self.method)
         self._tracks = _Labelled()

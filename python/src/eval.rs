@@ -160,3 +160,23 @@ pub fn _read_consensus(path: PathBuf) -> PyResult<Vec<String>> {
         .map(|l| serde_json::to_string(l).map_err(|e| value_error(&e)))
         .collect()
 }
+
+/// Run `run` of the scenario simulated and written as a recording to
+/// `out`, as `labelfuse export` writes it (the same numbers for the same
+/// seed).
+#[pyfunction]
+#[pyo3(signature = (config, out, run = 0, seed = None))]
+pub fn export(config: &Bound<'_, PyAny>, out: PathBuf, run: u64, seed: Option<u64>) -> PyResult<()> {
+    let scenario = scenario_with(config, seed, None)?;
+    let data = eval::simulate_run(&scenario, run);
+    let file = std::fs::File::create(&out)
+        .map_err(|e| PyFileNotFoundError::new_err(format!("{}: cannot create: {e}", out.display())))?;
+    recording::write_run(
+        &data,
+        scenario.motion.period,
+        std::io::BufWriter::new(file),
+        &out.display().to_string(),
+        &|id| scenario.measurement_kind(id).unwrap_or_default(),
+    )
+    .map_err(|e| value_error(&e))
+}

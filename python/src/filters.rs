@@ -206,3 +206,37 @@ impl PyPhdFilter {
         self.at.sensor
     }
 }
+
+/// Benchmark support (`examples/bench_step.py`): the mean wall time (s) of
+/// one step of sensor `sensor`'s LMB filter over `scans`, `(time, z)` each,
+/// run `repeats` times from a fresh filter, all in Rust: what a step costs
+/// without Python, to set beside `LmbFilter.step`'s in the same process.
+#[pyfunction]
+pub fn _rust_step_seconds(
+    py: Python<'_>,
+    scenario: &Bound<'_, PyAny>,
+    sensor: u32,
+    scans: Vec<(f64, Bound<'_, PyAny>)>,
+    repeats: usize,
+) -> PyResult<f64> {
+    let at = Stepping::new(scenario, sensor)?;
+    let scans: Vec<(f64, Vec<labelfuse::types::Measurement>)> = scans
+        .iter()
+        .map(|(t, z)| Ok((time(*t)?, measurements(z)?)))
+        .collect::<PyResult<_>>()?;
+    if scans.is_empty() || repeats == 0 {
+        return Err(PyValueError::new_err("give at least one scan and one repeat"));
+    }
+    let scenario = at.scenario.clone();
+    py.detach(|| {
+        let start = std::time::Instant::now();
+        for _ in 0..repeats {
+            let mut f = scenario.lmb_filter(sensor).ok_or(())?;
+            for (k, (t, z)) in scans.iter().enumerate() {
+                std::hint::black_box(f.step(k as u32, *t, z).map_err(|_| ())?);
+            }
+        }
+        Ok(start.elapsed().as_secs_f64() / (repeats * scans.len()) as f64)
+    })
+    .map_err(|()| PyValueError::new_err("a step failed"))
+}

@@ -24,11 +24,13 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<filters::PyPhdFilter>()?;
     m.add_class::<fusion::PyConsensus>()?;
     m.add_class::<feed::PyMeasurementFeed>()?;
+    m.add_function(wrap_pyfunction!(filters::_rust_step_seconds, m)?)?;
     m.add_function(wrap_pyfunction!(fusion::fuse, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::ospa, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::ospa2, m)?)?;
     m.add_function(wrap_pyfunction!(eval::_simulate, m)?)?;
     m.add_function(wrap_pyfunction!(eval::_track, m)?)?;
     m.add_function(wrap_pyfunction!(eval::_read_consensus, m)?)?;
+    m.add_function(wrap_pyfunction!(eval::export, m)?)?;
     Ok(())
 }

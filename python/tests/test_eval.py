@@ -68,3 +68,11 @@ def test_read_consensus_reads_a_consensus_file(tmp_path):
         lf.read_consensus(path)
     with pytest.raises(FileNotFoundError):
         lf.read_consensus(tmp_path / "missing.jsonl")
+
+
+def test_export_writes_what_the_command_writes(tmp_path, recording):
+    lf.export(SCENARIO2, tmp_path / "run0.csv")
+    assert (tmp_path / "run0.csv").read_text() == recording.read_text()
+    lf.export(lf.Scenario.from_toml(SCENARIO2), tmp_path / "run3.csv", run=3, seed=9)
+    run("export", "--config", str(SCENARIO2), "--run", "3", "--seed", "9", "--out", str(tmp_path / "cli3.csv"))
+    assert (tmp_path / "run3.csv").read_text() == (tmp_path / "cli3.csv").read_text()

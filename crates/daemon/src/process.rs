@@ -5,7 +5,8 @@
 
 /// Logging to stderr from `RUST_LOG` (default `warn`), with colours only
 /// when stderr is a terminal; iceoryx2's own log level from
-/// `IOX2_LOG_LEVEL` (default: errors only).
+/// `IOX2_LOG_LEVEL` (default: errors only). Feature `logging` (default).
+#[cfg(feature = "logging")]
 pub fn init_logging() {
     use std::io::IsTerminal;
     tracing_subscriber::fmt()

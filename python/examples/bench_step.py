@@ -7,31 +7,15 @@ the Rust step.
 """
 
 import argparse
-import csv
 import pathlib
-import subprocess
-import sys
 import tempfile
 import time
-
-import numpy as np
 
 import labelfuse as lf
 from labelfuse import _native
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "config" / "scenarios" / "scenario2.toml"
-
-
-def scans_of(recording, sensor):
-    by_scan, times = {}, {}
-    with open(recording, newline="") as f:
-        for row in csv.DictReader(f):
-            k = int(row["scan"])
-            times[k] = float(row["time"])
-            if row["kind"] != "truth" and int(row["sensor"]) == sensor:
-                by_scan.setdefault(k, []).append((float(row["x"]), float(row["y"])))
-    return [(times[k], np.array(by_scan.get(k, []), dtype=float).reshape(-1, 2)) for k in sorted(times)]
 
 
 def python_step_seconds(scenario, scans, repeats):
@@ -52,13 +36,9 @@ def main():
     recording = args.recording
     if recording is None:
         recording = pathlib.Path(tempfile.mkdtemp()) / "run0.csv"
-        binary = ROOT / "target" / "release" / "labelfuse"
-        if not binary.exists():
-            sys.exit(f"{binary} is missing: cargo build --release first, or pass --recording")
-        subprocess.run([str(binary), "export", "--config", str(SCENARIO), "--out", str(recording)],
-                       check=True, capture_output=True)
+        lf.export(SCENARIO, recording)
     scenario = lf.Scenario.from_toml(SCENARIO)
-    scans = scans_of(recording, 1)
+    scans = lf.read_scans(recording, scenario, 1)
     rust, py = [], []
     for _ in range(args.rounds):  # alternate, so that machine load falls on both alike
         rust.append(_native._rust_step_seconds(scenario, 1, scans, args.repeats))

@@ -4,7 +4,7 @@ Stone Soup's OSPA metric (p = 1, c = 100 m, on position) and timed.
 
     python python/examples/stonesoup_compare.py [--recording run0.csv]
 
-Without --recording, run 0 is exported with target/release/labelfuse. The
+Without --recording, run 0 is exported (labelfuse.export). The
 GM-PHD is Stone Soup's tutorial set-up with scenario 2's models: the same
 P_D, P_S, clutter density and measurement noise, a broad birth component
 over the region carrying the same expected births (0.3 per scan), and
@@ -14,8 +14,6 @@ Stone Soup's continuous white-noise constant-velocity model with q = σv².
 import argparse
 import datetime
 import pathlib
-import subprocess
-import sys
 import tempfile
 import time
 
@@ -103,11 +101,7 @@ def main():
     recording = args.recording
     if recording is None:
         recording = pathlib.Path(tempfile.mkdtemp()) / "run0.csv"
-        binary = ROOT / "target" / "release" / "labelfuse"
-        if not binary.exists():
-            sys.exit(f"{binary} is missing: cargo build --release first, or pass --recording")
-        subprocess.run([str(binary), "export", "--config", str(SCENARIO), "--out", str(recording)],
-                       check=True, capture_output=True)
+        lf.export(SCENARIO, recording)
     rec = ls.read_recording(recording, scenario, epoch=EPOCH)
     detector = rec.detector(args.sensor)
     results = {

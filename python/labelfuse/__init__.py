@@ -33,6 +33,7 @@ from ._native import (
     fuse,
     ospa,
     ospa2,
+    read_scans,
 )
 from . import _native
 
@@ -51,6 +52,7 @@ __all__ = [
     "ospa2",
     "read_consensus",
     "read_estimates",
+    "read_scans",
     "simulate",
     "track",
 ]

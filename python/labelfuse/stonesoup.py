@@ -216,6 +216,9 @@ def read_recording(
                 times[scan] = t
             kind = row["kind"].strip()
             x, y = _number(row, "x", where), _number(row, "y", where)
+            rng, bearing = _number(row, "range", where), _number(row, "bearing", where)
+            if (x is None or y is None) and (kind == "truth" or rng is None or bearing is None):
+                raise ValueError(f"{where}: a {kind} row gives x and y" + ("" if kind == "truth" else ", or range and bearing"))
             if kind == "truth":
                 target = int(float(row["id"]))
                 vx, vy = _number(row, "vx", where) or 0.0, _number(row, "vy", where) or 0.0
@@ -225,8 +228,7 @@ def read_recording(
             if kind not in ("measurement", "target", "clutter"):
                 raise ValueError(f"{where}: kind {kind!r} is not measurement, target, clutter or truth")
             sensor = int(float(row["sensor"]))
-            rng, bearing = _number(row, "range", where), _number(row, "bearing", where)
-            vector = [[x], [y]] if rng is None else [[bearing], [rng]]
+            vector = [[x], [y]] if x is not None else [[bearing], [rng]]
             if sensor not in models:
                 models[sensor] = _measurement_model(scenario, sensor)
             detection = Detection(

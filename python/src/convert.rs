@@ -44,13 +44,16 @@ fn describe(obj: &Bound<'_, PyAny>) -> String {
 /// finite (or, with `allow_nan`, NaN too).
 pub fn rows<const C: usize>(what: &str, obj: &Bound<'_, PyAny>, allow_nan: bool) -> PyResult<Vec<[f64; C]>> {
     let Ok(array) = obj.extract::<PyReadonlyArray2<'_, f64>>() else {
-        let problem = describe(obj);
-        let expected = format!("{what} must be a float64 numpy array of shape (n, {C}), found {problem}");
-        let numeric = obj.getattr("dtype").is_ok();
-        return Err(if numeric {
-            PyTypeError::new_err(format!("{expected}: convert it with np.asarray(..., dtype=np.float64)"))
-        } else {
-            PyTypeError::new_err(format!("{expected}: wrap it in np.asarray(..., dtype=np.float64)"))
+        let expected = format!(
+            "{what} must be a float64 numpy array of shape (n, {C}), found {}",
+            describe(obj)
+        );
+        let dtype = obj.getattr("dtype").ok().map(|d| d.to_string());
+        return Err(match dtype.as_deref() {
+            // The right dtype: the shape is what is wrong.
+            Some("float64") => PyValueError::new_err(expected),
+            Some(_) => PyTypeError::new_err(format!("{expected}: convert it with np.asarray(..., dtype=np.float64)")),
+            None => PyTypeError::new_err(format!("{expected}: wrap it in np.asarray(..., dtype=np.float64)")),
         });
     };
     let shape = array.shape();

@@ -12,6 +12,8 @@ use labelfuse::eval::{self, Evaluation, Method, Scenario};
 use labelfuse::filter::lag::MAX_LAG;
 use labelfuse::io::report::{self, DataSource, Summary};
 use labelfuse::io::{consensus_log, recording};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray2};
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -179,4 +181,37 @@ pub fn export(config: &Bound<'_, PyAny>, out: PathBuf, run: u64, seed: Option<u6
         &|id| scenario.measurement_kind(id).unwrap_or_default(),
     )
     .map_err(|e| value_error(&e))
+}
+
+/// One sensor's scans of a recording as `track` reads them: `(time, z)`
+/// per scan, `z` of shape (n, 2) as the sensor measures (positions, or
+/// range and bearing), an empty scan (0, 2).
+#[pyfunction]
+#[pyo3(signature = (recording, config, sensor = 1))]
+pub fn read_scans<'py>(
+    py: Python<'py>,
+    recording: PathBuf,
+    config: &Bound<'py, PyAny>,
+    sensor: u32,
+) -> PyResult<Vec<(f64, Bound<'py, PyArray2<f64>>)>> {
+    let (scenario, _) = scenario_of(config)?;
+    let data = read_recording(&recording, &scenario)?;
+    let Some(reports) = data.reports(sensor) else {
+        let ids: Vec<u32> = data.sensors.iter().map(|(id, _)| *id).collect();
+        return Err(PyValueError::new_err(format!(
+            "{}: no report of sensor {sensor} (its sensors: {ids:?})",
+            recording.display()
+        )));
+    };
+    let period = scenario.motion.period;
+    Ok(reports
+        .iter()
+        .enumerate()
+        .map(|(k, scan)| {
+            let z = &scan.measurements;
+            let flat: Vec<f64> = z.iter().flat_map(|m| [m.x, m.y]).collect();
+            let array = Array2::from_shape_vec((z.len(), 2), flat).unwrap_or_default();
+            (data.sensor_time(sensor, k, period), array.into_pyarray(py))
+        })
+        .collect())
 }

@@ -32,5 +32,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(eval::_track, m)?)?;
     m.add_function(wrap_pyfunction!(eval::_read_consensus, m)?)?;
     m.add_function(wrap_pyfunction!(eval::export, m)?)?;
+    m.add_function(wrap_pyfunction!(eval::read_scans, m)?)?;
     Ok(())
 }

@@ -80,8 +80,12 @@ impl Tracks {
 
     /// A fusion's labeled posterior, with each track's contributors.
     pub fn fused(origin: Origin, fused: Vec<FusedTrack>) -> Self {
-        let (tracks, sources): (Vec<Track>, Vec<_>) = fused.into_iter().map(|f| (f.track, f.sources)).unzip();
-        let rows = tracks.iter().filter_map(track_row).collect();
+        // A row and its sources together, so that they stay aligned.
+        let (rows, sources) = fused
+            .iter()
+            .filter_map(|f| Some((track_row(&f.track)?, f.sources.clone())))
+            .unzip();
+        let tracks = fused.into_iter().map(|f| f.track).collect();
         Self::new(origin, rows, Posterior::Lmb(tracks), sources)
     }
 

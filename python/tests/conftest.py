@@ -54,16 +54,7 @@ def tracked(tmp_path_factory, recording) -> pathlib.Path:
 
 
 def scans_of(recording: pathlib.Path, sensor: int):
-    """One sensor's scans of a recording, in file order: [(time, z (n, 2))]."""
-    import csv
+    """One sensor's scans of a recording of scenario 2: [(time, z (n, 2))]."""
+    import labelfuse
 
-    import numpy as np
-
-    by_scan, times = {}, {}
-    with open(recording, newline="") as f:
-        for row in csv.DictReader(f):
-            k = int(row["scan"])
-            times[k] = float(row["time"])
-            if row["kind"] != "truth" and int(row["sensor"]) == sensor:
-                by_scan.setdefault(k, []).append((float(row["x"]), float(row["y"])))
-    return [(times[k], np.array(by_scan.get(k, []), dtype=float).reshape(-1, 2)) for k in sorted(times)]
+    return labelfuse.read_scans(recording, SCENARIO2, sensor)

@@ -76,3 +76,39 @@ def test_export_writes_what_the_command_writes(tmp_path, recording):
     lf.export(lf.Scenario.from_toml(SCENARIO2), tmp_path / "run3.csv", run=3, seed=9)
     run("export", "--config", str(SCENARIO2), "--run", "3", "--seed", "9", "--out", str(tmp_path / "cli3.csv"))
     assert (tmp_path / "run3.csv").read_text() == (tmp_path / "cli3.csv").read_text()
+
+
+def test_ospa_equals_tracks_scores_bit_for_bit(recording):
+    """`ospa` on a method's estimates and the truth rows of each scan is the
+    per-scan OSPA `track` scored."""
+    import csv
+
+    import numpy as np
+
+    ev = lf.track(recording, SCENARIO2, methods="local,gci-lsm")
+    truth = {}
+    with open(recording, newline="") as f:
+        for r in csv.DictReader(f):
+            if r["kind"] == "truth":
+                truth.setdefault(int(r["scan"]), []).append((float(r["x"]), float(r["y"])))
+    for method in ("local", "gci-lsm"):
+        e = ev.estimates[ev.estimates.method == method]
+        got = [
+            lf.ospa(e[e.scan == k][["x", "y"]].to_numpy(), np.array(truth.get(k, []), dtype=float).reshape(-1, 2))
+            for k in range(65)
+        ]
+        assert got == ev.summary["methods"][method]["ospa"]
+
+
+def test_read_scans_reads_the_recordings_reports(recording):
+    import numpy as np
+
+    scans = lf.read_scans(recording, SCENARIO2, 2)
+    rows = [r.split(",") for r in recording.read_text().split()[1:]]
+    mine = [r for r in rows if r[1] == "2"]
+    assert len(scans) == 65 and sum(len(z) for _, z in scans) == len(mine)
+    first = [(float(r[4]), float(r[5])) for r in mine if r[0] == "0"]
+    assert scans[0][0] == 0.0 and scans[0][1].tolist() == [list(p) for p in first]
+    assert all(z.shape[1] == 2 and z.dtype == np.float64 for _, z in scans)
+    with pytest.raises(ValueError, match="no report of sensor 9"):
+        lf.read_scans(recording, SCENARIO2, 9)

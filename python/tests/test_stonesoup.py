@@ -117,3 +117,16 @@ def test_detections_of_the_wrong_kind_are_refused(rec):
     tracker = ls.Tracker(detector=rec.detector(1), scenario=radar, sensor=1, epoch=EPOCH)
     with pytest.raises(ValueError, match="range-bearing sensor was given"):
         next(iter(tracker))
+
+
+def test_a_bad_recording_row_is_named(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("scan,sensor,kind,id,x,y\n0,1,measurement,,1.0,\n")
+    with pytest.raises(ValueError, match="line 2: a measurement row gives x and y"):
+        ls.read_recording(bad)
+    bad.write_text("scan,sensor,kind,id,x,y\n0,1,measurement,,1.0,abc\n")
+    with pytest.raises(ValueError, match="line 2: column y: 'abc' is not a number"):
+        ls.read_recording(bad)
+    bad.write_text("sensor,kind,x,y\n1,measurement,1.0,2.0\n")
+    with pytest.raises(ValueError, match="no 'scan' column"):
+        ls.read_recording(bad)

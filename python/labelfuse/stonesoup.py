@@ -271,7 +271,27 @@ class _Labelled:
         return current
 
 
-class Tracker(_TrackerMixInNext, _StoneSoupTracker):
+class _Reporting:
+    """What both trackers share: the tracks of the last scan and of every
+    scan so far."""
+
+    _tracks: _Labelled
+
+    @property
+    def tracks(self) -> Set[Track]:
+        return self._tracks.current
+
+    @property
+    def all_tracks(self) -> Set[Track]:
+        """Every track reported so far (what a metric takes)."""
+        return set(self._tracks.by_id.values())
+
+
+def _scenario(scenario) -> Scenario:
+    return scenario if isinstance(scenario, Scenario) else Scenario.from_toml(scenario)
+
+
+class Tracker(_Reporting, _TrackerMixInNext, _StoneSoupTracker):
     """One sensor's labelfuse LMB filter as a Stone Soup tracker: iterate it
     for ``(time, tracks)``, the tracks reported at that scan (those whose
     existence reaches the scenario's ``filter.estimate_threshold``), each a
@@ -289,21 +309,11 @@ class Tracker(_TrackerMixInNext, _StoneSoupTracker):
         super().__init__(*args, **kwargs)
         if self.epoch is None:
             self.epoch = getattr(self.detector, "epoch", EPOCH)
-        if not isinstance(self.scenario, Scenario):
-            self.scenario = Scenario.from_toml(self.scenario)
+        self.scenario = _scenario(self.scenario)
         self.filter = LmbFilter(self.scenario, sensor=self.sensor)
         self._kind = self.scenario.measurement(self.sensor)
         self._tracks = _Labelled()
         self.posterior: Optional[Tracks] = None
-
-    @property
-    def tracks(self) -> Set[Track]:
-        return self._tracks.current
-
-    @property
-    def all_tracks(self) -> Set[Track]:
-        """Every track reported so far (what a metric takes)."""
-        return set(self._tracks.by_id.values())
 
     def __next__(self) -> Tuple[datetime.datetime, Set[Track]]:
         time, detections = next(self.detector_iter)
@@ -311,7 +321,7 @@ class Tracker(_TrackerMixInNext, _StoneSoupTracker):
         return time, self._tracks.update(self.posterior.estimates(), time)
 
 
-class FusionTracker(_TrackerMixInNext, _StoneSoupTracker):
+class FusionTracker(_Reporting, _TrackerMixInNext, _StoneSoupTracker):
     """Several sensors' LMB filters fused by GCI-LSM (or another of
     labelfuse's methods) as one Stone Soup tracker: one detector per sensor,
     each yielding the same scan times; yields ``(time, tracks)`` with the
@@ -327,8 +337,7 @@ class FusionTracker(_TrackerMixInNext, _StoneSoupTracker):
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        if not isinstance(self.scenario, Scenario):
-            self.scenario = Scenario.from_toml(self.scenario)
+        self.scenario = _scenario(self.scenario)
         if not isinstance(self.detectors, Mapping):
             self.detectors = {i + 1: d for i, d in enumerate(self.detectors)}
         if not self.detectors:
@@ -344,14 +353,6 @@ class FusionTracker(_TrackerMixInNext, _StoneSoupTracker):
     def detector(self):
         """The sensors' detectors read together, one scan of each at a time."""
         return zip(*self.detectors.values())
-
-    @property
-    def tracks(self) -> Set[Track]:
-        return self._tracks.current
-
-    @property
-    def all_tracks(self) -> Set[Track]:
-        return set(self._tracks.by_id.values())
 
     def __next__(self) -> Tuple[datetime.datetime, Set[Track]]:
         scans = next(self.detector_iter)

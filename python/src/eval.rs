@@ -170,15 +170,13 @@ pub fn _read_consensus(path: PathBuf) -> PyResult<Vec<String>> {
 #[pyo3(signature = (config, out, run = 0, seed = None))]
 pub fn export(config: &Bound<'_, PyAny>, out: PathBuf, run: u64, seed: Option<u64>) -> PyResult<()> {
     let scenario = scenario_with(config, seed, None)?;
-    let data = eval::simulate_run(&scenario, run);
     let file = std::fs::File::create(&out)
         .map_err(|e| PyFileNotFoundError::new_err(format!("{}: cannot create: {e}", out.display())))?;
-    recording::write_run(
-        &data,
-        scenario.motion.period,
+    recording::write_simulated_run(
+        &scenario,
+        run,
         std::io::BufWriter::new(file),
         &out.display().to_string(),
-        &|id| scenario.measurement_kind(id).unwrap_or_default(),
     )
     .map_err(|e| value_error(&e))
 }

@@ -45,6 +45,34 @@ impl Stepping {
         })
     }
 
+    /// Sensor `sensor`'s filter as `make` builds it, and its stepping.
+    fn filter<F>(
+        scenario: &Bound<'_, PyAny>,
+        sensor: u32,
+        make: fn(&Scenario, u32) -> Option<F>,
+    ) -> PyResult<(F, Self)> {
+        let at = Self::new(scenario, sensor)?;
+        let filter = make(&at.scenario, sensor).ok_or_else(|| no_sensor(&at.scenario, sensor))?;
+        Ok((filter, at))
+    }
+
+    /// One step of `filter` at `time` with reports `z`, both checked
+    /// first (a refused step steps nothing): its origin and posterior.
+    fn step<F: Filter>(
+        &mut self,
+        filter: &mut F,
+        time: f64,
+        z: &Bound<'_, PyAny>,
+    ) -> PyResult<(Origin, <F::Posterior as ToOwned>::Owned)> {
+        let (scan, t) = self.next(time)?;
+        let z = measurements(z)?;
+        let posterior = filter
+            .step(scan, t, &z)
+            .map_err(|e| PyValueError::new_err(format!("sensor {}: {}", self.sensor, chain(&e))))?
+            .to_owned();
+        Ok((self.stepped(t), posterior))
+    }
+
     /// The step's scan number and its checked time.
     fn next(&self, t: f64) -> PyResult<(u32, f64)> {
         let t = time(t)?;
@@ -94,11 +122,7 @@ impl PyLmbFilter {
     #[new]
     #[pyo3(signature = (scenario, sensor = 1))]
     fn new(scenario: &Bound<'_, PyAny>, sensor: u32) -> PyResult<Self> {
-        let at = Stepping::new(scenario, sensor)?;
-        let filter = at
-            .scenario
-            .lmb_filter(sensor)
-            .ok_or_else(|| no_sensor(&at.scenario, sensor))?;
+        let (filter, at) = Stepping::filter(scenario, sensor, Scenario::lmb_filter)?;
         Ok(Self { filter, at })
     }
 
@@ -106,14 +130,8 @@ impl PyLmbFilter {
     /// float64 array of shape (n, 2): positions (x, y), or (range, bearing)
     /// for a range–bearing sensor. Returns the posterior.
     fn step(&mut self, time: f64, z: &Bound<'_, PyAny>) -> PyResult<Tracks> {
-        let (scan, t) = self.at.next(time)?;
-        let z = measurements(z)?;
-        let posterior = self
-            .filter
-            .step(scan, t, &z)
-            .map_err(|e| PyValueError::new_err(format!("sensor {}: {}", self.at.sensor, chain(&e))))?
-            .to_vec();
-        Ok(Tracks::lmb(self.at.stepped(t), posterior))
+        let (origin, posterior) = self.at.step(&mut self.filter, time, z)?;
+        Ok(Tracks::lmb(origin, posterior))
     }
 
     /// The last posterior.
@@ -169,25 +187,15 @@ impl PyPhdFilter {
     #[new]
     #[pyo3(signature = (scenario, sensor = 1))]
     fn new(scenario: &Bound<'_, PyAny>, sensor: u32) -> PyResult<Self> {
-        let at = Stepping::new(scenario, sensor)?;
-        let filter = at
-            .scenario
-            .phd_filter(sensor)
-            .ok_or_else(|| no_sensor(&at.scenario, sensor))?;
+        let (filter, at) = Stepping::filter(scenario, sensor, Scenario::phd_filter)?;
         Ok(Self { filter, at })
     }
 
     /// One scan at `time` (s) with its reports `z` (n, 2). Returns the
     /// intensity, a row per component (`r` is its weight).
     fn step(&mut self, time: f64, z: &Bound<'_, PyAny>) -> PyResult<Tracks> {
-        let (scan, t) = self.at.next(time)?;
-        let z = measurements(z)?;
-        let intensity = self
-            .filter
-            .step(scan, t, &z)
-            .map_err(|e| PyValueError::new_err(format!("sensor {}: {}", self.at.sensor, chain(&e))))?
-            .clone();
-        Ok(Tracks::phd(self.at.stepped(t), intensity))
+        let (origin, intensity) = self.at.step(&mut self.filter, time, z)?;
+        Ok(Tracks::phd(origin, intensity))
     }
 
     /// The `round(∫D)` heaviest components of the last intensity.

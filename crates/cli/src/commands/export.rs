@@ -4,7 +4,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use labelfuse::eval;
 use labelfuse::io::recording;
 
 use super::load;
@@ -31,17 +30,15 @@ pub fn run(args: Args) -> Result<()> {
 
 fn export(config: &Path, run: u64, seed: Option<u64>, out: &Path) -> Result<()> {
     let scenario = load(config, seed, None)?;
-    let data = eval::simulate_run(&scenario, run);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     }
     let file = std::fs::File::create(out).with_context(|| format!("{}: cannot create", out.display()))?;
-    recording::write_run(
-        &data,
-        scenario.motion.period,
+    recording::write_simulated_run(
+        &scenario,
+        run,
         std::io::BufWriter::new(file),
         &out.display().to_string(),
-        &|id| scenario.measurement_kind(id).unwrap_or_default(),
     )?;
     println!("run {run} of {} written to {}", scenario.name, out.display());
     Ok(())

@@ -329,6 +329,20 @@ pub enum RowProblem {
     TimeRequired,
 }
 
+/// Run `run` of `scenario` simulated and written as a recording, as
+/// `labelfuse export` writes it.
+pub fn write_simulated_run(
+    scenario: &crate::eval::Scenario,
+    run: u64,
+    out: impl Write,
+    file: &str,
+) -> Result<(), RecordingError> {
+    let data = crate::eval::simulate_run(scenario, run);
+    write_run(&data, scenario.motion.period, out, file, &|id| {
+        scenario.measurement_kind(id).unwrap_or_default()
+    })
+}
+
 /// Writes a run's truth and every sensor's reports, with each scan's time
 /// (`period` Δ apart unless the run has recorded times). With sensors on
 /// their own clocks (`data.clocks`) each sensor's rows carry its own scan

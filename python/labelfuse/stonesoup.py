@@ -11,8 +11,9 @@ their ids are the labels ``"k:i"`` (consensus labels for the fusion).
 Times: labelfuse counts seconds; a Stone Soup timestamp ``t`` is
 ``(t - epoch).total_seconds()`` (microsecond resolution), with ``epoch``
 by default :data:`EPOCH`, 1970-01-01T00:00:00 UTC (naive), the epoch of
-the ISO 8601 times a recording may carry. A simulated recording starts at
-0 s: pass the ``epoch`` at which it should start.
+the ISO 8601 times a recording may carry, so real data keeps its dates. A
+simulated recording starts at 0 s: give :func:`read_recording` the
+``epoch`` it should start at; the trackers take it from its detectors.
 
 Stone Soup is an optional dependency: ``pip install "./python[stonesoup]"``.
 """
@@ -162,6 +163,13 @@ def _number(row: Mapping[str, str], key: str, where: str) -> Optional[float]:
         raise ValueError(f"{where}: column {key}: {text!r} is not a number") from None
 
 
+def _integer(row: Mapping[str, str], key: str, where: str) -> int:
+    value = _number(row, key, where)
+    if value is None or value != int(value):
+        raise ValueError(f"{where}: column {key}: {row.get(key)!r} is not an integer")
+    return int(value)
+
+
 def _measurement_model(scenario: Optional[Scenario], sensor: int):
     if scenario is None:
         return None
@@ -209,25 +217,26 @@ def read_recording(
                 raise ValueError(f"{path}: no {missing!r} column (found {reader.fieldnames})")
         for n, row in enumerate(reader, start=2):
             where = f"{path}: line {n}"
-            scan = int(float(row["scan"]))
+            scan = _integer(row, "scan", where)
             t = _number(row, "time", where)
             when = timestamp(t if t is not None else scan * period, epoch)
             if t is not None:
                 times[scan] = t
-            kind = row["kind"].strip()
+            kind = (row["kind"] or "").strip()
+            if kind not in ("measurement", "target", "clutter", "truth"):
+                raise ValueError(f"{where}: kind {kind!r} is not measurement, target, clutter or truth")
             x, y = _number(row, "x", where), _number(row, "y", where)
             rng, bearing = _number(row, "range", where), _number(row, "bearing", where)
             if (x is None or y is None) and (kind == "truth" or rng is None or bearing is None):
-                raise ValueError(f"{where}: a {kind} row gives x and y" + ("" if kind == "truth" else ", or range and bearing"))
+                gives = "x and y" if kind == "truth" else "x and y, or range and bearing"
+                raise ValueError(f"{where}: a {kind} row gives {gives}")
             if kind == "truth":
-                target = int(float(row["id"]))
+                target = _integer(row, "id", where)
                 vx, vy = _number(row, "vx", where) or 0.0, _number(row, "vy", where) or 0.0
                 state = GroundTruthState([[x], [vx], [y], [vy]], timestamp=when, metadata={"scan": scan})
                 truth.setdefault(target, []).append(state)
                 continue
-            if kind not in ("measurement", "target", "clutter"):
-                raise ValueError(f"{where}: kind {kind!r} is not measurement, target, clutter or truth")
-            sensor = int(float(row["sensor"]))
+            sensor = _integer(row, "sensor", where)
             vector = [[x], [y]] if x is not None else [[bearing], [rng]]
             if sensor not in models:
                 models[sensor] = _measurement_model(scenario, sensor)
@@ -238,7 +247,8 @@ def read_recording(
                 metadata={"sensor": sensor, "scan": scan, "row": n},
             )
             reports.setdefault(sensor, {}).setdefault(scan, set()).add(detection)
-    seen = [*times, *(k for r in reports.values() for k in r), *(s.metadata["scan"] for p in truth.values() for s in p)]
+    seen = [*times, *(k for r in reports.values() for k in r)]
+    seen += [s.metadata["scan"] for p in truth.values() for s in p]
     scans = 1 + max(seen, default=-1)
     sensors = sorted(set(reports) | (set(scenario.sensors) if scenario is not None else set()))
     detections = {}

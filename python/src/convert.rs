@@ -40,9 +40,9 @@ fn describe(obj: &Bound<'_, PyAny>) -> String {
     }
 }
 
-/// A float64 array of shape (n, `cols`), read row by row, every value
-/// finite (or, with `allow_nan`, NaN too).
-pub fn rows<const C: usize>(what: &str, obj: &Bound<'_, PyAny>, allow_nan: bool) -> PyResult<Vec<[f64; C]>> {
+/// A float64 array of shape (n, C), read row by row, every value finite;
+/// `what` names it in an error.
+pub fn rows<const C: usize>(what: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f64; C]>> {
     let Ok(array) = obj.extract::<PyReadonlyArray2<'_, f64>>() else {
         let expected = format!(
             "{what} must be a float64 numpy array of shape (n, {C}), found {}",
@@ -68,7 +68,7 @@ pub fn rows<const C: usize>(what: &str, obj: &Bound<'_, PyAny>, allow_nan: bool)
     for (i, row) in view.rows().into_iter().enumerate() {
         let mut r = [0.0; C];
         for (j, v) in row.iter().enumerate() {
-            if !(v.is_finite() || allow_nan && v.is_nan()) {
+            if !v.is_finite() {
                 return Err(PyValueError::new_err(format!(
                     "{what}[{i}, {j}] is {v}: every value must be finite"
                 )));
@@ -83,7 +83,7 @@ pub fn rows<const C: usize>(what: &str, obj: &Bound<'_, PyAny>, allow_nan: bool)
 /// A scan's reports, (n, 2): positions (x, y) or, for a range–bearing
 /// sensor, (range, bearing).
 pub fn measurements(obj: &Bound<'_, PyAny>) -> PyResult<Vec<Measurement>> {
-    Ok(rows::<2>("z", obj, false)?
+    Ok(rows::<2>("z", obj)?
         .into_iter()
         .map(|[a, b]| Measurement::new(a, b))
         .collect())

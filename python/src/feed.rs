@@ -74,7 +74,7 @@ impl PyMeasurementFeed {
     /// here.
     fn publish(&self, sensor: u32, scan: u32, time: f64, z: &Bound<'_, PyAny>) -> PyResult<()> {
         let t = crate::convert::time(time)?;
-        let reports = rows::<2>("z", z, false)?;
+        let reports = rows::<2>("z", z)?;
         if !self.sensors.contains(&sensor) {
             return Err(PyValueError::new_err(format!(
                 "sensor {sensor} is not fed by this feed (its sensors: {:?})",

@@ -24,7 +24,7 @@ fn check_params(p: f64, c: f64) -> PyResult<()> {
 }
 
 fn positions(what: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Position>> {
-    Ok(rows::<2>(what, obj, false)?
+    Ok(rows::<2>(what, obj)?
         .into_iter()
         .map(|[x, y]| Position::new(x, y))
         .collect())

@@ -127,6 +127,12 @@ def test_a_bad_recording_row_is_named(tmp_path):
     bad.write_text("scan,sensor,kind,id,x,y\n0,1,measurement,,1.0,abc\n")
     with pytest.raises(ValueError, match="line 2: column y: 'abc' is not a number"):
         ls.read_recording(bad)
+    bad.write_text("scan,sensor,kind,id,x,y\n0,,measurement,,1.0,2.0\n")
+    with pytest.raises(ValueError, match="line 2: column sensor: '' is not an integer"):
+        ls.read_recording(bad)
+    bad.write_text("scan,sensor,kind,id,x,y\n0,1,seen,,1.0,2.0\n")
+    with pytest.raises(ValueError, match="line 2: kind 'seen' is not"):
+        ls.read_recording(bad)
     bad.write_text("sensor,kind,x,y\n1,measurement,1.0,2.0\n")
     with pytest.raises(ValueError, match="no 'scan' column"):
         ls.read_recording(bad)

@@ -119,20 +119,18 @@ def test_detections_of_the_wrong_kind_are_refused(rec):
         next(iter(tracker))
 
 
-def test_a_bad_recording_row_is_named(tmp_path):
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("scan,sensor,kind,id,x,y\n0,1,measurement,,1.0,\n", "line 2: a measurement row gives x and y"),
+        ("scan,sensor,kind,id,x,y\n0,1,measurement,,1.0,abc\n", "line 2: column y: 'abc' is not a number"),
+        ("scan,sensor,kind,id,x,y\n0,,measurement,,1.0,2.0\n", "line 2: column sensor: '' is not an integer"),
+        ("scan,sensor,kind,id,x,y\n0,1,seen,,1.0,2.0\n", "line 2: kind 'seen' is not"),
+        ("sensor,kind,x,y\n1,measurement,1.0,2.0\n", "no 'scan' column"),
+    ],
+)
+def test_a_bad_recording_row_is_named(tmp_path, text, message):
     bad = tmp_path / "bad.csv"
-    bad.write_text("scan,sensor,kind,id,x,y\n0,1,measurement,,1.0,\n")
-    with pytest.raises(ValueError, match="line 2: a measurement row gives x and y"):
-        ls.read_recording(bad)
-    bad.write_text("scan,sensor,kind,id,x,y\n0,1,measurement,,1.0,abc\n")
-    with pytest.raises(ValueError, match="line 2: column y: 'abc' is not a number"):
-        ls.read_recording(bad)
-    bad.write_text("scan,sensor,kind,id,x,y\n0,,measurement,,1.0,2.0\n")
-    with pytest.raises(ValueError, match="line 2: column sensor: '' is not an integer"):
-        ls.read_recording(bad)
-    bad.write_text("scan,sensor,kind,id,x,y\n0,1,seen,,1.0,2.0\n")
-    with pytest.raises(ValueError, match="line 2: kind 'seen' is not"):
-        ls.read_recording(bad)
-    bad.write_text("sensor,kind,x,y\n1,measurement,1.0,2.0\n")
-    with pytest.raises(ValueError, match="no 'scan' column"):
+    bad.write_text(text)
+    with pytest.raises(ValueError, match=message):
         ls.read_recording(bad)

@@ -8,8 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use labelfuse::eval::{self, Evaluation, Method, Scenario};
-use labelfuse::filter::lag::MAX_LAG;
+use labelfuse::eval::{self, DEFAULT_METHODS, Evaluation, Method, Scenario};
 use labelfuse::io::report::{self, DataSource, Summary};
 use labelfuse::io::{consensus_log, recording};
 use numpy::ndarray::Array2;
@@ -20,9 +19,6 @@ use pyo3::types::PyDict;
 
 use crate::convert::{chain, value_error};
 use crate::scenario::scenario_of;
-
-/// The methods `simulate` and `track` run when none are named.
-const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
 
 fn methods_of(methods: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<Method>> {
     let text = match methods {
@@ -43,12 +39,7 @@ fn scenario_with(config: &Bound<'_, PyAny>, seed: Option<u64>, lag: Option<usize
         scenario.seed = s;
     }
     if let Some(l) = lag {
-        if l > MAX_LAG {
-            return Err(PyValueError::new_err(format!(
-                "lag must be at most {MAX_LAG} scans, found {l}"
-            )));
-        }
-        scenario.estimate.lag = l;
+        scenario.set_lag(l).map_err(|e| PyValueError::new_err(e.to_string()))?;
     }
     Ok(scenario)
 }
@@ -131,19 +122,14 @@ pub fn _track<'py>(
     outputs(py, &scenario, data, &evaluation, wall_s, out)
 }
 
-/// A recording read as `track` reads it: from its first scan on the
-/// reference clock, as it is on the sensors' own.
+/// A recording read as `track` reads it.
 fn read_recording(path: &Path, scenario: &Scenario) -> PyResult<labelfuse::types::RunData> {
     let file = std::fs::File::open(path)
         .map_err(|e| PyFileNotFoundError::new_err(format!("{}: cannot open: {e}", path.display())))?;
     let input = std::io::BufReader::new(file);
-    let kind = |id| scenario.measurement_kind(id);
-    if scenario.synchronous() {
-        let data = recording::read_run_for(input, path, &kind).map_err(|e| value_error(&e))?;
-        Ok(recording::from_first_scan(data, path).0)
-    } else {
-        recording::read_run_on_own_clocks(input, path, &kind).map_err(|e| value_error(&e))
-    }
+    recording::read_run_for_scenario(input, path, scenario)
+        .map(|(data, _)| data)
+        .map_err(|e| value_error(&e))
 }
 
 /// A consensus file's lines (`consensus.jsonl` of a fusion node) as JSON

@@ -66,6 +66,8 @@ def test_scenarios_are_checked():
         lf.LmbFilter(lf.Scenario.from_toml(SCENARIO2), sensor=9)
     with pytest.raises(ValueError, match="methods"):
         lf.simulate(SCENARIO2, methods="local,nope", runs=1)
+    with pytest.raises(ValueError, match="lag must be at most 100 scans, found 101"):
+        lf.simulate(SCENARIO2, runs=1, lag=101)
     with pytest.raises(ValueError, match="runs must be at least 1"):
         lf.simulate(SCENARIO2, runs=0)
 

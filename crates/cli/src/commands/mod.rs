@@ -18,13 +18,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use labelfuse::eval::{Evaluation, Method, Scenario};
+use labelfuse::eval::{DEFAULT_METHODS, Evaluation, Method, Scenario};
 use labelfuse::io::config as scenario_file;
 use labelfuse::io::report;
-
-/// The methods `simulate` and `track` run unless told otherwise (on any
-/// clocks).
-pub const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
 
 /// What `simulate` and `track` share: the methods, where the outputs go,
 /// the lag and the threads.
@@ -68,11 +64,7 @@ fn load(config: &Path, seed: Option<u64>, lag: Option<usize>) -> Result<Scenario
         scenario.seed = s;
     }
     if let Some(l) = lag {
-        let max = labelfuse::filter::lag::MAX_LAG;
-        if l > max {
-            bail!("--lag must be at most {max} scans, found {l}");
-        }
-        scenario.estimate.lag = l;
+        scenario.set_lag(l).map_err(|e| anyhow::anyhow!("--{e}"))?;
     }
     Ok(scenario)
 }

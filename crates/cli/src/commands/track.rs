@@ -35,15 +35,7 @@ fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: Option
     let methods = parse_methods(methods)?;
     let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
     let input = std::io::BufReader::new(file);
-    let kind = |id| scenario.measurement_kind(id);
-    // On their own clocks each sensor's scans are numbered and timed by its
-    // own, and read as they are.
-    let (data, note) = if scenario.synchronous() {
-        let data = recording::read_run_for(input, measurements, &kind)?;
-        recording::from_first_scan(data, measurements)
-    } else {
-        (recording::read_run_on_own_clocks(input, measurements, &kind)?, None)
-    };
+    let (data, note) = recording::read_run_for_scenario(input, measurements, &scenario)?;
     if let Some(note) = note {
         eprintln!("{note}");
     }

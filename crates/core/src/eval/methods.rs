@@ -116,6 +116,10 @@ impl fmt::Display for Method {
     }
 }
 
+/// The methods `simulate` and `track` run unless told otherwise (on any
+/// clocks).
+pub const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
+
 /// Why a method list was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum MethodListError {

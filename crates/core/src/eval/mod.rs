@@ -11,7 +11,7 @@ pub mod run;
 pub mod scenario;
 pub mod sim;
 
-pub use methods::{EvalError, Method, MethodListError, RunOutput, fusion_weights};
+pub use methods::{DEFAULT_METHODS, EvalError, Method, MethodListError, RunOutput, fusion_weights};
 pub use montecarlo::{Evaluation, MethodSummary, Scores, Spread, evaluate, evaluate_recorded, quantile, score};
 pub use run::run_methods;
 pub use scenario::{Scenario, Sensor};

@@ -2,7 +2,7 @@
 //! every algorithm, the targets and the seed. Built in code, or from a file
 //! by [`crate::io::config`] (which owns the file format and its checks).
 
-use crate::filter::lag::{EstimateParams, FixedLag, ReportRule};
+use crate::filter::lag::{EstimateParams, FixedLag, LagTooLong, MAX_LAG, ReportRule};
 use crate::filter::{LmbFilter, LmbParams, PhdFilter, PhdParams};
 use crate::fusion::{Coverage, FusionParams};
 use crate::models::{BirthKind, BirthModel, Clock, MeasurementKind, MotionModel, Region, SensorModel};
@@ -112,6 +112,16 @@ impl Scenario {
             threshold: self.filter.estimate_threshold,
             one_report: self.estimate.one_report,
         }
+    }
+
+    /// Reports every labeled method `lag` scans late (`estimate.lag`), at
+    /// most [`MAX_LAG`].
+    pub fn set_lag(&mut self, lag: usize) -> Result<(), LagTooLong> {
+        if lag > MAX_LAG {
+            return Err(LagTooLong(lag));
+        }
+        self.estimate.lag = lag;
+        Ok(())
     }
 
     /// The fixed-lag reporter of one labeled method (`estimate.lag`).

@@ -27,6 +27,11 @@ use crate::types::{Estimate, Label, State, StateCov, Track, extract_estimates};
 /// The longest lag accepted: a reporter holds lag + 1 scans of tracks.
 pub const MAX_LAG: usize = 100;
 
+/// A lag longer than [`MAX_LAG`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("lag must be at most {MAX_LAG} scans, found {0}")]
+pub struct LagTooLong(pub usize);
+
 /// How estimates are reported (the scenario's `[estimate]` table).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]

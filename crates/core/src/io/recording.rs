@@ -329,6 +329,23 @@ pub enum RowProblem {
     TimeRequired,
 }
 
+/// A recording as `labelfuse track` reads it for `scenario`, every report
+/// checked against its sensor's model: on the reference clock from its
+/// first scan with a row (with the note saying so, when it moved), on the
+/// sensors' own clocks as it is.
+pub fn read_run_for_scenario(
+    input: impl Read,
+    file: &Path,
+    scenario: &crate::eval::Scenario,
+) -> Result<(RunData, Option<String>), RecordingError> {
+    let kind = |id| scenario.measurement_kind(id);
+    if scenario.synchronous() {
+        Ok(from_first_scan(read_run_for(input, file, &kind)?, file))
+    } else {
+        Ok((read_run_on_own_clocks(input, file, &kind)?, None))
+    }
+}
+
 /// Run `run` of `scenario` simulated and written as a recording, as
 /// `labelfuse export` writes it.
 pub fn write_simulated_run(

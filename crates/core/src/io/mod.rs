@@ -4,6 +4,7 @@
 //! `report.html` (`html`, both feature `plots`). Above [`crate::eval`]: it
 //! builds its scenarios and writes its results.
 
+pub mod colour;
 pub mod config;
 pub mod consensus_log;
 pub mod generate;

@@ -36,38 +36,16 @@ fn series_color(i: usize) -> RGBColor {
     COLORS[i % COLORS.len()]
 }
 
-/// Distinct hues for labels (no grey: grey is the truth's and the PHD's).
-const LABEL_COLORS: [RGBColor; 19] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-    RGBColor(57, 59, 121),
-    RGBColor(173, 73, 74),
-    RGBColor(99, 121, 57),
-    RGBColor(140, 109, 49),
-    RGBColor(123, 65, 115),
-    RGBColor(82, 84, 163),
-    RGBColor(206, 109, 189),
-    RGBColor(49, 130, 189),
-    RGBColor(230, 85, 13),
-    RGBColor(49, 163, 84),
-];
-
-/// Every label's colour: labels numbered in order of first appearance over
-/// all panels, so that a label has one colour in every panel and the labels
-/// of one panel differ unless it has more than 19.
+/// Every label's colour ([`super::colour::label_rgb`]: from the label
+/// itself, the same in every panel, on the live map and in Foxglove).
 fn label_colors<'a>(layers: impl Iterator<Item = &'a [Vec<Estimate>]>) -> BTreeMap<Label, RGBColor> {
     let mut colors = BTreeMap::new();
     for e in layers.flatten().flatten() {
         if let Some(l) = e.label {
-            let next = LABEL_COLORS[colors.len() % LABEL_COLORS.len()];
-            colors.entry(l).or_insert(next);
+            colors.entry(l).or_insert_with(|| {
+                let [r, g, b] = super::colour::label_rgb([l.birth_scan, l.index]);
+                RGBColor(r, g, b)
+            });
         }
     }
     colors

@@ -3,11 +3,13 @@
 //! run (truth and reports). No behaviour beyond constructors and accessors;
 //! uses only [`crate::numerics`] (a track's density is a Gaussian mixture).
 
+mod ellipse;
 mod run;
 mod source;
 mod state;
 mod track;
 
+pub use ellipse::Ellipse;
 pub use run::{Origin, RunData, ScanReports, TargetSpec, Truth, TruthPoint};
 pub use source::{FusedTrack, Source};
 pub use state::{Measurement, State, StateCov};

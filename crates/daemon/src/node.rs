@@ -100,12 +100,17 @@ pub(crate) fn unix_ms_now() -> u64 {
         .map_or(0, |d| d.as_millis() as u64)
 }
 
-/// Waits until `outlet` has `expected` subscribers, at most `bound`; false
-/// on SIGINT/SIGTERM. Samples sent before a subscriber connects are lost
-/// (the services keep no history).
-pub(crate) fn wait_for_subscribers(node: &ipc::IpcNode, outlet: &Outlet, expected: usize, bound: Duration) -> bool {
+/// Waits until `outlet` has `expected` subscribers of the network, at
+/// most `bound`; false on SIGINT/SIGTERM. Samples sent before a subscriber
+/// connects are lost (the services keep no history). Readers from outside
+/// the network (`listen`, `view`, `record`) are not counted: one started
+/// early must not let a node start before its real readers are there.
+pub fn wait_for_subscribers(node: &ipc::IpcNode, outlet: &Outlet, expected: usize, bound: Duration) -> bool {
     let deadline = Instant::now() + bound;
-    while outlet.subscribers() < expected && Instant::now() < deadline {
+    // Naming the subscribers reads the domain's node list: only once the
+    // plain count says they may all be there.
+    while (outlet.subscribers() < expected || network_subscribers(node, outlet) < expected) && Instant::now() < deadline
+    {
         if !ipc::sleep(node, Duration::from_millis(1)) {
             return false;
         }
@@ -113,20 +118,57 @@ pub(crate) fn wait_for_subscribers(node: &ipc::IpcNode, outlet: &Outlet, expecte
     true
 }
 
+/// The subscribers of `outlet` that are not readers from outside the
+/// network ([`is_outside_reader`]).
+pub fn network_subscribers(node: &ipc::IpcNode, outlet: &Outlet) -> usize {
+    outlet.subscribers_of_nodes(node, |n| !is_outside_reader(n))
+}
+
+/// How long a publisher that is done stays for a recorder (`labelfuse
+/// record`, a node named `record-…`) to take its last messages: it reads as
+/// messages come, so this is ample, and it is the only wait a recorder
+/// ever causes.
+const RECORDER_GRACE: Duration = Duration::from_millis(200);
+
 /// Stays until no node of the network subscribes any more (at most
 /// `bound`, or until a signal): a sample lives in its publisher's shared
 /// memory, so a publisher that exited at once could take its last messages
 /// with it. Readers from outside the network (`labelfuse listen`, a
-/// dashboard) do not hold it up: they read as messages come.
-pub(crate) fn linger(node: &ipc::IpcNode, outlet: &Outlet, bound: Duration) {
+/// dashboard) do not hold it up: they read as messages come; a recorder
+/// gets [`RECORDER_GRACE`] more.
+pub fn linger(node: &ipc::IpcNode, outlet: &Outlet, bound: Duration) {
     let deadline = Instant::now() + bound;
     let members_subscribed =
         || outlet.subscribers() > 0 && outlet.subscriber_nodes(node).iter().any(|n| is_network_node(n));
     while Instant::now() < deadline && members_subscribed() {
         if !ipc::sleep(node, Duration::from_millis(5)) {
-            break;
+            return;
         }
     }
+    if outlet.subscribers() > 0 && outlet.subscriber_nodes(node).iter().any(|n| is_recorder_node(n)) {
+        ipc::sleep(
+            node,
+            RECORDER_GRACE.min(deadline.saturating_duration_since(Instant::now())),
+        );
+    }
+}
+
+/// The iceoryx2 node name of a recorder (see [`is_recorder_node`]).
+pub fn recorder_node_name(pid: u32) -> String {
+    format!("record-{pid}")
+}
+
+/// Whether an iceoryx2 node name is a recorder's.
+pub fn is_recorder_node(name: &str) -> bool {
+    name.starts_with("record-")
+}
+
+/// Whether an iceoryx2 node name is one of the readers from outside the
+/// network, which no node waits for: `listen`, `status`, `view`, `record`.
+pub fn is_outside_reader(name: &str) -> bool {
+    ["listen-", "status-", "view-", "record-"]
+        .iter()
+        .any(|p| name.starts_with(p))
 }
 
 /// Whether an iceoryx2 node name is one of a network's own nodes (named

@@ -463,6 +463,27 @@ impl Outlet {
             .collect()
     }
 
+    /// Subscribers whose live node's name `keep` accepts, each counted (a
+    /// node may hold several).
+    pub fn subscribers_of_nodes(&self, node: &Node<Ipc>, keep: impl Fn(&str) -> bool) -> usize {
+        let mut ids = Vec::new();
+        self.service.dynamic_config().list_subscribers(|d| {
+            ids.push(d.node_id);
+            CallbackProgression::Continue
+        });
+        let mut n = 0;
+        let _ = Node::<Ipc>::list(node.config(), |state| {
+            if let NodeState::Alive(view) = &state
+                && let Some(d) = view.details()
+                && keep(d.name().as_str())
+            {
+                n += ids.iter().filter(|id| *id == view.id()).count();
+            }
+            CallbackProgression::Continue
+        });
+        n
+    }
+
     /// Writes `msg` into a loaned sample, checks it there with the
     /// receivers' own checks ([`wire::check_payload`]), and only then sends
     /// it and notifies: no invalid value and no payload over `max_len` is

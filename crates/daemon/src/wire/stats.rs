@@ -7,7 +7,7 @@ use super::DecodeError;
 /// ends, on `labelfuse/<net>/<sensor|fusion>/<id>/stats` (read by
 /// `labelfuse status`). A fixed `#[repr(C)]` record: constant size and
 /// memory however long the node runs. Counters count from the node's start.
-#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize)]
 #[repr(C)]
 pub struct NodeStats {
     pub pid: u64,

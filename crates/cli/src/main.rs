@@ -1,7 +1,7 @@
 //! `labelfuse`: the command line. `main` parses, dispatches to one
 //! subcommand's `run` (a module each, in `commands/`, with its `Args`) and
 //! maps an error to the exit status, once, here. The top of the workspace:
-//! it uses `labelfuse-view`, `labelfuse-daemon` and `labelfuse`, and runs
+//! it uses `labelfuse-view`, `labelfuse-record`, `labelfuse-daemon` and `labelfuse`, and runs
 //! `labelfuse-bridge` (a binary of its own) without linking it.
 
 use std::process::ExitCode;
@@ -69,6 +69,12 @@ enum Command {
     /// print every message as a JSON line (the `estimates.jsonl` line, with
     /// its sender and covariances).
     Listen(commands::listen::Args),
+    /// Record every message of a running network (measurements, every
+    /// posterior, every consensus, statistics) into an MCAP file, one JSON
+    /// channel per service with its schema and a Foxglove scene of each
+    /// consensus: open it in Foxglove, read it with any MCAP reader, or
+    /// replay it (`replay --mcap`). A reader: no node waits for it.
+    Record(commands::record::Args),
 }
 
 fn main() -> ExitCode {
@@ -106,5 +112,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::View(args) => view::run(args),
         Command::Status(args) => status::run(args),
         Command::Listen(args) => listen::run(args),
+        Command::Record(args) => record::run(args),
     }
 }

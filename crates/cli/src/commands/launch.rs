@@ -38,10 +38,88 @@ pub struct Args {
     /// a split, paced network needs the same (default: 300 ms from now).
     #[arg(long)]
     epoch_ms: Option<u64>,
+    /// Also record every message of the network into this MCAP file
+    /// (`labelfuse record`, started before the nodes and stopped after
+    /// them). On a split network, this host's messages.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    launch(&args.config, args.scans, args.out, args.quiet, args.host, args.epoch_ms)
+    let recorder = match &args.record {
+        // The network's own errors first, before a second process says them.
+        Some(file) => {
+            Network::load(&args.config)?;
+            Some(Recorder::start(&args.config, file)?)
+        }
+        None => None,
+    };
+    let result = launch(&args.config, args.scans, args.out, args.quiet, args.host, args.epoch_ms);
+    match (recorder.map(Recorder::finish), result) {
+        (_, Err(e)) => Err(e),
+        (Some(Err(e)), Ok(())) => Err(e),
+        _ => Ok(()),
+    }
+}
+
+/// `labelfuse record` as a child of `launch`.
+struct Recorder {
+    child: std::process::Child,
+    file: PathBuf,
+}
+
+impl Recorder {
+    /// Starts the recorder and waits until it has subscribed to every
+    /// service, so that it misses none of the first messages.
+    fn start(config: &Path, file: &Path) -> Result<Self> {
+        let ready = std::env::temp_dir().join(format!("labelfuse-record-ready-{}", std::process::id()));
+        let _ = std::fs::remove_file(&ready);
+        let exe = std::env::current_exe().context("locating this executable")?;
+        let mut child = std::process::Command::new(exe)
+            .arg("record")
+            .arg("--config")
+            .arg(config)
+            .arg("--out")
+            .arg(file)
+            .args(["--end-after", "0", "--ready-file"])
+            .arg(&ready)
+            .spawn()
+            .context("starting `labelfuse record`")?;
+        let deadline = Instant::now() + std::time::Duration::from_secs(20);
+        while !ready.exists() {
+            if let Some(status) = child.try_wait()? {
+                bail!(
+                    "`labelfuse record --out {}` ended before it was ready ({status})",
+                    file.display()
+                );
+            }
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                bail!("`labelfuse record` was not ready within 20 s");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        let _ = std::fs::remove_file(&ready);
+        Ok(Self {
+            child,
+            file: file.to_path_buf(),
+        })
+    }
+
+    /// Stops the recorder (SIGINT: it takes what is left, then writes the
+    /// file's summary) and waits for it.
+    fn finish(mut self) -> Result<()> {
+        // SAFETY: kill(2) on our own child's pid, which it has until waited for.
+        unsafe {
+            libc::kill(self.child.id() as libc::pid_t, libc::SIGINT);
+        }
+        let status = self.child.wait().context("waiting for `labelfuse record`")?;
+        if !status.success() {
+            bail!("`labelfuse record --out {}` failed ({status})", self.file.display());
+        }
+        println!("recording written to {}", self.file.display());
+        Ok(())
+    }
 }
 
 /// A flag raised by SIGINT, SIGTERM or SIGHUP.

@@ -8,6 +8,7 @@ pub mod export;
 pub mod generate;
 pub mod launch;
 pub mod listen;
+pub mod record;
 pub mod replay;
 pub mod simulate;
 pub mod status;

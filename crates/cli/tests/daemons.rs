@@ -2050,3 +2050,194 @@ fn readers_of_an_idle_network_leave_nothing_and_status_says_not_started() {
     assert!(view.wait().unwrap().success());
     assert_eq!(net.shm_files(), Vec::<String>::new(), "left by view");
 }
+
+/// Every message of a recording, by topic, with the header and payload it
+/// carries (`labelfuse_record::message::parse` of its `wire` field).
+fn recorded(file: &Path) -> Vec<(String, labelfuse_record::message::WireMessage, u64)> {
+    let rec = labelfuse_record::read(file).unwrap();
+    rec.messages
+        .iter()
+        .filter(|m| m.schema.starts_with("labelfuse."))
+        .map(|m| {
+            (
+                m.topic.clone(),
+                labelfuse_record::message::parse(&m.data).unwrap(),
+                m.publish_time,
+            )
+        })
+        .collect()
+}
+
+fn consensus_payloads(file: &Path) -> Vec<(u32, Vec<u8>)> {
+    recorded(file)
+        .into_iter()
+        .filter(|(t, _, _)| t.ends_with("/fusion/center/consensus"))
+        .map(|(_, m, _)| (m.header.scan, m.payload))
+        .collect()
+}
+
+/// The checks of a recording of a 20-scan run against the consensus file
+/// its fusion node wrote (see the test below).
+fn assert_recorded_as_written(net: &TestNet, first: &Path, jsonl: &Path) {
+    let messages = recorded(first);
+    let lines = read_lines(jsonl);
+    assert_eq!(lines.len(), 20);
+    for topic in [
+        "sensor/1/posterior",
+        "sensor/2/posterior",
+        "sensor/3/posterior",
+        "fusion/center/consensus",
+    ] {
+        let on: Vec<_> = messages.iter().filter(|(t, _, _)| t.ends_with(topic)).collect();
+        let scans: Vec<u32> = on.iter().map(|(_, m, _)| m.header.scan).collect();
+        assert_eq!(scans, (0..20).collect::<Vec<_>>(), "{topic}");
+    }
+    let mut last: std::collections::HashMap<(String, u64), u64> = Default::default();
+    for (topic, m, publish_time) in &messages {
+        assert_eq!(crc32fast::hash(&m.payload), m.header.checksum, "{topic}");
+        assert_eq!(*publish_time, m.header.sent_ns, "{topic}");
+        if let Some(prev) = last.insert((topic.clone(), m.header.nonce), m.header.sequence) {
+            assert_eq!(m.header.sequence, prev + 1, "{topic}: a message missing");
+        }
+    }
+    // The consensus as decoded from the recording is the consensus file's.
+    let threshold = Network::load(&net.file).unwrap().scenario.filter.estimate_threshold;
+    for ((scan, payload), line) in consensus_payloads(first).iter().zip(&lines) {
+        assert_eq!(line["scan"], *scan);
+        let aligned = labelfuse_daemon::wire::AlignedBytes::copy_from(payload);
+        let view = labelfuse_daemon::wire::check_payload(&aligned).unwrap();
+        let labels: Vec<serde_json::Value> = view
+            .to_payload()
+            .tracks
+            .iter()
+            .filter(|t| t.existence >= threshold)
+            .map(|t| serde_json::json!(t.label))
+            .collect();
+        let written: Vec<serde_json::Value> = line["tracks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t["label"].clone())
+            .collect();
+        assert_eq!(labels, written, "scan {scan}");
+    }
+    let scenes = labelfuse_record::read(first)
+        .unwrap()
+        .messages
+        .iter()
+        .filter(|m| m.schema == "foxglove.SceneUpdate")
+        .count();
+    assert_eq!(scenes, 20);
+}
+
+/// `launch --record` writes every message of the network: each sensor's
+/// posteriors and the consensus, one per scan as the consensus file has
+/// them, each sender's sequence numbers without a gap, every payload the
+/// bytes its header's CRC was taken of, and the send time as the MCAP
+/// publish time; the scene beside each consensus. The recorded posteriors
+/// replayed into a fusion node alone (`replay --mcap`) give the recorded
+/// consensus byte for byte, as a second recorder sees it.
+#[test]
+fn a_recording_holds_every_message_and_replays_to_the_same_consensus_byte_for_byte() {
+    let net = TestNet::new("record", 0, 5000);
+    let text = std::fs::read_to_string(&net.file).unwrap();
+    std::fs::write(
+        &net.file,
+        text.replace("restart = \"never\"", "restart = \"never\"\nscans = 20"),
+    )
+    .unwrap();
+    let (first, out1) = (net.path("first.mcap"), net.path("out1"));
+    let o = Command::new(LABELFUSE)
+        .args(["launch", "--config", net.file.to_str().unwrap(), "--quiet"])
+        .args(["--out", out1.to_str().unwrap(), "--record", first.to_str().unwrap()])
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", labelfuse_testkit::output_text(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("0 missed"), "{stdout}");
+
+    assert_recorded_as_written(&net, &first, &out1.join("center.jsonl"));
+
+    // Replayed into the fusion node alone, recorded again.
+    let (second, out2) = (net.path("second.mcap"), net.path("out2"));
+    std::fs::create_dir_all(&out2).unwrap();
+    let cfg = net.file.to_str().unwrap();
+    let recorder = Command::new(LABELFUSE)
+        .args([
+            "record",
+            "--config",
+            cfg,
+            "--out",
+            second.to_str().unwrap(),
+            "--end-after",
+            "1",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let fusion = Command::new(FUSION)
+        .args(["--config", cfg, "--id", "center"])
+        .args(["--out", out2.join("center.jsonl").to_str().unwrap()])
+        .env("RUST_LOG", "warn")
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let replay = Command::new(LABELFUSE)
+        .args([
+            "replay",
+            "--config",
+            cfg,
+            "--mcap",
+            first.to_str().unwrap(),
+            "--speed",
+            "4",
+        ])
+        .output()
+        .unwrap();
+    assert!(replay.status.success(), "{}", labelfuse_testkit::output_text(&replay));
+    let fused = fusion.wait_with_output().unwrap();
+    assert!(fused.status.success(), "{}", labelfuse_testkit::output_text(&fused));
+    let rec = recorder.wait_with_output().unwrap();
+    assert!(rec.status.success(), "{}", labelfuse_testkit::output_text(&rec));
+    let (a, b) = (consensus_payloads(&first), consensus_payloads(&second));
+    assert_eq!(a.len(), 20);
+    assert!(a == b, "the replayed consensus differs from the recorded one");
+}
+
+/// Found from outside: after Ctrl-C, a reader that was the last of its
+/// domain left the 0666 `global_mgmt` file in /dev/shm. Each reader
+/// (`view`, `listen`, `status --watch`, `record`), stopped by SIGINT on an
+/// idle domain, exits 0 and leaves nothing.
+#[test]
+fn readers_stopped_by_ctrl_c_leave_nothing_in_dev_shm() {
+    let net = TestNet::new("ctrlc", 0, 2000);
+    let cfg = net.file.to_str().unwrap().to_string();
+    let mcap = net.path("idle.mcap");
+    let readers: [Vec<&str>; 4] = [
+        vec!["view", "--config", &cfg, "--listen", "127.0.0.1:0"],
+        vec!["listen", "--config", &cfg],
+        vec!["status", "--config", &cfg, "--watch"],
+        vec!["record", "--config", &cfg, "--out", mcap.to_str().unwrap()],
+    ];
+    for args in readers {
+        let child = Command::new(LABELFUSE)
+            .args(&args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        // Long enough for its node and services to exist.
+        std::thread::sleep(Duration::from_millis(800));
+        signal(&child, libc::SIGINT);
+        let mut child = child;
+        let status = child.wait().unwrap();
+        assert!(status.success(), "{} after SIGINT: {status}", args[0]);
+        assert_eq!(net.shm_files(), Vec::<String>::new(), "left by {}", args[0]);
+    }
+    // The recorder finished its file: readable, with its channels and no message.
+    let rec = labelfuse_record::read(&mcap).unwrap();
+    assert!(rec.messages.is_empty());
+    assert!(rec.network_toml.unwrap().contains("[[fusion]]"));
+}

@@ -309,8 +309,32 @@ fn a_replay_shows_each_scan_as_the_file_has_it() {
          return document.querySelectorAll('#local circle').length",
         Value::Null,
     );
-    assert!(sensors_at(64) > 0);
-    assert_eq!(drawn, json!(sensors_at(64)));
+    assert!(sensors_at(64) > 0 && drawn == json!(sensors_at(64)), "{drawn} drawn");
+
+    colours_are_the_labels_own(&browser, &url);
+}
+
+/// Found from outside: a label's colour changed from one load to the next.
+/// Now each mark has its label's own colour (the one tracks.svg gives it),
+/// on every load.
+fn colours_are_the_labels_own(browser: &Browser, url: &str) {
+    let fills = "return [...document.querySelectorAll('#tracks .track')]\
+                 .map(g => [g.dataset.label, g.querySelector('circle.mark').getAttribute('fill')])";
+    let mut loads = Vec::new();
+    for _ in 0..2 {
+        browser.goto(&format!("{url}?scan=40"));
+        browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
+        loads.push(browser.eval(fills, Value::Null));
+    }
+    assert_eq!(loads[0], loads[1], "the same colours on a second load");
+    let marks = loads[0].as_array().unwrap();
+    assert!(!marks.is_empty());
+    for m in marks {
+        let label = m[0].as_str().unwrap();
+        let (k, i) = label.split_once(':').unwrap();
+        let expected = labelfuse::io::colour::label_hex([k.parse().unwrap(), i.parse().unwrap()]);
+        assert_eq!(m[1], json!(expected), "label {label}");
+    }
 }
 
 /// A fusion node's consensus on own clocks: the page names each line a

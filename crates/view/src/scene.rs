@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use labelfuse::eval::Scenario;
 use labelfuse::eval::sim::generate_truth;
+use labelfuse::io::colour::label_hex;
 use labelfuse::models::FieldOfView;
 pub use labelfuse::types::Ellipse;
 use labelfuse::types::Estimate;
@@ -82,6 +83,11 @@ pub struct DrawnTrack {
     pub x: [f64; 4],
     /// None when the covariance is unknown or not positive definite.
     pub ellipse: Option<Ellipse>,
+    /// `#rrggbb` from the label itself (`labelfuse::io::colour`): the same
+    /// on every load, in `tracks.svg` and in a recording's scene; none
+    /// for an unlabeled estimate.
+    #[serde(default)]
+    pub colour: Option<String>,
 }
 
 impl DrawnTrack {
@@ -91,6 +97,7 @@ impl DrawnTrack {
             r,
             x,
             ellipse: cov.and_then(|c| Ellipse::two_sigma(c[0][0], 0.5 * (c[0][1] + c[1][0]), c[1][1])),
+            colour: label.map(label_hex),
         }
     }
 
@@ -100,6 +107,7 @@ impl DrawnTrack {
             r: e.existence,
             x: [e.state[0], e.state[1], e.state[2], e.state[3]],
             ellipse: Ellipse::of_state_cov(&e.covariance),
+            colour: e.label.map(|l| label_hex([l.birth_scan, l.index])),
         }
     }
 

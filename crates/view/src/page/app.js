@@ -34,13 +34,14 @@ let scene = null;
 let layers = {};
 let unit = 1; // metres per screen pixel, roughly: sizes marks and text
 
-// Colours by label, in order of first appearance: neighbouring labels get
-// distant hues (golden angle).
+// Each label's colour comes with its track, from the label itself (the
+// server's labelfuse::io::colour): the same on every load and in
+// tracks.svg. Remembered for the tails of tracks no longer drawn.
 const colours = new Map();
-function colour(label) {
+function colour(label, given) {
   if (label == null) return "#555";
-  if (!colours.has(label)) colours.set(label, `hsl(${(colours.size * 137.508) % 360} 70% 40%)`);
-  return colours.get(label);
+  if (given) colours.set(label, given);
+  return colours.get(label) ?? "#555";
 }
 const SENSOR_COLOURS = ["#6b7fd7", "#d77f6b", "#5fae8a", "#b46bd7", "#c9a43a", "#4fa3c7"];
 const sensorColour = (id) => SENSOR_COLOURS[(id - 1) % SENSOR_COLOURS.length];
@@ -133,13 +134,14 @@ function drawFrame(frame, tails, locals) {
       }
     }
   }
+  for (const t of frame ? frame.tracks : []) colour(t.label, t.colour);
   for (const [label, points] of tails) {
     if (points.length < 2) continue;
     el("polyline", { class: "tail", stroke: colour(label), points: points.map(([x, y]) => `${sx(x)},${sy(y)}`).join(" ") }, layers.tails);
   }
   let n = 0;
   for (const t of frame ? frame.tracks : []) {
-    const c = colour(t.label);
+    const c = colour(t.label, t.colour);
     const g = el("g", { class: "track", "data-label": t.label ?? "" }, layers.tracks);
     const [x, y] = [sx(t.x[0]), sy(t.x[1])];
     if (t.ellipse) {

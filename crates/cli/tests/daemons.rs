@@ -2241,3 +2241,61 @@ fn readers_stopped_by_ctrl_c_leave_nothing_in_dev_shm() {
     assert!(rec.messages.is_empty());
     assert!(rec.network_toml.unwrap().contains("[[fusion]]"));
 }
+
+/// Found by trying: with 16 sensors following their fusion node's progress,
+/// a recorder started first took the consensus service's 16th subscriber
+/// slot and a sensor failed to start. The recorder now leaves a service
+/// whose slots the network needs, and says so; the run completes.
+#[test]
+fn a_recorder_never_takes_a_subscriber_slot_the_network_needs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scenario, network) = (dir.path().join("s16.toml"), dir.path().join("n16.toml"));
+    let domain = format!("lft{}_slots", std::process::id());
+    let o = Command::new(LABELFUSE)
+        .args([
+            "generate",
+            "--targets",
+            "5",
+            "--sensors",
+            "16",
+            "--scans",
+            "6",
+            "--period-ms",
+            "0",
+        ])
+        .args([
+            "--domain",
+            &domain,
+            "--out",
+            scenario.to_str().unwrap(),
+            "--network",
+            network.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", labelfuse_testkit::output_text(&o));
+    let mcap = dir.path().join("s16.mcap");
+    let o = Command::new(LABELFUSE)
+        .args(["launch", "--config", network.to_str().unwrap(), "--quiet"])
+        .args(["--record", mcap.to_str().unwrap()])
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    labelfuse_daemon::transport::remove_domain_leftovers(&domain);
+    let text = labelfuse_testkit::output_text(&o);
+    assert!(o.status.success(), "{text}");
+    assert!(
+        text.contains("not recorded: labelfuse/") && text.contains("/consensus: the network's own 16 readers"),
+        "{text}"
+    );
+    let topics: std::collections::BTreeSet<String> = labelfuse_record::read(&mcap)
+        .unwrap()
+        .messages
+        .into_iter()
+        .map(|m| m.topic)
+        .collect();
+    assert!(
+        topics.iter().filter(|t| t.ends_with("/posterior")).count() == 16,
+        "{topics:?}"
+    );
+}

@@ -135,7 +135,7 @@ const RECORDER_GRACE: Duration = Duration::from_millis(200);
 /// memory, so a publisher that exited at once could take its last messages
 /// with it. Readers from outside the network (`labelfuse listen`, a
 /// dashboard) do not hold it up: they read as messages come; a recorder
-/// gets [`RECORDER_GRACE`] more.
+/// gets 200 ms more (`RECORDER_GRACE`).
 pub fn linger(node: &ipc::IpcNode, outlet: &Outlet, bound: Duration) {
     let deadline = Instant::now() + bound;
     let members_subscribed =

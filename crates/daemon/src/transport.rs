@@ -64,6 +64,10 @@ pub type IpcNode = Node<Ipc>;
 /// Samples a subscriber can hold: enough for a whole run sent at full speed.
 pub const SUBSCRIBER_BUFFER: usize = 256;
 
+/// Subscribers a service can have: the network's own readers and readers
+/// from outside (`listen`, `view`, `record`) together.
+pub const MAX_SUBSCRIBERS: usize = 16;
+
 /// The events of the event services.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(usize)]
@@ -312,7 +316,7 @@ fn pubsub(node: &Node<Ipc>, name: &str) -> Result<PubSubFactory<Ipc, [u8], Messa
         .publish_subscribe::<[u8]>()
         .user_header::<MessageHeader>()
         .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .max_subscribers(16)
+        .max_subscribers(MAX_SUBSCRIBERS)
         .max_publishers(4)
         .max_nodes(32)
         .history_size(0)

@@ -32,6 +32,9 @@ use crate::scene::{self, Geometry};
 #[derive(Clone, Debug, PartialEq)]
 pub struct Stream {
     pub service: String,
+    /// Subscribers the network's own nodes need on it: the recorder never
+    /// takes the last of a service's slots from them.
+    pub members: usize,
     /// `/` + the service.
     pub topic: String,
     pub kind: Kind,
@@ -52,33 +55,37 @@ pub fn topic_of(service: &str) -> String {
 pub fn streams(net: &Network) -> Vec<Stream> {
     let name = &net.config.name;
     let fed = fed_sensors(net);
-    let plain = |service: String, kind| Stream {
+    let plain = |service: String, kind, members| Stream {
         topic: topic_of(&service),
         service,
+        members,
         kind,
         scene_topic: None,
     };
     let mut out = Vec::new();
     for s in &net.config.sensors {
-        out.push(plain(ipc::sensor_service(name, s.id), Kind::Tracks));
-        if fed.contains(&s.id) {
-            out.push(plain(ipc::measurement_service(name, s.id), Kind::Measurements));
-        }
+        let id = s.id.to_string();
         out.push(plain(
-            ipc::stats_service(name, "sensor", &s.id.to_string()),
-            Kind::Stats,
+            ipc::sensor_service(name, s.id),
+            Kind::Tracks,
+            net.listeners_of_sensor(s.id),
         ));
+        if fed.contains(&s.id) {
+            out.push(plain(ipc::measurement_service(name, s.id), Kind::Measurements, 1));
+        }
+        out.push(plain(ipc::stats_service(name, "sensor", &id), Kind::Stats, 0));
     }
     for f in &net.config.fusion {
         let service = ipc::fusion_service(name, &f.id);
+        let members = net.listeners_of_fusion(&f.id);
         out.push(Stream {
             scene_topic: Some(format!("{}/scene", topic_of(&service))),
-            ..plain(service, Kind::Tracks)
+            ..plain(service, Kind::Tracks, members)
         });
         if net.scenario.estimate.lag > 0 {
-            out.push(plain(ipc::fusion_lag_service(name, &f.id), Kind::Tracks));
+            out.push(plain(ipc::fusion_lag_service(name, &f.id), Kind::Tracks, 0));
         }
-        out.push(plain(ipc::stats_service(name, "fusion", &f.id), Kind::Stats));
+        out.push(plain(ipc::stats_service(name, "fusion", &f.id), Kind::Stats, 0));
     }
     out
 }
@@ -92,6 +99,8 @@ pub struct TopicCount {
     /// Sent but never read: gaps in a sender's sequence numbers within one
     /// incarnation, after the first message the recorder read of it.
     pub missed: u64,
+    /// Read, but not written: the writer was [`BACKLOG`] messages behind.
+    pub behind: u64,
 }
 
 /// How a recording went.
@@ -106,6 +115,8 @@ pub struct Summary {
     pub wall_s: f64,
     /// Why it stopped: `signal`, `network ended` or `stopped`.
     pub ended: &'static str,
+    /// Services not recorded, each with the reason.
+    pub unrecorded: Vec<(String, String)>,
 }
 
 impl Summary {
@@ -114,6 +125,9 @@ impl Summary {
     }
     pub fn missed(&self) -> u64 {
         self.topics.values().map(|t| t.missed).sum()
+    }
+    pub fn behind(&self) -> u64 {
+        self.topics.values().map(|t| t.behind).sum()
     }
     pub fn refused(&self) -> u64 {
         self.topics.values().map(|t| t.refused).sum()
@@ -148,6 +162,29 @@ pub struct Progress {
     pub elapsed: Duration,
 }
 
+/// How often the recorder takes what has come. Waking at every message
+/// put its work beside the fusion node's on the fusion's critical path
+/// (scenario 2 at 10 Hz on two cores: consensus latency p50 178 → 285 µs);
+/// polling takes them in batches between scans. The subscriber buffers
+/// hold 256 messages per service, so that even 16 sensors at 10 Hz leave
+/// room to spare.
+const POLL: Duration = Duration::from_millis(20);
+
+/// Messages read but not yet written, at most: past this the writer is too
+/// slow for the network (16 sensors of 1000 tracks at 10 Hz is 160
+/// messages of 420 kB a second), and what it cannot take is counted, not
+/// held in memory without bound.
+pub const BACKLOG: usize = 512;
+
+/// What the reader took.
+#[derive(Default)]
+struct ReadCounts {
+    messages: u64,
+    bytes: u64,
+    /// Per stream, messages the writer had no room for.
+    behind: Vec<u64>,
+}
+
 /// A message copied out of shared memory, for the writer.
 struct Taken {
     stream: usize,
@@ -170,15 +207,9 @@ pub fn record(
     let streams = streams(net);
     let (writer, channels) = open_file(net, out, &streams)?;
     let node = ipc::create_node(&net.config.domain, &recorder_node_name(std::process::id()))?;
-    let inlets = streams
-        .iter()
-        .map(|s| ipc::Inlet::new(&node, &s.service))
-        .collect::<Result<Vec<_>, _>>()?;
-    let waiter = ipc::Waiter::new()?;
-    let refs: Vec<&ipc::Inlet> = inlets.iter().collect();
-    let _guards = waiter.attach(&refs)?;
+    let (inlets, unrecorded) = subscribe(&node, &streams);
 
-    let (tx, rx) = mpsc::channel::<Taken>();
+    let (tx, rx) = mpsc::sync_channel::<Taken>(BACKLOG);
     let backlog = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let writing = {
         let (streams, net, backlog) = (streams.clone(), net.clone(), backlog.clone());
@@ -190,41 +221,32 @@ pub fn record(
     ready();
 
     let start = Instant::now();
-    let (mut messages, mut bytes_read, mut max_backlog) = (0u64, 0u64, 0u64);
+    let mut reader = Reader {
+        read: ReadCounts {
+            behind: vec![0; streams.len()],
+            ..ReadCounts::default()
+        },
+        inlets,
+        tx,
+        backlog,
+    };
+    let mut max_backlog = 0u64;
     let mut last_progress = Instant::now();
     let mut quiet_since: Option<Instant> = None;
-    let take_all = |messages: &mut u64, bytes: &mut u64| -> Result<(), RecordError> {
-        for (i, inlet) in inlets.iter().enumerate() {
-            inlet.drain_raw(|header, payload| {
-                *messages += 1;
-                *bytes += payload.len() as u64;
-                backlog.fetch_add(1, Ordering::Relaxed);
-                // A send fails only when the writer has stopped; its error
-                // is reported when it is joined.
-                let _ = tx.send(Taken {
-                    stream: i,
-                    header: *header,
-                    payload: payload.to_vec(),
-                    log_ns: ipc::unix_ns(),
-                });
-            })?;
-        }
-        Ok(())
-    };
     let ended = loop {
-        if !waiter.wait(Duration::from_millis(100))? {
+        // Polled, not woken by each message: the recorder's work never
+        // lands at the instant a fusion node fuses (see POLL).
+        if !ipc::sleep(&node, POLL) {
             break "signal";
         }
         if stop.load(Ordering::Relaxed) {
             break "stopped";
         }
-        take_all(&mut messages, &mut bytes_read)?;
-        max_backlog = max_backlog.max(backlog.load(Ordering::Relaxed));
+        reader.take_all()?;
+        max_backlog = max_backlog.max(reader.backlog.load(Ordering::Relaxed));
         if let Some(after) = stopping.after_network {
-            let publishers: usize = inlets.iter().map(ipc::Inlet::publishers).sum();
-            if messages > 0 && publishers == 0 {
-                let since = *quiet_since.get_or_insert_with(Instant::now);
-                if since.elapsed() >= after {
+            if reader.read.messages > 0 && reader.publishers() == 0 {
+                if quiet_since.get_or_insert_with(Instant::now).elapsed() >= after {
                     break "network ended";
                 }
             } else {
@@ -234,24 +256,106 @@ pub fn record(
         if last_progress.elapsed() >= Duration::from_secs(1) {
             last_progress = Instant::now();
             progress(&Progress {
-                messages,
-                bytes_read,
-                publishers: inlets.iter().map(ipc::Inlet::publishers).sum(),
+                messages: reader.read.messages,
+                bytes_read: reader.read.bytes,
+                publishers: reader.publishers(),
                 elapsed: start.elapsed(),
             });
         }
     };
     // What came between the last wait and the end.
-    take_all(&mut messages, &mut bytes_read)?;
+    reader.take_all()?;
+    let Reader { read, tx, .. } = reader;
     drop(tx);
     let mut summary = writing
         .join()
         .map_err(|_| RecordError::Writer("it panicked".into()))??;
-    summary.bytes_read = bytes_read;
+    summary.bytes_read = read.bytes;
+    for (s, behind) in streams.iter().zip(&read.behind) {
+        summary.topics.entry(s.topic.clone()).or_default().behind += behind;
+    }
     summary.max_backlog = max_backlog;
     summary.wall_s = start.elapsed().as_secs_f64();
     summary.ended = ended;
+    summary.unrecorded = unrecorded;
     Ok(summary)
+}
+
+/// The reading side: the inlets, and the queue to the writer.
+struct Reader {
+    inlets: Vec<Option<ipc::Inlet>>,
+    tx: mpsc::SyncSender<Taken>,
+    backlog: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    read: ReadCounts,
+}
+
+impl Reader {
+    /// Copies every waiting message out of shared memory for the writer;
+    /// one it has no room for is counted as behind.
+    fn take_all(&mut self) -> Result<(), RecordError> {
+        let Self {
+            inlets,
+            tx,
+            backlog,
+            read,
+        } = self;
+        for (i, inlet) in inlets.iter().enumerate() {
+            let Some(inlet) = inlet else { continue };
+            inlet.drain_raw(|header, payload| {
+                read.messages += 1;
+                read.bytes += payload.len() as u64;
+                let taken = Taken {
+                    stream: i,
+                    header: *header,
+                    payload: payload.to_vec(),
+                    log_ns: ipc::unix_ns(),
+                };
+                match tx.try_send(taken) {
+                    Ok(()) => {
+                        backlog.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Err(mpsc::TrySendError::Full(_)) => read.behind[i] += 1,
+                    // The writer has stopped: its error is reported when
+                    // it is joined.
+                    Err(mpsc::TrySendError::Disconnected(_)) => {}
+                }
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Publishers on the services read: 0 once the network has ended.
+    fn publishers(&self) -> usize {
+        self.inlets.iter().flatten().map(ipc::Inlet::publishers).sum()
+    }
+}
+
+/// An inlet for every stream that can have one: none where the network's
+/// own readers need every subscriber slot of the service (an unpaced
+/// network's fusion node followed by 16 sensors), or where subscribing
+/// fails (every slot taken already); those are listed with the reason.
+fn subscribe(node: &ipc::IpcNode, streams: &[Stream]) -> (Vec<Option<ipc::Inlet>>, Vec<(String, String)>) {
+    let mut unrecorded = Vec::new();
+    let inlets = streams
+        .iter()
+        .map(|s| {
+            if s.members >= ipc::MAX_SUBSCRIBERS {
+                unrecorded.push((
+                    s.service.clone(),
+                    format!(
+                        "the network's own {} readers need all of its {} subscriber slots",
+                        s.members,
+                        ipc::MAX_SUBSCRIBERS
+                    ),
+                ));
+                return None;
+            }
+            ipc::Inlet::new(node, &s.service)
+                .map_err(|e| unrecorded.push((s.service.clone(), format!("{e}: {}", e.cause))))
+                .ok()
+        })
+        .collect();
+    (inlets, unrecorded)
 }
 
 /// A stream's channel, and its scene's.

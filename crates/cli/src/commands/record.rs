@@ -91,10 +91,11 @@ fn print_summary(s: &Summary, out: &Path) {
     let size = std::fs::metadata(out).map_or(0, |m| m.len());
     let minutes = (s.wall_s / 60.0).max(1e-9);
     println!(
-        "recorded {} messages ({} refused by their checks, {} missed) in {:.1} s ({}): {}, {:.2} MB ({:.2} MB/min); {:.1} MB read from shared memory; {:.1} % of a core; at most {} waiting to be written",
+        "recorded {} messages ({} refused by their checks, {} missed, {} dropped with the writer behind) in {:.1} s ({}): {}, {:.2} MB ({:.2} MB/min); {:.1} MB read from shared memory; {:.1} % of a core; at most {} waiting to be written",
         s.messages(),
         s.refused(),
         s.missed(),
+        s.behind(),
         s.wall_s,
         s.ended,
         out.display(),
@@ -104,6 +105,9 @@ fn print_summary(s: &Summary, out: &Path) {
         100.0 * cpu_seconds() / s.wall_s.max(1e-9),
         s.max_backlog,
     );
+    for (service, why) in &s.unrecorded {
+        println!("  not recorded: {service}: {why}");
+    }
     for (topic, c) in &s.topics {
         let mut line = format!("  {topic:<48} {:>7}", c.messages);
         if c.refused > 0 {
@@ -111,6 +115,9 @@ fn print_summary(s: &Summary, out: &Path) {
         }
         if c.missed > 0 {
             line.push_str(&format!("  {} missed", c.missed));
+        }
+        if c.behind > 0 {
+            line.push_str(&format!("  {} dropped, the writer behind", c.behind));
         }
         println!("{line}");
     }

@@ -206,6 +206,7 @@ impl Run {
                 })
                 .collect(),
             truth: Vec::new(),
+            truth_from: Vec::new(),
             sources: self.sources.clone(),
             period_s: 1.0,
         }

@@ -21,8 +21,12 @@ pub struct Scene {
     /// `[x_min, x_max, y_min, y_max]` (m).
     pub region: [f64; 4],
     pub sensors: Vec<SceneSensor>,
-    /// Each target's positions `[x, y]` over its life, when the truth is known.
+    /// Each target's positions `[x, y]` over its life, one per scan, when
+    /// the truth is known.
     pub truth: Vec<Vec<[f64; 2]>>,
+    /// The scan of each truth path's first position (where the page marks
+    /// the target at the scan it shows).
+    pub truth_from: Vec<u32>,
     /// Fusion nodes (live) or methods (replay), the one drawn first first.
     pub sources: Vec<String>,
     /// Scan period (s).
@@ -43,15 +47,19 @@ impl Scene {
     pub fn of_scenario(name: &str, mode: &'static str, scenario: &Scenario, scans: u32, sources: Vec<String>) -> Self {
         let r = &scenario.region;
         let truth = generate_truth(&scenario.targets, scans, &scenario.motion);
-        let mut paths: Vec<Vec<[f64; 2]>> = vec![Vec::new(); scenario.targets.len()];
-        for scan in &truth.scans {
+        let mut paths: Vec<(u32, Vec<[f64; 2]>)> = vec![(0, Vec::new()); scenario.targets.len()];
+        for (k, scan) in truth.scans.iter().enumerate() {
             for p in scan {
-                if let Some(path) = paths.get_mut(p.id as usize - 1) {
+                if let Some((from, path)) = paths.get_mut(p.id as usize - 1) {
+                    if path.is_empty() {
+                        *from = k as u32;
+                    }
                     path.push([p.state[0], p.state[1]]);
                 }
             }
         }
-        paths.retain(|p| !p.is_empty());
+        paths.retain(|(_, p)| !p.is_empty());
+        let (truth_from, paths) = paths.into_iter().unzip();
         Self {
             name: name.to_string(),
             mode,
@@ -66,6 +74,7 @@ impl Scene {
                 })
                 .collect(),
             truth: paths,
+            truth_from,
             sources,
             period_s: scenario.motion.period,
         }

@@ -12,6 +12,7 @@ const LATENCIES = 10000; // map latencies kept for the figures
 
 const view = (window.labelfuseView = {
   mode: null,
+  zoom: 1,
   ready: false,
   source: null,
   scan: null,
@@ -57,25 +58,80 @@ function niceStep(span) {
   return 10 * p;
 }
 
+// The map's view: `home` shows the whole region, `box` is what is shown
+// (SVG viewBox, metres), changed by the wheel (zoom about the pointer), a
+// drag (pan) and the reset button. Marks and text keep their size on
+// screen; ellipses are to scale, so zooming in shows them.
+let home = null;
+let box = null;
+let homeUnit = 1;
+let lastDraw = null; // the arguments of the last drawFrame, redrawn on zoom
+const MAX_ZOOM = 2000;
+
+function setBox(b) {
+  box = b;
+  $("map").setAttribute("viewBox", b.join(" "));
+  unit = homeUnit * (b[2] / home[2]);
+  view.zoom = home[2] / b[2];
+  drawDecor();
+  if (lastDraw) drawFrame(...lastDraw);
+}
+
+// The point of the map under a pointer event, in SVG user units.
+function pointAt(e) {
+  const map = $("map");
+  const p = map.createSVGPoint();
+  p.x = e.clientX;
+  p.y = e.clientY;
+  return p.matrixTransform(map.getScreenCTM().inverse());
+}
+
+function zoomAt(p, factor) {
+  const w = Math.min(home[2], Math.max(home[2] / MAX_ZOOM, box[2] * factor));
+  const f = w / box[2];
+  setBox([p.x - (p.x - box[0]) * f, p.y - (p.y - box[1]) * f, box[2] * f, box[3] * f]);
+}
+
+function enableZoomAndPan() {
+  const map = $("map");
+  map.addEventListener("wheel", (e) => {
+    e.preventDefault();
+    zoomAt(pointAt(e), e.deltaY < 0 ? 1 / 1.25 : 1.25);
+  }, { passive: false });
+  let drag = null;
+  map.addEventListener("pointerdown", (e) => {
+    drag = { x: e.clientX, y: e.clientY, box: box.slice(), perPixel: 1 / map.getScreenCTM().a };
+    map.classList.add("dragging");
+    // Keeps the drag when the pointer leaves the map (a synthetic event
+    // has no pointer to capture).
+    try {
+      map.setPointerCapture(e.pointerId);
+    } catch {}
+  });
+  map.addEventListener("pointermove", (e) => {
+    if (!drag) return;
+    const [dx, dy] = [(e.clientX - drag.x) * drag.perPixel, (e.clientY - drag.y) * drag.perPixel];
+    setBox([drag.box[0] - dx, drag.box[1] - dy, drag.box[2], drag.box[3]]);
+  });
+  const end = () => {
+    drag = null;
+    map.classList.remove("dragging");
+  };
+  map.addEventListener("pointerup", end);
+  map.addEventListener("pointercancel", end);
+  $("reset-view").onclick = () => setBox(home.slice());
+}
+
 function drawScene() {
   const map = $("map");
   const [x0, x1, y0, y1] = scene.region;
   const w = x1 - x0, h = y1 - y0, pad = 0.05 * Math.max(w, h);
-  map.setAttribute("viewBox", `${x0 - 1.5 * pad} ${-y1 - pad} ${w + 2.5 * pad} ${h + 2 * pad}`);
-  unit = Math.max(w, h) / 800;
+  // Room left of the region for the y ticks, and right of it for a sensor's
+  // name on its edge.
+  home = [x0 - 1.5 * pad, -y1 - pad, w + 3.5 * pad, h + 2 * pad];
+  homeUnit = Math.max(w, h) / 800;
   map.replaceChildren();
-  const grid = el("g", { class: "grid" }, map);
-  const step = niceStep(Math.max(w, h));
-  const fs = 11 * unit;
-  // Ticks outside the region: x below it, y to its left.
-  for (let x = Math.ceil(x0 / step) * step; x <= x1; x += step) {
-    el("line", { x1: sx(x), x2: sx(x), y1: sy(y0), y2: sy(y1) }, grid);
-    el("text", { x: sx(x), y: sy(y0) + 14 * unit, "font-size": fs, "text-anchor": "middle" }, grid).textContent = `${x}`;
-  }
-  for (let y = Math.ceil(y0 / step) * step; y <= y1; y += step) {
-    el("line", { x1: sx(x0), x2: sx(x1), y1: sy(y), y2: sy(y) }, grid);
-    el("text", { x: sx(x0) - 5 * unit, y: sy(y) + 4 * unit, "font-size": fs, "text-anchor": "end" }, grid).textContent = `${y}`;
-  }
+  el("g", { id: "decor-grid" }, map);
   el("rect", { class: "region", x: sx(x0), y: sy(y1), width: w, height: h }, map);
   const truth = el("g", { id: "truth" }, map);
   for (const path of scene.truth) {
@@ -88,13 +144,8 @@ function drawScene() {
   for (const s of scene.sensors) {
     if (s.position && s.field_of_view) el("path", { class: "fov", "data-sensor": s.id, d: sectorPath(s.position, s.field_of_view) }, views);
   }
-  const sensors = el("g", { id: "sensors" }, map);
-  for (const s of scene.sensors) {
-    if (!s.position) continue;
-    const [x, y] = s.position, r = 12 * unit;
-    el("polygon", { class: "sensor", "data-sensor": s.id, points: `${sx(x)},${sy(y) - r} ${sx(x) - r},${sy(y) + r * 0.7} ${sx(x) + r},${sy(y) + r * 0.7}` }, sensors);
-    el("text", { class: "sensor-label label", x: sx(x) + 1.3 * r, y: sy(y) + 0.4 * r, "font-size": 12 * unit }, sensors).textContent = `sensor ${s.id}`;
-  }
+  el("g", { id: "sensors" }, map);
+  el("g", { id: "truth-now" }, map);
   layers = {
     local: el("g", { id: "local" }, map),
     tails: el("g", { id: "tails" }, map),
@@ -117,11 +168,45 @@ function drawScene() {
     select.appendChild(o);
   }
   view.source = scene.sources[0] || null;
+  setBox(home.slice());
+}
+
+// What is sized on screen, not in metres: the grid's ticks and the
+// sensors' marks and names, drawn again at every zoom.
+function drawDecor() {
+  const [x0, x1, y0, y1] = scene.region;
+  const grid = $("decor-grid");
+  grid.replaceChildren();
+  const step = niceStep(Math.max(x1 - x0, y1 - y0) * (box[2] / home[2]));
+  const fs = 11 * unit;
+  // Only the lines in view (zoomed in, the region has thousands), with
+  // their ticks at the region's edge, or at the view's when it is off screen.
+  const [vx0, vx1] = [Math.max(x0, box[0]), Math.min(x1, box[0] + box[2])];
+  const [vy0, vy1] = [Math.max(y0, -(box[1] + box[3])), Math.min(y1, -box[1])];
+  const tickY = Math.min(sy(y0), box[1] + box[3] - 16 * unit) + 14 * unit;
+  const tickX = Math.max(sx(x0), box[0] + 40 * unit) - 5 * unit;
+  for (let x = Math.ceil(vx0 / step) * step; x <= vx1; x += step) {
+    el("line", { x1: sx(x), x2: sx(x), y1: sy(y0), y2: sy(y1) }, grid);
+    el("text", { x: sx(x), y: tickY, "font-size": fs, "text-anchor": "middle" }, grid).textContent = `${+x.toFixed(6)}`;
+  }
+  for (let y = Math.ceil(vy0 / step) * step; y <= vy1; y += step) {
+    el("line", { x1: sx(x0), x2: sx(x1), y1: sy(y), y2: sy(y) }, grid);
+    el("text", { x: tickX, y: sy(y) + 4 * unit, "font-size": fs, "text-anchor": "end" }, grid).textContent = `${+y.toFixed(6)}`;
+  }
+  const sensors = $("sensors");
+  sensors.replaceChildren();
+  for (const s of scene.sensors) {
+    if (!s.position) continue;
+    const [x, y] = s.position, r = 12 * unit;
+    el("polygon", { class: "sensor", "data-sensor": s.id, points: `${sx(x)},${sy(y) - r} ${sx(x) - r},${sy(y) + r * 0.7} ${sx(x) + r},${sy(y) + r * 0.7}` }, sensors);
+    el("text", { class: "sensor-label label", x: sx(x) + 1.3 * r, y: sy(y) + 0.4 * r, "font-size": 12 * unit }, sensors).textContent = `sensor ${s.id}`;
+  }
 }
 
 // One source's frame with tails (arrays of [x, y] per label) and the
 // sensors' local frames behind it.
 function drawFrame(frame, tails, locals) {
+  lastDraw = [frame, tails, locals];
   layers.tracks.replaceChildren();
   layers.tails.replaceChildren();
   layers.local.replaceChildren();
@@ -156,6 +241,17 @@ function drawFrame(frame, tails, locals) {
     }
     n += 1;
   }
+  // Where each true target is at this scan (its path is drawn whole).
+  const now = $("truth-now");
+  now.replaceChildren();
+  if (frame && scene.truth_from) {
+    scene.truth.forEach((path, i) => {
+      // By time, not scan number: on own clocks a frame is a fusion instant.
+      const p = path[Math.round(frame.time / scene.period_s) - scene.truth_from[i]];
+      if (p) el("rect", { class: "truth-now", x: sx(p[0]) - 4 * unit, y: sy(p[1]) - 4 * unit, width: 8 * unit, height: 8 * unit }, now);
+    });
+  }
+  view.truthMarked = now.childElementCount;
   $("empty").hidden = frame != null;
   view.tracksDrawn = n;
   view.scan = frame ? frame.scan : null;
@@ -215,7 +311,9 @@ function drawNodes(nodes) {
   $("f-refused").textContent = refused;
   const fusion = nodes.find((n) => n.name === view.source);
   if (fusion) {
-    $("f-latency").textContent = fusion.p50_us == null ? "–" : `p50 ${ms(fusion.p50_us / 1000)} · p99 ${ms(fusion.p99_us / 1000)}`;
+    // The node's quantiles are the upper edges of its histogram's buckets:
+    // bounds, not values (two runs read the same edge).
+    $("f-latency").textContent = fusion.p50_us == null ? "–" : `p50 < ${ms(fusion.p50_us / 1000)} · p99 < ${ms(fusion.p99_us / 1000)}`;
     $("f-misses").textContent = fusion.deadline_misses;
   }
 }
@@ -313,11 +411,32 @@ async function replay() {
   slider.min = run.scans[0];
   slider.max = run.scans[1];
   const params = new URLSearchParams(location.search);
-  if (params.has("source") && index.has(params.get("source"))) {
-    view.source = params.get("source");
-    $("source").value = view.source;
+  const notes = [];
+  if (params.has("source")) {
+    const asked = params.get("source");
+    if (index.has(asked)) {
+      view.source = asked;
+      $("source").value = view.source;
+    } else {
+      notes.push(`This file has no source “${asked}” (it has ${[...index.keys()].filter((k) => !k.startsWith("sensor/")).join(", ") || "none"}): showing ${view.source}.`);
+    }
   }
+  if (params.has("sensors") && run.sensors.length === 0) {
+    notes.push("This file has no sensors' local tracks (a fusion node's consensus file holds only its consensus; simulate's estimates.jsonl has them).");
+    $("sensor-legend").hidden = true;
+  }
+  $("note").textContent = notes.join(" ");
+  view.notes = notes;
   slider.value = params.has("scan") ? params.get("scan") : run.scans[0];
+  // The address follows what is shown, so that it can be sent to someone.
+  const follow = () => {
+    const p = new URLSearchParams(location.search);
+    p.set("scan", slider.value);
+    if (view.source) p.set("source", view.source);
+    if ($("show-sensors").checked) p.set("sensors", "1");
+    else p.delete("sensors");
+    history.replaceState(null, "", `?${p}`);
+  };
   // A finished run has no nodes to watch.
   $("nodes").hidden = $("nodes-title").hidden = true;
   const show = () => {
@@ -335,6 +454,7 @@ async function replay() {
     for (const label of [...tails.keys()]) if (!current.has(label)) tails.delete(label);
     const locals = run.sensors.map((id) => index.get(`sensor/${id}`)?.get(scan)).filter(Boolean);
     drawFrame(frames.get(scan) || { source: view.source, scan, time: 0, tracks: [], contributors: [], gap: false }, tails, locals);
+    follow();
   };
   slider.oninput = show;
   $("source").onchange = (e) => {
@@ -356,7 +476,14 @@ async function replay() {
       slider.value = Number(slider.value) + 1;
       show();
       if (Number(slider.value) >= run.scans[1]) $("play").onclick();
-    }, 100);
+    }, 1000 / Number($("speed").value));
+  };
+  // A new speed takes effect at once while playing.
+  $("speed").onchange = () => {
+    if (timer) {
+      $("play").onclick();
+      $("play").onclick();
+    }
   };
   show();
   view.ready = true;
@@ -368,6 +495,7 @@ async function main() {
   scene = await (await fetch("scene.json")).json();
   view.mode = scene.mode;
   drawScene();
+  enableZoomAndPan();
   if (scene.mode === "live") live();
   else await replay();
 }

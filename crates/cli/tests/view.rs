@@ -311,7 +311,70 @@ fn a_replay_shows_each_scan_as_the_file_has_it() {
     );
     assert!(sensors_at(64) > 0 && drawn == json!(sensors_at(64)), "{drawn} drawn");
 
-    colours_are_the_labels_own(&browser, &url);
+    the_map_on_new_loads(&browser, &url);
+}
+
+/// What the map does on a fresh load: its colours, its zoom.
+fn the_map_on_new_loads(browser: &Browser, url: &str) {
+    colours_are_the_labels_own(browser, url);
+    zooming_in_shows_the_ellipses(browser, url);
+}
+
+/// Found from outside: the 2σ ellipses, 1–3 m across in a 2 km view, were
+/// never visible, with no zoom. Ten wheel steps in about a track make its
+/// ellipse 1.25¹⁰ ≈ 9.3 times larger on screen while its mark keeps its
+/// size; a drag moves the view; "reset view" shows the whole region again.
+fn zooming_in_shows_the_ellipses(browser: &Browser, url: &str) {
+    browser.goto(&format!("{url}?scan=40"));
+    browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
+    let sizes = "const g = document.querySelector('#tracks .track'); \
+                 const e = g.querySelector('ellipse').getBoundingClientRect(); \
+                 const m = g.querySelector('circle.mark').getBoundingClientRect(); \
+                 return [e.width, m.width, labelfuseView.zoom, g.dataset.label]";
+    let before = browser.eval(sizes, Value::Null);
+    // Found from outside: the truth was drawn as whole paths with no mark
+    // of where each target is now; each target present at scan 40 has one.
+    let sc = labelfuse::io::config::load_scenario(&scenario2()).unwrap();
+    let present = labelfuse::eval::generate_truth(&sc.targets, sc.scans, &sc.motion).scans[40].len();
+    assert_eq!(
+        browser.eval("return labelfuseView.truthMarked", Value::Null),
+        json!(present)
+    );
+    let wheel = "const g = document.querySelector('#tracks .track circle.mark').getBoundingClientRect(); \
+                 const map = document.getElementById('map'); \
+                 for (let i = 0; i < 10; i++) map.dispatchEvent(new WheelEvent('wheel', \
+                   { deltaY: -100, clientX: g.x + g.width / 2, clientY: g.y + g.height / 2, bubbles: true, cancelable: true })); \
+                 return labelfuseView.zoom";
+    let zoom = browser.eval(wheel, Value::Null).as_f64().unwrap();
+    assert!((zoom - 1.25f64.powi(10)).abs() < 1e-6, "zoom {zoom}");
+    let after = browser.eval(sizes, Value::Null);
+    let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("view-zoomed.png");
+    browser.screenshot(&shot);
+    eprintln!("screenshot: {}", shot.display());
+    assert_eq!(after[3], before[3], "the same track, under the pointer");
+    let grown = after[0].as_f64().unwrap() / before[0].as_f64().unwrap();
+    assert!((grown / zoom - 1.0).abs() < 0.05, "ellipse {before} -> {after}");
+    let mark = after[1].as_f64().unwrap() / before[1].as_f64().unwrap();
+    assert!(
+        (mark - 1.0).abs() < 0.05,
+        "the mark keeps its size: {before} -> {after}"
+    );
+    let drag = "const map = document.getElementById('map'); const b0 = map.getAttribute('viewBox'); \
+                const at = (type, x) => map.dispatchEvent(new PointerEvent(type, { pointerId: 1, clientX: x, clientY: 300, bubbles: true })); \
+                at('pointerdown', 500); at('pointermove', 600); at('pointerup', 600); \
+                return [b0, map.getAttribute('viewBox')]";
+    let moved = browser.eval(drag, Value::Null);
+    assert_ne!(moved[0], moved[1], "a drag pans");
+    let reset = browser.eval(
+        "document.getElementById('reset-view').click(); return labelfuseView.zoom",
+        Value::Null,
+    );
+    assert_eq!(reset.as_f64(), Some(1.0));
+    assert_eq!(
+        browser.eval(sizes, Value::Null)[0],
+        before[0],
+        "back to the whole region"
+    );
 }
 
 /// Found from outside: a label's colour changed from one load to the next.
@@ -383,6 +446,26 @@ fn a_replay_at_fusion_instants_shows_each_inputs_age() {
     );
     browser.eval(MOVE_SLIDER, json!(13));
     assert_eq!(browser.eval(panel, Value::Null), json!(["scan", "sensor/1, sensor/2"]));
+    // The address follows the slider, so that it can be sent on.
+    let search = browser.eval("return location.search", Value::Null);
+    assert!(search.as_str().unwrap().contains("scan=13"), "{search}");
+
+    // Found from outside: `?source=local` on a consensus file fell back to
+    // the consensus without a word, and `&sensors=1` drew a legend and
+    // nothing. Each is now a note.
+    browser.goto(&format!("{url}?scan=12&source=local&sensors=1"));
+    browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
+    let note = browser.eval("return document.getElementById('note').textContent", Value::Null);
+    let note = note.as_str().unwrap();
+    assert!(
+        note.contains("no source “local”") && note.contains("showing gci-lsm"),
+        "{note}"
+    );
+    assert!(note.contains("no sensors' local tracks"), "{note}");
+    assert_eq!(
+        browser.eval("return document.getElementById('sensor-legend').hidden", Value::Null),
+        json!(true)
+    );
 }
 
 /// A network file of scenario 2 at 10 Hz in a domain of its own, `scans` long.
@@ -450,6 +533,10 @@ fn measure_the_map(browser: &Browser, view_pid: i32) {
         serde_json::from_value(browser.eval("return labelfuseView.latencies", Value::Null)).unwrap();
     assert!(latencies.iter().all(|l| l.is_finite()));
     latencies.sort_by(f64::total_cmp);
+    // Found from outside: the fusion node's latencies, the upper edges of
+    // its histogram's buckets, read as exact values. They are bounds now.
+    let fusion = browser.eval("return document.getElementById('f-latency').textContent", Value::Null);
+    assert!(fusion.as_str().unwrap().starts_with("p50 < "), "{fusion}");
     eprintln!(
         "map latency over {} scans: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; view CPU {:.1} % of a core",
         latencies.len(),
@@ -664,5 +751,140 @@ fn event_streams_past_the_cap_are_answered_503() {
             "the closed stream's place was not freed: {status}"
         );
         std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+/// The next text or binary message of a WebSocket, within 20 s.
+async fn next_message<S>(ws: &mut S) -> tokio_tungstenite::tungstenite::Message
+where
+    S: futures_util::Stream<
+            Item = Result<tokio_tungstenite::tungstenite::Message, tokio_tungstenite::tungstenite::Error>,
+        > + Unpin,
+{
+    use futures_util::StreamExt;
+    loop {
+        let m = tokio::time::timeout(Duration::from_secs(20), ws.next())
+            .await
+            .expect("a message within 20 s")
+            .expect("the socket open")
+            .unwrap();
+        if m.is_text() || m.is_binary() {
+            return m;
+        }
+    }
+}
+
+/// `view --foxglove` (item 3 of the Foxglove issue): a client asking for
+/// Foxglove's subprotocol completes the handshake, gets `serverInfo` and
+/// the advertised scene channel of the fusion node, subscribes, and
+/// receives its consensus as a `foxglove.SceneUpdate` while the network
+/// runs, framed as the protocol says; a client without the subprotocol is
+/// refused, and so is a non-loopback address without --allow-remote.
+#[test]
+fn foxglove_receives_the_scene_over_its_websocket_protocol() {
+    let refused = Command::new(LABELFUSE)
+        .args([
+            "view",
+            "--config",
+            "x.toml",
+            "--foxglove",
+            "--foxglove-listen",
+            "0.0.0.0:8765",
+        ])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--allow-remote"));
+
+    let dir = tempfile::tempdir().unwrap();
+    let domain = format!("lfv{}_fox", std::process::id());
+    let net = live_network(dir.path(), &domain, 60);
+    let mut view = Reaped(
+        Command::new(LABELFUSE)
+            .args(["view", "--config", net.to_str().unwrap(), "--listen", "127.0.0.1:0"])
+            .args(["--foxglove", "--foxglove-listen", "127.0.0.1:0"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let mut lines = BufReader::new(view.0.stdout.take().unwrap()).lines();
+    let ws_url = loop {
+        let line = lines.next().expect("the view's address lines").unwrap();
+        if let Some(at) = line.find("ws://") {
+            break line[at..].trim().to_string();
+        }
+    };
+    let mut launch = Reaped(
+        Command::new(LABELFUSE)
+            .args(["launch", "--quiet", "--config"])
+            .arg(&net)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(a_foxglove_session(&ws_url));
+    launch.interrupt(Duration::from_secs(10));
+    let status = view
+        .interrupt(Duration::from_secs(5))
+        .expect("view did not stop on SIGINT");
+    assert!(status.success(), "{status:?}");
+    labelfuse_daemon::transport::remove_domain_leftovers(&domain);
+}
+
+/// The client's side of the Foxglove test: a refused handshake, then one
+/// that asks for the subprotocol, the server's two messages, a
+/// subscription, and scenes until one draws a track.
+async fn a_foxglove_session(ws_url: &str) {
+    use futures_util::SinkExt;
+    use tokio_tungstenite::tungstenite::Message;
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    assert!(
+        tokio_tungstenite::connect_async(ws_url).await.is_err(),
+        "no subprotocol: refused"
+    );
+    let mut request = ws_url.into_client_request().unwrap();
+    request
+        .headers_mut()
+        .insert("sec-websocket-protocol", "foxglove.websocket.v1".parse().unwrap());
+    let (mut ws, response) = tokio_tungstenite::connect_async(request).await.unwrap();
+    assert_eq!(response.headers()["sec-websocket-protocol"], "foxglove.websocket.v1");
+    let info: Value = serde_json::from_str(next_message(&mut ws).await.to_text().unwrap()).unwrap();
+    assert_eq!(info["op"], "serverInfo");
+    let adv: Value = serde_json::from_str(next_message(&mut ws).await.to_text().unwrap()).unwrap();
+    assert_eq!(adv["op"], "advertise");
+    let channel = &adv["channels"][0];
+    assert_eq!(channel["schemaName"], "foxglove.SceneUpdate");
+    assert!(
+        channel["topic"]
+            .as_str()
+            .unwrap()
+            .ends_with("/fusion/center/consensus/scene")
+    );
+    let subscribe = json!({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]});
+    ws.send(Message::text(subscribe.to_string())).await.unwrap();
+    // Scenes until one draws a track (scenario 2's first target comes
+    // within a few scans).
+    loop {
+        let m = next_message(&mut ws).await;
+        let bytes = m.into_data();
+        assert_eq!(bytes[0], 1, "a message-data frame");
+        assert_eq!(u32::from_le_bytes(bytes[1..5].try_into().unwrap()), 7);
+        let scene: Value = serde_json::from_slice(&bytes[13..]).unwrap();
+        let ids: Vec<&str> = scene["entities"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["id"].as_str().unwrap())
+            .collect();
+        assert!(ids.contains(&"sensors"), "{ids:?}");
+        if ids.iter().any(|id| id.starts_with("track/")) {
+            break;
+        }
     }
 }

@@ -22,6 +22,7 @@ use labelfuse_daemon::NodeError;
 use labelfuse_daemon::network::Network;
 use labelfuse_daemon::status::Watcher;
 use labelfuse_daemon::transport::{self as ipc, Inlet, Waiter};
+use labelfuse_record::scene::{Geometry, scene_update};
 
 use crate::scene::{DrawnTrack, Frame, NodeHealth, Scene};
 
@@ -51,6 +52,53 @@ impl Event {
     }
 }
 
+/// Scenes a Foxglove client may fall behind by before it skips some.
+const SCENE_BACKLOG: usize = 256;
+
+/// One Foxglove scene to pass on (`view --foxglove`): its channel, when
+/// the view read it, the JSON.
+#[derive(Debug)]
+pub struct SceneMessage {
+    pub channel: u32,
+    pub log_ns: u64,
+    pub json: Vec<u8>,
+}
+
+/// The latest scene of every channel, and the channel to every client.
+pub struct SceneHub {
+    latest: Mutex<BTreeMap<u32, Arc<SceneMessage>>>,
+    tx: broadcast::Sender<Arc<SceneMessage>>,
+}
+
+impl Default for SceneHub {
+    fn default() -> Self {
+        Self {
+            latest: Mutex::default(),
+            tx: broadcast::channel(SCENE_BACKLOG).0,
+        }
+    }
+}
+
+impl SceneHub {
+    /// A receiver of every later scene.
+    pub fn receiver(&self) -> broadcast::Receiver<Arc<SceneMessage>> {
+        self.tx.subscribe()
+    }
+
+    pub fn send(&self, m: SceneMessage) {
+        let m = Arc::new(m);
+        let mut latest = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+        latest.insert(m.channel, Arc::clone(&m));
+        let _ = self.tx.send(m);
+    }
+
+    /// The latest scene of `channel`, for a client that subscribes late.
+    pub fn latest(&self, channel: u32) -> Option<Arc<SceneMessage>> {
+        let latest = self.latest.lock().unwrap_or_else(|e| e.into_inner());
+        latest.get(&channel).cloned()
+    }
+}
+
 #[derive(Default)]
 struct Latest {
     frames: BTreeMap<String, Arc<Event>>,
@@ -62,6 +110,8 @@ struct Latest {
 pub struct Hub {
     latest: Mutex<Latest>,
     tx: broadcast::Sender<Arc<Event>>,
+    /// With `--foxglove`: where each consensus's Foxglove scene goes.
+    scenes: Option<Arc<SceneHub>>,
 }
 
 impl Default for Hub {
@@ -69,11 +119,20 @@ impl Default for Hub {
         Self {
             latest: Mutex::default(),
             tx: broadcast::channel(PAGE_BACKLOG).0,
+            scenes: None,
         }
     }
 }
 
 impl Hub {
+    /// A hub that also passes each consensus on as a Foxglove scene.
+    pub fn with_scenes(scenes: Arc<SceneHub>) -> Self {
+        Self {
+            scenes: Some(scenes),
+            ..Self::default()
+        }
+    }
+
     /// Passes a frame on (its non-finite tracks dropped, and counted in the
     /// return value).
     pub fn frame(&self, frame: Frame) -> usize {
@@ -213,6 +272,12 @@ pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeEr
         ));
     }
     let mut seen = (!net.scenario.synchronous()).then(InputTimes::default);
+    let scenes = hub.scenes.as_ref().map(|h| (h, Geometry::of_scenario(&net.scenario)));
+    let channel_of = |source: &str| {
+        cfg.fusion
+            .iter()
+            .position(|f| source.strip_prefix("fusion/") == Some(f.id.as_str()))
+    };
     let waiter = Waiter::new()?;
     let _guards = waiter.attach(&inlets.iter().map(|(_, i)| i).collect::<Vec<_>>())?;
     let mut watcher = Watcher::open(net, host)?;
@@ -229,6 +294,13 @@ pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeEr
                 net.auth_key.as_ref(),
                 |header, checked| match checked {
                     Ok(p) => {
+                        if let (Some((hub, geometry)), Some(i)) = (&scenes, channel_of(source)) {
+                            hub.send(SceneMessage {
+                                channel: i as u32 + 1,
+                                log_ns: ipc::unix_ns(),
+                                json: scene_update(geometry, header.sent_ns, &p.to_payload().tracks),
+                            });
+                        }
                         let estimates = extract_estimates(&p.to_tracks(), threshold);
                         let contributors = p.contributor_names();
                         let ages = seen.as_mut().map_or_else(Vec::new, |s| {

@@ -38,16 +38,64 @@ pub struct Args {
     /// health from the statistics their bridges carry.
     #[arg(long)]
     host: Option<String>,
+    /// Also serve each fusion node's consensus to Foxglove as it runs (in
+    /// Foxglove: Open connection, Foxglove WebSocket, ws://127.0.0.1:8765),
+    /// drawn as a recording's scene draws it. Live only.
+    #[arg(long, conflicts_with = "replay")]
+    foxglove: bool,
+    /// Where --foxglove serves; loopback unless --allow-remote.
+    #[arg(long, default_value = labelfuse_view::foxglove::DEFAULT_ADDR, requires = "foxglove")]
+    foxglove_listen: std::net::SocketAddr,
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let foxglove = args.foxglove.then_some(args.foxglove_listen);
+    if let Some(addr) = foxglove
+        && !addr.ip().is_loopback()
+        && !args.allow_remote
+    {
+        return Err(labelfuse_view::server::ServeError::NotLoopback(addr).into());
+    }
     view(
         args.config.as_deref(),
         args.replay.as_deref(),
         args.listen,
         args.allow_remote,
         args.host.as_deref(),
+        foxglove,
     )
+}
+
+/// `--foxglove`'s server on its own thread, stopped with the view; its
+/// end (a port taken, say) stops the view too, so that its error is seen.
+fn start_foxglove(
+    net: &Network,
+    addr: std::net::SocketAddr,
+    allow_remote: bool,
+    scenes: Arc<labelfuse_view::live::SceneHub>,
+    ended: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<Result<(), labelfuse_view::server::ServeError>> {
+    use labelfuse_view::foxglove;
+    let hello = (
+        foxglove::server_info(&net.config.name),
+        foxglove::advertise(&foxglove::channels(net)),
+    );
+    std::thread::spawn(move || {
+        let flag = transport::termination_flag();
+        let r = foxglove::serve(
+            addr,
+            allow_remote,
+            scenes,
+            hello,
+            |bound| {
+                println!("view: Foxglove WebSocket on ws://{bound}");
+                let _ = std::io::stdout().flush();
+            },
+            move || flag.load(std::sync::atomic::Ordering::SeqCst),
+        );
+        ended.store(true, std::sync::atomic::Ordering::SeqCst);
+        r
+    })
 }
 
 fn view(
@@ -56,6 +104,7 @@ fn view(
     addr: std::net::SocketAddr,
     allow_remote: bool,
     host: Option<&str>,
+    foxglove: Option<std::net::SocketAddr>,
 ) -> Result<()> {
     use labelfuse_view::{live, replay::Run, server};
     let flag = transport::termination_flag();
@@ -93,9 +142,17 @@ fn view(
     net.check_host(host)?;
     let cfg = &net.config;
     let scene = live::scene(&net);
-    let hub = Arc::new(live::Hub::default());
     // The server stops with the follower too, so that its error is seen.
     let follower_ended = Arc::new(AtomicBool::new(false));
+    let (hub, fox) = match foxglove {
+        Some(fox_addr) => {
+            let scenes = Arc::new(live::SceneHub::default());
+            let ended = Arc::clone(&follower_ended);
+            let fox = start_foxglove(&net, fox_addr, allow_remote, Arc::clone(&scenes), ended);
+            (Arc::new(live::Hub::with_scenes(scenes)), Some(fox))
+        }
+        None => (Arc::new(live::Hub::default()), None),
+    };
     let follower = {
         let (net, hub, ended) = (net.clone(), Arc::clone(&hub), Arc::clone(&follower_ended));
         let host = host.map(str::to_owned);
@@ -119,6 +176,10 @@ fn view(
     let followed = follower
         .join()
         .map_err(|_| anyhow::anyhow!("the network follower panicked"))?;
+    if let Some(fox) = fox {
+        fox.join()
+            .map_err(|_| anyhow::anyhow!("the Foxglove server panicked"))??;
+    }
     served?;
     followed?;
     Ok(())

@@ -30,6 +30,27 @@ def run(*args: str, **kwargs) -> subprocess.CompletedProcess:
     return p
 
 
+def network_file(path: pathlib.Path, name: str, *, deadline_ms: int, sensors: str = "", head: str = "") -> pathlib.Path:
+    """A network file of scenario 2 at `path`: three sensors (each with the
+    lines `sensors`), one fusion node `center`, as fast as it goes, no
+    restarts, in a domain of its own; `head` lines go at the top."""
+    entries = "".join(f"[[sensors]]\nid = {i}\n{sensors}" for i in (1, 2, 3))
+    path.write_text(f"""name = "{name}"
+scenario = "{SCENARIO2}"
+scan_period_ms = 0
+deadline_ms = {deadline_ms}
+domain = "lf{name}{os.getpid()}"
+restart = "never"
+{head}
+
+{entries}
+[[fusion]]
+id = "center"
+sensors = [1, 2, 3]
+""")
+    return path
+
+
 def estimate_lines(path: pathlib.Path):
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 

@@ -10,33 +10,11 @@ import numpy as np
 import pytest
 
 import labelfuse as lf
-from conftest import SCENARIO2, binary, scans_of
+from conftest import binary, network_file, scans_of
 
 
 def network(tmp_path, name):
-    path = tmp_path / f"{name}.toml"
-    path.write_text(f"""name = "py{name}"
-scenario = "{SCENARIO2}"
-scan_period_ms = 0
-deadline_ms = 2000
-domain = "lfpy{os.getpid()}{name}"
-restart = "never"
-
-[[sensors]]
-id = 1
-source = "service"
-[[sensors]]
-id = 2
-source = "service"
-[[sensors]]
-id = 3
-source = "service"
-
-[[fusion]]
-id = "center"
-sensors = [1, 2, 3]
-""")
-    return path
+    return network_file(tmp_path / f"{name}.toml", f"py{name}", deadline_ms=2000, sensors='source = "service"\n')
 
 
 def launch(net, out):

@@ -12,7 +12,7 @@ import zlib
 
 import pytest
 
-from conftest import SCENARIO2, binary
+from conftest import binary, network_file
 
 mcap_reader = pytest.importorskip("mcap.reader")
 
@@ -21,27 +21,7 @@ HEADER = 152
 
 
 def network(tmp_path):
-    path = tmp_path / "net.toml"
-    path.write_text(f"""name = "pyrec"
-scenario = "{SCENARIO2}"
-scan_period_ms = 0
-deadline_ms = 5000
-domain = "lfpyrec{os.getpid()}"
-restart = "never"
-scans = {SCANS}
-
-[[sensors]]
-id = 1
-[[sensors]]
-id = 2
-[[sensors]]
-id = 3
-
-[[fusion]]
-id = "center"
-sensors = [1, 2, 3]
-""")
-    return path
+    return network_file(tmp_path / "net.toml", "pyrec", deadline_ms=5000, head=f"scans = {SCANS}")
 
 
 @pytest.fixture(scope="module")

@@ -229,19 +229,9 @@ pub fn serve(
     bound: impl FnOnce(SocketAddr),
     stop: impl Fn() -> bool,
 ) -> Result<(), ServeError> {
-    if !addr.ip().is_loopback() && !allow_remote {
-        return Err(ServeError::NotLoopback(addr));
-    }
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_io()
-        .enable_time()
-        .build()
-        .map_err(ServeError::Server)?;
+    let (runtime, listener) = crate::server::bind(addr, allow_remote)?;
     let hello = Arc::new(hello);
     runtime.block_on(async move {
-        let listener = tokio::net::TcpListener::bind(addr)
-            .await
-            .map_err(|cause| ServeError::Bind { addr, cause })?;
         bound(listener.local_addr().map_err(ServeError::Server)?);
         let clients = Arc::new(tokio::sync::Semaphore::new(CLIENTS));
         let accepting = async {

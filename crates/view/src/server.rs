@@ -292,6 +292,27 @@ async fn connection(
     }
 }
 
+/// A single-threaded runtime (a page, a few event streams or Foxglove
+/// clients need no more) and a listener on `addr` in it, which must be a
+/// loopback address unless `allow_remote`.
+pub(crate) fn bind(
+    addr: SocketAddr,
+    allow_remote: bool,
+) -> Result<(tokio::runtime::Runtime, tokio::net::TcpListener), ServeError> {
+    if !addr.ip().is_loopback() && !allow_remote {
+        return Err(ServeError::NotLoopback(addr));
+    }
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_io()
+        .enable_time()
+        .build()
+        .map_err(ServeError::Server)?;
+    let listener = runtime
+        .block_on(tokio::net::TcpListener::bind(addr))
+        .map_err(|cause| ServeError::Bind { addr, cause })?;
+    Ok((runtime, listener))
+}
+
 /// Binds `addr` (a loopback address unless `allow_remote`), calls
 /// `bound(address)` with the address bound (port 0 picks one), and serves
 /// within `limits` until `stop()` returns true (it is asked every 100 ms).
@@ -303,18 +324,8 @@ pub fn serve(
     bound: impl FnOnce(SocketAddr),
     stop: impl Fn() -> bool + Send + 'static,
 ) -> Result<(), ServeError> {
-    if !addr.ip().is_loopback() && !allow_remote {
-        return Err(ServeError::NotLoopback(addr));
-    }
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_io()
-        .enable_time()
-        .build()
-        .map_err(ServeError::Server)?;
+    let (runtime, listener) = bind(addr, allow_remote)?;
     runtime.block_on(async move {
-        let listener = tokio::net::TcpListener::bind(addr)
-            .await
-            .map_err(|cause| ServeError::Bind { addr, cause })?;
         bound(listener.local_addr().map_err(ServeError::Server)?);
         let router = router(content, limits.streams);
         let gate = Arc::new(Gate::default());

@@ -2244,10 +2244,11 @@ fn readers_stopped_by_ctrl_c_leave_nothing_in_dev_shm() {
 
 /// Found by trying: with 16 sensors following their fusion node's progress,
 /// a recorder started first took the consensus service's 16th subscriber
-/// slot and a sensor failed to start. The recorder now leaves a service
-/// whose slots the network needs, and says so; the run completes.
+/// slot and a sensor failed to start; `view` did the same. Both now leave
+/// a service whose slots the network needs (the recorder says so in its
+/// summary); the run completes.
 #[test]
-fn a_recorder_never_takes_a_subscriber_slot_the_network_needs() {
+fn readers_never_take_a_subscriber_slot_the_network_needs() {
     let dir = tempfile::tempdir().unwrap();
     let (scenario, network) = (dir.path().join("s16.toml"), dir.path().join("n16.toml"));
     let domain = format!("lft{}_slots", std::process::id());
@@ -2275,12 +2276,23 @@ fn a_recorder_never_takes_a_subscriber_slot_the_network_needs() {
         .unwrap();
     assert!(o.status.success(), "{}", labelfuse_testkit::output_text(&o));
     let mcap = dir.path().join("s16.mcap");
+    let mut view = Command::new(LABELFUSE)
+        .args(["view", "--config", network.to_str().unwrap(), "--listen", "127.0.0.1:0"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(view.stdout.take().unwrap()), &mut line).unwrap();
+    assert!(line.contains("http://"), "{line}");
     let o = Command::new(LABELFUSE)
         .args(["launch", "--config", network.to_str().unwrap(), "--quiet"])
         .args(["--record", mcap.to_str().unwrap()])
         .env("RUST_LOG", "warn")
         .output()
         .unwrap();
+    signal(&view, libc::SIGINT);
+    assert!(view.wait().unwrap().success());
     labelfuse_daemon::transport::remove_domain_leftovers(&domain);
     let text = labelfuse_testkit::output_text(&o);
     assert!(o.status.success(), "{text}");

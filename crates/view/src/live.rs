@@ -251,26 +251,51 @@ impl InputTimes {
     }
 }
 
+/// An inlet on every sensor's posterior and every fusion node's consensus,
+/// sensors first (a fusion instant's inputs are read before it); a service
+/// the view cannot or must not subscribe to is left out, with a warning.
+fn subscribe_all(net: &Network, node: &ipc::IpcNode) -> Vec<(String, Inlet)> {
+    let cfg = &net.config;
+    let wanted = cfg
+        .sensors
+        .iter()
+        .map(|s| {
+            (
+                format!("sensor/{}", s.id),
+                ipc::sensor_service(&cfg.name, s.id),
+                net.listeners_of_sensor(s.id),
+            )
+        })
+        .chain(cfg.fusion.iter().map(|f| {
+            (
+                format!("fusion/{}", f.id),
+                ipc::fusion_service(&cfg.name, &f.id),
+                net.listeners_of_fusion(&f.id),
+            )
+        }));
+    let mut inlets = Vec::new();
+    for (source, service, members) in wanted {
+        // Never a slot the network's own nodes need (an unpaced network's
+        // 16 sensors following their fusion node need all of its 16).
+        if members >= ipc::MAX_SUBSCRIBERS {
+            warn!(%source, members, "not shown: the network's own readers need every subscriber slot");
+            continue;
+        }
+        match Inlet::new(node, &service) {
+            Ok(inlet) => inlets.push((source, inlet)),
+            Err(e) => warn!(%source, error = %e, "not shown: cannot subscribe"),
+        }
+    }
+    inlets
+}
+
 /// Follows `net` until a termination request, passing everything to `hub`;
 /// on a split network, from `host` (what reaches it, and the other hosts'
 /// health from the statistics their bridges carry).
 pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeError> {
     let cfg = &net.config;
     let node = ipc::create_node(&cfg.domain, &format!("view-{}", std::process::id()))?;
-    // Sensors first: a fusion instant's inputs are read before it.
-    let mut inlets = Vec::new();
-    for s in &cfg.sensors {
-        inlets.push((
-            format!("sensor/{}", s.id),
-            Inlet::new(&node, &ipc::sensor_service(&cfg.name, s.id))?,
-        ));
-    }
-    for f in &cfg.fusion {
-        inlets.push((
-            format!("fusion/{}", f.id),
-            Inlet::new(&node, &ipc::fusion_service(&cfg.name, &f.id))?,
-        ));
-    }
+    let inlets = subscribe_all(net, &node);
     let mut seen = (!net.scenario.synchronous()).then(InputTimes::default);
     let scenes = hub.scenes.as_ref().map(|h| (h, Geometry::of_scenario(&net.scenario)));
     let channel_of = |source: &str| {

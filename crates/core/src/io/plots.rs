@@ -5,11 +5,15 @@
 //! OSPA axis is logarithmic (methods a few metres apart stay apart next to
 //! the 100 m cut-off) with the 10–90 % band over the runs, counts have
 //! integer ticks, the truth is drawn dashed on top, and tracks are coloured
-//! by label, the same label in the same colour in every panel.
+//! by label, the same label in the same colour in every panel. A method has
+//! one colour in every figure whatever the method list, and a marker of its
+//! own, placed apart from the others', so that curves that coincide both
+//! show, and the legend says which lies on which.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use plotters::coord::CoordTranslate;
 use plotters::prelude::*;
 
 use crate::eval::Evaluation;
@@ -22,18 +26,101 @@ pub type PlotError = Box<dyn std::error::Error + Send + Sync>;
 const FONT: &str = "sans-serif";
 const LEGEND_WIDTH: u32 = 180;
 
-fn series_color(i: usize) -> RGBColor {
-    const COLORS: [RGBColor; 8] = [
+/// A method's colour, from its name alone (a lagged method, `name@lagL`,
+/// its method's): the same in every figure whatever the method list.
+/// The paper's methods have their own; another name (`local:3`) one of
+/// the rest, picked by its bytes.
+fn method_color(name: &str) -> RGBColor {
+    // In the order of METHOD_ORDER.
+    const OWN: [RGBColor; 6] = [
         RGBColor(31, 119, 180),
         RGBColor(214, 39, 40),
         RGBColor(44, 160, 44),
         RGBColor(255, 127, 14),
         RGBColor(148, 103, 189),
         RGBColor(140, 86, 75),
-        RGBColor(227, 119, 194),
-        RGBColor(23, 190, 207),
     ];
-    COLORS[i % COLORS.len()]
+    const OTHERS: [RGBColor; 3] = [RGBColor(227, 119, 194), RGBColor(23, 190, 207), RGBColor(188, 189, 34)];
+    let base = name.split('@').next().unwrap_or(name);
+    METHOD_ORDER.iter().position(|n| *n == base).map_or_else(
+        || OTHERS[base.bytes().map(usize::from).sum::<usize>() % OTHERS.len()],
+        |i| OWN[i],
+    )
+}
+
+/// The methods with a colour and marker of their own, in that order.
+const METHOD_ORDER: [&str; 6] = ["gci-lsm", "gci-lmb", "gci-gmb", "gci-phd", "local", "local-phd"];
+
+/// A method's marker: with its colour, how a curve is told from one it
+/// lies on (their markers also sit at different scans).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Marker {
+    Dot,
+    Ring,
+    Triangle,
+    Cross,
+    Square,
+}
+
+impl Marker {
+    /// A method's marker, from its name as its colour is.
+    fn of(name: &str) -> Self {
+        let base = name.split('@').next().unwrap_or(name);
+        let i = METHOD_ORDER
+            .iter()
+            .position(|n| *n == base)
+            .unwrap_or_else(|| base.bytes().map(usize::from).sum());
+        // In METHOD_ORDER: no two of the paper's five share a shape.
+        [
+            Marker::Ring,
+            Marker::Cross,
+            Marker::Triangle,
+            Marker::Dot,
+            Marker::Square,
+        ][i % 5]
+    }
+}
+
+/// Draws `marker` at every point of `points` on a chart.
+fn draw_markers<CT>(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, CT>,
+    points: &[(f64, f64)],
+    marker: Marker,
+    color: RGBColor,
+) -> Result<(), PlotError>
+where
+    CT: CoordTranslate<From = (f64, f64)>,
+{
+    let at = points.iter().copied();
+    match marker {
+        Marker::Dot => chart.draw_series(at.map(|p| Circle::new(p, 4, color.filled())))?,
+        Marker::Ring => chart.draw_series(at.map(|p| Circle::new(p, 4, color.stroke_width(2))))?,
+        Marker::Triangle => chart.draw_series(at.map(|p| TriangleMarker::new(p, 5, color.filled())))?,
+        Marker::Cross => chart.draw_series(at.map(|p| Cross::new(p, 4, color.stroke_width(2))))?,
+        Marker::Square => {
+            chart.draw_series(at.map(|p| EmptyElement::at(p) + Rectangle::new([(-4, -4), (4, 4)], color.filled())))?
+        }
+    };
+    Ok(())
+}
+
+/// Where method `i` of `n` puts its markers on a curve of `len` points:
+/// about ten, each method's shifted along, so that curves that coincide
+/// show every marker.
+fn marker_points(len: usize, i: usize, n: usize) -> impl Iterator<Item = usize> {
+    let step = (len / 10).max(1);
+    (i * step / n.max(1)..len).step_by(step)
+}
+
+/// For each curve, the first earlier one it lies on everywhere (equal to
+/// 1e-9), if any: the legend says so, since only one of them is seen.
+fn coinciding(columns: &[&[f64]]) -> Vec<Option<usize>> {
+    let same = |a: &[f64], b: &[f64]| {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-9 * x.abs().max(1.0))
+    };
+    (0..columns.len())
+        .map(|j| (0..j).find(|&i| same(columns[i], columns[j])))
+        .collect()
 }
 
 /// Every label's colour ([`super::colour::label_rgb`]: from the label
@@ -61,11 +148,12 @@ fn integer_ticks(max: f64) -> Vec<f64> {
     (0..=(top / step) as usize).map(|i| i as f64 * step).collect()
 }
 
-/// One legend entry: a line or a dashed line, and its name.
-struct Entry<'n> {
-    name: &'n str,
+/// One legend entry: a line or a dashed line, its marker, and its name.
+struct Entry {
+    name: String,
     color: RGBColor,
     dashed: bool,
+    marker: Option<Marker>,
 }
 
 /// The frame of a per-scan figure: its title and axis areas.
@@ -82,17 +170,39 @@ fn per_scan_chart<'a, 'b>(
     builder
 }
 
-/// One legend entry per method, in the curves' colours.
-fn method_entries<'n>(names: &[&'n str]) -> Vec<Entry<'n>> {
+/// One legend entry per method, in the curves' colours and markers; a
+/// curve hidden under an earlier one says which.
+fn method_entries(names: &[&str], columns: &[&[f64]]) -> Vec<Entry> {
+    let on = coinciding(columns);
     names
         .iter()
         .enumerate()
         .map(|(i, name)| Entry {
-            name,
-            color: series_color(i),
+            name: match on.get(i).copied().flatten() {
+                Some(j) => format!("{name} (= {})", names[j]),
+                None => (*name).to_string(),
+            },
+            color: method_color(name),
             dashed: false,
+            marker: Some(Marker::of(name)),
         })
         .collect()
+}
+
+/// A method's curve: the line, then its markers.
+fn draw_curve<CT>(
+    chart: &mut ChartContext<'_, SVGBackend<'_>, CT>,
+    points: &[(f64, f64)],
+    (i, n): (usize, usize),
+    name: &str,
+) -> Result<(), PlotError>
+where
+    CT: CoordTranslate<From = (f64, f64)>,
+{
+    let color = method_color(name);
+    chart.draw_series(LineSeries::new(points.iter().copied(), color.stroke_width(2)))?;
+    let marks: Vec<(f64, f64)> = marker_points(points.len(), i, n).map(|k| points[k]).collect();
+    draw_markers(chart, &marks, Marker::of(name), color)
 }
 
 /// Draws the legend in its own area, right of the plot.
@@ -106,7 +216,16 @@ fn draw_legend(area: &DrawingArea<SVGBackend, plotters::coord::Shift>, entries: 
         } else {
             area.draw(&PathElement::new(vec![(4, y), (28, y)], e.color.stroke_width(2)))?;
         }
-        area.draw(&Text::new(e.name.to_string(), (34, y - 7), (FONT, 14)))?;
+        let at = (16, y);
+        match e.marker {
+            Some(Marker::Dot) => area.draw(&Circle::new(at, 4, e.color.filled()))?,
+            Some(Marker::Ring) => area.draw(&Circle::new(at, 4, e.color.stroke_width(2)))?,
+            Some(Marker::Triangle) => area.draw(&TriangleMarker::new(at, 5, e.color.filled()))?,
+            Some(Marker::Cross) => area.draw(&Cross::new(at, 4, e.color.stroke_width(2)))?,
+            Some(Marker::Square) => area.draw(&Rectangle::new([(12, y - 4), (20, y + 4)], e.color.filled()))?,
+            None => {}
+        }
+        area.draw(&Text::new(e.name.clone(), (34, y - 7), (FONT, 14)))?;
     }
     Ok(())
 }
@@ -201,23 +320,32 @@ pub fn ospa_plot(
                     .map(|(k, &v)| (Times::x(times, i, k), clamp(v))),
             )
             .collect();
+        // Outlined as well as filled: two methods' bands mixed into one
+        // colour where they overlap, and the outlines keep them apart.
         chart.draw_series(std::iter::once(Polygon::new(
+            points.clone(),
+            method_color(names[i]).mix(0.12).filled(),
+        )))?;
+        chart.draw_series(std::iter::once(PathElement::new(
             points,
-            series_color(i).mix(0.15).filled(),
+            method_color(names[i]).mix(0.5).stroke_width(1),
         )))?;
     }
     for (i, col) in mean.iter().enumerate() {
-        chart.draw_series(LineSeries::new(
-            col.iter().enumerate().map(|(k, &v)| (Times::x(times, i, k), clamp(v))),
-            series_color(i).stroke_width(2),
-        ))?;
+        let points: Vec<(f64, f64)> = col
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| (Times::x(times, i, k), clamp(v)))
+            .collect();
+        draw_curve(&mut chart, &points, (i, mean.len()), names[i])?;
     }
-    let mut entries = method_entries(names);
+    let mut entries = method_entries(names, mean);
     if band.iter().any(|b| !b.0.is_empty()) {
         entries.push(Entry {
-            name: "band: 10-90 % runs",
+            name: "band: 10-90 % of runs".into(),
             color: RGBColor(200, 200, 200),
             dashed: false,
+            marker: None,
         });
     }
     draw_legend(&legend, &entries)?;
@@ -273,12 +401,14 @@ pub fn cardinality_plot(
         .y_label_formatter(&integer_label)
         .draw()?;
     for (i, col) in columns.iter().enumerate() {
-        chart.draw_series(LineSeries::new(
-            col.iter().enumerate().map(|(k, &v)| (Times::x(times, i, k), v)),
-            series_color(i).stroke_width(2),
-        ))?;
+        let points: Vec<(f64, f64)> = col
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| (Times::x(times, i, k), v))
+            .collect();
+        draw_curve(&mut chart, &points, (i, columns.len()), names[i])?;
     }
-    let mut entries = method_entries(names);
+    let mut entries = method_entries(names, columns);
     if let Some(t) = truth {
         chart.draw_series(DashedLineSeries::new(
             t.iter().enumerate().map(|(k, &v)| (Times::truth_x(times, k), v)),
@@ -287,9 +417,10 @@ pub fn cardinality_plot(
             BLACK.stroke_width(2),
         ))?;
         entries.push(Entry {
-            name: "truth",
+            name: "truth".into(),
             color: BLACK,
             dashed: true,
+            marker: None,
         });
     }
     draw_legend(&legend, &entries)?;
@@ -311,12 +442,16 @@ pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[SensorMark]) -> Res
         .sensors
         .iter()
         .map(|(id, est)| (format!("sensor {id} (local LMB)"), est.as_slice()))
-        .chain(
-            eval.first_output
-                .methods
-                .iter()
-                .map(|(m, est)| (m.name().to_string(), est.as_slice())),
-        )
+        .chain(eval.first_output.methods.iter().map(|(m, est)| {
+            // Found from outside: the `local` panel was an exact copy of
+            // sensor 1's, unnamed as such.
+            let copies = eval.first_output.sensors.iter().find(|(_, s)| *s == est);
+            let name = match copies {
+                Some((id, _)) => format!("{} (the same as sensor {id})", m.name()),
+                None => m.name().to_string(),
+            };
+            (name, est.as_slice())
+        }))
         .collect();
     let (x0, x1, y0, y1) = frame(data, &layers, sensors);
     let mut truth_lines: BTreeMap<u32, Vec<(f64, f64)>> = BTreeMap::new();

@@ -270,6 +270,8 @@ fn outputs_of_a_truthless_run_say_so_and_the_report_stands_alone() {
     assert!(!dir.path().join("ospa.svg").exists(), "an OSPA figure without truth");
     let tracks = read("tracks.svg");
     assert!(tracks.contains("no truth in the data") && !tracks.contains("over the truth"));
+    // The `local` panel says whose tracks it repeats.
+    assert!(svg_texts(&tracks).iter().any(|t| t == "local (the same as sensor 1)"));
     assert!(tracks.contains("no estimates"), "the empty gci-lmb panel has no note");
     // Sensors with positions are drawn and named.
     let texts = svg_texts(&tracks);
@@ -308,6 +310,44 @@ fn the_ospa_figure_has_a_band_over_runs_and_a_log_axis() {
     assert!(svg_texts(&cardinality).iter().any(|t| t == "truth"));
     let page = std::fs::read_to_string(dir.path().join("report.html")).unwrap();
     assert_eq!(page.matches("<svg").count(), 3);
+}
+
+/// Found from outside: a method's colour depended on the method list
+/// (gci-gmb orange in one run, green in another), and a curve under
+/// another was invisible while the legend named it. Now gci-gmb has its
+/// colour in any list, each curve has markers of its own, and a curve equal
+/// to an earlier one is named as lying on it.
+#[cfg(feature = "plots")]
+#[test]
+fn a_methods_colour_is_its_own_and_a_hidden_curve_is_named() {
+    use labelfuse::io::plots::cardinality_plot;
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = ([1.0, 2.0, 2.0, 3.0], [0.0, 0.0, 1.0, 1.0]);
+    let three = dir.path().join("three.svg");
+    let one = dir.path().join("one.svg");
+    cardinality_plot(
+        &three,
+        "t",
+        &["gci-lsm", "gci-gmb", "gci-lmb"],
+        &[&a, &a, &b],
+        None,
+        None,
+    )
+    .unwrap();
+    cardinality_plot(&one, "t", &["gci-gmb"], &[&a], None, None).unwrap();
+    let (three, one) = (
+        std::fs::read_to_string(three).unwrap().to_lowercase(),
+        std::fs::read_to_string(one).unwrap().to_lowercase(),
+    );
+    // The colours of gci-gmb and gci-lsm (plots::method_color).
+    let (gmb, lsm) = ("#2ca02c", "#1f77b4");
+    assert!(one.contains(gmb) && three.contains(gmb));
+    assert!(!one.contains(lsm) && three.contains(lsm));
+    let texts = svg_texts(&three);
+    assert!(texts.iter().any(|t| t == "gci-gmb (= gci-lsm)"), "{texts:?}");
+    assert!(texts.iter().any(|t| t == "gci-lmb"), "{texts:?}");
+    // Markers: rings for gci-lsm (plots::Marker::of).
+    assert!(three.contains("<circle"), "no markers");
 }
 
 #[test]

@@ -2121,6 +2121,22 @@ fn assert_recorded_as_written(net: &TestNet, first: &Path, jsonl: &Path) {
             .collect();
         assert_eq!(labels, written, "scan {scan}");
     }
+    // `view --replay run.mcap` draws what the consensus file holds.
+    let run = labelfuse_view::replay::Run::read_recording(first, threshold).unwrap();
+    assert_eq!(run.sensors, vec![1, 2, 3]);
+    assert_eq!(run.sources, vec!["fusion/center".to_string()]);
+    let center: Vec<_> = run.frames.iter().filter(|f| f.source == "fusion/center").collect();
+    assert_eq!(center.len(), lines.len());
+    for (frame, line) in center.iter().zip(&lines) {
+        let drawn: Vec<Option<String>> = frame.tracks.iter().map(|t| t.label.clone()).collect();
+        let written: Vec<Option<String>> = line["tracks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| Some(format!("{}:{}", t["label"][0], t["label"][1])))
+            .collect();
+        assert_eq!(drawn, written, "scan {}", frame.scan);
+    }
     let scenes = labelfuse_record::read(first)
         .unwrap()
         .messages

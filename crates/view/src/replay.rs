@@ -7,6 +7,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use labelfuse::eval::Scenario;
+use labelfuse::types::extract_estimates;
 
 use crate::scene::{DrawnTrack, Frame, Scene, SceneSensor};
 
@@ -72,6 +73,8 @@ pub enum ReplayError {
     },
     #[error("{file}: no estimates in the file")]
     Empty { file: String },
+    #[error("{file}: not a recording labelfuse can replay: {cause}")]
+    Recording { file: String, cause: String },
     #[error("sensor {sensor} of {file} is not in this scenario")]
     UnknownSensor { file: String, sensor: u32 },
 }
@@ -143,20 +146,103 @@ impl Run {
                 sent_ns: 0,
             });
         }
-        if run.frames.is_empty() {
+        run.finish()
+    }
+
+    fn finish(mut self) -> Result<Self, ParseError> {
+        if self.frames.is_empty() {
             return Err(ParseError::Empty);
         }
-        run.sensors.sort_unstable();
+        self.sensors.sort_unstable();
         // A file of sensor posteriors alone (`listen --sensor`): those are
         // the tracks to show.
-        if run.sources.is_empty() {
-            run.sources = run.sensors.iter().map(|id| format!("sensor/{id}")).collect();
+        if self.sources.is_empty() {
+            self.sources = self.sensors.iter().map(|id| format!("sensor/{id}")).collect();
         }
         // The paper's method is the one to see first.
-        if let Some(i) = run.sources.iter().position(|s| s == "gci-lsm") {
-            run.sources[..=i].rotate_right(1);
+        if let Some(i) = self.sources.iter().position(|s| s == "gci-lsm") {
+            self.sources[..=i].rotate_right(1);
         }
-        Ok(run)
+        Ok(self)
+    }
+
+    /// Reads a recording (`labelfuse record`, `launch --record`): every
+    /// sensor's posterior and every fusion node's consensus, each message
+    /// a frame of its tracks of existence at least `threshold` (the
+    /// scenario's `estimate_threshold`, as the consensus file reports
+    /// them), at the mean of the heaviest component.
+    pub fn read_recording(path: &Path, threshold: f64) -> Result<Self, ReplayError> {
+        let file = path.display().to_string();
+        let rec = labelfuse_record::read(path).map_err(|e| ReplayError::Recording {
+            file: file.clone(),
+            cause: e.to_string(),
+        })?;
+        Self::from_recording(&rec, threshold).map_err(|e| match e {
+            RecordingError::Message(index, cause) => ReplayError::Recording {
+                file,
+                cause: format!("message {index}: {cause}"),
+            },
+            RecordingError::Empty => ReplayError::Empty { file },
+        })
+    }
+
+    /// [`Run::read_recording`] of a recording read already.
+    pub fn from_recording(rec: &labelfuse_record::Recording, threshold: f64) -> Result<Self, RecordingError> {
+        use labelfuse_daemon::wire::{self, SenderKind};
+        let mut run = Run {
+            sources: Vec::new(),
+            sensors: Vec::new(),
+            scans: [u32::MAX, 0],
+            frames: Vec::new(),
+        };
+        for (index, m) in rec.messages.iter().enumerate() {
+            let shown =
+                m.schema == "labelfuse.Tracks" && (m.topic.ends_with("/posterior") || m.topic.ends_with("/consensus"));
+            if !shown {
+                continue;
+            }
+            let msg =
+                labelfuse_record::message::parse(&m.data).map_err(|e| RecordingError::Message(index, e.to_string()))?;
+            let header = msg.codec_header();
+            // A message refused on the network is recorded, but not drawn.
+            let Ok(payload) = wire::decode(&header, &msg.payload, u64::MAX) else {
+                continue;
+            };
+            let source = match header.kind {
+                Some(SenderKind::Sensor) => {
+                    let Ok(id) = header.sender.as_str().parse::<u32>() else {
+                        continue;
+                    };
+                    if !run.sensors.contains(&id) {
+                        run.sensors.push(id);
+                    }
+                    format!("sensor/{id}")
+                }
+                _ => {
+                    let source = format!("fusion/{}", header.sender);
+                    if !run.sources.contains(&source) {
+                        run.sources.push(source.clone());
+                    }
+                    source
+                }
+            };
+            run.scans = [run.scans[0].min(header.scan), run.scans[1].max(header.scan)];
+            let tracks: Vec<_> = payload.tracks.iter().map(|t| t.to_track()).collect();
+            run.frames.push(Frame {
+                source,
+                scan: header.scan,
+                time: header.scan_time,
+                tracks: extract_estimates(&tracks, threshold)
+                    .iter()
+                    .map(DrawnTrack::of_estimate)
+                    .collect(),
+                contributors: payload.contributors,
+                ages: Vec::new(),
+                gap: false,
+                sent_ns: 0,
+            });
+        }
+        run.finish().map_err(|_| RecordingError::Empty)
     }
 
     /// The run's scene from `scenario` over `scans` scans; every sensor of
@@ -218,5 +304,13 @@ impl Run {
 #[derive(Debug)]
 pub enum ParseError {
     Line(usize, serde_json::Error),
+    Empty,
+}
+
+/// Why a recording is not a run: a message (by its index) that is not a
+/// recorded one, or no sensor posterior and no consensus at all.
+#[derive(Debug)]
+pub enum RecordingError {
+    Message(usize, String),
     Empty,
 }

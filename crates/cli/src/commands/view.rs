@@ -22,7 +22,9 @@ pub struct Args {
     #[arg(long)]
     config: Option<PathBuf>,
     /// A finished run to show instead: estimates.jsonl (simulate,
-    /// track), a fusion node's consensus file, or a `listen --out` file.
+    /// track), a fusion node's consensus file, a `listen --out` file, or a
+    /// recording (`record`, `launch --record`: a `.mcap` file, every
+    /// sensor's posterior and every consensus).
     #[arg(long)]
     replay: Option<PathBuf>,
     /// Address and port to serve on (port 0: any free port).
@@ -106,7 +108,7 @@ fn view(
     host: Option<&str>,
     foxglove: Option<std::net::SocketAddr>,
 ) -> Result<()> {
-    use labelfuse_view::{live, replay::Run, server};
+    use labelfuse_view::{live, server};
     let flag = transport::termination_flag();
     let stopped = move || flag.load(std::sync::atomic::Ordering::SeqCst);
     let announce = |what: String| {
@@ -116,7 +118,7 @@ fn view(
         }
     };
     if let Some(file) = replay {
-        let run = Run::read(file)?;
+        let run = read_run(file, config)?;
         let name = file.display().to_string();
         let scene = match config {
             Some(c) => {
@@ -183,6 +185,20 @@ fn view(
     served?;
     followed?;
     Ok(())
+}
+
+/// A finished run's file, or a recording (`.mcap`), which holds every
+/// track: those drawn are the ones the scenario reports.
+fn read_run(file: &Path, config: Option<&Path>) -> Result<labelfuse_view::replay::Run> {
+    use labelfuse_view::replay::Run;
+    if file.extension().is_none_or(|e| e != "mcap") {
+        return Ok(Run::read(file)?);
+    }
+    let threshold = match config {
+        Some(c) => scene_source(c)?.0.filter.estimate_threshold,
+        None => labelfuse::filter::LmbParams::default().estimate_threshold,
+    };
+    Ok(Run::read_recording(file, threshold)?)
 }
 
 /// The scenario (and its scan count) of a scenario or network file.

@@ -49,6 +49,13 @@ pub fn topic_of(service: &str) -> String {
     format!("/{service}")
 }
 
+/// The topic of the Foxglove scene drawn from a fusion node's consensus
+/// service: its topic plus `/scene` (in a recording and over `view
+/// --foxglove` alike).
+pub fn scene_topic(consensus_service: &str) -> String {
+    format!("{}/scene", topic_of(consensus_service))
+}
+
 /// Every service of `net`, in a fixed order: sensors by id (posterior,
 /// measurements if fed, statistics), then fusion nodes in file order
 /// (consensus, lagged consensus if the scenario lags, statistics).
@@ -79,7 +86,7 @@ pub fn streams(net: &Network) -> Vec<Stream> {
         let service = ipc::fusion_service(name, &f.id);
         let members = net.listeners_of_fusion(&f.id);
         out.push(Stream {
-            scene_topic: Some(format!("{}/scene", topic_of(&service))),
+            scene_topic: Some(scene_topic(&service)),
             ..plain(service, Kind::Tracks, members)
         });
         if net.scenario.estimate.lag > 0 {

@@ -5,13 +5,14 @@
 //! fields of view) and the region. Every update first deletes all earlier
 //! entities, so a track that ends disappears. No I/O here.
 
+use std::collections::HashMap;
 use std::f64::consts::PI;
 
 use serde_json::{Value, json};
 
 use labelfuse::eval::Scenario;
 use labelfuse::io::colour::label_rgb;
-use labelfuse::types::{Ellipse, Source};
+use labelfuse::types::{Ellipse, Source, extract_estimates};
 use labelfuse_daemon::wire::WireTrack;
 
 /// The frame every entity is drawn in: the scenario's plane, z up.
@@ -142,21 +143,6 @@ const LINE_STRIP: u8 = 0;
 const LINE_LOOP: u8 = 1;
 const GREY: [u8; 3] = [120, 120, 120];
 
-/// Where a track is drawn, as every other output reports it: the mean of
-/// its heaviest component, with that component's position covariance
-/// `[[p, q], [q, s]]`.
-fn position(t: &WireTrack) -> Option<([f64; 2], [f64; 3])> {
-    let c = t
-        .components
-        .iter()
-        .filter(|c| c.weight.is_finite())
-        .max_by(|a, b| a.weight.total_cmp(&b.weight))?;
-    Some((
-        [c.mean[0], c.mean[1]],
-        [c.cov[0], 0.5 * (c.cov[1] + c.cov[4]), c.cov[5]],
-    ))
-}
-
 fn source_name(s: Source) -> String {
     match s {
         Source::Sensor(id) => format!("s{id}"),
@@ -183,33 +169,41 @@ pub fn scene_update(geometry: &Geometry, sent_ns: u64, tracks: &[WireTrack]) -> 
         }
     }
     entities.push(entity(sent_ns, "sensors".into(), vec![], vec![], lines, texts));
-    for t in tracks.iter().filter(|t| t.existence >= geometry.threshold) {
-        let Some(([mx, my], [p, q, s])) = position(t) else {
-            continue;
-        };
-        let rgb = label_rgb(t.label);
-        let label = format!("{}:{}", t.label[0], t.label[1]);
-        let sources: Vec<String> = t
-            .sources
+    // Drawn as every other output reports a track (`extract_estimates`:
+    // existence at least the threshold, at the mean of the heaviest
+    // component, with its covariance), with the wire's sources beside.
+    let owned: Vec<_> = tracks.iter().map(WireTrack::to_track).collect();
+    let sources_of: HashMap<[u32; 2], &[(Source, [u32; 2])]> =
+        tracks.iter().map(|t| (t.label, t.sources.as_slice())).collect();
+    for e in extract_estimates(&owned, geometry.threshold) {
+        let Some(l) = e.label else { continue };
+        let key = [l.birth_scan, l.index];
+        let (mx, my) = (e.state[0], e.state[1]);
+        let rgb = label_rgb(key);
+        let label = format!("{}:{}", key[0], key[1]);
+        let sources: Vec<String> = sources_of
+            .get(&key)
+            .copied()
+            .unwrap_or_default()
             .iter()
             .map(|&(s, l)| format!("{}/{}:{}", source_name(s), l[0], l[1]))
             .collect();
         let mut spheres = vec![json!({
             "pose": pose(mx, my, 0.0), "size": { "x": dot, "y": dot, "z": dot }, "color": rgba(rgb, 1.0),
         })];
-        if let Some(e) = Ellipse::two_sigma(p, q, s) {
+        if let Some(el) = Ellipse::of_state_cov(&e.covariance) {
             spheres.push(json!({
-                "pose": pose(mx, my, e.angle),
-                "size": { "x": 2.0 * e.a, "y": 2.0 * e.b, "z": 0.01 * e.b },
+                "pose": pose(mx, my, el.angle),
+                "size": { "x": 2.0 * el.a, "y": 2.0 * el.b, "z": 0.01 * el.b },
                 "color": rgba(rgb, 0.35),
             }));
         }
         let metadata = vec![
             json!({ "key": "label", "value": label }),
-            json!({ "key": "existence", "value": format!("{:.4}", t.existence) }),
+            json!({ "key": "existence", "value": format!("{:.4}", e.existence) }),
             json!({ "key": "sources", "value": sources.join(" ") }),
         ];
-        let texts = vec![text(mx, my, rgb, format!("{label} r={:.2}", t.existence))];
+        let texts = vec![text(mx, my, rgb, format!("{label} r={:.2}", e.existence))];
         entities.push(entity(
             sent_ns,
             format!("track/{label}"),
@@ -249,11 +243,23 @@ mod tests {
             existence: 0.9,
             components: vec![
                 component(0.25, [0.0, 0.0, 0.0, 0.0], 4.0, 1.0, 2.0),
-                component(0.75, [4.0, -2.0, 0.0, 0.0], 1.0, 0.5, 3.0),
+                component(0.75, [4.0, -2.0, 0.0, 0.0], 9.0, 0.0, 1.0),
             ],
             sources: vec![],
         };
-        assert_eq!(position(&t), Some(([4.0, -2.0], [1.0, 0.5, 3.0])));
+        let geometry = Geometry {
+            region: [-10.0, 10.0, -10.0, 10.0],
+            sensors: vec![],
+            threshold: 0.5,
+        };
+        let v: Value = serde_json::from_slice(&scene_update(&geometry, 0, &[t])).unwrap();
+        let ellipse = &v["entities"][1]["spheres"][1];
+        assert_eq!(ellipse["pose"]["position"], json!({"x": 4.0, "y": -2.0, "z": 0.0}));
+        // The heavier component's P = diag(9, 1): semi-axes 2·3 and 2·1.
+        assert_eq!(
+            (ellipse["size"]["x"].as_f64(), ellipse["size"]["y"].as_f64()),
+            (Some(12.0), Some(4.0))
+        );
     }
 
     #[test]

@@ -44,10 +44,7 @@ pub fn channels(net: &labelfuse_daemon::network::Network) -> Vec<Channel> {
         .enumerate()
         .map(|(i, f)| Channel {
             id: i as u32 + 1,
-            topic: format!(
-                "{}/scene",
-                labelfuse_record::recorder::topic_of(&labelfuse_daemon::transport::fusion_service(name, &f.id))
-            ),
+            topic: labelfuse_record::recorder::scene_topic(&labelfuse_daemon::transport::fusion_service(name, &f.id)),
         })
         .collect()
 }

@@ -1057,6 +1057,46 @@ fn sensors_fed_by_replay_match_sensors_reading_the_file() {
     assert_same_as_in_process(&from_service, &in_process(&fed));
 }
 
+/// `track --mcap` on a recording of fed sensors gives exactly what `track
+/// --measurements` gives on the file the producer read (truth left out:
+/// the recording has none), and says what it took.
+#[test]
+fn track_on_a_recording_of_fed_sensors_is_track_on_the_file_they_were_fed() {
+    let net = TestNet::new("trackmcap", 0, 2000);
+    let csv = export_run0(&net, "run0.csv");
+    shift_times(&csv, 7.25);
+    sensors_with(&net, "source = \"service\"");
+    let mcap = net.path("run.mcap");
+    let launch = start_launch(&net, &net.path("out"), &["--record", mcap.to_str().unwrap()]);
+    replayed_at_speed_100(&net, &csv);
+    let o = launch.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", labelfuse_testkit::output_text(&o));
+    // The same reports without the truth rows.
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let untruthful: Vec<&str> = text.lines().filter(|l| !l.contains(",truth,")).collect();
+    let plain = net.path("plain.csv");
+    std::fs::write(&plain, untruthful.join("\n") + "\n").unwrap();
+    let scenario = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
+    let track = |input: [&str; 2], out: &str| {
+        let o = Command::new(LABELFUSE)
+            .args(["track", "--config", scenario.to_str().unwrap(), "--methods", "local,gci-lsm"])
+            .args(input)
+            .args(["--out", net.path(out).to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", labelfuse_testkit::output_text(&o));
+        (
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+            std::fs::read_to_string(net.path(out).join("estimates.jsonl")).unwrap(),
+        )
+    };
+    let (said, from_mcap) = track(["--mcap", mcap.to_str().unwrap()], "a");
+    assert!(said.contains("measurements of sensor(s) 1, 2, 3 over 195 sensor scans"), "{said}");
+    let (_, from_csv) = track(["--measurements", plain.to_str().unwrap()], "b");
+    assert_eq!(from_mcap.lines().count(), from_csv.lines().count());
+    assert!(from_mcap == from_csv, "track --mcap differs from track --measurements");
+}
+
 /// Sensors on their own clocks reading a recording of them (`labelfuse
 /// export` of config/scenarios/async.toml) are paced by its times and give
 /// exactly the in-process fusion at instants of the same run.

@@ -10,6 +10,7 @@
 //! does I/O on the network.
 
 pub mod mcap_file;
+pub mod measurements;
 pub mod message;
 pub mod recorder;
 pub mod replay;

@@ -1,12 +1,16 @@
 //! Run the methods on recorded measurements (CSV as written by
-//! `export`); truth rows, when present, are used for scoring.
+//! `export`, or the fed sensors' measurements in a network's recording,
+//! `--mcap`); truth rows, when present, are used for scoring.
 
 use std::path::{Path, PathBuf};
+
 use std::time::Instant;
 
-use anyhow::{Context, Result};
-use labelfuse::eval;
+use anyhow::{Context, Result, bail};
+use labelfuse::eval::{self, Scenario};
 use labelfuse::io::{recording, report};
+use labelfuse::types::RunData;
+use labelfuse_record::measurements::measurements_csv;
 
 use super::{EvaluationArgs, finish, load, parse_methods, threads};
 
@@ -18,8 +22,12 @@ pub struct Args {
     #[arg(long)]
     config: PathBuf,
     /// Measurements CSV (docs/formats.md).
-    #[arg(long)]
-    measurements: PathBuf,
+    #[arg(long, required_unless_present = "mcap", conflicts_with = "mcap")]
+    measurements: Option<PathBuf>,
+    /// A network's recording (`record`, `launch --record`): the
+    /// measurements its fed sensors (`source = "service"`) were sent.
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
     #[command(flatten)]
     evaluation: EvaluationArgs,
 }
@@ -27,22 +35,47 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let e = &args.evaluation;
     threads(e.threads)?;
-    track(&args.config, &args.measurements, e.lag, e.methods.as_deref(), &e.out)
+    let scenario = load(&args.config, None, e.lag)?;
+    let methods = parse_methods(e.methods.as_deref())?;
+    let (input, data) = match (&args.measurements, &args.mcap) {
+        (Some(csv), _) => (csv, read_csv(csv, &scenario)?),
+        (None, Some(mcap)) => (mcap, read_mcap(mcap, &scenario)?),
+        (None, None) => bail!("give --measurements <file.csv> or --mcap <file.mcap>"),
+    };
+    let start = Instant::now();
+    let evaluation = eval::evaluate_recorded(&scenario, data, &methods)
+        .with_context(|| format!("{} with {}", input.display(), args.config.display()))?;
+    let name = input.display().to_string();
+    let data = report::DataSource::Recorded { measurements: &name };
+    finish(&scenario, data, &evaluation, start.elapsed().as_secs_f64(), &e.out)
 }
 
-fn track(config: &Path, measurements: &Path, lag: Option<usize>, methods: Option<&str>, out: &Path) -> Result<()> {
-    let scenario = load(config, None, lag)?;
-    let methods = parse_methods(methods)?;
-    let file = std::fs::File::open(measurements).with_context(|| format!("{}: cannot open", measurements.display()))?;
-    let input = std::io::BufReader::new(file);
-    let (data, note) = recording::read_run_for_scenario(input, measurements, &scenario)?;
+fn read_csv(csv: &Path, scenario: &Scenario) -> Result<RunData> {
+    let file = std::fs::File::open(csv).with_context(|| format!("{}: cannot open", csv.display()))?;
+    let (data, note) = recording::read_run_for_scenario(std::io::BufReader::new(file), csv, scenario)?;
     if let Some(note) = note {
         eprintln!("{note}");
     }
-    let start = Instant::now();
-    let evaluation = eval::evaluate_recorded(&scenario, data, &methods)
-        .with_context(|| format!("{} with {}", measurements.display(), config.display()))?;
-    let name = measurements.display().to_string();
-    let data = report::DataSource::Recorded { measurements: &name };
-    finish(&scenario, data, &evaluation, start.elapsed().as_secs_f64(), out)
+    Ok(data)
+}
+
+/// The fed sensors' measurements in a recording, read as the CSV of the
+/// same rows would be (every check of a recording's rows applies).
+fn read_mcap(mcap: &Path, scenario: &Scenario) -> Result<RunData> {
+    let rec = labelfuse_record::read(mcap)?;
+    let kind = |id| scenario.measurement_kind(id).unwrap_or_default();
+    let (csv, taken) = measurements_csv(&rec, &kind).with_context(|| format!("{}", mcap.display()))?;
+    eprintln!(
+        "{}: measurements of sensor(s) {} over {} sensor scans{}{}",
+        mcap.display(),
+        taken.sensors.iter().map(u32::to_string).collect::<Vec<_>>().join(", "),
+        taken.scans,
+        if taken.refused > 0 { format!(", {} refused messages left out", taken.refused) } else { String::new() },
+        if taken.repeated > 0 { format!(", {} repeated scans left out", taken.repeated) } else { String::new() },
+    );
+    let (data, note) = recording::read_run_for_scenario(csv.as_bytes(), mcap, scenario)?;
+    if let Some(note) = note {
+        eprintln!("{note}");
+    }
+    Ok(data)
 }

@@ -1079,7 +1079,13 @@ fn track_on_a_recording_of_fed_sensors_is_track_on_the_file_they_were_fed() {
     let scenario = labelfuse_testkit::bundled("config/scenarios/scenario2.toml");
     let track = |input: [&str; 2], out: &str| {
         let o = Command::new(LABELFUSE)
-            .args(["track", "--config", scenario.to_str().unwrap(), "--methods", "local,gci-lsm"])
+            .args([
+                "track",
+                "--config",
+                scenario.to_str().unwrap(),
+                "--methods",
+                "local,gci-lsm",
+            ])
             .args(input)
             .args(["--out", net.path(out).to_str().unwrap()])
             .output()
@@ -1091,7 +1097,10 @@ fn track_on_a_recording_of_fed_sensors_is_track_on_the_file_they_were_fed() {
         )
     };
     let (said, from_mcap) = track(["--mcap", mcap.to_str().unwrap()], "a");
-    assert!(said.contains("measurements of sensor(s) 1, 2, 3 over 195 sensor scans"), "{said}");
+    assert!(
+        said.contains("measurements of sensor(s) 1, 2, 3 over 195 sensor scans"),
+        "{said}"
+    );
     let (_, from_csv) = track(["--measurements", plain.to_str().unwrap()], "b");
     assert_eq!(from_mcap.lines().count(), from_csv.lines().count());
     assert!(from_mcap == from_csv, "track --mcap differs from track --measurements");

@@ -226,17 +226,7 @@ const MOVE_SLIDER: &str = "const s = document.getElementById('scan'); s.value = 
 fn a_replay_shows_each_scan_as_the_file_has_it() {
     let _one = BROWSER.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let ok = Command::new(LABELFUSE)
-        .args(["simulate", "--runs", "1", "--methods", "local,gci-lsm", "--out"])
-        .arg(&out)
-        .arg("--config")
-        .arg(scenario2())
-        .stdout(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(ok.success());
-    let estimates = out.join("estimates.jsonl");
+    let (estimates, csv) = simulated_run0(dir.path());
     let lines = read_lines(&estimates);
     let expected = |method: &str, scan: u64| -> Vec<String> {
         let line = lines
@@ -250,6 +240,8 @@ fn a_replay_shows_each_scan_as_the_file_has_it() {
         estimates.to_str().unwrap(),
         "--config",
         scenario2().to_str().unwrap(),
+        "--measurements",
+        csv.to_str().unwrap(),
     ]);
     let browser = Browser::start();
 
@@ -292,7 +284,44 @@ fn a_replay_shows_each_scan_as_the_file_has_it() {
     );
     assert_eq!(local, json!(expected("local", 64)));
 
-    // Each sensor's local tracks behind the toggle: as many as the sensors' lines hold.
+    each_sensors_tracks_behind_the_toggle(&browser, &lines);
+
+    the_map_on_new_loads(&browser, &url);
+    sensors_apart_and_the_scans_measurements(&browser, &url, &lines, &csv);
+    a_click_shows_the_tracks_details(&browser, &url, &lines);
+}
+
+/// Run 0 of scenario 2 simulated (`estimates.jsonl`) and exported (its
+/// measurements), in `dir`.
+fn simulated_run0(dir: &Path) -> (PathBuf, PathBuf) {
+    let out = dir.join("run");
+    let ok = Command::new(LABELFUSE)
+        .args(["simulate", "--runs", "1", "--methods", "local,gci-lsm", "--out"])
+        .arg(&out)
+        .arg("--config")
+        .arg(scenario2())
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let csv = dir.join("run0.csv");
+    let exported = Command::new(LABELFUSE)
+        .args([
+            "export",
+            "--config",
+            scenario2().to_str().unwrap(),
+            "--out",
+            csv.to_str().unwrap(),
+        ])
+        .status()
+        .unwrap();
+    assert!(exported.success());
+    (out.join("estimates.jsonl"), csv)
+}
+
+/// Each sensor's local tracks behind the toggle: as many as the sensors'
+/// lines hold at the scan shown (64).
+fn each_sensors_tracks_behind_the_toggle(browser: &Browser, lines: &[Value]) {
     let sensors_at = |scan: u64| -> usize {
         lines
             .iter()
@@ -301,23 +330,111 @@ fn a_replay_shows_each_scan_as_the_file_has_it() {
             .sum()
     };
     assert_eq!(
-        browser.eval("return document.querySelectorAll('#local circle').length", Value::Null),
+        browser.eval("return document.querySelectorAll('#local .mark').length", Value::Null),
         0
     );
     let drawn = browser.eval(
         "const c = document.getElementById('show-sensors'); c.checked = true; c.dispatchEvent(new Event('change')); \
-         return document.querySelectorAll('#local circle').length",
+         return document.querySelectorAll('#local .mark').length",
         Value::Null,
     );
     assert!(sensors_at(64) > 0 && drawn == json!(sensors_at(64)), "{drawn} drawn");
-
-    the_map_on_new_loads(&browser, &url);
 }
 
 /// What the map does on a fresh load: its colours, its zoom.
 fn the_map_on_new_loads(browser: &Browser, url: &str) {
     colours_are_the_labels_own(browser, url);
     zooming_in_shows_the_ellipses(browser, url);
+}
+
+/// Found from outside: the three sensors' tracks were concentric rings on
+/// the consensus dot, not told apart. Each sensor's are in a shape of its
+/// own, each sensor has a toggle of its own, and the scan's measurements
+/// are the recording's rows of that scan, for the sensors shown.
+fn sensors_apart_and_the_scans_measurements(browser: &Browser, url: &str, lines: &[Value], csv: &Path) {
+    browser.goto(&format!("{url}?scan=30&sensors=1&measurements=1"));
+    browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
+    let groups = "return [...document.querySelectorAll('#local .local')]\
+                  .map(g => [Number(g.dataset.sensor), g.dataset.shape, g.querySelectorAll('.mark').length])";
+    let drawn: Vec<(u64, String, usize)> = serde_json::from_value(browser.eval(groups, Value::Null)).unwrap();
+    let tracks_of = |id: u64| {
+        lines
+            .iter()
+            .find(|l| l["method"] == "sensor" && l["sensor"] == id && l["scan"] == 30)
+            .map_or(0, |l| l["tracks"].as_array().unwrap().len())
+    };
+    assert_eq!(drawn.iter().map(|d| d.0).collect::<Vec<_>>(), [1, 2, 3]);
+    for (id, _, n) in &drawn {
+        assert_eq!(*n, tracks_of(*id), "sensor {id}");
+    }
+    let shapes: std::collections::BTreeSet<&str> = drawn.iter().map(|d| d.1.as_str()).collect();
+    assert_eq!(shapes.len(), 3, "a shape per sensor: {drawn:?}");
+    // The recording's reports of scan 30 (every row but the truth's).
+    let text = std::fs::read_to_string(csv).unwrap();
+    let reports_of = |ids: &[&str]| {
+        text.lines()
+            .filter(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                f[0] == "30" && ids.contains(&f[1]) && f[2] != "truth"
+            })
+            .count()
+    };
+    let shown = browser.eval("return labelfuseView.measurementsDrawn", Value::Null);
+    assert!(reports_of(&["1", "2", "3"]) > 0);
+    assert_eq!(shown, json!(reports_of(&["1", "2", "3"])));
+    let untick = "const b = document.querySelector('#sensor-legend input[data-sensor=\"2\"]'); \
+                  b.checked = false; b.dispatchEvent(new Event('change')); \
+                  return [[...document.querySelectorAll('#local .local')].map(g => Number(g.dataset.sensor)), \
+                          labelfuseView.measurementsDrawn]";
+    assert_eq!(
+        browser.eval(untick, Value::Null),
+        json!([[1, 3], reports_of(&["1", "3"])]),
+        "sensor 2's tracks and reports hidden, the others kept"
+    );
+}
+
+/// A click on a track shows its label, existence, position, velocity and
+/// covariance as the file has them, and keeps them while the slider moves.
+fn a_click_shows_the_tracks_details(browser: &Browser, url: &str, lines: &[Value]) {
+    browser.goto(&format!("{url}?scan=40"));
+    browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
+    let click = "const m = document.querySelector('#tracks .track circle.mark'); \
+                 const b = m.getBoundingClientRect(); \
+                 m.dispatchEvent(new MouseEvent('click', { bubbles: true, clientX: b.x + b.width / 2, clientY: b.y + b.height / 2 })); \
+                 return [labelfuseView.details, document.getElementById('details').hidden, \
+                         document.getElementById('details-list').textContent]";
+    let got = browser.eval(click, Value::Null);
+    let details = &got[0];
+    assert_eq!(got[1], false, "the details are shown");
+    let label = details["label"].as_str().unwrap().to_string();
+    let line = lines
+        .iter()
+        .find(|l| l["method"] == "gci-lsm" && l["scan"] == 40)
+        .unwrap();
+    let track = line["tracks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| format!("{}:{}", t["label"][0], t["label"][1]) == label)
+        .unwrap();
+    assert_eq!(details["x"], track["x"]);
+    assert_eq!(details["cov"], track["cov"]);
+    assert_eq!(details["r"], track["r"]);
+    let text = got[2].as_str().unwrap();
+    assert!(
+        text.contains("existence") && text.contains("velocity") && text.contains("σ position"),
+        "{text}"
+    );
+    let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("view-details.png");
+    browser.screenshot(&shot);
+    eprintln!("screenshot: {}", shot.display());
+    // Kept on the next scan, for the same label.
+    let next = browser.eval(MOVE_SLIDER, json!(41));
+    assert!(next.as_array().unwrap().contains(&json!(label)), "{next}");
+    assert_eq!(
+        browser.eval("return labelfuseView.details?.label", Value::Null),
+        json!(label)
+    );
 }
 
 /// Found from outside: the 2σ ellipses, 1–3 m across in a 2 km view, were
@@ -453,8 +570,14 @@ fn a_replay_at_fusion_instants_shows_each_inputs_age() {
     // Found from outside: `?source=local` on a consensus file fell back to
     // the consensus without a word, and `&sensors=1` drew a legend and
     // nothing. Each is now a note.
-    browser.goto(&format!("{url}?scan=12&source=local&sensors=1"));
+    browser.goto(&format!("{url}?scan=12&source=local&sensors=1&measurements=1"));
     browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
+    // Measurements asked for where the view cannot know them: said why.
+    let why = browser.eval(
+        "return document.getElementById('measurements-note').textContent",
+        Value::Null,
+    );
+    assert!(why.as_str().unwrap().contains("give --measurements run.csv"), "{why}");
     let note = browser.eval("return document.getElementById('note').textContent", Value::Null);
     let note = note.as_str().unwrap();
     assert!(
@@ -547,6 +670,54 @@ fn measure_the_map(browser: &Browser, view_pid: i32) {
     );
 }
 
+/// Found from outside: a page opened late showed only the latest frame.
+/// A page loaded after scan 65 has every scan so far (fewer than the 600
+/// kept), looks back 50 scans (to one with targets: scenario 2's are gone
+/// by scan 65), shows that scan as the fusion node wrote it with
+/// each track's sources on a click, stays there while the network goes on,
+/// and follows the newest again on "back to live".
+fn a_late_page_looks_back_and_follows_again(browser: &Browser, url: &str, out: &Path) {
+    browser.goto(url);
+    let newest = browser.wait_for(
+        "return labelfuseView.ready && labelfuseView.following && labelfuseView.newest >= 65 && labelfuseView.newest",
+        Duration::from_secs(10),
+    );
+    let newest = newest.as_u64().unwrap();
+    let first = browser.eval("return Number(document.getElementById('scan').min)", Value::Null);
+    assert_eq!(first, json!(0), "the whole run so far is kept");
+    let back = newest - 50;
+    browser.eval(MOVE_SLIDER, json!(back));
+    std::thread::sleep(Duration::from_millis(500));
+    let state = "return [labelfuseView.scan, labelfuseView.following, labelfuseView.newest, \
+                 document.getElementById('to-live').hidden]";
+    let looked = browser.eval(state, Value::Null);
+    assert_eq!(looked[0], json!(back), "{looked}");
+    assert_eq!(looked[1], false);
+    assert!(looked[2].as_u64().unwrap() > newest, "the network went on: {looked}");
+    assert_eq!(looked[3], false, "'back to live' is offered");
+    assert_drawn_as_written(browser, out);
+    let click = "const m = document.querySelector('#tracks .track circle.mark'); \
+                 m.dispatchEvent(new MouseEvent('click', { bubbles: true })); \
+                 return labelfuseView.details.sources";
+    let sources = browser.eval(click, Value::Null);
+    assert!(
+        sources
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s.as_str().unwrap().starts_with("sensor/")),
+        "a consensus track's sources: {sources}"
+    );
+    let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("view-looked-back.png");
+    browser.screenshot(&shot);
+    eprintln!("screenshot: {}", shot.display());
+    browser.eval("document.getElementById('to-live').click()", Value::Null);
+    browser.wait_for(
+        "return labelfuseView.following && labelfuseView.scan === labelfuseView.newest && labelfuseView.scan",
+        Duration::from_secs(5),
+    );
+}
+
 /// Kill sensor 2: its row and its mark turn red within a second of the
 /// kill, and the others carry on, the consensus without it.
 fn a_killed_sensor_turns_red(browser: &Browser, shot: &Path) {
@@ -630,6 +801,7 @@ fn a_live_network_is_drawn_as_it_runs_and_a_killed_sensor_turns_red() {
     browser.screenshot(&shot);
     eprintln!("screenshot: {}", shot.display());
 
+    a_late_page_looks_back_and_follows_again(&browser, &url, &out);
     measure_the_map(&browser, view.pid());
     a_killed_sensor_turns_red(&browser, &shot);
 

@@ -1,8 +1,9 @@
 //! A running network as events: a thread subscribes to every fusion node's
 //! consensus, every sensor's posterior and every node's statistics, and
-//! hands frames and node health to a [`Hub`], which keeps the latest of
-//! each (for a page that connects late) and passes them on to every
-//! connected page.
+//! hands frames and node health to a [`Hub`], which keeps each source's
+//! last [`HISTORY_SCANS`] frames and the latest health (for a page that
+//! connects late, to scrub back) and passes them on to every connected
+//! page.
 //!
 //! The viewer's iceoryx2 node is not one of the network's (see
 //! [`labelfuse_daemon::node::is_network_node`]), so the nodes never wait for
@@ -10,7 +11,7 @@
 //! publishers overwrite the oldest samples: a viewer can never hold up a
 //! network.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -19,12 +20,13 @@ use tracing::warn;
 
 use labelfuse::types::extract_estimates;
 use labelfuse_daemon::NodeError;
-use labelfuse_daemon::network::Network;
+use labelfuse_daemon::network::{MeasurementSource, Network};
+use labelfuse_daemon::sensor_node::sensor_reports;
 use labelfuse_daemon::status::Watcher;
 use labelfuse_daemon::transport::{self as ipc, Inlet, Waiter};
 use labelfuse_record::scene::{Geometry, scene_update};
 
-use crate::scene::{DrawnTrack, Frame, NodeHealth, Scene};
+use crate::scene::{DrawnTrack, Frame, NodeHealth, Scene, SceneReports};
 
 /// How often node health is looked at: a node killed is shown dead within
 /// this plus the page's drawing.
@@ -99,14 +101,26 @@ impl SceneHub {
     }
 }
 
+/// Scans of each source a live view keeps, so that a page opened late can
+/// scrub back (and then follow again).
+pub const HISTORY_SCANS: usize = 600;
+/// Bytes of frames kept over every source: past it, the oldest frames of
+/// the source just added to go first (1000-track frames of 17 sources
+/// keep about 100 scans).
+pub const HISTORY_BYTES: usize = 256 << 20;
+
 #[derive(Default)]
 struct Latest {
-    frames: BTreeMap<String, Arc<Event>>,
+    /// Each source's last frames with their scans, oldest first.
+    frames: BTreeMap<String, VecDeque<(u32, Arc<Event>)>>,
+    /// The JSON bytes of every frame in `frames`.
+    bytes: usize,
     health: Option<Arc<Event>>,
 }
 
-/// The latest frame of every source and the latest health, and the channel
-/// to every connected page.
+/// The frames of every source over the last [`HISTORY_SCANS`] scans (within
+/// [`HISTORY_BYTES`]) and the latest health, and the channel to every
+/// connected page.
 pub struct Hub {
     latest: Mutex<Latest>,
     tx: broadcast::Sender<Arc<Event>>,
@@ -134,12 +148,28 @@ impl Hub {
     }
 
     /// Passes a frame on (its non-finite tracks dropped, and counted in the
-    /// return value).
+    /// return value) and keeps it. A scan not after the source's last
+    /// means the network was started again: the frames kept of its earlier
+    /// run go (its labels are other targets even where they read the same).
     pub fn frame(&self, frame: Frame) -> usize {
         let (frame, dropped) = frame.finite_only();
         let event = Event::new("frame", &frame);
         let mut latest = self.latest.lock().unwrap_or_else(|e| e.into_inner());
-        latest.frames.insert(frame.source, Arc::clone(&event));
+        let Latest { frames, bytes, .. } = &mut *latest;
+        let kept = frames.entry(frame.source).or_default();
+        let size = |(_, e): &(u32, Arc<Event>)| e.json.len();
+        if kept.back().is_some_and(|&(last, _)| last >= frame.scan) {
+            *bytes -= kept.iter().map(size).sum::<usize>();
+            kept.clear();
+        }
+        let new = (frame.scan, Arc::clone(&event));
+        *bytes += size(&new);
+        kept.push_back(new);
+        while kept.len() > HISTORY_SCANS || (*bytes > HISTORY_BYTES && kept.len() > 1) {
+            if let Some(old) = kept.pop_front() {
+                *bytes -= size(&old);
+            }
+        }
         let _ = self.tx.send(event);
         dropped
     }
@@ -151,12 +181,13 @@ impl Hub {
         let _ = self.tx.send(event);
     }
 
-    /// The latest events, then a receiver of every later one: taken under
-    /// the lock the senders hold, so that no event is missed or repeated.
+    /// The frames kept (each source's in scan order) and the latest
+    /// health, then a receiver of every later event: taken under the lock
+    /// the senders hold, so that no event is missed or repeated.
     pub fn subscribe(&self) -> (Vec<Arc<Event>>, broadcast::Receiver<Arc<Event>>) {
         let latest = self.latest.lock().unwrap_or_else(|e| e.into_inner());
         let rx = self.tx.subscribe();
-        let mut now: Vec<_> = latest.frames.values().cloned().collect();
+        let mut now: Vec<_> = latest.frames.values().flatten().map(|(_, e)| Arc::clone(e)).collect();
         now.extend(latest.health.clone());
         (now, rx)
     }
@@ -177,6 +208,7 @@ pub fn scene(net: &Network) -> Scene {
         .collect();
     sources.sort_by_key(|(consumed, _)| *consumed);
     let scans = cfg.scans.unwrap_or(net.scenario.scans);
+    let (reports, note) = network_measurements(net);
     Scene::of_scenario(
         &cfg.name,
         "live",
@@ -184,6 +216,27 @@ pub fn scene(net: &Network) -> Scene {
         scans,
         sources.into_iter().map(|(_, s)| s).collect(),
     )
+    .with_measurements(reports, note)
+}
+
+/// The reports of every sensor node of `net` as the node has them: its
+/// simulated ones (the same seeded streams) or its file's. A sensor fed
+/// over its service has none ahead of time; the note names those, and any
+/// whose data cannot be read.
+pub fn network_measurements(net: &Network) -> (Vec<SceneReports>, Option<String>) {
+    let (mut reports, mut missing) = (Vec::new(), Vec::new());
+    for s in &net.config.sensors {
+        if s.source == MeasurementSource::Service {
+            missing.push(format!("sensor {} is fed over its service", s.id));
+            continue;
+        }
+        match sensor_reports(net, s.id) {
+            Ok(d) => reports.push(SceneReports::of(&net.scenario, s.id, &d.reports, d.times.as_deref())),
+            Err(e) => missing.push(format!("sensor {}: {e}", s.id)),
+        }
+    }
+    let note = (!missing.is_empty()).then(|| format!("measurements not shown: {}", missing.join("; ")));
+    (reports, note)
 }
 
 /// The health rows of a watcher's nodes.
@@ -219,7 +272,7 @@ pub fn health_rows(watcher: &Watcher) -> Vec<NodeHealth> {
 /// message the view missed is not counted).
 #[derive(Default)]
 pub struct InputTimes {
-    by_source: BTreeMap<String, std::collections::VecDeque<f64>>,
+    by_source: BTreeMap<String, VecDeque<f64>>,
 }
 
 impl InputTimes {
@@ -319,11 +372,12 @@ pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeEr
                 net.auth_key.as_ref(),
                 |header, checked| match checked {
                     Ok(p) => {
+                        let payload = p.to_payload();
                         if let (Some((hub, geometry)), Some(i)) = (&scenes, channel_of(source)) {
                             hub.send(SceneMessage {
                                 channel: i as u32 + 1,
                                 log_ns: ipc::unix_ns(),
-                                json: scene_update(geometry, header.sent_ns, &p.to_payload().tracks),
+                                json: scene_update(geometry, header.sent_ns, &payload.tracks),
                             });
                         }
                         let estimates = extract_estimates(&p.to_tracks(), threshold);
@@ -336,7 +390,7 @@ pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeEr
                             source: source.clone(),
                             scan: header.scan,
                             time: header.scan_time,
-                            tracks: estimates.iter().map(DrawnTrack::of_estimate).collect(),
+                            tracks: DrawnTrack::all_with_sources(&estimates, &payload.tracks),
                             contributors,
                             ages,
                             gap: false,

@@ -43,6 +43,9 @@ struct LineTrack {
     x: [f64; 4],
     #[serde(default)]
     cov: Option<[[f64; 4]; 4]>,
+    /// A consensus track's local tracks.
+    #[serde(default)]
+    sources: Vec<(labelfuse::types::Source, [u32; 2])>,
 }
 
 /// Every frame of a file.
@@ -129,7 +132,10 @@ impl Run {
             let tracks = line
                 .tracks
                 .iter()
-                .map(|t| DrawnTrack::new(t.label, t.r.or(t.weight).unwrap_or(1.0), t.x, t.cov.as_ref()))
+                .map(|t| {
+                    DrawnTrack::new(t.label, t.r.or(t.weight).unwrap_or(1.0), t.x, t.cov.as_ref())
+                        .with_sources(&t.sources)
+                })
                 .collect();
             run.frames.push(Frame {
                 source,
@@ -232,10 +238,7 @@ impl Run {
                 source,
                 scan: header.scan,
                 time: header.scan_time,
-                tracks: extract_estimates(&tracks, threshold)
-                    .iter()
-                    .map(DrawnTrack::of_estimate)
-                    .collect(),
+                tracks: DrawnTrack::all_with_sources(&extract_estimates(&tracks, threshold), &payload.tracks),
                 contributors: payload.contributors,
                 ages: Vec::new(),
                 gap: false,
@@ -295,6 +298,10 @@ impl Run {
             truth_from: Vec::new(),
             sources: self.sources.clone(),
             period_s: 1.0,
+            measurements: Vec::new(),
+            measurements_note: Some(
+                "measurements not shown: give --config (and --measurements run.csv with a scenario file)".into(),
+            ),
         }
     }
 }

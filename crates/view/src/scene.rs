@@ -7,9 +7,9 @@ use serde::{Deserialize, Serialize};
 use labelfuse::eval::Scenario;
 use labelfuse::eval::sim::generate_truth;
 use labelfuse::io::colour::label_hex;
-use labelfuse::models::FieldOfView;
+use labelfuse::models::{FieldOfView, MeasurementKind};
 pub use labelfuse::types::Ellipse;
-use labelfuse::types::Estimate;
+use labelfuse::types::{Estimate, ScanReports, Source};
 
 /// The fixed part of the picture.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -31,6 +31,56 @@ pub struct Scene {
     pub sources: Vec<String>,
     /// Scan period (s).
     pub period_s: f64,
+    /// Each sensor's reports as positions, scan by scan, where the view
+    /// knows them (the page draws the current scan's on request).
+    pub measurements: Vec<SceneReports>,
+    /// Why some or all sensors' reports are not in `measurements`.
+    pub measurements_note: Option<String>,
+}
+
+/// Reports drawn of a whole run at most: past it, none are (a 1000-target
+/// run has millions, which no page draws in time).
+pub const MAX_DRAWN_REPORTS: usize = 200_000;
+
+/// One sensor's reports, at the positions they say.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SceneReports {
+    pub sensor: u32,
+    /// Each scan's time (s).
+    pub times: Vec<f64>,
+    /// Each scan's reports `[x, y]` (m): a range–bearing report at its
+    /// range along its bearing from the sensor.
+    pub points: Vec<Vec<[f64; 2]>>,
+}
+
+impl SceneReports {
+    /// `reports` of `sensor` (scan k at `times[k]`, or k·Δ) as positions.
+    pub fn of(scenario: &Scenario, sensor: u32, reports: &[ScanReports], times: Option<&[f64]>) -> Self {
+        let s = scenario.sensor(sensor);
+        let range_bearing = s.is_some_and(|s| s.model.kind == MeasurementKind::RangeBearing);
+        let [px, py] = s.and_then(|s| s.position).unwrap_or([0.0, 0.0]);
+        let at = |z: &labelfuse::types::Measurement| {
+            if range_bearing {
+                [px + z[0] * z[1].cos(), py + z[0] * z[1].sin()]
+            } else {
+                [z[0], z[1]]
+            }
+        };
+        Self {
+            sensor,
+            times: (0..reports.len())
+                .map(|k| {
+                    times
+                        .and_then(|t| t.get(k).copied())
+                        .unwrap_or(k as f64 * scenario.motion.period)
+                })
+                .collect(),
+            points: reports
+                .iter()
+                .map(|r| r.measurements.iter().map(at).collect())
+                .collect(),
+        }
+    }
 }
 
 /// A sensor, where it stands (if the scenario says) and what it sees.
@@ -77,7 +127,25 @@ impl Scene {
             truth_from,
             sources,
             period_s: scenario.motion.period,
+            measurements: Vec::new(),
+            measurements_note: None,
         }
+    }
+
+    /// The scene with `reports` to draw, and `note` saying whose are
+    /// missing and why; past [`MAX_DRAWN_REPORTS`] in all, none, and the
+    /// note says so.
+    pub fn with_measurements(mut self, reports: Vec<SceneReports>, note: Option<String>) -> Self {
+        let total: usize = reports.iter().flat_map(|r| &r.points).map(Vec::len).sum();
+        if total > MAX_DRAWN_REPORTS {
+            self.measurements_note = Some(format!(
+                "{total} reports in this run, more than the {MAX_DRAWN_REPORTS} a page draws: none are shown"
+            ));
+        } else {
+            self.measurements = reports;
+            self.measurements_note = note;
+        }
+        self
     }
 }
 
@@ -97,6 +165,14 @@ pub struct DrawnTrack {
     /// for an unlabeled estimate.
     #[serde(default)]
     pub colour: Option<String>,
+    /// The covariance of `x` (m², m²/s, m²/s²), shown with the track on a
+    /// hover or a click; none when unknown.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cov: Option<[[f64; 4]; 4]>,
+    /// The local tracks a consensus track was fused from (`sensor/1 3:0`,
+    /// `fusion/left 2:1`); empty for a sensor's own track.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sources: Vec<String>,
 }
 
 impl DrawnTrack {
@@ -107,6 +183,8 @@ impl DrawnTrack {
             x,
             ellipse: cov.and_then(|c| Ellipse::two_sigma(c[0][0], 0.5 * (c[0][1] + c[1][0]), c[1][1])),
             colour: label.map(label_hex),
+            cov: cov.copied(),
+            sources: Vec::new(),
         }
     }
 
@@ -117,7 +195,39 @@ impl DrawnTrack {
             x: [e.state[0], e.state[1], e.state[2], e.state[3]],
             ellipse: Ellipse::of_state_cov(&e.covariance),
             colour: e.label.map(|l| label_hex([l.birth_scan, l.index])),
+            cov: Some(std::array::from_fn(|i| std::array::from_fn(|j| e.covariance[(i, j)]))),
+            sources: Vec::new(),
         }
+    }
+
+    /// The track with the local tracks it was fused from, named as the
+    /// page shows them.
+    pub fn with_sources(mut self, sources: &[(Source, [u32; 2])]) -> Self {
+        self.sources = sources
+            .iter()
+            .map(|&(s, [k, i])| match s {
+                Source::Sensor(id) => format!("sensor/{id} {k}:{i}"),
+                Source::Fusion(n) => format!("fusion #{n} {k}:{i}"),
+            })
+            .collect();
+        self
+    }
+
+    /// The tracks of `estimates`, each with its sources from `tracks` (a
+    /// message's, by label).
+    pub fn all_with_sources(estimates: &[Estimate], tracks: &[labelfuse_daemon::wire::WireTrack]) -> Vec<Self> {
+        let by_label: std::collections::HashMap<[u32; 2], &[(Source, [u32; 2])]> =
+            tracks.iter().map(|t| (t.label, t.sources.as_slice())).collect();
+        estimates
+            .iter()
+            .map(|e| {
+                let d = Self::of_estimate(e);
+                match e.label.and_then(|l| by_label.get(&[l.birth_scan, l.index])) {
+                    Some(s) => d.with_sources(s),
+                    None => d,
+                }
+            })
+            .collect()
     }
 
     fn finite(&self) -> bool {
@@ -126,6 +236,7 @@ impl DrawnTrack {
             && self
                 .ellipse
                 .is_none_or(|e| e.a.is_finite() && e.b.is_finite() && e.angle.is_finite())
+            && self.cov.is_none_or(|c| c.iter().flatten().all(|v| v.is_finite()))
     }
 }
 

@@ -3,7 +3,7 @@
 //! feeds the pages.
 #![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
-use labelfuse_view::live::{Hub, InputTimes};
+use labelfuse_view::live::{HISTORY_SCANS, Hub, InputTimes};
 use labelfuse_view::replay::{ParseError, Run};
 use labelfuse_view::scene::{DrawnTrack, Ellipse, Frame};
 
@@ -129,21 +129,58 @@ fn frame(source: &str, scan: u32) -> Frame {
     }
 }
 
-/// A page that connects late gets the latest frame of every source and
-/// the latest health, then every later event, none twice.
+/// A page that connects late gets every source's kept frames in scan
+/// order and the latest health, then every later event, none twice.
 #[test]
-fn a_late_page_starts_from_the_latest_events() {
+fn a_late_page_starts_from_every_kept_frame() {
     let hub = Hub::default();
     hub.frame(frame("fusion/a", 1));
     hub.frame(frame("fusion/a", 2));
     hub.frame(frame("sensor/1", 2));
     hub.health(&[]);
     let (now, mut rx) = hub.subscribe();
-    let kinds: Vec<_> = now.iter().map(|e| (e.kind, e.json.contains("\"scan\":2"))).collect();
-    assert_eq!(kinds, [("frame", true), ("frame", true), ("health", false)]);
+    let kinds: Vec<_> = now.iter().map(|e| (e.kind, scan_of(&e.json))).collect();
+    assert_eq!(
+        kinds,
+        [
+            ("frame", Some(1)),
+            ("frame", Some(2)),
+            ("frame", Some(2)),
+            ("health", None)
+        ]
+    );
     hub.frame(frame("fusion/a", 3));
-    assert!(rx.try_recv().unwrap().json.contains("\"scan\":3"));
+    assert_eq!(scan_of(&rx.try_recv().unwrap().json), Some(3));
     assert!(rx.try_recv().is_err());
+}
+
+fn scan_of(json: &str) -> Option<u64> {
+    serde_json::from_str::<serde_json::Value>(json).unwrap()["scan"].as_u64()
+}
+
+fn kept_scans(hub: &Hub, source: &str) -> Vec<u64> {
+    let (now, _) = hub.subscribe();
+    now.iter()
+        .filter(|e| e.json.contains(&format!("\"source\":\"{source}\"")))
+        .filter_map(|e| scan_of(&e.json))
+        .collect()
+}
+
+/// The hub keeps each source's last HISTORY_SCANS frames, and forgets a
+/// source's frames when it starts again (a scan not after its last).
+#[test]
+fn the_hub_keeps_the_last_scans_of_each_source_and_forgets_a_restarted_one() {
+    let hub = Hub::default();
+    let n = HISTORY_SCANS as u32;
+    for k in 0..n + 50 {
+        hub.frame(frame("fusion/a", k));
+    }
+    hub.frame(frame("sensor/1", 0));
+    let expected: Vec<u64> = (50..u64::from(n) + 50).collect();
+    assert_eq!(kept_scans(&hub, "fusion/a"), expected);
+    assert_eq!(kept_scans(&hub, "sensor/1"), [0]);
+    hub.frame(frame("fusion/a", 3));
+    assert_eq!(kept_scans(&hub, "fusion/a"), [3]);
 }
 
 #[test]
@@ -202,4 +239,48 @@ fn a_consensus_line_at_an_instant_keeps_its_ages() {
     let run = Run::parse(text).unwrap();
     assert_eq!(run.frames[0].ages, vec![0.02, 0.41]);
     assert!(run.frames[1].ages.is_empty());
+}
+
+/// A consensus line's sources reach the page named as it shows them.
+#[test]
+fn a_consensus_tracks_sources_are_named_for_the_page() {
+    let text = r#"{"method":"gci-lsm","scan":3,"tracks":[{"label":[1,0],"r":0.9,"x":[0,0,0,0],
+        "sources":[[{"sensor":2},[1,4]],[{"fusion":0},[2,1]]]}]}"#
+        .replace('\n', "");
+    let run = Run::parse(&text).unwrap();
+    assert_eq!(run.frames[0].tracks[0].sources, ["sensor/2 1:4", "fusion #0 2:1"]);
+}
+
+/// A range–bearing report is drawn at its range along its bearing from
+/// its sensor; a position report where it says; scan k at k·Δ without
+/// recorded times.
+#[test]
+fn reports_are_drawn_where_they_say() {
+    use labelfuse::types::{Measurement, ScanReports};
+    use labelfuse_view::scene::SceneReports;
+    let radars = labelfuse::io::config::load_scenario(&labelfuse_testkit::bundled("config/scenarios/radars.toml")).unwrap();
+    let s = &radars.sensors[0];
+    let [px, py] = s.position.unwrap();
+    let (range, bearing) = (1500.0_f64, 0.6_f64);
+    let scan = ScanReports {
+        measurements: vec![Measurement::new(range, bearing)],
+        origins: vec![],
+    };
+    let drawn = SceneReports::of(&radars, s.id, &[ScanReports::default(), scan], None);
+    let [x, y] = drawn.points[1][0];
+    // Back from the drawn point: its distance and direction from the sensor.
+    assert!(((x - px).hypot(y - py) - range).abs() < 1e-9);
+    assert!(((y - py).atan2(x - px) - bearing).abs() < 1e-12);
+    assert_eq!(drawn.times, [0.0, radars.motion.period]);
+    let scenario2 = labelfuse::io::config::load_scenario(&labelfuse_testkit::bundled("config/scenarios/scenario2.toml")).unwrap();
+    let flat = SceneReports::of(
+        &scenario2,
+        1,
+        &[ScanReports {
+            measurements: vec![Measurement::new(-3.5, 7.25)],
+            origins: vec![],
+        }],
+        Some(&[2.5]),
+    );
+    assert_eq!((flat.points[0][0], flat.times[0]), ([-3.5, 7.25], 2.5));
 }

@@ -70,8 +70,16 @@ fn read_mcap(mcap: &Path, scenario: &Scenario) -> Result<RunData> {
         mcap.display(),
         taken.sensors.iter().map(u32::to_string).collect::<Vec<_>>().join(", "),
         taken.scans,
-        if taken.refused > 0 { format!(", {} refused messages left out", taken.refused) } else { String::new() },
-        if taken.repeated > 0 { format!(", {} repeated scans left out", taken.repeated) } else { String::new() },
+        if taken.refused > 0 {
+            format!(", {} refused messages left out", taken.refused)
+        } else {
+            String::new()
+        },
+        if taken.repeated > 0 {
+            format!(", {} repeated scans left out", taken.repeated)
+        } else {
+            String::new()
+        },
     );
     let (data, note) = recording::read_run_for_scenario(csv.as_bytes(), mcap, scenario)?;
     if let Some(note) = note {

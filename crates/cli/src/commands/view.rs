@@ -27,6 +27,12 @@ pub struct Args {
     /// sensor's posterior and every consensus).
     #[arg(long)]
     replay: Option<PathBuf>,
+    /// With --replay and a scenario file: the measurements the run was
+    /// made from (a recording as `export` writes it; `export --config S`
+    /// writes run 0, the run of simulate's estimates.jsonl), drawn on
+    /// request. A network file brings its sensors' own.
+    #[arg(long, requires = "replay")]
+    measurements: Option<PathBuf>,
     /// Address and port to serve on (port 0: any free port).
     #[arg(long, default_value = "127.0.0.1:8080")]
     listen: std::net::SocketAddr,
@@ -60,7 +66,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     view(
         args.config.as_deref(),
-        args.replay.as_deref(),
+        args.replay.as_deref().map(|r| (r, args.measurements.as_deref())),
         args.listen,
         args.allow_remote,
         args.host.as_deref(),
@@ -102,7 +108,7 @@ fn start_foxglove(
 
 fn view(
     config: Option<&Path>,
-    replay: Option<&Path>,
+    replay: Option<(&Path, Option<&Path>)>,
     addr: std::net::SocketAddr,
     allow_remote: bool,
     host: Option<&str>,
@@ -117,15 +123,11 @@ fn view(
             let _ = std::io::stdout().flush();
         }
     };
-    if let Some(file) = replay {
+    if let Some((file, measurements)) = replay {
         let run = read_run(file, config)?;
         let name = file.display().to_string();
         let scene = match config {
-            Some(c) => {
-                let (scenario, scans) = scene_source(c)?;
-                run.scene_of(&name, &scenario, scans)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", c.display()))?
-            }
+            Some(c) => replay_scene(&run, &name, c, measurements)?,
             None => run.bare_scene(&name),
         };
         let what = format!("{} ({} frames)", name, run.frames.len());
@@ -201,16 +203,61 @@ fn read_run(file: &Path, config: Option<&Path>) -> Result<labelfuse_view::replay
     Ok(Run::read_recording(file, threshold)?)
 }
 
-/// The scenario (and its scan count) of a scenario or network file.
-fn scene_source(file: &Path) -> Result<(Scenario, u32)> {
+/// A finished run's scene from a scenario or network file, with the
+/// measurements the view can know: a given recording's, or the network's
+/// sensors' own.
+fn replay_scene(
+    run: &labelfuse_view::replay::Run,
+    name: &str,
+    config: &Path,
+    measurements: Option<&Path>,
+) -> Result<labelfuse_view::scene::Scene> {
+    let (scenario, scans, net) = scene_source(config)?;
+    let (reports, note) = match (&net, measurements) {
+        (_, Some(csv)) => (reports_of_file(csv, &scenario)?, None),
+        (Some(net), None) => labelfuse_view::live::network_measurements(net),
+        (None, None) => (Vec::new(), Some(NO_MEASUREMENTS.to_string())),
+    };
+    Ok(run
+        .scene_of(name, &scenario, scans)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", config.display()))?
+        .with_measurements(reports, note))
+}
+
+const NO_MEASUREMENTS: &str = "measurements not shown: a scenario file does not say which run this is \
+    (give --measurements run.csv, the file the run was made from; `export --config S` writes run 0, \
+    the run of simulate's estimates.jsonl)";
+
+/// The scenario (and its scan count) of a scenario or network file, and
+/// the network of a network file.
+fn scene_source(file: &Path) -> Result<(Scenario, u32, Option<Network>)> {
     let text = std::fs::read_to_string(file).with_context(|| format!("{}: cannot read", file.display()))?;
     if scenario_file::looks_like_scenario(&text) {
         let s = scenario_file::load_scenario(file)?;
         let scans = s.scans;
-        Ok((s, scans))
+        Ok((s, scans, None))
     } else {
         let net = Network::load(file)?;
         let scans = net.config.scans.unwrap_or(net.scenario.scans);
-        Ok((net.scenario, scans))
+        Ok((net.scenario.clone(), scans, Some(net)))
     }
+}
+
+/// Every sensor's reports in a measurement recording, as the page draws them.
+fn reports_of_file(csv: &Path, scenario: &Scenario) -> Result<Vec<labelfuse_view::scene::SceneReports>> {
+    use labelfuse_view::scene::SceneReports;
+    let file = std::fs::File::open(csv).with_context(|| format!("{}: cannot open", csv.display()))?;
+    let (data, _) = labelfuse::io::recording::read_run_for_scenario(std::io::BufReader::new(file), csv, scenario)?;
+    Ok(data
+        .sensors
+        .iter()
+        .enumerate()
+        .map(|(i, (id, reports))| {
+            let own = data.clocks.as_ref().map(|c| c[i].as_slice());
+            let times: Vec<f64> = (0..reports.len())
+                .map(|k| data.time(k, scenario.motion.period))
+                .collect();
+            SceneReports::of(scenario, *id, reports, Some(own.unwrap_or(&times)))
+        })
+        .collect())
 }

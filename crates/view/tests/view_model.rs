@@ -258,7 +258,8 @@ fn a_consensus_tracks_sources_are_named_for_the_page() {
 fn reports_are_drawn_where_they_say() {
     use labelfuse::types::{Measurement, ScanReports};
     use labelfuse_view::scene::SceneReports;
-    let radars = labelfuse::io::config::load_scenario(&labelfuse_testkit::bundled("config/scenarios/radars.toml")).unwrap();
+    let radars =
+        labelfuse::io::config::load_scenario(&labelfuse_testkit::bundled("config/scenarios/radars.toml")).unwrap();
     let s = &radars.sensors[0];
     let [px, py] = s.position.unwrap();
     let (range, bearing) = (1500.0_f64, 0.6_f64);
@@ -272,7 +273,8 @@ fn reports_are_drawn_where_they_say() {
     assert!(((x - px).hypot(y - py) - range).abs() < 1e-9);
     assert!(((y - py).atan2(x - px) - bearing).abs() < 1e-12);
     assert_eq!(drawn.times, [0.0, radars.motion.period]);
-    let scenario2 = labelfuse::io::config::load_scenario(&labelfuse_testkit::bundled("config/scenarios/scenario2.toml")).unwrap();
+    let scenario2 =
+        labelfuse::io::config::load_scenario(&labelfuse_testkit::bundled("config/scenarios/scenario2.toml")).unwrap();
     let flat = SceneReports::of(
         &scenario2,
         1,

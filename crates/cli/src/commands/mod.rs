@@ -111,6 +111,9 @@ fn finish(
             fmt(s.ospa2)
         );
     }
+    if let Some(left_out) = &summary.outputs {
+        println!("{left_out}");
+    }
     println!("outputs in {}", out.display());
     Ok(())
 }

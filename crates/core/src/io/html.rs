@@ -58,7 +58,11 @@ fn run_table(page: &mut String, summary: &Summary, eval: &Evaluation) {
         DataSource::Simulated { seed } => format!("simulated, seed {seed}"),
         DataSource::Recorded { measurements } => format!("recorded: {}", escape(measurements)),
     };
-    let params: [(&str, String); 8] = [
+    let outputs = match &summary.outputs {
+        Some(left_out) => escape(left_out),
+        None => "run 0's estimates in full: every method's and every sensor's, at every scan".to_string(),
+    };
+    let params: [(&str, String); 9] = [
         ("data", data),
         ("runs", summary.runs.to_string()),
         ("scans", format!("{} (Δ = {} s)", summary.scans, summary.period_s)),
@@ -77,6 +81,7 @@ fn run_table(page: &mut String, summary: &Summary, eval: &Evaluation) {
                 "not in the data: no OSPA".to_string()
             },
         ),
+        ("outputs", outputs),
         ("wall time", format!("{:.2} s", summary.wall_s)),
         ("labelfuse", escape(summary.labelfuse)),
         ("revision", escape(summary.revision)),

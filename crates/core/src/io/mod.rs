@@ -10,6 +10,7 @@ pub mod consensus_log;
 pub mod generate;
 #[cfg(feature = "plots")]
 pub mod html;
+pub mod outputs;
 #[cfg(feature = "plots")]
 pub mod plots;
 pub mod recording;

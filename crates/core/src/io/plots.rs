@@ -435,7 +435,7 @@ type Layer<'a> = (String, &'a [Vec<Estimate>]);
 /// local estimates and per method's estimates, tracks coloured by label
 /// (consensus labels for the fusion methods, PHD estimates in grey), over
 /// the truth when it is known, with the sensors' positions.
-pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[SensorMark]) -> Result<(), PlotError> {
+pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[SensorMark], thinned: bool) -> Result<(), PlotError> {
     let data = &eval.first_data;
     let layers: Vec<Layer> = eval
         .first_output
@@ -462,7 +462,12 @@ pub fn track_plot(path: &Path, eval: &Evaluation, sensors: &[SensorMark]) -> Res
     }
     let colors = label_colors(layers.iter().map(|(_, e)| *e));
     let title = format!(
-        "Run 0: tracks coloured by label (dots, one per scan){}{}",
+        "Run 0: tracks coloured by label (dots, {}){}{}",
+        if thinned {
+            "a part of the scans, the methods only: see report.html"
+        } else {
+            "one per scan"
+        },
         if data.truth.is_some() {
             " over the truth (grey lines)"
         } else {

@@ -12,6 +12,7 @@ use serde::Serialize;
 use crate::eval::{Evaluation, Scenario};
 use crate::types::Estimate;
 
+use super::outputs::OutputPlan;
 pub use super::summary::{DataSource, OspaParams, Summary};
 
 /// Why an output could not be written.
@@ -117,7 +118,19 @@ pub fn write_estimate_lines(
     scans: &[Vec<Estimate>],
     time: impl Fn(usize) -> f64,
 ) -> std::io::Result<()> {
-    for (scan, est) in scans.iter().enumerate() {
+    write_kept_lines(out, method, sensor, scans, time, |_| true)
+}
+
+/// [`write_estimate_lines`] of the scans `keep` keeps.
+fn write_kept_lines(
+    out: &mut impl Write,
+    method: &str,
+    sensor: Option<u32>,
+    scans: &[Vec<Estimate>],
+    time: impl Fn(usize) -> f64,
+    keep: impl Fn(usize) -> bool,
+) -> std::io::Result<()> {
+    for (scan, est) in scans.iter().enumerate().filter(|(k, _)| keep(*k)) {
         let line = EstimateLine {
             method,
             sensor,
@@ -139,9 +152,11 @@ pub const TRACKS_HEADER: [&str; 15] = [
 
 /// Writes `tracks.csv`: one row per estimate of run 0, every method's and
 /// (method `sensor`, with the sensor's id) every sensor's local LMB
-/// estimates. Labels are `k:i`; a PHD row has an empty label and `r` and
-/// its component weight in `weight`.
+/// estimates, or of a large run the part [`OutputPlan`] keeps. Labels are
+/// `k:i`; a PHD row has an empty label and `r` and its component weight in
+/// `weight`.
 pub fn write_tracks_csv(out: impl Write, eval: &Evaluation, period: f64) -> Result<(), csv::Error> {
+    let eval = &*OutputPlan::of(eval).thin(eval);
     let mut w = csv::Writer::from_writer(out);
     w.write_record(TRACKS_HEADER)?;
     let data = &eval.first_data;
@@ -241,7 +256,10 @@ pub fn write_all(dir: &Path, summary: &Summary, eval: &Evaluation, scenario: &Sc
             .iter()
             .filter_map(|s| Some((s.id, s.position?, s.model.field_of_view)))
             .collect();
-        super::plots::track_plot(&path, eval, &sensors).map_err(|e| write_err(&path, e))?;
+        // A large run's figure of what the outputs hold (OutputPlan).
+        let plan = OutputPlan::of(eval);
+        super::plots::track_plot(&path, &plan.thin(eval), &sensors, plan.describe().is_some())
+            .map_err(|e| write_err(&path, e))?;
         let path = dir.join("report.html");
         let page = super::html::report_page(dir, summary, eval).map_err(|e| write_err(&path, e))?;
         std::fs::write(&path, page).map_err(|e| write_err(&path, e))?;
@@ -281,13 +299,22 @@ fn write_estimates(dir: &Path, eval: &Evaluation, period: f64) -> Result<(), Rep
 }
 
 /// Writes `estimates.jsonl`'s lines: run 0's estimates of every method,
-/// then every sensor's local ones.
+/// then every sensor's local ones; of a large run, the part [`OutputPlan`]
+/// keeps (a scan left out has no line).
 pub fn write_estimates_to(out: &mut impl Write, eval: &Evaluation, period: f64) -> std::io::Result<()> {
+    let plan = OutputPlan::of(eval);
     let (data, output) = (&eval.first_data, &eval.first_output);
     for (&m, scans) in &output.methods {
-        write_estimate_lines(out, &m.name(), None, scans, |k| output.time(m, k, data, period))?;
+        write_kept_lines(
+            out,
+            &m.name(),
+            None,
+            scans,
+            |k| output.time(m, k, data, period),
+            |k| plan.keeps(k),
+        )?;
     }
-    for (&sensor, scans) in &output.sensors {
+    for (&sensor, scans) in output.sensors.iter().filter(|_| plan.sensors) {
         write_estimate_lines(out, "sensor", Some(sensor), scans, |k| {
             data.sensor_time(sensor, k, period)
         })?;

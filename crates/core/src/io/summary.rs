@@ -56,6 +56,11 @@ pub struct Summary<'a> {
     /// estimates (docs/math.md section 14), in the same form.
     #[serde(serialize_with = "in_order", skip_serializing_if = "Vec::is_empty")]
     pub lagged: Vec<(Cow<'static, str>, &'a MethodSummary)>,
+    /// What a large run's estimate outputs leave out
+    /// ([`OutputPlan`](super::outputs::OutputPlan)); absent when they hold
+    /// all of run 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outputs: Option<String>,
 }
 
 /// A JSON object whose keys keep the given order.
@@ -89,6 +94,7 @@ impl<'a> Summary<'a> {
             methods: eval.methods.iter().map(|(m, s)| (m.name(), s)).collect(),
             lag: eval.lag,
             lagged: eval.lagged.iter().map(|(m, s)| (m.name(), s)).collect(),
+            outputs: super::outputs::OutputPlan::of(eval).describe(),
         }
     }
 }

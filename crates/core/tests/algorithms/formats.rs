@@ -641,3 +641,84 @@ fn a_recording_on_own_clocks_is_read_per_sensor() {
         other => panic!("{other:?}"),
     }
 }
+
+/// Scenario 2's run 0 with every estimate repeated `times` times: a run
+/// past the outputs' row budget, with the same shape.
+fn inflated(times: usize) -> labelfuse::eval::Evaluation {
+    use labelfuse::eval::{Method, evaluate};
+    let mut eval = evaluate(&scenario2(), 1, &[Method::Local, Method::GciLsm], &|| ()).unwrap();
+    let out = &mut eval.first_output;
+    for scans in out.methods.values_mut().chain(out.sensors.values_mut()) {
+        for s in scans.iter_mut() {
+            *s = s.iter().cycle().take(s.len() * times).cloned().collect();
+        }
+    }
+    eval
+}
+
+/// Found from outside: a 1000-target, 16-sensor run wrote 427 MB. Past
+/// MAX_ROWS rows the outputs leave out the sensors' tracks, then keep the
+/// methods' at every k-th scan (the least k that fits), and say so; what
+/// they hold is exactly that part, row for row.
+#[test]
+fn a_large_runs_outputs_hold_the_part_they_say() {
+    use labelfuse::io::outputs::{MAX_ROWS, OutputPlan};
+    let rows = |eval: &labelfuse::eval::Evaluation, every: usize, sensors: bool| -> usize {
+        let out = &eval.first_output;
+        let kept = |s: &Vec<Vec<_>>| s.iter().step_by(every).map(Vec::len).sum::<usize>();
+        out.methods.values().map(kept).sum::<usize>()
+            + if sensors {
+                out.sensors.values().map(kept).sum()
+            } else {
+                0
+            }
+    };
+    let small = inflated(1);
+    assert!(OutputPlan::of(&small).is_full());
+    assert!(OutputPlan::of(&small).describe().is_none());
+    // About 1100 rows, half of them the sensors': past the budget with
+    // the methods' alone within it, then with theirs past it too.
+    for (times, thinned) in [(60, false), (200, true)] {
+        let eval = inflated(times);
+        let plan = OutputPlan::of(&eval);
+        assert!(rows(&eval, 1, true) > MAX_ROWS);
+        assert!(!plan.sensors, "the sensors' tracks go first");
+        assert_eq!(plan.every > 1, thinned, "{plan:?}");
+        // The least stride that fits.
+        let fits = |k: usize| rows(&eval, k, false) <= MAX_ROWS;
+        assert!(
+            fits(plan.every) && (plan.every == 1 || !fits(plan.every - 1)),
+            "{plan:?}"
+        );
+        assert_eq!(plan.written, rows(&eval, plan.every, false));
+        assert!(plan.describe().unwrap().contains(&plan.written.to_string()));
+
+        let mut csv_out = Vec::new();
+        labelfuse::io::report::write_tracks_csv(&mut csv_out, &eval, 1.0).unwrap();
+        let mut reader = csv::Reader::from_reader(csv_out.as_slice());
+        let records: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+        assert_eq!(records.len(), plan.written);
+        assert!(
+            records
+                .iter()
+                .all(|r| &r[0] != "sensor" && plan.keeps(r[3].parse().unwrap()))
+        );
+
+        let mut jsonl = Vec::new();
+        labelfuse::io::report::write_estimates_to(&mut jsonl, &eval, 1.0).unwrap();
+        let lines: Vec<serde_json::Value> = String::from_utf8(jsonl)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        let scans = eval.scans.div_ceil(plan.every);
+        assert_eq!(
+            lines.len(),
+            2 * scans,
+            "a line per method and kept scan, none of a sensor"
+        );
+        let tracks: usize = lines.iter().map(|l| l["tracks"].as_array().unwrap().len()).sum();
+        assert_eq!(tracks, plan.written);
+        assert!(lines.iter().all(|l| plan.keeps(l["scan"].as_u64().unwrap() as usize)));
+    }
+}

@@ -398,6 +398,15 @@ fn sensors_apart_and_the_scans_measurements(browser: &Browser, url: &str, lines:
 fn a_click_shows_the_tracks_details(browser: &Browser, url: &str, lines: &[Value]) {
     browser.goto(&format!("{url}?scan=40"));
     browser.wait_for("return labelfuseView.ready", Duration::from_secs(10));
+    // Pointing shows the details until the pointer leaves the map.
+    let hover = "const m = document.querySelector('#tracks .track circle.mark'); \
+                 m.dispatchEvent(new MouseEvent('mouseover', { bubbles: true })); \
+                 const shown = [labelfuseView.details?.label, document.getElementById('details-hint').textContent]; \
+                 document.getElementById('map').dispatchEvent(new MouseEvent('mouseleave')); \
+                 return [...shown, document.getElementById('details').hidden]";
+    let pointed = browser.eval(hover, Value::Null);
+    assert!(pointed[0].is_string() && pointed[1] == "click to keep", "{pointed}");
+    assert_eq!(pointed[2], true, "gone when the pointer leaves: {pointed}");
     let click = "const m = document.querySelector('#tracks .track circle.mark'); \
                  const b = m.getBoundingClientRect(); \
                  m.dispatchEvent(new MouseEvent('click', { bubbles: true, clientX: b.x + b.width / 2, clientY: b.y + b.height / 2 })); \

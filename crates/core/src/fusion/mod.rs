@@ -10,6 +10,7 @@ pub mod coverage;
 pub mod gci;
 pub mod matching;
 pub mod methods;
+pub mod network;
 pub mod weights;
 
 pub use consensus::ConsensusLabels;

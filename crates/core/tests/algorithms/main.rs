@@ -8,6 +8,7 @@ mod common;
 
 mod assignment;
 mod clocks;
+mod consensus;
 mod coverage;
 mod formats;
 mod fusion;

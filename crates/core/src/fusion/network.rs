@@ -1,0 +1,305 @@
+//! Centre-less consensus (docs/math.md section 19): every node of a graph
+//! fuses its density with its neighbours' for L rounds per scan, matching
+//! label spaces in every round. No I/O here.
+//!
+//! Round l at node i, over itself and its neighbours N_i that are live:
+//!
+//!   π_i^(l) = GCI-LSM{ (π_j^(l−1), w_ij) : j ∈ {i} ∪ N_i },  π_i^(0) = node i's local posterior,
+//!
+//! folded in ascending node order (Algorithm 1 with the weights w_ij), so
+//! that on a complete graph with uniform weights one round is the star's
+//! GCI-LSM at every node. Each round's result is taken into node i's own
+//! label space ([`super::consensus::as_local`]) before it is sent on, so
+//! that the next round matches densities, not labels. For Gaussians that
+//! all pair up, L rounds give node i the weighted geometric mean
+//! Π_j p_j^{(W^L)_ij}, which tends to the network average as L grows when
+//! W is doubly stochastic and the graph connected (Xiao and Boyd).
+
+use serde::{Deserialize, Serialize};
+
+use crate::types::{FusedTrack, Source, Track};
+
+use super::consensus::as_local;
+use super::coverage::{Coverage, SensorPosterior};
+use super::methods::{FusionError, FusionParams, gci_gmb, gci_lmb, gci_lsm};
+
+/// How a consensus network's graph is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Topology {
+    /// Each node with the next, the last with the first.
+    Ring,
+    /// Every pair.
+    Complete,
+    /// Each node with the next.
+    Line,
+    /// An edge between sensors within `comm_range` m of each other.
+    Geometric,
+}
+
+/// The weights of a round.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ConsensusWeights {
+    /// `w_ij = 1 / (1 + max(d_i, d_j))`, `w_ii = 1 − Σ_j w_ij`: symmetric
+    /// and doubly stochastic.
+    #[default]
+    Metropolis,
+    /// `1 / (1 + |N_i|)` over itself and each neighbour.
+    Uniform,
+}
+
+/// The fusion of each round.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ConsensusMethod {
+    #[default]
+    GciLsm,
+    GciGmb,
+    GciLmb,
+}
+
+/// `[consensus]`: the graph, the rounds and the weights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConsensusParams {
+    /// Rounds L per scan (1 to 100).
+    #[serde(default = "one")]
+    pub rounds: usize,
+    /// Edges `[a, b]` over sensor ids (undirected; cycles allowed).
+    #[serde(default)]
+    pub edges: Vec<[u32; 2]>,
+    /// Or a topology over the sensors in file order.
+    #[serde(default)]
+    pub topology: Option<Topology>,
+    /// `topology = "geometric"`: the range (m) within which sensors talk.
+    #[serde(default)]
+    pub comm_range: Option<f64>,
+    #[serde(default)]
+    pub weights: ConsensusWeights,
+    /// Whether round L's result becomes the node's prior for the next scan.
+    #[serde(default)]
+    pub feedback: bool,
+    #[serde(default)]
+    pub method: ConsensusMethod,
+    /// Daemons: how long a node waits for a round's neighbours (ms).
+    #[serde(default = "default_round_deadline")]
+    pub round_deadline_ms: u64,
+}
+
+impl Default for ConsensusParams {
+    fn default() -> Self {
+        Self {
+            rounds: one(),
+            edges: Vec::new(),
+            topology: None,
+            comm_range: None,
+            weights: ConsensusWeights::default(),
+            feedback: false,
+            method: ConsensusMethod::default(),
+            round_deadline_ms: default_round_deadline(),
+        }
+    }
+}
+
+fn one() -> usize {
+    1
+}
+fn default_round_deadline() -> u64 {
+    200
+}
+
+/// An undirected graph over nodes `0..n`, without self-loops or repeated
+/// edges; each node's neighbours in ascending order.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Graph {
+    neighbours: Vec<Vec<usize>>,
+}
+
+impl Graph {
+    /// The graph of `edges` over `n` nodes (an edge out of range, a
+    /// self-loop or a repeat is ignored: a checked file has none).
+    pub fn from_edges(n: usize, edges: &[(usize, usize)]) -> Self {
+        let mut neighbours = vec![Vec::new(); n];
+        for &(a, b) in edges {
+            if a != b && a < n && b < n {
+                neighbours[a].push(b);
+                neighbours[b].push(a);
+            }
+        }
+        for list in &mut neighbours {
+            list.sort_unstable();
+            list.dedup();
+        }
+        Self { neighbours }
+    }
+
+    pub fn ring(n: usize) -> Self {
+        let edges: Vec<_> = (0..n).map(|i| (i, (i + 1) % n)).collect();
+        Self::from_edges(n, &edges)
+    }
+
+    pub fn line(n: usize) -> Self {
+        let edges: Vec<_> = (1..n).map(|i| (i - 1, i)).collect();
+        Self::from_edges(n, &edges)
+    }
+
+    pub fn complete(n: usize) -> Self {
+        let edges: Vec<_> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect();
+        Self::from_edges(n, &edges)
+    }
+
+    /// An edge between every two points within `range` of each other.
+    pub fn geometric(points: &[[f64; 2]], range: f64) -> Self {
+        let n = points.len();
+        let near = |a: usize, b: usize| (points[a][0] - points[b][0]).hypot(points[a][1] - points[b][1]) <= range;
+        let edges: Vec<_> = (0..n)
+            .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
+            .filter(|&(a, b)| near(a, b))
+            .collect();
+        Self::from_edges(n, &edges)
+    }
+
+    pub fn len(&self) -> usize {
+        self.neighbours.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.neighbours.is_empty()
+    }
+
+    pub fn neighbours(&self, i: usize) -> &[usize] {
+        &self.neighbours[i]
+    }
+
+    pub fn degree(&self, i: usize) -> usize {
+        self.neighbours[i].len()
+    }
+
+    /// Every edge once, `(a, b)` with a < b, in order.
+    pub fn edges(&self) -> Vec<(usize, usize)> {
+        self.neighbours
+            .iter()
+            .enumerate()
+            .flat_map(|(a, list)| list.iter().filter(move |&&b| b > a).map(move |&b| (a, b)))
+            .collect()
+    }
+
+    /// The connected components of the nodes `live` keeps, each in
+    /// ascending order, ordered by their first node.
+    pub fn components(&self, live: &[bool]) -> Vec<Vec<usize>> {
+        let mut seen = vec![false; self.len()];
+        let mut out = Vec::new();
+        for start in 0..self.len() {
+            if seen[start] || !live[start] {
+                continue;
+            }
+            let (mut part, mut stack) = (Vec::new(), vec![start]);
+            seen[start] = true;
+            while let Some(i) = stack.pop() {
+                part.push(i);
+                for &j in &self.neighbours[i] {
+                    if live[j] && !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+            part.sort_unstable();
+            out.push(part);
+        }
+        out
+    }
+
+    /// Node i's weights over itself and its neighbours that `live` keeps,
+    /// in ascending node order, summing to one. Metropolis takes the
+    /// whole graph's degrees (what a node knows ahead), so that a missing
+    /// neighbour's weight goes to the node itself: the weights of the live
+    /// nodes stay symmetric, and every row still sums to one.
+    pub fn weights(&self, rule: ConsensusWeights, i: usize, live: &[bool]) -> Vec<(usize, f64)> {
+        let heard: Vec<usize> = self.neighbours[i].iter().copied().filter(|&j| live[j]).collect();
+        let mut w: Vec<(usize, f64)> = match rule {
+            ConsensusWeights::Metropolis => heard
+                .iter()
+                .map(|&j| (j, 1.0 / (1 + self.degree(i).max(self.degree(j))) as f64))
+                .collect(),
+            ConsensusWeights::Uniform => heard.iter().map(|&j| (j, 1.0 / (1 + heard.len()) as f64)).collect(),
+        };
+        let own = 1.0 - w.iter().map(|(_, x)| x).sum::<f64>();
+        w.push((i, own));
+        w.sort_unstable_by_key(|&(j, _)| j);
+        w
+    }
+}
+
+/// One node's density in a round: its tracks, in its own label space.
+pub type Density = Vec<Track>;
+
+/// One round at every live node: each fuses its own and its live
+/// neighbours' densities of the round before. `sources[j]` names node j in
+/// the fused tracks' sources, and `coverage[j]` where its density could
+/// have seen (its sensor's field of view in round 1; everywhere after,
+/// when a density holds its neighbours' tracks too). A node not live keeps
+/// nothing (an empty result). `fresh[i]` numbers the tracks node i did not
+/// hold, for [`as_local`].
+#[allow(clippy::too_many_arguments)] // one round's whole state, passed as it is
+pub fn round(
+    graph: &Graph,
+    params: &ConsensusParams,
+    fusion: &FusionParams,
+    densities: &[Density],
+    live: &[bool],
+    sources: &[Source],
+    coverage: &[Coverage],
+    fresh: &mut [u32],
+) -> Result<Vec<(Vec<FusedTrack>, Density)>, FusionError> {
+    let fuse = match params.method {
+        ConsensusMethod::GciLsm => gci_lsm,
+        ConsensusMethod::GciGmb => gci_gmb,
+        ConsensusMethod::GciLmb => gci_lmb,
+    };
+    (0..graph.len())
+        .map(|i| {
+            if !live[i] {
+                return Ok((Vec::new(), Vec::new()));
+            }
+            let inputs: Vec<SensorPosterior> = graph
+                .weights(params.weights, i, live)
+                .into_iter()
+                .map(|(j, w)| SensorPosterior::new(sources[j], w, &densities[j]).seeing(coverage[j]))
+                .collect();
+            let fused = fuse(&inputs, fusion)?;
+            let own = as_local(&fused, sources[i], &mut fresh[i]);
+            Ok((fused, own))
+        })
+        .collect()
+}
+
+/// L rounds at every node from their local posteriors: each node's
+/// round-by-round fused tracks (whose sources name the neighbours' tracks
+/// of the round before). `coverage` is each node's sensor's, for round 1.
+#[allow(clippy::too_many_arguments)] // as `round`, plus the rounds
+pub fn rounds(
+    graph: &Graph,
+    params: &ConsensusParams,
+    fusion: &FusionParams,
+    local: Vec<Density>,
+    live: &[bool],
+    sources: &[Source],
+    coverage: &[Coverage],
+) -> Result<Vec<Vec<Vec<FusedTrack>>>, FusionError> {
+    let mut fresh = vec![0; graph.len()];
+    let everywhere = vec![Coverage::Everywhere; graph.len()];
+    let mut densities = local;
+    let mut out = Vec::with_capacity(params.rounds);
+    for l in 0..params.rounds {
+        let cover = if l == 0 { coverage } else { &everywhere };
+        let (fused, next): (Vec<_>, Vec<_>) =
+            round(graph, params, fusion, &densities, live, sources, cover, &mut fresh)?
+                .into_iter()
+                .unzip();
+        out.push(fused);
+        densities = next;
+    }
+    Ok(out)
+}

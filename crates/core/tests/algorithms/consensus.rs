@@ -1,0 +1,282 @@
+//! Centre-less consensus (fusion::network): the graph and its weights
+//! against their definitions, one round on a complete graph against the
+//! star's GCI-LSM, and many rounds against the closed form of the
+//! weighted geometric mean of Gaussians.
+
+use labelfuse::filter::Filter;
+use labelfuse::fusion::network::{ConsensusParams, ConsensusWeights, Graph, rounds};
+use labelfuse::fusion::{Coverage, FusionParams, SensorPosterior, gci_lsm, metropolis_weights};
+use labelfuse::numerics::gaussian::Mixture;
+use labelfuse::types::{FusedTrack, Label, Source, Track};
+use nalgebra::{Matrix4, Vector4};
+use rand::RngExt;
+
+use super::common::{random_spd, rng};
+
+/// A random graph on n nodes: each pair an edge with probability p.
+fn random_graph(r: &mut impl RngExt, n: usize, p: f64) -> (Graph, Vec<(usize, usize)>) {
+    let edges: Vec<(usize, usize)> = (0..n)
+        .flat_map(|a| (a + 1..n).map(move |b| (a, b)))
+        .filter(|_| r.random::<f64>() < p)
+        .collect();
+    (Graph::from_edges(n, &edges), edges)
+}
+
+/// The full weight matrix of `graph` under `rule` with the nodes `live`.
+fn matrix(graph: &Graph, rule: ConsensusWeights, live: &[bool]) -> Vec<Vec<f64>> {
+    let n = graph.len();
+    let mut w = vec![vec![0.0; n]; n];
+    for (i, row) in w.iter_mut().enumerate().filter(|(i, _)| live[*i]) {
+        for (j, x) in graph.weights(rule, i, live) {
+            row[j] = x;
+        }
+    }
+    w
+}
+
+#[test]
+fn metropolis_weights_are_symmetric_and_doubly_stochastic_on_random_graphs() {
+    let mut r = rng(29);
+    for case in 0..200 {
+        let n = 1 + case % 12;
+        let (graph, edges) = random_graph(&mut r, n, 0.4);
+        let live = vec![true; n];
+        let w = matrix(&graph, ConsensusWeights::Metropolis, &live);
+        // The fusion weights' own Metropolis function, written apart.
+        let reference = metropolis_weights(n, &edges);
+        for i in 0..n {
+            assert!((w[i].iter().sum::<f64>() - 1.0).abs() < 1e-12, "row {i}");
+            assert!(
+                (w.iter().map(|row| row[i]).sum::<f64>() - 1.0).abs() < 1e-12,
+                "column {i}"
+            );
+            for j in 0..n {
+                assert!(w[i][j] >= 0.0);
+                assert_eq!(w[i][j], w[j][i], "symmetric at ({i}, {j})");
+                assert!((w[i][j] - reference[i][j]).abs() < 1e-15);
+                let edge = i != j && graph.neighbours(i).contains(&j);
+                assert_eq!(w[i][j] > 0.0, edge || (i == j && w[i][i] > 0.0));
+            }
+        }
+    }
+}
+
+/// A neighbour missing from a round: its weight goes to the node itself,
+/// every row of the live nodes still sums to one, and the live part stays
+/// symmetric (Metropolis over the live neighbours).
+#[test]
+fn a_missing_neighbours_weight_goes_to_the_node_itself() {
+    let mut r = rng(30);
+    for _ in 0..100 {
+        let n = 8;
+        let (graph, _) = random_graph(&mut r, n, 0.5);
+        let full = matrix(&graph, ConsensusWeights::Metropolis, &[true; 8]);
+        let mut live = [true; 8];
+        let dead = r.random_range(0..n);
+        live[dead] = false;
+        let w = matrix(&graph, ConsensusWeights::Metropolis, &live);
+        for i in (0..n).filter(|&i| live[i]) {
+            assert!((w[i].iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            assert_eq!(w[i][dead], 0.0);
+            assert!((w[i][i] - (full[i][i] + full[i][dead])).abs() < 1e-12);
+            for j in (0..n).filter(|&j| live[j]) {
+                assert_eq!(w[i][j], w[j][i]);
+            }
+        }
+        for rule in [ConsensusWeights::Uniform, ConsensusWeights::Metropolis] {
+            let u = matrix(&graph, rule, &live);
+            assert!(
+                (0..n)
+                    .filter(|&i| live[i])
+                    .all(|i| (u[i].iter().sum::<f64>() - 1.0).abs() < 1e-12)
+            );
+        }
+    }
+}
+
+#[test]
+fn the_topologies_are_their_definitions() {
+    for n in 1..10 {
+        let ring = Graph::ring(n);
+        let expected_ring = match n {
+            1 => 0,
+            2 => 1,
+            _ => n,
+        };
+        assert_eq!(ring.edges().len(), expected_ring, "ring of {n}");
+        assert!(n < 3 || (0..n).all(|i| ring.degree(i) == 2));
+        assert_eq!(Graph::line(n).edges().len(), n - 1);
+        assert_eq!(Graph::complete(n).edges().len(), n * (n - 1) / 2);
+    }
+    // Geometric: an edge exactly where two points are within range.
+    let mut r = rng(31);
+    let points: Vec<[f64; 2]> = (0..15)
+        .map(|_| [r.random_range(-1000.0..1000.0), r.random_range(-1000.0..1000.0)])
+        .collect();
+    let g = Graph::geometric(&points, 600.0);
+    for a in 0..15 {
+        for b in 0..15 {
+            let d = (points[a][0] - points[b][0]).hypot(points[a][1] - points[b][1]);
+            assert_eq!(g.neighbours(a).contains(&b), a != b && d <= 600.0);
+        }
+    }
+    // A ring with two nodes gone splits in two parts.
+    let mut live = [true; 8];
+    live[2] = false;
+    live[6] = false;
+    assert_eq!(Graph::ring(8).components(&live), [vec![0, 1, 7], vec![3, 4, 5]]);
+}
+
+/// Scenario 2's three local filters, stepped to each scan in turn.
+fn scenario2_posteriors() -> Vec<Vec<Vec<Track>>> {
+    let scenario = labelfuse::io::config::load_scenario(
+        &std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join("config/scenarios/scenario2.toml"),
+    )
+    .unwrap();
+    let data = labelfuse::eval::simulate_run(&scenario, 0);
+    let mut filters: Vec<_> = scenario
+        .sensors
+        .iter()
+        .map(|s| scenario.lmb_filter(s.id).unwrap())
+        .collect();
+    (0..data.scans)
+        .map(|k| {
+            filters
+                .iter_mut()
+                .zip(&data.sensors)
+                .map(|(f, (_, reports))| {
+                    f.step(k as u32, data.time(k, 1.0), &reports[k].measurements).unwrap();
+                    f.posterior().to_vec()
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn assert_same_tracks(a: &[FusedTrack], b: &[FusedTrack], what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}");
+    for (x, y) in a.iter().zip(b) {
+        assert!((x.track.existence - y.track.existence).abs() < 1e-9, "{what}");
+        let ((mx, px), (my, py)) = (x.track.density.moments(), y.track.density.moments());
+        assert!((mx - my).norm() < 1e-9 * (1.0 + my.norm()), "{what}: {mx} {my}");
+        assert!((px - py).norm() < 1e-9 * (1.0 + py.norm()), "{what}");
+        assert_eq!(x.sources, y.sources, "{what}");
+    }
+}
+
+/// The first target: a complete graph of scenario 2's three
+/// sensors, one round, uniform weights, gives every node exactly the star's
+/// GCI-LSM consensus, scan by scan.
+#[test]
+fn one_round_on_a_complete_graph_is_the_stars_gci_lsm_at_every_node() {
+    let params = ConsensusParams {
+        rounds: 1,
+        weights: ConsensusWeights::Uniform,
+        ..ConsensusParams::default()
+    };
+    let fusion = FusionParams::default();
+    let sources: Vec<Source> = (1..=3).map(Source::Sensor).collect();
+    let graph = Graph::complete(3);
+    let mut compared = 0;
+    for (k, local) in scenario2_posteriors().into_iter().enumerate() {
+        let star: Vec<SensorPosterior> = local
+            .iter()
+            .zip(&sources)
+            .map(|(t, &s)| SensorPosterior::new(s, 1.0 / 3.0, t))
+            .collect();
+        let expected = gci_lsm(&star, &fusion).unwrap();
+        let got = rounds(
+            &graph,
+            &params,
+            &fusion,
+            local.clone(),
+            &[true; 3],
+            &sources,
+            &[Coverage::Everywhere; 3],
+        )
+        .unwrap();
+        for node in &got[0] {
+            assert_same_tracks(node, &expected, &format!("scan {k}"));
+            compared += node.len();
+        }
+    }
+    assert!(compared > 100, "the scans have tracks: {compared}");
+}
+
+/// One target seen by every node as one Gaussian: after L rounds node i
+/// holds Π_j p_j^{(W^L)_ij}, in information form Σ_j (W^L)_ij P_j⁻¹ (and
+/// the same of P_j⁻¹ m_j), and as L grows every node tends to the network
+/// average (1/n) Σ_j of them.
+#[test]
+fn many_rounds_tend_to_the_network_average_of_the_gaussians() {
+    let n = 6;
+    let graph = Graph::ring(n);
+    let mut r = rng(32);
+    let gaussians: Vec<(Vector4<f64>, Matrix4<f64>)> = (0..n)
+        .map(|_| {
+            let m = Vector4::new(r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), 10.0, -5.0);
+            (m, Matrix4::identity() * 2.0 + random_spd::<4>(&mut r, 0.5))
+        })
+        .collect();
+    let local: Vec<Vec<Track>> = gaussians
+        .iter()
+        .map(|(m, p)| {
+            vec![Track {
+                label: Label::new(0, 0),
+                existence: 0.95,
+                density: Mixture::single(*m, *p),
+            }]
+        })
+        .collect();
+    let sources: Vec<Source> = (1..=n as u32).map(Source::Sensor).collect();
+    let w = matrix(&graph, ConsensusWeights::Metropolis, &vec![true; n]);
+    let info = |weights: &[f64]| {
+        let (mut y, mut omega) = (Vector4::zeros(), Matrix4::zeros());
+        for ((m, p), &x) in gaussians.iter().zip(weights) {
+            let inv = p.try_inverse().unwrap();
+            omega += inv * x;
+            y += inv * m * x;
+        }
+        let p = omega.try_inverse().unwrap();
+        (p * y, p)
+    };
+    let fusion = FusionParams::default();
+    let mut power: Vec<Vec<f64>> = (0..n)
+        .map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect())
+        .collect();
+    let max_rounds = 40;
+    let params = ConsensusParams {
+        rounds: max_rounds,
+        ..ConsensusParams::default()
+    };
+    let all = rounds(
+        &graph,
+        &params,
+        &fusion,
+        local,
+        &vec![true; n],
+        &sources,
+        &vec![Coverage::Everywhere; n],
+    )
+    .unwrap();
+    for (l, nodes) in all.iter().enumerate() {
+        power = (0..n)
+            .map(|i| (0..n).map(|j| (0..n).map(|k| w[i][k] * power[k][j]).sum()).collect())
+            .collect();
+        for (i, fused) in nodes.iter().enumerate() {
+            assert_eq!(fused.len(), 1, "round {}: one track", l + 1);
+            let (m, p) = fused[0].track.density.moments();
+            let (em, ep) = info(&power[i]);
+            assert!((m - em).norm() < 1e-8, "round {}, node {i}: {m} against {em}", l + 1);
+            assert!((p - ep).norm() < 1e-8, "round {}, node {i}", l + 1);
+        }
+    }
+    let (am, ap) = info(&vec![1.0 / n as f64; n]);
+    for fused in &all[max_rounds - 1] {
+        let (m, p) = fused[0].track.density.moments();
+        assert!(
+            (m - am).norm() < 1e-4 && (p - ap).norm() < 1e-4,
+            "round {max_rounds}: {m} against {am}"
+        );
+    }
+}

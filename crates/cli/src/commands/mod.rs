@@ -30,7 +30,10 @@ pub struct EvaluationArgs {
     /// Comma-separated methods: local (sensor 1's LMB), local:N (sensor
     /// N's LMB, to score each sensor), local-phd (sensor 1's GM-PHD), gci-lsm (label-space matching, the paper's
     /// method), gci-lmb (label-wise GCI), gci-gmb (K best fusion maps),
-    /// gci-phd (GCI of GM-PHDs). Default: local,gci-lsm,gci-lmb,gci-gmb,gci-phd.
+    /// gci-phd (GCI of GM-PHDs), consensus (every node of the scenario's
+    /// [consensus] graph after L rounds with its neighbours, each scored as
+    /// consensus:N; consensus:N one node). Default:
+    /// local,gci-lsm,gci-lmb,gci-gmb,gci-phd.
     #[arg(long)]
     methods: Option<String>,
     /// Output directory.
@@ -109,6 +112,15 @@ fn finish(
             fmt(s.mean_ospa),
             fmt(s.mean_abs_cardinality_error),
             fmt(s.ospa2)
+        );
+    }
+    if let Some(c) = &summary.consensus {
+        let rounds: Vec<String> = c.disagreement.iter().map(|d| format!("{d:.3}")).collect();
+        println!(
+            "consensus over {} nodes: mean OSPA {} m; disagreement by round (m): {}",
+            c.nodes,
+            fmt(c.mean_ospa_over_nodes),
+            rounds.join(", ")
         );
     }
     if let Some(left_out) = &summary.outputs {

@@ -111,6 +111,9 @@ pub fn run_methods_at_instants(
     all_sensors: bool,
 ) -> Result<RunOutput, EvalError> {
     let clocks = data.clocks.as_deref().ok_or(EvalError::NoSensor)?;
+    if methods.iter().any(|m| matches!(m, Method::Consensus(_))) {
+        return Err(EvalError::ConsensusOnOwnClocks);
+    }
     let mut state = InstantsRun::new(scenario, data, methods, run)?;
     let instants = fusion_instants(scenario);
     // Instant i comes after the scans up to its cut t_i + ε, and is fused

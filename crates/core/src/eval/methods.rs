@@ -20,6 +20,7 @@ use crate::fusion::{
 };
 use crate::types::{Estimate, FusedTrack, RunData, Source, Track};
 
+use super::consensus::{ConsensusError, ConsensusRun};
 use super::scenario::Scenario;
 
 /// A tracking or fusion method, by its command-line name.
@@ -39,6 +40,10 @@ pub enum Method {
     GciGmb,
     /// GCI of GM-PHD intensities.
     GciPhd,
+    /// The centre-less consensus of the scenario's `[consensus]` graph:
+    /// node N's round-L estimates (`consensus:N`); 0 stands for every node
+    /// (`consensus`, expanded by [`Method::expand`]).
+    Consensus(u32),
 }
 
 impl Method {
@@ -64,6 +69,8 @@ impl Method {
     pub fn name(self) -> Cow<'static, str> {
         Cow::Borrowed(match self {
             Method::LocalOf(id) => return Cow::Owned(format!("local:{id}")),
+            Method::Consensus(0) => "consensus",
+            Method::Consensus(id) => return Cow::Owned(format!("consensus:{id}")),
             Method::Local => "local",
             Method::LocalPhd => "local-phd",
             Method::GciLsm => "gci-lsm",
@@ -88,16 +95,24 @@ impl Method {
     pub fn parse_list(text: &str) -> Result<Vec<Method>, MethodListError> {
         let mut out = Vec::new();
         for name in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let m = match name.strip_prefix("local:") {
-                Some(id) => match id.parse::<u32>() {
-                    Ok(1) => Method::Local,
-                    Ok(id) if id > 1 => Method::LocalOf(id),
-                    _ => return Err(MethodListError::BadSensor(name.to_string())),
-                },
-                None => Method::ALL
+            let sensor = |id: &str| match id.parse::<u32>() {
+                Ok(id) if id > 0 => Ok(id),
+                _ => Err(MethodListError::BadSensor(name.to_string())),
+            };
+            let m = if let Some(id) = name.strip_prefix("local:") {
+                match sensor(id)? {
+                    1 => Method::Local,
+                    id => Method::LocalOf(id),
+                }
+            } else if let Some(id) = name.strip_prefix("consensus:") {
+                Method::Consensus(sensor(id)?)
+            } else if name == "consensus" {
+                Method::Consensus(0)
+            } else {
+                Method::ALL
                     .into_iter()
                     .find(|m| m.name() == name)
-                    .ok_or_else(|| MethodListError::Unknown(name.to_string()))?,
+                    .ok_or_else(|| MethodListError::Unknown(name.to_string()))?
             };
             if !out.contains(&m) {
                 out.push(m);
@@ -107,6 +122,26 @@ impl Method {
             return Err(MethodListError::Empty);
         }
         Ok(out)
+    }
+}
+
+impl Method {
+    /// `methods` with `consensus` (every node) as `consensus:N` for each of
+    /// the scenario's sensors, in its order.
+    pub fn expand(methods: &[Method], scenario: &Scenario) -> Vec<Method> {
+        let mut out = Vec::new();
+        for &m in methods {
+            let more: Vec<Method> = match m {
+                Method::Consensus(0) => scenario.sensors.iter().map(|s| Method::Consensus(s.id)).collect(),
+                m => vec![m],
+            };
+            for m in more {
+                if !out.contains(&m) {
+                    out.push(m);
+                }
+            }
+        }
+        out
     }
 }
 
@@ -123,9 +158,11 @@ pub const DEFAULT_METHODS: &str = "local,gci-lsm,gci-lmb,gci-gmb,gci-phd";
 /// Why a method list was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum MethodListError {
-    #[error("unknown method `{0}` (known: local, local:N, local-phd, gci-lsm, gci-lmb, gci-gmb, gci-phd)")]
+    #[error(
+        "unknown method `{0}` (known: local, local:N, local-phd, gci-lsm, gci-lmb, gci-gmb, gci-phd, consensus, consensus:N)"
+    )]
     Unknown(String),
-    #[error("`{0}`: expected local:N with N a sensor id (1, 2, ...)")]
+    #[error("`{0}`: expected local:N or consensus:N with N a sensor id (1, 2, ...)")]
     BadSensor(String),
     #[error("no method given")]
     Empty,
@@ -154,6 +191,10 @@ pub enum EvalError {
     NoLocalSensor(u32),
     #[error("the data has no sensor")]
     NoSensor,
+    #[error(transparent)]
+    Consensus(#[from] ConsensusError),
+    #[error("method consensus runs on one clock: the scenario's sensors keep their own")]
+    ConsensusOnOwnClocks,
 }
 
 /// What one run produced: per method and per scan, the estimates; and each
@@ -172,6 +213,9 @@ pub struct RunOutput {
     /// Inputs left out of a fusion instant as older than `fusion.max_age`,
     /// summed over the instants (one not yet heard is not counted).
     pub left_out: u64,
+    /// With `consensus`: per scan, each round's disagreement (the mean
+    /// OSPA between every two nodes' estimates).
+    pub disagreement: Vec<Vec<f64>>,
 }
 
 impl RunOutput {
@@ -205,7 +249,7 @@ impl<F: Filter> Bank<F> {
     fn new(scenario: &Scenario, ids: &[u32], make: impl Fn(u32) -> Option<F>) -> Result<Self, EvalError> {
         let filters = ids
             .iter()
-            .map(|&id| Ok((id, make(id).ok_or(EvalError::UnknownSensor(id))?)))
+            .map(|&id| Ok::<_, EvalError>((id, make(id).ok_or(EvalError::UnknownSensor(id))?)))
             .collect::<Result<_, _>>()?;
         Ok(Self {
             filters,
@@ -251,10 +295,12 @@ impl<F: Filter> Bank<F> {
     }
 }
 
-/// The local filters shared by the methods of one run.
+/// The local filters shared by the methods of one run, and the consensus
+/// network that the `consensus:N` methods each read a node of.
 struct Shared {
     lmb: Bank<LmbFilter>,
     phd: Bank<PhdFilter>,
+    consensus: Option<ConsensusRun>,
 }
 
 impl Shared {
@@ -295,15 +341,29 @@ impl Shared {
             methods.contains(&Method::GciPhd) && !feedback,
             methods.contains(&Method::LocalPhd),
         );
+        let consensus = methods
+            .iter()
+            .any(|m| matches!(m, Method::Consensus(_)))
+            .then(|| ConsensusRun::new(scenario, ids))
+            .transpose()?;
+        if consensus.as_ref().is_some_and(ConsensusRun::reads_shared) {
+            lmb_ids = ids.to_vec();
+        }
         Ok(Self {
             lmb: Bank::new(scenario, &lmb_ids, |id| scenario.lmb_filter(id))?,
             phd: Bank::new(scenario, &phd_ids, |id| scenario.phd_filter(id))?,
+            consensus,
         })
     }
 
-    fn step(&mut self, data: &RunData, k: usize, run: u64) -> Result<(), EvalError> {
+    fn step(&mut self, scenario: &Scenario, data: &RunData, k: usize, run: u64) -> Result<(), EvalError> {
         self.lmb.step(data, k, run)?;
-        self.phd.step(data, k, run)
+        self.phd.step(data, k, run)?;
+        if let Some(c) = self.consensus.as_mut() {
+            let lmb = &self.lmb;
+            c.step(scenario, |id| lmb.get(id).map(Filter::posterior), data, (k, run))?;
+        }
+        Ok(())
     }
 }
 
@@ -325,6 +385,16 @@ impl<F: Filter + 'static> Runner for Local<F> {
         Ok((self.bank)(shared)
             .get(self.sensor)
             .map_or(Posterior::Unlabeled(Vec::new()), self.report))
+    }
+}
+
+/// One node of the consensus network (`consensus:N`).
+struct ConsensusNode(u32);
+
+impl Runner for ConsensusNode {
+    fn step<'s>(&mut self, shared: &'s Shared, _: &RunData, _: usize, _: u64) -> Result<Posterior<'s>, EvalError> {
+        let tracks = shared.consensus.as_ref().map_or(&[][..], |c| c.node(self.0));
+        Ok(Posterior::Labeled(Cow::Borrowed(tracks)))
     }
 }
 
@@ -455,6 +525,7 @@ fn runner<'s>(m: Method, scenario: &'s Scenario, ids: &[u32]) -> Result<Box<dyn 
         Method::GciLsm => lmb_fusion(gci_lsm)?,
         Method::GciLmb => lmb_fusion(gci_lmb)?,
         Method::GciGmb => lmb_fusion(gci_gmb)?,
+        Method::Consensus(id) => Box::new(ConsensusNode(id)),
         Method::GciPhd => Box::new(PhdFusion {
             scenario,
             weights,
@@ -517,7 +588,10 @@ pub fn run_methods_by_scan(
     let mut lagged: BTreeMap<Method, FixedLag> = BTreeMap::new();
     let mut out = RunOutput::default();
     for k in 0..data.scans {
-        shared.step(data, k, run)?;
+        shared.step(scenario, data, k, run)?;
+        if let Some(c) = &shared.consensus {
+            out.disagreement.push(c.disagreement.clone());
+        }
         if all_sensors {
             for (id, f) in &shared.lmb.filters {
                 out.sensors.entry(*id).or_default().push(f.estimates());

@@ -3,6 +3,7 @@
 //! as runners ([`methods`]) and the Monte Carlo driver ([`montecarlo`]).
 //! Uses every algorithm layer; does no I/O and reads no clock.
 
+pub mod consensus;
 pub mod instants;
 pub mod methods;
 pub mod metrics;

@@ -195,6 +195,9 @@ pub struct Evaluation {
     /// Run 0's data and output, for the track plot and `estimates.jsonl`.
     pub first_data: RunData,
     pub first_output: RunOutput,
+    /// With `consensus`: each round's disagreement (the mean OSPA between
+    /// every two nodes' estimates), averaged over the scans and runs.
+    pub disagreement: Vec<f64>,
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -277,6 +280,14 @@ fn summarise(
 /// One run's scores (and its lagged scores, with a lag).
 type RunScores = (BTreeMap<Method, Scores>, BTreeMap<Method, Scores>);
 
+/// Per round, the mean over the scans of each scan's disagreement.
+fn disagreement_per_round(per_scan: &[Vec<f64>]) -> Vec<f64> {
+    let rounds = per_scan.first().map_or(0, Vec::len);
+    (0..rounds)
+        .map(|l| mean(&per_scan.iter().map(|d| d[l]).collect::<Vec<_>>()))
+        .collect()
+}
+
 /// Runs and scores one run's data; keeps the output when `keep` is set.
 fn evaluate_run(
     scenario: &Scenario,
@@ -284,7 +295,7 @@ fn evaluate_run(
     methods: &[Method],
     run: u64,
     (keep, recorded): (bool, bool),
-) -> Result<(RunScores, Option<RunOutput>), EvalError> {
+) -> Result<(RunScores, Vec<f64>, Option<RunOutput>), EvalError> {
     let output = run_methods(scenario, data, methods, run, keep)?;
     let empty = Truth::default();
     let truth = data.truth.as_ref().unwrap_or(&empty);
@@ -311,12 +322,14 @@ fn evaluate_run(
             .collect()
     };
     let scores = (score_all(&output.methods), score_all(&output.lagged));
-    Ok((scores, keep.then_some(output)))
+    let disagreement = disagreement_per_round(&output.disagreement);
+    Ok((scores, disagreement, keep.then_some(output)))
 }
 
 /// One run's scores, and its data and output when they are kept (run 0).
 struct RunResult {
     scores: RunScores,
+    disagreement: Vec<f64>,
     kept: Option<(RunData, RunOutput)>,
 }
 
@@ -336,14 +349,16 @@ pub fn evaluate(
     methods: &[Method],
     on_run_done: &(dyn Fn() + Sync),
 ) -> Result<Evaluation, EvalError> {
+    let methods = &Method::expand(methods, scenario);
     let results: Vec<RunResult> = (0..runs)
         .into_par_iter()
         .map(|run| {
             let data = simulate_run(scenario, run as u64);
-            let (scores, output) = evaluate_run(scenario, &data, methods, run as u64, (run == 0, false))?;
+            let (scores, disagreement, output) = evaluate_run(scenario, &data, methods, run as u64, (run == 0, false))?;
             on_run_done();
             Ok(RunResult {
                 scores,
+                disagreement,
                 kept: output.map(|o| (data, o)),
             })
         })
@@ -351,6 +366,8 @@ pub fn evaluate(
     let scans = scenario.scans as usize;
     let (mut scores, mut lagged) = (Vec::with_capacity(runs), Vec::with_capacity(runs));
     let (mut first_data, mut first_output) = (RunData::default(), RunOutput::default());
+    let rounds: Vec<Vec<f64>> = results.iter().map(|r| r.disagreement.clone()).collect();
+    let disagreement = disagreement_per_round(&rounds);
     for r in results {
         scores.push(r.scores.0);
         lagged.push(r.scores.1);
@@ -367,12 +384,14 @@ pub fn evaluate(
         lagged: summarise(&lagged_methods(scenario, methods), &lagged, scans, true),
         first_data,
         first_output,
+        disagreement,
     })
 }
 
 /// The same methods on one recorded run (truth used for scoring when present).
 pub fn evaluate_recorded(scenario: &Scenario, data: RunData, methods: &[Method]) -> Result<Evaluation, EvalError> {
-    let ((scores, lagged), output) = evaluate_run(scenario, &data, methods, 0, (true, true))?;
+    let methods = &Method::expand(methods, scenario);
+    let ((scores, lagged), disagreement, output) = evaluate_run(scenario, &data, methods, 0, (true, true))?;
     let has_truth = data.truth.is_some();
     Ok(Evaluation {
         runs: 1,
@@ -383,5 +402,6 @@ pub fn evaluate_recorded(scenario: &Scenario, data: RunData, methods: &[Method])
         lagged: summarise(&lagged_methods(scenario, methods), &[lagged], data.scans, has_truth),
         first_data: data,
         first_output: output.unwrap_or_default(),
+        disagreement,
     })
 }

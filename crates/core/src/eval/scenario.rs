@@ -45,6 +45,8 @@ pub struct Scenario {
     pub fusion: FusionParams,
     /// Fixed-lag reporting (docs/math.md section 14).
     pub estimate: EstimateParams,
+    /// `[consensus]`: the graph, rounds and weights of `--methods consensus`.
+    pub consensus: Option<crate::fusion::network::ConsensusParams>,
 }
 
 impl Scenario {

@@ -303,3 +303,47 @@ pub fn rounds(
     }
     Ok(out)
 }
+
+/// Why a consensus graph cannot be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum GraphError {
+    #[error("consensus.edges: sensor {0} is not one of the sensors")]
+    UnknownSensor(u32),
+    #[error("consensus: give `edges` or `topology`, not both")]
+    Both,
+    #[error("consensus: topology = \"geometric\" needs `comm_range` (m, > 0)")]
+    NoRange,
+    #[error("consensus: topology = \"geometric\" needs every sensor's `position`; sensor {0} has none")]
+    NoPosition(u32),
+}
+
+/// The graph of `params` over the sensors `ids` (node i is `ids[i]`), with
+/// their positions for a geometric graph. Neither edges nor a topology: the
+/// complete graph.
+pub fn graph_of(params: &ConsensusParams, ids: &[u32], positions: &[Option<[f64; 2]>]) -> Result<Graph, GraphError> {
+    let n = ids.len();
+    match (params.edges.is_empty(), params.topology) {
+        (false, Some(_)) => Err(GraphError::Both),
+        (false, None) => {
+            let index = |id: u32| ids.iter().position(|&s| s == id).ok_or(GraphError::UnknownSensor(id));
+            let edges = params
+                .edges
+                .iter()
+                .map(|&[a, b]| Ok((index(a)?, index(b)?)))
+                .collect::<Result<Vec<_>, GraphError>>()?;
+            Ok(Graph::from_edges(n, &edges))
+        }
+        (true, None | Some(Topology::Complete)) => Ok(Graph::complete(n)),
+        (true, Some(Topology::Ring)) => Ok(Graph::ring(n)),
+        (true, Some(Topology::Line)) => Ok(Graph::line(n)),
+        (true, Some(Topology::Geometric)) => {
+            let range = params.comm_range.filter(|r| *r > 0.0).ok_or(GraphError::NoRange)?;
+            let points = ids
+                .iter()
+                .zip(positions)
+                .map(|(&id, p)| p.ok_or(GraphError::NoPosition(id)))
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(Graph::geometric(&points, range))
+        }
+    }
+}

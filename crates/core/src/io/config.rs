@@ -15,6 +15,7 @@ use crate::eval::metrics::MetricParams;
 use crate::eval::{Scenario, Sensor};
 use crate::filter::lag::EstimateParams;
 use crate::filter::{LmbParams, PhdParams};
+use crate::fusion::network::{ConsensusParams, Topology, graph_of};
 use crate::fusion::{FusionParams, WeightRule};
 use crate::models::{
     AdaptiveBirth, BirthKind, BirthModel, Clock, FieldOfView, MeasurementKind, MotionModel, Region, SensorModel,
@@ -146,6 +147,10 @@ pub struct ScenarioConfig {
     /// How estimates are reported: `lag` (docs/math.md section 14).
     #[serde(default)]
     pub estimate: EstimateParams,
+    /// The centre-less consensus of `--methods consensus` (docs/math.md
+    /// section 19).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub consensus: Option<ConsensusParams>,
 }
 
 fn default_scans() -> u32 {
@@ -560,6 +565,7 @@ impl ScenarioConfig {
         check_mixture(&mut c, "phd.mixture", &self.phd.mixture);
         check_adaptive_birth(&mut c, "phd.birth", &self.phd.birth);
         self.check_fusion(&mut c);
+        self.check_consensus(&mut c);
         let m = &self.metrics;
         if !(m.ospa_order.is_finite() && m.ospa_order >= 1.0) {
             c.fail(
@@ -767,6 +773,30 @@ impl ScenarioConfig {
         }
     }
 
+    fn check_consensus(&self, c: &mut Checker) {
+        let Some(p) = &self.consensus else { return };
+        c.count("consensus.rounds", p.rounds, 1, 100);
+        if p.comm_range.is_some_and(|r| !(r.is_finite() && r > 0.0)) {
+            c.fail("consensus.comm_range", "expected a range in m, > 0");
+        }
+        if p.comm_range.is_some() && p.topology != Some(Topology::Geometric) {
+            c.fail("consensus.comm_range", "only topology = \"geometric\" takes a range");
+        }
+        if !(1..=3_600_000).contains(&p.round_deadline_ms) {
+            c.fail("consensus.round_deadline_ms", "expected 1 to 3 600 000 ms");
+        }
+        let ids: Vec<u32> = self.sensors.iter().map(|s| s.id).collect();
+        let positions: Vec<_> = self.sensors.iter().map(|s| s.position).collect();
+        if let Err(e) = graph_of(p, &ids, &positions) {
+            let key = if p.edges.is_empty() {
+                "consensus.topology"
+            } else {
+                "consensus.edges"
+            };
+            c.fail(key, e.to_string());
+        }
+    }
+
     fn check_birth(&self, c: &mut Checker) {
         check_adaptive_birth(c, "birth.adaptive", &self.birth.adaptive);
         if self.birth.kind == BirthKind::Prior && self.birth.locations.is_empty() {
@@ -869,6 +899,7 @@ impl ScenarioConfig {
             metrics: self.metrics,
             fusion: self.fusion,
             estimate: self.estimate,
+            consensus: self.consensus,
         })
     }
 }

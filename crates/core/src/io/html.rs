@@ -47,6 +47,17 @@ pub fn report_page(dir: &Path, summary: &Summary, eval: &Evaluation) -> std::io:
     );
     run_table(&mut page, summary, eval);
     methods_table(&mut page, summary);
+    if let Some(c) = &summary.consensus {
+        let rounds: Vec<String> = c.disagreement.iter().map(|d| format!("{d:.3}")).collect();
+        let _ = writeln!(
+            page,
+            "<p>Consensus over {} nodes (the <em>consensus:N</em> rows): mean OSPA over the nodes {} m; \
+             disagreement (the mean OSPA between every two nodes' estimates) by round: {} m.</p>",
+            c.nodes,
+            num(c.mean_ospa_over_nodes),
+            rounds.join(", ")
+        );
+    }
     figures(&mut page, dir)?;
     page.push_str("</body></html>\n");
     Ok(page)

@@ -125,11 +125,13 @@ impl OutputPlan {
                 lagged: out.lagged.clone(),
                 times: out.times.clone(),
                 left_out: out.left_out,
+                disagreement: out.disagreement.clone(),
             },
             first_data: eval.first_data.clone(),
             methods: eval.methods.clone(),
             lagged: eval.lagged.clone(),
             truth_cardinality: eval.truth_cardinality.clone(),
+            disagreement: eval.disagreement.clone(),
             ..*eval
         })
     }

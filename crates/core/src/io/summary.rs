@@ -61,6 +61,41 @@ pub struct Summary<'a> {
     /// all of run 0.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub outputs: Option<String>,
+    /// With `consensus`: the network's figures over its nodes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub consensus: Option<ConsensusSummary<'a>>,
+}
+
+/// A consensus network's figures: every node is a `consensus:N` method
+/// above; these are over the nodes.
+#[derive(Clone, Debug, Serialize)]
+pub struct ConsensusSummary<'a> {
+    pub nodes: usize,
+    /// The mean over the nodes of their mean OSPA (m), with the truth.
+    pub mean_ospa_over_nodes: Option<f64>,
+    /// Round by round (1 to L): the mean OSPA between every two nodes'
+    /// estimates, over the scans and runs (m).
+    pub disagreement: &'a [f64],
+}
+
+impl<'a> ConsensusSummary<'a> {
+    pub fn of(eval: &'a Evaluation) -> Option<Self> {
+        let nodes: Vec<&MethodSummary> = eval
+            .methods
+            .iter()
+            .filter(|(m, _)| matches!(m, crate::eval::Method::Consensus(_)))
+            .map(|(_, s)| s)
+            .collect();
+        if nodes.is_empty() {
+            return None;
+        }
+        let means: Option<Vec<f64>> = nodes.iter().map(|s| s.mean_ospa).collect();
+        Some(Self {
+            nodes: nodes.len(),
+            mean_ospa_over_nodes: means.map(|m| m.iter().sum::<f64>() / m.len() as f64),
+            disagreement: &eval.disagreement,
+        })
+    }
 }
 
 /// A JSON object whose keys keep the given order.
@@ -95,6 +130,7 @@ impl<'a> Summary<'a> {
             lag: eval.lag,
             lagged: eval.lagged.iter().map(|(m, s)| (m.name(), s)).collect(),
             outputs: super::outputs::OutputPlan::of(eval).describe(),
+            consensus: ConsensusSummary::of(eval),
         }
     }
 }

@@ -280,3 +280,85 @@ fn many_rounds_tend_to_the_network_average_of_the_gaussians() {
         );
     }
 }
+
+fn bundled(name: &str) -> labelfuse::eval::Scenario {
+    labelfuse::io::config::load_scenario(
+        &std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+            .join("config/scenarios")
+            .join(name),
+    )
+    .unwrap()
+}
+
+/// End to end through the evaluation: scenario 2 as a complete graph, one
+/// round, uniform weights; every node's figures are the star's GCI-LSM's,
+/// and `consensus` is every node.
+#[test]
+fn every_node_of_a_one_round_complete_graph_scores_as_the_star() {
+    use labelfuse::eval::{Method, evaluate};
+    let mut scenario = bundled("scenario2.toml");
+    scenario.consensus = Some(ConsensusParams {
+        rounds: 1,
+        weights: ConsensusWeights::Uniform,
+        ..ConsensusParams::default()
+    });
+    let eval = evaluate(&scenario, 3, &[Method::GciLsm, Method::Consensus(0)], &|| ()).unwrap();
+    let names: Vec<String> = eval.methods.keys().map(|m| m.name().into_owned()).collect();
+    assert_eq!(names, ["gci-lsm", "consensus:1", "consensus:2", "consensus:3"]);
+    let star = &eval.methods[&Method::GciLsm];
+    for id in 1..=3 {
+        let node = &eval.methods[&Method::Consensus(id)];
+        for (a, b) in node.ospa.iter().zip(&star.ospa) {
+            assert!((a - b).abs() < 1e-9, "node {id}: {a} against {b}");
+        }
+        assert_eq!(node.cardinality, star.cardinality, "node {id}");
+        assert!(
+            (node.ospa2.unwrap() - star.ospa2.unwrap()).abs() < 1e-9,
+            "node {id}: the same labels"
+        );
+    }
+    assert_eq!(eval.disagreement.len(), 1);
+    assert!(eval.disagreement[0] < 1e-6, "the nodes agree: {:?}", eval.disagreement);
+}
+
+/// The bundled ring: three rounds, the disagreement falling round by
+/// round, each node scored; a scenario without `[consensus]` is refused
+/// with a reason.
+#[test]
+fn on_the_ring_the_nodes_disagree_less_with_every_round() {
+    use labelfuse::eval::{EvalError, Method, evaluate};
+    let ring = bundled("ring8.toml");
+    let eval = evaluate(&ring, 2, &[Method::Consensus(0)], &|| ()).unwrap();
+    assert_eq!(eval.methods.len(), 8);
+    let d = &eval.disagreement;
+    assert_eq!(d.len(), 3);
+    assert!(d[0] > d[1] && d[1] > d[2] && d[2] > 0.0, "{d:?}");
+    let err = evaluate(&bundled("scenario2.toml"), 1, &[Method::Consensus(0)], &|| ()).unwrap_err();
+    assert!(matches!(err, EvalError::Consensus(_)), "{err}");
+    assert!(err.to_string().contains("[consensus]"), "{err}");
+}
+
+/// A bad `[consensus]` table: every problem named by its key.
+#[test]
+fn a_bad_consensus_table_is_refused_key_by_key() {
+    let base = std::fs::read_to_string(
+        std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join("config/scenarios/scenario2.toml"),
+    )
+    .unwrap();
+    let cases = [
+        ("rounds = 0", "consensus.rounds"),
+        ("edges = [[1, 9]]", "consensus.edges"),
+        ("topology = \"geometric\"", "consensus.topology"),
+        ("topology = \"ring\"\nedges = [[1, 2]]", "consensus.edges"),
+        ("topology = \"ring\"\ncomm_range = 5.0", "consensus.comm_range"),
+        ("round_deadline_ms = 0", "consensus.round_deadline_ms"),
+    ];
+    for (table, key) in cases {
+        let text = format!("{base}\n[consensus]\n{table}\n");
+        let err = labelfuse::io::config::parse_scenario(&text, std::path::Path::new("s.toml")).unwrap_err();
+        assert!(err.to_string().contains(key), "{table}: {err}");
+    }
+    let ok = format!("{base}\n[consensus]\nedges = [[1, 2], [2, 3], [3, 1]]\nrounds = 2\n");
+    let s = labelfuse::io::config::parse_scenario(&ok, std::path::Path::new("s.toml")).unwrap();
+    assert_eq!(s.consensus.unwrap().rounds, 2);
+}

@@ -38,10 +38,23 @@ fn bundled_configs_pass_check() {
         "scenario2-pbp.toml",
         "radars.toml",
         "async.toml",
+        "ring8.toml",
     ] {
         let o = labelfuse(&["check", "--config", bundled(name).to_str().unwrap()]);
         assert!(o.status.success(), "{name}: {}", text(&o));
     }
+}
+
+/// `check` accepts the ring's cycle and prints its graph, every edge.
+#[test]
+fn check_prints_a_consensus_graph_with_its_cycle() {
+    let o = labelfuse(&["check", "--config", bundled("ring8.toml").to_str().unwrap()]);
+    let out = text(&o);
+    assert!(
+        out.contains("consensus: 3 round(s) of gci-lsm with metropolis weights")
+            && out.contains("8 nodes, 8 edges, 1 independent cycle(s), connected: 1–2 1–8 2–3"),
+        "{out}"
+    );
 }
 
 #[test]

@@ -107,6 +107,20 @@ fn check(config: &Path) -> Result<()> {
                 };
                 println!("  fusion: an instant every {period} s{tolerance}{max_age}");
             }
+            if let Some(c) = &scenario.consensus {
+                let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
+                let positions: Vec<_> = scenario.sensors.iter().map(|s| s.position).collect();
+                // A checked file's graph builds.
+                if let Ok(g) = labelfuse::fusion::network::graph_of(c, &ids, &positions) {
+                    println!(
+                        "  consensus: {} round(s) of {} with {} weights, over {}",
+                        c.rounds,
+                        c.method.as_str(),
+                        c.weights.as_str(),
+                        g.describe(&ids)
+                    );
+                }
+            }
             Ok(())
         }
         Err(e @ ConfigError::Io { .. }) => Err(e.into()),

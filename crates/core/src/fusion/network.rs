@@ -347,3 +347,46 @@ pub fn graph_of(params: &ConsensusParams, ids: &[u32], positions: &[Option<[f64;
         }
     }
 }
+
+impl Graph {
+    /// The graph in a line, over the sensors `ids` (node i is `ids[i]`):
+    /// its size, its independent cycles (|E| − |V| + parts), its parts and
+    /// every edge.
+    pub fn describe(&self, ids: &[u32]) -> String {
+        let edges = self.edges();
+        let parts = self.components(&vec![true; self.len()]);
+        let cycles = (edges.len() + parts.len()).saturating_sub(self.len());
+        let listed: Vec<String> = edges.iter().map(|&(a, b)| format!("{}–{}", ids[a], ids[b])).collect();
+        let connected = match parts.len() {
+            1 => "connected".to_string(),
+            n => format!("in {n} parts"),
+        };
+        format!(
+            "{} nodes, {} edges, {cycles} independent cycle(s), {connected}: {}",
+            self.len(),
+            edges.len(),
+            listed.join(" ")
+        )
+    }
+}
+
+impl ConsensusWeights {
+    /// The name a file gives it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Metropolis => "metropolis",
+            Self::Uniform => "uniform",
+        }
+    }
+}
+
+impl ConsensusMethod {
+    /// The name a file gives it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::GciLsm => "gci-lsm",
+            Self::GciGmb => "gci-gmb",
+            Self::GciLmb => "gci-lmb",
+        }
+    }
+}

@@ -125,6 +125,12 @@ fn the_topologies_are_their_definitions() {
     live[2] = false;
     live[6] = false;
     assert_eq!(Graph::ring(8).components(&live), [vec![0, 1, 7], vec![3, 4, 5]]);
+    // A triangle and a separate edge: one independent cycle, two parts.
+    let split = Graph::from_edges(5, &[(0, 1), (1, 2), (2, 0), (3, 4)]);
+    assert_eq!(
+        split.describe(&[1, 2, 3, 4, 5]),
+        "5 nodes, 4 edges, 1 independent cycle(s), in 2 parts: 1–2 1–3 2–3 4–5"
+    );
 }
 
 /// Scenario 2's three local filters, stepped to each scan in turn.

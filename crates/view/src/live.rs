@@ -126,6 +126,8 @@ pub struct Hub {
     tx: broadcast::Sender<Arc<Event>>,
     /// With `--foxglove`: where each consensus's Foxglove scene goes.
     scenes: Option<Arc<SceneHub>>,
+    /// Bytes of frames kept at most ([`HISTORY_BYTES`]).
+    budget: usize,
 }
 
 impl Default for Hub {
@@ -134,6 +136,7 @@ impl Default for Hub {
             latest: Mutex::default(),
             tx: broadcast::channel(PAGE_BACKLOG).0,
             scenes: None,
+            budget: HISTORY_BYTES,
         }
     }
 }
@@ -143,6 +146,15 @@ impl Hub {
     pub fn with_scenes(scenes: Arc<SceneHub>) -> Self {
         Self {
             scenes: Some(scenes),
+            ..Self::default()
+        }
+    }
+
+    /// A hub keeping at most `bytes` of frames (and always each source's
+    /// latest).
+    pub fn with_history_bytes(bytes: usize) -> Self {
+        Self {
+            budget: bytes,
             ..Self::default()
         }
     }
@@ -165,7 +177,7 @@ impl Hub {
         let new = (frame.scan, Arc::clone(&event));
         *bytes += size(&new);
         kept.push_back(new);
-        while kept.len() > HISTORY_SCANS || (*bytes > HISTORY_BYTES && kept.len() > 1) {
+        while kept.len() > HISTORY_SCANS || (*bytes > self.budget && kept.len() > 1) {
             if let Some(old) = kept.pop_front() {
                 *bytes -= size(&old);
             }

@@ -181,6 +181,17 @@ fn the_hub_keeps_the_last_scans_of_each_source_and_forgets_a_restarted_one() {
     assert_eq!(kept_scans(&hub, "sensor/1"), [0]);
     hub.frame(frame("fusion/a", 3));
     assert_eq!(kept_scans(&hub, "fusion/a"), [3]);
+
+    // Past the byte budget the oldest frames of the source added to go
+    // first, and every source keeps at least its latest.
+    let size = serde_json::to_string(&frame("fusion/a", 10)).unwrap().len();
+    let hub = Hub::with_history_bytes(5 * size + size / 2);
+    hub.frame(frame("sensor/1", 0));
+    for k in 10..20 {
+        hub.frame(frame("fusion/a", k));
+    }
+    assert_eq!(kept_scans(&hub, "sensor/1"), [0]);
+    assert_eq!(kept_scans(&hub, "fusion/a"), [16, 17, 18, 19]);
 }
 
 #[test]

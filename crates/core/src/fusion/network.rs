@@ -235,13 +235,53 @@ impl Graph {
 /// One node's density in a round: its tracks, in its own label space.
 pub type Density = Vec<Track>;
 
+/// Node i's round: its density and those of its neighbours that came
+/// (`density(j)`, None for one that did not: it is left out and its weight
+/// goes to node i), fused with the weights in ascending node order. The
+/// fused tracks (their sources name the inputs' tracks) and the result in
+/// node i's own label space, for the next round. `sources[j]` names node j,
+/// `coverage[j]` where its density could have seen; `fresh` numbers the
+/// tracks node i did not hold ([`as_local`]). The daemons' consensus nodes
+/// and [`round`] both step through it.
+#[allow(clippy::too_many_arguments)] // one node's round, passed as it is
+pub fn node_round<'a>(
+    graph: &Graph,
+    params: &ConsensusParams,
+    fusion: &FusionParams,
+    i: usize,
+    density: impl Fn(usize) -> Option<&'a [Track]>,
+    sources: &[Source],
+    coverage: &[Coverage],
+    fresh: &mut u32,
+) -> Result<(Vec<FusedTrack>, Density), FusionError> {
+    let fuse = match params.method {
+        ConsensusMethod::GciLsm => gci_lsm,
+        ConsensusMethod::GciGmb => gci_gmb,
+        ConsensusMethod::GciLmb => gci_lmb,
+    };
+    let came: Vec<Option<&[Track]>> = (0..graph.len())
+        .map(|j| {
+            if j == i || graph.neighbours(i).contains(&j) {
+                density(j)
+            } else {
+                None
+            }
+        })
+        .collect();
+    let live: Vec<bool> = came.iter().map(Option::is_some).collect();
+    let inputs: Vec<SensorPosterior> = graph
+        .weights(params.weights, i, &live)
+        .into_iter()
+        .filter_map(|(j, w)| Some(SensorPosterior::new(sources[j], w, came[j]?).seeing(coverage[j])))
+        .collect();
+    let fused = fuse(&inputs, fusion)?;
+    let own = as_local(&fused, sources[i], fresh);
+    Ok((fused, own))
+}
+
 /// One round at every live node: each fuses its own and its live
-/// neighbours' densities of the round before. `sources[j]` names node j in
-/// the fused tracks' sources, and `coverage[j]` where its density could
-/// have seen (its sensor's field of view in round 1; everywhere after,
-/// when a density holds its neighbours' tracks too). A node not live keeps
-/// nothing (an empty result). `fresh[i]` numbers the tracks node i did not
-/// hold, for [`as_local`].
+/// neighbours' densities of the round before ([`node_round`]). A node not
+/// live keeps nothing (an empty result).
 #[allow(clippy::too_many_arguments)] // one round's whole state, passed as it is
 pub fn round(
     graph: &Graph,
@@ -253,24 +293,13 @@ pub fn round(
     coverage: &[Coverage],
     fresh: &mut [u32],
 ) -> Result<Vec<(Vec<FusedTrack>, Density)>, FusionError> {
-    let fuse = match params.method {
-        ConsensusMethod::GciLsm => gci_lsm,
-        ConsensusMethod::GciGmb => gci_gmb,
-        ConsensusMethod::GciLmb => gci_lmb,
-    };
     (0..graph.len())
         .map(|i| {
             if !live[i] {
                 return Ok((Vec::new(), Vec::new()));
             }
-            let inputs: Vec<SensorPosterior> = graph
-                .weights(params.weights, i, live)
-                .into_iter()
-                .map(|(j, w)| SensorPosterior::new(sources[j], w, &densities[j]).seeing(coverage[j]))
-                .collect();
-            let fused = fuse(&inputs, fusion)?;
-            let own = as_local(&fused, sources[i], &mut fresh[i]);
-            Ok((fused, own))
+            let density = |j: usize| live[j].then(|| densities[j].as_slice());
+            node_round(graph, params, fusion, i, density, sources, coverage, &mut fresh[i])
         })
         .collect()
 }

@@ -392,10 +392,12 @@ fn one_line(e: &toml::de::Error, text: &str) -> String {
     }
 }
 
-/// Whether a TOML text is a network file (it names a scenario) rather than a
-/// scenario file.
+/// Whether a TOML text is a network file (it names a scenario, and has
+/// fusion nodes or a consensus) rather than a scenario file.
 pub fn looks_like_network(text: &str) -> bool {
-    top_keys(text).is_some_and(|k| k.contains(&"scenario".into()) && k.contains(&"fusion".into()))
+    top_keys(text).is_some_and(|k| {
+        k.contains(&"scenario".into()) && (k.contains(&"fusion".into()) || k.contains(&"consensus".into()))
+    })
 }
 
 /// The top-level keys of a TOML text, read as the typed parsers read it

@@ -13,7 +13,7 @@ use labelfuse_daemon::wire::Payload;
 mod support;
 
 use labelfuse::eval::{Method, run_methods, simulate_run};
-use labelfuse_testkit::{assert_same_as_in_process, contributors, read_lines};
+use labelfuse_testkit::{assert_same_as_in_process, contributors, pids_with, read_lines};
 use support::rogue::Rogue;
 
 /// The tests that depend on real-time deadlines run one at a time, so that
@@ -740,29 +740,6 @@ fn bad_networks_are_refused_with_a_clear_message() {
     assert!(t.contains("fusion[0]") && t.contains("not connected"), "{t}");
     let t = run(base.replace("restart = \"never\"", "restart = \"sometimes\""));
     assert!(t.contains("restart"), "{t}");
-}
-
-/// Pids of running node processes whose command line mentions every needle.
-fn pids_with(needles: &[&str]) -> Vec<i32> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-        let state = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
-        let zombie = state.split(") ").nth(1).is_some_and(|s| s.starts_with('Z'));
-        if needles.iter().all(|n| cmd.contains(n))
-            && !zombie
-            && (cmd.contains("sensor-node") || cmd.contains("fusion-node"))
-        {
-            out.push(pid);
-        }
-    }
-    out
 }
 
 fn wait_until(what: &str, timeout: Duration, mut cond: impl FnMut() -> bool) {

@@ -18,6 +18,7 @@
 //! (`labelfuse-view`) and the command line (`labelfuse-cli`) use it. These
 //! modules read the clock: pacing and deadlines are wall-clock matters.
 
+pub mod consensus_node;
 pub mod fusion_node;
 pub mod instants;
 pub mod listen;

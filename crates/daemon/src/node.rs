@@ -18,6 +18,13 @@ use crate::transport::{self as ipc, IpcError, Outlet};
 pub enum NodeError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    #[error("sensor {sensor}, scan {scan}: a consensus round")]
+    Consensus {
+        sensor: u32,
+        scan: u32,
+        #[source]
+        cause: labelfuse::fusion::FusionError,
+    },
     #[error("unknown {kind} {id:?} in {file}")]
     Unknown {
         kind: &'static str,

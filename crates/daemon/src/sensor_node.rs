@@ -12,6 +12,7 @@ use labelfuse::eval::{generate_truth, simulate_sensor_run};
 use labelfuse::filter::{Filter, FilterError, LmbFilter};
 use labelfuse::types::{Measurement, ScanReports};
 
+use crate::consensus_node::ConsensusPorts;
 use crate::network::{MeasurementSource, Network};
 use crate::node::{Claim, Ending, NodeError, StatsPublisher, claim, linger, unix_ms_now, wait_for_subscribers};
 use crate::transport::{self as ipc, Inlet, Outlet, PublishError, Waiter};
@@ -37,6 +38,8 @@ pub struct SensorOptions {
     pub connect_timeout: Option<Duration>,
     /// Fault injection, for tests only.
     pub before_publish: Option<BeforePublish>,
+    /// A consensus node's consensus file (`<id>.jsonl`).
+    pub out: Option<std::path::PathBuf>,
 }
 
 /// When a sensor node's scans are due, from the network's period and the
@@ -257,6 +260,10 @@ pub fn run_sensor(net: &Network, id: u32, mut opts: SensorOptions) -> Result<Sen
     if !connect(net, id, &node.node, &node.outlet, &opts) {
         return Ok(node.interrupted());
     }
+    let bound = opts.connect_timeout.unwrap_or(Duration::from_secs(10));
+    if node.consensus.as_ref().is_some_and(|c| !c.connect(&node.node, bound)) {
+        return Ok(node.interrupted());
+    }
     // A recording on its own clock is paced by its own times.
     let stamps = match &node.scans_from {
         Scans::Scheduled(data) if data.recorded => data.times.clone(),
@@ -307,6 +314,8 @@ struct SensorNode<'a> {
     // Dropped in this order: the ports, then their node, then the claim.
     stats: StatsPublisher,
     outlet: Outlet,
+    /// In a consensus network: the rounds with the neighbours.
+    consensus: Option<ConsensusPorts>,
     scans_from: Scans,
     node: ipc::IpcNode,
     _claim: Claim,
@@ -359,7 +368,9 @@ impl<'a> SensorNode<'a> {
             net.auth_key,
         )?;
         let stats = StatsPublisher::open(&node, net, "sensor", &id.to_string(), SenderKind::Sensor)?;
+        let consensus = ConsensusPorts::open(net, id, &node, opts.out.clone())?;
         Ok(Self {
+            consensus,
             net,
             id,
             filter,
@@ -414,6 +425,9 @@ impl<'a> SensorNode<'a> {
             Err(PublishError::Refused(e)) => warn!(sensor, scan = k, error = %e, "posterior not published"),
             Err(PublishError::Ipc(e)) => return Err(e.into()),
         }
+        if let Some(c) = self.consensus.as_mut() {
+            return c.rounds(k, time, self.filter.posterior(), self.net);
+        }
         Ok(true)
     }
 
@@ -452,11 +466,24 @@ impl<'a> SensorNode<'a> {
             node,
             scans_from,
             outlet,
+            consensus,
             mut stats,
             mut report,
             ..
         } = self;
         drop(scans_from);
+        if let Some(c) = consensus {
+            match c.finish(&node, Duration::from_secs(60)) {
+                Ok(counts) => info!(
+                    published = counts.published,
+                    received = counts.received,
+                    missed = counts.missed,
+                    refused = counts.refused,
+                    "consensus rounds done"
+                ),
+                Err(e) => warn!(error = %e, "consensus file not finished"),
+            }
+        }
         linger(&node, &outlet, Duration::from_secs(60));
         report.ending = Some(Ending::Completed);
         stats.publish(report.stats(true));

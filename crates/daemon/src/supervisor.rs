@@ -245,6 +245,10 @@ fn plan(net: &Network, opts: &LaunchOptions) -> Vec<Managed> {
     for s in net.config.sensors.iter().filter(|s| here(&s.host)) {
         let mut args = common.clone();
         args.extend(["--id".into(), s.id.to_string()]);
+        if net.config.consensus.is_some() {
+            let out = opts.out.join(format!("{}.jsonl", s.id));
+            args.extend(["--out".into(), out.display().to_string()]);
+        }
         nodes.push(Managed::new(format!("sensor/{}", s.id), opts, "sensor-node", args));
     }
     nodes

@@ -214,6 +214,12 @@ pub fn measurement_service(network: &str, sensor: u32) -> String {
     format!("labelfuse/{network}/sensor/{sensor}/measurements")
 }
 
+/// Service name of consensus node `sensor`'s density after round `round`
+/// (1 to L; round 0 is its posterior, round L its consensus).
+pub fn round_service(network: &str, sensor: u32, round: usize) -> String {
+    format!("labelfuse/{network}/sensor/{sensor}/round/{round}")
+}
+
 /// Service name of a node's statistics (`role`: `sensor` or `fusion`).
 pub fn stats_service(network: &str, role: &str, id: &str) -> String {
     format!("labelfuse/{network}/{role}/{id}/stats")

@@ -109,3 +109,27 @@ pub fn assert_refused(o: &Output, needles: &[&str]) {
         assert!(t.contains(n), "missing `{n}` in: {t}");
     }
 }
+
+/// Pids of running node processes (`sensor-node`, `fusion-node`) whose
+/// command line mentions every needle.
+pub fn pids_with(needles: &[&str]) -> Vec<i32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        let state = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+        let zombie = state.split(") ").nth(1).is_some_and(|s| s.starts_with('Z'));
+        if needles.iter().all(|n| cmd.contains(n))
+            && !zombie
+            && (cmd.contains("sensor-node") || cmd.contains("fusion-node"))
+        {
+            out.push(pid);
+        }
+    }
+    out
+}

@@ -35,6 +35,10 @@ struct Args {
     /// Seconds to wait for the fusion nodes to subscribe.
     #[arg(long, default_value_t = 10)]
     connect_timeout_s: u64,
+    /// In a consensus network (`[consensus]`): write this node's consensus
+    /// here, a line per scan as a fusion node's file.
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
 }
 
 fn parse_delay(s: &str) -> Result<(u32, u64), String> {
@@ -70,6 +74,7 @@ fn main() -> ExitCode {
         epoch_ms: args.epoch_ms,
         connect_timeout: Some(Duration::from_secs(args.connect_timeout_s)),
         before_publish: injected_delays(args.delay.clone()),
+        out: args.out.clone(),
     };
     let result = labelfuse_cli::with_network(&args.config, |net| run_sensor(net, args.id, opts));
     match result {

@@ -257,8 +257,7 @@ fn print_launch(
             n.restarts
         );
     }
-    for f in net.fusion_on(host) {
-        let path = dir.join(format!("{}.jsonl", f.id));
+    for path in consensus_files(net, host, dir) {
         match consensus::consensus_table(scorer, &path) {
             Ok(table) => print!("{table}"),
             Err(e) => println!("  {:#}", anyhow::Error::from(e)),
@@ -288,14 +287,32 @@ fn print_launch(
     }
 }
 
-/// `"<node> did not fuse scans 3-5"` for every fusion node whose output
+/// Every consensus file of the launch: each fusion node's, and in a
+/// consensus network each sensor node's.
+fn consensus_files(net: &Network, host: Option<&str>, dir: &Path) -> Vec<PathBuf> {
+    let fusion = net.fusion_on(host).map(|f| f.id.clone());
+    let nodes = net
+        .config
+        .sensors
+        .iter()
+        .filter(|_| net.config.consensus.is_some())
+        .map(|s| s.id.to_string());
+    fusion.chain(nodes).map(|id| dir.join(format!("{id}.jsonl"))).collect()
+}
+
+/// `"<node> did not fuse scans 3-5"` for every node whose consensus file
 /// lacks a scan of `0..scans` or marks it as a gap.
 fn unfused(net: &Network, host: Option<&str>, dir: &Path, scans: u32) -> Vec<String> {
-    net.fusion_on(host)
-        .filter_map(|f| {
-            let lines = consensus_log::read(&dir.join(format!("{}.jsonl", f.id))).unwrap_or_default();
+    consensus_files(net, host, dir)
+        .into_iter()
+        .filter_map(|path| {
+            let lines = consensus_log::read(&path).unwrap_or_default();
             let missing = consensus_log::unfused_scans(&lines, scans);
-            (!missing.is_empty()).then(|| format!("{} did not fuse scans {}", f.id, consensus_log::ranges(&missing)))
+            let id = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            (!missing.is_empty()).then(|| format!("{id} did not fuse scans {}", consensus_log::ranges(&missing)))
         })
         .collect()
 }

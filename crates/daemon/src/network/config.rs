@@ -115,7 +115,13 @@ pub struct NetworkConfig {
     #[serde(default = "default_max_restarts")]
     pub max_restarts: u32,
     pub sensors: Vec<SensorNodeConfig>,
+    #[serde(default)]
     pub fusion: Vec<FusionNodeConfig>,
+    /// A centre-less consensus over the sensor nodes (docs/math.md section
+    /// 19): each fuses with its graph neighbours for L rounds per scan and
+    /// writes its consensus; it takes the place of the scenario's.
+    #[serde(default)]
+    pub consensus: Option<labelfuse::fusion::network::ConsensusParams>,
     /// The machines of a network split over several (empty: one host).
     #[serde(default)]
     pub hosts: Vec<HostConfig>,

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 
 use labelfuse::eval::Scenario;
 use labelfuse::fusion::WeightRule;
+use labelfuse::fusion::network::{ConsensusParams, Graph, graph_of};
 use labelfuse::io::config::{
     Checker, ConfigError, Problem, load_scenario, located, looks_like_scenario, parse_toml_lenient, read_file,
     with_value_problems, wrong_kind,
@@ -133,6 +134,13 @@ impl Network {
                     scenario_path.display()
                 ),
             });
+        }
+        if let Some(c) = &config.consensus {
+            problems.extend(consensus_problems(&config, c, &scenario));
+        }
+        let mut scenario = scenario;
+        if config.consensus.is_some() {
+            scenario.consensus.clone_from(&config.consensus);
         }
         let mut net = Self {
             config,
@@ -294,7 +302,33 @@ impl Network {
     pub fn listeners_of_sensor(&self, id: u32) -> usize {
         let host = self.sensor_node(id).and_then(|s| s.host.as_deref());
         let listeners = self.config.fusion.iter().filter(|f| f.sensors.contains(&id));
-        hosts::local_subscribers(host, listeners.map(|f| f.host.as_deref()))
+        // A consensus node's neighbours take its posterior as round 0.
+        let neighbours = self.consensus_neighbours(id).len();
+        hosts::local_subscribers(host, listeners.map(|f| f.host.as_deref())) + neighbours
+    }
+
+    /// A consensus network's graph over its sensor nodes, node i being the
+    /// i-th of `[[sensors]]` (a checked network's graph builds).
+    pub fn consensus_graph(&self) -> Option<Graph> {
+        let c = self.config.consensus.as_ref()?;
+        let ids: Vec<u32> = self.config.sensors.iter().map(|s| s.id).collect();
+        let positions: Vec<_> = ids
+            .iter()
+            .map(|&id| self.scenario.sensor(id).and_then(|s| s.position))
+            .collect();
+        graph_of(c, &ids, &positions).ok()
+    }
+
+    /// The sensor ids of consensus node `id`'s neighbours (none outside a
+    /// consensus network).
+    pub fn consensus_neighbours(&self, id: u32) -> Vec<u32> {
+        let Some(graph) = self.consensus_graph() else {
+            return Vec::new();
+        };
+        let ids: Vec<u32> = self.config.sensors.iter().map(|s| s.id).collect();
+        ids.iter()
+            .position(|&s| s == id)
+            .map_or_else(Vec::new, |i| graph.neighbours(i).iter().map(|&j| ids[j]).collect())
     }
 
     /// Subscribers fusion node `id` waits for: the fusion nodes that fuse
@@ -399,4 +433,57 @@ fn own_clock_problems(config: &NetworkConfig, path: &Path) -> Vec<Problem> {
         }];
     }
     Vec::new()
+}
+
+/// A consensus network's problems: its graph over the sensor nodes (in
+/// file order), one clock, and rounds a node can wait for.
+fn consensus_problems(config: &NetworkConfig, c: &ConsensusParams, scenario: &Scenario) -> Vec<Problem> {
+    let mut out = Vec::new();
+    let mut fail = |path: &str, message: String| {
+        out.push(Problem {
+            path: path.into(),
+            message,
+        });
+    };
+    let ids: Vec<u32> = config.sensors.iter().map(|s| s.id).collect();
+    let positions: Vec<_> = ids
+        .iter()
+        .map(|&id| scenario.sensor(id).and_then(|s| s.position))
+        .collect();
+    if let Err(e) = graph_of(c, &ids, &positions) {
+        fail(
+            if c.edges.is_empty() {
+                "consensus.topology"
+            } else {
+                "consensus.edges"
+            },
+            e.to_string(),
+        );
+    }
+    if !(1..=100).contains(&c.rounds) {
+        fail("consensus.rounds", format!("expected 1 to 100, found {}", c.rounds));
+    }
+    if !(1..=3_600_000).contains(&c.round_deadline_ms) {
+        fail("consensus.round_deadline_ms", "expected 1 to 3 600 000 ms".into());
+    }
+    if c.feedback {
+        fail(
+            "consensus.feedback",
+            "a network's consensus nodes do not take their round-L result back as their prior yet (simulate does)"
+                .into(),
+        );
+    }
+    if !scenario.synchronous() {
+        fail(
+            "consensus",
+            "consensus runs on one clock: the scenario's sensors keep their own".into(),
+        );
+    }
+    if config.scan_period_ms == 0 {
+        fail(
+            "scan_period_ms",
+            "a consensus network is paced for now: give the period of a scan (its rounds take part of it)".into(),
+        );
+    }
+    out
 }

@@ -405,3 +405,28 @@ fn every_problem_of_a_network_file_is_reported_at_once() {
     let e = Network::from_toml(&read("config/scenarios/scenario2.toml"), &dir.join("s.toml")).unwrap_err();
     assert!(e.problems()[0].message.contains("this is a scenario file"));
 }
+
+/// A consensus network: its graph over the sensor nodes, no fusion node
+/// needed, each node's neighbours subscribing to its posterior; and what
+/// it does not run yet refused by key.
+#[test]
+fn a_consensus_network_has_its_graph_and_refuses_what_it_cannot_run() {
+    let file = labelfuse_testkit::bundled("config/networks/ring8.toml");
+    let net = Network::load(&file).unwrap();
+    assert!(net.config.fusion.is_empty());
+    assert_eq!(net.consensus_neighbours(1), [2, 8]);
+    assert_eq!(net.listeners_of_sensor(5), 2);
+    assert_eq!(net.scenario.consensus.as_ref().unwrap().rounds, 3);
+    let base = std::fs::read_to_string(&file).unwrap();
+    for (from, to, key) in [
+        ("scan_period_ms = 100", "scan_period_ms = 0", "scan_period_ms"),
+        ("rounds = 3", "rounds = 3\nfeedback = true", "consensus.feedback"),
+        ("rounds = 3", "rounds = 0", "consensus.rounds"),
+        ("topology = \"ring\"", "edges = [[1, 9]]", "consensus.edges"),
+    ] {
+        let text = base.replacen(from, to, 1);
+        assert_ne!(text, base);
+        let err = Network::from_toml(&text, &file).unwrap_err().to_string();
+        assert!(err.contains(key), "{to}: {err}");
+    }
+}

@@ -182,3 +182,48 @@ fn a_killed_node_leaves_the_other_seven_fusing_every_scan() {
         assert!(hurt <= bound * whole, "node {id}: {hurt} against {whole}");
     }
 }
+
+/// A graph split in two keeps fusing in each part: nodes 3 and 7 killed,
+/// the ring falls into {8, 1, 2} and {4, 5, 6}, and each of the six writes
+/// every scan, without the dead once both are gone.
+#[test]
+fn a_ring_split_in_two_keeps_fusing_in_each_part() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let file = ring8(dir.path(), "split", 150, 40);
+    let out = dir.path().join("out");
+    let child = launch(&file, &out);
+    let cfg = file.to_str().unwrap().to_string();
+    let end = Instant::now() + Duration::from_secs(20);
+    while read_lines(&out.join("3.jsonl")).len() < 10 {
+        assert!(Instant::now() < end, "node 3 never reached scan 10");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for id in ["--id 3 ", "--id 7 "] {
+        let pid = pids_with(&[&cfg, "sensor-node", id]);
+        assert_eq!(pid.len(), 1, "{id}: {pid:?}");
+        unsafe { libc::kill(pid[0], libc::SIGKILL) };
+    }
+    let o = child.wait_with_output().unwrap();
+    let said = text(&o);
+    assert!(!o.status.success(), "{said}");
+    let gone = read_lines(&out.join("3.jsonl"))
+        .len()
+        .max(read_lines(&out.join("7.jsonl")).len())
+        + 2;
+    let parts: [&[u32]; 2] = [&[8, 1, 2], &[4, 5, 6]];
+    for part in parts {
+        for &id in part {
+            let lines = read_lines(&out.join(format!("{id}.jsonl")));
+            assert_eq!(lines.len(), 40, "node {id} wrote every scan: {said}");
+            for l in &lines[gone..] {
+                let from = contributors(l);
+                assert!(from.contains(&format!("sensor/{id}")), "node {id}: {from:?}");
+                assert!(
+                    !from.iter().any(|c| c == "sensor/3" || c == "sensor/7"),
+                    "node {id} waited for a dead node: {from:?}"
+                );
+            }
+        }
+    }
+}

@@ -93,6 +93,24 @@ fn every_node_of_the_ring_gives_the_in_process_consensus() {
     }
 }
 
+/// `launch` of `file`, the nodes `ids` killed with SIGKILL once the first
+/// has written `scans` lines; what launch said.
+fn launch_and_kill(file: &Path, out: &Path, scans: usize, ids: &[u32]) -> Output {
+    let child = launch(file, out);
+    let cfg = file.to_str().unwrap().to_string();
+    let end = Instant::now() + Duration::from_secs(20);
+    while read_lines(&out.join(format!("{}.jsonl", ids[0]))).len() < scans {
+        assert!(Instant::now() < end, "node {} never reached scan {scans}", ids[0]);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for id in ids {
+        let pid = pids_with(&[&cfg, "sensor-node", &format!("--id {id} ")]);
+        assert_eq!(pid.len(), 1, "node {id}: {pid:?}");
+        unsafe { libc::kill(pid[0], libc::SIGKILL) };
+    }
+    child.wait_with_output().unwrap()
+}
+
 /// The mean OSPA of `lines` (a node's file) over the scans from `from`.
 fn ospa_from(lines: &[serde_json::Value], truth: &labelfuse::types::Truth, from: usize) -> f64 {
     let at = |l: &serde_json::Value| -> Vec<Position> {
@@ -127,17 +145,7 @@ fn a_killed_node_leaves_the_other_seven_fusing_every_scan() {
     let dir = tempfile::tempdir().unwrap();
     let file = ring8(dir.path(), "kill", 150, 40);
     let out = dir.path().join("out");
-    let child = launch(&file, &out);
-    let cfg = file.to_str().unwrap().to_string();
-    let end = Instant::now() + Duration::from_secs(20);
-    while read_lines(&out.join("3.jsonl")).len() < 15 {
-        assert!(Instant::now() < end, "node 3 never reached scan 15");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let pid = pids_with(&[&cfg, "sensor-node", "--id 3 "]);
-    assert_eq!(pid.len(), 1, "{pid:?}");
-    unsafe { libc::kill(pid[0], libc::SIGKILL) };
-    let o = child.wait_with_output().unwrap();
+    let o = launch_and_kill(&file, &out, 15, &[3]);
     let said = text(&o);
     assert!(!o.status.success(), "{said}");
     assert!(
@@ -192,19 +200,7 @@ fn a_ring_split_in_two_keeps_fusing_in_each_part() {
     let dir = tempfile::tempdir().unwrap();
     let file = ring8(dir.path(), "split", 150, 40);
     let out = dir.path().join("out");
-    let child = launch(&file, &out);
-    let cfg = file.to_str().unwrap().to_string();
-    let end = Instant::now() + Duration::from_secs(20);
-    while read_lines(&out.join("3.jsonl")).len() < 10 {
-        assert!(Instant::now() < end, "node 3 never reached scan 10");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    for id in ["--id 3 ", "--id 7 "] {
-        let pid = pids_with(&[&cfg, "sensor-node", id]);
-        assert_eq!(pid.len(), 1, "{id}: {pid:?}");
-        unsafe { libc::kill(pid[0], libc::SIGKILL) };
-    }
-    let o = child.wait_with_output().unwrap();
+    let o = launch_and_kill(&file, &out, 10, &[3, 7]);
     let said = text(&o);
     assert!(!o.status.success(), "{said}");
     let gone = read_lines(&out.join("3.jsonl"))

@@ -346,6 +346,39 @@ pub enum GraphError {
     NoPosition(u32),
 }
 
+impl ConsensusParams {
+    /// Every problem of the table as `(key, message)`, over the sensors
+    /// `ids` with their positions: what a scenario file and a network file
+    /// both check.
+    pub fn problems(&self, ids: &[u32], positions: &[Option<[f64; 2]>]) -> Vec<(&'static str, String)> {
+        let mut out = Vec::new();
+        if !(1..=100).contains(&self.rounds) {
+            out.push(("consensus.rounds", format!("expected 1 to 100, found {}", self.rounds)));
+        }
+        if self.comm_range.is_some_and(|r| !(r.is_finite() && r > 0.0)) {
+            out.push(("consensus.comm_range", "expected a range in m, > 0".into()));
+        }
+        if self.comm_range.is_some() && self.topology != Some(Topology::Geometric) {
+            out.push((
+                "consensus.comm_range",
+                "only topology = \"geometric\" takes a range".into(),
+            ));
+        }
+        if !(1..=3_600_000).contains(&self.round_deadline_ms) {
+            out.push(("consensus.round_deadline_ms", "expected 1 to 3 600 000 ms".into()));
+        }
+        if let Err(e) = graph_of(self, ids, positions) {
+            let key = if self.edges.is_empty() {
+                "consensus.topology"
+            } else {
+                "consensus.edges"
+            };
+            out.push((key, e.to_string()));
+        }
+        out
+    }
+}
+
 /// The graph of `params` over the sensors `ids` (node i is `ids[i]`), with
 /// their positions for a geometric graph. Neither edges nor a topology: the
 /// complete graph.

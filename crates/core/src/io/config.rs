@@ -15,7 +15,7 @@ use crate::eval::metrics::MetricParams;
 use crate::eval::{Scenario, Sensor};
 use crate::filter::lag::EstimateParams;
 use crate::filter::{LmbParams, PhdParams};
-use crate::fusion::network::{ConsensusParams, Topology, graph_of};
+use crate::fusion::network::ConsensusParams;
 use crate::fusion::{FusionParams, WeightRule};
 use crate::models::{
     AdaptiveBirth, BirthKind, BirthModel, Clock, FieldOfView, MeasurementKind, MotionModel, Region, SensorModel,
@@ -777,25 +777,10 @@ impl ScenarioConfig {
 
     fn check_consensus(&self, c: &mut Checker) {
         let Some(p) = &self.consensus else { return };
-        c.count("consensus.rounds", p.rounds, 1, 100);
-        if p.comm_range.is_some_and(|r| !(r.is_finite() && r > 0.0)) {
-            c.fail("consensus.comm_range", "expected a range in m, > 0");
-        }
-        if p.comm_range.is_some() && p.topology != Some(Topology::Geometric) {
-            c.fail("consensus.comm_range", "only topology = \"geometric\" takes a range");
-        }
-        if !(1..=3_600_000).contains(&p.round_deadline_ms) {
-            c.fail("consensus.round_deadline_ms", "expected 1 to 3 600 000 ms");
-        }
         let ids: Vec<u32> = self.sensors.iter().map(|s| s.id).collect();
         let positions: Vec<_> = self.sensors.iter().map(|s| s.position).collect();
-        if let Err(e) = graph_of(p, &ids, &positions) {
-            let key = if p.edges.is_empty() {
-                "consensus.topology"
-            } else {
-                "consensus.edges"
-            };
-            c.fail(key, e.to_string());
+        for (key, message) in p.problems(&ids, &positions) {
+            c.fail(key, message);
         }
     }
 

@@ -450,21 +450,8 @@ fn consensus_problems(config: &NetworkConfig, c: &ConsensusParams, scenario: &Sc
         .iter()
         .map(|&id| scenario.sensor(id).and_then(|s| s.position))
         .collect();
-    if let Err(e) = graph_of(c, &ids, &positions) {
-        fail(
-            if c.edges.is_empty() {
-                "consensus.topology"
-            } else {
-                "consensus.edges"
-            },
-            e.to_string(),
-        );
-    }
-    if !(1..=100).contains(&c.rounds) {
-        fail("consensus.rounds", format!("expected 1 to 100, found {}", c.rounds));
-    }
-    if !(1..=3_600_000).contains(&c.round_deadline_ms) {
-        fail("consensus.round_deadline_ms", "expected 1 to 3 600 000 ms".into());
+    for (key, message) in c.problems(&ids, &positions) {
+        fail(key, message);
     }
     if c.feedback {
         fail(

@@ -2062,8 +2062,18 @@ fn readers_of_an_idle_network_leave_nothing_and_status_says_not_started() {
     );
     assert_eq!(net.shm_files(), Vec::<String>::new(), "left by listen");
 
+    let mut view = view_serving(&cfg);
+    std::thread::sleep(Duration::from_millis(500));
+    signal(&view, libc::SIGINT);
+    assert!(view.wait().unwrap().success());
+    assert_eq!(net.shm_files(), Vec::<String>::new(), "left by view");
+}
+
+/// `labelfuse view` of the network file `cfg` on any free port, once it
+/// has said where it serves.
+fn view_serving(cfg: &str) -> Child {
     let mut view = Command::new(LABELFUSE)
-        .args(["view", "--config", &cfg, "--listen", "127.0.0.1:0"])
+        .args(["view", "--config", cfg, "--listen", "127.0.0.1:0"])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -2071,10 +2081,7 @@ fn readers_of_an_idle_network_leave_nothing_and_status_says_not_started() {
     let mut line = String::new();
     std::io::BufRead::read_line(&mut std::io::BufReader::new(view.stdout.take().unwrap()), &mut line).unwrap();
     assert!(line.contains("http://"), "{line}");
-    std::thread::sleep(Duration::from_millis(500));
-    signal(&view, libc::SIGINT);
-    assert!(view.wait().unwrap().success());
-    assert_eq!(net.shm_files(), Vec::<String>::new(), "left by view");
+    view
 }
 
 /// Every message of a recording, by topic, with the header and payload it
@@ -2318,15 +2325,7 @@ fn readers_never_take_a_subscriber_slot_the_network_needs() {
         .unwrap();
     assert!(o.status.success(), "{}", labelfuse_testkit::output_text(&o));
     let mcap = dir.path().join("s16.mcap");
-    let mut view = Command::new(LABELFUSE)
-        .args(["view", "--config", network.to_str().unwrap(), "--listen", "127.0.0.1:0"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    std::io::BufRead::read_line(&mut std::io::BufReader::new(view.stdout.take().unwrap()), &mut line).unwrap();
-    assert!(line.contains("http://"), "{line}");
+    let mut view = view_serving(network.to_str().unwrap());
     let o = Command::new(LABELFUSE)
         .args(["launch", "--config", network.to_str().unwrap(), "--quiet"])
         .args(["--record", mcap.to_str().unwrap()])

@@ -2212,6 +2212,9 @@ fn a_recording_holds_every_message_and_replays_to_the_same_consensus_byte_for_by
     let (second, out2) = (net.path("second.mcap"), net.path("out2"));
     std::fs::create_dir_all(&out2).unwrap();
     let cfg = net.file.to_str().unwrap();
+    // Subscribed before anything is sent: a recorder that starts late reads
+    // nothing and, waiting for a first message, never ends.
+    let ready = net.path("recorder-ready");
     let recorder = Command::new(LABELFUSE)
         .args([
             "record",
@@ -2221,11 +2224,16 @@ fn a_recording_holds_every_message_and_replays_to_the_same_consensus_byte_for_by
             second.to_str().unwrap(),
             "--end-after",
             "1",
+            "--ready-file",
+            ready.to_str().unwrap(),
         ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    wait_until("the recorder's subscriptions", Duration::from_secs(20), || {
+        ready.exists()
+    });
     let fusion = Command::new(FUSION)
         .args(["--config", cfg, "--id", "center"])
         .args(["--out", out2.join("center.jsonl").to_str().unwrap()])

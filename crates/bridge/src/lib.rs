@@ -1,5 +1,5 @@
 //! `labelfuse-bridge`: one host's end of the services that cross a host
-//! boundary ([`labelfuse_daemon::network::hosts::crossings`]), over one
+//! boundary ([`labelfuse_daemon::network::Network::crossings`]), over one
 //! Zenoh session. The only crate that touches Zenoh; it uses
 //! `labelfuse-daemon` (the services, their checks) and `labelfuse` (types).
 //!
@@ -37,7 +37,7 @@ use zenoh::qos::CongestionControl;
 
 use labelfuse_daemon::network::HostConfig;
 use labelfuse_daemon::network::Network;
-use labelfuse_daemon::network::hosts::{Carries, Crossing, crossings};
+use labelfuse_daemon::network::hosts::{Carries, Crossing};
 use labelfuse_daemon::node::NodeError;
 use labelfuse_daemon::stats::Histogram;
 use labelfuse_daemon::transport::{self as ipc, Inlet, MessageHeader, Outlet, PublishError, Waiter};
@@ -189,7 +189,7 @@ pub const DEFAULTS: &[(&str, &str, bool)] = &[
 
 /// The crossings this host sends and receives.
 fn split(net: &Network, host: &str) -> (Vec<Crossing>, Vec<Crossing>) {
-    crossings(&net.config)
+    net.crossings()
         .into_iter()
         .filter(|c| c.from == host || c.to.contains(host))
         .partition(|c| c.from == host)

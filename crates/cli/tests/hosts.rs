@@ -861,3 +861,55 @@ fn a_killed_bridge_is_restarted_and_rejoins() {
     let rejoined = rejoined.len();
     assert!(rejoined >= 5, "{rejoined} scans from all three after the restart\n{tb}");
 }
+
+/// The ring of eight with no centre, split over the hosts: sensors 1 to 4
+/// on A, 5 to 8 on B, so that edges 4–5 and 8–1 cross. Each node's round
+/// messages cross as posteriors do, and every node of both hosts writes
+/// exactly its in-process consensus (to 1e-9), each scan from itself and
+/// its two neighbours (paced, with a round deadline no round misses).
+#[test]
+fn a_consensus_ring_split_over_two_hosts_gives_the_in_process_consensus() {
+    let hosts = hosts_or_skip!(7);
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scenario = labelfuse_testkit::bundled("config/scenarios/ring8.toml");
+    let mut text_of_net = std::fs::read_to_string(labelfuse_testkit::bundled("config/networks/ring8.toml"))
+        .unwrap()
+        .replace(
+            "\"../scenarios/ring8.toml\"",
+            &format!("{:?}", scenario.display().to_string()),
+        )
+        .replace("round_deadline_ms = 50 ", "round_deadline_ms = 2000 ")
+        .replace("domain = \"labelfuse_ring8_\"", "domain = \"lfring_\"");
+    for id in 1..=8 {
+        let host = if id <= 4 { "A" } else { "B" };
+        text_of_net = text_of_net.replace(&format!("id = {id}\n"), &format!("id = {id}\nhost = \"{host}\"\n"));
+    }
+    text_of_net.push_str(&format!(
+        "\n[[hosts]]\nname = \"A\"\nlisten = [\"tcp/{}:7447\"]\n\n[[hosts]]\nname = \"B\"\nconnect = [\"tcp/{}:7447\"]\n",
+        hosts.addr_a, hosts.addr_a
+    ));
+    assert!(text_of_net.contains("round_deadline_ms = 2000 ") && text_of_net.contains("host = \"B\""));
+    let net = d.join("ring.toml");
+    std::fs::write(&net, &text_of_net).unwrap();
+    let network = Network::load(&net).unwrap();
+    let epoch = epoch_after_link();
+    let (a, b) = run_split(&hosts, d, &net, &["--epoch-ms", &epoch], |_| {});
+    assert!(a.status.success(), "host A: {}\nhost B: {}", text(&a), text(&b));
+    assert!(b.status.success(), "host B: {}\nhost A: {}", text(&b), text(&a));
+    let data = simulate_run(&network.scenario, 0);
+    for id in 1..=8u32 {
+        let host = if id <= 4 { "A" } else { "B" };
+        let lines = read_lines(&d.join(format!("out{host}/{id}.jsonl")));
+        assert_eq!(
+            lines.len(),
+            40,
+            "node {id} on {host}: {}",
+            text(if id <= 4 { &a } else { &b })
+        );
+        assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
+        let method = Method::Consensus(id);
+        let mut want = run_methods(&network.scenario, &data, &[method], 0, false).unwrap();
+        assert_same_as_in_process(&lines, &want.methods.remove(&method).unwrap());
+    }
+}

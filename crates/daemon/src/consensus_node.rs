@@ -137,14 +137,15 @@ impl ConsensusPorts {
         }))
     }
 
-    /// Waits (within `bound`) until every neighbour subscribes to each round
-    /// the neighbours take (1 to L − 1); false on a termination request.
-    pub fn connect(&self, node: &ipc::IpcNode, bound: Duration) -> bool {
-        let degree = self.graph.degree(self.me);
+    /// Waits (within `bound`) until every neighbour (or, for those on
+    /// other hosts, the bridge) subscribes to each round the neighbours take
+    /// (1 to L − 1); false on a termination request.
+    pub fn connect(&self, node: &ipc::IpcNode, net: &Network, bound: Duration) -> bool {
+        let readers = net.listeners_of_rounds(self.ids[self.me]);
         let needed = self.outlets.len().saturating_sub(1);
         self.outlets[..needed]
             .iter()
-            .all(|o| wait_for_subscribers(node, o, degree, bound))
+            .all(|o| wait_for_subscribers(node, o, readers, bound))
     }
 
     /// Scan `k`'s L rounds from the node's posterior; false on a

@@ -261,7 +261,11 @@ pub fn run_sensor(net: &Network, id: u32, mut opts: SensorOptions) -> Result<Sen
         return Ok(node.interrupted());
     }
     let bound = opts.connect_timeout.unwrap_or(Duration::from_secs(10));
-    if node.consensus.as_ref().is_some_and(|c| !c.connect(&node.node, bound)) {
+    if node
+        .consensus
+        .as_ref()
+        .is_some_and(|c| !c.connect(&node.node, net, bound))
+    {
         return Ok(node.interrupted());
     }
     // A recording on its own clock is paced by its own times.

@@ -53,7 +53,7 @@ fn network_line(n: &Network) -> String {
             n.config.hosts.len(),
             hosts::placement(&n.config)
         );
-        let crossing = hosts::crossings(&n.config);
+        let crossing = n.crossings();
         let _ = write!(line, "; {} services cross hosts", crossing.len());
     }
     line

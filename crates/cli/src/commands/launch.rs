@@ -288,13 +288,11 @@ fn print_launch(
 }
 
 /// Every consensus file of the launch: each fusion node's, and in a
-/// consensus network each sensor node's.
+/// consensus network each sensor node's (those of `host`).
 fn consensus_files(net: &Network, host: Option<&str>, dir: &Path) -> Vec<PathBuf> {
     let fusion = net.fusion_on(host).map(|f| f.id.clone());
     let nodes = net
-        .config
-        .sensors
-        .iter()
+        .sensors_on(host)
         .filter(|_| net.config.consensus.is_some())
         .map(|s| s.id.to_string());
     fusion.chain(nodes).map(|id| dir.join(format!("{id}.jsonl"))).collect()

@@ -75,12 +75,6 @@ impl NetworkConfig {
         if self.consensus.is_none() || !self.fusion.is_empty() {
             self.check_fusion(&mut c);
         }
-        if self.consensus.is_some() && !self.hosts.is_empty() {
-            c.fail(
-                "consensus",
-                "a consensus network runs on one host for now: remove [[hosts]]",
-            );
-        }
         super::hosts::check(self, &mut c);
         c.problems
     }

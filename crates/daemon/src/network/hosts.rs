@@ -114,14 +114,18 @@ fn fusion_host<'a>(cfg: &'a NetworkConfig, id: &str) -> Option<&'a str> {
 /// - a fusion node's consensus, to the hosts of the fusion nodes that take
 ///   it, and to the hosts of the sensors upstream of it at any depth that
 ///   follow its progress (unpaced, running their own scans);
+/// - in a consensus network, each node's posterior (round 0) and rounds 1
+///   to L − 1, to the hosts of its neighbours on `consensus` (edges between
+///   sensor ids), which wait for them as fusion nodes do;
 /// - every node's statistics, to every host linked to its own (for
 ///   `status` there), read from the start like that progress.
-pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
+pub fn crossings(cfg: &NetworkConfig, consensus: &[(u32, u32)]) -> Vec<Crossing> {
     if cfg.hosts.is_empty() {
         return Vec::new();
     }
     let mut routes = Routes::default();
     let net = &cfg.name;
+    consensus_routes(cfg, consensus, &mut routes);
     for f in &cfg.fusion {
         let to = f.host.as_deref();
         for &s in &f.sensors {
@@ -183,6 +187,28 @@ pub fn crossings(cfg: &NetworkConfig) -> Vec<Crossing> {
             carries,
         })
         .collect()
+}
+
+/// A consensus network's routes: each end of an edge between hosts sends
+/// the other its posterior (round 0) and rounds 1 to L − 1.
+fn consensus_routes(cfg: &NetworkConfig, edges: &[(u32, u32)], routes: &mut Routes) {
+    let net = &cfg.name;
+    let rounds = cfg.consensus.as_ref().map_or(0, |c| c.rounds);
+    for &(a, b) in edges {
+        for (from, to) in [(a, b), (b, a)] {
+            let services = std::iter::once(ipc::sensor_service(net, from))
+                .chain((1..rounds).map(|l| ipc::round_service(net, from, l)));
+            for service in services {
+                routes.add(
+                    service,
+                    sensor_host(cfg, from),
+                    sensor_host(cfg, to),
+                    true,
+                    Carries::Tracks,
+                );
+            }
+        }
+    }
 }
 
 /// Per (service, host it is published on): where it goes.
@@ -275,25 +301,39 @@ pub fn check(cfg: &NetworkConfig, c: &mut Checker) {
     if !c.problems.is_empty() {
         return;
     }
-    let host = |n: &str| cfg.hosts.iter().find(|h| h.name == n).expect("checked above");
+    // A consensus network's crossings need its graph, and so the
+    // scenario: `Network::load` checks their links.
+    for (path, message) in unlinked_crossings(cfg, &crossings(cfg, &[])) {
+        c.fail(path, message);
+    }
+}
+
+/// A problem for each pair of hosts that `crossings` cross between
+/// without a link.
+pub fn unlinked_crossings(cfg: &NetworkConfig, crossings: &[Crossing]) -> Vec<(&'static str, String)> {
+    let host = |n: &str| cfg.hosts.iter().find(|h| h.name == n);
     let mut unlinked = BTreeSet::new();
-    for x in crossings(cfg) {
+    for x in crossings {
         for to in &x.to {
             let (a, b) = if x.from < *to { (&x.from, to) } else { (to, &x.from) };
-            if !linked(host(a), host(b)) {
+            if let (Some(ha), Some(hb)) = (host(a), host(b))
+                && !linked(ha, hb)
+            {
                 unlinked.insert((a.clone(), b.clone(), x.service.clone()));
             }
         }
     }
     let mut reported = BTreeSet::new();
+    let mut out = Vec::new();
     for (a, b, service) in unlinked {
         if reported.insert((a.clone(), b.clone())) {
-            c.fail(
+            out.push((
                 "hosts",
                 format!(
                     "{service} crosses between hosts {a:?} and {b:?}, but neither connects to an endpoint the other listens on"
                 ),
-            );
+            ));
         }
     }
+    out
 }

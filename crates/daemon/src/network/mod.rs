@@ -260,6 +260,14 @@ impl Network {
     }
 
     /// The fusion nodes that run on `host` (all of them when None).
+    /// The sensor nodes that run on `host` (all of them for None).
+    pub fn sensors_on<'a>(&'a self, host: Option<&'a str>) -> impl Iterator<Item = &'a SensorNodeConfig> + 'a {
+        self.config
+            .sensors
+            .iter()
+            .filter(move |s| hosts::runs_on(s.host.as_deref(), host))
+    }
+
     pub fn fusion_on<'a>(&'a self, host: Option<&'a str>) -> impl Iterator<Item = &'a FusionNodeConfig> + 'a {
         self.config
             .fusion
@@ -298,13 +306,44 @@ impl Network {
     }
 
     /// Subscribers sensor `id` waits for: the fusion nodes of its host that
-    /// fuse it, and its host's bridge if any on another host do.
+    /// fuse it and its consensus neighbours there (they take its posterior
+    /// as round 0), and its host's bridge if any elsewhere do.
     pub fn listeners_of_sensor(&self, id: u32) -> usize {
         let host = self.sensor_node(id).and_then(|s| s.host.as_deref());
-        let listeners = self.config.fusion.iter().filter(|f| f.sensors.contains(&id));
-        // A consensus node's neighbours take its posterior as round 0.
-        let neighbours = self.consensus_neighbours(id).len();
-        hosts::local_subscribers(host, listeners.map(|f| f.host.as_deref())) + neighbours
+        let fusion = self
+            .config
+            .fusion
+            .iter()
+            .filter(|f| f.sensors.contains(&id))
+            .map(|f| f.host.as_deref());
+        hosts::local_subscribers(host, fusion.chain(self.neighbour_hosts(id)))
+    }
+
+    /// Subscribers of consensus node `id`'s rounds 1 to L − 1: its
+    /// neighbours on its host, and its host's bridge if any are elsewhere.
+    pub fn listeners_of_rounds(&self, id: u32) -> usize {
+        let host = self.sensor_node(id).and_then(|s| s.host.as_deref());
+        hosts::local_subscribers(host, self.neighbour_hosts(id))
+    }
+
+    /// The host of each of consensus node `id`'s neighbours.
+    fn neighbour_hosts(&self, id: u32) -> impl Iterator<Item = Option<&str>> {
+        self.consensus_neighbours(id)
+            .into_iter()
+            .map(|n| self.sensor_node(n).and_then(|s| s.host.as_deref()))
+    }
+
+    /// The services that cross a host boundary
+    /// ([`hosts::crossings`]), with a consensus network's graph.
+    pub fn crossings(&self) -> Vec<hosts::Crossing> {
+        hosts::crossings(&self.config, &self.consensus_edges())
+    }
+
+    /// A consensus network's edges, as pairs of sensor ids (none outside
+    /// one).
+    pub fn consensus_edges(&self) -> Vec<(u32, u32)> {
+        let ids: Vec<u32> = self.config.sensors.iter().map(|s| s.id).collect();
+        self.consensus_graph().map(|g| id_edges(&g, &ids)).unwrap_or_default()
     }
 
     /// A consensus network's graph over its sensor nodes, node i being the
@@ -435,6 +474,11 @@ fn own_clock_problems(config: &NetworkConfig, path: &Path) -> Vec<Problem> {
     Vec::new()
 }
 
+/// A graph's edges between node indices as pairs of the nodes' `ids`.
+fn id_edges(graph: &Graph, ids: &[u32]) -> Vec<(u32, u32)> {
+    graph.edges().into_iter().map(|(a, b)| (ids[a], ids[b])).collect()
+}
+
 /// A consensus network's problems: its graph over the sensor nodes (in
 /// file order), one clock, and rounds a node can wait for.
 fn consensus_problems(config: &NetworkConfig, c: &ConsensusParams, scenario: &Scenario) -> Vec<Problem> {
@@ -452,6 +496,12 @@ fn consensus_problems(config: &NetworkConfig, c: &ConsensusParams, scenario: &Sc
         .collect();
     for (key, message) in c.problems(&ids, &positions) {
         fail(key, message);
+    }
+    if let Ok(graph) = graph_of(c, &ids, &positions) {
+        let crossings = hosts::crossings(config, &id_edges(&graph, &ids));
+        for (key, message) in hosts::unlinked_crossings(config, &crossings) {
+            fail(key, message);
+        }
     }
     if c.feedback {
         fail(

@@ -202,9 +202,7 @@ type Crossings = Vec<(String, String, bool)>;
 
 fn crossings_of(net: &Network) -> (Crossings, Crossings) {
     use labelfuse_daemon::network::hosts::Carries;
-    let (tracks, stats): (Vec<_>, Vec<_>) = labelfuse_daemon::network::hosts::crossings(&net.config)
-        .into_iter()
-        .partition(|c| c.carries == Carries::Tracks);
+    let (tracks, stats): (Vec<_>, Vec<_>) = net.crossings().into_iter().partition(|c| c.carries == Carries::Tracks);
     let row = |c: labelfuse_daemon::network::hosts::Crossing| {
         let to: Vec<String> = c.to.into_iter().collect();
         (c.service, format!("{}->{}", c.from, to.join(",")), c.to_fusion)
@@ -429,4 +427,51 @@ fn a_consensus_network_has_its_graph_and_refuses_what_it_cannot_run() {
         let err = Network::from_toml(&text, &file).unwrap_err().to_string();
         assert!(err.contains(key), "{to}: {err}");
     }
+}
+
+/// The ring of eight split over two hosts, sensors 1 to 4 on A and 5 to 8
+/// on B: what crosses is each end of the two cut edges (4–5, 8–1), its
+/// posterior (round 0) and rounds 1 and 2, waited for as a fusion node's
+/// inputs are; round 3 (the consensus) stays home. An end node waits for
+/// its neighbour on its own host and the bridge; without a link between
+/// the hosts the file is refused.
+#[test]
+fn a_consensus_ring_over_two_hosts_crosses_at_its_cut_edges() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = read("config/networks/ring8.toml").replace(
+        "\"../scenarios/ring8.toml\"",
+        &format!(
+            "{:?}",
+            labelfuse_testkit::bundled("config/scenarios/ring8.toml")
+                .display()
+                .to_string()
+        ),
+    );
+    let placed = |hosts: &str| {
+        let mut text = base.clone();
+        for id in 1..=8 {
+            let host = if id <= 4 { "A" } else { "B" };
+            text = text.replace(&format!("id = {id}\n"), &format!("id = {id}\nhost = \"{host}\"\n"));
+        }
+        text.push_str(hosts);
+        Network::from_toml(&text, &dir.path().join("ring.toml"))
+    };
+    let net = placed(&format!("\n{TWO_HOSTS}")).unwrap();
+    let (data, _) = crossings_of(&net);
+    let s = |id: u32, what: &str| format!("labelfuse/ring8/sensor/{id}/{what}");
+    let mut want = Vec::new();
+    for (id, way) in [(1, "A->B"), (4, "A->B"), (5, "B->A"), (8, "B->A")] {
+        for what in ["posterior", "round/1", "round/2"] {
+            want.push((s(id, what), way.to_string(), true));
+        }
+    }
+    want.sort();
+    assert_eq!(data, want);
+    assert_eq!(net.listeners_of_sensor(4), 2);
+    assert_eq!(net.listeners_of_rounds(4), 2);
+    assert_eq!(net.listeners_of_sensor(2), 2);
+    // Unlinked: A listens, B connects elsewhere.
+    let unlinked = TWO_HOSTS.replace("connect = [\"tcp/10.0.0.1:7447\"]", "connect = [\"tcp/10.0.0.9:7447\"]");
+    let err = placed(&format!("\n{unlinked}")).unwrap_err().to_string();
+    assert!(err.contains("crosses between hosts \"A\" and \"B\""), "{err}");
 }

@@ -44,16 +44,16 @@ fn ring8(dir: &Path, test: &str, period_ms: u64, deadline_ms: u64) -> PathBuf {
     file
 }
 
-fn launch(file: &Path, out: &Path) -> std::process::Child {
+fn launch(file: &Path, out: &Path, extra: &[&str]) -> std::process::Child {
     Command::new(LABELFUSE)
         .args([
             "launch",
-            "--quiet",
             "--config",
             file.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
         ])
+        .args(extra)
         .env("RUST_LOG", "warn")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -75,28 +75,100 @@ fn in_process(net: &Network, id: u32) -> Vec<Vec<Estimate>> {
 /// The equivalence target: paced so that no round misses its
 /// deadline, each of the eight nodes writes exactly the in-process
 /// consensus of its node (labels, and states to 1e-9), every line from
-/// itself and its two neighbours.
+/// itself and its two neighbours. Its round messages are counted: 2·|E|·L
+/// a scan over the nodes. And a node's consensus is followed like a
+/// fusion node's: by `launch`'s live lines, `listen --id`, `status` and
+/// `--record` (its round L, drawn by `view --replay` as the file has it).
 #[test]
 fn every_node_of_the_ring_gives_the_in_process_consensus() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let file = ring8(dir.path(), "equal", 100, 2000);
-    let out = dir.path().join("out");
-    let o = launch(&file, &out).wait_with_output().unwrap();
+    let (out, mcap) = (dir.path().join("out"), dir.path().join("run.mcap"));
+    let child = launch(&file, &out, &["--record", mcap.to_str().unwrap()]);
+    let cfg = file.to_str().unwrap();
+    let run = |args: &[&str]| Command::new(LABELFUSE).args(args).output().unwrap();
+    let heard = run(&[
+        "listen",
+        "--config",
+        cfg,
+        "--id",
+        "3",
+        "--count",
+        "3",
+        "--timeout",
+        "20",
+    ]);
+    let status = run(&["status", "--config", cfg]);
+    let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     let net = Network::load(&file).unwrap();
+    let mut files = Vec::new();
     for id in 1..=8 {
         let lines = read_lines(&out.join(format!("{id}.jsonl")));
         assert_eq!(lines.len(), 40, "node {id}");
         assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
         assert_same_as_in_process(&lines, &in_process(&net, id));
+        files.push(lines);
+    }
+    // 8 edges, 3 rounds, 40 scans: each node's posterior and rounds 1 and 2
+    // taken by each of its two neighbours.
+    let taken: u64 = text(&o)
+        .lines()
+        .filter_map(|l| {
+            l.split_once(" round messages taken")?
+                .0
+                .rsplit(' ')
+                .next()?
+                .parse::<u64>()
+                .ok()
+        })
+        .sum();
+    assert_eq!(taken, 2 * 8 * 3 * 40, "{}", text(&o));
+    let shown = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter(|l| l.starts_with("3 ") && l.contains("3/3 inputs"))
+        .count();
+    assert_eq!(shown, 40, "{}", text(&o));
+    assert!(heard.status.success(), "{}", text(&heard));
+    let heard: Vec<serde_json::Value> = String::from_utf8_lossy(&heard.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(heard.len(), 3);
+    for line in &heard {
+        assert_eq!(line["sender"], "fusion/3", "{line}");
+        assert_eq!(contributors(line), ["sensor/2", "sensor/3", "sensor/4"], "{line}");
+    }
+    assert!(
+        text(&status).contains("round messages taken") && text(&status).contains("2·|E|·L = 48"),
+        "{}",
+        text(&status)
+    );
+    let threshold = net.scenario.filter.estimate_threshold;
+    let recorded = labelfuse_view::replay::Run::read_recording(&mcap, threshold).unwrap();
+    let sources: Vec<String> = (1..=8).map(|id| format!("fusion/{id}")).collect();
+    assert_eq!(recorded.sources, sources);
+    for (source, lines) in sources.iter().zip(&files) {
+        let frames: Vec<_> = recorded.frames.iter().filter(|f| &f.source == source).collect();
+        assert_eq!(frames.len(), 40, "{source}");
+        for (frame, line) in frames.iter().zip(lines) {
+            let drawn: Vec<Option<String>> = frame.tracks.iter().map(|t| t.label.clone()).collect();
+            let written: Vec<Option<String>> = line["tracks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|t| Some(format!("{}:{}", t["label"][0], t["label"][1])))
+                .collect();
+            assert_eq!(drawn, written, "{source} scan {}", frame.scan);
+        }
     }
 }
 
 /// `launch` of `file`, the nodes `ids` killed with SIGKILL once the first
 /// has written `scans` lines; what launch said.
 fn launch_and_kill(file: &Path, out: &Path, scans: usize, ids: &[u32]) -> Output {
-    let child = launch(file, out);
+    let child = launch(file, out, &["--quiet"]);
     let cfg = file.to_str().unwrap().to_string();
     let end = Instant::now() + Duration::from_secs(20);
     while read_lines(&out.join(format!("{}.jsonl", ids[0]))).len() < scans {

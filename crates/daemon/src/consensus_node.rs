@@ -44,6 +44,8 @@ pub struct RoundCounts {
     pub missed: u64,
     /// Messages refused (checks, sender, network).
     pub refused: u64,
+    /// Nodes the last consensus was fused from, itself included.
+    pub contributors: u64,
 }
 
 /// The rounds' ports and state of one consensus node.
@@ -151,6 +153,8 @@ impl ConsensusPorts {
     /// Scan `k`'s L rounds from the node's posterior; false on a
     /// termination request.
     pub fn rounds(&mut self, k: u32, time: f64, posterior: &[Track], net: &Network) -> Result<bool, NodeError> {
+        // Its file's latency is then the L rounds' wall time.
+        let started_ns = ipc::unix_ns();
         let mut own = posterior.to_vec();
         let mut fresh = 0;
         let max = net.config.max_message_bytes;
@@ -187,6 +191,7 @@ impl ConsensusPorts {
             } else {
                 self.labels.assign(k, &mut fused);
                 let mut contributors: Vec<usize> = heard.keys().copied().chain([me]).collect();
+                self.counts.contributors = contributors.len() as u64;
                 contributors.sort_unstable();
                 let names: Vec<String> = contributors
                     .iter()
@@ -195,7 +200,7 @@ impl ConsensusPorts {
                 let consensus = Consensus {
                     scan: k,
                     complete: heard.len() == self.graph.degree(me),
-                    last_sent_ns: ipc::unix_ns(),
+                    last_sent_ns: started_ns,
                     ages: Vec::new(),
                     time: Some(time),
                     contributors: names,
@@ -289,7 +294,7 @@ impl ConsensusPorts {
 
     /// Stays until the neighbours have taken the last rounds (at most
     /// `bound` each), and flushes the file.
-    pub fn finish(mut self, node: &ipc::IpcNode, bound: Duration) -> Result<RoundCounts, NodeError> {
+    pub fn finish(mut self, node: &ipc::IpcNode, bound: Duration) -> Result<(), NodeError> {
         // Its own reading is over: subscribed on, every two neighbours
         // would each wait for the other to go.
         self.inlets.clear();
@@ -299,6 +304,6 @@ impl ConsensusPorts {
         if let Some(file) = self.file.as_mut() {
             file.finish()?;
         }
-        Ok(self.counts)
+        Ok(())
     }
 }

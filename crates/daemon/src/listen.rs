@@ -65,13 +65,22 @@ impl<'n> Scorer<'n> {
     /// One compact line per fused scan, as `launch` prints them while the
     /// network runs: `center  scan 12  3/3 inputs  5 tracks  OSPA 1.02 m  180 µs`.
     pub fn live_line(&self, node: &str, line: &ConsensusLine) -> String {
-        let Some(f) = self.net.fusion_node(node) else {
-            return format!("{node:<10} scan {:>4}  (not a fusion node of the network)", line.scan);
+        // A fusion node's inputs, or a consensus node's: itself and its
+        // neighbours.
+        let consensus_node = node
+            .parse::<u32>()
+            .ok()
+            .filter(|&id| self.net.config.consensus.is_some() && self.net.sensor_node(id).is_some());
+        let inputs = match (self.net.fusion_node(node), consensus_node) {
+            (Some(f), _) => f.sensors.len() + f.fusion_inputs.len(),
+            (None, Some(id)) => 1 + self.net.consensus_neighbours(id).len(),
+            (None, None) => {
+                return format!("{node:<10} scan {:>4}  (not a fusion node of the network)", line.scan);
+            }
         };
         if line.gap {
             return format!("{node:<10} scan {:>4}  not fused (the node was down)", line.scan);
         }
-        let inputs = f.sensors.len() + f.fusion_inputs.len();
         let mut text = if self.net.scenario.synchronous() {
             format!("{node:<10} scan {:>4}", line.scan)
         } else {

@@ -12,7 +12,7 @@ use labelfuse::eval::{generate_truth, simulate_sensor_run};
 use labelfuse::filter::{Filter, FilterError, LmbFilter};
 use labelfuse::types::{Measurement, ScanReports};
 
-use crate::consensus_node::ConsensusPorts;
+use crate::consensus_node::{ConsensusPorts, RoundCounts};
 use crate::network::{MeasurementSource, Network};
 use crate::node::{Claim, Ending, NodeError, StatsPublisher, claim, linger, unix_ms_now, wait_for_subscribers};
 use crate::transport::{self as ipc, Inlet, Outlet, PublishError, Waiter};
@@ -157,15 +157,24 @@ pub struct SensorReport {
     pub missing_scans: u32,
     /// The last scan stepped, plus one.
     pub scans_done: u32,
+    /// In a consensus network: its rounds' messages, so far.
+    pub rounds: Option<RoundCounts>,
     pub ending: Option<Ending>,
 }
 
 impl SensorReport {
     /// The statistics record of the report so far (`last`: the node ends).
+    /// A consensus node's round messages go in as a fusion node's inputs
+    /// do: taken (`messages_in`), published, refused, and the neighbours'
+    /// densities missed at a round's deadline (`deadline_misses`).
     pub fn stats(&self, last: bool) -> NodeStats {
+        let rounds = self.rounds.clone().unwrap_or_default();
         NodeStats {
-            published: u64::from(self.published),
-            refused: u64::from(self.refused_measurements),
+            messages_in: rounds.received,
+            published: u64::from(self.published) + rounds.published,
+            refused: u64::from(self.refused_measurements) + rounds.refused,
+            deadline_misses: rounds.missed,
+            contributors: rounds.contributors,
             not_forward: u64::from(self.stale_measurements),
             gaps: u64::from(self.missing_scans + self.skipped),
             scans_done: u64::from(self.scans_done),
@@ -430,7 +439,9 @@ impl<'a> SensorNode<'a> {
             Err(PublishError::Ipc(e)) => return Err(e.into()),
         }
         if let Some(c) = self.consensus.as_mut() {
-            return c.rounds(k, time, self.filter.posterior(), self.net);
+            let done = c.rounds(k, time, self.filter.posterior(), self.net);
+            self.report.rounds = Some(c.counts.clone());
+            return done;
         }
         Ok(true)
     }
@@ -476,17 +487,10 @@ impl<'a> SensorNode<'a> {
             ..
         } = self;
         drop(scans_from);
-        if let Some(c) = consensus {
-            match c.finish(&node, Duration::from_secs(60)) {
-                Ok(counts) => info!(
-                    published = counts.published,
-                    received = counts.received,
-                    missed = counts.missed,
-                    refused = counts.refused,
-                    "consensus rounds done"
-                ),
-                Err(e) => warn!(error = %e, "consensus file not finished"),
-            }
+        if let Some(c) = consensus
+            && let Err(e) = c.finish(&node, Duration::from_secs(60))
+        {
+            warn!(error = %e, "consensus file not finished");
         }
         linger(&node, &outlet, Duration::from_secs(60));
         report.ending = Some(Ending::Completed);

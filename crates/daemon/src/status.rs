@@ -181,6 +181,8 @@ impl Watcher {
                 continue;
             };
             let fusion = name.starts_with("fusion/");
+            // A consensus node fuses too: its inputs are its last consensus's.
+            let fuses = fusion || net.config.consensus.is_some();
             let latency = |ns: f64| {
                 if fusion && ns > 0.0 {
                     format!("{:.0} µs", ns / 1e3)
@@ -195,7 +197,7 @@ impl Watcher {
                 state.as_str(),
                 s.scan_rate_hz,
                 s.scans_done,
-                if fusion { s.contributors.to_string() } else { "-".into() },
+                if fuses { s.contributors.to_string() } else { "-".into() },
                 latency(s.latency_p50_ns),
                 latency(s.latency_p99_ns),
                 s.refused,
@@ -208,9 +210,35 @@ impl Watcher {
             }
             out.push('\n');
         }
+        if let Some(line) = self.round_messages(net) {
+            out.push_str(&line);
+        }
         if self.refused > 0 {
             let _ = writeln!(out, "({} statistics messages refused by their checks)", self.refused);
         }
         out
+    }
+
+    /// A consensus network's round messages taken per scan, over its
+    /// nodes, beside what a network with every message in time takes
+    /// (2·|E|·L: each node's posterior and rounds 1 to L − 1, taken by each
+    /// neighbour).
+    fn round_messages(&self, net: &Network) -> Option<String> {
+        let c = net.config.consensus.as_ref()?;
+        let edges = net.consensus_edges().len();
+        let nodes: Vec<NodeStats> = self
+            .nodes()
+            .into_iter()
+            .filter(|(name, _, _)| name.starts_with("sensor/"))
+            .filter_map(|(_, _, s)| s)
+            .collect();
+        let taken: u64 = nodes.iter().map(|s| s.messages_in).sum();
+        let scans = nodes.iter().map(|s| s.scans_done).max().filter(|&k| k > 0)?;
+        Some(format!(
+            "round messages taken: {taken} over {scans} scans, {:.1} per scan (2·|E|·L = {} with every one in time); {} missed at a round's deadline\n",
+            taken as f64 / scans as f64,
+            2 * edges * c.rounds,
+            nodes.iter().map(|s| s.deadline_misses).sum::<u64>()
+        ))
     }
 }

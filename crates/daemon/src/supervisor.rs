@@ -370,9 +370,26 @@ pub fn launch(
     crate::node::warn_if_unauthenticated(net);
     let mut nodes = plan(net, opts);
     let mut report = LaunchReport::default();
-    let mut tails: Vec<(&str, Tail)> = net
-        .fusion_on(opts.host.as_deref())
-        .map(|f| (f.id.as_str(), Tail::new(opts.out.join(format!("{}.jsonl", f.id)))))
+    let host = opts.host.as_deref();
+    // Every consensus file the launch writes: its fusion nodes' and, with
+    // no centre, its sensor nodes'.
+    let consensus_nodes = net.sensors_on(host).filter(|_| net.config.consensus.is_some());
+    let ids: Vec<String> = net
+        .fusion_on(host)
+        .map(|f| f.id.clone())
+        .chain(consensus_nodes.map(|s| s.id.to_string()))
+        .collect();
+    // A file of an earlier launch into the same directory would be shown
+    // as this one's until its node truncates it.
+    for id in &ids {
+        match std::fs::remove_file(opts.out.join(format!("{id}.jsonl"))) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+            _ => {}
+        }
+    }
+    let mut tails: Vec<(&str, Tail)> = ids
+        .iter()
+        .map(|id| (id.as_str(), Tail::new(opts.out.join(format!("{id}.jsonl")))))
         .collect();
     let mut follow = |on_event: &mut dyn FnMut(&SupervisorEvent)| {
         for (node, tail) in &mut tails {

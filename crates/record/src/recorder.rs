@@ -82,17 +82,19 @@ pub fn streams(net: &Network) -> Vec<Stream> {
         }
         out.push(plain(ipc::stats_service(name, "sensor", &id), Kind::Stats, 0));
     }
-    for f in &net.config.fusion {
-        let service = ipc::fusion_service(name, &f.id);
-        let members = net.listeners_of_fusion(&f.id);
+    for o in net.outputs() {
         out.push(Stream {
-            scene_topic: Some(scene_topic(&service)),
-            ..plain(service, Kind::Tracks, members)
+            scene_topic: Some(scene_topic(&o.service)),
+            ..plain(o.service, Kind::Tracks, o.members)
         });
-        if net.scenario.estimate.lag > 0 {
-            out.push(plain(ipc::fusion_lag_service(name, &f.id), Kind::Tracks, 0));
+        // A consensus node's statistics are its sensor's.
+        if !o.fusion_node {
+            continue;
         }
-        out.push(plain(ipc::stats_service(name, "fusion", &f.id), Kind::Stats, 0));
+        if net.scenario.estimate.lag > 0 {
+            out.push(plain(ipc::fusion_lag_service(name, &o.id), Kind::Tracks, 0));
+        }
+        out.push(plain(ipc::stats_service(name, "fusion", &o.id), Kind::Stats, 0));
     }
     out
 }

@@ -34,17 +34,18 @@ pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 /// Clients at once; past this a connection is closed at once.
 const CLIENTS: usize = 16;
 
-/// A fusion node's scene channel, as a recording names it: the topic of its
-/// consensus service plus `/scene`, id its index in `[[fusion]]` plus 1.
+/// Each consensus's scene channel ([`Network::outputs`]), as a recording
+/// names it: the topic of its service plus `/scene`, id its index in the
+/// outputs plus 1.
+///
+/// [`Network::outputs`]: labelfuse_daemon::network::Network::outputs
 pub fn channels(net: &labelfuse_daemon::network::Network) -> Vec<Channel> {
-    let name = &net.config.name;
-    net.config
-        .fusion
+    net.outputs()
         .iter()
         .enumerate()
-        .map(|(i, f)| Channel {
+        .map(|(i, o)| Channel {
             id: i as u32 + 1,
-            topic: labelfuse_record::recorder::scene_topic(&labelfuse_daemon::transport::fusion_service(name, &f.id)),
+            topic: labelfuse_record::recorder::scene_topic(&o.service),
         })
         .collect()
 }

@@ -210,13 +210,10 @@ impl Hub {
 /// takes as input (the top of a chain) first.
 pub fn scene(net: &Network) -> Scene {
     let cfg = &net.config;
-    let mut sources: Vec<(bool, String)> = cfg
-        .fusion
-        .iter()
-        .map(|f| {
-            let consumed = cfg.fusion.iter().any(|g| g.fusion_inputs.contains(&f.id));
-            (consumed, format!("fusion/{}", f.id))
-        })
+    let mut sources: Vec<(bool, String)> = net
+        .outputs()
+        .into_iter()
+        .map(|o| (o.consumed, format!("fusion/{}", o.id)))
         .collect();
     sources.sort_by_key(|(consumed, _)| *consumed);
     let scans = cfg.scans.unwrap_or(net.scenario.scans);
@@ -331,13 +328,11 @@ fn subscribe_all(net: &Network, node: &ipc::IpcNode) -> Vec<(String, Inlet)> {
                 net.listeners_of_sensor(s.id),
             )
         })
-        .chain(cfg.fusion.iter().map(|f| {
-            (
-                format!("fusion/{}", f.id),
-                ipc::fusion_service(&cfg.name, &f.id),
-                net.listeners_of_fusion(&f.id),
-            )
-        }));
+        .chain(
+            net.outputs()
+                .into_iter()
+                .map(|o| (format!("fusion/{}", o.id), o.service, o.members)),
+        );
     let mut inlets = Vec::new();
     for (source, service, members) in wanted {
         // Never a slot the network's own nodes need (an unpaced network's
@@ -363,10 +358,11 @@ pub fn follow(net: &Network, hub: &Hub, host: Option<&str>) -> Result<(), NodeEr
     let inlets = subscribe_all(net, &node);
     let mut seen = (!net.scenario.synchronous()).then(InputTimes::default);
     let scenes = hub.scenes.as_ref().map(|h| (h, Geometry::of_scenario(&net.scenario)));
+    let outputs = net.outputs();
     let channel_of = |source: &str| {
-        cfg.fusion
+        outputs
             .iter()
-            .position(|f| source.strip_prefix("fusion/") == Some(f.id.as_str()))
+            .position(|o| source.strip_prefix("fusion/") == Some(o.id.as_str()))
     };
     let waiter = Waiter::new()?;
     let _guards = waiter.attach(&inlets.iter().map(|(_, i)| i).collect::<Vec<_>>())?;

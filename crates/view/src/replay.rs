@@ -202,8 +202,10 @@ impl Run {
             frames: Vec::new(),
         };
         for (index, m) in rec.messages.iter().enumerate() {
-            let shown =
-                m.schema == "labelfuse.Tracks" && (m.topic.ends_with("/posterior") || m.topic.ends_with("/consensus"));
+            // Posteriors and consensus, a consensus node's (its round L, the
+            // one round recorded) included; not the lagged consensus.
+            let shown = m.schema == "labelfuse.Tracks"
+                && (m.topic.ends_with("/posterior") || m.topic.ends_with("/consensus") || m.topic.contains("/round/"));
             if !shown {
                 continue;
             }

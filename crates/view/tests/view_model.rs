@@ -206,6 +206,23 @@ fn a_chain_is_drawn_from_its_top() {
     assert_eq!(scene.truth.len(), 5, "scenario 2's five targets");
 }
 
+/// A network with no centre is drawn from each node's consensus (its round
+/// L, `fusion/<id>`), with a Foxglove scene channel for each.
+#[test]
+fn a_ring_is_drawn_from_every_nodes_consensus() {
+    let file = labelfuse_testkit::bundled("config/networks/ring8.toml");
+    let net = labelfuse_daemon::network::Network::load(&file).unwrap();
+    let scene = labelfuse_view::live::scene(&net);
+    let nodes: Vec<String> = (1..=8).map(|id| format!("fusion/{id}")).collect();
+    assert_eq!(scene.sources, nodes);
+    let topics: Vec<String> = labelfuse_view::foxglove::channels(&net)
+        .into_iter()
+        .map(|c| c.topic)
+        .collect();
+    assert_eq!(topics[2], "/labelfuse/ring8/sensor/3/round/3/scene");
+    assert_eq!(topics.len(), 8);
+}
+
 /// A fusion instant's inputs' ages, as the view saw their messages: each
 /// input's latest time at or before the instant, a later one (already in)
 /// not counted; nothing when an input was never seen.

@@ -77,6 +77,18 @@ fn main() -> ExitCode {
         out: args.out.clone(),
     };
     let result = labelfuse_cli::with_network(&args.config, |net| run_sensor(net, args.id, opts));
+    if let Ok(r) = &result
+        && let Some(c) = &r.rounds
+    {
+        // One write: beside its neighbours' on launch's stderr, a line
+        // written in pieces would interleave with theirs.
+        let line = format!(
+            "sensor-node {}: consensus over {} scans: {} round messages taken, {} published, \
+             {} neighbours' densities missed at a round's deadline, {} refused\n",
+            args.id, r.scans_done, c.received, c.published, c.missed, c.refused
+        );
+        let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
+    }
     match result {
         Ok(r) if r.ending == Some(Ending::Interrupted) => ExitCode::from(130),
         Ok(_) => ExitCode::SUCCESS,

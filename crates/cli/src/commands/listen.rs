@@ -16,7 +16,9 @@ pub struct Args {
     /// Network file (gives the iceoryx2 domain and the service names).
     #[arg(long)]
     config: PathBuf,
-    /// Fusion node to listen to (default: the first in the file).
+    /// Fusion node to listen to (default: the first in the file); in a
+    /// network with no centre (`[consensus]`), the sensor id of the node
+    /// whose consensus (its round L) to listen to (default: the first).
     #[arg(long, conflicts_with_all = ["sensor", "service"])]
     id: Option<String>,
     /// Listen to this sensor's posterior instead.
@@ -134,17 +136,24 @@ fn service_of(net: &Network, config: &Path, heard: Heard) -> Result<String> {
             transport::sensor_service(name, id)
         }
         Heard { id, lagged, .. } => {
-            let id = id.unwrap_or_else(|| net.config.fusion[0].id.clone());
-            if net.fusion_node(&id).is_none() {
-                let ids: Vec<&str> = net.config.fusion.iter().map(|f| f.id.as_str()).collect();
+            let outputs = net.outputs();
+            let Some(o) = outputs.iter().find(|o| id.as_ref().is_none_or(|id| *id == o.id)) else {
+                let ids: Vec<&str> = outputs.iter().map(|o| o.id.as_str()).collect();
                 bail!(
-                    "{}: no fusion node `{id}` (its fusion nodes: {})",
+                    "{}: no fusion node or consensus node `{}` (it has: {})",
                     config.display(),
+                    id.unwrap_or_default(),
                     ids.join(", ")
                 );
-            }
+            };
+            let id = o.id.clone();
             if !lagged {
-                transport::fusion_service(name, &id)
+                o.service.clone()
+            } else if !o.fusion_node {
+                bail!(
+                    "{}: consensus node {id} publishes no lagged consensus (only fusion nodes do)",
+                    config.display()
+                );
             } else if net.scenario.estimate.lag == 0 {
                 bail!(
                     "{}: fusion node `{id}` publishes no lagged consensus: its scenario's estimate.lag is 0",

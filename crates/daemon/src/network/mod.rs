@@ -22,6 +22,7 @@ use labelfuse::io::config::{
 };
 use labelfuse::types::Source;
 
+use crate::transport as ipc;
 use crate::wire::AuthKey;
 
 /// A command's `--host` that does not fit the network.
@@ -260,6 +261,31 @@ impl Network {
     }
 
     /// The fusion nodes that run on `host` (all of them when None).
+    /// Every consensus the network publishes, as `listen`, `view` and the
+    /// recorder follow them: each fusion node's (in file order), then in a
+    /// consensus network each node's round L.
+    pub fn outputs(&self) -> Vec<Output> {
+        let cfg = &self.config;
+        let fusion = cfg.fusion.iter().map(|f| Output {
+            id: f.id.clone(),
+            service: ipc::fusion_service(&cfg.name, &f.id),
+            members: self.listeners_of_fusion(&f.id),
+            consumed: cfg.fusion.iter().any(|g| g.fusion_inputs.contains(&f.id)),
+            fusion_node: true,
+        });
+        let rounds = cfg.consensus.as_ref().map(|c| c.rounds);
+        let nodes = rounds.into_iter().flat_map(|l| {
+            cfg.sensors.iter().map(move |s| Output {
+                id: s.id.to_string(),
+                service: ipc::round_service(&cfg.name, s.id, l),
+                members: 0,
+                consumed: false,
+                fusion_node: false,
+            })
+        });
+        fusion.chain(nodes).collect()
+    }
+
     /// The sensor nodes that run on `host` (all of them for None).
     pub fn sensors_on<'a>(&'a self, host: Option<&'a str>) -> impl Iterator<Item = &'a SensorNodeConfig> + 'a {
         self.config
@@ -445,6 +471,21 @@ impl Network {
             }
         }
     }
+}
+
+/// A consensus a network publishes ([`Network::outputs`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Output {
+    /// The fusion node's id, or the consensus node's sensor id: its
+    /// source is `fusion/<id>` as its messages' sender kind says.
+    pub id: String,
+    pub service: String,
+    /// Readers of the network's own that it waits for.
+    pub members: usize,
+    /// Whether another fusion node takes it as an input.
+    pub consumed: bool,
+    /// A `[[fusion]]` node's (else a consensus node's round L).
+    pub fusion_node: bool,
 }
 
 /// What a network of sensors on their own clocks cannot have (docs/math.md

@@ -57,6 +57,93 @@ fn check_prints_a_consensus_graph_with_its_cycle() {
     );
 }
 
+/// `simulate --rounds` and `--down` change the [consensus] table: node 3
+/// dead over scans 5 to 7 scores the cut-off there (it reports nothing)
+/// and its own figures elsewhere; a bad value or a scenario without the
+/// table is refused with the reason.
+#[test]
+fn simulate_takes_the_rounds_and_a_node_down_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let ring = bundled("ring8.toml");
+    let ring = ring.to_str().unwrap();
+    let out = dir.path().join("out");
+    let o = labelfuse(&[
+        "simulate",
+        "--config",
+        ring,
+        "--runs",
+        "1",
+        "--rounds",
+        "2",
+        "--down",
+        "3@5..8",
+        "--methods",
+        "consensus:3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("disagreement by round (m): "), "{}", text(&o));
+    let rounds = text(&o)
+        .split("disagreement by round (m): ")
+        .nth(1)
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap()
+        .to_string();
+    assert_eq!(rounds.split(", ").count(), 2, "two rounds: {rounds}");
+    let csv = std::fs::read_to_string(out.join("ospa.csv")).unwrap();
+    let node3: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    for (k, v) in node3.iter().enumerate() {
+        assert_eq!((5..8).contains(&k), *v == 100.0, "scan {k}: {v}");
+    }
+    for (args, needle) in [
+        (vec!["--down", "3@x"], "expected NODE@FROM or NODE@FROM..UNTIL"),
+        (
+            vec!["--down", "9@1"],
+            "consensus.down: node 9 is not one of the sensors",
+        ),
+        (vec!["--rounds", "0"], "consensus.rounds"),
+    ] {
+        let o = labelfuse(
+            &[
+                &[
+                    "simulate",
+                    "--config",
+                    ring,
+                    "--runs",
+                    "1",
+                    "--out",
+                    out.to_str().unwrap(),
+                ][..],
+                &args,
+            ]
+            .concat(),
+        );
+        assert!(
+            !o.status.success() && text(&o).contains(needle),
+            "{args:?}: {}",
+            text(&o)
+        );
+    }
+    let s2 = bundled("scenario2.toml");
+    let o = labelfuse(&[
+        "simulate",
+        "--config",
+        s2.to_str().unwrap(),
+        "--runs",
+        "1",
+        "--rounds",
+        "2",
+    ]);
+    assert!(!o.status.success() && text(&o).contains("has none"), "{}", text(&o));
+}
+
 #[test]
 fn unknown_key_is_refused_with_its_path() {
     let dir = tempfile::tempdir().unwrap();

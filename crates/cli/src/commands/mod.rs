@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use labelfuse::eval::{DEFAULT_METHODS, Evaluation, Method, Scenario};
+use labelfuse::fusion::network::Outage;
 use labelfuse::io::config as scenario_file;
 use labelfuse::io::report;
 
@@ -48,6 +49,61 @@ pub struct EvaluationArgs {
     /// Results do not depend on it.
     #[arg(long)]
     threads: Option<usize>,
+    /// Rounds L of the scenario's [consensus] (default: its `rounds`).
+    #[arg(long)]
+    rounds: Option<usize>,
+    /// A consensus node dead over some scans, NODE@FROM (to the end) or
+    /// NODE@FROM..UNTIL (UNTIL not included): it sends and reports nothing
+    /// and its neighbours fuse without it. Repeatable; adds to the
+    /// scenario's `consensus.down`.
+    #[arg(long, value_parser = parse_outage)]
+    down: Vec<Outage>,
+}
+
+/// `--down NODE@FROM[..UNTIL]`.
+fn parse_outage(text: &str) -> std::result::Result<Outage, String> {
+    let number = |s: &str, what: &str| {
+        s.parse::<u32>()
+            .map_err(|_| format!("expected NODE@FROM or NODE@FROM..UNTIL (whole numbers), found {what} {s:?}"))
+    };
+    let (node, scans) = text
+        .split_once('@')
+        .ok_or_else(|| format!("expected NODE@FROM or NODE@FROM..UNTIL, found {text:?}"))?;
+    let (from, until) = match scans.split_once("..") {
+        Some((a, b)) => (number(a, "FROM")?, Some(number(b, "UNTIL")?)),
+        None => (number(scans, "FROM")?, None),
+    };
+    Ok(Outage {
+        node: number(node, "NODE")?,
+        from,
+        until,
+    })
+}
+
+/// The scenario with `--rounds` and `--down` applied to its [consensus],
+/// checked as the table is.
+fn with_consensus(mut scenario: Scenario, e: &EvaluationArgs) -> Result<Scenario> {
+    if e.rounds.is_none() && e.down.is_empty() {
+        return Ok(scenario);
+    }
+    let Some(c) = scenario.consensus.as_mut() else {
+        bail!("--rounds and --down change the scenario's [consensus], and it has none (docs/formats.md)");
+    };
+    if let Some(l) = e.rounds {
+        c.rounds = l;
+    }
+    c.down.extend(e.down.iter().copied());
+    let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
+    let positions: Vec<_> = scenario.sensors.iter().map(|s| s.position).collect();
+    let problems = scenario
+        .consensus
+        .as_ref()
+        .map(|c| c.problems(&ids, &positions))
+        .unwrap_or_default();
+    if let Some((key, message)) = problems.first() {
+        bail!("--rounds/--down: {key}: {message}");
+    }
+    Ok(scenario)
 }
 
 /// Sizes the global thread pool of `--threads`.

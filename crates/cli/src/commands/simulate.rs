@@ -8,7 +8,7 @@ use anyhow::{Result, bail};
 use labelfuse::eval;
 use labelfuse::io::report;
 
-use super::{EvaluationArgs, finish, load, parse_methods, progress, threads};
+use super::{EvaluationArgs, finish, load, parse_methods, progress, threads, with_consensus};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -28,19 +28,12 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let e = &args.evaluation;
     threads(e.threads)?;
-    simulate(&args.config, args.runs, args.seed, e.lag, e.methods.as_deref(), &e.out)
+    simulate(&args.config, args.runs, args.seed, e)
 }
 
-fn simulate(
-    config: &Path,
-    runs: Option<usize>,
-    seed: Option<u64>,
-    lag: Option<usize>,
-    methods: Option<&str>,
-    out: &Path,
-) -> Result<()> {
-    let scenario = load(config, seed, lag)?;
-    let methods = parse_methods(methods)?;
+fn simulate(config: &Path, runs: Option<usize>, seed: Option<u64>, e: &EvaluationArgs) -> Result<()> {
+    let scenario = with_consensus(load(config, seed, e.lag)?, e)?;
+    let (methods, out) = (parse_methods(e.methods.as_deref())?, &e.out);
     let runs = runs.unwrap_or(scenario.runs);
     if runs == 0 {
         bail!("--runs must be at least 1");

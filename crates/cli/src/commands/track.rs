@@ -12,7 +12,7 @@ use labelfuse::io::{recording, report};
 use labelfuse::types::RunData;
 use labelfuse_record::measurements::measurements_csv;
 
-use super::{EvaluationArgs, finish, load, parse_methods, threads};
+use super::{EvaluationArgs, finish, load, parse_methods, threads, with_consensus};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -35,7 +35,7 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let e = &args.evaluation;
     threads(e.threads)?;
-    let scenario = load(&args.config, None, e.lag)?;
+    let scenario = with_consensus(load(&args.config, None, e.lag)?, e)?;
     let methods = parse_methods(e.methods.as_deref())?;
     let (input, data) = match (&args.measurements, &args.mcap) {
         (Some(csv), _) => (csv, read_csv(csv, &scenario)?),

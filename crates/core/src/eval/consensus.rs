@@ -137,7 +137,11 @@ impl ConsensusRun {
                 })
                 .collect::<Result<_, _>>()?,
         };
-        let live = vec![true; self.ids.len()];
+        let live: Vec<bool> = self
+            .ids
+            .iter()
+            .map(|id| !self.params.down.iter().any(|o| o.node == *id && o.covers(k as u32)))
+            .collect();
         let all = rounds(
             &self.graph,
             &self.params,
@@ -152,7 +156,19 @@ impl ConsensusRun {
             scan: k as u32,
             cause,
         })?;
-        self.disagreement = all.iter().map(|nodes| disagreement(scenario, nodes)).collect();
+        // Between the live nodes: a dead one reports nothing.
+        self.disagreement = all
+            .iter()
+            .map(|nodes| {
+                let alive: Vec<&[FusedTrack]> = nodes
+                    .iter()
+                    .zip(&live)
+                    .filter(|(_, l)| **l)
+                    .map(|(n, _)| n.as_slice())
+                    .collect();
+                disagreement(scenario, &alive)
+            })
+            .collect();
         let last = all.into_iter().last().unwrap_or_default();
         for (i, mut fused) in last.into_iter().enumerate() {
             self.labels[i].assign(k as u32, &mut fused);
@@ -166,7 +182,7 @@ impl ConsensusRun {
 }
 
 /// The mean OSPA between every two nodes' estimates (0 with fewer than two).
-fn disagreement(scenario: &Scenario, nodes: &[Vec<FusedTrack>]) -> f64 {
+fn disagreement(scenario: &Scenario, nodes: &[&[FusedTrack]]) -> f64 {
     let rule = scenario.report_rule();
     let m = &scenario.metrics;
     let points: Vec<Vec<Position>> = nodes

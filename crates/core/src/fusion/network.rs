@@ -85,6 +85,28 @@ pub struct ConsensusParams {
     /// Daemons: how long a node waits for a round's neighbours (ms).
     #[serde(default = "default_round_deadline")]
     pub round_deadline_ms: u64,
+    /// `simulate` only: nodes dead over some scans (they send nothing and
+    /// report nothing; their neighbours fuse without them).
+    #[serde(default)]
+    pub down: Vec<Outage>,
+}
+
+/// A node dead from scan `from` up to (not including) `until`, or to the
+/// end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Outage {
+    pub node: u32,
+    pub from: u32,
+    #[serde(default)]
+    pub until: Option<u32>,
+}
+
+impl Outage {
+    /// Whether the node is dead at scan `k`.
+    pub fn covers(&self, k: u32) -> bool {
+        k >= self.from && self.until.is_none_or(|u| k < u)
+    }
 }
 
 impl Default for ConsensusParams {
@@ -98,6 +120,7 @@ impl Default for ConsensusParams {
             feedback: false,
             method: ConsensusMethod::default(),
             round_deadline_ms: default_round_deadline(),
+            down: Vec::new(),
         }
     }
 }
@@ -366,6 +389,23 @@ impl ConsensusParams {
         }
         if !(1..=3_600_000).contains(&self.round_deadline_ms) {
             out.push(("consensus.round_deadline_ms", "expected 1 to 3 600 000 ms".into()));
+        }
+        for o in &self.down {
+            if !ids.contains(&o.node) {
+                out.push((
+                    "consensus.down",
+                    format!("node {} is not one of the sensors {ids:?}", o.node),
+                ));
+            }
+            if o.until.is_some_and(|u| u <= o.from) {
+                out.push((
+                    "consensus.down",
+                    format!(
+                        "node {}: expected until > from, found {}..{:?}",
+                        o.node, o.from, o.until
+                    ),
+                ));
+            }
         }
         if let Err(e) = graph_of(self, ids, positions) {
             let key = if self.edges.is_empty() {

@@ -42,6 +42,13 @@ fn method_color(name: &str) -> RGBColor {
     ];
     const OTHERS: [RGBColor; 3] = [RGBColor(227, 119, 194), RGBColor(23, 190, 207), RGBColor(188, 189, 34)];
     let base = name.split('@').next().unwrap_or(name);
+    // Each consensus node its own, from the label hues past the six above
+    // (the same hues in another order): eight nodes in one figure apart.
+    if let Some(n) = base.strip_prefix("consensus:").and_then(|n| n.parse::<usize>().ok()) {
+        let own = super::colour::LABEL_PALETTE.len() - OWN.len();
+        let [r, g, b] = super::colour::LABEL_PALETTE[OWN.len() + n.saturating_sub(1) % own];
+        return RGBColor(r, g, b);
+    }
     METHOD_ORDER.iter().position(|n| *n == base).map_or_else(
         || OTHERS[base.bytes().map(usize::from).sum::<usize>() % OTHERS.len()],
         |i| OWN[i],

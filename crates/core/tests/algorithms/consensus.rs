@@ -358,6 +358,8 @@ fn a_bad_consensus_table_is_refused_key_by_key() {
         ("topology = \"ring\"\nedges = [[1, 2]]", "consensus.edges"),
         ("topology = \"ring\"\ncomm_range = 5.0", "consensus.comm_range"),
         ("round_deadline_ms = 0", "consensus.round_deadline_ms"),
+        ("down = [{ node = 9, from = 1 }]", "consensus.down"),
+        ("down = [{ node = 3, from = 5, until = 5 }]", "consensus.down"),
     ];
     for (table, key) in cases {
         let text = format!("{base}\n[consensus]\n{table}\n");
@@ -367,4 +369,69 @@ fn a_bad_consensus_table_is_refused_key_by_key() {
     let ok = format!("{base}\n[consensus]\nedges = [[1, 2], [2, 3], [3, 1]]\nrounds = 2\n");
     let s = labelfuse::io::config::parse_scenario(&ok, std::path::Path::new("s.toml")).unwrap();
     assert_eq!(s.consensus.unwrap().rounds, 2);
+}
+
+/// Node `id`'s estimated positions of run 0, scan by scan, sorted.
+fn positions(scenario: &labelfuse::eval::Scenario, id: u32) -> Vec<Vec<[f64; 2]>> {
+    use labelfuse::eval::{Method, run_methods, simulate_run};
+    let data = simulate_run(scenario, 0);
+    let out = run_methods(scenario, &data, &[Method::Consensus(id)], 0, false).unwrap();
+    out.methods[&Method::Consensus(id)]
+        .iter()
+        .map(|scan| {
+            let mut p: Vec<[f64; 2]> = scan.iter().map(|e| [e.state[0], e.state[1]]).collect();
+            p.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            p
+        })
+        .collect()
+}
+
+fn assert_close(a: &[[f64; 2]], b: &[[f64; 2]], what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: {a:?} against {b:?}");
+    for (p, q) in a.iter().zip(b) {
+        assert!(
+            (p[0] - q[0]).abs() < 1e-9 && (p[1] - q[1]).abs() < 1e-9,
+            "{what}: {p:?} against {q:?}"
+        );
+    }
+}
+
+/// A node down (`consensus.down`) reports nothing while it is, and the
+/// ring fuses around it: over those scans each other node's estimates are
+/// those of the ring cut open there (the line 4–5–6–7–8–1–2, its Metropolis
+/// weights the ring's with the dead neighbour's weight at home); before
+/// and once it is back, the whole ring's.
+#[test]
+fn a_node_down_is_fused_around_as_the_ring_cut_open_there() {
+    use labelfuse::fusion::network::Outage;
+    let ring = bundled("ring8.toml");
+    let with = |down: Vec<Outage>, edges: Vec<[u32; 2]>| {
+        let mut s = ring.clone();
+        let c = s.consensus.as_mut().unwrap();
+        c.down = down;
+        if !edges.is_empty() {
+            (c.topology, c.edges) = (None, edges);
+        }
+        s
+    };
+    let outage = Outage {
+        node: 3,
+        from: 15,
+        until: Some(25),
+    };
+    let hurt = with(vec![outage], Vec::new());
+    let line = with(Vec::new(), vec![[4, 5], [5, 6], [6, 7], [7, 8], [8, 1], [1, 2]]);
+    let dead = positions(&hurt, 3);
+    assert!(
+        dead[15..25].iter().all(Vec::is_empty),
+        "node 3 reports nothing while down"
+    );
+    assert!(!dead[14].is_empty() && !dead[25].is_empty());
+    for id in [1, 2, 4, 8] {
+        let (h, l, whole) = (positions(&hurt, id), positions(&line, id), positions(&ring, id));
+        for k in 0..ring.scans as usize {
+            let want = if outage.covers(k as u32) { &l[k] } else { &whole[k] };
+            assert_close(&h[k], want, &format!("node {id}, scan {k}"));
+        }
+    }
 }

@@ -544,6 +544,12 @@ fn consensus_problems(config: &NetworkConfig, c: &ConsensusParams, scenario: &Sc
             fail(key, message);
         }
     }
+    if !c.down.is_empty() {
+        fail(
+            "consensus.down",
+            "nodes are taken down in `simulate` only: in a network, stop or kill the node's process".into(),
+        );
+    }
     if c.feedback {
         fail(
             "consensus.feedback",

@@ -139,8 +139,13 @@ fn service_of(net: &Network, config: &Path, heard: Heard) -> Result<String> {
             let outputs = net.outputs();
             let Some(o) = outputs.iter().find(|o| id.as_ref().is_none_or(|id| *id == o.id)) else {
                 let ids: Vec<&str> = outputs.iter().map(|o| o.id.as_str()).collect();
+                let what = if net.config.consensus.is_some() {
+                    "fusion node or consensus node"
+                } else {
+                    "fusion node"
+                };
                 bail!(
-                    "{}: no fusion node or consensus node `{}` (it has: {})",
+                    "{}: no {what} `{}` (its {what}s: {})",
                     config.display(),
                     id.unwrap_or_default(),
                     ids.join(", ")

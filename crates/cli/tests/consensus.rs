@@ -165,6 +165,40 @@ fn every_node_of_the_ring_gives_the_in_process_consensus() {
     }
 }
 
+/// With `feedback = true` each node's filter takes its round-L result
+/// back as its prior, and every node still writes exactly its in-process
+/// consensus (which feeds back the same way).
+#[test]
+fn with_feedback_every_node_gives_the_in_process_consensus() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let file = ring8(dir.path(), "feedback", 100, 2000);
+    let text_of = std::fs::read_to_string(&file).unwrap();
+    std::fs::write(
+        &file,
+        text_of.replacen("rounds = 3 ", "feedback = true\nrounds = 3 ", 1),
+    )
+    .unwrap();
+    let net = Network::load(&file).unwrap();
+    assert!(net.scenario.consensus.as_ref().unwrap().feedback);
+    let out = dir.path().join("out");
+    let o = launch(&file, &out, &["--quiet"]).wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    for id in 1..=8 {
+        let lines = read_lines(&out.join(format!("{id}.jsonl")));
+        assert_eq!(lines.len(), 40, "node {id}");
+        assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
+        let fed = in_process(&net, id);
+        assert_same_as_in_process(&lines, &fed);
+    }
+    // Feedback changes the answer: not the consensus without it.
+    let mut plain = net.scenario.clone();
+    plain.consensus.as_mut().unwrap().feedback = false;
+    let data = simulate_run(&plain, 0);
+    let without = run_methods(&plain, &data, &[Method::Consensus(1)], 0, false).unwrap();
+    assert_ne!(without.methods[&Method::Consensus(1)], in_process(&net, 1));
+}
+
 /// `launch` of `file`, the nodes `ids` killed with SIGKILL once the first
 /// has written `scans` lines; what launch said.
 fn launch_and_kill(file: &Path, out: &Path, scans: usize, ids: &[u32]) -> Output {

@@ -10,6 +10,9 @@
 //! [`node_round`] as the in-process consensus, so that with every density
 //! in time the two agree.
 //!
+//! With `feedback` the round-L result, in the node's own label space, is
+//! its filter's prior for the next scan, as in process.
+//!
 //! Faults: a neighbour whose density has not come within
 //! `round_deadline_ms` of the round's start is left out of that round, its
 //! weight going to the node itself; a dead or paused neighbour is so left
@@ -24,6 +27,7 @@ use std::time::{Duration, Instant};
 
 use tracing::warn;
 
+use labelfuse::fusion::consensus::as_local;
 use labelfuse::fusion::network::{ConsensusParams, Graph, node_round};
 use labelfuse::fusion::{ConsensusLabels, Coverage};
 use labelfuse::types::{Source, Track};
@@ -67,6 +71,11 @@ pub struct ConsensusPorts {
     labels: ConsensusLabels,
     file: Option<JsonlWriter>,
     pub counts: RoundCounts,
+    /// With `feedback`: the last consensus in the node's own label space
+    /// (`as_local`), for its filter to take as its prior; and the count of
+    /// fresh labels that handed out.
+    fed_back: Option<Vec<Track>>,
+    fresh_fed: u32,
 }
 
 impl ConsensusPorts {
@@ -136,6 +145,8 @@ impl ConsensusPorts {
             labels: ConsensusLabels::new(),
             file,
             counts: RoundCounts::default(),
+            fed_back: None,
+            fresh_fed: 0,
         }))
     }
 
@@ -209,6 +220,10 @@ impl ConsensusPorts {
                 if let Some(file) = self.file.as_mut() {
                     file.on_consensus(&consensus)?;
                 }
+                if self.params.feedback {
+                    let source = self.sources[me];
+                    self.fed_back = Some(as_local(&consensus.tracks, source, &mut self.fresh_fed));
+                }
                 let payload = wire::Consensus {
                     tracks: &consensus.tracks,
                     contributors: &consensus.contributors,
@@ -225,6 +240,12 @@ impl ConsensusPorts {
             own = next;
         }
         Ok(true)
+    }
+
+    /// With `feedback`, the last scan's consensus as the node's filter
+    /// takes it back (once).
+    pub fn take_feedback(&mut self) -> Option<Vec<Track>> {
+        self.fed_back.take()
     }
 
     /// The neighbours' round-`l` densities of scan `k` that come by the

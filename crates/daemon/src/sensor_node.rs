@@ -441,6 +441,9 @@ impl<'a> SensorNode<'a> {
         if let Some(c) = self.consensus.as_mut() {
             let done = c.rounds(k, time, self.filter.posterior(), self.net);
             self.report.rounds = Some(c.counts.clone());
+            if let Some(prior) = c.take_feedback() {
+                self.filter.set_posterior(prior);
+            }
             return done;
         }
         Ok(true)

@@ -8,6 +8,11 @@ use crate::types::{FusedTrack, Label, Source, Track};
 /// filter did not hold (u32::MAX is the fold's own numbering).
 pub const FED_BACK: u32 = u32::MAX - 1;
 
+/// The birth scan of the labels a consensus round gives the tracks its node
+/// did not hold ([`crate::fusion::network::node_round`]): apart from
+/// [`FED_BACK`]'s, which a node's posterior holds with feedback.
+pub const ROUND_FRESH: u32 = u32::MAX - 2;
+
 /// The fused tracks as `source`'s filter takes them back (`fusion.feedback`):
 /// each under the label that filter has for it (its source `(source, l)`),
 /// so that the filter's label space, and the consensus labels kept by
@@ -17,13 +22,26 @@ pub const FED_BACK: u32 = u32::MAX - 1;
 /// no earlier fused track had, and every track born since the first scan
 /// would get a new consensus label at every scan.
 pub fn as_local(fused: &[FusedTrack], source: Source, fresh: &mut u32) -> Vec<Track> {
+    as_local_from(fused, source, fresh, FED_BACK)
+}
+
+/// [`as_local`], the labels of the tracks `source` did not hold born at
+/// `birth` (`(birth, n)`).
+pub fn as_local_from(fused: &[FusedTrack], source: Source, fresh: &mut u32, birth: u32) -> Vec<Track> {
     fused
         .iter()
         .map(|f| {
-            let own = f.sources.iter().find(|(s, _)| *s == source).map(|(_, l)| *l);
+            // A round's label is the node's for that scan's rounds only:
+            // a track fed back under it would clash with the next scan's.
+            let own = f
+                .sources
+                .iter()
+                .find(|(s, _)| *s == source)
+                .map(|(_, l)| *l)
+                .filter(|l| birth == ROUND_FRESH || l.birth_scan != ROUND_FRESH);
             let label = own.unwrap_or_else(|| {
                 *fresh += 1;
-                Label::new(FED_BACK, *fresh - 1)
+                Label::new(birth, *fresh - 1)
             });
             Track {
                 label,

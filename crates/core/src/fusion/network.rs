@@ -9,7 +9,7 @@
 //! folded in ascending node order (Algorithm 1 with the weights w_ij), so
 //! that on a complete graph with uniform weights one round is the star's
 //! GCI-LSM at every node. Each round's result is taken into node i's own
-//! label space ([`super::consensus::as_local`]) before it is sent on, so
+//! label space ([`super::consensus::as_local_from`]) before it is sent on, so
 //! that the next round matches densities, not labels. For Gaussians that
 //! all pair up, L rounds give node i the weighted geometric mean
 //! Π_j p_j^{(W^L)_ij}, which tends to the network average as L grows when
@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::types::{FusedTrack, Source, Track};
 
-use super::consensus::as_local;
+use super::consensus::{ROUND_FRESH, as_local_from};
 use super::coverage::{Coverage, SensorPosterior};
 use super::methods::{FusionError, FusionParams, gci_gmb, gci_lmb, gci_lsm};
 
@@ -264,7 +264,7 @@ pub type Density = Vec<Track>;
 /// fused tracks (their sources name the inputs' tracks) and the result in
 /// node i's own label space, for the next round. `sources[j]` names node j,
 /// `coverage[j]` where its density could have seen; `fresh` numbers the
-/// tracks node i did not hold ([`as_local`]). The daemons' consensus nodes
+/// tracks node i did not hold ([`as_local_from`], born at [`ROUND_FRESH`]). The daemons' consensus nodes
 /// and [`round`] both step through it.
 #[allow(clippy::too_many_arguments)] // one node's round, passed as it is
 pub fn node_round<'a>(
@@ -298,7 +298,7 @@ pub fn node_round<'a>(
         .filter_map(|(j, w)| Some(SensorPosterior::new(sources[j], w, came[j]?).seeing(coverage[j])))
         .collect();
     let fused = fuse(&inputs, fusion)?;
-    let own = as_local(&fused, sources[i], fresh);
+    let own = as_local_from(&fused, sources[i], fresh, ROUND_FRESH);
     Ok((fused, own))
 }
 

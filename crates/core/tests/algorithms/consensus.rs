@@ -435,3 +435,44 @@ fn a_node_down_is_fused_around_as_the_ring_cut_open_there() {
         }
     }
 }
+
+/// Labels through the rounds and back into a filter: a fused track that
+/// holds the node's own track keeps that label; one it did not hold is
+/// numbered at `ROUND_FRESH` in a round and at `FED_BACK` fed back; and a
+/// round's label, which the next scan's rounds hand out again, is never
+/// fed back (it would appear twice in the filter's next rounds).
+#[test]
+fn a_rounds_labels_stay_in_its_scan() {
+    use labelfuse::fusion::consensus::{FED_BACK, ROUND_FRESH, as_local, as_local_from};
+    let me = Source::Sensor(2);
+    let track = |label: Label| Track {
+        label,
+        existence: 0.9,
+        density: Mixture::single(Vector4::zeros(), Matrix4::identity()),
+    };
+    let fused = |own: Option<Label>| FusedTrack {
+        track: track(Label::new(7, 7)),
+        sources: own
+            .map(|l| (me, l))
+            .into_iter()
+            .chain([(Source::Sensor(1), Label::new(3, 0))])
+            .collect(),
+    };
+    let tracks = [
+        fused(Some(Label::new(4, 1))),
+        fused(None),
+        fused(Some(Label::new(ROUND_FRESH, 0))),
+    ];
+    let labels = |v: Vec<Track>| v.into_iter().map(|t| t.label).collect::<Vec<_>>();
+    let mut fresh = 5;
+    assert_eq!(
+        labels(as_local_from(&tracks, me, &mut fresh, ROUND_FRESH)),
+        [Label::new(4, 1), Label::new(ROUND_FRESH, 5), Label::new(ROUND_FRESH, 0)]
+    );
+    let mut fresh = 0;
+    assert_eq!(
+        labels(as_local(&tracks, me, &mut fresh)),
+        [Label::new(4, 1), Label::new(FED_BACK, 0), Label::new(FED_BACK, 1)]
+    );
+    assert_eq!(fresh, 2);
+}

@@ -550,13 +550,6 @@ fn consensus_problems(config: &NetworkConfig, c: &ConsensusParams, scenario: &Sc
             "nodes are taken down in `simulate` only: in a network, stop or kill the node's process".into(),
         );
     }
-    if c.feedback {
-        fail(
-            "consensus.feedback",
-            "a network's consensus nodes do not take their round-L result back as their prior yet (simulate does)"
-                .into(),
-        );
-    }
     if !scenario.synchronous() {
         fail(
             "consensus",

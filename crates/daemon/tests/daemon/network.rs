@@ -418,7 +418,11 @@ fn a_consensus_network_has_its_graph_and_refuses_what_it_cannot_run() {
     let base = std::fs::read_to_string(&file).unwrap();
     for (from, to, key) in [
         ("scan_period_ms = 100", "scan_period_ms = 0", "scan_period_ms"),
-        ("rounds = 3", "rounds = 3\nfeedback = true", "consensus.feedback"),
+        (
+            "rounds = 3",
+            "rounds = 3\ndown = [{ node = 3, from = 1 }]",
+            "consensus.down",
+        ),
         ("rounds = 3", "rounds = 0", "consensus.rounds"),
         ("topology = \"ring\"", "edges = [[1, 9]]", "consensus.edges"),
     ] {

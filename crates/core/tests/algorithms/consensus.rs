@@ -476,3 +476,50 @@ fn a_rounds_labels_stay_in_its_scan() {
     );
     assert_eq!(fresh, 2);
 }
+
+/// Row `i` of `W^L`.
+fn power_row(w: &[Vec<f64>], i: usize, rounds: usize) -> Vec<f64> {
+    let n = w.len();
+    let mut row: Vec<f64> = (0..n).map(|j| f64::from(u8::from(j == i))).collect();
+    for _ in 0..rounds {
+        row = (0..n).map(|j| (0..n).map(|k| row[k] * w[k][j]).sum()).collect();
+    }
+    row
+}
+
+/// docs/math.md's "What L rounds can reach" on the ring of eight: the
+/// spread ratio `√(S Σ_j (W^L)_ij²)` from the Metropolis matrix against
+/// the three-step walk's shares 1, 3, 6, 7, 6, 3, 1 over 27 (L = 3), and
+/// the ratio of a dead node's neighbour, the end of a line of seven, from
+/// that walk's shares (a step off the end stays home): √(267 / 141).
+#[test]
+fn what_three_rounds_on_the_ring_of_eight_can_reach() {
+    let ring = Graph::ring(8);
+    let w = matrix(&ring, ConsensusWeights::Metropolis, &[true; 8]);
+    let spread = |row: &[f64]| row.iter().map(|x| x * x).sum::<f64>();
+    let whole = spread(&power_row(&w, 0, 3));
+    let shares = [1.0, 3.0, 6.0, 7.0, 6.0, 3.0, 1.0];
+    let closed = shares.iter().map(|s| (s / 27.0) * (s / 27.0)).sum::<f64>();
+    assert!((whole - closed).abs() < 1e-12, "{whole} against {closed}");
+    assert!(((8.0 * whole).sqrt() - 1.2439).abs() < 1e-4);
+    // Node 2 dead (index 2): node 1's neighbour 2 gone, its weight home.
+    let mut live = [true; 8];
+    live[2] = false;
+    let cut = matrix(&ring, ConsensusWeights::Metropolis, &live);
+    // Walks of three steps from the end of the line 1, 0, 7, 6, …: each
+    // 1/3 to a side or home, a step off the end home; of the 27, those
+    // ending 0, 1, 2, 3 steps in: 13, 9, 4, 1.
+    let line = [13.0 / 27.0, 9.0 / 27.0, 4.0 / 27.0, 1.0 / 27.0];
+    let end = power_row(&cut, 1, 3);
+    let order = [1, 0, 7, 6];
+    for (k, &node) in order.iter().enumerate() {
+        assert!(
+            (end[node] - line[k]).abs() < 1e-12,
+            "{k} in: {} against {}",
+            end[node],
+            line[k]
+        );
+    }
+    let ratio = (spread(&end) / whole).sqrt();
+    assert!((ratio - 1.3761).abs() < 1e-4, "{ratio}");
+}

@@ -154,12 +154,7 @@ fn every_node_of_the_ring_gives_the_in_process_consensus() {
         assert_eq!(frames.len(), 40, "{source}");
         for (frame, line) in frames.iter().zip(lines) {
             let drawn: Vec<Option<String>> = frame.tracks.iter().map(|t| t.label.clone()).collect();
-            let written: Vec<Option<String>> = line["tracks"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|t| Some(format!("{}:{}", t["label"][0], t["label"][1])))
-                .collect();
+            let written = labelfuse_testkit::drawn_labels(line);
             assert_eq!(drawn, written, "{source} scan {}", frame.scan);
         }
     }

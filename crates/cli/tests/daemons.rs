@@ -2162,12 +2162,7 @@ fn assert_recorded_as_written(net: &TestNet, first: &Path, jsonl: &Path) {
     assert_eq!(center.len(), lines.len());
     for (frame, line) in center.iter().zip(&lines) {
         let drawn: Vec<Option<String>> = frame.tracks.iter().map(|t| t.label.clone()).collect();
-        let written: Vec<Option<String>> = line["tracks"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|t| Some(format!("{}:{}", t["label"][0], t["label"][1])))
-            .collect();
+        let written = labelfuse_testkit::drawn_labels(line);
         assert_eq!(drawn, written, "scan {}", frame.scan);
     }
     let scenes = labelfuse_record::read(first)

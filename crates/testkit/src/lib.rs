@@ -90,6 +90,16 @@ pub fn contributors(line: &serde_json::Value) -> Vec<String> {
         .collect()
 }
 
+/// A consensus line's track labels as the view names them (`"3:1"`).
+pub fn drawn_labels(line: &serde_json::Value) -> Vec<Option<String>> {
+    line["tracks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| Some(format!("{}:{}", t["label"][0], t["label"][1])))
+        .collect()
+}
+
 /// A process's stdout then stderr, as text.
 pub fn output_text(o: &Output) -> String {
     format!(

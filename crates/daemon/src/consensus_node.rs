@@ -72,8 +72,8 @@ pub struct ConsensusPorts {
     file: Option<JsonlWriter>,
     pub counts: RoundCounts,
     /// With `feedback`: the last consensus in the node's own label space
-    /// (`as_local`), for its filter to take as its prior; and the count of
-    /// fresh labels that handed out.
+    /// (`as_local`), for its filter to take as its prior; and how many
+    /// fresh labels that has handed out, over the run.
     fed_back: Option<Vec<Track>>,
     fresh_fed: u32,
 }

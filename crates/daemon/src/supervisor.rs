@@ -370,15 +370,7 @@ pub fn launch(
     crate::node::warn_if_unauthenticated(net);
     let mut nodes = plan(net, opts);
     let mut report = LaunchReport::default();
-    let host = opts.host.as_deref();
-    // Every consensus file the launch writes: its fusion nodes' and, with
-    // no centre, its sensor nodes'.
-    let consensus_nodes = net.sensors_on(host).filter(|_| net.config.consensus.is_some());
-    let ids: Vec<String> = net
-        .fusion_on(host)
-        .map(|f| f.id.clone())
-        .chain(consensus_nodes.map(|s| s.id.to_string()))
-        .collect();
+    let ids = net.consensus_writers(opts.host.as_deref());
     // A file of an earlier launch into the same directory would be shown
     // as this one's until its node truncates it.
     for id in &ids {

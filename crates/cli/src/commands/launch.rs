@@ -290,12 +290,10 @@ fn print_launch(
 /// Every consensus file of the launch: each fusion node's, and in a
 /// consensus network each sensor node's (those of `host`).
 fn consensus_files(net: &Network, host: Option<&str>, dir: &Path) -> Vec<PathBuf> {
-    let fusion = net.fusion_on(host).map(|f| f.id.clone());
-    let nodes = net
-        .sensors_on(host)
-        .filter(|_| net.config.consensus.is_some())
-        .map(|s| s.id.to_string());
-    fusion.chain(nodes).map(|id| dir.join(format!("{id}.jsonl"))).collect()
+    net.consensus_writers(host)
+        .iter()
+        .map(|id| dir.join(format!("{id}.jsonl")))
+        .collect()
 }
 
 /// `"<node> did not fuse scans 3-5"` for every node whose consensus file

@@ -264,8 +264,9 @@ pub type Density = Vec<Track>;
 /// fused tracks (their sources name the inputs' tracks) and the result in
 /// node i's own label space, for the next round. `sources[j]` names node j,
 /// `coverage[j]` where its density could have seen; `fresh` numbers the
-/// tracks node i did not hold ([`as_local_from`], born at [`ROUND_FRESH`]). The daemons' consensus nodes
-/// and [`round`] both step through it.
+/// tracks node i did not hold ([`as_local_from`], born at
+/// [`ROUND_FRESH`]). The daemons' consensus nodes and [`round`] both step
+/// through it.
 #[allow(clippy::too_many_arguments)] // one node's round, passed as it is
 pub fn node_round<'a>(
     graph: &Graph,

@@ -286,6 +286,16 @@ impl Network {
         fusion.chain(nodes).collect()
     }
 
+    /// The nodes on `host` that write a consensus file (`<id>.jsonl`):
+    /// its fusion nodes and, with no centre, its sensor nodes.
+    pub fn consensus_writers(&self, host: Option<&str>) -> Vec<String> {
+        let nodes = self.sensors_on(host).filter(|_| self.config.consensus.is_some());
+        self.fusion_on(host)
+            .map(|f| f.id.clone())
+            .chain(nodes.map(|s| s.id.to_string()))
+            .collect()
+    }
+
     /// The sensor nodes that run on `host` (all of them for None).
     pub fn sensors_on<'a>(&'a self, host: Option<&'a str>) -> impl Iterator<Item = &'a SensorNodeConfig> + 'a {
         self.config

@@ -194,9 +194,9 @@ fn with_feedback_every_node_gives_the_in_process_consensus() {
     assert_ne!(without.methods[&Method::Consensus(1)], in_process(&net, 1));
 }
 
-/// `launch` of `file`, the nodes `ids` killed with SIGKILL once the first
-/// has written `scans` lines; what launch said.
-fn launch_and_kill(file: &Path, out: &Path, scans: usize, ids: &[u32]) -> Output {
+/// `launch` of `file`, `act` done to the pids of the nodes `ids` once the
+/// first has written `scans` lines; what launch said.
+fn launch_and(file: &Path, out: &Path, scans: usize, ids: &[u32], act: impl FnOnce(&[i32])) -> Output {
     let child = launch(file, out, &["--quiet"]);
     let cfg = file.to_str().unwrap().to_string();
     let end = Instant::now() + Duration::from_secs(20);
@@ -204,12 +204,66 @@ fn launch_and_kill(file: &Path, out: &Path, scans: usize, ids: &[u32]) -> Output
         assert!(Instant::now() < end, "node {} never reached scan {scans}", ids[0]);
         std::thread::sleep(Duration::from_millis(10));
     }
-    for id in ids {
-        let pid = pids_with(&[&cfg, "sensor-node", &format!("--id {id} ")]);
-        assert_eq!(pid.len(), 1, "node {id}: {pid:?}");
-        unsafe { libc::kill(pid[0], libc::SIGKILL) };
-    }
+    let pids: Vec<i32> = ids
+        .iter()
+        .map(|id| {
+            let pid = pids_with(&[&cfg, "sensor-node", &format!("--id {id} ")]);
+            assert_eq!(pid.len(), 1, "node {id}: {pid:?}");
+            pid[0]
+        })
+        .collect();
+    act(&pids);
     child.wait_with_output().unwrap()
+}
+
+/// [`launch_and`] killing the nodes with SIGKILL.
+fn launch_and_kill(file: &Path, out: &Path, scans: usize, ids: &[u32]) -> Output {
+    launch_and(file, out, scans, ids, |pids| {
+        for &pid in pids {
+            unsafe { libc::kill(pid, libc::SIGKILL) };
+        }
+    })
+}
+
+/// A paused node (SIGSTOP for 1.2 s, eight scans at 150 ms) is left out by
+/// its neighbours, who go on fusing every scan without waiting for it, and
+/// rejoins when it goes on (SIGCONT): it skips the scans it is too late for,
+/// then its neighbours fuse it again, and it them.
+#[test]
+fn a_paused_node_is_fused_around_and_rejoins() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let file = ring8(dir.path(), "pause", 150, 40);
+    let out = dir.path().join("out");
+    let o = launch_and(&file, &out, 10, &[3], |pids| {
+        unsafe { libc::kill(pids[0], libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(1200));
+        unsafe { libc::kill(pids[0], libc::SIGCONT) };
+    });
+    let said = text(&o);
+    let has3 = |l: &serde_json::Value| contributors(l).contains(&"sensor/3".to_string());
+    for id in [2, 4] {
+        let lines = read_lines(&out.join(format!("{id}.jsonl")));
+        assert_eq!(lines.len(), 40, "node {id} wrote every scan: {said}");
+        let without: Vec<u64> = lines
+            .iter()
+            .filter(|l| !has3(l))
+            .map(|l| l["scan"].as_u64().unwrap())
+            .collect();
+        eprintln!("node {id}: scans without node 3: {without:?}");
+        assert!(
+            without.len() >= 5,
+            "node {id} fused without the paused node: {without:?}"
+        );
+        assert!(
+            lines[35..].iter().all(has3),
+            "node {id}: node 3 rejoined by scan 35 ({without:?})"
+        );
+    }
+    let own = read_lines(&out.join("3.jsonl"));
+    let last = own.last().unwrap();
+    assert_eq!(last["scan"], 39, "{said}");
+    assert_eq!(contributors(last), ["sensor/2", "sensor/3", "sensor/4"]);
 }
 
 /// The mean OSPA of `lines` (a node's file) over the scans from `from`.
@@ -285,8 +339,9 @@ fn a_killed_node_leaves_the_other_seven_fusing_every_scan() {
             hurt / whole
         );
         // The 1.2 × holds but for the dead node's two neighbours,
-        // which lose one of their two inputs (1.4 × measured): they are held
-        // to 1.5 ×, as a guard that fusing without a neighbour stays sound.
+        // which lose one of their two inputs (1.4 × measured; the weights
+        // allow 1.38 ×, docs/math.md section 19): they are held to 1.5 ×, as
+        // a guard that fusing without a neighbour stays sound.
         let bound = if id == 2 || id == 4 { 1.5 } else { 1.2 };
         assert!(hurt <= bound * whole, "node {id}: {hurt} against {whole}");
     }

@@ -160,6 +160,30 @@ fn every_node_of_the_ring_gives_the_in_process_consensus() {
     }
 }
 
+/// Unpaced (`scan_period_ms = 0`), the rounds keep the nodes in step: each
+/// waits for its neighbours' densities of the scan (up to its deadline),
+/// so none runs ahead, and every node writes exactly its in-process
+/// consensus, each scan from itself and its two neighbours.
+#[test]
+fn unpaced_the_rounds_keep_the_ring_in_step() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let file = ring8(dir.path(), "unpaced", 0, 2000);
+    let net = Network::load(&file).unwrap();
+    assert_eq!(net.config.scan_period_ms, 0);
+    let out = dir.path().join("out");
+    let t0 = Instant::now();
+    let o = launch(&file, &out, &["--quiet"]).wait_with_output().unwrap();
+    eprintln!("unpaced ring8: {:.2} s", t0.elapsed().as_secs_f64());
+    assert!(o.status.success(), "{}", text(&o));
+    for id in 1..=8 {
+        let lines = read_lines(&out.join(format!("{id}.jsonl")));
+        assert_eq!(lines.len(), 40, "node {id}");
+        assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
+        assert_same_as_in_process(&lines, &in_process(&net, id));
+    }
+}
+
 /// With `feedback = true` each node's filter takes its round-L result
 /// back as its prior, and every node still writes exactly its in-process
 /// consensus (which feeds back the same way).

@@ -566,11 +566,5 @@ fn consensus_problems(config: &NetworkConfig, c: &ConsensusParams, scenario: &Sc
             "consensus runs on one clock: the scenario's sensors keep their own".into(),
         );
     }
-    if config.scan_period_ms == 0 {
-        fail(
-            "scan_period_ms",
-            "a consensus network is paced for now: give the period of a scan (its rounds take part of it)".into(),
-        );
-    }
     out
 }

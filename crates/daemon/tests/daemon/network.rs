@@ -417,7 +417,6 @@ fn a_consensus_network_has_its_graph_and_refuses_what_it_cannot_run() {
     assert_eq!(net.scenario.consensus.as_ref().unwrap().rounds, 3);
     let base = std::fs::read_to_string(&file).unwrap();
     for (from, to, key) in [
-        ("scan_period_ms = 100", "scan_period_ms = 0", "scan_period_ms"),
         (
             "rounds = 3",
             "rounds = 3\ndown = [{ node = 3, from = 1 }]",

@@ -184,6 +184,60 @@ fn unpaced_the_rounds_keep_the_ring_in_step() {
     }
 }
 
+/// Fed by a producer (`source = "service"`, `labelfuse replay` of the
+/// scenario's run 0 at 100 × its pace), unpaced: the producer sets the
+/// pace, and every node still writes exactly its in-process consensus.
+#[test]
+fn a_ring_fed_by_a_producer_gives_the_in_process_consensus() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let file = ring8(dir.path(), "fed", 0, 2000);
+    let fed = std::fs::read_to_string(&file)
+        .unwrap()
+        .replace("[[sensors]]\nid = ", "[[sensors]]\nsource = \"service\"\nid = ");
+    assert_eq!(fed.matches("source = \"service\"").count(), 8);
+    std::fs::write(&file, fed).unwrap();
+    let net = Network::load(&file).unwrap();
+    let csv = dir.path().join("run0.csv");
+    let scenario = bundled("config/scenarios/ring8.toml");
+    let run = |args: &[&str]| {
+        Command::new(LABELFUSE)
+            .args(args)
+            .env("RUST_LOG", "warn")
+            .output()
+            .unwrap()
+    };
+    let o = run(&[
+        "export",
+        "--config",
+        scenario.to_str().unwrap(),
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = dir.path().join("out");
+    let child = launch(&file, &out, &["--quiet"]);
+    let cfg = file.to_str().unwrap();
+    let replay = run(&[
+        "replay",
+        "--config",
+        cfg,
+        "--recording",
+        csv.to_str().unwrap(),
+        "--speed",
+        "100",
+    ]);
+    assert!(replay.status.success(), "{}", text(&replay));
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    for id in 1..=8 {
+        let lines = read_lines(&out.join(format!("{id}.jsonl")));
+        assert_eq!(lines.len(), 40, "node {id}");
+        assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
+        assert_same_as_in_process(&lines, &in_process(&net, id));
+    }
+}
+
 /// With `feedback = true` each node's filter takes its round-L result
 /// back as its prior, and every node still writes exactly its in-process
 /// consensus (which feeds back the same way).

@@ -72,6 +72,20 @@ fn in_process(net: &Network, id: u32) -> Vec<Vec<Estimate>> {
     out.methods[&Method::Consensus(id)].clone()
 }
 
+/// Every node's file in `out`: all 40 scans, each from the node and its
+/// two neighbours, and exactly its in-process consensus of run 0.
+fn every_node_in_process(out: &Path, net: &Network) -> Vec<Vec<serde_json::Value>> {
+    (1..=8)
+        .map(|id| {
+            let lines = read_lines(&out.join(format!("{id}.jsonl")));
+            assert_eq!(lines.len(), 40, "node {id}");
+            assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
+            assert_same_as_in_process(&lines, &in_process(net, id));
+            lines
+        })
+        .collect()
+}
+
 /// The equivalence target: paced so that no round misses its
 /// deadline, each of the eight nodes writes exactly the in-process
 /// consensus of its node (labels, and states to 1e-9), every line from
@@ -103,14 +117,7 @@ fn every_node_of_the_ring_gives_the_in_process_consensus() {
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     let net = Network::load(&file).unwrap();
-    let mut files = Vec::new();
-    for id in 1..=8 {
-        let lines = read_lines(&out.join(format!("{id}.jsonl")));
-        assert_eq!(lines.len(), 40, "node {id}");
-        assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
-        assert_same_as_in_process(&lines, &in_process(&net, id));
-        files.push(lines);
-    }
+    let files = every_node_in_process(&out, &net);
     // 8 edges, 3 rounds, 40 scans: each node's posterior and rounds 1 and 2
     // taken by each of its two neighbours.
     let taken: u64 = text(&o)
@@ -176,12 +183,7 @@ fn unpaced_the_rounds_keep_the_ring_in_step() {
     let o = launch(&file, &out, &["--quiet"]).wait_with_output().unwrap();
     eprintln!("unpaced ring8: {:.2} s", t0.elapsed().as_secs_f64());
     assert!(o.status.success(), "{}", text(&o));
-    for id in 1..=8 {
-        let lines = read_lines(&out.join(format!("{id}.jsonl")));
-        assert_eq!(lines.len(), 40, "node {id}");
-        assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
-        assert_same_as_in_process(&lines, &in_process(&net, id));
-    }
+    every_node_in_process(&out, &net);
 }
 
 /// Fed by a producer (`source = "service"`, `labelfuse replay` of the
@@ -230,12 +232,7 @@ fn a_ring_fed_by_a_producer_gives_the_in_process_consensus() {
     assert!(replay.status.success(), "{}", text(&replay));
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
-    for id in 1..=8 {
-        let lines = read_lines(&out.join(format!("{id}.jsonl")));
-        assert_eq!(lines.len(), 40, "node {id}");
-        assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
-        assert_same_as_in_process(&lines, &in_process(&net, id));
-    }
+    every_node_in_process(&out, &net);
 }
 
 /// With `feedback = true` each node's filter takes its round-L result
@@ -257,13 +254,7 @@ fn with_feedback_every_node_gives_the_in_process_consensus() {
     let out = dir.path().join("out");
     let o = launch(&file, &out, &["--quiet"]).wait_with_output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
-    for id in 1..=8 {
-        let lines = read_lines(&out.join(format!("{id}.jsonl")));
-        assert_eq!(lines.len(), 40, "node {id}");
-        assert!(lines.iter().all(|l| contributors(l).len() == 3), "node {id}");
-        let fed = in_process(&net, id);
-        assert_same_as_in_process(&lines, &fed);
-    }
+    every_node_in_process(&out, &net);
     // Feedback changes the answer: not the consensus without it.
     let mut plain = net.scenario.clone();
     plain.consensus.as_mut().unwrap().feedback = false;

@@ -108,8 +108,7 @@ fn check(config: &Path) -> Result<()> {
                 println!("  fusion: an instant every {period} s{tolerance}{max_age}");
             }
             if let Some(c) = &scenario.consensus {
-                let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
-                let positions: Vec<_> = scenario.sensors.iter().map(|s| s.position).collect();
+                let (ids, positions) = scenario.sensor_layout();
                 // A checked file's graph builds.
                 if let Ok(g) = labelfuse::fusion::network::graph_of(c, &ids, &positions) {
                     println!(

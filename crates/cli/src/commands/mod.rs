@@ -93,14 +93,10 @@ fn with_consensus(mut scenario: Scenario, e: &EvaluationArgs) -> Result<Scenario
         c.rounds = l;
     }
     c.down.extend(e.down.iter().copied());
-    let ids: Vec<u32> = scenario.sensors.iter().map(|s| s.id).collect();
-    let positions: Vec<_> = scenario.sensors.iter().map(|s| s.position).collect();
-    let problems = scenario
-        .consensus
-        .as_ref()
-        .map(|c| c.problems(&ids, &positions))
-        .unwrap_or_default();
-    if let Some((key, message)) = problems.first() {
+    let (ids, positions) = scenario.sensor_layout();
+    if let Some(c) = &scenario.consensus
+        && let Some((key, message)) = c.problems(&ids, &positions).first()
+    {
         bail!("--rounds/--down: {key}: {message}");
     }
     Ok(scenario)

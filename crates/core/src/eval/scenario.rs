@@ -83,6 +83,12 @@ impl Scenario {
         self.sensors.iter().find(|s| s.id == id)
     }
 
+    /// The sensors' ids and positions in file order: the nodes of a
+    /// `[consensus]` graph.
+    pub fn sensor_layout(&self) -> (Vec<u32>, Vec<Option<[f64; 2]>>) {
+        self.sensors.iter().map(|s| (s.id, s.position)).unzip()
+    }
+
     /// What sensor `id` measures.
     pub fn measurement_kind(&self, id: u32) -> Option<MeasurementKind> {
         self.sensor(id).map(|s| s.model.kind)

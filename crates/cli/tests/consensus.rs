@@ -5,23 +5,33 @@
 #![allow(clippy::unwrap_used)] // test code: an unwrap is the assertion
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use labelfuse::eval::metrics::{Position, ospa};
 use labelfuse::eval::{Method, run_methods, simulate_run};
 use labelfuse::types::Estimate;
-use labelfuse_daemon::network::Network;
+use labelfuse_daemon::network::{MeasurementSource, Network};
 use labelfuse_testkit::{assert_same_as_in_process, bundled, contributors, pids_with, read_lines};
 
 const LABELFUSE: &str = env!("CARGO_BIN_EXE_labelfuse");
 
-/// The two tests run one at a time: their rounds' deadlines are real time.
+/// The tests run one at a time: their rounds' deadlines are real time.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// `config/networks/ring8.toml` in `dir`, in a domain of its own, with
 /// `period_ms` per scan and `deadline_ms` per round.
 fn ring8(dir: &Path, test: &str, period_ms: u64, deadline_ms: u64) -> PathBuf {
+    ring8_edited(dir, test, (period_ms, deadline_ms), |text| text)
+}
+
+/// [`ring8`], its text then passed through `edit`.
+fn ring8_edited(
+    dir: &Path,
+    test: &str,
+    (period_ms, deadline_ms): (u64, u64),
+    edit: impl FnOnce(String) -> String,
+) -> PathBuf {
     let text = std::fs::read_to_string(bundled("config/networks/ring8.toml")).unwrap();
     let scenario = bundled("config/scenarios/ring8.toml");
     let text = text
@@ -40,25 +50,12 @@ fn ring8(dir: &Path, test: &str, period_ms: u64, deadline_ms: u64) -> PathBuf {
         );
     assert!(text.contains(&format!("round_deadline_ms = {deadline_ms} ")), "{text}");
     let file = dir.join("ring8.toml");
-    std::fs::write(&file, text).unwrap();
+    std::fs::write(&file, edit(text)).unwrap();
     file
 }
 
 fn launch(file: &Path, out: &Path, extra: &[&str]) -> std::process::Child {
-    Command::new(LABELFUSE)
-        .args([
-            "launch",
-            "--config",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(extra)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    labelfuse_testkit::start_launch(LABELFUSE, file, out, extra)
 }
 
 fn text(o: &Output) -> String {
@@ -193,13 +190,16 @@ fn unpaced_the_rounds_keep_the_ring_in_step() {
 fn a_ring_fed_by_a_producer_gives_the_in_process_consensus() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let file = ring8(dir.path(), "fed", 0, 2000);
-    let fed = std::fs::read_to_string(&file)
-        .unwrap()
-        .replace("[[sensors]]\nid = ", "[[sensors]]\nsource = \"service\"\nid = ");
-    assert_eq!(fed.matches("source = \"service\"").count(), 8);
-    std::fs::write(&file, fed).unwrap();
+    let file = ring8_edited(dir.path(), "fed", (0, 2000), |text| {
+        text.replace("[[sensors]]\nid = ", "[[sensors]]\nsource = \"service\"\nid = ")
+    });
     let net = Network::load(&file).unwrap();
+    assert!(
+        net.config
+            .sensors
+            .iter()
+            .all(|s| s.source == MeasurementSource::Service)
+    );
     let csv = dir.path().join("run0.csv");
     let scenario = bundled("config/scenarios/ring8.toml");
     let run = |args: &[&str]| {
@@ -242,13 +242,9 @@ fn a_ring_fed_by_a_producer_gives_the_in_process_consensus() {
 fn with_feedback_every_node_gives_the_in_process_consensus() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let file = ring8(dir.path(), "feedback", 100, 2000);
-    let text_of = std::fs::read_to_string(&file).unwrap();
-    std::fs::write(
-        &file,
-        text_of.replacen("rounds = 3 ", "feedback = true\nrounds = 3 ", 1),
-    )
-    .unwrap();
+    let file = ring8_edited(dir.path(), "feedback", (100, 2000), |text| {
+        text.replacen("rounds = 3 ", "feedback = true\nrounds = 3 ", 1)
+    });
     let net = Network::load(&file).unwrap();
     assert!(net.scenario.consensus.as_ref().unwrap().feedback);
     let out = dir.path().join("out");

@@ -199,20 +199,7 @@ impl Drop for TestNet {
 /// Starts `labelfuse launch` on the test network with its consensus in
 /// `out`, its output piped.
 fn start_launch(net: &TestNet, out: &Path, extra: &[&str]) -> Child {
-    Command::new(LABELFUSE)
-        .args([
-            "launch",
-            "--config",
-            net.file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(extra)
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    labelfuse_testkit::start_launch(LABELFUSE, &net.file, out, extra)
 }
 
 /// Runs `labelfuse launch` on the test network with its consensus in `out`;

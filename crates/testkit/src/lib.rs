@@ -9,7 +9,7 @@ pub mod netns;
 pub mod posteriors;
 
 use std::path::{Path, PathBuf};
-use std::process::Output;
+use std::process::{Child, Command, Output, Stdio};
 
 /// The repository's root (where `config/` is).
 pub fn repo_root() -> &'static Path {
@@ -98,6 +98,25 @@ pub fn drawn_labels(line: &serde_json::Value) -> Vec<Option<String>> {
         .iter()
         .map(|t| Some(format!("{}:{}", t["label"][0], t["label"][1])))
         .collect()
+}
+
+/// `labelfuse launch --config config --out out extra…` started with its
+/// output piped and warnings logged (`labelfuse` the binary's path).
+pub fn start_launch(labelfuse: &str, config: &Path, out: &Path, extra: &[&str]) -> Child {
+    Command::new(labelfuse)
+        .args([
+            "launch",
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(extra)
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
 }
 
 /// A process's stdout then stderr, as text.
